@@ -1,0 +1,119 @@
+"""What the subcommands share: one-line errors, the gait options, parameter overrides."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, NoReturn
+
+from model import DEG, FishParams, Gait, ParameterError
+from model.params import from_dict, to_dict
+
+
+class CliError(Exception):
+    """An error to print as one line, exiting with ``code``."""
+
+    def __init__(self, message: str, code: int = 2) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a bad option is one line on stderr (no usage block) and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+# Gait options: (option, Gait field, to_field) -- degrees on the command line, radians inside.
+GAIT_OPTIONS = (
+    ("--freq-hz", "freq_hz", 1.0),
+    ("--tr-pwr", "tr_pwr", 1.0),
+    ("--tr-rec", "tr_rec", 1.0),
+    ("--gamma0-deg", "gamma0_rad", DEG),
+    ("--gamma1-deg", "gamma1_rad", DEG),
+    ("--beta-pwr-deg", "beta_pwr_rad", DEG),
+    ("--beta-rec-deg", "beta_rec_rad", DEG),
+    ("--scale-left", "scale_left", 1.0),
+    ("--scale-right", "scale_right", 1.0),
+    ("--stroke-plane-deg", "stroke_plane_rad", DEG),
+)
+_OPTION_OF_FIELD = {f"Gait.{field}": (opt, factor) for opt, field, factor in GAIT_OPTIONS}
+
+
+def add_gait_options(parser: argparse.ArgumentParser) -> None:
+    defaults = Gait()
+    group = parser.add_argument_group("gait (eq 27)")
+    for opt, field, factor in GAIT_OPTIONS:
+        default = getattr(defaults, field) / factor
+        group.add_argument(opt, type=float, default=default, metavar="X",
+                           help=f"default {default:g}")
+
+
+def add_model_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--variant", choices=("paper", "extended"), default="paper",
+                        help="the paper's model, or every extension of MODEL.md (default paper)")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="change one model parameter, e.g. fin.pivot_to_tip_m=0.12 or "
+                             "options.body_drag=true (repeatable)")
+
+
+def gait_from_args(args: argparse.Namespace) -> Gait:
+    values = {field: getattr(args, opt[2:].replace("-", "_")) * factor for opt, field, factor in GAIT_OPTIONS}
+    return Gait(**values)
+
+
+def params_from_args(args: argparse.Namespace, **numerics: Any) -> FishParams:
+    data = to_dict(FishParams.variant(args.variant))
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or len(parts) != 2 or parts[0] not in data:
+            raise CliError(f"--set {item!r}: write SECTION.FIELD=VALUE with SECTION one of "
+                           f"{', '.join(data)}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        data[parts[0]][parts[1]] = value
+    data["numerics"].update({k: v for k, v in numerics.items() if v is not None})
+    return from_dict(FishParams, data)
+
+
+def explain(exc: ParameterError) -> str:
+    """The error in the command line's own terms (option names, degrees)."""
+    if exc.field in _OPTION_OF_FIELD:
+        opt, factor = _OPTION_OF_FIELD[exc.field]
+        value = exc.value
+        if factor != 1.0 and isinstance(value, int | float):
+            value = round(value / factor, 6)
+        text = f"{opt} {value}: {exc.allowed}"
+        return text + (f" ({exc.detail})" if exc.detail else "")
+    if exc.field == "Numerics.dt_s":
+        return f"--dt-s {exc.value}: {exc.allowed}"
+    if exc.field == "duration_s":
+        return f"--duration-s {exc.value}: {exc.allowed}"
+    return str(exc)
+
+
+class Progress:
+    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
+
+    def __init__(self, label: str, enabled: bool | None = None) -> None:
+        self.label = label
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self._last = -1
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        pct = int(fraction * 100)
+        if pct == self._last:
+            return
+        self._last = pct
+        bar = "#" * (pct // 4)
+        sys.stderr.write(f"\r{self.label} [{bar:<25}] {pct:3d}%")
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()

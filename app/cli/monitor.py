@@ -1,0 +1,10 @@
+"""``fintwin monitor``."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("monitor", help="(not yet)")
+    p.set_defaults(run=lambda args: 1)

@@ -1,0 +1,87 @@
+"""Index layout of the packed arrays the kernels read (written once, used by packer and kernels).
+
+P: model parameters (``model.pack.pack_params``); G: a gait or held pose
+(``model.pack.pack_gait``); OUT: the channels of one output sample; SUM: per-run summary.
+"""
+
+# --- P: model parameters ------------------------------------------------------------------
+RHO = 0            # water density, kg/m^3
+CHORD = 1          # fin chord c, m
+FORCE_SCALE = 2    # multiplier on the fins' hydrodynamic force
+XP = 3             # pivot x, m
+DP = 4             # pivot lateral offset d, m
+MX = 5             # m_b + m_ax, kg
+MY = 6             # m_b + m_ay, kg
+IZ = 7             # I_z + I_az, kg m^2
+MAX_ADDED = 8      # m_ax, kg (Munk moment)
+MAY_ADDED = 9      # m_ay, kg (Munk moment)
+DRAG_X = 10        # 1/2 rho Cd A_frontal (0 when body drag is off), kg/m
+DRAG_Y = 11        # 1/2 rho Cd_lat l d, kg/m
+DRAG_N = 12        # 1/2 rho Cd_lat d (x1^4 + x2^4)/4, kg m^2
+IMU_X = 13
+IMU_Y = 14
+IMU_Z = 15
+GRAVITY = 16
+FIN_AM = 17        # rho pi c^2 / 4 when fin added mass is on, else 0, kg/m
+FACES = 18         # 1 (paper) or 2 faces for skin friction
+MUNK = 19          # 1.0 when the Munk moment is on
+SMOOTH_STROKE = 20
+IDLE_BLADES = 21
+SMOOTH_CN = 22
+MASS = 23          # m_b alone (eq 28)
+N_P = 24
+
+# --- G: gait (MODE_ROW) or held pose (MODE_HOLD) ---------------------------------------------
+MODE = 0
+FREQ = 1
+B1 = 2             # phase where idle 1 starts (tr_pwr)
+B2 = 3             # phase where the recovery starts
+B3 = 4             # phase where idle 2 starts
+GAMMA0 = 5
+GAMMA1 = 6
+BETA_PWR = 7
+BETA_REC = 8
+SCALE_L = 9
+SCALE_R = 10
+PLANE = 11
+HOLD_L1 = 12       # held joint angles theta_1..3 of the left fin, then the right
+HOLD_L2 = 13
+HOLD_L3 = 14
+HOLD_R1 = 15
+HOLD_R2 = 16
+HOLD_R3 = 17
+N_G = 18
+
+MODE_ROW = 0.0
+MODE_HOLD = 1.0
+
+# --- methods ------------------------------------------------------------------------------
+METHODS = {"euler": 0, "rk2": 1, "rk4": 2}
+
+# --- OUT: channels of one output sample ----------------------------------------------------
+OUT_NAMES = (
+    "t_s", "phase",
+    "gamma_left_rad", "gamma_right_rad", "beta_left_rad", "beta_right_rad",
+    "theta_l1_rad", "theta_l2_rad", "theta_l3_rad", "theta_r1_rad", "theta_r2_rad", "theta_r3_rad",
+    "X_N", "Y_N", "Z_N", "K_Nm", "M_Nm", "N_Nm",
+    "Fn_left_N", "Fs_left_N", "Fc_left_N", "Fa_left_N",
+    "Fn_right_N", "Fs_right_N", "Fc_right_N", "Fa_right_N",
+    "du_dt_m_s2", "dv_dt_m_s2", "dr_dt_rad_s2", "quasi_static_accel_m_s2",
+    "u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "psi_rad",
+    "imu_ax_m_s2", "imu_ay_m_s2", "imu_az_m_s2", "imu_gx_rad_s", "imu_gy_rad_s", "imu_gz_rad_s",
+)
+N_OUT = len(OUT_NAMES)
+OUT = {name: i for i, name in enumerate(OUT_NAMES)}
+
+# --- SUM: per-run summary, accumulated at every sub-step --------------------------------------
+SUM_PEAK_THRUST = 0     # max X over every force evaluation at a sub-step start, N
+SUM_PEAK_ACCEL = 1      # max du/dt at the same points, m/s^2
+SUM_CYCLE_DIST = 2      # integral of speed over the cycle in progress, m
+SUM_CYCLE_TIME = 3      # time into the cycle in progress, s
+SUM_LAST_MEAN = 4       # mean speed over the last complete cycle, m/s (NaN until one ends)
+SUM_CYCLES = 5          # complete cycles so far
+N_SUM = 6
+
+# --- S: state ------------------------------------------------------------------------------
+STATE_NAMES = ("u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "psi_rad")
+N_STATE = 6

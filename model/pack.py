@@ -1,0 +1,103 @@
+"""From parameter dataclasses to the packed float arrays the kernels read."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from model import _layout as L
+from model.body import body_constants
+from model.params import FishParams, Gait
+
+
+@dataclass(frozen=True)
+class Nodes:
+    """Quadrature over the span: element positions s_bar (m), lengths (m) and the friction
+    factors 1.328 sqrt(nu / l) for spanwise (l = s_bar) and chordwise flow."""
+
+    s_bar_m: np.ndarray
+    weight_m: np.ndarray
+    friction_span: np.ndarray
+    friction_chord: np.ndarray
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.s_bar_m, self.weight_m, self.friction_span, self.friction_chord
+
+
+def nodes(params: FishParams) -> Nodes:
+    """Gauss-Legendre (default) or equal midpoint elements (the paper's sum) on [L - S, L]."""
+    fin, num = params.fin, params.numerics
+    lo, hi = fin.root_m, fin.pivot_to_tip_m
+    n = num.n_elements
+    if num.quadrature == "gauss":
+        x, w = np.polynomial.legendre.leggauss(n)
+    else:
+        x = (np.arange(n) + 0.5) / n * 2.0 - 1.0
+        w = np.full(n, 2.0 / n)
+    s = 0.5 * (hi - lo) * x + 0.5 * (hi + lo)
+    ds = 0.5 * (hi - lo) * w
+    nu = params.fluid.kinematic_viscosity_m2_s
+    rs = 1.328 * np.sqrt(nu / s)
+    chord_len = fin.chord_m if params.options.chord_friction else s
+    rc = 1.328 * np.sqrt(nu / chord_len) * np.ones_like(s)
+    return Nodes(*(np.ascontiguousarray(a, dtype=np.float64) for a in (s, ds, rs, rc)))
+
+
+def pack_params(params: FishParams) -> np.ndarray:
+    bc = body_constants(params)
+    opt = params.options
+    P = np.zeros(L.N_P)
+    P[L.RHO] = params.fluid.density_kg_m3
+    P[L.CHORD] = params.fin.chord_m
+    P[L.FORCE_SCALE] = params.fin.force_scale
+    P[L.XP] = params.fin.pivot_x_m
+    P[L.DP] = params.fin.pivot_lateral_m
+    P[L.MX] = bc.surge_mass_kg
+    P[L.MY] = bc.sway_mass_kg
+    P[L.IZ] = bc.yaw_inertia_total_kg_m2
+    P[L.MAX_ADDED] = bc.added_mass_x_kg
+    P[L.MAY_ADDED] = bc.added_mass_y_kg
+    P[L.DRAG_X] = bc.drag_x_kg_m
+    P[L.DRAG_Y] = bc.drag_y_kg_m
+    P[L.DRAG_N] = bc.drag_n_kg_m2
+    P[L.IMU_X], P[L.IMU_Y], P[L.IMU_Z] = params.body.imu_position_m
+    P[L.GRAVITY] = params.fluid.gravity_m_s2
+    P[L.FIN_AM] = (params.fluid.density_kg_m3 * math.pi * params.fin.chord_m**2 / 4.0
+                   if opt.fin_added_mass else 0.0)
+    P[L.FACES] = 2.0 if opt.chord_friction else 1.0
+    P[L.MUNK] = float(opt.munk_moment)
+    P[L.SMOOTH_STROKE] = float(opt.smooth_stroke)
+    P[L.IDLE_BLADES] = float(opt.idle_blade_elements)
+    P[L.SMOOTH_CN] = float(opt.smooth_cn)
+    P[L.MASS] = bc.mass_kg
+    return P
+
+
+def pack_gait(gait: Gait) -> np.ndarray:
+    G = np.zeros(L.N_G)
+    G[L.MODE] = L.MODE_ROW
+    G[L.FREQ] = gait.freq_hz
+    G[L.B1], G[L.B2], G[L.B3] = gait.boundaries()
+    G[L.GAMMA0] = gait.gamma0_rad
+    G[L.GAMMA1] = gait.gamma1_rad
+    G[L.BETA_PWR] = gait.beta_pwr_rad
+    G[L.BETA_REC] = gait.beta_rec_rad
+    G[L.SCALE_L] = gait.scale_left
+    G[L.SCALE_R] = gait.scale_right
+    G[L.PLANE] = gait.stroke_plane_rad
+    return G
+
+
+def pack_hold(joint_angles_rad: Sequence[float]) -> np.ndarray:
+    """Fins held still at six joint angles (L1 L2 L3 R1 R2 R3, radians)."""
+    if len(joint_angles_rad) != 6:
+        raise ValueError("a held pose needs six joint angles")
+    G = np.zeros(L.N_G)
+    G[L.MODE] = L.MODE_HOLD
+    G[L.FREQ] = 1.0
+    G[L.B1] = G[L.B2] = G[L.B3] = 1.0
+    G[L.HOLD_L1:L.HOLD_R3 + 1] = joint_angles_rad
+    return G

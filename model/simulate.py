@@ -1,0 +1,248 @@
+"""Trajectories: one fish (:func:`simulate`) or many at once (:func:`simulate_batch`).
+
+Both integrate eqs 2-4 and 8-9 with the fins' blade-element forces, in fixed steps of
+``Numerics.dt_s`` that are split exactly at the stroke's phase boundaries (so that a step
+never straddles the jump of the fin's angular velocity between a stroke and an idle). The
+batch runs every member in the same kernel as a single run, over a leading batch axis, so
+member ``i`` of a batch equals ``simulate`` of its gait and parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from model import _layout as L
+from model.backend import Backend, kernels
+from model.errors import ParameterError
+from model.pack import nodes, pack_gait, pack_params
+from model.params import FishParams, Gait
+from model.servos import check_gait
+
+
+@dataclass(frozen=True)
+class State:
+    """Body velocities and pose (eqs 2-4, 8-9): surge, sway, yaw rate; X, Y, heading."""
+
+    u_m_s: float = 0.0
+    v_m_s: float = 0.0
+    r_rad_s: float = 0.0
+    x_m: float = 0.0
+    y_m: float = 0.0
+    psi_rad: float = 0.0
+
+    def as_array(self) -> np.ndarray:
+        return np.array(dataclasses.astuple(self), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What ``fintwin simulate --json`` prints, for one run."""
+
+    mean_speed_m_s: float | None     # over the last complete fin-beat cycle (None: no cycle ended)
+    final_speed_m_s: float
+    peak_thrust_N: float             # max of X over every force evaluation at a step start
+    peak_accel_m_s2: float           # max of du/dt at the same points
+    final_x_m: float
+    final_y_m: float
+    final_heading_deg: float
+    cycles: int
+    duration_s: float
+    variant: str
+    flags: dict[str, bool]
+
+    def to_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of every output channel (``names``) at ``t_s``, and the run's summary."""
+
+    data: np.ndarray
+    summary: Summary
+    gait: Gait
+    params: FishParams
+    names: tuple[str, ...] = L.OUT_NAMES
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, L.OUT[name]]
+
+    @property
+    def final_state(self) -> State:
+        last = self.data[-1]
+        return State(*(float(last[L.OUT[n]]) for n in L.STATE_NAMES))
+
+
+@dataclass(frozen=True)
+class Batch:
+    """A batch of runs: ``data[i]`` is member i's samples; ``trajectory(i)`` one of them."""
+
+    data: np.ndarray
+    summaries: tuple[Summary, ...]
+    gaits: tuple[Gait, ...]
+    params: tuple[FishParams, ...]
+
+    def __len__(self) -> int:
+        return self.data.shape[0]
+
+    def trajectory(self, i: int) -> Trajectory:
+        return Trajectory(self.data[i], self.summaries[i], self.gaits[i], self.params[i])
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, :, L.OUT[name]]
+
+
+def simulate(
+    gait: Gait,
+    params: FishParams | None = None,
+    duration_s: float = 10.0,
+    *,
+    sample_dt_s: float | None = None,
+    initial: State | None = None,
+    initial_phase: float = 0.0,
+    backend: Backend | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Trajectory:
+    """Swim ``gait`` for ``duration_s`` from ``initial`` (at rest) and phase ``initial_phase``.
+
+    Samples are taken every ``sample_dt_s`` (default: every step). ``progress``, if given, is
+    called with the fraction done as the run goes.
+    """
+    batch = simulate_batch([gait], [params or FishParams()], duration_s, sample_dt_s=sample_dt_s,
+                           initial=[initial or State()], initial_phase=[initial_phase], backend=backend,
+                           progress=progress)
+    return batch.trajectory(0)
+
+
+def simulate_batch(
+    gaits: Sequence[Gait] | Gait,
+    params: Sequence[FishParams] | FishParams | None = None,
+    duration_s: float = 10.0,
+    *,
+    sample_dt_s: float | None = None,
+    initial: Sequence[State] | None = None,
+    initial_phase: Sequence[float] | float = 0.0,
+    backend: Backend | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Batch:
+    """Many runs at once. ``gaits`` and ``params`` are sequences of one length (or one value,
+    repeated); every member must share the numerical settings (dt, elements, method)."""
+    gait_list = [gaits] if isinstance(gaits, Gait) else list(gaits)
+    if params is None:
+        params = FishParams()
+    param_list = [params] if isinstance(params, FishParams) else list(params)
+    size = max(len(gait_list), len(param_list))
+    if len(gait_list) == 1:
+        gait_list *= size
+    if len(param_list) == 1:
+        param_list *= size
+    if len(gait_list) != size or len(param_list) != size or size == 0:
+        raise ValueError(f"gaits ({len(gait_list)}) and params ({len(param_list)}) must have one length")
+    numerics = param_list[0].numerics
+    for p in param_list:
+        if p.numerics != numerics:
+            raise ParameterError("FishParams.numerics", p.numerics, "must be the same for every member of a batch")
+    for g, p in zip(gait_list, param_list):
+        check_gait(g, p.servos)
+    duration = _check_duration(duration_s)
+    dt = numerics.dt_s
+    n_steps = max(1, int(round(duration / dt)))
+    every = 1 if sample_dt_s is None else max(1, int(round(sample_dt_s / dt)))
+    n_steps = int(math.ceil(n_steps / every)) * every
+    phases = np.broadcast_to(np.asarray(initial_phase, dtype=np.float64), (size,)).copy() % 1.0
+    states = np.array([s.as_array() for s in (initial or [State()] * size)], dtype=np.float64)
+    if states.shape != (size, L.N_STATE):
+        raise ValueError("initial must hold one State per member")
+
+    P = np.array([pack_params(p) for p in param_list])
+    G = np.array([pack_gait(g) for g in gait_list])
+    node_sets = [nodes(p) for p in param_list]
+    S, W, RS, RC = (np.ascontiguousarray(np.array([getattr(n, f) for n in node_sets]))
+                    for f in ("s_bar_m", "weight_m", "friction_span", "friction_chord"))
+    method = L.METHODS[numerics.method]
+    n_samples = n_steps // every
+    out = np.zeros((size, n_samples + 1, L.N_OUT))
+    acc = new_accumulator(size)
+    chunk = n_samples if progress is None else max(1, -(-n_samples // 100))
+    done = 0
+    while done < n_samples:
+        m = min(chunk, n_samples - done)
+        buf = np.empty((size, m + 1, L.N_OUT))
+        run(backend, P, G, S, W, RS, RC, method, states, phases, done * every * dt, dt, m * every,
+            every, buf, acc)
+        out[:, done:done + m + 1] = buf
+        done += m
+        if progress is not None:
+            progress(done / n_samples)
+    summaries = tuple(summarize(out[i], acc[i], param_list[i], n_steps * dt) for i in range(size))
+    return Batch(out, summaries, tuple(gait_list), tuple(param_list))
+
+
+def _check_duration(duration_s: float) -> float:
+    try:
+        d = float(duration_s)
+    except (TypeError, ValueError):
+        raise ParameterError("duration_s", duration_s, "must be a number of seconds") from None
+    if not math.isfinite(d) or d <= 0 or d > 24 * 3600:
+        raise ParameterError("duration_s", duration_s, "must be > 0 and at most a day")
+    return d
+
+
+def new_accumulator(size: int) -> np.ndarray:
+    acc = np.zeros((size, L.N_SUM))
+    acc[:, L.SUM_PEAK_THRUST] = -np.inf
+    acc[:, L.SUM_PEAK_ACCEL] = -np.inf
+    acc[:, L.SUM_LAST_MEAN] = np.nan
+    return acc
+
+
+def run(backend: Backend | None, P: np.ndarray, G: np.ndarray, S: np.ndarray, W: np.ndarray,
+        RS: np.ndarray, RC: np.ndarray, method: int, states: np.ndarray, phases: np.ndarray,
+        t0: float, dt: float, n_steps: int, every: int, out: np.ndarray, acc: np.ndarray) -> None:
+    """Fill ``out`` (members, samples, channels) from time ``t0``; update ``states``,
+    ``phases`` and ``acc`` in place."""
+    K = kernels(backend)
+    if K.BACKEND == "numba":
+        K.run_batch(P, G, S, W, RS, RC, method, states, phases, t0, dt, n_steps, every, out, acc)
+        return
+    # numpy: the same kernels, vectorised over the members (axis 1 of P and G, axis 0 of S).
+    Pv, Gv = P.T[:, :, None], G.T[:, :, None]
+    av = np.ascontiguousarray(acc.T[:, :, None])
+    u, v, r, x, y, psi = (states[:, i:i + 1].copy() for i in range(L.N_STATE))
+    phase = phases[:, None].copy()
+
+    def put(k: int, t: float) -> None:
+        row = K.sample(Pv, Gv, S, W, RS, RC, t, phase, u, v, r, x, y, psi)
+        out[:, k, :] = np.stack([np.broadcast_to(c, phase.shape)[:, 0] for c in row], axis=-1)
+
+    put(0, t0)
+    for k in range(1, n_steps // every + 1):
+        phase, u, v, r, x, y, psi = K.advance(Pv, Gv, S, W, RS, RC, method, phase, dt * every, every,
+                                              u, v, r, x, y, psi, av)
+        put(k, t0 + k * every * dt)
+    states[:] = np.concatenate([u, v, r, x, y, psi], axis=1)
+    phases[:] = phase[:, 0]
+    acc[:] = av[:, :, 0].T
+
+
+def summarize(data: np.ndarray, acc: np.ndarray, params: FishParams, duration_s: float) -> Summary:
+    last = data[-1]
+    mean = acc[L.SUM_LAST_MEAN]
+    return Summary(
+        mean_speed_m_s=None if not math.isfinite(mean) else float(mean),
+        final_speed_m_s=float(math.hypot(last[L.OUT["u_m_s"]], last[L.OUT["v_m_s"]])),
+        peak_thrust_N=float(max(acc[L.SUM_PEAK_THRUST], data[:, L.OUT["X_N"]].max())),
+        peak_accel_m_s2=float(max(acc[L.SUM_PEAK_ACCEL], data[:, L.OUT["du_dt_m_s2"]].max())),
+        final_x_m=float(last[L.OUT["x_m"]]),
+        final_y_m=float(last[L.OUT["y_m"]]),
+        final_heading_deg=float(math.degrees(last[L.OUT["psi_rad"]])),
+        cycles=int(acc[L.SUM_CYCLES]),
+        duration_s=float(duration_s),
+        variant=params.variant_name,
+        flags=params.options.flags(),
+    )

@@ -1,0 +1,195 @@
+"""The live model: advance to the robot's clock, phase-aligned with the gait it reports.
+
+The robot runs the gait itself and reports, in every ``$IMU`` line, its time and the gait's
+phase; an acked ``$GAIT`` says at which robot time the new gait begins (the next cycle
+boundary). :class:`Stepper` follows exactly that: :meth:`Stepper.schedule` queues a motion
+(a :class:`model.params.Gait`, or a :class:`Hold` of still fins) at a robot time, and
+:meth:`Stepper.advance` integrates to the next robot time, switching motions at their
+times, and re-aligns its phase to the one the robot reported if they drift apart.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from model import _layout as L
+from model.backend import Backend, kernels
+from model.pack import nodes, pack_gait, pack_hold, pack_params
+from model.params import FishParams, Gait
+from model.servos import check_gait, check_pose
+from model.simulate import State, new_accumulator
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Fins held still at six joint angles (L1 L2 L3 R1 R2 R3, radians)."""
+
+    joint_angles_rad: tuple[float, float, float, float, float, float] = (0.0,) * 6
+
+    @classmethod
+    def neutral(cls) -> Hold:
+        """The neutral pose, feathered: fins straight out, plates level (edge-on to the flow)."""
+        return cls()
+
+
+Motion = Gait | Hold
+
+PHASE_TOLERANCE = 0.0015    # cycle fraction; the robot reports whole per mille
+
+
+class Prediction:
+    """One predicted sample: every channel of ``model._layout.OUT_NAMES`` by name."""
+
+    __slots__ = ("row",)
+
+    def __init__(self, row: np.ndarray) -> None:
+        self.row = row
+
+    def __getitem__(self, name: str) -> float:
+        return float(self.row[L.OUT[name]])
+
+    @property
+    def accel_m_s2(self) -> tuple[float, float, float]:
+        i = L.OUT["imu_ax_m_s2"]
+        return float(self.row[i]), float(self.row[i + 1]), float(self.row[i + 2])
+
+    @property
+    def gyro_rad_s(self) -> tuple[float, float, float]:
+        i = L.OUT["imu_gx_rad_s"]
+        return float(self.row[i]), float(self.row[i + 1]), float(self.row[i + 2])
+
+    @property
+    def speed_m_s(self) -> float:
+        return math.hypot(self.row[L.OUT["u_m_s"]], self.row[L.OUT["v_m_s"]])
+
+    def as_dict(self) -> dict[str, float]:
+        return {name: float(x) for name, x in zip(L.OUT_NAMES, self.row)}
+
+
+class Stepper:
+    """A single fish advanced in robot time. Not thread-safe: one owner calls it."""
+
+    def __init__(self, params: FishParams | None = None, *, backend: Backend | None = None,
+                 t_s: float = 0.0, state: State | None = None) -> None:
+        self._K = kernels(backend)
+        self._numba = self._K.BACKEND == "numba"
+        self._set_params(params or FishParams())
+        self._motion: Motion = Hold.neutral()
+        self._G = pack_hold(self._motion.joint_angles_rad)
+        self._pending: list[tuple[float, int, Motion]] = []
+        self._serial = 0
+        self.reset(t_s, state)
+
+    # --- configuration ------------------------------------------------------------------
+    def _set_params(self, params: FishParams) -> None:
+        self.params = params
+        self._P = pack_params(params)
+        nd = nodes(params)
+        self._nodes = nd.arrays()
+        self._method = L.METHODS[params.numerics.method]
+        self._dt = params.numerics.dt_s
+
+    def set_params(self, params: FishParams) -> None:
+        """Change the model (variant or values) and keep the state and the motion."""
+        self._set_params(params)
+
+    def reset(self, t_s: float = 0.0, state: State | None = None) -> None:
+        """Start again at rest (or at ``state``) at robot time ``t_s``; keep the motion."""
+        self.t_s = float(t_s)
+        self._y = (state or State()).as_array()
+        self.phase = 0.0
+        self._acc = new_accumulator(1)[0]
+        self.resyncs = 0
+
+    @property
+    def motion(self) -> Motion:
+        return self._motion
+
+    @property
+    def state(self) -> State:
+        return State(*map(float, self._y))
+
+    def schedule(self, motion: Motion, t_effective_s: float) -> None:
+        """Begin ``motion`` at robot time ``t_effective_s`` (now, if that has passed).
+
+        A gait begins at phase 0 at that time: the robot starts a new gait on a cycle boundary.
+        """
+        if isinstance(motion, Gait):
+            check_gait(motion, self.params.servos)
+        else:
+            check_pose(motion.joint_angles_rad, self.params.servos)
+        self._serial += 1
+        bisect.insort(self._pending, (float(t_effective_s), self._serial, motion))
+        if t_effective_s <= self.t_s:
+            self._apply_due(self.t_s)
+
+    def _apply_due(self, t: float) -> None:
+        while self._pending and self._pending[0][0] <= t + 1e-12:
+            _, _, motion = self._pending.pop(0)
+            self._motion = motion
+            self._G = pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad)
+            self.phase = 0.0
+
+    # --- stepping -----------------------------------------------------------------------
+    def advance(self, t_s: float, phase: float | None = None) -> Prediction:
+        """Integrate to robot time ``t_s`` and return the prediction there.
+
+        ``phase`` is the gait phase the robot reported at ``t_s`` (a cycle fraction, or None
+        when it runs no gait); when a gait runs and the model's phase differs from it by more
+        than PHASE_TOLERANCE, the model takes the robot's. A robot clock that runs backwards
+        (a reboot) restarts the model at rest.
+        """
+        t_s = float(t_s)
+        if t_s < self.t_s - 1e-9:
+            self.reset(t_s)
+        while self._pending and self._pending[0][0] <= t_s:
+            t_switch = self._pending[0][0]
+            self._integrate(t_switch)
+            self._apply_due(t_switch)
+        self._integrate(t_s)
+        if phase is not None and isinstance(self._motion, Gait):
+            diff = (self.phase - phase + 0.5) % 1.0 - 0.5
+            if abs(diff) > PHASE_TOLERANCE:
+                self.phase = float(phase) % 1.0
+                self.resyncs += 1
+        return self.predict()
+
+    def _integrate(self, t_end: float) -> None:
+        duration = t_end - self.t_s
+        if duration <= 0.0:
+            return
+        n = max(1, int(math.ceil(duration / self._dt - 1e-9)))
+        S, W, RS, RC = self._nodes
+        y = self._y
+        if self._numba:
+            out = self._K.advance(self._P, self._G, S, W, RS, RC, self._method, self.phase,
+                                  duration, n, y[0], y[1], y[2], y[3], y[4], y[5], self._acc)
+            self.phase = out[0]
+            y[:] = out[1:]
+        else:
+            acc = self._acc[:, None, None]
+            out = self._K.advance(self._P[:, None, None], self._G[:, None, None], S, W, RS, RC,
+                                  self._method, np.full((1, 1), self.phase), duration, n,
+                                  *(np.full((1, 1), c) for c in y), acc)
+            self._acc[:] = acc[:, 0, 0]
+            self.phase = float(out[0][0, 0])
+            y[:] = [float(c[0, 0]) for c in out[1:]]
+        self.t_s = t_end
+
+    def predict(self) -> Prediction:
+        """The prediction at the current time, without advancing."""
+        S, W, RS, RC = self._nodes
+        y = self._y
+        if self._numba:
+            row = np.array(self._K.sample(self._P, self._G, S, W, RS, RC, self.t_s, self.phase,
+                                          y[0], y[1], y[2], y[3], y[4], y[5]))
+        else:
+            cols = self._K.sample(self._P[:, None, None], self._G[:, None, None], S, W, RS, RC,
+                                  self.t_s, np.full((1, 1), self.phase),
+                                  *(np.full((1, 1), c) for c in y))
+            row = np.array([float(np.asarray(c).reshape(-1)[0]) for c in cols])
+        return Prediction(row)
