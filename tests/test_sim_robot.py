@@ -64,8 +64,8 @@ def test_a_new_gait_takes_effect_at_the_next_cycle_boundary():
     before = [m for m in running if m.t_ms < ack.t_ms]
     after = [m for m in running if m.t_ms >= ack.t_ms]
     # gait A (1 Hz) to the end of its cycle, then gait B (0.8 Hz) from its phase 0
-    assert all(m.phase == ((m.t_ms - t0) % 1000) / 1000 for m in before)
-    assert all(m.phase == ((m.t_ms - ack.t_ms) * 800 // 1000 % 1000) / 1000 for m in after)
+    assert all(round(m.phase * 1000) == (m.t_ms - t0) % 1000 for m in before)
+    assert all(round(m.phase * 1000) == (m.t_ms - ack.t_ms) * 800 // 1000 % 1000 for m in after)
     assert before[-1].phase > 0.98 and after[0].phase < 0.01
     fins = [f for f in b.of(Fin) if f.t_ms >= t0 + 2000]
     assert max(f.angles_rad[1] for f in fins) <= 60 * DEG + 1e-9   # gait B's sweep
