@@ -67,11 +67,21 @@ async def monitor(args: argparse.Namespace) -> dict[str, object]:
         raise CliError(str(exc)) from None
     out = sys.stdout
     verbose = not args.quiet and not args.json
+    done = asyncio.Event()
+
+    def say(text: str) -> None:
+        """Print; a reader that went away (``| head``) ends the monitor, quietly."""
+        if done.is_set():
+            return
+        try:
+            out.write(text)
+            out.flush()
+        except (BrokenPipeError, ValueError):
+            done.set()
 
     def on_bytes(data: bytes) -> None:
         if verbose:
-            out.write(data.decode("ascii", "backslashreplace"))
-            out.flush()
+            say(data.decode("ascii", "backslashreplace"))
 
     imu_times: list[float] = []
     link = Link(url, on_bytes=on_bytes if args.raw else None)
@@ -87,18 +97,19 @@ async def monitor(args: argparse.Namespace) -> dict[str, object]:
             if isinstance(m, Imu):
                 imu_times.append(m.t_s)
             if verbose and not args.raw:
-                print(describe(m), flush=True)
+                say(describe(m) + "\n")
 
     task = asyncio.create_task(consume())
     try:
         for line in lines:
             await link.raw(line)
             if verbose:
-                print(f">> {line.decode().strip()}", flush=True)
-        if args.seconds is None:
-            await asyncio.Event().wait()
-        else:
-            await asyncio.sleep(max(0.0, args.seconds - (time.monotonic() - start)))
+                say(f">> {line.decode().strip()}\n")
+        timeout = None if args.seconds is None else max(0.0, args.seconds - (time.monotonic() - start))
+        try:
+            await asyncio.wait_for(done.wait(), timeout)
+        except asyncio.TimeoutError:
+            pass
     finally:
         await link.stop()
         await asyncio.sleep(0)

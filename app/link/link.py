@@ -39,6 +39,8 @@ from model import FishParams, Gait, ParameterError, Servos
 from model.servos import check_gait, check_pose
 
 STATES = ("connecting", "up", "stale", "down", "stopped")
+BACKLOG_BATCHES = 8         # undelivered batches before the reader waits for the consumer
+BACKLOG_WAIT_S = 0.2        # ... for at most this long (a real port's buffer must not overflow)
 
 
 class LinkError(Exception):
@@ -144,6 +146,7 @@ class Link:
         self._last_sent_robot: float | None = None
         self._ping_lock = threading.Lock()
         self._threads: list[threading.Thread] = []
+        self._backlog = threading.BoundedSemaphore(BACKLOG_BATCHES)
         self._opened_once = False
         self._opened_wall = 0.0
         self._decoder: Decoder | CsvDecoder = Decoder() if self.url.csv is None else CsvDecoder(self.url.csv)
@@ -180,12 +183,6 @@ class Link:
         while not self._out.empty():
             self._resolve(self._out.get_nowait().future, LinkDown("the link was stopped"))
         self._set_state("stopped", "")
-
-    async def messages(self):
-        """Messages and LinkEvents in order (when no sink was given)."""
-        assert self._queue is not None, "messages() needs a Link made without a sink"
-        while True:
-            yield await self._queue.get()
 
     # --- commands -----------------------------------------------------------------------
     async def gait(self, gait: Gait) -> CommandResult:
@@ -268,20 +265,41 @@ class Link:
         self._emit([LinkEvent(state, time.time(), detail)])
 
     def _emit(self, batch: list) -> None:
+        """Hand a batch to the loop. With BACKLOG_BATCHES undelivered, wait for the consumer
+        (flow control: the simulator's realtime=0 then runs as fast as the host consumes)."""
         loop = self._loop
         if loop is None or loop.is_closed():
             return
+        if not self._backlog.acquire(timeout=BACKLOG_WAIT_S):
+            self.stats.consumer_lag += 1
         try:
             loop.call_soon_threadsafe(self._deliver, batch)
         except RuntimeError:            # the loop closed under us
             pass
 
+    def _delivered(self) -> None:
+        try:
+            self._backlog.release()
+        except ValueError:              # delivered a batch that did not wait (after a timeout)
+            pass
+
     def _deliver(self, batch: list) -> None:
         if self._sink is not None:
-            self._sink(batch)
+            try:
+                self._sink(batch)
+            finally:
+                self._delivered()
         elif self._queue is not None:
+            self._queue.put_nowait(batch)
+
+    async def messages(self):
+        """Messages and LinkEvents in order (when no sink was given)."""
+        assert self._queue is not None, "messages() needs a Link made without a sink"
+        while True:
+            batch = await self._queue.get()
+            self._delivered()
             for item in batch:
-                self._queue.put_nowait(item)
+                yield item
 
     def _open(self) -> None:
         try:

@@ -31,6 +31,7 @@ class LinkStats:
     rtt_max_ms: float | None = None
     acks_timed_out: int = 0
     reconnects: int = 0
+    consumer_lag: int = 0
     last_error: str = ""
     last_line_wall: float | None = None
     _snaps: deque = field(default_factory=lambda: deque(maxlen=64))
@@ -92,6 +93,7 @@ class LinkStats:
                 "rtt_max_ms": None if self.rtt_max_ms is None else round(self.rtt_max_ms, 2),
                 "acks_timed_out": self.acks_timed_out,
                 "reconnects": self.reconnects,
+                "consumer_lag": self.consumer_lag,
                 "last_error": self.last_error,
                 "silent_s": None if self.last_line_wall is None else round(time.monotonic() - self.last_line_wall, 2),
             }
