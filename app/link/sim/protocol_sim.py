@@ -143,8 +143,8 @@ class Serial(SerialBase):
                 out += robot.uart.pop(robot.t if not host.opts.realtime else host.now(), size - len(out))
                 if len(out) >= size or not host.opts.realtime:
                     break
-                next_byte = robot.uart.next_byte_time()
-                wake = robot.next_event() if next_byte is None else next_byte
+                next_line = robot.uart.next_line_time()
+                wake = robot.next_event() if next_line is None else next_line
                 wait = max(0.0, wake - host.now())
             if deadline is not None:
                 left = deadline - time.monotonic()

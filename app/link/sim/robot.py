@@ -58,11 +58,13 @@ class Uart:
                 break
         return bytes(out)
 
-    def next_byte_time(self) -> float | None:
+    def next_line_time(self) -> float | None:
+        """When the line now being sent has its last byte out (readers wake per line, as a
+        Bluetooth serial port delivers bursts, not bytes)."""
         if not self.lines:
             return None
-        start, _, taken = self.lines[0]
-        return start + (taken + 1) * self.byte_s
+        start, data, _ = self.lines[0]
+        return start + len(data) * self.byte_s
 
     def clear(self, t: float) -> None:
         self.lines.clear()

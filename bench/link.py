@@ -1,0 +1,115 @@
+"""Link speed (issue: the robot link). Run: python -m bench.link
+
+- decoder throughput, lines per second on one core (target >= 100,000);
+- reader CPU share at 1 kHz of IMU lines over a pty (target <= 10% of a core): a separate
+  writer process feeds the pty; this process runs a Link on it and counts its own CPU time;
+- sim:// CPU share at its default rates, a gait running (target <= 5% of a core): Link and
+  simulated robot in this process.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import resource
+import subprocess
+import sys
+import time
+import tty
+
+from app.link.codec import Decoder, encode
+from app.link.link import Link
+from app.link.messages import Fin, Imu, Status
+from bench.common import best_of, report
+from model import Gait
+
+WRITER = r"""
+import os, sys, time
+fd, rate, seconds = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+line = b"$IMU,%d,250,123,-456,9810,12,-34,5678*00\r\n"
+t0 = time.monotonic(); k = 0
+while True:
+    now = time.monotonic()
+    if now - t0 > seconds: break
+    due = int((now - t0) * rate)
+    while k < due:
+        k += 1
+        body = b"IMU,%d,250,123,-456,9810,12,-34,5678" % k
+        x = 0
+        for b in body: x ^= b
+        os.write(fd, b"$" + body + b"*%02X\r\n" % x)
+    time.sleep(0.0005)
+"""
+
+
+def cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def decoder_lines_per_s() -> float:
+    lines = [encode(Imu(1000 + i, 0, (i % 1000) / 1000, 0.123, -0.456, 9.81, 0.0012, -0.0034, 0.5678))
+             for i in range(9000)]
+    lines += [encode(Fin(i, 0, 3, (0, 0.5, -1.5, 0, -0.5, -1.5))) for i in range(900)]
+    lines += [encode(Status(i, 0, "RUN", 7.9, 0)) for i in range(100)]
+    data = b"".join(lines)
+    chunks = [data[i:i + 4096] for i in range(0, len(data), 4096)]
+
+    def run() -> None:
+        d = Decoder()
+        for c in chunks:
+            d.feed(c)
+
+    return len(lines) / best_of(run, 7)
+
+
+async def reader_share_1khz(seconds: float = 8.0) -> dict[str, float]:
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    count = 0
+
+    def sink(batch: list) -> None:
+        nonlocal count
+        count += sum(isinstance(m, Imu) for m in batch)
+
+    link = Link(f"serial://{path}?baud=921600", sink=sink)
+    await link.start(require_open=True)
+    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(master), "1000", str(seconds + 1)],
+                              pass_fds=(master,))
+    await asyncio.sleep(1.0)
+    c0, n0, t0 = cpu_s(), count, time.monotonic()
+    await asyncio.sleep(seconds)
+    c1, n1, t1 = cpu_s(), count, time.monotonic()
+    await link.stop()
+    writer.wait()
+    os.close(master)
+    os.close(slave)
+    return {"lines_per_s": round((n1 - n0) / (t1 - t0), 1), "cpu_share": round((c1 - c0) / (t1 - t0), 4)}
+
+
+async def sim_share(seconds: float = 10.0) -> dict[str, float]:
+    link = Link("sim://?seed=1", sink=lambda batch: None)
+    await link.start(require_open=True)
+    await asyncio.sleep(0.5)
+    await link.gait(Gait())
+    await asyncio.sleep(1.0)
+    c0, t0 = cpu_s(), time.monotonic()
+    await asyncio.sleep(seconds)
+    c1, t1 = cpu_s(), time.monotonic()
+    st = link.status()
+    await link.stop()
+    return {"cpu_share": round((c1 - c0) / (t1 - t0), 4), "lines_per_s": st["lines_per_s"],
+            "baud_share": st["baud_share"]}
+
+
+def main() -> None:
+    figures = {"decoder_lines_per_s": round(decoder_lines_per_s())}
+    figures["reader_1khz_pty"] = asyncio.run(reader_share_1khz())
+    figures["sim_default_rates"] = asyncio.run(sim_share())
+    report("link", figures)
+
+
+if __name__ == "__main__":
+    main()
