@@ -69,6 +69,7 @@ OUT_NAMES = (
     "du_dt_m_s2", "dv_dt_m_s2", "dr_dt_rad_s2", "quasi_static_accel_m_s2",
     "u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "psi_rad",
     "imu_ax_m_s2", "imu_ay_m_s2", "imu_az_m_s2", "imu_gx_rad_s", "imu_gy_rad_s", "imu_gz_rad_s",
+    "Fx_left_N", "Fy_left_N", "Fx_right_N", "Fy_right_N",
 )
 N_OUT = len(OUT_NAMES)
 OUT = {name: i for i, name in enumerate(OUT_NAMES)}

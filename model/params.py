@@ -384,7 +384,12 @@ def from_dict(cls: type[T], data: Any, path: str = "") -> T:
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         kwargs[key] = _coerce(hints[key], value, f"{prefix}.{key}")
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:          # "Fin.span_m" -> "FishParams.fin.span_m"
+        if path and "." in exc.field:
+            raise ParameterError(f"{path}.{exc.field.split('.', 1)[1]}", exc.value, exc.allowed, exc.detail) from None
+        raise
 
 
 def _coerce(hint: Any, value: Any, path: str) -> Any:

@@ -110,6 +110,11 @@ class Stepper:
         return self._motion
 
     @property
+    def upcoming(self) -> list[tuple[float, Motion]]:
+        """Motions scheduled but not begun, with their robot times."""
+        return [(t, m) for t, _, m in self._pending]
+
+    @property
     def state(self) -> State:
         return State(*map(float, self._y))
 

@@ -1,0 +1,1 @@
+"""The HTTP and websocket boundary: FastAPI routers; pydantic models live only here."""

@@ -1,0 +1,157 @@
+"""Fan-out: one publisher side, many subscribers, each with its own bounded queue.
+
+A slow subscriber (a browser on a bad network, a stalled disk) never slows the publisher or
+another subscriber. Three kinds of message:
+
+- ``telemetry`` (samples, fin angles): a full queue drops its *oldest* entry, counted in
+  that subscriber's ``drops``;
+- ``event`` (commands, acks, link state changes): never merged; a bounded queue of its own
+  (drops counted too, but it holds minutes of events);
+- ``state`` (link status, gait, control): only the latest per key is kept.
+
+Live and replay publish into the same hub; a message says which in its ``source``. Every
+message is JSON-encoded at most once, however many websockets send it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections import deque
+from collections.abc import Iterable
+from typing import Any, Literal
+
+Kind = Literal["telemetry", "event", "state"]
+
+
+class Message:
+    """A hub message: a JSON object with a ``type``; ``text`` is its JSON, made once."""
+
+    __slots__ = ("kind", "key", "data", "_text")
+
+    def __init__(self, data: dict[str, Any], kind: Kind = "telemetry", key: str | None = None) -> None:
+        self.data = data
+        self.kind = kind
+        self.key = key or data.get("type", "")
+        self._text: str | None = None
+
+    @property
+    def type(self) -> str:
+        return self.data["type"]
+
+    @property
+    def text(self) -> str:
+        if self._text is None:
+            self._text = json.dumps(self.data, separators=(",", ":"), allow_nan=False, default=_jsonable)
+        return self._text
+
+
+def _jsonable(x: object) -> object:
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    raise TypeError(f"cannot send {type(x).__name__} as JSON")
+
+
+class Subscriber:
+    def __init__(self, hub: Hub, name: str, maxsize: int, types: frozenset[str] | None) -> None:
+        self.hub = hub
+        self.name = name
+        self.types = types
+        self.drops = 0
+        self.event_drops = 0
+        self.delivered = 0
+        self._telemetry: deque[Message] = deque(maxlen=maxsize)
+        self._events: deque[Message] = deque(maxlen=max(256, maxsize))
+        self._state: dict[str, Message] = {}
+        self._wake = asyncio.Event()
+        self.closed = False
+
+    def offer(self, msg: Message) -> None:
+        if self.types is not None and msg.type not in self.types:
+            return
+        if msg.kind == "state":
+            self._state[msg.key] = msg
+        elif msg.kind == "event":
+            if len(self._events) == self._events.maxlen:
+                self.event_drops += 1
+            self._events.append(msg)
+        else:
+            if len(self._telemetry) == self._telemetry.maxlen:
+                self.drops += 1
+            self._telemetry.append(msg)
+        self._wake.set()
+
+    @property
+    def pending(self) -> int:
+        return len(self._telemetry) + len(self._events) + len(self._state)
+
+    def take(self, limit: int = 1 << 30) -> list[Message]:
+        """Everything waiting (up to ``limit``), in a fair order: events, then state, then telemetry."""
+        out: list[Message] = []
+        while self._events and len(out) < limit:
+            out.append(self._events.popleft())
+        if self._state and len(out) < limit:
+            out.extend(self._state.values())
+            self._state.clear()
+        while self._telemetry and len(out) < limit:
+            out.append(self._telemetry.popleft())
+        if not self.pending:
+            self._wake.clear()
+        self.delivered += len(out)
+        return out
+
+    async def get_batch(self, limit: int = 1 << 30) -> list[Message]:
+        """Wait for at least one message, then return all that are waiting."""
+        while not self.pending:
+            if self.closed:
+                raise asyncio.CancelledError("subscriber closed")
+            self._wake.clear()
+            await self._wake.wait()
+        return self.take(limit)
+
+    async def get(self) -> Message:
+        return (await self.get_batch(1))[0]
+
+    def close(self) -> None:
+        self.closed = True
+        self._wake.set()
+        self.hub._subs.discard(self)
+
+
+class Hub:
+    """Publish from the event loop's thread; subscribers read in their own tasks."""
+
+    def __init__(self) -> None:
+        self._subs: set[Subscriber] = set()
+        self.published = 0
+        self._last_state: dict[str, Message] = {}
+
+    def subscribe(self, name: str, maxsize: int = 2000, types: Iterable[str] | None = None,
+                  replay_state: bool = True) -> Subscriber:
+        """A new subscriber; it first receives the latest state messages."""
+        sub = Subscriber(self, name, maxsize, None if types is None else frozenset(types))
+        self._subs.add(sub)
+        if replay_state:
+            for msg in self._last_state.values():
+                sub.offer(msg)
+        return sub
+
+    def publish(self, msg: Message) -> None:
+        self.published += 1
+        if msg.kind == "state":
+            self._last_state[msg.key] = msg
+        for sub in tuple(self._subs):
+            sub.offer(msg)
+
+    def publish_data(self, data: dict[str, Any], kind: Kind = "telemetry", key: str | None = None) -> Message:
+        msg = Message(data, kind, key)
+        self.publish(msg)
+        return msg
+
+    @property
+    def subscribers(self) -> list[Subscriber]:
+        return sorted(self._subs, key=lambda s: s.name)
+
+    def close(self) -> None:
+        for sub in tuple(self._subs):
+            sub.close()

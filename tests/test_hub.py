@@ -1,0 +1,82 @@
+"""The hub: every subscriber its own bounded queue, drops counted, state conflated."""
+
+import asyncio
+
+from app.hub import Hub, Message
+
+
+def sample(i, source="live"):
+    return Message({"type": "sample", "t_s": i / 100, "source": source})
+
+
+def test_a_full_queue_drops_the_oldest_and_counts_it():
+    hub = Hub()
+    slow = hub.subscribe("slow", maxsize=10)
+    for i in range(25):
+        hub.publish(sample(i))
+    got = slow.take()
+    assert [m.data["t_s"] for m in got] == [i / 100 for i in range(15, 25)]
+    assert slow.drops == 15
+
+
+def test_a_stopped_subscriber_never_delays_the_others():
+    async def scenario():
+        hub = Hub()
+        hub.subscribe("stopped", maxsize=5)            # never read
+        fast = hub.subscribe("fast", maxsize=100)
+        received = []
+
+        async def reader():
+            while len(received) < 1000:
+                received.extend(await fast.get_batch())
+
+        task = asyncio.create_task(reader())
+        for i in range(1000):
+            hub.publish(sample(i))
+            if i % 50 == 0:
+                await asyncio.sleep(0)
+        await asyncio.wait_for(task, 5)
+        stopped = next(s for s in hub.subscribers if s.name == "stopped")
+        return received, fast.drops, stopped.drops
+
+    received, fast_drops, stopped_drops = asyncio.run(scenario())
+    assert len(received) == 1000 and fast_drops == 0
+    assert stopped_drops == 995
+
+
+def test_state_keeps_only_the_latest_and_new_subscribers_get_it():
+    hub = Hub()
+    early = hub.subscribe("early")
+    for i in range(5):
+        hub.publish(Message({"type": "status", "n": i}, kind="state", key="status"))
+    late = hub.subscribe("late")
+    assert [m.data["n"] for m in early.take()] == [4]
+    assert [m.data["n"] for m in late.take()] == [4]
+
+
+def test_events_are_never_merged_and_come_first():
+    hub = Hub()
+    sub = hub.subscribe("s", maxsize=3)
+    for i in range(5):
+        hub.publish(sample(i))
+        hub.publish(Message({"type": "event", "kind": "ack", "n": i}, kind="event"))
+    got = sub.take()
+    assert [m.data.get("n") for m in got[:5]] == [0, 1, 2, 3, 4]
+    assert [m.type for m in got[5:]] == ["sample"] * 3
+
+
+def test_each_message_is_encoded_once():
+    hub = Hub()
+    subs = [hub.subscribe(f"ws:{i}") for i in range(10)]
+    msg = sample(1)
+    hub.publish(msg)
+    texts = {id(s.take()[0].text) for s in subs}
+    assert len(texts) == 1 and msg.text == '{"type":"sample","t_s":0.01,"source":"live"}'
+
+
+def test_type_filters():
+    hub = Hub()
+    only_fins = hub.subscribe("3d", types=("fins",))
+    hub.publish(sample(1))
+    hub.publish(Message({"type": "fins", "t_s": 0.0}))
+    assert [m.type for m in only_fins.take()] == ["fins"]

@@ -1,0 +1,195 @@
+"""The app in-process: HTTP routes, the websocket stream, validation, control, tokens."""
+
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.link.sim.protocol_sim import robot_for
+from app.server import create_app
+
+URL = "sim://?seed={seed}&noise=0&truth=model"
+
+
+def make(tmp_path, seed, **kw):
+    settings = Settings(link_url=URL.format(seed=seed), data_dir=tmp_path, viser=False, **kw)
+    return TestClient(create_app(settings))
+
+
+def wait(cond, timeout=10.0, what="condition"):
+    deadline = time.monotonic() + timeout
+    while True:
+        v = cond()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+def robot(client):
+    return robot_for(client.app.state.twin.link.url.target)
+
+
+@pytest.fixture
+def client(tmp_path, request):
+    seed = 100 + abs(hash(request.node.name)) % 100000
+    with make(tmp_path, seed) as c:
+        wait(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
+        yield c
+
+
+def test_health_link_and_ports(client):
+    assert client.get("/api/health").json()["status"] == "ok"
+    link = client.get("/api/link").json()
+    assert link["kind"] == "sim" and link["robot"]["firmware"] == "fintwin-sim"
+    assert "sim://" in client.get("/api/ports").json()["simulated"]
+    assert "/api/gait" in client.get("/openapi.json").json()["paths"]
+
+
+def test_put_gait_answers_after_the_ack_with_the_effective_time(client):
+    r = client.put("/api/gait", json={"freq_hz": 0.8, "gamma1_deg": 70})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["gait"]["freq_hz"] == 0.8 and body["gait"]["gamma1_deg"] == 70 and body["gait"]["tr_pwr"] == 0.3
+    assert body["t_effective_s"] > 0 and body["rtt_ms"] > 0
+    g = client.get("/api/gait").json()
+    assert g["gait"]["freq_hz"] == 0.8 and g["t_effective_s"] == body["t_effective_s"]
+    # a second gait while the first runs takes effect at the next cycle boundary
+    r2 = client.put("/api/gait", json={"freq_hz": 1.0}).json()
+    assert (r2["t_effective_s"] - body["t_effective_s"]) * 0.8 == pytest.approx(round((r2["t_effective_s"] - body["t_effective_s"]) * 0.8), abs=0.002)
+
+
+@pytest.mark.parametrize("body, fields", [
+    ({"freq_hz": 0}, [["body", "freq_hz"]]),
+    ({"freq_hz": -1, "tr_pwr": 2, "gamma1_deg": 200}, [["body", "freq_hz"], ["body", "tr_pwr"], ["body", "gamma1_deg"]]),
+    ({"tr_pwr": 0.6, "tr_rec": 0.6}, [["body", "tr_rec"]]),
+    ({"freq_hz": 2.5}, [["body", "freq_hz"]]),
+    ({"scale_left": 1.5}, [["body", "gamma1_deg"]]),
+    ({"colour": "red"}, [["body", "colour"]]),
+    ({"freq_hz": "fast"}, [["body", "freq_hz"]]),
+])
+def test_invalid_gaits_are_422_naming_each_field_and_send_no_byte(client, body, fields):
+    before = robot(client).decoder.bytes_in
+    r = client.put("/api/gait", json=body)
+    assert r.status_code == 422
+    assert sorted(e["loc"] for e in r.json()["detail"]) == sorted(fields)
+    time.sleep(0.05)
+    assert robot(client).decoder.bytes_in == before
+
+
+def test_pose_and_stop(client):
+    r = client.post("/api/pose", json={"angles_deg": [0, 30, -45, 0, -30, -45]})
+    assert r.status_code == 200, r.text
+    wait(lambda: robot(client).fw.state == "POSE", what="the pose")
+    bad = client.post("/api/pose", json={"angles_deg": [0, 120, 0, 0, 0, 0]})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "angles_deg", 1]
+    assert client.post("/api/pose", json={"angles_deg": [0, 0, 0]}).status_code == 422
+    assert client.post("/api/stop").status_code == 200
+    wait(lambda: robot(client).fw.state == "IDLE", what="the stop")
+
+
+def test_control_is_exclusive_and_stop_works_for_everyone(client):
+    a, b = {"X-Fintwin-Client": "alice"}, {"X-Fintwin-Client": "bob"}
+    assert client.post("/api/control", json={"client_id": "alice", "label": "Alice"}).status_code == 200
+    assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=a).status_code == 200
+    r = client.put("/api/gait", json={"freq_hz": 0.7}, headers=b)
+    assert r.status_code == 409 and r.json()["detail"]["holder"]["label"] == "Alice"
+    assert client.put("/api/gait", json={"freq_hz": 0.7}).status_code == 409          # a script, too
+    taken = client.post("/api/control", json={"client_id": "bob"})
+    assert taken.status_code == 409 and "Alice" in taken.json()["detail"]["msg"]
+    assert client.post("/api/stop", headers=b).status_code == 200
+    assert client.post("/api/control", json={"client_id": "bob", "force": True}).status_code == 200
+    assert client.put("/api/gait", json={"freq_hz": 0.7}, headers=a).status_code == 409
+    assert client.get("/api/control").json()["holder"]["client_id"] == "bob"
+
+
+def test_model_get_and_put(client):
+    m = client.get("/api/model").json()
+    assert m["variant"] == "paper" and m["params"]["fin"]["span_m"] == 0.09
+    r = client.put("/api/model", json={"variant": "extended", "params": {"fin": {"force_scale": 0.8}}})
+    assert r.status_code == 200 and r.json()["variant"] == "extended" and r.json()["params"]["fin"]["force_scale"] == 0.8
+    bad = client.put("/api/model", json={"variant": "paper", "params": {"fin": {"span_m": -1}}})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "params", "fin", "span_m"]
+    assert client.put("/api/model", json={"variant": "fancy"}).status_code == 422
+    assert client.get("/api/model").json()["params"]["fin"]["force_scale"] == 0.8
+
+
+def test_put_link_switches_and_refuses_bad_urls(client):
+    assert client.put("/api/link", json={"url": "bluetooth"}).status_code == 422
+    r = client.put("/api/link", json={"url": URL.format(seed=4242)})
+    assert r.status_code == 200
+    wait(lambda: client.get("/api/link").json()["url"].endswith("4242&noise=0&truth=model")
+         and client.get("/api/link").json()["state"] == "up", what="the new link")
+
+
+def test_websocket_streams_samples_fins_and_status(client):
+    client.put("/api/gait", json={"freq_hz": 1.0})
+    with client.websocket_connect("/ws/live?client=viewer") as ws:
+        hello = ws.receive_json()
+        assert hello["type"] == "hello" and hello["client_id"] == "viewer" and hello["model"]["variant"] == "paper"
+        kinds, samples = set(), []
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 2.5:
+            frame = ws.receive_json()
+            for m in frame if isinstance(frame, list) else [frame]:
+                kinds.add(m["type"])
+                if m["type"] == "sample":
+                    samples.append(m)
+                if m["type"] == "status":
+                    assert "drops" in m and m["link"]["state"] == "up"
+    assert {"sample", "fins", "status"} <= kinds
+    s = samples[-1]
+    assert s["source"] == "live" and len(s["meas"]["accel_m_s2"]) == 3 and len(s["meas"]["gyro_rad_s"]) == 3
+    for key in ("accel_m_s2", "gyro_rad_s", "thrust_N", "speed_m_s", "x_m", "y_m", "heading_rad", "phase"):
+        assert key in s["pred"]
+    rate = (len(samples) - 1) / (samples[-1]["t_s"] - samples[0]["t_s"])
+    assert rate == pytest.approx(100, rel=0.03)
+    # truth=model, noise=0: the prediction is the robot, to the protocol's resolution
+    assert abs(s["pred"]["accel_m_s2"][0] - s["meas"]["accel_m_s2"][0]) < 0.002
+
+
+def test_predicted_thrust_follows_the_new_gait(client):
+    def peak_thrust(seconds):
+        peak = 0.0
+        with client.websocket_connect("/ws/live") as ws:
+            ws.receive_json()
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                frame = ws.receive_json()
+                for m in frame if isinstance(frame, list) else [frame]:
+                    if m["type"] == "sample" and m["pred"]:
+                        peak = max(peak, m["pred"]["thrust_N"])
+        return peak
+
+    client.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 90})
+    big = peak_thrust(2.5)
+    client.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 45})
+    time.sleep(1.2)                    # the new gait starts at the next cycle boundary
+    small = peak_thrust(2.5)
+    assert big > 0.1 and small < 0.5 * big
+
+
+def test_token_guards_commands_and_websockets(tmp_path):
+    with make(tmp_path, 777, token="s3cret") as c:
+        assert c.get("/api/health").status_code == 200
+        assert c.get("/api/link").status_code == 401
+        assert c.post("/api/stop").status_code == 401
+        assert c.get("/api/link", headers={"Authorization": "Bearer s3cret"}).status_code == 200
+        assert c.get("/api/link?token=s3cret").status_code == 200
+        with pytest.raises(Exception):
+            with c.websocket_connect("/ws/live") as ws:
+                ws.receive_json()
+        with c.websocket_connect("/ws/live?token=s3cret") as ws:
+            assert ws.receive_json()["type"] == "hello"
+
+
+def test_the_dashboard_and_plotly_are_served(client):
+    page = client.get("/dashboard/")
+    assert page.status_code == 200 and "/vendor/plotly.min.js" in page.text
+    js = client.get("/vendor/plotly.min.js")
+    assert js.status_code == 200 and len(js.content) > 1_000_000
+    assert client.get("/vendor/plotly.min.js", headers={"If-None-Match": js.headers["etag"]}).status_code == 304
+    assert client.get("/static/js/main.js").status_code == 200
+    assert client.get("/").status_code == 200
