@@ -115,7 +115,7 @@ class Scene3D:
                                           colors=(220, 30, 30), thickness=0.004)
         self.trail_node = s.add_line_segments("/world/trail", np.zeros((1, 2, 3), dtype=np.float32),
                                               colors=(120, 120, 120), thickness=0.002)
-        self.server.initial_camera.position = (-0.6, -0.7, 0.5)
+        self.server.initial_camera.position = (-0.32, -0.38, 0.26)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
 
     async def _run(self) -> None:

@@ -17,9 +17,9 @@ const charts = {
     traces: [{ name: "measured", color: C.meas }, { name: "predicted", color: C.pred }] }),
   thrust: new Chart($("chart-thrust"), { title: "predicted thrust and speed", yTitle: "N", y2Title: "m/s",
     traces: [{ name: "thrust", color: C.pred }, { name: "speed", color: "#555", y2: true }] }),
-  fins: new Chart($("chart-fins"), { title: "fin angles (reported)", yTitle: "deg", rateHz: 10,
-    traces: [{ name: "sweep L", color: C.l }, { name: "sweep R", color: C.r },
-             { name: "feather L", color: C.l, dash: "dot" }, { name: "feather R", color: C.r, dash: "dot" }] }),
+  fins: new Chart($("chart-fins"), { title: "fins, reported", yTitle: "deg", rateHz: 10,
+    traces: [{ name: "γ L", color: C.l }, { name: "γ R", color: C.r },
+             { name: "β L", color: C.l, dash: "dot" }, { name: "β R", color: C.r, dash: "dot" }] }),
 };
 let source = "live";
 let decimate = 0;
@@ -93,7 +93,8 @@ $("model-variant").onchange = async e => {
 function showModel(m, err) {
   if (m) {
     $("model-variant").value = m.variant === "extended" ? "extended" : "paper";
-    $("model-flags").textContent = m.variant + ": " + Object.entries(m.flags).filter(([, v]) => v).map(([k]) => k.replace(/_/g, " ")).join(", ") || "the paper's model";
+    const on = Object.entries(m.flags).filter(([, v]) => v).map(([k]) => k.replace(/_/g, " "));
+    $("model-flags").textContent = on.length ? `${m.variant}: ${on.join(", ")}` : "the paper's model: eqs 5-7 added mass, no body drag, constant-rate strokes, no force in the idles";
   }
   if (err) $("model-flags").textContent = err;
 }

@@ -1,0 +1,150 @@
+"""``fintwin serve`` as a user runs it: a subprocess on free ports, real sockets."""
+
+import asyncio
+import json
+import socket
+import time
+
+import httpx
+import pytest
+import websockets
+import websockets.sync.client
+
+from helpers import Serve, fintwin, free_port, wait_for
+
+
+def frames(raw):
+    d = json.loads(raw)
+    return d if isinstance(d, list) else [d]
+
+
+async def collect(ws_url, seconds, client="e2e", before_closing=None):
+    out = []
+    async with websockets.connect(f"{ws_url}?client={client}", max_size=None) as ws:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            raw = await asyncio.wait_for(ws.recv(), 5)
+            now = time.monotonic()
+            out += [(now, m) for m in frames(raw)]
+        if before_closing is not None:
+            await asyncio.to_thread(before_closing)
+    return out
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with Serve("--link", "sim://?seed=31&noise=0&truth=model", "--no-viser",
+               data_dir=tmp_path_factory.mktemp("data")) as s:
+        yield s
+
+
+def test_samples_arrive_at_the_robots_rate(server):
+    got = asyncio.run(collect(server.ws_url, 3.0))
+    samples = [m for _, m in got if m["type"] == "sample"]
+    rate = (len(samples) - 1) / (got[-1][0] - got[0][0])
+    assert rate == pytest.approx(100, rel=0.05)
+    assert got[0][1]["type"] == "hello"
+
+
+def test_a_gait_is_acked_and_the_predicted_thrust_follows_it(server):
+    api = httpx.Client(base_url=server.url, timeout=10)
+    r = api.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 90})
+    assert r.status_code == 200 and r.json()["t_effective_s"] > 0
+    time.sleep(0.5)
+    big = max(m["pred"]["thrust_N"] for _, m in asyncio.run(collect(server.ws_url, 2.2))
+              if m["type"] == "sample" and m["pred"])
+    r = api.put("/api/gait", json={"gamma1_deg": 40})
+    time.sleep(1.2)
+    small = max(m["pred"]["thrust_N"] for _, m in asyncio.run(collect(server.ws_url, 2.2))
+                if m["type"] == "sample" and m["pred"])
+    assert big > 0.1 and small < 0.5 * big
+
+
+def test_a_422_sends_no_byte(server):
+    api = httpx.Client(base_url=server.url, timeout=10)
+    assert api.post("/api/stop").status_code == 200     # no gait: no keep-alive pings either
+    time.sleep(1.2)
+    before = api.get("/api/link").json()["bytes_out"]
+    for body in ({"freq_hz": 9}, {"tr_pwr": 0.7, "tr_rec": 0.7}, {"gamma1_deg": 120},
+                 {"gamma1_deg": 90, "scale_right": 1.7}, {"freq_hz": 2.5, "gamma1_deg": 90}):
+        r = api.put("/api/gait", json=body)
+        assert r.status_code == 422, (body, r.text)
+    time.sleep(0.3)
+    assert api.get("/api/link").json()["bytes_out"] == before
+
+
+def test_control_is_exclusive_and_stop_needs_none(server):
+    api = httpx.Client(base_url=server.url, timeout=10)
+    assert api.post("/api/control", json={"client_id": "owner"}).status_code == 200
+    other = {"X-Fintwin-Client": "other"}
+    assert api.put("/api/gait", json={"freq_hz": 0.9}, headers=other).status_code == 409
+    assert api.post("/api/stop", headers=other).status_code == 200
+    assert api.put("/api/gait", json={"freq_hz": 0.9}, headers={"X-Fintwin-Client": "owner"}).status_code == 200
+    api.delete("/api/control", headers={"X-Fintwin-Client": "owner"})
+
+
+def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_path):
+    # At 1 kHz the kernel's socket buffers (about 6 MB on loopback) fill in ~9 s; then the
+    # stalled client's own queue fills and drops, while the healthy one must not notice.
+    with Serve("--link", "sim://?seed=32&imu=1000&baud=921600", "--no-viser", data_dir=tmp_path) as s:
+        sock = socket.create_connection(("127.0.0.1", s.port))
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        stalled = websockets.sync.client.connect(s.ws_url + "?client=stalled", sock=sock, max_size=None)
+        api = httpx.Client(base_url=s.url, timeout=10)
+
+        seen = {}
+
+        def look():
+            seen.update({x["name"]: x for x in api.get("/api/clients").json()["subscribers"]})
+
+        got = asyncio.run(collect(s.ws_url, 15.0, client="healthy", before_closing=look))
+        samples = [(t, m) for t, m in got if m["type"] == "sample"]
+        rate = (len(samples) - 1) / (samples[-1][0] - samples[0][0])
+        lag = [t - m["t_s"] for t, m in samples]
+        sock.close()
+    subs = seen
+    assert rate == pytest.approx(1000, rel=0.05)
+    assert max(lag) - min(lag) < 0.25                 # the healthy client kept up all along
+    assert subs["ws:healthy"]["drops"] == 0
+    assert subs["ws:stalled"]["drops"] > 0            # the stalled one only filled its own queue
+    _ = stalled
+
+
+def test_a_taken_port_is_a_clear_error(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        out = fintwin("serve", "--port", str(port), "--data", str(tmp_path), timeout=60)
+    assert out.returncode == 1 and f"port {port} on 127.0.0.1 is taken" in out.stderr
+
+
+def test_a_public_host_needs_a_token(tmp_path):
+    out = fintwin("serve", "--host", "0.0.0.0", "--data", str(tmp_path), timeout=60)
+    assert out.returncode == 2 and "give --token" in out.stderr
+
+
+def test_a_taken_viser_port_moves_and_the_urls_say_where(tmp_path):
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        taken = busy.getsockname()[1]
+        with Serve("--link", "sim://?seed=33", "--viser-port", str(taken), data_dir=tmp_path) as s:
+            assert f"(port {taken} was taken)" in "".join(s.output)
+            viser_port = int(s.viser_url.rsplit(":", 1)[1])
+            assert viser_port != taken
+            with websockets.sync.client.connect(s.ws_url, max_size=None) as ws:
+                hello = json.loads(ws.recv())
+            assert hello["viser_port"] == viser_port
+            assert httpx.get(s.viser_url + "/", timeout=10).status_code == 200
+
+
+def test_token_on_a_served_app(tmp_path):
+    with Serve("--link", "sim://?seed=34", "--no-viser", "--token", "abc123", data_dir=tmp_path) as s:
+        assert "#token=abc123" in "".join(s.output)
+        assert httpx.get(s.url + "/api/link").status_code == 401
+        assert httpx.get(s.url + "/api/link", headers={"Authorization": "Bearer abc123"}).status_code == 200
+        with pytest.raises(Exception):
+            with websockets.sync.client.connect(s.ws_url) as ws:
+                ws.recv()
+        _ = wait_for, free_port
