@@ -37,7 +37,7 @@ class AttitudeFilter:
             up_measured = a / norm                                  # body axes
             up_estimated = self.q.inv().apply([0.0, 0.0, 1.0])     # body axes
             error = np.cross(up_measured, up_estimated)
-            self.q = self.q * Rotation.from_rotvec(-self.gain_per_s * dt * error)
+            self.q = self.q * Rotation.from_rotvec(self.gain_per_s * dt * error)
         return self.q
 
     @property

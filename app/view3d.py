@@ -4,7 +4,7 @@ The fish swims at the predicted pose (x, y, heading), with a trail of its path; 
 plates oriented from the servo angles through [Ry Rz Ry] (the prediction's, which follow the
 robot's reported phase; the last reported $FIN angles when there is no prediction); arrows
 show each fin's predicted force; an orange wire hull shows the measured attitude from the IMU
-(AttitudeFilter); a grid marks the tank floor. It updates at up to 30 frames a second from
+(AttitudeFilter); a grid marks the tank floor. It updates at up to 20 frames a second from
 its own hub subscription, so it never slows the live stream.
 """
 
@@ -25,9 +25,10 @@ from model.params import DEG
 from model.servos import orientation
 
 log = logging.getLogger("fintwin.view3d")
-FPS = 30.0
+FPS = 20.0            # scene updates per second: smooth for a 1 Hz fin beat, light on laptops
 TRAIL_POINTS = 600
 FORCE_SCALE_M_PER_N = 0.4
+TRAIL_EVERY = 10          # frames between trail updates (the trail is the heaviest node to send)
 
 
 def ellipsoid_mesh(length_m: float, diameter_m: float, n_lat: int = 16, n_lon: int = 24):
@@ -76,7 +77,8 @@ class Scene3D:
         self.server = await asyncio.to_thread(viser.ViserServer, host=self.host, port=self.requested_port,
                                               verbose=False)
         self._build()
-        self._task = asyncio.create_task(self._run(), name="view3d")
+        sub = self.hub.subscribe("view3d", maxsize=400, types=("sample", "fins"))   # before start returns
+        self._task = asyncio.create_task(self._run(sub), name="view3d")
 
     async def stop(self) -> None:
         if self._task is not None:
@@ -118,8 +120,7 @@ class Scene3D:
         self.server.initial_camera.position = (-0.32, -0.38, 0.26)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
 
-    async def _run(self) -> None:
-        sub = self.hub.subscribe("view3d", maxsize=400, types=("sample", "fins"))
+    async def _run(self, sub) -> None:
         try:
             loop = asyncio.get_running_loop()
             next_frame = loop.time()
@@ -176,7 +177,7 @@ class Scene3D:
                     tip_b = base_b + FORCE_SCALE_M_PER_N * np.array([force[0], force[1], 0.0])
                     seg.append([yaw.apply(base_b) + (x, y, 0.0), yaw.apply(tip_b) + (x, y, 0.0)])
                 self.forces.points = np.array(seg, dtype=np.float32)
-            if len(self.trail) > 1:
+            if len(self.trail) > 1 and self.frames % TRAIL_EVERY == 0:
                 pts = np.array([(px, py, -0.02) for px, py in self.trail], dtype=np.float32)
                 self.trail_node.points = np.stack([pts[:-1], pts[1:]], axis=1)
         self.frames += 1

@@ -11,8 +11,9 @@ CHROMIUM = os.environ.get("FINTWIN_CHROMIUM") or shutil.which("chromium") or "/u
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
         "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]
 
+# In CI (CI=true) a missing browser is a failure, not a skip: .ci/run installs it.
 needs_chromium = pytest.mark.skipif(
-    not os.path.exists(CHROMIUM),
+    not os.path.exists(CHROMIUM) and os.environ.get("CI") != "true",
     reason="Debian chromium is not installed (apt-get install -y chromium; .ci/run installs it)")
 
 

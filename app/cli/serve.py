@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import errno
+import os
 import socket
 import sys
 import webbrowser
@@ -26,7 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--viser-port", type=int, default=8080, help="3D view port (default 8080; the next free one if taken)")
     p.add_argument("--data", type=Path, default=None, metavar="DIR",
                    help=f"where sessions are kept (default {default_data_dir()})")
-    p.add_argument("--token", default=None, help="required on every API call and websocket; needed with a non-loopback --host")
+    p.add_argument("--token", default=os.environ.get("FINTWIN_TOKEN") or None,
+                   help="required on every API call and websocket; needed with a non-loopback --host "
+                        "(default: $FINTWIN_TOKEN)")
     p.add_argument("--variant", choices=("paper", "extended"), default="paper", help="the prediction's model")
     p.add_argument("--record", action="store_true", help="record a session every time the robot connects")
     p.add_argument("--no-viser", action="store_true", help="no 3D view")

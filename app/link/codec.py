@@ -253,14 +253,14 @@ class Decoder:
             else:
                 self._offset = 0
         self._last_raw = t_ms
-        return (t_ms + self._offset) * 1e-3
+        return (t_ms + self._offset) / 1000
 
     def _peek_clock(self, t_ms: int) -> float:
         """A time the robot names but has not reached yet (an ACK's): unwrap, keep no state."""
         offset = self._offset
         if self._last_raw >= 0 and t_ms < self._last_raw and self._last_raw - t_ms > U32 // 2:
             offset += U32
-        return (t_ms + offset) * 1e-3
+        return (t_ms + offset) / 1000
 
     # -- one parser per type; ValueError or IndexError means "bad field"
     def _imu(self, f: list[bytes]) -> Imu:
@@ -272,8 +272,9 @@ class Decoder:
         ph = int(f[2])
         if not -1 <= ph <= 999:
             raise ValueError
-        return Imu(t, self._clock(t), None if ph < 0 else ph * 1e-3, int(f[3]) * MM, int(f[4]) * MM,
-                   int(f[5]) * MM, int(f[6]) * GYRO, int(f[7]) * GYRO, int(f[8]) * GYRO)
+        # dividing (not multiplying by 1e-3) keeps the shortest decimal: 34 -> 0.034, not 0.034000000000000002
+        return Imu(t, self._clock(t), None if ph < 0 else ph / 1000, int(f[3]) / 1000, int(f[4]) / 1000,
+                   int(f[5]) / 1000, int(f[6]) / 10000, int(f[7]) / 10000, int(f[8]) / 10000)
 
     def _fin(self, f: list[bytes]) -> Fin:
         if len(f) != 9:

@@ -1,0 +1,158 @@
+"""Live server speed (issue: the live twin). Run: python -m bench.server
+
+- latency from a line written into a pty to its receipt by each websocket client, p50/p99,
+  at 100 Hz and 1 kHz with 1 and 10 clients (target p99 <= 5 ms at 1 kHz with 10 clients);
+  the writer, the server and the clients are three processes, timed on one monotonic clock;
+- server CPU at 100 Hz (sim://) with one dashboard open in headless Chromium, 3D view included
+  (target <= 25% of a core), and that dashboard's frames per second.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tty
+from pathlib import Path
+
+from bench.common import report
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+WRITER = r"""
+import os, sys, time, json
+fd, rate, seconds, out = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+period_ms = 1000.0 / rate
+sent = []
+t0 = time.monotonic(); k = 0
+while True:
+    now = time.monotonic()
+    if now - t0 > seconds: break
+    due = int((now - t0) * rate)
+    while k < due:
+        k += 1
+        body = b"IMU,%d,-1,123,-456,9810,12,-34,5678" % int(round(k * period_ms))
+        x = 0
+        for b in body: x ^= b
+        os.write(fd, b"$" + body + b"*%02X\r\n" % x)
+        sent.append((k, time.monotonic_ns()))
+    time.sleep(0.0002)
+json.dump(sent, open(out, "w"))
+"""
+
+CLIENTS = r"""
+import asyncio, json, re, sys, time, websockets
+url, n, seconds, out = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+pat = re.compile(rb'"type":"sample","t_s":([0-9.]+)')
+async def client(i, log):
+    async with websockets.connect(f"{url}?client=bench{i}", max_size=None, compression=None) as ws:
+        log.append(("ready", i))
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            raw = await ws.recv(decode=False)
+            now = time.monotonic_ns()
+            for m in pat.finditer(raw):
+                log.append((float(m.group(1)), now))
+async def main():
+    logs = [[] for _ in range(n)]
+    await asyncio.gather(*(client(i, logs[i]) for i in range(n)))
+    json.dump([[x for x in log if x[0] != "ready"] for log in logs], open(out, "w"))
+asyncio.run(main())
+"""
+
+
+def percentile(xs: list[float], p: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
+
+
+def latency_run(rate: float, clients: int, seconds: float = 10.0) -> dict[str, float]:
+    from helpers import Serve
+
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    tmp = Path(tempfile.mkdtemp())
+    with Serve("--link", f"serial://{os.ttyname(slave)}?baud=921600", "--no-viser", data_dir=tmp) as server:
+        time.sleep(1.0)
+        cl = subprocess.Popen([sys.executable, "-c", CLIENTS, server.ws_url, str(clients), str(seconds + 2),
+                               str(tmp / "recv.json")])
+        time.sleep(1.0)
+        wr = subprocess.Popen([sys.executable, "-c", WRITER, str(master), str(rate), str(seconds),
+                               str(tmp / "sent.json")], pass_fds=(master,))
+        wr.wait()
+        cl.wait()
+    os.close(master)
+    os.close(slave)
+    sent = {k: t for k, t in json.load(open(tmp / "sent.json"))}
+    period_ms = 1000.0 / rate
+    lat = []
+    lost = 0
+    for log in json.load(open(tmp / "recv.json")):
+        got = {int(round(t_s * 1000 / period_ms)): t for t_s, t in log}
+        warm = [k for k in sent if k > rate]          # skip the first second
+        lost += sum(1 for k in warm if k not in got)
+        lat += [(got[k] - sent[k]) / 1e6 for k in warm if k in got]
+    return {"p50_ms": round(percentile(lat, 50), 3), "p99_ms": round(percentile(lat, 99), 3),
+            "max_ms": round(max(lat), 3), "samples": len(lat), "lost": lost}
+
+
+def proc_cpu_s(pid: int) -> float:
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
+    from browser import launch
+    from helpers import Serve
+    from playwright.sync_api import sync_playwright
+
+    tmp = Path(tempfile.mkdtemp())
+    with Serve("--link", "sim://?seed=51", data_dir=tmp) as server, sync_playwright() as p:
+        browser = launch(p)
+        page = browser.new_page(viewport={"width": 1440, "height": 900})
+        logs: list[str] = []
+        page.on("console", lambda m: logs.append(m.text))
+        t_load = time.monotonic()
+        page.goto(server.url + "/dashboard/")
+        page.wait_for_function("document.querySelector('#control').textContent.includes('you have control')",
+                               timeout=30000)
+        while not any("Connected!" in line for line in logs):
+            page.wait_for_timeout(100)
+        connected_s = time.monotonic() - t_load
+        page.evaluate("""fetch('/api/gait', {method: 'PUT', headers: {'content-type': 'application/json',
+                         'X-Fintwin-Client': sessionStorage.getItem('fintwin-client')}, body: '{"freq_hz": 1}'})""")
+        startup = []
+        for _ in range(6):                       # the 3D view's first renders: shaders compile
+            page.wait_for_timeout(1000)
+            startup.append(round(page.evaluate("fintwinStats.fps"), 1))
+        c0, t0 = proc_cpu_s(server.proc.pid), time.monotonic()
+        fps = []
+        while time.monotonic() - t0 < seconds:
+            page.wait_for_timeout(1000)
+            fps.append(round(page.evaluate("fintwinStats.fps"), 1))
+        c1, t1 = proc_cpu_s(server.proc.pid), time.monotonic()
+        samples = page.evaluate("fintwinStats.samples")
+        browser.close()
+    return {"server_cpu_share": round((c1 - c0) / (t1 - t0), 4),
+            "dashboard_fps_median": statistics.median(fps), "dashboard_fps_min": min(fps),
+            "fps_series": fps, "startup_fps_series": startup, "viser_connected_after_s": round(connected_s, 1),
+            "samples_seen": samples}
+
+
+def main() -> None:
+    figures: dict[str, object] = {}
+    for rate in (100, 1000):
+        for clients in (1, 10):
+            figures[f"latency_{rate}hz_{clients}_clients"] = latency_run(rate, clients)
+    figures["dashboard_100hz"] = dashboard_run()
+    report("server", figures)
+
+
+if __name__ == "__main__":
+    main()
