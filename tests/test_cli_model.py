@@ -50,7 +50,7 @@ def test_simulate_prints_a_readable_summary():
     (["--freq-hz", "2.5"], "above its limit 600 deg/s"),
     (["--duration-s", "-1"], "--duration-s -1.0"),
     (["--dt-s", "1"], "--dt-s 1.0"),
-    (["--set", "fin.span_m=-0.1"], "Fin.span_m"),
+    (["--set", "fin.span_m=-0.1"], "--set fin.span_m=-0.1: must be > 0"),
     (["--set", "nonsense"], "--set 'nonsense'"),
     (["--variant", "fancy"], "invalid choice: 'fancy'"),
     (["--scale-left", "x"], "invalid float value: 'x'"),

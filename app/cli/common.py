@@ -90,10 +90,13 @@ def explain(exc: ParameterError) -> str:
             value = round(value / factor, 6)
         text = f"{opt} {value}: {exc.allowed}"
         return text + (f" ({exc.detail})" if exc.detail else "")
-    if exc.field == "Numerics.dt_s":
-        return f"--dt-s {exc.value}: {exc.allowed}"
+    detail = f" ({exc.detail})" if exc.detail else ""
+    if exc.field in ("Numerics.dt_s", "FishParams.numerics.dt_s"):
+        return f"--dt-s {exc.value}: {exc.allowed}{detail}"
     if exc.field == "duration_s":
-        return f"--duration-s {exc.value}: {exc.allowed}"
+        return f"--duration-s {exc.value}: {exc.allowed}{detail}"
+    if exc.field.startswith("FishParams."):
+        return f"--set {exc.field.split('.', 1)[1]}={exc.value}: {exc.allowed}{detail}"
     return str(exc)
 
 
