@@ -38,6 +38,8 @@ class Twin:
         self.last_phase: float | None = None
         self.mode = "live"            # "replay" while a session plays back
         self.started_wall = time.time()
+        self.recorder = None          # app.session.recorder.Recorder, set by the server
+        self.replay = None            # app.session.replay.Replay, set by the server
         self._status_task: asyncio.Task | None = None
         self._link_lock = asyncio.Lock()
 
@@ -119,7 +121,7 @@ class Twin:
         self.gait = gait
         self.gait_info.update(acked=gait.to_degrees(), t_effective_s=result.ack.t_s, seq=result.ack.seq)
         self.event("ack", command="GAIT", seq=result.ack.seq, t_effective_s=result.ack.t_s,
-                   rtt_ms=round(result.rtt_s * 1000, 2))
+                   rtt_ms=round(result.rtt_s * 1000, 2), gait=gait.to_degrees())
         self.publish_status()
         return result
 
@@ -135,7 +137,8 @@ class Twin:
         self.predictor.hold_acked(tuple(joint_angles_rad), result.ack.t_s)
         self.gait = None
         self.gait_info.update(acked=None, t_effective_s=result.ack.t_s, seq=result.ack.seq)
-        self.event("ack", command="POSE", seq=result.ack.seq, t_effective_s=result.ack.t_s)
+        self.event("ack", command="POSE", seq=result.ack.seq, t_effective_s=result.ack.t_s,
+                   joint_angles_deg=[a / DEG for a in joint_angles_rad])
         self.publish_status()
         return result
 
@@ -178,9 +181,32 @@ class Twin:
             "control": self.control.as_dict(),
             "model": {"variant": self.params.variant_name, "flags": self.params.options.flags()},
             "mode": self.mode,
+            "recording": None if self.recorder is None else self.recorder.status(),
+            "replay": None if self.replay is None else self.replay.status(),
             "clients": sum(1 for s in self.hub.subscribers if s.name.startswith("ws:")),
             "uptime_s": round(time.time() - self.started_wall, 1),
         }
+
+    def set_mode(self, mode: str) -> None:
+        """"live" or "replay": while a session plays back, the websockets hold live samples back."""
+        self.mode = mode
+        self.event("mode", mode=mode)
+        self.publish_status()
+
+    def session_started(self, session_id: int, name: str) -> None:
+        """The first event of a session: what the fins were doing when it began."""
+        info = self.gait_info
+        self.event("session", state="recording", session_id=session_id, name=name,
+                   gait=info.get("acked") if self.gait is not None else None,
+                   t_effective_s=info.get("t_effective_s"))
+        self.publish_status()
+
+    def session_meta(self) -> dict[str, Any]:
+        """What a new session records about where it came from."""
+        link = self.link
+        return {"link_url": "" if link is None else link.url.raw,
+                "hello": None if link is None or link.hello is None else link.hello._asdict(),
+                "model": self.model_info()}
 
     def publish_status(self) -> None:
         self.hub.publish(Message(self.status(), kind="state", key="status"))

@@ -1,10 +1,140 @@
-"""``fintwin sessions``."""
+"""``fintwin sessions``: the recorded sessions, without a running server."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import time
+from pathlib import Path
+
+from app.cli.common import CliError, add_model_options, explain, params_from_args
+from app.config import default_data_dir
+from app.session import compare as cmp
+from app.session import export, tracker
+from app.session.store import Store, StoreError
+from model import ParameterError
+
+HELP = "list, export, import video tracks into and compare recorded sessions"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sessions", help="(not yet)")
-    p.set_defaults(run=lambda args: 1)
+    p = sub.add_parser("sessions", help=HELP, description=HELP)
+    p.add_argument("--data", type=Path, default=None, metavar="DIR", help=f"default {default_data_dir()}")
+    s = p.add_subparsers(dest="action", metavar="ACTION")
+    s.required = True
+    ls = s.add_parser("list", help="the sessions, newest first")
+    ls.add_argument("--json", action="store_true")
+    ex = s.add_parser("export", help="write a session to a file")
+    ex.add_argument("id", type=int)
+    ex.add_argument("--format", choices=("csv", "mcap"), default="csv")
+    ex.add_argument("--table", choices=("samples", "comparison"), default="samples",
+                    help="csv: the samples (default) or the comparison per gait segment")
+    ex.add_argument("--out", type=Path, required=True, metavar="FILE")
+    im = s.add_parser("import-tracker", help="add a video track (a Tracker CSV) to a session")
+    im.add_argument("id", type=int)
+    im.add_argument("file", type=Path)
+    im.add_argument("--offset-s", type=float, default=None,
+                    help="session time = track time + offset; default: found by cross-correlation with the IMU")
+    im.add_argument("--name", default=None)
+    co = s.add_parser("compare", help="model against measurement; with --variant or --set, a what-if re-run")
+    co.add_argument("id", type=int)
+    co.add_argument("--json", action="store_true")
+    add_model_options(co)
+    co.set_defaults(variant=None)
+    p.set_defaults(run=run)
+
+
+def _store(args: argparse.Namespace) -> Store:
+    try:
+        return Store.open(args.data or default_data_dir())
+    except (StoreError, OSError) as exc:
+        raise CliError(f"cannot open the session store: {exc}", 1) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    store = _store(args)
+    try:
+        return {"list": _list, "export": _export, "import-tracker": _import, "compare": _compare}[args.action](store, args)
+    except StoreError as exc:
+        raise CliError(str(exc), 1) from None
+
+
+def _list(store: Store, args: argparse.Namespace) -> int:
+    sessions = store.list()
+    if args.json:
+        print(json.dumps(sessions))
+        return 0
+    if not sessions:
+        print("no sessions yet: record one from the dashboard, or with fintwin serve --record")
+        return 0
+    print(f"{'id':>4}  {'started':19}  {'duration':>9}  {'samples':>8}  {'state':11}  gaits  name")
+    for s in sessions:
+        started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(s["started_wall"]))
+        print(f"{s['id']:>4}  {started}  {s['duration_s']:>8.1f}s  {s['samples']:>8}  {s['state']:11}  "
+              f"{len(s['gaits']):>5}  {s['name']}")
+    return 0
+
+
+def _export(store: Store, args: argparse.Namespace) -> int:
+    store.get(args.id)
+    try:
+        with args.out.open("wb") as fh:
+            if args.format == "mcap":
+                fh.write(export.mcap_bytes(store, args.id, _plain(cmp.compare(store, args.id))))
+            elif args.table == "comparison":
+                fh.write(export.comparison_csv(cmp.compare(store, args.id)))
+            else:
+                for chunk in export.csv_chunks(store, args.id):
+                    fh.write(chunk)
+    except OSError as exc:
+        raise CliError(f"--out {args.out}: {exc.strerror or exc}", 1) from None
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _import(store: Store, args: argparse.Namespace) -> int:
+    try:
+        data = args.file.read_bytes()
+    except OSError as exc:
+        raise CliError(f"{args.file}: {exc.strerror or exc}", 1) from None
+    try:
+        t = tracker.import_into(store, args.id, data, args.file.name, args.offset_s, args.name)
+    except tracker.TrackError as exc:
+        raise CliError(str(exc), 1) from None
+    how = "given" if t["aligned_by"] == "given" else f"cross-correlation, r = {t['score']:.2f}"
+    print(f"track {t['id']} '{t['name']}' ({t['frames']} frames at {t['frame_interval_s'] * 1000:.1f} ms) "
+          f"in session {args.id}, offset {t['offset_s']:.3f} s ({how})")
+    return 0
+
+
+def _plain(result: dict) -> dict:
+    return {k: v for k, v in result.items() if k != "prediction"}
+
+
+def _compare(store: Store, args: argparse.Namespace) -> int:
+    params = None
+    if args.variant is not None or args.set:
+        if args.variant is None:
+            args.variant = "paper"
+        try:
+            params = params_from_args(args)
+        except ParameterError as exc:
+            raise CliError(explain(exc)) from None
+    result = _plain(cmp.compare(store, args.id, params))
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    o = result["overall"]
+    what = "what-if " if result["model"].get("what_if") else ""
+    print(f"session {args.id} '{result['name']}': {what}model {result['model']['variant']}, forward acceleration")
+    if o["rmse"] is None:
+        print("  no samples with a prediction")
+        return 0
+    print(f"  overall  n {o['n']}  rmse {o['rmse']:.4f} m/s^2  r {o['correlation'] or float('nan'):.3f}  "
+          f"peak ratio {o['peak_ratio'] or float('nan'):.2f}  trough ratio {o['trough_ratio'] or float('nan'):.2f}")
+    for i, s in enumerate(result["segments"]):
+        g = s.get("gait") or {}
+        print(f"  gait {i}  {s['start_s']:.1f}-{s['end_s']:.1f} s  {g.get('freq_hz', '?')} Hz  rmse "
+              f"{(s['rmse'] or float('nan')):.4f}  r {(s['correlation'] or float('nan')):.3f}  "
+              f"peak ratio {(s['peak_ratio'] or float('nan')):.2f}")
+    return 0

@@ -1,0 +1,157 @@
+"""Model against measurement, per session and per gait segment: the paper's Figs. 9-10 done
+for the user.
+
+For the forward acceleration: RMSE and correlation of predicted against measured, the ratio of
+their peaks (positive and negative), and stroke-phase folding: the samples cut into fin-beat
+cycles by the phase the robot reported and averaged per phase bin, with the spread (standard
+deviation) as a band. What-if: the same, with the prediction re-run over the recorded session
+by another variant or parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from app.link.messages import Imu
+from app.predictor import Predictor
+from app.session.store import Store, bucketize
+from model import FishParams, Gait
+from model.params import DEG
+from model.stepper import Hold
+
+PHASE_BINS = 50
+
+
+def metrics(meas: np.ndarray, pred: np.ndarray) -> dict[str, float | int | None]:
+    ok = np.isfinite(meas) & np.isfinite(pred)
+    m, p = meas[ok], pred[ok]
+    if len(m) < 2:
+        return {"n": int(len(m)), "rmse": None, "correlation": None, "peak_ratio": None, "trough_ratio": None}
+    corr = float(np.corrcoef(m, p)[0, 1]) if m.std() > 0 and p.std() > 0 else None
+    return {
+        "n": int(len(m)),
+        "rmse": float(np.sqrt(np.mean((p - m) ** 2))),
+        "correlation": corr,
+        "peak_ratio": float(p.max() / m.max()) if m.max() > 0 else None,       # predicted / measured
+        "trough_ratio": float(p.min() / m.min()) if m.min() < 0 else None,
+        "measured_peak": float(m.max()), "predicted_peak": float(p.max()),
+        "measured_trough": float(m.min()), "predicted_trough": float(p.min()),
+    }
+
+
+def fold(phase: np.ndarray, *signals: np.ndarray, bins: int = PHASE_BINS) -> dict[str, Any]:
+    """Mean and standard deviation of each signal per phase bin (phase in [0, 1))."""
+    ok = np.isfinite(phase)
+    for s in signals:
+        ok &= np.isfinite(s)
+    idx = np.minimum((phase[ok] * bins).astype(int), bins - 1)
+    counts = np.bincount(idx, minlength=bins).astype(float)
+    out: dict[str, Any] = {"phase": ((np.arange(bins) + 0.5) / bins).tolist(), "count": counts.astype(int).tolist()}
+    for k, s in enumerate(signals):
+        v = s[ok]
+        total = np.bincount(idx, weights=v, minlength=bins)
+        sq = np.bincount(idx, weights=v * v, minlength=bins)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = total / counts
+            std = np.sqrt(np.maximum(sq / counts - mean**2, 0.0))
+        out[f"mean_{k}"] = [None if not math.isfinite(x) else float(x) for x in mean]
+        out[f"std_{k}"] = [None if not math.isfinite(x) else float(x) for x in std]
+    return out
+
+
+def segments(events: list[dict[str, Any]], end_s: float) -> list[dict[str, Any]]:
+    """Gait segments, in session time: from each acked command's effect to the next's."""
+    cuts = []
+    for e in events:
+        if e.get("sess_s") is None:
+            continue
+        if e["kind"] == "session" and e.get("gait"):                 # the gait running at the start
+            cuts.append((e["sess_s"], "GAIT", e["gait"]))
+        elif e["kind"] == "ack" and e.get("command") in ("GAIT", "STOP", "POSE"):
+            at = e["sess_s"] + (e.get("t_effective_s", e.get("t_s", 0.0)) - e.get("t_s", 0.0))
+            cuts.append((max(at, e["sess_s"]), e["command"], e.get("gait")))
+    cuts.sort(key=lambda c: c[0])
+    out = []
+    for i, (at, cmd, gait) in enumerate(cuts):
+        stop = cuts[i + 1][0] if i + 1 < len(cuts) else end_s
+        if cmd == "GAIT" and stop > at:
+            out.append({"start_s": round(at, 3), "end_s": round(stop, 3), "gait": gait})
+    return out
+
+
+def compare(store: Store, session_id: int, params: FishParams | None = None) -> dict[str, Any]:
+    """The comparison of a session (with the recorded prediction, or a what-if one)."""
+    info = store.get(session_id)
+    cols = ("sess_s", "t_s", "phase", "ax", "ay", "az", "gx", "gy", "gz", "p_ax")
+    a = store.array(session_id, cols)
+    events = store.events(session_id)
+    out: dict[str, Any] = {"session_id": session_id, "name": info["name"], "channel": "forward acceleration, m/s^2"}
+    if len(a) == 0:
+        return {**out, "overall": metrics(np.zeros(0), np.zeros(0)), "segments": [], "folding": None}
+    sess, meas, phase = a[:, 0], a[:, 3], a[:, 2]
+    if params is None:
+        pred = a[:, 9]
+        out["model"] = {"variant": info["model"].get("variant"), "flags": info["model"].get("flags"), "what_if": False}
+    else:
+        pred = rerun(a, events, params)
+        out["model"] = {"variant": params.variant_name, "flags": params.options.flags(), "what_if": True}
+    out["overall"] = metrics(meas, pred)
+    segs = []
+    for seg in segments(events, float(sess[-1]) + 1e-9):
+        m = (sess >= seg["start_s"]) & (sess < seg["end_s"])
+        segs.append({**seg, **metrics(meas[m], pred[m]), "folding": fold(phase[m], meas[m], pred[m])})
+    out["segments"] = segs
+    longest = max(segs, key=lambda s: s["end_s"] - s["start_s"]) if segs else None
+    out["folding"] = None if longest is None else {**longest["folding"], "start_s": longest["start_s"],
+                                                   "end_s": longest["end_s"], "gait": longest["gait"]}
+    out["prediction"] = pred
+    return out
+
+
+def rerun(a: np.ndarray, events: list[dict[str, Any]], params: FishParams) -> np.ndarray:
+    """The prediction of forward acceleration re-made over a recorded session with ``params``:
+    the same predictor as live, fed the recorded IMU times and phases and the acked commands
+    (each ack event carries its command's gait or pose)."""
+    pred = Predictor(params)
+    commands = []             # (robot time it was acked, command, payload, robot time it took effect)
+    for e in events:
+        if e["kind"] == "session" and e.get("gait") and e.get("t_effective_s") is not None:
+            commands.append((e["t_s"], "GAIT", e["gait"], e["t_effective_s"]))
+        elif e["kind"] == "ack" and e.get("command") in ("GAIT", "STOP", "POSE"):
+            commands.append((e["t_s"], e["command"], e.get("gait") or e.get("joint_angles_deg"), e["t_effective_s"]))
+    out = np.full(len(a), np.nan)
+    k = 0
+    for i, row in enumerate(a):
+        t_s = row[1]
+        while k < len(commands) and commands[k][0] <= t_s:
+            _, command, payload, t_eff = commands[k]
+            if command == "GAIT" and payload:
+                pred.gait_acked(Gait.from_degrees(**payload), t_eff)
+            elif command == "STOP":
+                pred.hold_acked(Hold.neutral().joint_angles_rad, t_eff)
+            elif command == "POSE" and payload:
+                pred.hold_acked(tuple(x * DEG for x in payload), t_eff)
+            k += 1
+        ph = None if not math.isfinite(row[2]) else float(row[2])
+        p = pred.on_imu(Imu(0, float(t_s), ph, *map(float, row[3:9])))
+        if p is not None:
+            out[i] = p["accel_m_s2"][0]
+    return out
+
+
+def decimated(store: Store, session_id: int, pred: np.ndarray, max_points: int = 2000) -> dict[str, Any]:
+    """A re-run prediction as /data shows a channel: min and max per bucket over the session."""
+    t = store.array(session_id, ("sess_s",))[:, 0]
+    if len(t) == 0:
+        return {"t_s": [], "pred_ax": {"min": [], "max": []}}
+    rows = np.column_stack([t, pred])
+    if len(rows) > max_points:
+        n = max(1, max_points // 2)
+        b = bucketize(rows, t[0], max((t[-1] - t[0]) / n, 1e-9), n)
+    else:
+        b = np.column_stack([t, t, pred, pred])
+    clean = lambda x: [None if not math.isfinite(v) else round(float(v), 6) for v in x]  # noqa: E731
+    return {"t_s": clean((b[:, 0] + b[:, 1]) / 2), "pred_ax": {"min": clean(b[:, 2]), "max": clean(b[:, 3])}}

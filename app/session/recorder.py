@@ -1,0 +1,212 @@
+"""The recorder: a hub subscriber that keeps a session of the live stream.
+
+Its task collects the hub's messages and hands them over at most every BATCH_S; its own
+thread writes each batch in one transaction on its own connection. So a crash or a
+``kill -9`` loses at most the last batch or two (a few tenths of a second), and a slow disk
+only fills the recorder's own queue (60 s deep), never the live stream's. Replayed messages
+are not recorded.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from app.hub import Hub
+from app.session.schema import PRED
+from app.session.store import Conflict, Store, pack_extra
+
+log = logging.getLogger("fintwin.recorder")
+BATCH_S = 0.2
+QUEUE = 100_000            # messages the recorder's subscription holds (minutes at 100 Hz)
+PRED_KEYS = ("thrust_N", "speed_m_s", "u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "heading_rad", "phase",
+             "quasi_static_accel_m_s2")
+_NONE_PRED = (None,) * len(PRED)
+
+
+@dataclass
+class _Batch:
+    samples: list[tuple] = field(default_factory=list)
+    fins: list[tuple] = field(default_factory=list)
+    events: list[tuple] = field(default_factory=list)
+
+    def __bool__(self) -> bool:
+        return bool(self.samples or self.fins or self.events)
+
+
+class Recorder:
+    def __init__(self, store: Store, hub: Hub) -> None:
+        self.store = store
+        self.hub = hub
+        self.session_id: int | None = None
+        self.name = ""
+        self.started_wall = 0.0
+        self.written = {"samples": 0, "fins": 0, "events": 0}
+        self.error = ""
+        self._task: asyncio.Task | None = None
+        self._thread: threading.Thread | None = None
+        self._q: queue.Queue[_Batch | None] = queue.Queue(maxsize=300)
+        self._seq = {"sample": 0, "fin": 0, "event": 0}
+        self._last_t: float | None = None
+        self._sess_s = 0.0
+        self._last_robot_t = 0.0
+        self._sub = None
+        self._early: list[dict[str, Any]] = []     # events before the first sample: no robot time yet
+
+    @property
+    def recording(self) -> bool:
+        return self.session_id is not None
+
+    def status(self) -> dict[str, Any] | None:
+        if not self.recording:
+            return None
+        return {"session_id": self.session_id, "name": self.name, "since_wall_s": self.started_wall,
+                "duration_s": round(self._sess_s, 2), **self.written, "error": self.error,
+                "drops": self._sub.drops if self._sub is not None else 0}
+
+    # --- life cycle --------------------------------------------------------------------------
+    async def start(self, name: str, notes: str, link_url: str, hello: dict | None, model: dict) -> int:
+        if self.recording:
+            raise Conflict(f"session {self.session_id} is recording: stop it first")
+        sid = await asyncio.to_thread(self.store.create, name, notes, link_url, hello, model)
+        self.session_id, self.name, self.started_wall = sid, name, time.time()
+        self.written = {"samples": 0, "fins": 0, "events": 0}
+        self.error = ""
+        self._seq = {"sample": 0, "fin": 0, "event": 0}
+        self._last_t, self._sess_s = None, 0.0
+        self._early = []
+        self._q = queue.Queue(maxsize=300)
+        self._sub = self.hub.subscribe(f"recorder:{sid}", maxsize=QUEUE, types=("sample", "fins", "event"),
+                                       replay_state=False)
+        self._thread = threading.Thread(target=self._writer, args=(sid, self._q), name=f"recorder-{sid}", daemon=True)
+        self._thread.start()
+        self._task = asyncio.create_task(self._collect(), name=f"recorder-{sid}")
+        return sid
+
+    async def stop(self) -> int | None:
+        """Write what is left, close the session (its summaries are built), stop."""
+        sid = self.session_id
+        if sid is None:
+            return None
+        self._task.cancel()
+        await asyncio.gather(self._task, return_exceptions=True)
+        self._sub.close()
+        await asyncio.to_thread(self._q.put, None)
+        await asyncio.to_thread(self._thread.join)
+        self.session_id = None
+        await asyncio.to_thread(self.store.finish, sid, "done")
+        return sid
+
+    # --- the event loop's side ---------------------------------------------------------------
+    async def _collect(self) -> None:
+        loop = asyncio.get_running_loop()
+        batch = _Batch()
+        flush_at = loop.time() + BATCH_S
+        try:
+            while True:
+                wait = flush_at - loop.time()
+                if wait > 0:
+                    try:
+                        msgs = await asyncio.wait_for(self._sub.get_batch(), wait)
+                    except TimeoutError:
+                        msgs = []
+                    for m in msgs:
+                        self._add(m.data, batch)
+                if loop.time() >= flush_at:
+                    if batch:
+                        self._hand_over(batch)
+                        batch = _Batch()
+                    flush_at = loop.time() + BATCH_S
+        except asyncio.CancelledError:
+            for m in self._sub.take():
+                self._add(m.data, batch)
+            early, self._early = self._early, []
+            for e in early:                    # a session with no sample at all keeps its events
+                self._seq["event"] += 1
+                data = {k: v for k, v in e.items() if k not in ("type", "kind", "source", "wall_s")}
+                batch.events.append((self.session_id, self._seq["event"], e["wall_s"], 0.0, e["kind"], json.dumps(data)))
+            if batch:
+                self._hand_over(batch, block=True)
+            raise
+
+    def _hand_over(self, batch: _Batch, block: bool = False) -> None:
+        try:
+            self._q.put(batch, block=block, timeout=5.0 if block else None)
+        except queue.Full:              # the disk is far behind: keep the rows, count them lost
+            self.error = "the disk cannot keep up: rows were lost"
+            log.warning(self.error)
+
+    def _add(self, d: dict[str, Any], batch: _Batch) -> None:
+        if d.get("source") != "live":
+            return
+        sid = self.session_id
+        kind = d["type"]
+        if kind == "sample":
+            t = d["t_s"]
+            if self._last_t is not None:
+                dt = t - self._last_t
+                self._sess_s += dt if 0 <= dt < 3600 else 0.01       # a reboot: the clock went back
+            self._last_t = self._last_robot_t = t
+            early, self._early = self._early, []
+            for e in early:                    # now they have a robot time: the session's start
+                self._add(e, batch)
+            self._seq["sample"] += 1
+            m, p = d["meas"], d.get("pred")
+            if p is None:
+                pred, extra = _NONE_PRED, None
+            else:
+                pred = (*p["accel_m_s2"], *p["gyro_rad_s"], *(p[k] for k in PRED_KEYS))
+                extra = pack_extra(p)
+            batch.samples.append((sid, self._seq["sample"], t, self._sess_s, d.get("phase"),
+                                  *m["accel_m_s2"], *m["gyro_rad_s"], *pred, extra))
+        elif kind == "fins":
+            self._seq["fin"] += 1
+            sess = self._sess_s + (d["t_s"] - self._last_robot_t if self._last_t is not None else 0.0)
+            batch.fins.append((sid, self._seq["fin"], d["t_s"], sess, d["cycle"], *d["left_deg"], *d["right_deg"]))
+        elif kind == "event":
+            if self._last_t is None:
+                self._early.append(d)
+                return
+            self._seq["event"] += 1
+            data = {k: v for k, v in d.items() if k not in ("type", "kind", "source", "wall_s")}
+            data["t_s"] = self._last_robot_t
+            batch.events.append((sid, self._seq["event"], d["wall_s"], self._sess_s, d["kind"], json.dumps(data)))
+
+    # --- the writer's thread -----------------------------------------------------------------
+    def _writer(self, sid: int, q: queue.Queue) -> None:
+        with self.store.connect() as db:
+            while True:
+                batch = q.get()
+                if batch is None:
+                    return
+                try:
+                    self.store.write(db, batch.samples, batch.fins, batch.events)
+                    self.written["samples"] += len(batch.samples)
+                    self.written["fins"] += len(batch.fins)
+                    self.written["events"] += len(batch.events)
+                except Exception as exc:          # a full disk, a locked file: say so, keep going
+                    self.error = f"writing session {sid} failed: {exc}"
+                    log.exception(self.error)
+
+
+async def record_on_connect(recorder: Recorder, hub: Hub, twin) -> None:
+    """``fintwin serve --record``: start a session whenever the robot link comes up and none
+    is recording (a drop and return within a session stays in that session)."""
+    sub = hub.subscribe("auto-record", types=("event",), replay_state=False)
+    try:
+        while True:
+            for m in await sub.get_batch():
+                d = m.data
+                if d.get("kind") == "link" and d.get("state") == "up" and not recorder.recording:
+                    name = time.strftime("run %Y-%m-%d %H:%M:%S")
+                    m = twin.session_meta()
+                    sid = await recorder.start(name, "recorded on connect", m["link_url"], m["hello"], m["model"])
+                    twin.session_started(sid, name)
+    finally:
+        sub.close()

@@ -1,0 +1,378 @@
+"""The session store: one SQLite database (WAL) in the data folder.
+
+Writers and readers each use their own connection (``Store.connect``): the recorder's thread
+writes while API handlers read, which WAL allows without blocking either. Long time ranges
+are served from min/max summaries (built when a session ends, or on first use), so a chart of
+an hour-long session costs a few thousand rows, not 360,000.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import struct
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.session.schema import MIGRATIONS, SAMPLE_COLUMNS, SUMMARY_CHANNELS, VERSION
+
+DB_NAME = "fintwin.sqlite"
+SUMMARY_LEVELS_S = (0.1, 1.0, 10.0)
+EXTRA = struct.Struct("<10f")
+
+
+class StoreError(Exception):
+    status = 400
+
+
+class NotFound(StoreError):
+    status = 404
+
+
+class Conflict(StoreError):
+    status = 409
+
+
+class BadInput(StoreError):
+    status = 422
+
+
+def pack_extra(pred: dict[str, Any]) -> bytes:
+    f = pred["fin_force_N"]
+    return EXTRA.pack(*pred["fins_deg"], f[0][0], f[0][1], f[1][0], f[1][1])
+
+
+def unpack_extra(blob: bytes | None) -> tuple[list[float], list[list[float]]] | None:
+    if not blob:
+        return None
+    v = EXTRA.unpack(blob)
+    return list(v[:6]), [[v[6], v[7]], [v[8], v[9]]]
+
+
+class Store:
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir = Path(data_dir)
+        self.path = self.data_dir / DB_NAME
+
+    @classmethod
+    def open(cls, data_dir: Path) -> Store:
+        """Open (creating and migrating as needed); sessions left 'recording' by a crash become
+        'interrupted', with the time of their last sample."""
+        store = cls(data_dir)
+        store.data_dir.mkdir(parents=True, exist_ok=True)
+        with store.connect() as db:
+            store.migrate(db)
+            for (sid,) in db.execute("SELECT id FROM session WHERE state = 'recording'").fetchall():
+                store._close_session(db, sid, "interrupted")
+        return store
+
+    @contextmanager
+    def connect(self) -> Iterator[sqlite3.Connection]:
+        db = sqlite3.connect(self.path, timeout=10.0, isolation_level=None, check_same_thread=False)
+        try:
+            db.execute("PRAGMA journal_mode = WAL")
+            db.execute("PRAGMA synchronous = NORMAL")
+            db.execute("PRAGMA foreign_keys = ON")
+            yield db
+        finally:
+            db.close()
+
+    @staticmethod
+    def migrate(db: sqlite3.Connection) -> int:
+        (version,) = db.execute("PRAGMA user_version").fetchone()
+        if version > VERSION:
+            raise StoreError(f"this database is from a newer fintwin (schema {version}; this one knows {VERSION})")
+        for i in range(version, VERSION):       # each step in one transaction, with its version
+            db.executescript(f"BEGIN;\n{MIGRATIONS[i]}\nPRAGMA user_version = {i + 1};\nCOMMIT;")
+        return VERSION
+
+    # --- sessions ----------------------------------------------------------------------------
+    def create(self, name: str, notes: str, link_url: str, hello: dict | None, model: dict) -> int:
+        with self.connect() as db:
+            cur = db.execute(
+                "INSERT INTO session (name, notes, state, started_wall, link_url, hello, model) "
+                "VALUES (?, ?, 'recording', ?, ?, ?, ?)",
+                (name, notes, time.time(), link_url, None if hello is None else json.dumps(hello), json.dumps(model)))
+            return int(cur.lastrowid)
+
+    def finish(self, session_id: int, state: str = "done") -> None:
+        with self.connect() as db:
+            self._close_session(db, session_id, state)
+        self.build_summaries(session_id)
+
+    def _close_session(self, db: sqlite3.Connection, session_id: int, state: str) -> None:
+        n, first, last = db.execute("SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?",
+                                    (session_id,)).fetchone()
+        ended = time.time()
+        if state == "interrupted":      # when the last thing was written, not now
+            started, = db.execute("SELECT started_wall FROM session WHERE id = ?", (session_id,)).fetchone()
+            last_event, = db.execute("SELECT max(wall_s) FROM event WHERE session_id = ?", (session_id,)).fetchone()
+            ended = max(started + ((last or 0.0) - (first or 0.0)), last_event or started)
+        db.execute("UPDATE session SET state = ?, ended_wall = ?, samples = ?, first_s = ?, last_s = ? WHERE id = ?",
+                   (state, ended, n, first, last, session_id))
+
+    def _row(self, db: sqlite3.Connection, session_id: int) -> sqlite3.Row:
+        db.row_factory = sqlite3.Row
+        row = db.execute("SELECT * FROM session WHERE id = ?", (session_id,)).fetchone()
+        db.row_factory = None
+        if row is None:
+            raise NotFound(f"no session {session_id}")
+        return row
+
+    def state(self, session_id: int) -> str:
+        with self.connect() as db:
+            return self._row(db, session_id)["state"]
+
+    def summary(self, db: sqlite3.Connection, row: sqlite3.Row) -> dict[str, Any]:
+        sid = row["id"]
+        if row["state"] == "recording":
+            n, first, last = db.execute("SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?",
+                                        (sid,)).fetchone()
+        else:
+            n, first, last = row["samples"], row["first_s"], row["last_s"]
+        gaits = []                 # the gait running at the start, then each acked one
+        for kind, data in db.execute("SELECT kind, data FROM event WHERE session_id = ? AND kind IN ('ack', 'session') "
+                                     "ORDER BY seq", (sid,)):
+            e = json.loads(data)
+            if (kind == "session" or e.get("command") == "GAIT") and e.get("gait") and e["gait"] not in gaits:
+                gaits.append(e["gait"])
+        model = json.loads(row["model"])
+        return {
+            "id": sid, "name": row["name"], "notes": row["notes"], "state": row["state"],
+            "started_wall": row["started_wall"], "ended_wall": row["ended_wall"], "link_url": row["link_url"],
+            "samples": n, "duration_s": 0.0 if first is None else round(last - first, 3),
+            "first_s": first, "last_s": last, "gaits": gaits,
+            "model": {"variant": model.get("variant"), "flags": model.get("flags")},
+        }
+
+    def list(self) -> list[dict[str, Any]]:
+        with self.connect() as db:
+            db.row_factory = sqlite3.Row
+            rows = db.execute("SELECT * FROM session ORDER BY id DESC").fetchall()
+            db.row_factory = None
+            return [self.summary(db, r) for r in rows]
+
+    def get(self, session_id: int) -> dict[str, Any]:
+        with self.connect() as db:
+            row = self._row(db, session_id)
+            out = self.summary(db, row)
+            out["hello"] = None if row["hello"] is None else json.loads(row["hello"])
+            out["model"] = json.loads(row["model"])
+            out["marks"] = self.marks(db, session_id)
+            out["tracks"] = [{"id": t[0], "name": t[1], "source": t[2], "offset_s": t[3], "aligned_by": t[4],
+                              "score": t[5]} for t in db.execute(
+                "SELECT id, name, source, offset_s, aligned_by, score FROM track WHERE session_id = ? ORDER BY id",
+                (session_id,))]
+            out["fins"] = db.execute("SELECT count(*) FROM fin WHERE session_id = ?", (session_id,)).fetchone()[0]
+            out["events"] = db.execute("SELECT count(*) FROM event WHERE session_id = ?", (session_id,)).fetchone()[0]
+            return out
+
+    def update(self, session_id: int, name: str | None = None, notes: str | None = None) -> dict[str, Any]:
+        with self.connect() as db:
+            self._row(db, session_id)
+            if name is not None:
+                db.execute("UPDATE session SET name = ? WHERE id = ?", (name, session_id))
+            if notes is not None:
+                db.execute("UPDATE session SET notes = ? WHERE id = ?", (notes, session_id))
+        return self.get(session_id)
+
+    def delete(self, session_id: int) -> None:
+        with self.connect() as db:
+            if self._row(db, session_id)["state"] == "recording":
+                raise Conflict(f"session {session_id} is still recording: stop it first")
+            db.execute("DELETE FROM session WHERE id = ?", (session_id,))
+
+    # --- writing (the recorder's thread) ----------------------------------------------------------
+    @staticmethod
+    def write(db: sqlite3.Connection, samples: list[tuple], fins: list[tuple], events: list[tuple]) -> None:
+        """One transaction: rows already in column order (schema.SAMPLE_COLUMNS, fin, event)."""
+        db.execute("BEGIN")
+        try:
+            if samples:
+                db.executemany(f"INSERT INTO sample VALUES ({','.join('?' * len(SAMPLE_COLUMNS))})", samples)
+            if fins:
+                db.executemany("INSERT INTO fin VALUES (?,?,?,?,?,?,?,?,?,?,?)", fins)
+            if events:
+                db.executemany("INSERT INTO event VALUES (?,?,?,?,?,?)", events)
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+
+    # --- reading ---------------------------------------------------------------------------------
+    def events(self, session_id: int) -> list[dict[str, Any]]:
+        with self.connect() as db:
+            return [{"seq": s, "wall_s": w, "sess_s": t, "kind": k, **json.loads(d)} for s, w, t, k, d in db.execute(
+                "SELECT seq, wall_s, sess_s, kind, data FROM event WHERE session_id = ? ORDER BY seq", (session_id,))]
+
+    def marks(self, db: sqlite3.Connection, session_id: int) -> list[dict[str, Any]]:
+        """Gait changes (at the time they took effect), stops, link drops and returns, failsafes."""
+        out = []
+        for sess_s, kind, data in db.execute(
+                "SELECT sess_s, kind, data FROM event WHERE session_id = ? ORDER BY seq", (session_id,)):
+            e = json.loads(data)
+            if sess_s is None:
+                continue
+            if kind == "ack" and e.get("command") in ("GAIT", "STOP", "POSE"):
+                at = sess_s + (e.get("t_effective_s", e.get("t_s", 0.0)) - e.get("t_s", 0.0)) if "t_s" in e else sess_s
+                label = e["command"].lower()
+                if e["command"] == "GAIT" and e.get("gait"):
+                    g = e["gait"]
+                    label = f"gait {g['freq_hz']:g} Hz, {g['gamma0_deg']:g}-{g['gamma1_deg']:g} deg"
+                out.append({"sess_s": round(at, 3), "kind": "gait" if e["command"] == "GAIT" else "stop", "label": label})
+            elif kind == "link" and e.get("state") in ("down", "up"):
+                out.append({"sess_s": sess_s, "kind": f"link_{e['state']}", "label": f"link {e['state']}"})
+            elif kind == "robot" and e.get("state") == "FAILSAFE":
+                out.append({"sess_s": sess_s, "kind": "failsafe", "label": "FAILSAFE"})
+        return out
+
+    def samples(self, session_id: int, columns: tuple[str, ...], t0: float | None = None, t1: float | None = None,
+                chunk: int = 5000) -> Iterator[list[tuple]]:
+        """Rows of ``columns`` in time order, in chunks."""
+        cols = ", ".join(columns)
+        lo = -math.inf if t0 is None else t0
+        hi = math.inf if t1 is None else t1
+        with self.connect() as db:
+            cur = db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? AND sess_s <= ? "
+                             "ORDER BY session_id, sess_s", (session_id, lo, hi))
+            while rows := cur.fetchmany(chunk):
+                yield rows
+
+    def array(self, session_id: int, columns: tuple[str, ...], t0: float | None = None,
+              t1: float | None = None) -> np.ndarray:
+        parts = [np.array(rows, dtype=np.float64) for rows in self.samples(session_id, columns, t0, t1)]
+        return np.concatenate(parts) if parts else np.zeros((0, len(columns)))
+
+    def fins(self, session_id: int, t0: float | None = None, t1: float | None = None) -> list[tuple]:
+        with self.connect() as db:
+            return db.execute("SELECT sess_s, t_s, cycle, l1, l2, l3, r1, r2, r3 FROM fin WHERE session_id = ? "
+                              "AND sess_s >= ? AND sess_s <= ? ORDER BY seq",
+                              (session_id, -math.inf if t0 is None else t0, math.inf if t1 is None else t1)).fetchall()
+
+    # --- decimated windows for charts --------------------------------------------------------------
+    def build_summaries(self, session_id: int) -> None:
+        cols = ("sess_s", *SUMMARY_CHANNELS)
+        a = self.array(session_id, cols)
+        with self.connect() as db:
+            db.execute("DELETE FROM summary WHERE session_id = ?", (session_id,))
+            if len(a) == 0:
+                return
+            for level in SUMMARY_LEVELS_S:
+                data = bucketize(a, a[0, 0], level)
+                db.execute("INSERT INTO summary VALUES (?, ?, ?)", (session_id, level, data.astype(np.float64).tobytes()))
+
+    def window(self, session_id: int, t0: float | None = None, t1: float | None = None,
+               max_points: int = 2000) -> dict[str, Any]:
+        """Min and max of every chart channel per bucket over [t0, t1] (session time), at most
+        ``max_points`` points per channel (two per bucket), peaks kept."""
+        if not 10 <= max_points <= 100_000:
+            raise BadInput("max_points must be within 10-100000")
+        with self.connect() as db:
+            row = self._row(db, session_id)
+            info = self.summary(db, row)
+            first, last = info["first_s"], info["last_s"]
+            if first is None:
+                return {"t_s": [], "bucket_s": None, "resolution": "raw", "channels": {}}
+            t0 = first if t0 is None else max(first, t0)
+            t1 = last if t1 is None else min(last, t1)
+            if t1 < t0:
+                raise BadInput("t1 must not be before t0")
+            buckets = max(1, max_points // 2)
+            width = max((t1 - t0) / buckets, 1e-9)
+            period = (last - first) / max(1, info["samples"] - 1) if info["samples"] > 1 else 0.01
+            levels = [] if row["state"] == "recording" else [
+                (b, d) for b, d in db.execute("SELECT bucket_s, data FROM summary WHERE session_id = ? ORDER BY bucket_s",
+                                              (session_id,))]
+        if row["state"] != "recording" and not levels and info["samples"]:
+            self.build_summaries(session_id)
+            return self.window(session_id, t0, t1, max_points)
+        usable = [(b, d) for b, d in levels if b <= width]
+        if width <= 1.5 * period or not usable:
+            a = self.array(session_id, ("sess_s", *SUMMARY_CHANNELS), t0, t1)
+            if len(a) <= max_points:
+                return _raw(a)
+            data = bucketize(a, t0, width, buckets)
+            resolution = "raw, bucketed"
+        else:
+            level, blob = usable[-1]
+            s = np.frombuffer(blob, dtype=np.float64).reshape(-1, 2 + 2 * len(SUMMARY_CHANNELS))
+            s = s[(s[:, 1] >= t0) & (s[:, 0] <= t1)]
+            data = merge_buckets(s, t0, width, buckets)
+            resolution = f"summary {level:g} s"
+        return _windowed(data, width, resolution)
+
+    # --- tracks ------------------------------------------------------------------------------------
+    def add_track(self, session_id: int, name: str, source: str, offset_s: float, aligned_by: str,
+                  score: float | None, points: np.ndarray) -> int:
+        with self.connect() as db:
+            self._row(db, session_id)
+            cur = db.execute("INSERT INTO track (session_id, name, source, imported_wall, offset_s, aligned_by, score, "
+                             "data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                             (session_id, name, source, time.time(), offset_s, aligned_by, score,
+                              np.ascontiguousarray(points, dtype=np.float64).tobytes()))
+            return int(cur.lastrowid)
+
+    def tracks(self, session_id: int) -> list[dict[str, Any]]:
+        with self.connect() as db:
+            out = []
+            for tid, name, source, offset, by, score, blob in db.execute(
+                    "SELECT id, name, source, offset_s, aligned_by, score, data FROM track WHERE session_id = ? ORDER BY id",
+                    (session_id,)):
+                out.append({"id": tid, "name": name, "source": source, "offset_s": offset, "aligned_by": by,
+                            "score": score, "points": np.frombuffer(blob, dtype=np.float64).reshape(-1, 8)})
+            return out
+
+
+def bucketize(a: np.ndarray, t0: float, width: float, buckets: int | None = None) -> np.ndarray:
+    """Rows (t, channels...) -> per bucket: t_min, t_max, min of each channel, max of each.
+    With ``buckets``, a row at the range's very end joins the last bucket."""
+    idx = np.floor((a[:, 0] - t0) / width).astype(np.int64)
+    if buckets is not None:
+        idx = np.minimum(idx, buckets - 1)
+    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    vals = a[:, 1:]
+    with np.errstate(invalid="ignore"):
+        mins = np.fmin.reduceat(vals, starts, axis=0)
+        maxs = np.fmax.reduceat(vals, starts, axis=0)
+    tmin = a[starts, 0]
+    tmax = np.maximum.reduceat(a[:, 0], starts)
+    return np.column_stack([tmin, tmax, mins, maxs])
+
+
+def merge_buckets(s: np.ndarray, t0: float, width: float, buckets: int | None = None) -> np.ndarray:
+    """Coarser buckets from finer summary rows."""
+    if len(s) == 0:
+        return s
+    n = (s.shape[1] - 2) // 2
+    idx = np.floor((s[:, 0] - t0) / width).astype(np.int64)
+    if buckets is not None:
+        idx = np.minimum(idx, buckets - 1)
+    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    with np.errstate(invalid="ignore"):
+        mins = np.fmin.reduceat(s[:, 2:2 + n], starts, axis=0)
+        maxs = np.fmax.reduceat(s[:, 2 + n:], starts, axis=0)
+    return np.column_stack([s[starts, 0], np.maximum.reduceat(s[:, 1], starts), mins, maxs])
+
+
+def _clean(x: np.ndarray) -> list[float | None]:
+    return [None if not math.isfinite(v) else round(float(v), 6) for v in x]
+
+
+def _windowed(data: np.ndarray, width: float, resolution: str) -> dict[str, Any]:
+    n = len(SUMMARY_CHANNELS)
+    t = (data[:, 0] + data[:, 1]) / 2 if len(data) else np.zeros(0)
+    channels = {ch: {"min": _clean(data[:, 2 + i]), "max": _clean(data[:, 2 + n + i])}
+                for i, ch in enumerate(SUMMARY_CHANNELS)}
+    return {"t_s": _clean(t), "bucket_s": round(width, 6), "resolution": resolution, "channels": channels}
+
+
+def _raw(a: np.ndarray) -> dict[str, Any]:
+    channels = {ch: {"min": _clean(a[:, 1 + i]), "max": _clean(a[:, 1 + i])} for i, ch in enumerate(SUMMARY_CHANNELS)}
+    return {"t_s": _clean(a[:, 0]), "bucket_s": None, "resolution": "raw", "channels": channels}
+

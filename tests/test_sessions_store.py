@@ -1,0 +1,187 @@
+"""The session store, the recorder, exports, video tracks and the comparison."""
+
+import csv
+import io
+import json
+import sqlite3
+
+import numpy as np
+import pytest
+
+from app.session import compare as cmp
+from app.session import export, tracker
+from app.session.schema import VERSION
+from app.session.store import BadInput, Conflict, NotFound, Store, StoreError
+from sessions_fixture import GAIT, meas_ax, pred_ax, record
+
+
+@pytest.fixture
+def store(tmp_path):
+    return Store.open(tmp_path)
+
+
+def test_every_kind_is_written_and_read_back(store):
+    sid = record(store, 5.0)
+    info = store.get(sid)
+    assert info["state"] == "done" and info["samples"] == 500 and info["fins"] == 50 and info["events"] == 1
+    assert info["duration_s"] == pytest.approx(4.99) and info["gaits"] == [GAIT]
+    assert info["hello"]["firmware"] == "x" and info["model"]["variant"] == "paper"
+    a = store.array(sid, ("t_s", "sess_s", "phase", "ax", "p_ax", "p_speed"))
+    np.testing.assert_allclose(a[:, 0], 100 + np.arange(500) / 100)
+    np.testing.assert_allclose(a[:, 1], np.arange(500) / 100, atol=1e-9)
+    np.testing.assert_allclose(a[:, 3], meas_ax(a[:, 1]), atol=1e-12)
+    np.testing.assert_allclose(a[:, 4], pred_ax(a[:, 1]), atol=1e-12)
+    fins = store.fins(sid)
+    assert len(fins) == 50 and fins[1][3:6] == pytest.approx((0.0, 45 * np.sin(0.1), -90.0))
+    ev = store.events(sid)
+    assert ev[0]["kind"] == "ack" and ev[0]["gait"] == GAIT
+    # replayed messages are not recorded: exactly the live 500 samples
+    assert len(a) == 500
+
+
+def test_the_database_is_wal_versioned_and_migrates(tmp_path):
+    store = Store.open(tmp_path)
+    with store.connect() as db:
+        assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        assert db.execute("PRAGMA user_version").fetchone()[0] == VERSION
+    # a database at version 0 (empty) is brought up to date; a newer one is refused untouched
+    other = tmp_path / "old"
+    other.mkdir()
+    sqlite3.connect(other / "fintwin.sqlite").close()
+    Store.open(other)
+    newer = tmp_path / "newer"
+    newer.mkdir()
+    db = sqlite3.connect(newer / "fintwin.sqlite")
+    db.execute(f"PRAGMA user_version = {VERSION + 1}")
+    db.close()
+    with pytest.raises(StoreError, match="newer fintwin"):
+        Store.open(newer)
+
+
+def test_a_session_left_recording_is_marked_interrupted_on_open(tmp_path):
+    store = Store.open(tmp_path)
+    sid = store.create("crashed", "", "sim://", None, {"variant": "paper"})
+    assert store.get(sid)["state"] == "recording"
+    assert Store.open(tmp_path).get(sid)["state"] == "interrupted"
+
+
+def test_windows_are_decimated_and_keep_peaks(store):
+    sid = record(store, 60.0, peak_at=31.37)
+    full = store.window(sid, max_points=200)
+    assert len(full["t_s"]) <= 100 and full["resolution"].startswith("summary")
+    assert max(full["channels"]["ax"]["max"]) == pytest.approx(7.5)           # the spike survives
+    assert min(full["channels"]["ax"]["min"]) == pytest.approx(-0.5, abs=1e-3)
+    raw = store.window(sid, 31.0, 32.0, max_points=2000)
+    assert raw["resolution"] == "raw" and len(raw["t_s"]) == 101
+    assert max(raw["channels"]["ax"]["max"]) == pytest.approx(7.5)
+    with pytest.raises(BadInput):
+        store.window(sid, 10, 5)
+    with pytest.raises(NotFound):
+        store.window(9999)
+
+
+def test_csv_export_reads_back_with_a_csv_reader(store):
+    sid = record(store, 3.0)
+    text = b"".join(export.csv_chunks(store, sid)).decode()
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert len(rows) == 300
+    assert "meas_ax_m_s2" in rows[0] and "pred_thrust_N" in rows[0] and "fin_l2_deg" in rows[0]
+    assert float(rows[25]["meas_ax_m_s2"]) == pytest.approx(meas_ax(0.25), abs=1e-9)
+    assert float(rows[25]["session_s"]) == pytest.approx(0.25)
+    assert float(rows[25]["fin_l2_deg"]) == pytest.approx(45 * np.sin(0.2), abs=1e-6)   # the last FIN before it
+
+
+def test_mcap_export_reads_back_with_the_mcap_reader(store):
+    from mcap.reader import make_reader
+
+    sid = record(store, 2.0)
+    data = export.mcap_bytes(store, sid, {"overall": {"rmse": 0.1}, "segments": []})
+    reader = make_reader(io.BytesIO(data))
+    topics = {}
+    for schema, channel, message in reader.iter_messages():
+        topics.setdefault(channel.topic, []).append(json.loads(message.data))
+        assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+    assert len(topics["/imu/measured"]) == 200 and len(topics["/imu/predicted"]) == 200
+    assert len(topics["/fins"]) == 20 and topics["/events"][0]["kind"] == "ack"
+    assert topics["/comparison"][0]["overall"]["rmse"] == 0.1
+    assert topics["/imu/measured"][25]["accel_m_s2"][0] == pytest.approx(meas_ax(0.25))
+
+
+def test_phase_folding_of_a_synthetic_signal():
+    rng = np.random.default_rng(1)
+    phase = rng.uniform(0, 1, 20000)
+    signal = np.sin(2 * np.pi * phase) + rng.normal(0, 0.1, phase.size)
+    f = cmp.fold(phase, signal, bins=20)
+    centers = np.array(f["phase"])
+    np.testing.assert_allclose(f["mean_0"], np.sin(2 * np.pi * centers), atol=0.05)
+    assert all(0.08 < s < 0.2 for s in f["std_0"])            # the noise, plus the bin's own slope
+    assert sum(f["count"]) == 20000
+
+
+def test_comparison_per_session_and_gait_segment(store):
+    sid = record(store, 6.0)
+    c = cmp.compare(store, sid)
+    o = c["overall"]
+    assert o["n"] == 600 and o["correlation"] == pytest.approx(1.0)
+    assert o["rmse"] == pytest.approx(0.1 / np.sqrt(2), rel=0.02)        # 0.1 sin: rms 0.1/sqrt2
+    assert o["peak_ratio"] == pytest.approx(0.8, abs=0.01) and o["trough_ratio"] == pytest.approx(0.8, abs=0.01)
+    assert len(c["segments"]) == 1 and c["segments"][0]["gait"] == GAIT
+    f = c["folding"]
+    np.testing.assert_allclose(f["mean_0"], meas_ax(np.array(f["phase"])), atol=0.03)
+    np.testing.assert_allclose(f["mean_1"], pred_ax(np.array(f["phase"])), atol=0.03)
+
+
+def test_a_synthetic_tracker_file_with_a_known_acceleration_comes_back_right(store):
+    sid = record(store, 10.0)
+    t = np.arange(0, 8, 1 / 30)                               # 30 frames a second
+    x = 0.05 * t + 0.005 * np.sin(2 * np.pi * t)              # a fin-beat surge on a steady swim
+    a_true = -0.005 * (2 * np.pi) ** 2 * np.sin(2 * np.pi * t)
+    text = tracker.synthetic_csv(t, x, np.zeros_like(t))
+    track = tracker.parse(text.encode(), "run.csv")
+    assert track.name == "mass A" and track.dt_s == pytest.approx(1 / 30, rel=1e-4)
+    p = tracker.derive(track)
+    inner = slice(10, -10)
+    np.testing.assert_allclose(p[inner, 3], 0.05 + 0.005 * 2 * np.pi * np.cos(2 * np.pi * t[inner]), atol=0.002)
+    np.testing.assert_allclose(p[inner, 5], a_true[inner], atol=0.02)
+    np.testing.assert_allclose(p[inner, 7], a_true[inner], atol=0.02)          # forward = along x here
+    # aligned by cross-correlation with the IMU: this track starts 1.5 s into the session
+    t_a = np.arange(0, 6, 1 / 30)
+    x_a = 0.5 / (2 * np.pi) ** 2 * -np.sin(2 * np.pi * (t_a + 1.5)) + 0.15 * t_a     # a = meas_ax(t + 1.5)
+    out = tracker.import_into(store, sid, tracker.synthetic_csv(t_a, x_a, 0 * t_a).encode(), "b.csv")
+    assert out["aligned_by"] == "cross-correlation" and out["score"] > 0.9
+    assert (out["offset_s"] - 1.5) % 1.0 == pytest.approx(0.0, abs=0.03) or \
+        (out["offset_s"] - 1.5) % 1.0 == pytest.approx(1.0, abs=0.03)            # a periodic signal: a whole cycle
+    assert store.get(sid)["tracks"][0]["aligned_by"] == "cross-correlation"
+
+
+@pytest.mark.parametrize("data, status, says", [
+    (b"time_of_day,position\n1,2\n", 422, "no header with a time column"),
+    (b"t,y\n0,1\n0.1,2\n", 422, "no header with a time column"),
+    (b"\x00\x01\x02PK binary", 415, "not a text file"),
+    (b"t,x\n" + b"0,0\n" * 3, 422, "at least 7 are needed"),
+    (b"t,x\n0,0\nnoon,1\n" + b"1,1\n" * 8, 422, "no number in the time column"),
+    (b"t,x\n" + b"".join(b"%d,0\n" % (i // 2) for i in range(20)), 422, "repeats a value"),
+])
+def test_bad_tracker_files_are_refused_with_a_reason(store, data, status, says):
+    sid = record(store, 2.0)
+    before = store.get(sid)
+    with pytest.raises(tracker.TrackError, match=says) as err:
+        tracker.import_into(store, sid, data, "bad.csv")
+    assert err.value.status == status
+    assert store.get(sid) == before
+
+
+def test_an_upload_over_20_mb_is_refused(store):
+    with pytest.raises(tracker.TrackError) as err:
+        tracker.parse(b"t,x\n" + b"0.000000,0.0000000\n" * 1_200_000)
+    assert err.value.status == 413
+
+
+def test_unknown_sessions_and_recording_sessions(store):
+    with pytest.raises(NotFound):
+        store.get(42)
+    with pytest.raises(NotFound):
+        tracker.import_into(store, 42, b"t,x\n", "x.csv")
+    sid = store.create("live", "", "sim://", None, {"variant": "paper"})
+    with pytest.raises(Conflict):
+        store.delete(sid)
