@@ -86,3 +86,26 @@ def test_stop_works(page_and_server):
     while httpx.get(server.url + "/api/gait", timeout=10).json().get("robot_state") != "IDLE":
         assert time.monotonic() < deadline, "the robot did not stop"
         time.sleep(0.2)
+
+
+def test_record_replay_and_compare_from_the_dashboard(page_and_server):
+    page, server, logs = page_and_server
+    page.evaluate("""() => { const s = document.getElementById('g-freq_hz'); s.value = 1; s.dispatchEvent(new Event('input')); }""")
+    page.fill("#session-name", "from the dashboard")
+    page.click("#record")
+    page.wait_for_function("document.getElementById('recording').textContent.includes('recording')", timeout=10000)
+    page.wait_for_timeout(3000)
+    page.click("#record")
+    page.wait_for_function("document.getElementById('session-list').textContent.includes('from the dashboard')",
+                           timeout=10000)
+    page.click("#session-list li button[title=replay]")
+    page.wait_for_function("!document.getElementById('timeline').hidden && "
+                           "fintwinStats.lastSample && fintwinStats.lastSample.source === 'replay'", timeout=10000)
+    assert page.inner_text("#mode") == "replay"
+    page.click("#session-list li button[title^=compare]")
+    page.wait_for_selector("#fold .main-svg", timeout=10000)
+    assert "RMSE" in page.inner_text("#compare")
+    page.click("#replay-stop")
+    page.wait_for_function("document.getElementById('timeline').hidden && fintwinStats.lastSample.source === 'live'",
+                           timeout=10000)
+    assert not [line for line in logs if line.startswith("pageerror")]

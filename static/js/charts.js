@@ -18,6 +18,13 @@ export class Chart {
     const data = traces.map(t => ({ x: [], y: [], name: t.name, type: "scatter", mode: "lines", yaxis: t.y2 ? "y2" : "y",
       line: { color: t.color, width: 1.3, dash: t.dash || "solid" }, connectgaps: false }));
     Plotly.newPlot(el, data, layout, { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] });
+    // follow the cell's size, not only the window's (the comparison panel and the timeline resize the grid)
+    let pending = false;
+    new ResizeObserver(() => {
+      if (pending) return;
+      pending = true;
+      requestAnimationFrame(() => { pending = false; Plotly.Plots.resize(el); });
+    }).observe(el);
   }
   get maxPoints() { return Math.ceil(this.windowS * this.rateHz) + 2; }
   push(t, values) {
