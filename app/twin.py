@@ -16,7 +16,7 @@ from app.config import Settings
 from app.control import Control
 from app.hub import Hub, Message
 from app.link.link import CommandResult, Link, LinkError, LinkEvent
-from app.link.messages import Ack, Fin, Hello, Imu, Status
+from app.link.messages import FAULTS, Ack, Fin, Hello, Imu, Status
 from app.link.url import LinkUrl, parse
 from app.predictor import Predictor
 from model import FishParams, Gait
@@ -93,6 +93,10 @@ class Twin:
                     self.event("robot", state="FAILSAFE", detail="the robot heard no host line for 1.5 s")
                 self.gait_info["robot_state"] = m.state
                 self.gait_info["battery_v"] = m.battery_v
+                faults = [text for bit, text in FAULTS.items() if m.faults & bit]
+                if faults != self.gait_info.get("faults", []):
+                    self.event("robot", faults=faults)
+                self.gait_info["faults"] = faults
             elif kind is Hello:
                 self.event("robot", hello=m._asdict())
             elif kind is Ack:

@@ -26,8 +26,9 @@ imus = st.builds(lambda t, ph, a, g: Imu(t, t / 1000, None if ph < 0 else ph / 1
                                          *(x * 1e-4 for x in g)),
                  u32, st.integers(-1, 999), st.tuples(i16, i16, i16), st.tuples(i16, i16, i16))
 fins = st.builds(lambda t, c, a: Fin(t, t / 1000, c, tuple(x * DECI for x in a)), u32, u32, st.tuples(*[deci] * 6))
-stas = st.builds(lambda t, s, mv, b: Status(t, t / 1000, s, mv / 1000 if mv else None, b),
-                 u32, st.sampled_from(["IDLE", "RUN", "POSE", "FAILSAFE"]), st.integers(0, 65535), u32)
+stas = st.builds(lambda t, s, mv, b, f: Status(t, t / 1000, s, mv / 1000 if mv else None, b, f),
+                 u32, st.sampled_from(["IDLE", "RUN", "POSE", "FAILSAFE"]), st.integers(0, 65535), u32,
+                 st.integers(0, 3))
 acks = st.one_of(st.builds(lambda s, t: Ack(s, True, t, t / 1000, ""), seq, u32),
                  st.builds(lambda s, t, r: Ack(s, False, t, t / 1000, r), seq, u32, token))
 hellos = st.builds(Hello, token, st.integers(0, 999), st.integers(1, 10000))
@@ -128,6 +129,11 @@ def test_each_rejected_line_is_counted_by_reason(line, reason):
     out, d = decode_all(line + encode(PingCommand(9)))
     assert out == [PingCommand(9)]
     assert d.rejected[reason] == 1 and sum(d.rejected.values()) == 1
+
+
+def test_sta_without_the_faults_field_is_read_as_no_faults():
+    out, d = decode_all(frame("STA,1000,RUN,7900,2"))
+    assert out[0].faults == 0 and out[0].bad_lines == 2 and sum(d.rejected.values()) == 0
 
 
 def test_a_line_cut_by_a_new_dollar_resynchronises_there():

@@ -11,7 +11,7 @@ import time
 from app.cli.common import CliError
 from app.link.codec import frame
 from app.link.link import Link, LinkDown, LinkEvent
-from app.link.messages import Ack, Fin, Hello, Imu, Status, kind
+from app.link.messages import FAULTS, Ack, Fin, Hello, Imu, Status, kind
 from app.link.url import LinkUrlError, parse
 
 HELP = "print what a robot link carries, decoded (or raw), and send it protocol lines"
@@ -50,7 +50,8 @@ def describe(m: object) -> str:
         return f"FIN   t={m.t_s:10.3f} s  cycle {m.cycle}  " + " ".join(f"{a * 57.29578:+6.1f}" for a in m.angles_rad) + " deg"
     if isinstance(m, Status):
         batt = "?" if m.battery_v is None else f"{m.battery_v:.2f} V"
-        return f"STA   t={m.t_s:10.3f} s  {m.state}  battery {batt}  bad lines {m.bad_lines}"
+        faults = "".join(f"  FAULT: {text}" for bit, text in FAULTS.items() if m.faults & bit)
+        return f"STA   t={m.t_s:10.3f} s  {m.state}  battery {batt}  bad lines {m.bad_lines}{faults}"
     if isinstance(m, Ack):
         return f"ACK   seq {m.seq} {'OK ' if m.ok else 'ERR'} t={m.t_s:.3f} s" + (f"  {m.reason}" if m.reason else "")
     if isinstance(m, Hello):

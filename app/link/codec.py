@@ -93,8 +93,8 @@ def encode(message: Message) -> bytes:
         if m.state not in STATES:
             raise EncodeError(f"state {m.state!r} must be one of {', '.join(STATES)}")
         mv = 0 if m.battery_v is None else _int(m.battery_v * 1000, 0, 65535, "battery")
-        p = "STA,%d,%s,%d,%d" % (_int(m.t_ms, 0, U32 - 1, "t_ms"), m.state, mv,
-                                 _int(m.bad_lines, 0, U32 - 1, "bad_lines"))
+        p = "STA,%d,%s,%d,%d,%d" % (_int(m.t_ms, 0, U32 - 1, "t_ms"), m.state, mv,
+                                    _int(m.bad_lines, 0, U32 - 1, "bad_lines"), _int(m.faults, 0, 255, "faults"))
     elif isinstance(m, Ack):
         head = "ACK,%d,%s,%d" % (_int(m.seq, 0, SEQ_MODULO - 1, "seq"), "OK" if m.ok else "ERR",
                                  _int(m.t_ms, 0, U32 - 1, "t_ms"))
@@ -283,14 +283,15 @@ class Decoder:
         return Fin(t, self._clock(t), _ranged(f[2], 0, U32 - 1), _angles(f, 3))
 
     def _sta(self, f: list[bytes]) -> Status:
-        if len(f) != 5:
+        if len(f) not in (5, 6):              # the sixth field, faults, is optional
             raise ValueError
         state = f[2].decode("ascii")
         if state not in STATES:
             raise ValueError
         t = _ranged(f[1], 0, U32 - 1)
         mv = _ranged(f[3], 0, 65535)
-        return Status(t, self._clock(t), state, mv * 1e-3 if mv else None, _ranged(f[4], 0, U32 - 1))
+        faults = _ranged(f[5], 0, 255) if len(f) == 6 else 0
+        return Status(t, self._clock(t), state, mv / 1000 if mv else None, _ranged(f[4], 0, U32 - 1), faults)
 
     def _ack(self, f: list[bytes]) -> Ack:
         seq = _ranged(f[1], 0, SEQ_MODULO - 1)

@@ -14,6 +14,7 @@ from typing import NamedTuple
 from model import Gait
 
 STATES = ("IDLE", "RUN", "POSE", "FAILSAFE")
+FAULTS = {1: "gyro not answering", 2: "accelerometer at a rail"}
 
 
 class Hello(NamedTuple):
@@ -55,6 +56,7 @@ class Status(NamedTuple):
     state: str               # one of STATES
     battery_v: float | None  # None when the robot does not know
     bad_lines: int           # lines the robot could not read, since boot
+    faults: int = 0          # bit mask: 1 the gyro does not answer, 2 the accelerometer reads a rail
 
 
 class Ack(NamedTuple):

@@ -57,7 +57,7 @@ function onStatus(s) {
   $("variant").textContent = `model: ${s.model.variant}`;
   $("drops").textContent = s.drops ? `this tab dropped ${s.drops} samples` : "";
   const g = s.gait || {};
-  $("gait-state").textContent = [g.robot_state, g.phase == null ? "" : `phase ${g.phase.toFixed(2)}`,
+  $("gait-state").textContent = [g.robot_state, ...(g.faults || []).map(f => "⚠ " + f), g.phase == null ? "" : `phase ${g.phase.toFixed(2)}`,
     g.prediction === false ? "no prediction: send a gait" : ""].filter(Boolean).join(" · ");
   const holder = s.control && s.control.holder;
   const mine = holder && holder.client_id === clientId;
