@@ -236,3 +236,50 @@ def test_link_urls(url, kind, target):
 def test_bad_link_urls_say_why(url, says):
     with pytest.raises(LinkUrlError, match=says.replace("(", r"\(").replace("?", r"\?")):
         parse(url)
+
+
+def test_a_robot_behind_a_tcp_socket_via_pyserials_socket_url():
+    import socket
+    import threading
+
+    from app.link.codec import Decoder, encode
+    from app.link.messages import Hello
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+    stop = threading.Event()
+
+    def robot():                         # a minimal robot: HELLO, IMU at 100 Hz, ACKs
+        conn, _ = server.accept()
+        conn.settimeout(0.01)
+        dec, t = Decoder(), 0
+        conn.sendall(encode(Hello("tcp-robot", 1, 100)))
+        while not stop.is_set():
+            t += 10
+            conn.sendall(encode(Imu(t, 0, None, 0, 0, 9.81, 0, 0, 0)))
+            try:
+                for m in dec.feed(conn.recv(4096)):
+                    if isinstance(m, PingCommand):
+                        conn.sendall(encode(Ack(m.seq, True, t, 0, "")))
+            except (socket.timeout, BlockingIOError):
+                pass
+            time.sleep(0.01)
+        conn.close()
+
+    threading.Thread(target=robot, daemon=True).start()
+
+    async def scenario():
+        got = []
+        link = Link(f"socket://127.0.0.1:{port}", sink=got.extend)
+        await link.start(require_open=True)
+        await until(lambda: sum(isinstance(m, Imu) for m in got) > 20, what="IMU over TCP")
+        ack = await link.ping()
+        await link.stop()
+        return link, ack
+
+    link, ack = run(scenario())
+    stop.set()
+    server.close()
+    assert link.hello.firmware == "tcp-robot" and ack.ack.ok and link.url.kind == "pyserial"

@@ -24,3 +24,21 @@ def test_no_third_party_or_minified_assets_in_static():
         path = ROOT / f
         assert path.stat().st_size < 150_000, f
         assert not re.search(r"\.min\.(js|css)$", f), f
+
+
+def test_the_wheel_carries_the_dashboard(tmp_path):
+    """A non-editable install (the Docker image) serves static/ from the package."""
+    import importlib.util
+    import sys
+    import zipfile
+
+    if importlib.util.find_spec("setuptools") is None:
+        import pytest
+        pytest.skip("setuptools is not installed here")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                    "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True, timeout=300)
+    (wheel,) = tmp_path.glob("fintwin-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for f in ("static/index.html", "static/style.css", "static/js/main.js", "static/js/sessions.js",
+              "model/_kernels.py", "app/link/sim/protocol_sim.py"):
+        assert f in names, f

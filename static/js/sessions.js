@@ -109,28 +109,57 @@ export class Sessions {
 
   async compare(id, whatIf = false) {
     const panel = $("compare"); panel.hidden = false;
-    const res = whatIf ? await api("POST", `/api/sessions/${id}/whatif`, { variant: "extended" }) : await api("GET", `/api/sessions/${id}/compare`);
-    if (!res.ok) { panel.textContent = errorText(res); return; }
-    const c = res.data, o = c.overall, f = c.folding;
+    const [rec, wi, info, data] = await Promise.all([
+      api("GET", `/api/sessions/${id}/compare`),
+      whatIf ? api("POST", `/api/sessions/${id}/whatif`, { variant: "extended" }) : Promise.resolve(null),
+      api("GET", `/api/sessions/${id}`),
+      api("GET", `/api/sessions/${id}/data?max_points=1500`)]);
+    if (!rec.ok) { panel.textContent = errorText(rec); return; }
+    if (wi && !wi.ok) { panel.textContent = errorText(wi); return; }
+    const c = rec.data, o = c.overall, f = c.folding;
     const num = (x, d = 3) => x == null ? "-" : x.toFixed(d);
-    panel.innerHTML = `<div class="row"><b>${c.name}</b> · model ${c.model.variant}${c.model.what_if ? " (what-if)" : ""} ·
-      forward acceleration: RMSE ${num(o.rmse, 4)} m/s², r ${num(o.correlation)}, peak ratio ${num(o.peak_ratio, 2)},
-      trough ratio ${num(o.trough_ratio, 2)} · ${c.segments.length} gait segment(s)
-      <button class="small" id="whatif">what if: extended</button><button class="small" id="compare-csv">csv</button>
-      <button class="small" id="compare-close">close</button></div><div id="fold" style="height:210px"></div>`;
+    const line = (label, r) => `${label}: RMSE ${num(r.rmse, 4)} m/s², r ${num(r.correlation)}, peak ratio ${num(r.peak_ratio, 2)}, trough ratio ${num(r.trough_ratio, 2)}`;
+    panel.innerHTML = `<div class="row"><b>${c.name}</b> · forward acceleration · ${c.segments.length} gait segment(s) ·
+      ${line("model " + c.model.variant, o)}${wi ? " · " + line("what-if " + wi.data.model.variant, wi.data.overall) : ""}
+      <button class="small" id="whatif">${whatIf ? "recorded only" : "what if: extended"}</button>
+      <button class="small" id="compare-csv">csv</button><button class="small" id="compare-close">close</button></div>
+      <div class="row" style="height:210px"><div id="fold" style="flex:1;height:100%"></div><div id="overview" style="flex:1.4;height:100%"></div></div>`;
     $("compare-close").onclick = () => { panel.hidden = true; };
-    $("whatif").onclick = () => this.compare(id, true);
+    $("whatif").onclick = () => this.compare(id, !whatIf);
     $("compare-csv").onclick = () => download(`/api/sessions/${id}/export?format=csv&table=comparison`);
-    if (!f) return;
-    const band = (mean, std, name, color) => [
-      { x: f.phase, y: mean.map((m, i) => m == null ? null : m + std[i]), mode: "lines", line: { width: 0 }, showlegend: false, hoverinfo: "skip" },
-      { x: f.phase, y: mean.map((m, i) => m == null ? null : m - std[i]), mode: "lines", line: { width: 0 }, fill: "tonexty",
-        fillcolor: color + "33", showlegend: false, hoverinfo: "skip" },
-      { x: f.phase, y: mean, mode: "lines", name, line: { color, width: 2 } }];
-    const traces = [...band(f.mean_0, f.std_0, "measured", "#1f77b4"), ...band(f.mean_1, f.std_1, c.model.what_if ? "what-if" : "predicted", "#ff7f0e")];
-    Plotly.newPlot("fold", traces, { margin: { l: 46, r: 10, t: 24, b: 30 },
-      title: { text: `stroke-phase folding, ${fmtTime(f.start_s)}–${fmtTime(f.end_s)}: mean ± sd`, font: { size: 12 } },
-      xaxis: { title: { text: "phase of the fin beat" } }, yaxis: { title: { text: "m/s²" } } }, { displaylogo: false, responsive: true });
+    const cfg = { displaylogo: false, responsive: true };
+    const margin = { l: 46, r: 10, t: 24, b: 30 };
+    if (f) {
+      const band = (mean, std, name, color) => [
+        { x: f.phase, y: mean.map((m, i) => m == null ? null : m + std[i]), mode: "lines", line: { width: 0 }, showlegend: false, hoverinfo: "skip" },
+        { x: f.phase, y: mean.map((m, i) => m == null ? null : m - std[i]), mode: "lines", line: { width: 0 }, fill: "tonexty",
+          fillcolor: color + "33", showlegend: false, hoverinfo: "skip" },
+        { x: f.phase, y: mean, mode: "lines", name, line: { color, width: 2 } }];
+      const traces = [...band(f.mean_0, f.std_0, "measured", "#1f77b4"), ...band(f.mean_1, f.std_1, "predicted", "#ff7f0e")];
+      const wf = wi && wi.data.folding;
+      if (wf) traces.push({ x: wf.phase, y: wf.mean_1, mode: "lines", name: `what-if (${wi.data.model.variant})`, line: { color: "#2ca02c", width: 2, dash: "dot" } });
+      Plotly.newPlot("fold", traces, { margin, title: { text: `phase folding, ${fmtTime(f.start_s)}–${fmtTime(f.end_s)}: mean ± sd`, font: { size: 12 } },
+        xaxis: { title: { text: "phase of the fin beat" } }, yaxis: { title: { text: "m/s²" } }, legend: { font: { size: 10 } } }, cfg);
+    }
+    // the session in time: the IMU, the model (recorded, and what-if), and each video track
+    const traces = [];
+    if (data.ok && data.data.t_s.length) {
+      const d = data.data, mid = ch => d.channels[ch].min.map((v, i) => v == null ? null : (v + d.channels[ch].max[i]) / 2);
+      traces.push({ x: d.t_s, y: mid("ax"), name: "IMU", mode: "lines", line: { color: "#1f77b4", width: 1 } });
+      traces.push({ x: d.t_s, y: mid("p_ax"), name: "model", mode: "lines", line: { color: "#ff7f0e", width: 1 } });
+    }
+    if (wi && wi.data.what_if) {
+      const w = wi.data.what_if;
+      traces.push({ x: w.t_s, y: w.pred_ax.min.map((v, i) => v == null ? null : (v + w.pred_ax.max[i]) / 2), name: "what-if",
+                    mode: "lines", line: { color: "#2ca02c", width: 1, dash: "dot" } });
+    }
+    for (const t of (info.ok ? info.data.tracks : [])) {
+      const tr = await api("GET", `/api/sessions/${id}/tracks/${t.id}`);
+      if (tr.ok) traces.push({ x: tr.data.points.t_s, y: tr.data.points.a_forward_m_s2, name: `video: ${t.name}`, mode: "lines",
+                               line: { color: "#9467bd", width: 1.5 } });
+    }
+    Plotly.newPlot("overview", traces, { margin, title: { text: "forward acceleration over the session", font: { size: 12 } },
+      xaxis: { title: { text: "session time (s)" } }, yaxis: { title: { text: "m/s²" } }, legend: { font: { size: 10 } } }, cfg);
   }
 
   onStatus(s) {
