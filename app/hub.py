@@ -109,6 +109,21 @@ class Subscriber:
             await self._wake.wait()
         return self.take(limit)
 
+    async def wait(self, timeout_s: float) -> None:
+        """Until a message is waiting or the subscriber is closed, or ``timeout_s`` passed.
+
+        For loops that must also flush on a clock (the recorder). Built on ``asyncio.timeout``,
+        not ``asyncio.wait_for``: on Python 3.11 ``wait_for`` swallows a cancellation that
+        arrives as the awaited thing completes, and a loop cancelled that way never ends."""
+        if self.pending or self.closed:
+            return
+        self._wake.clear()
+        try:
+            async with asyncio.timeout(timeout_s):
+                await self._wake.wait()
+        except TimeoutError:
+            pass
+
     async def get(self) -> Message:
         return (await self.get_batch(1))[0]
 

@@ -98,6 +98,11 @@ def test_record_replay_and_compare_from_the_dashboard(page_and_server):
     page.click("#record")
     page.wait_for_function("document.getElementById('session-list').textContent.includes('from the dashboard')",
                            timeout=10000)
+    try:                                               # the stop ended the recording
+        page.wait_for_selector("#session-list li button[title=replay]", timeout=10000)
+    except playwright_api.TimeoutError:
+        raise AssertionError("the session did not stop: " + page.inner_text("#recording")
+                             + "\n" + page.inner_html("#session-list")) from None
     page.click("#session-list li button[title=replay]")
     page.wait_for_function("!document.getElementById('timeline').hidden && "
                            "fintwinStats.lastSample && fintwinStats.lastSample.source === 'replay'", timeout=10000)

@@ -80,3 +80,41 @@ def test_type_filters():
     hub.publish(sample(1))
     hub.publish(Message({"type": "fins", "t_s": 0.0}))
     assert [m.type for m in only_fins.take()] == ["fins"]
+
+
+def test_a_wait_cancelled_as_a_message_arrives_ends_cancelled():
+    """The recorder and the replay stop their loops by cancelling or closing; a cancel that
+    lands in the same turn as a message (asyncio.wait_for on 3.11 loses it) must still end them."""
+    async def scenario():
+        hub = Hub()
+        sub = hub.subscribe("s")
+        task = asyncio.create_task(sub.wait(10.0))
+        await asyncio.sleep(0)                      # the task is waiting
+        hub.publish(sample(0))                      # wakes it ...
+        task.cancel()                               # ... and is cancelled in the same turn
+        try:
+            await task
+        except asyncio.CancelledError:
+            return "cancelled"
+        return "kept running"
+
+    assert asyncio.run(scenario()) == "cancelled"
+
+
+def test_wait_returns_on_a_message_on_close_and_on_its_timeout():
+    async def scenario():
+        hub = Hub()
+        sub = hub.subscribe("s")
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        await sub.wait(0.05)                        # nothing: the timeout
+        timed_out = loop.time() - t0 >= 0.05
+        loop.call_soon(hub.publish, sample(1))
+        await sub.wait(10.0)
+        got = sub.pending
+        sub.take()
+        loop.call_soon(sub.close)
+        await sub.wait(10.0)
+        return timed_out, got, sub.closed
+
+    assert asyncio.run(scenario()) == (True, 1, True)

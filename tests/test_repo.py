@@ -28,14 +28,11 @@ def test_no_third_party_or_minified_assets_in_static():
 
 def test_the_wheel_carries_the_dashboard(tmp_path):
     """A non-editable install (the Docker image) serves static/ from the package."""
-    import importlib.util
     import sys
     import zipfile
 
-    if importlib.util.find_spec("setuptools") is None:
-        import pytest
-        pytest.skip("setuptools is not installed here")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+    # Build as the Dockerfile does: pip fetches the build backend named in pyproject.toml.
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
                     "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True, timeout=300)
     (wheel,) = tmp_path.glob("fintwin-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())

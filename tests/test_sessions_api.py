@@ -147,7 +147,10 @@ def replayed(c, seconds_max=20.0, stop_after=None):
 
 def test_replay_order_speed_and_nothing_sent_to_the_robot(app_and_session):
     c, sid = app_and_session
-    out0 = c.get("/api/link").json()["bytes_out"]
+    def commands():                                # lines sent to the robot, keep-alive PINGs aside
+        return {k: n for k, n in c.get("/api/link").json()["sent"].items() if k != "PING"}
+
+    out0 = commands()
     durations = {}
     for speed in (1.0, 2.0):
         assert c.post("/api/replay", json={"session_id": sid, "speed": speed}).status_code == 200
@@ -156,7 +159,7 @@ def test_replay_order_speed_and_nothing_sent_to_the_robot(app_and_session):
         assert times == sorted(times) and len(got) > 400
         durations[speed] = got[-1][0] - got[0][0]
     assert durations[2.0] / durations[1.0] == pytest.approx(0.5, rel=0.05)
-    assert c.get("/api/link").json()["bytes_out"] == out0
+    assert commands() == out0 and out0["GAIT"] == 2 and out0["STOP"] == 1
     assert c.get("/api/health").json()["mode"] == "replay"
     assert c.post("/api/replay/stop").status_code == 200
     assert c.get("/api/health").json()["mode"] == "live"

@@ -12,7 +12,9 @@ from app.session import compare as cmp
 from app.session import export, tracker
 from app.session.schema import VERSION
 from app.session.store import BadInput, Conflict, NotFound, Store, StoreError
-from sessions_fixture import GAIT, meas_ax, pred_ax, record
+from app.hub import Hub, Message
+from app.session.recorder import Recorder
+from sessions_fixture import GAIT, meas_ax, pred_ax, record, sample
 
 
 @pytest.fixture
@@ -185,3 +187,27 @@ def test_unknown_sessions_and_recording_sessions(store):
     sid = store.create("live", "", "sim://", None, {"variant": "paper"})
     with pytest.raises(Conflict):
         store.delete(sid)
+
+
+def test_stop_pressed_as_a_sample_arrives_ends_the_recording_with_every_sample(store):
+    """The stop lands in the same turn as a sample's wake-up: the recording must still end
+    (with asyncio.wait_for on 3.11 it never did, and the dashboard's stop did nothing) and
+    every sample published before the stop is in the session."""
+    import asyncio
+
+    async def run():
+        hub = Hub()
+        rec = Recorder(store, hub)
+        for attempt in range(3):
+            sid = await rec.start(f"stop {attempt}", "", "sim://", None, {"variant": "paper", "flags": {}, "params": {}})
+            for k in range(50):
+                hub.publish(Message(sample(k / 100)))
+            await asyncio.sleep(0.05)                 # the collector has taken them and waits again
+            hub.publish(Message(sample(0.5)))         # a sample wakes it ...
+            stopping = asyncio.create_task(rec.stop())  # ... and stop runs in the same turn
+            async with asyncio.timeout(20):
+                await stopping
+            assert store.get(sid)["samples"] == 51, attempt
+            assert store.get(sid)["state"] == "done"
+
+    asyncio.run(run())

@@ -500,4 +500,4 @@ class Link:
             port.write(line)
             self._last_sent_wall = time.monotonic()
             self._last_sent_robot = self.robot_t_s
-        self.stats.count_out(len(line))
+        self.stats.count_out(line)

@@ -26,6 +26,7 @@ class LinkStats:
     bytes_in: int = 0
     bytes_out: int = 0
     lines_out: int = 0
+    sent: dict[str, int] = field(default_factory=dict)     # lines written, by command (GAIT, PING, ...)
     rtt_last_ms: float | None = None
     rtt_ewma_ms: float | None = None
     rtt_max_ms: float | None = None
@@ -49,10 +50,12 @@ class LinkStats:
             if not self._snaps or now - self._snaps[-1].t >= 0.25:
                 self._snaps.append(_Snapshot(now, self.bytes_in, dict(self.valid)))
 
-    def count_out(self, nbytes: int) -> None:
+    def count_out(self, line: bytes) -> None:
+        kind = line[1:].split(b",", 1)[0].split(b"*", 1)[0].decode("ascii", "replace")
         with self._lock:
-            self.bytes_out += nbytes
+            self.bytes_out += len(line)
             self.lines_out += 1
+            self.sent[kind] = self.sent.get(kind, 0) + 1
 
     def round_trip(self, seconds: float) -> None:
         ms = seconds * 1000.0
@@ -88,6 +91,7 @@ class LinkStats:
                 "bytes_in": self.bytes_in,
                 "bytes_out": self.bytes_out,
                 "lines_out": self.lines_out,
+                "sent": dict(self.sent),
                 "rtt_ms": None if self.rtt_last_ms is None else round(self.rtt_last_ms, 2),
                 "rtt_ewma_ms": None if self.rtt_ewma_ms is None else round(self.rtt_ewma_ms, 2),
                 "rtt_max_ms": None if self.rtt_max_ms is None else round(self.rtt_max_ms, 2),

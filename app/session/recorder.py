@@ -94,9 +94,10 @@ class Recorder:
         sid = self.session_id
         if sid is None:
             return None
-        self._task.cancel()
-        await asyncio.gather(self._task, return_exceptions=True)
-        self._sub.close()
+        self._sub.close()                      # the collector drains what is waiting and returns
+        (failed,) = await asyncio.gather(self._task, return_exceptions=True)
+        if isinstance(failed, BaseException):
+            log.error("recording session %s: the collector failed: %r", sid, failed)
         await asyncio.to_thread(self._q.put, None)
         await asyncio.to_thread(self._thread.join)
         self.session_id = None
@@ -105,35 +106,31 @@ class Recorder:
 
     # --- the event loop's side ---------------------------------------------------------------
     async def _collect(self) -> None:
+        """Batch the subscriber's messages for the writer: every ``BATCH_S``, and once more,
+        with everything still waiting, when ``stop`` closes the subscriber. Stopping is by
+        closing, not by cancelling, so nothing taken from the queue is dropped on the way out."""
         loop = asyncio.get_running_loop()
+        sub = self._sub
         batch = _Batch()
         flush_at = loop.time() + BATCH_S
-        try:
-            while True:
-                wait = flush_at - loop.time()
-                if wait > 0:
-                    try:
-                        msgs = await asyncio.wait_for(self._sub.get_batch(), wait)
-                    except TimeoutError:
-                        msgs = []
-                    for m in msgs:
-                        self._add(m.data, batch)
-                if loop.time() >= flush_at:
-                    if batch:
-                        self._hand_over(batch)
-                        batch = _Batch()
-                    flush_at = loop.time() + BATCH_S
-        except asyncio.CancelledError:
-            for m in self._sub.take():
+        while not sub.closed:
+            await sub.wait(flush_at - loop.time())
+            for m in sub.take():
                 self._add(m.data, batch)
-            early, self._early = self._early, []
-            for e in early:                    # a session with no sample at all keeps its events
-                self._seq["event"] += 1
-                data = {k: v for k, v in e.items() if k not in ("type", "kind", "source", "wall_s")}
-                batch.events.append((self.session_id, self._seq["event"], e["wall_s"], 0.0, e["kind"], json.dumps(data)))
-            if batch:
-                self._hand_over(batch, block=True)
-            raise
+            if loop.time() >= flush_at:
+                if batch:
+                    self._hand_over(batch)
+                    batch = _Batch()
+                flush_at = loop.time() + BATCH_S
+        for m in sub.take():
+            self._add(m.data, batch)
+        early, self._early = self._early, []
+        for e in early:                        # a session with no sample at all keeps its events
+            self._seq["event"] += 1
+            data = {k: v for k, v in e.items() if k not in ("type", "kind", "source", "wall_s")}
+            batch.events.append((self.session_id, self._seq["event"], e["wall_s"], 0.0, e["kind"], json.dumps(data)))
+        if batch:
+            self._hand_over(batch, block=True)
 
     def _hand_over(self, batch: _Batch, block: bool = False) -> None:
         try:

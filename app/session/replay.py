@@ -197,8 +197,9 @@ class Replay:
                     wait = self._wall_until(due_s)
                     if wait > 0.002:
                         self._wake.clear()
-                        try:
-                            await asyncio.wait_for(self._wake.wait(), wait)
+                        try:                           # not wait_for: see Subscriber.wait
+                            async with asyncio.timeout(wait):
+                                await self._wake.wait()
                         except TimeoutError:
                             pass
                         continue                       # the speed may have changed: look again

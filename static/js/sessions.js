@@ -31,7 +31,9 @@ export class Sessions {
   fromScrub() { const r = this.replay; return (+$("replay-scrub").value / 1000) * (r.last_s - r.first_s); }
 
   async load() {
+    const gen = this.loadGen = (this.loadGen || 0) + 1;   // only the latest answer is drawn
     const res = await api("GET", "/api/sessions");
+    if (gen !== this.loadGen) return;
     if (!res.ok) { $("session-list").innerHTML = `<li class="note">${errorText(res)}</li>`; return; }
     const ul = $("session-list"); ul.innerHTML = "";
     for (const s of res.data.sessions) {
