@@ -89,10 +89,11 @@ class Scene3D:
     def _build(self) -> None:
         gui = self.server.gui
         gui.configure_theme(control_layout="floating", control_width="small", show_logo=False, show_share_button=False)
-        gui.add_markdown("**fintwin** · blue: the predicted fish · orange wire: the attitude the IMU measures · "
-                         "red: predicted fin forces")
-        self.follow = gui.add_checkbox("follow the fish", initial_value=True)
-        gui.add_button("clear the trail").on_click(lambda _: self.trail.clear())
+        with gui.add_folder("legend and view", expand_by_default=False):   # folded: the fish stays visible
+            gui.add_markdown("blue: the predicted fish · orange wire: the attitude the IMU measures · "
+                             "red: predicted fin forces")
+            self.follow = gui.add_checkbox("follow the fish", initial_value=True)
+            gui.add_button("clear the trail").on_click(lambda _: self.trail.clear())
         s = self.server.scene
         p = self.params
         s.set_up_direction("+z")

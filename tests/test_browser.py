@@ -73,6 +73,11 @@ def test_the_3d_view_connects(page_and_server):
         assert time.monotonic() < deadline, "the viser view did not connect:\n" + "\n".join(logs[-20:])
         page.wait_for_timeout(200)
     page.wait_for_timeout(3000)      # let the scene draw a few frames for the picture
+    # headless Chromium renders WebGL in software and viser says so; not a picture for the docs
+    notice = page.frame_locator("#viser").locator(".mantine-Notification-root .mantine-CloseButton-root")
+    if notice.count():
+        notice.first.click()
+        page.wait_for_timeout(500)
     docs = Path(ROOT) / "docs"
     page.screenshot(path=str(docs / "dashboard.png"))
     assert page.evaluate("fintwinStats.fps") > 3        # a sanity bound; docs/benchmarks.md has the figure
