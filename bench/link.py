@@ -20,27 +20,8 @@ import tty
 from app.link.codec import Decoder, encode
 from app.link.link import Link
 from app.link.messages import Fin, Imu, Status
-from bench.common import best_of, report
+from bench.common import IMU_WRITER, best_of, report
 from model import Gait
-
-WRITER = r"""
-import os, sys, time
-fd, rate, seconds = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
-line = b"$IMU,%d,250,123,-456,9810,12,-34,5678*00\r\n"
-t0 = time.monotonic(); k = 0
-while True:
-    now = time.monotonic()
-    if now - t0 > seconds: break
-    due = int((now - t0) * rate)
-    while k < due:
-        k += 1
-        body = b"IMU,%d,250,123,-456,9810,12,-34,5678" % k
-        x = 0
-        for b in body: x ^= b
-        os.write(fd, b"$" + body + b"*%02X\r\n" % x)
-    time.sleep(0.0005)
-"""
-
 
 def cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
@@ -76,7 +57,7 @@ async def reader_share_1khz(seconds: float = 8.0) -> dict[str, float]:
 
     link = Link(f"serial://{path}?baud=921600", sink=sink)
     await link.start(require_open=True)
-    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(master), "1000", str(seconds + 1)],
+    writer = subprocess.Popen([sys.executable, "-c", IMU_WRITER, str(master), "1000", str(seconds + 1)],
                               pass_fds=(master,))
     await asyncio.sleep(1.0)
     c0, n0, t0 = cpu_s(), count, time.monotonic()

@@ -19,31 +19,10 @@ import time
 import tty
 from pathlib import Path
 
-from bench.common import report
+from bench.common import IMU_WRITER, report
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-
-WRITER = r"""
-import os, sys, time, json
-fd, rate, seconds, out = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-period_ms = 1000.0 / rate
-sent = []
-t0 = time.monotonic(); k = 0
-while True:
-    now = time.monotonic()
-    if now - t0 > seconds: break
-    due = int((now - t0) * rate)
-    while k < due:
-        k += 1
-        body = b"IMU,%d,-1,123,-456,9810,12,-34,5678" % int(round(k * period_ms))
-        x = 0
-        for b in body: x ^= b
-        os.write(fd, b"$" + body + b"*%02X\r\n" % x)
-        sent.append((k, time.monotonic_ns()))
-    time.sleep(0.0002)
-json.dump(sent, open(out, "w"))
-"""
 
 CLIENTS = r"""
 import asyncio, json, re, sys, time, websockets
@@ -83,7 +62,7 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0) -> dict[str, f
         cl = subprocess.Popen([sys.executable, "-c", CLIENTS, server.ws_url, str(clients), str(seconds + 2),
                                str(tmp / "recv.json")])
         time.sleep(1.0)
-        wr = subprocess.Popen([sys.executable, "-c", WRITER, str(master), str(rate), str(seconds),
+        wr = subprocess.Popen([sys.executable, "-c", IMU_WRITER, str(master), str(rate), str(seconds),
                                str(tmp / "sent.json")], pass_fds=(master,))
         wr.wait()
         cl.wait()

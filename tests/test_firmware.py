@@ -12,7 +12,7 @@ import pytest
 from app.link.codec import frame
 from app.link.link import CommandRejected, Link
 from app.link.messages import Ack, Fin, Hello, Imu, Status
-from chip import BUILD, FIRMWARE, Chip, build, needs_avr, wait_until
+from chip import BUILD, FIRMWARE, Chip, build, needs_avr
 from model import DEG, Gait, Servo, Servos
 from model.gait import kinematics
 

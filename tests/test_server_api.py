@@ -8,6 +8,7 @@ from fastapi.testclient import TestClient
 from app.config import Settings
 from app.link.sim.protocol_sim import robot_for
 from app.server import create_app
+from helpers import wait_for
 
 URL = "sim://?seed={seed}&noise=0&truth=model"
 
@@ -15,17 +16,6 @@ URL = "sim://?seed={seed}&noise=0&truth=model"
 def make(tmp_path, seed, **kw):
     settings = Settings(link_url=URL.format(seed=seed), data_dir=tmp_path, viser=False, **kw)
     return TestClient(create_app(settings))
-
-
-def wait(cond, timeout=10.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while True:
-        v = cond()
-        if v:
-            return v
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
 
 
 def robot(client):
@@ -36,7 +26,7 @@ def robot(client):
 def client(tmp_path, request):
     seed = 100 + abs(hash(request.node.name)) % 100000
     with make(tmp_path, seed) as c:
-        wait(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
+        wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         yield c
 
 
@@ -82,12 +72,12 @@ def test_invalid_gaits_are_422_naming_each_field_and_send_no_byte(client, body, 
 def test_pose_and_stop(client):
     r = client.post("/api/pose", json={"angles_deg": [0, 30, -45, 0, -30, -45]})
     assert r.status_code == 200, r.text
-    wait(lambda: robot(client).fw.state == "POSE", what="the pose")
+    wait_for(lambda: robot(client).fw.state == "POSE", what="the pose")
     bad = client.post("/api/pose", json={"angles_deg": [0, 120, 0, 0, 0, 0]})
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "angles_deg", 1]
     assert client.post("/api/pose", json={"angles_deg": [0, 0, 0]}).status_code == 422
     assert client.post("/api/stop").status_code == 200
-    wait(lambda: robot(client).fw.state == "IDLE", what="the stop")
+    wait_for(lambda: robot(client).fw.state == "IDLE", what="the stop")
 
 
 def test_control_is_exclusive_and_stop_works_for_everyone(client):
@@ -120,7 +110,7 @@ def test_put_link_switches_and_refuses_bad_urls(client):
     assert client.put("/api/link", json={"url": "bluetooth"}).status_code == 422
     r = client.put("/api/link", json={"url": URL.format(seed=4242)})
     assert r.status_code == 200
-    wait(lambda: client.get("/api/link").json()["url"].endswith("4242&noise=0&truth=model")
+    wait_for(lambda: client.get("/api/link").json()["url"].endswith("4242&noise=0&truth=model")
          and client.get("/api/link").json()["state"] == "up", what="the new link")
 
 

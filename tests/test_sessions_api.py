@@ -11,24 +11,14 @@ from fastapi.testclient import TestClient
 from app.config import Settings
 from app.server import create_app
 from app.session import tracker
-
-
-def wait(cond, timeout=15.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while True:
-        v = cond()
-        if v:
-            return v
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
+from helpers import wait_for
 
 
 @pytest.fixture(scope="module")
 def app_and_session(tmp_path_factory):
     settings = Settings(link_url="sim://?seed=71&noise=0&truth=model", data_dir=tmp_path_factory.mktemp("d"), viser=False)
     with TestClient(create_app(settings)) as c:
-        wait(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
+        wait_for(lambda: c.get("/api/link").json()["state"] == "up", 15.0, what="the link")
         assert c.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
         r = c.post("/api/sessions", json={"name": "tank run", "notes": "first"})
         assert r.status_code == 201 and r.json()["state"] == "recording"
