@@ -10,15 +10,8 @@ from app.link.codec import frame
 from app.link.messages import Ack, GaitCommand, Imu, PingCommand, StopCommand
 from app.link.url import LinkUrlError, parse
 from fakes import PtyRobot
+from helpers import until
 from model import DEG, Gait, Servo, Servos
-
-
-async def until(cond, timeout=10.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.01)
 
 
 def run(coro):

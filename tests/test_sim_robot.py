@@ -12,6 +12,7 @@ from app.link.messages import Ack, Fin, GaitCommand, Imu, PingCommand, PoseComma
 from app.link.sim.options import SimOptionError, SimOptions
 from app.link.sim.robot import SimRobot
 from app.link.sim.truth import ACCEL_LSB_M_S2
+from helpers import until
 from model import DEG, Gait
 
 GAIT_A = Gait()
@@ -160,14 +161,6 @@ def test_option_errors_are_clear():
                       ("sim://?colour=red", "no option 'colour'")]:
         with pytest.raises(SimOptionError, match=says):
             SimOptions.from_url(url)
-
-
-async def until(cond, timeout=10.0, what="condition"):
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.01)
 
 
 @pytest.mark.parametrize("url, rate", [("sim://?seed=21", 100.0), ("sim://?seed=22&imu=200&baud=115200", 200.0)])
