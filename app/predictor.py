@@ -14,7 +14,6 @@ from typing import Any
 
 from app.link.messages import Imu
 from model import FishParams, Gait
-from model._layout import OUT
 from model.params import DEG
 from model.stepper import Hold, Prediction, Stepper
 
@@ -65,11 +64,7 @@ class Predictor:
 
 def prediction_dict(p: Prediction) -> dict[str, Any]:
     """The ``pred`` object of a ``sample`` message (docs/api.md)."""
-    r = p.row
-
-    def g(name: str) -> float:
-        return float(r[OUT[name]])
-
+    g = p.__getitem__
     return {
         "accel_m_s2": list(p.accel_m_s2),
         "gyro_rad_s": list(p.gyro_rad_s),

@@ -112,54 +112,45 @@ class Twin:
             raise LinkError("no robot link is configured")
         return self.link
 
+    async def _send(self, name: str, send, client: str | None, **fields: Any) -> CommandResult:
+        """A command to the robot with its events: ``command`` first, then ``command_failed``
+        (and the LinkError raised) if it does not reach an OK ACK."""
+        link = self._require_link()
+        self.event("command", command=name, **fields, client=client)
+        try:
+            return await send(link)
+        except LinkError as exc:
+            self.event("command_failed", command=name, error=str(exc), client=client)
+            raise
+
+    def _acked(self, name: str, result: CommandResult, acked: dict[str, Any] | None, **fields: Any) -> None:
+        self.gait_info.update(acked=acked, t_effective_s=result.ack.t_s, seq=result.ack.seq)
+        self.event("ack", command=name, seq=result.ack.seq, t_effective_s=result.ack.t_s, **fields)
+        self.publish_status()
+
     async def set_gait(self, gait: Gait, client: str | None = None) -> CommandResult:
         self.control.check(client)
-        link = self._require_link()
-        self.event("command", command="GAIT", gait=gait.to_degrees(), client=client)
-        try:
-            result = await link.gait(gait)
-        except LinkError as exc:
-            self.event("command_failed", command="GAIT", error=str(exc), client=client)
-            raise
+        result = await self._send("GAIT", lambda link: link.gait(gait), client, gait=gait.to_degrees())
         self.predictor.gait_acked(gait, result.ack.t_s)
         self.gait = gait
-        self.gait_info.update(acked=gait.to_degrees(), t_effective_s=result.ack.t_s, seq=result.ack.seq)
-        self.event("ack", command="GAIT", seq=result.ack.seq, t_effective_s=result.ack.t_s,
-                   rtt_ms=round(result.rtt_s * 1000, 2), gait=gait.to_degrees())
-        self.publish_status()
+        self._acked("GAIT", result, gait.to_degrees(), rtt_ms=round(result.rtt_s * 1000, 2), gait=gait.to_degrees())
         return result
 
     async def set_pose(self, joint_angles_rad: tuple[float, ...], client: str | None = None) -> CommandResult:
         self.control.check(client)
-        link = self._require_link()
-        self.event("command", command="POSE", joint_angles_deg=[a / DEG for a in joint_angles_rad], client=client)
-        try:
-            result = await link.pose(joint_angles_rad)
-        except LinkError as exc:
-            self.event("command_failed", command="POSE", error=str(exc), client=client)
-            raise
+        degrees = [a / DEG for a in joint_angles_rad]
+        result = await self._send("POSE", lambda link: link.pose(joint_angles_rad), client, joint_angles_deg=degrees)
         self.predictor.hold_acked(tuple(joint_angles_rad), result.ack.t_s)
         self.gait = None
-        self.gait_info.update(acked=None, t_effective_s=result.ack.t_s, seq=result.ack.seq)
-        self.event("ack", command="POSE", seq=result.ack.seq, t_effective_s=result.ack.t_s,
-                   joint_angles_deg=[a / DEG for a in joint_angles_rad])
-        self.publish_status()
+        self._acked("POSE", result, None, joint_angles_deg=degrees)
         return result
 
     async def stop_fins(self, client: str | None = None) -> CommandResult:
         """STOP: anyone may, always."""
-        link = self._require_link()
-        self.event("command", command="STOP", client=client)
-        try:
-            result = await link.stop_fins()
-        except LinkError as exc:
-            self.event("command_failed", command="STOP", error=str(exc), client=client)
-            raise
+        result = await self._send("STOP", lambda link: link.stop_fins(), client)
         self.predictor.hold_acked(Hold.neutral().joint_angles_rad, result.ack.t_s)
         self.gait = None
-        self.gait_info.update(acked=None, t_effective_s=result.ack.t_s, seq=result.ack.seq)
-        self.event("ack", command="STOP", seq=result.ack.seq, t_effective_s=result.ack.t_s)
-        self.publish_status()
+        self._acked("STOP", result, None)
         return result
 
     def set_params(self, params: FishParams, client: str | None = None) -> None:
@@ -176,6 +167,10 @@ class Twin:
         return {"variant": self.params.variant_name, "flags": self.params.options.flags(),
                 "params": to_dict(self.params)}
 
+    @property
+    def uptime_s(self) -> float:
+        return round(time.time() - self.started_wall, 1)
+
     def status(self) -> dict[str, Any]:
         link = None if self.link is None else self.link.status()
         return {
@@ -188,7 +183,7 @@ class Twin:
             "recording": None if self.recorder is None else self.recorder.status(),
             "replay": None if self.replay is None else self.replay.status(),
             "clients": sum(1 for s in self.hub.subscribers if s.name.startswith("ws:")),
-            "uptime_s": round(time.time() - self.started_wall, 1),
+            "uptime_s": self.uptime_s,
         }
 
     def set_mode(self, mode: str) -> None:
@@ -197,20 +192,19 @@ class Twin:
         self.event("mode", mode=mode)
         self.publish_status()
 
-    def session_started(self, session_id: int, name: str) -> None:
-        """The first event of a session: what the fins were doing when it began."""
+    async def start_recording(self, name: str, notes: str) -> int:
+        """A new session of the live stream, with where it came from (link, robot, model);
+        its first event says what the fins were doing. Conflict if one is recording."""
+        link = self.link
+        sid = await self.recorder.start(name, notes, "" if link is None else link.url.raw,
+                                        None if link is None or link.hello is None else link.hello._asdict(),
+                                        self.model_info())
         info = self.gait_info
-        self.event("session", state="recording", session_id=session_id, name=name,
+        self.event("session", state="recording", session_id=sid, name=name,
                    gait=info.get("acked") if self.gait is not None else None,
                    t_effective_s=info.get("t_effective_s"))
         self.publish_status()
-
-    def session_meta(self) -> dict[str, Any]:
-        """What a new session records about where it came from."""
-        link = self.link
-        return {"link_url": "" if link is None else link.url.raw,
-                "hello": None if link is None or link.hello is None else link.hello._asdict(),
-                "model": self.model_info()}
+        return sid
 
     def publish_status(self) -> None:
         self.hub.publish(Message(self.status(), kind="state", key="status"))

@@ -17,8 +17,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from bench.common import report
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))

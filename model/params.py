@@ -341,6 +341,17 @@ class FishParams:
     def variant(cls, name: str, **kw: Any) -> FishParams:
         return cls(options=Options.named(name), **kw)
 
+    @classmethod
+    def variant_with(cls, name: str, overrides: dict[str, Any]) -> FishParams:
+        """The variant ``name`` with some fields changed, ``{"fin": {"pivot_to_tip_m": 0.12}}``;
+        ParameterError names the dotted path of a bad section or field."""
+        data = to_dict(cls.variant(name))
+        for section, values in overrides.items():
+            if section not in data or not isinstance(values, dict):
+                raise ParameterError(f"FishParams.{section}", values, f"must be one of {', '.join(data)} with fields")
+            data[section].update(values)
+        return from_dict(cls, data)
+
     @property
     def variant_name(self) -> VariantName:
         return self.options.name

@@ -1,7 +1,6 @@
 """The simulated robot behaves as DESIGN.md's firmware does, and as a real link would."""
 
 import asyncio
-import math
 import time
 
 import pytest

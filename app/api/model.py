@@ -10,7 +10,6 @@ from app.api.schemas import ModelIn
 from app.control import ControlHeld
 from app.twin import Twin
 from model import FishParams, ParameterError
-from model.params import to_dict
 
 router = APIRouter(prefix="/api", tags=["model"], dependencies=[Authorized])
 
@@ -25,13 +24,7 @@ def get_model(twin: Twin = Depends(get_twin)) -> dict:
 def put_model(body: ModelIn, twin: Twin = Depends(get_twin), client: str | None = Depends(client_id)) -> dict:
     """Change the prediction's variant and parameters; the live stepper keeps its state."""
     try:
-        data = to_dict(FishParams.variant(body.variant))
-        for section, values in body.params.items():
-            if not isinstance(values, dict) or section not in data:
-                raise ParameterError(f"FishParams.{section}", values, f"must be one of {', '.join(data)} with fields")
-            data[section].update(values)
-        params = FishParams.from_dict(data)
-        twin.set_params(params, client)
+        twin.set_params(FishParams.variant_with(body.variant, body.params), client)
     except (ParameterError, ControlHeld) as exc:
         raise http_error(exc) from None
     return twin.model_info()

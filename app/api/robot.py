@@ -25,7 +25,7 @@ router = APIRouter(prefix="/api")
 def health(twin: Twin = Depends(get_twin)) -> dict:
     """Is the server up, and the robot link."""
     return {"status": "ok", "version": __version__, "link": None if twin.link is None else twin.link.state,
-            "mode": twin.mode, "uptime_s": twin.status()["uptime_s"]}
+            "mode": twin.mode, "uptime_s": twin.uptime_s}
 
 
 @router.get("/link", tags=["link"], dependencies=[Authorized])

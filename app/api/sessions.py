@@ -6,16 +6,16 @@ import asyncio
 import math
 from typing import Any
 
-from fastapi import APIRouter, Depends, File, Form, HTTPException, Query, Request, UploadFile
+from fastapi import APIRouter, File, Form, HTTPException, Query, Request, UploadFile
 from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import Authorized
+from app.api.errors import http_error
 from app.session import compare as cmp
 from app.session import export, tracker
 from app.session.store import StoreError
 from model import FishParams, ParameterError
-from model.params import to_dict
 
 router = APIRouter(prefix="/api", dependencies=[Authorized])
 
@@ -58,10 +58,7 @@ def _err(exc: Exception) -> HTTPException:
         return HTTPException(exc.status, detail={"msg": str(exc)})
     if isinstance(exc, tracker.TrackError):
         return HTTPException(exc.status, detail={"msg": str(exc)})
-    if isinstance(exc, ParameterError):
-        return HTTPException(422, detail=[{"type": "value_error", "loc": ["body", "params", *exc.field.split(".")[1:]],
-                                           "msg": exc.allowed, "input": exc.value}])
-    raise exc
+    return http_error(exc)
 
 
 def _state(request: Request):
@@ -73,12 +70,10 @@ def _state(request: Request):
 async def start_session(body: SessionIn, request: Request) -> dict:
     """Start recording the live stream as a new session (409 if one is recording)."""
     st = _state(request)
-    meta = st.twin.session_meta()
     try:
-        sid = await st.recorder.start(body.name or "session", body.notes, meta["link_url"], meta["hello"], meta["model"])
+        sid = await st.twin.start_recording(body.name or "session", body.notes)
     except StoreError as exc:
         raise _err(exc) from None
-    st.twin.session_started(sid, body.name)
     return st.store.get(sid)
 
 
@@ -192,12 +187,7 @@ def what_if(session_id: int, body: WhatIfIn, request: Request,
     its comparison, and its forward acceleration decimated like /data (``what_if``)."""
     store = _state(request).store
     try:
-        data = to_dict(FishParams.variant(body.variant))
-        for section, values in body.params.items():
-            if section not in data or not isinstance(values, dict):
-                raise ParameterError(f"FishParams.{section}", values, f"must be one of {', '.join(data)}")
-            data[section].update(values)
-        params = FishParams.from_dict(data)
+        params = FishParams.variant_with(body.variant, body.params)
         result = cmp.compare(store, session_id, params)
     except (StoreError, ParameterError) as exc:
         raise _err(exc) from None

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from typing import Any, NoReturn
 
 from model import DEG, FishParams, Gait, ParameterError
-from model.params import from_dict, to_dict
 
 
 class CliError(Exception):
@@ -65,20 +65,21 @@ def gait_from_args(args: argparse.Namespace) -> Gait:
 
 
 def params_from_args(args: argparse.Namespace, **numerics: Any) -> FishParams:
-    data = to_dict(FishParams.variant(args.variant))
+    sections = [f.name for f in dataclasses.fields(FishParams)]
+    overrides: dict[str, dict[str, Any]] = {}
     for item in args.set:
         key, sep, raw = item.partition("=")
         parts = key.strip().split(".")
-        if not sep or len(parts) != 2 or parts[0] not in data:
+        if not sep or len(parts) != 2 or parts[0] not in sections:
             raise CliError(f"--set {item!r}: write SECTION.FIELD=VALUE with SECTION one of "
-                           f"{', '.join(data)}")
+                           f"{', '.join(sections)}")
         try:
             value = json.loads(raw)
         except json.JSONDecodeError:
             value = raw
-        data[parts[0]][parts[1]] = value
-    data["numerics"].update({k: v for k, v in numerics.items() if v is not None})
-    return from_dict(FishParams, data)
+        overrides.setdefault(parts[0], {})[parts[1]] = value
+    overrides.setdefault("numerics", {}).update({k: v for k, v in numerics.items() if v is not None})
+    return FishParams.variant_with(args.variant, overrides)
 
 
 def explain(exc: ParameterError) -> str:

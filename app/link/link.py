@@ -30,7 +30,7 @@ from serial import SerialException
 from app.link.codec import Decoder, EncodeError, encode
 from app.link.csvcodec import CsvDecoder
 from app.link.messages import (
-    Ack, Command, GaitCommand, Hello, HelloRequest, Imu, Message, PingCommand, PoseCommand, Status, StopCommand,
+    Ack, Command, GaitCommand, Hello, HelloRequest, Imu, PingCommand, PoseCommand, Status, StopCommand,
 )
 from app.link.stats import LinkStats
 from app.link.transport import open_port
@@ -363,8 +363,7 @@ class Link:
 
     def _received(self, data: bytes) -> None:
         if self._on_bytes is not None:
-            raw = data
-            self._emit_raw(raw)
+            self._emit_raw(data)
         dec = self._decoder
         msgs = dec.feed(data)
         self.stats.count_in(dec.bytes_in, dec.valid, dec.rejected, bool(msgs))

@@ -17,7 +17,7 @@ import numpy as np
 
 from app.link.messages import Imu
 from app.predictor import Predictor
-from app.session.store import Store, bucketize
+from app.session.store import Store, bucketize, clean_floats, took_effect_s
 from model import FishParams, Gait
 from model.params import DEG
 from model.stepper import Hold
@@ -71,8 +71,7 @@ def segments(events: list[dict[str, Any]], end_s: float) -> list[dict[str, Any]]
         if e["kind"] == "session" and e.get("gait"):                 # the gait running at the start
             cuts.append((e["sess_s"], "GAIT", e["gait"]))
         elif e["kind"] == "ack" and e.get("command") in ("GAIT", "STOP", "POSE"):
-            at = e["sess_s"] + (e.get("t_effective_s", e.get("t_s", 0.0)) - e.get("t_s", 0.0))
-            cuts.append((max(at, e["sess_s"]), e["command"], e.get("gait")))
+            cuts.append((max(took_effect_s(e["sess_s"], e), e["sess_s"]), e["command"], e.get("gait")))
     cuts.sort(key=lambda c: c[0])
     out = []
     for i, (at, cmd, gait) in enumerate(cuts):
@@ -153,5 +152,5 @@ def decimated(store: Store, session_id: int, pred: np.ndarray, max_points: int =
         b = bucketize(rows, t[0], max((t[-1] - t[0]) / n, 1e-9), n)
     else:
         b = np.column_stack([t, t, pred, pred])
-    clean = lambda x: [None if not math.isfinite(v) else round(float(v), 6) for v in x]  # noqa: E731
-    return {"t_s": clean((b[:, 0] + b[:, 1]) / 2), "pred_ax": {"min": clean(b[:, 2]), "max": clean(b[:, 3])}}
+    return {"t_s": clean_floats((b[:, 0] + b[:, 1]) / 2),
+            "pred_ax": {"min": clean_floats(b[:, 2]), "max": clean_floats(b[:, 3])}}

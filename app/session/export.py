@@ -10,17 +10,17 @@ from typing import Any
 
 import numpy as np
 
-from app.session.schema import MEAS
+from app.session.schema import SUMMARY_CHANNELS
 from app.session.store import Store, unpack_extra
 
-SAMPLE_COLS = ("t_s", "sess_s", "phase", *MEAS, "p_ax", "p_ay", "p_az", "p_gx", "p_gy", "p_gz",
-               "p_thrust", "p_speed", "p_x", "p_y", "p_heading", "p_qs_accel")
+SAMPLE_COLS = ("t_s", "sess_s", *SUMMARY_CHANNELS)     # the chart channels: phase, IMU, prediction
 CSV_HEADER = ("t_s", "session_s", "phase",
               "meas_ax_m_s2", "meas_ay_m_s2", "meas_az_m_s2", "meas_gx_rad_s", "meas_gy_rad_s", "meas_gz_rad_s",
               "pred_ax_m_s2", "pred_ay_m_s2", "pred_az_m_s2", "pred_gx_rad_s", "pred_gy_rad_s", "pred_gz_rad_s",
               "pred_thrust_N", "pred_speed_m_s", "pred_x_m", "pred_y_m", "pred_heading_rad",
               "pred_quasi_static_accel_m_s2",
               "fin_l1_deg", "fin_l2_deg", "fin_l3_deg", "fin_r1_deg", "fin_r2_deg", "fin_r3_deg")
+assert len(CSV_HEADER) == len(SAMPLE_COLS) + 6, "CSV_HEADER names every exported column"
 CHUNK = 20_000
 
 
@@ -110,8 +110,7 @@ def mcap_bytes(store: Store, session_id: int, comparison: dict[str, Any] | None 
         ns = t0_ns + int(max(0.0, sess_s - first) * 1e9)
         w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=json.dumps(msg).encode())
 
-    cols = ("sess_s", "t_s", "phase", *MEAS, "p_ax", "p_ay", "p_az", "p_gx", "p_gy", "p_gz", "p_thrust", "p_speed",
-            "p_x", "p_y", "p_heading", "p_qs_accel", "p_extra")
+    cols = ("sess_s", "t_s", *SUMMARY_CHANNELS, "p_extra")
     for rows in store.samples(session_id, cols):
         for r in rows:
             put("/imu/measured", r[0], {"t_s": r[0], "robot_t_s": r[1], "phase": r[2], "accel_m_s2": list(r[3:6]),

@@ -19,14 +19,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from app.hub import Hub
-from app.session.schema import PRED
+from app.session.schema import PRED, PRED_KEYS
 from app.session.store import Conflict, Store, pack_extra
 
 log = logging.getLogger("fintwin.recorder")
 BATCH_S = 0.2
 QUEUE = 100_000            # messages the recorder's subscription holds (minutes at 100 Hz)
-PRED_KEYS = ("thrust_N", "speed_m_s", "u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "heading_rad", "phase",
-             "quasi_static_accel_m_s2")
 _NONE_PRED = (None,) * len(PRED)
 
 
@@ -201,9 +199,6 @@ async def record_on_connect(recorder: Recorder, hub: Hub, twin) -> None:
             for m in await sub.get_batch():
                 d = m.data
                 if d.get("kind") == "link" and d.get("state") == "up" and not recorder.recording:
-                    name = time.strftime("run %Y-%m-%d %H:%M:%S")
-                    m = twin.session_meta()
-                    sid = await recorder.start(name, "recorded on connect", m["link_url"], m["hello"], m["model"])
-                    twin.session_started(sid, name)
+                    await twin.start_recording(time.strftime("run %Y-%m-%d %H:%M:%S"), "recorded on connect")
     finally:
         sub.close()

@@ -15,7 +15,7 @@ import time
 from typing import Any
 
 from app.hub import Hub, Message
-from app.session.schema import MEAS, PRED
+from app.session.schema import MEAS, PRED, PRED_KEYS
 from app.session.store import BadInput, Conflict, Store, unpack_extra
 
 COLUMNS = ("sess_s", "t_s", "phase", *MEAS, *PRED, "p_extra")
@@ -31,9 +31,8 @@ def sample_message(row: tuple) -> dict[str, Any]:
     if p[0] is not None:
         extra = unpack_extra(row[-1])
         fins_deg, forces = extra if extra else ([0.0] * 6, [[0.0, 0.0], [0.0, 0.0]])
-        pred = {"accel_m_s2": list(p[0:3]), "gyro_rad_s": list(p[3:6]), "thrust_N": p[6], "speed_m_s": p[7],
-                "u_m_s": p[8], "v_m_s": p[9], "r_rad_s": p[10], "x_m": p[11], "y_m": p[12], "heading_rad": p[13],
-                "phase": p[14], "quasi_static_accel_m_s2": p[15], "fins_deg": fins_deg, "fin_force_N": forces}
+        pred = {"accel_m_s2": list(p[0:3]), "gyro_rad_s": list(p[3:6]), **dict(zip(PRED_KEYS, p[6:], strict=True)),
+                "fins_deg": fins_deg, "fin_force_N": forces}
     return {"type": "sample", "t_s": sess_s, "robot_t_s": t_s, "source": "replay", "phase": phase,
             "meas": {"accel_m_s2": list(meas[0:3]), "gyro_rad_s": list(meas[3:6])}, "pred": pred}
 

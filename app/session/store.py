@@ -48,6 +48,14 @@ def pack_extra(pred: dict[str, Any]) -> bytes:
     return EXTRA.pack(*pred["fins_deg"], f[0][0], f[0][1], f[1][0], f[1][1])
 
 
+def took_effect_s(sess_s: float, ack: dict[str, Any]) -> float:
+    """The session time at which an acked command took effect: the ACK names a robot time
+    (the next cycle boundary), ``t_s`` is the robot time the event was recorded at."""
+    if "t_s" not in ack:
+        return sess_s
+    return sess_s + (ack.get("t_effective_s", ack["t_s"]) - ack["t_s"])
+
+
 def unpack_extra(blob: bytes | None) -> tuple[list[float], list[list[float]]] | None:
     if not blob:
         return None
@@ -220,7 +228,7 @@ class Store:
             if sess_s is None:
                 continue
             if kind == "ack" and e.get("command") in ("GAIT", "STOP", "POSE"):
-                at = sess_s + (e.get("t_effective_s", e.get("t_s", 0.0)) - e.get("t_s", 0.0)) if "t_s" in e else sess_s
+                at = took_effect_s(sess_s, e)
                 label = e["command"].lower()
                 if e["command"] == "GAIT" and e.get("gait"):
                     g = e["gait"]
@@ -329,13 +337,18 @@ class Store:
             return out
 
 
-def bucketize(a: np.ndarray, t0: float, width: float, buckets: int | None = None) -> np.ndarray:
-    """Rows (t, channels...) -> per bucket: t_min, t_max, min of each channel, max of each.
-    With ``buckets``, a row at the range's very end joins the last bucket."""
-    idx = np.floor((a[:, 0] - t0) / width).astype(np.int64)
+def _bucket_starts(t: np.ndarray, t0: float, width: float, buckets: int | None) -> np.ndarray:
+    """Where each bucket of ``width`` from ``t0`` begins in the sorted times ``t``; with
+    ``buckets``, a time at the range's very end joins the last bucket."""
+    idx = np.floor((t - t0) / width).astype(np.int64)
     if buckets is not None:
         idx = np.minimum(idx, buckets - 1)
-    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    return np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+
+
+def bucketize(a: np.ndarray, t0: float, width: float, buckets: int | None = None) -> np.ndarray:
+    """Rows (t, channels...) -> per bucket: t_min, t_max, min of each channel, max of each."""
+    starts = _bucket_starts(a[:, 0], t0, width, buckets)
     vals = a[:, 1:]
     with np.errstate(invalid="ignore"):
         mins = np.fmin.reduceat(vals, starts, axis=0)
@@ -350,29 +363,27 @@ def merge_buckets(s: np.ndarray, t0: float, width: float, buckets: int | None = 
     if len(s) == 0:
         return s
     n = (s.shape[1] - 2) // 2
-    idx = np.floor((s[:, 0] - t0) / width).astype(np.int64)
-    if buckets is not None:
-        idx = np.minimum(idx, buckets - 1)
-    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    starts = _bucket_starts(s[:, 0], t0, width, buckets)
     with np.errstate(invalid="ignore"):
         mins = np.fmin.reduceat(s[:, 2:2 + n], starts, axis=0)
         maxs = np.fmax.reduceat(s[:, 2 + n:], starts, axis=0)
     return np.column_stack([s[starts, 0], np.maximum.reduceat(s[:, 1], starts), mins, maxs])
 
 
-def _clean(x: np.ndarray) -> list[float | None]:
+def clean_floats(x: np.ndarray) -> list[float | None]:
+    """JSON-ready: rounded to 1e-6, NaN and infinities as None."""
     return [None if not math.isfinite(v) else round(float(v), 6) for v in x]
 
 
 def _windowed(data: np.ndarray, width: float, resolution: str) -> dict[str, Any]:
     n = len(SUMMARY_CHANNELS)
     t = (data[:, 0] + data[:, 1]) / 2 if len(data) else np.zeros(0)
-    channels = {ch: {"min": _clean(data[:, 2 + i]), "max": _clean(data[:, 2 + n + i])}
+    channels = {ch: {"min": clean_floats(data[:, 2 + i]), "max": clean_floats(data[:, 2 + n + i])}
                 for i, ch in enumerate(SUMMARY_CHANNELS)}
-    return {"t_s": _clean(t), "bucket_s": round(width, 6), "resolution": resolution, "channels": channels}
+    return {"t_s": clean_floats(t), "bucket_s": round(width, 6), "resolution": resolution, "channels": channels}
 
 
 def _raw(a: np.ndarray) -> dict[str, Any]:
-    channels = {ch: {"min": _clean(a[:, 1 + i]), "max": _clean(a[:, 1 + i])} for i, ch in enumerate(SUMMARY_CHANNELS)}
-    return {"t_s": _clean(a[:, 0]), "bucket_s": None, "resolution": "raw", "channels": channels}
+    channels = {ch: {"min": clean_floats(a[:, 1 + i]), "max": clean_floats(a[:, 1 + i])} for i, ch in enumerate(SUMMARY_CHANNELS)}
+    return {"t_s": clean_floats(a[:, 0]), "bucket_s": None, "resolution": "raw", "channels": channels}
 

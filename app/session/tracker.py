@@ -56,10 +56,7 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
-        try:
-            text = data.decode("latin-1")
-        except UnicodeDecodeError:
-            raise TrackError(f"{filename} is not text", 415) from None
+        text = data.decode("latin-1")          # Tracker on Windows; every byte is a latin-1 character
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if not lines:
         raise TrackError(f"{filename} is empty")
@@ -149,14 +146,9 @@ def derive(track: Track, window_s: float = 0.25, polyorder: int = 3) -> np.ndarr
 
 
 def _fill(v: np.ndarray, default: float) -> np.ndarray:
-    out = v.copy()
-    last = default
-    for i in range(len(out)):
-        if np.isnan(out[i]):
-            out[i] = last
-        else:
-            last = out[i]
-    return out
+    """NaNs take the last value before them (``default`` before the first one)."""
+    last = np.maximum.accumulate(np.where(np.isnan(v), -1, np.arange(len(v))))
+    return np.where(last >= 0, v[np.maximum(last, 0)], default)
 
 
 def align(points: np.ndarray, sess_s: np.ndarray, forward_accel: np.ndarray) -> tuple[float, float]:
@@ -173,7 +165,7 @@ def align(points: np.ndarray, sess_s: np.ndarray, forward_accel: np.ndarray) -> 
     b = (b - b.mean()) / (b.std() or 1.0)
     c = correlate(b, a, mode="full")
     lags = correlation_lags(len(b), len(a), mode="full")
-    overlap = np.array([min(len(b), lag + len(a)) - max(0, lag) for lag in lags], dtype=float)
+    overlap = (np.minimum(len(b), lags + len(a)) - np.maximum(0, lags)).astype(float)
     ok = overlap >= max(10, 0.5 * min(len(a), len(b)))
     if not ok.any():
         raise TrackError("the track and the session do not overlap enough to align")
