@@ -40,7 +40,10 @@ def test_the_charts_move(page_and_server):
     n = lambda: page.evaluate("document.getElementById('chart-ax').data[0].x.length")  # noqa: E731
     page.wait_for_function("fintwinStats.samples > 100", timeout=20000)
     first, draws = n(), page.evaluate("fintwinStats.draws")
-    page.wait_for_timeout(1500)
+    # polled, not slept on: while the 3D view compiles its shaders (software WebGL) the page
+    # can stall for over a second
+    page.wait_for_function(f"document.getElementById('chart-ax').data[0].x.length > {first} "
+                           f"&& fintwinStats.draws > {draws}", timeout=10000)
     assert n() > first and page.evaluate("fintwinStats.draws") > draws
 
 

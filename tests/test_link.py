@@ -251,13 +251,15 @@ def test_a_robot_behind_a_tcp_socket_via_pyserials_socket_url():
         conn.sendall(encode(Hello("tcp-robot", 1, 100)))
         while not stop.is_set():
             t += 10
-            conn.sendall(encode(Imu(t, 0, None, 0, 0, 9.81, 0, 0, 0)))
             try:
+                conn.sendall(encode(Imu(t, 0, None, 0, 0, 9.81, 0, 0, 0)))
                 for m in dec.feed(conn.recv(4096)):
                     if isinstance(m, PingCommand):
                         conn.sendall(encode(Ack(m.seq, True, t, 0, "")))
             except (socket.timeout, BlockingIOError):
                 pass
+            except OSError:                  # the host closed the connection: the test is over
+                break
             time.sleep(0.01)
         conn.close()
 
