@@ -1,7 +1,7 @@
 """Fan-out: one publisher side, many subscribers, each with its own bounded queue.
 
 A slow subscriber (a browser on a bad network, a stalled disk) never slows the publisher or
-another subscriber. Three kinds of message:
+another subscriber. The messages are those of ``app.stream``; each says how it is queued:
 
 - ``telemetry`` (samples, fin angles): a full queue drops its *oldest* entry, counted in
   that subscriber's ``drops``;
@@ -9,47 +9,40 @@ another subscriber. Three kinds of message:
   (drops counted too, but it holds minutes of events);
 - ``state`` (link status, gait, control): only the latest per key is kept.
 
-Live and replay publish into the same hub; a message says which in its ``source``. Every
-message is JSON-encoded at most once, however many websockets send it.
+The hub belongs to the event loop: :meth:`Hub.publish` refuses to run on any other thread
+(the link's threads hand their messages over with ``call_soon_threadsafe``). Every message
+is JSON-encoded at most once, however many websockets send it. Replay does not go through
+the hub: a player offers its messages to its own viewer's subscriber alone.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
+import threading
 from collections import deque
 from collections.abc import Iterable
-from typing import Any, Literal
 
-Kind = Literal["telemetry", "event", "state"]
+from app.stream import Wire
 
 
 class Message:
-    """A hub message: a JSON object with a ``type``; ``text`` is its JSON, made once."""
+    """A stream message (``value``, an ``app.stream`` message) as the hub queues it; ``text``
+    is its JSON, made once, on first use."""
 
-    __slots__ = ("kind", "key", "data", "_text")
+    __slots__ = ("value", "kind", "key", "type", "_text")
 
-    def __init__(self, data: dict[str, Any], kind: Kind = "telemetry", key: str | None = None) -> None:
-        self.data = data
-        self.kind = kind
-        self.key = key or data.get("type", "")
+    def __init__(self, value: Wire, key: str | None = None) -> None:
+        self.value = value
+        self.kind = value.KIND
+        self.type = value.TYPE or ""
+        self.key = key or self.type
         self._text: str | None = None
-
-    @property
-    def type(self) -> str:
-        return self.data["type"]
 
     @property
     def text(self) -> str:
         if self._text is None:
-            self._text = json.dumps(self.data, separators=(",", ":"), allow_nan=False, default=_jsonable)
+            self._text = self.value.to_json()
         return self._text
-
-
-def _jsonable(x: object) -> object:
-    if hasattr(x, "tolist"):
-        return x.tolist()
-    raise TypeError(f"cannot send {type(x).__name__} as JSON")
 
 
 class Subscriber:
@@ -80,6 +73,10 @@ class Subscriber:
                 self.drops += 1
             self._telemetry.append(msg)
         self._wake.set()
+
+    def clear_telemetry(self) -> None:
+        """Forget the samples waiting (a viewer that switches between live and replay)."""
+        self._telemetry.clear()
 
     @property
     def pending(self) -> int:
@@ -134,12 +131,14 @@ class Subscriber:
 
 
 class Hub:
-    """Publish from the event loop's thread; subscribers read in their own tasks."""
+    """Publish from the event loop's thread (the one that made the hub); subscribers read in
+    their own tasks."""
 
     def __init__(self) -> None:
         self._subs: set[Subscriber] = set()
         self.published = 0
         self._last_state: dict[str, Message] = {}
+        self._thread = threading.get_ident()
 
     def subscribe(self, name: str, maxsize: int = 2000, types: Iterable[str] | None = None,
                   replay_state: bool = True) -> Subscriber:
@@ -151,16 +150,17 @@ class Hub:
                 sub.offer(msg)
         return sub
 
-    def publish(self, msg: Message) -> None:
+    def publish(self, value: Wire | Message) -> Message:
+        """Offer a message to every subscriber; only on the event loop's thread."""
+        if threading.get_ident() != self._thread:
+            raise RuntimeError("Hub.publish was called off the event loop's thread: hand the message over "
+                               "with loop.call_soon_threadsafe")
+        msg = value if isinstance(value, Message) else Message(value)
         self.published += 1
         if msg.kind == "state":
             self._last_state[msg.key] = msg
         for sub in tuple(self._subs):
             sub.offer(msg)
-
-    def publish_data(self, data: dict[str, Any], kind: Kind = "telemetry", key: str | None = None) -> Message:
-        msg = Message(data, kind, key)
-        self.publish(msg)
         return msg
 
     @property

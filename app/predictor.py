@@ -10,9 +10,8 @@ swimming before fintwin connected) there is no prediction until a gait is sent.
 
 from __future__ import annotations
 
-from typing import Any
-
 from app.link.messages import Imu
+from app.stream import Pred
 from model import FishParams, Gait
 from model.params import DEG
 from model.stepper import Hold, Prediction, Stepper
@@ -41,7 +40,7 @@ class Predictor:
         self.gait = None
         self.known = True
 
-    def on_imu(self, imu: Imu) -> dict[str, Any] | None:
+    def on_imu(self, imu: Imu) -> Pred | None:
         """The prediction at this IMU line's time, or None when the model cannot know."""
         st = self.stepper
         upcoming = st.upcoming
@@ -59,27 +58,18 @@ class Predictor:
             else:
                 st.advance(imu.t_s)
             return None
-        return prediction_dict(st.advance(imu.t_s, imu.phase))
+        return prediction(st.advance(imu.t_s, imu.phase))
 
 
-def prediction_dict(p: Prediction) -> dict[str, Any]:
-    """The ``pred`` object of a ``sample`` message (docs/api.md)."""
+def prediction(p: Prediction) -> Pred:
+    """The ``pred`` part of a ``sample`` message (``app.stream.Pred``)."""
     g = p.__getitem__
-    return {
-        "accel_m_s2": list(p.accel_m_s2),
-        "gyro_rad_s": list(p.gyro_rad_s),
-        "thrust_N": g("X_N"),
-        "speed_m_s": p.speed_m_s,
-        "u_m_s": g("u_m_s"),
-        "v_m_s": g("v_m_s"),
-        "r_rad_s": g("r_rad_s"),
-        "x_m": g("x_m"),
-        "y_m": g("y_m"),
-        "heading_rad": g("psi_rad"),
-        "phase": g("phase"),
-        "quasi_static_accel_m_s2": g("quasi_static_accel_m_s2"),
-        "fins_deg": [g(n) / DEG for n in ("theta_l1_rad", "theta_l2_rad", "theta_l3_rad",
-                                           "theta_r1_rad", "theta_r2_rad", "theta_r3_rad")],
-        "fin_force_N": [[g("Fx_left_N"), g("Fy_left_N")], [g("Fx_right_N"), g("Fy_right_N")]],
-    }
+    return Pred(
+        accel_m_s2=p.accel_m_s2, gyro_rad_s=p.gyro_rad_s, thrust_N=g("X_N"), speed_m_s=p.speed_m_s,
+        u_m_s=g("u_m_s"), v_m_s=g("v_m_s"), r_rad_s=g("r_rad_s"), x_m=g("x_m"), y_m=g("y_m"),
+        heading_rad=g("psi_rad"), phase=g("phase"), quasi_static_accel_m_s2=g("quasi_static_accel_m_s2"),
+        fins_deg=[g(n) / DEG for n in ("theta_l1_rad", "theta_l2_rad", "theta_l3_rad",
+                                       "theta_r1_rad", "theta_r2_rad", "theta_r3_rad")],
+        fin_force_N=[[g("Fx_left_N"), g("Fy_left_N")], [g("Fx_right_N"), g("Fy_right_N")]],
+    )
 

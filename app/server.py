@@ -1,46 +1,81 @@
 """The application factory. The lifespan starts, in order: the hub, the session store with its
-recorder and replay, the twin (the robot link and the predictor) and the 3D view; it stops
-them in reverse (a session still recording is closed as done)."""
+recorder, the viewers, the worker processes, the twin (the robot link and the predictor) and
+the 3D view; it stops them in reverse (a session still recording is closed as done).
+
+Every request and websocket passes ``app.api.security.Security`` first (peer, Host, Origin,
+token, size); every error answer has the documented shape (``app.api.errors``).
+"""
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app import __version__
-from app.api import dashboard, live, model, robot, sessions
+from app import __version__, stream
+from app.api import dashboard, errors, live, model, replay, robot, sessions
+from app.api.schemas import responses
+from app.api.security import Security
 from app.config import Settings
 from app.hub import Hub
+from app.jobs import Jobs
+from app.profiles import Profiles
 from app.session.recorder import Recorder, record_on_connect
-from app.session.replay import Replay
 from app.session.store import Store
 from app.twin import Twin
+from app.views import Views
+from model import FishParams
 
 log = logging.getLogger("fintwin")
 
 DESCRIPTION = """The live digital twin of a pectoral-fin robotic fish: the robot link, the gait,
-the model's prediction, and the sessions. The websocket stream is at `/ws/live` (see docs/api.md).
-Errors: 401 no token, 409 control held by another client or a read-only link, 422 a bad field
-(named in `detail[].loc`), 502 the robot refused (its reason), 503 the link is down, 504 no ACK."""
+the model's prediction, calibration, and the sessions. The websocket stream is at `/ws/live`
+(docs/api.md; its messages' JSON Schema is docs/stream.schema.json). Errors: 400 a Host that is
+not this server, 401 no token, 403 another web page's origin, 404 unknown, 409 control held by
+another client (or busy, or damaged), 413 too large, 422 a bad field (named in `detail[].loc`),
+502 the robot refused (its reason), 503 the link is down, 504 no ACK, 507 the disk is full."""
+
+
+def initial_model(settings: Settings, profiles: Profiles) -> tuple[FishParams, str | None]:
+    """The prediction's model at start: the profile named in the settings, or the variant."""
+    if settings.profile:
+        return profiles.get(settings.profile).params, settings.profile
+    return FishParams.variant(settings.variant), None
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    settings = settings or Settings.from_env()
+    settings = settings or Settings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         hub = Hub()
-        twin = Twin(settings, hub)
         store = await asyncio.to_thread(Store.open, settings.data_dir)
+        profiles = Profiles(settings.data_dir)
+        params, profile = await asyncio.to_thread(initial_model, settings, profiles)
+        twin = Twin(settings, hub, params, profile)
         recorder = Recorder(store, hub)
-        replay = Replay(store, hub, on_mode=twin.set_mode)
-        twin.recorder, twin.replay = recorder, replay
-        app.state.hub, app.state.twin, app.state.scene = hub, twin, None
-        app.state.store, app.state.recorder, app.state.replay = store, recorder, replay
+        twin.recorder = recorder
+        views = Views(hub, store)
+        jobs = Jobs()
+
+        def on_cut(session_id: int, cut_s: float | None, reason: str) -> None:
+            twin.emit(stream.SessionEvent(source="live", wall_s=time.time(), state="cut", session_id=session_id,
+                                          detail=reason))
+            asyncio.get_running_loop().create_task(stop_cut(session_id))
+
+        async def stop_cut(session_id: int) -> None:
+            if recorder.session_id == session_id:
+                await recorder.stop()
+            twin.publish_status()
+
+        recorder.on_cut = on_cut
+        app.state.hub, app.state.twin, app.state.scene, app.state.views = hub, twin, None, views
+        app.state.store, app.state.recorder, app.state.profiles, app.state.jobs = store, recorder, profiles, jobs
+        warm = asyncio.create_task(jobs.warm_up(), name="jobs-warm-up")
         auto = asyncio.create_task(record_on_connect(recorder, hub, twin)) if settings.record else None
         await twin.start()
         if settings.viser:
@@ -48,25 +83,36 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
             scene = Scene3D(hub, twin.params, settings.host, settings.viser_port)
             await scene.start()
-            app.state.scene = scene
+            app.state.scene = views.scene = scene
         try:
             yield
         finally:
-            if auto is not None:
-                auto.cancel()
-            await replay.stop(publish=False)
+            for task in (auto, warm):
+                if task is not None:
+                    task.cancel()
+            for view in views:
+                await views.close(view)
             if app.state.scene is not None:
                 await app.state.scene.stop()
             await recorder.stop()
             await twin.stop()
+            jobs.close()
             hub.close()
 
-    app = FastAPI(title="fintwin", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app = FastAPI(title="fintwin", version=__version__, description=DESCRIPTION, lifespan=lifespan,
+                  responses=responses(400, 403, 413))
     app.state.settings = settings
-    app.include_router(robot.router)
-    app.include_router(model.router)
-    app.include_router(sessions.router)
-    app.include_router(live.router)
-    app.include_router(dashboard.router)
+    errors.install(app)
+    for r in (robot, model, sessions, replay, live, dashboard):
+        app.include_router(r.router)
     app.mount("/static", StaticFiles(directory=dashboard.static_dir()), name="static")
+
+    def frame_origin(host_name: str) -> str | None:
+        scene = getattr(app.state, "scene", None)
+        if scene is None or scene.port is None:
+            return None
+        name = f"[{host_name}]" if ":" in host_name else host_name
+        return f"http://{name}:{scene.port}"
+
+    app.add_middleware(Security, settings=settings, frame_origin=frame_origin)
     return app

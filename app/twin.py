@@ -1,21 +1,28 @@
 """The live twin: the robot link, the prediction beside it, control and the gait, publishing
-everything into the hub. The HTTP and websocket routes call this; so do replay and tests.
+everything into the hub. The HTTP and websocket routes call this; so do tests.
 
-Data flow: link (reader thread) -> ``_on_link`` in the event loop -> predictor -> hub
-(``sample``, ``fins``, ``event``, ``status``) -> every subscriber (websockets, recorder,
-3D view), each at its own pace.
+Threads: the link's reader and writer threads hand their batches to ``_on_link`` through the
+event loop (``call_soon_threadsafe``); everything here runs on the loop's thread, which owns
+the twin's state, the predictor and the hub.
+
+Data flow: link -> ``_on_link`` -> predictor -> hub (``sample``, ``fins``, events, ``status``)
+-> every subscriber (websockets, recorder, 3D view), each at its own pace.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
-from typing import Any
+from collections.abc import Awaitable, Callable
+from typing import TYPE_CHECKING, Any
 
+from app import stream
 from app.config import Settings
 from app.control import Control
-from app.hub import Hub, Message
-from app.link.link import CommandResult, Link, LinkError, LinkEvent
+from app.fidelity import FidelityWindow
+from app.hub import Hub
+from app.link.link import CommandResult, Link, LinkError
+from app.link.link import LinkEvent as LinkStateChange
 from app.link.messages import FAULTS, Ack, Fin, Hello, Imu, Status
 from app.link.url import LinkUrl, parse
 from app.predictor import Predictor
@@ -23,23 +30,28 @@ from model import FishParams, Gait
 from model.params import DEG, to_dict
 from model.stepper import Hold
 
+if TYPE_CHECKING:
+    from app.session.recorder import Recorder
+
 
 class Twin:
-    def __init__(self, settings: Settings, hub: Hub) -> None:
+    def __init__(self, settings: Settings, hub: Hub, params: FishParams | None = None,
+                 profile: str | None = None) -> None:
         self.settings = settings
         self.hub = hub
         self.control = Control()
-        self.params = FishParams.variant(settings.variant)
+        self.params = params or FishParams.variant(settings.variant)
+        self.profile = profile
         self.predictor = Predictor(self.params)
+        self.fidelity = FidelityWindow()
         self.link: Link | None = None
         self.gait: Gait | None = None
-        self.gait_info: dict[str, Any] = {}
-        self.last_fins: dict[str, Any] | None = None
+        self.gait_state = stream.GaitState()
         self.last_phase: float | None = None
-        self.mode = "live"            # "replay" while a session plays back
         self.started_wall = time.time()
-        self.recorder = None          # app.session.recorder.Recorder, set by the server
-        self.replay = None            # app.session.replay.Replay, set by the server
+        self.recorder: Recorder | None = None     # set by the server
+        self.sample_sinks: list[Callable[[Imu, stream.Pred | None], None]] = []
+        self.command_sinks: list[Callable[[str, Any, float], None]] = []
         self._status_task: asyncio.Task | None = None
         self._link_lock = asyncio.Lock()
 
@@ -54,22 +66,33 @@ class Twin:
         if self.link is not None:
             await self.link.stop()
 
-    async def set_link(self, url: str | LinkUrl) -> dict[str, Any]:
-        """Switch the robot link (the old one stops first); LinkUrlError for a bad URL."""
-        parsed = url if isinstance(url, LinkUrl) else parse(url)
+    async def set_link(self, url: str | LinkUrl | None) -> dict[str, Any]:
+        """Switch the robot link (the old one stops first), or disconnect with None.
+        LinkUrlError for a bad URL, before anything changes."""
+        parsed = None if url is None else (url if isinstance(url, LinkUrl) else parse(url))
         async with self._link_lock:
             if self.link is not None:
                 await self.link.stop()
-            self.link = Link(parsed, sink=self._on_link, servos=self.params.servos)
+                self.link = None
             self.predictor = Predictor(self.params)
+            self.fidelity.clear()
             self.gait = None
-            self.gait_info = {}
-            await self.link.start()
-        self.event("link", url=parsed.raw, state="connecting")
+            self.gait_state = stream.GaitState()
+            self.last_phase = None
+            if parsed is not None:
+                self.link = Link(parsed, sink=self._on_link, servos=self.params.servos)
+                await self.link.start()
+        if parsed is None:
+            self.emit(stream.LinkEvent(source="live", wall_s=time.time(), state="stopped", detail="disconnected"))
+        else:
+            self.emit(stream.LinkEvent(source="live", wall_s=time.time(), state="connecting", url=parsed.raw))
         self.publish_status()
-        return self.link.status()
+        return self.link_status()
 
-    # --- from the robot ----------------------------------------------------------------------
+    def link_status(self) -> dict[str, Any]:
+        return self.link.status() if self.link is not None else {"state": "none", "url": None}
+
+    # --- from the robot (on the loop's thread) -------------------------------------------------
     def _on_link(self, batch: list) -> None:
         publish = self.hub.publish
         for m in batch:
@@ -77,137 +100,176 @@ class Twin:
             if kind is Imu:
                 self.last_phase = m.phase
                 pred = self.predictor.on_imu(m)
-                publish(Message({"type": "sample", "t_s": m.t_s, "source": "live", "phase": m.phase,
-                                 "meas": {"accel_m_s2": [m.ax, m.ay, m.az], "gyro_rad_s": [m.gx, m.gy, m.gz]},
-                                 "pred": pred}))
+                publish(stream.Sample(t_s=m.t_s, source="live", phase=m.phase,
+                                      meas=stream.Meas(accel_m_s2=(m.ax, m.ay, m.az), gyro_rad_s=(m.gx, m.gy, m.gz)),
+                                      pred=pred))
+                if pred is not None:
+                    self.fidelity.add(m.t_s, m.ax, m.ay, m.gz, pred.accel_m_s2[0], pred.accel_m_s2[1],
+                                      pred.gyro_rad_s[2])
+                for sink in self.sample_sinks:
+                    sink(m, pred)
             elif kind is Fin:
-                self.last_fins = {"type": "fins", "t_s": m.t_s, "source": "live", "cycle": m.cycle,
-                                  "left_deg": [a / DEG for a in m.angles_rad[:3]],
-                                  "right_deg": [a / DEG for a in m.angles_rad[3:]]}
-                publish(Message(self.last_fins))
-            elif kind is LinkEvent:
-                self.event("link", state=m.state, detail=m.detail)
+                publish(stream.Fins(t_s=m.t_s, source="live", cycle=m.cycle,
+                                    left_deg=[a / DEG for a in m.angles_rad[:3]],
+                                    right_deg=[a / DEG for a in m.angles_rad[3:]]))
+            elif kind is LinkStateChange:
+                self.emit(stream.LinkEvent(source="live", wall_s=m.wall_s, state=m.state, detail=m.detail))
+                if m.state != "up":
+                    self.last_phase = None
                 self.publish_status()
             elif kind is Status:
-                if m.state == "FAILSAFE" and self.gait_info.get("robot_state") != "FAILSAFE":
-                    self.event("robot", state="FAILSAFE", detail="the robot heard no host line for 1.5 s")
-                self.gait_info["robot_state"] = m.state
-                self.gait_info["battery_v"] = m.battery_v
-                faults = [text for bit, text in FAULTS.items() if m.faults & bit]
-                if faults != self.gait_info.get("faults", []):
-                    self.event("robot", faults=faults)
-                self.gait_info["faults"] = faults
+                self._robot_status(m)
             elif kind is Hello:
-                self.event("robot", hello=m._asdict())
+                self.emit(stream.RobotEvent(source="live", wall_s=time.time(), hello=m._asdict()))
             elif kind is Ack:
                 pass          # commands resolve through the link's futures
 
-    def event(self, kind: str, **fields: Any) -> None:
-        self.hub.publish(Message({"type": "event", "kind": kind, "source": "live", "wall_s": time.time(), **fields},
-                                 kind="event"))
+    def _robot_status(self, m: Status) -> None:
+        g = self.gait_state
+        if m.state == "FAILSAFE" and g.robot_state != "FAILSAFE":
+            self.emit(stream.RobotEvent(source="live", wall_s=time.time(), state="FAILSAFE",
+                                        detail="the robot heard no host line for 1.5 s: fins neutral"))
+        faults = [text for bit, text in FAULTS.items() if m.faults & bit]
+        if faults != g.faults:
+            self.emit(stream.RobotEvent(source="live", wall_s=time.time(), faults=faults))
+        changed = m.state != g.robot_state
+        self.gait_state = stream.GaitState(robot_state=m.state, battery_v=m.battery_v, faults=faults, acked=g.acked,
+                                           t_effective_s=g.t_effective_s, seq=g.seq, phase=g.phase,
+                                           prediction=g.prediction)
+        if changed:
+            self.publish_status()
+
+    def emit(self, event: stream.Event) -> None:
+        self.hub.publish(event)
 
     # --- commands ----------------------------------------------------------------------------
     def _require_link(self) -> Link:
         if self.link is None:
-            raise LinkError("no robot link is configured")
+            raise LinkError("no robot link is connected: choose one (PUT /api/link)")
         return self.link
 
-    async def _send(self, name: str, send, client: str | None, **fields: Any) -> CommandResult:
-        """A command to the robot with its events: ``command`` first, then ``command_failed``
-        (and the LinkError raised) if it does not reach an OK ACK."""
+    async def _send(self, name: str, send: Callable[[Link], Awaitable[CommandResult]], client: str | None,
+                    **fields: Any) -> CommandResult:
+        """A command to the robot with its events: ``command`` first, then ``ack`` or
+        ``command_failed`` (and the LinkError raised) if it does not reach an OK ACK."""
         link = self._require_link()
-        self.event("command", command=name, **fields, client=client)
+        self.emit(stream.CommandEvent(source="live", wall_s=time.time(), command=name, client=client, **fields))
         try:
-            return await send(link)
+            result = await send(link)
         except LinkError as exc:
-            self.event("command_failed", command=name, error=str(exc), client=client)
+            self.emit(stream.CommandFailedEvent(source="live", wall_s=time.time(), command=name, error=str(exc),
+                                                client=client))
             raise
-
-    def _acked(self, name: str, result: CommandResult, acked: dict[str, Any] | None, **fields: Any) -> None:
-        self.gait_info.update(acked=acked, t_effective_s=result.ack.t_s, seq=result.ack.seq)
-        self.event("ack", command=name, seq=result.ack.seq, t_effective_s=result.ack.t_s, **fields)
+        g = self.gait_state
+        self.gait_state = stream.GaitState(robot_state=g.robot_state, battery_v=g.battery_v, faults=g.faults,
+                                           acked=fields.get("gait"), t_effective_s=result.ack.t_s, seq=result.ack.seq,
+                                           phase=g.phase, prediction=True)
+        self.emit(stream.AckEvent(source="live", wall_s=time.time(), command=name, seq=result.ack.seq,
+                                  t_effective_s=result.ack.t_s, rtt_ms=round(result.rtt_s * 1000, 2), client=client,
+                                  **fields))
+        for sink in self.command_sinks:
+            sink(name, fields.get("gait") or fields.get("joint_angles_deg"), result.ack.t_s)
         self.publish_status()
+        return result
 
     async def set_gait(self, gait: Gait, client: str | None = None) -> CommandResult:
+        """Send a gait (control needed). The robot runs, and the model predicts, the gait as the
+        wire carries it (whole mHz, per mille, tenths of a degree)."""
         self.control.check(client)
-        result = await self._send("GAIT", lambda link: link.gait(gait), client, gait=gait.to_degrees())
-        self.predictor.gait_acked(gait, result.ack.t_s)
-        self.gait = gait
-        self._acked("GAIT", result, gait.to_degrees(), rtt_ms=round(result.rtt_s * 1000, 2), gait=gait.to_degrees())
+        link = self._require_link()
+        wire_gait = link.wire_gait(gait)              # CommandInvalid for a gait the servos cannot do
+        result = await self._send("GAIT", lambda lk: lk.gait(wire_gait), client, gait=wire_gait.to_degrees())
+        self.predictor.gait_acked(wire_gait, result.ack.t_s)
+        self.gait = wire_gait
         return result
 
     async def set_pose(self, joint_angles_rad: tuple[float, ...], client: str | None = None) -> CommandResult:
         self.control.check(client)
         degrees = [a / DEG for a in joint_angles_rad]
-        result = await self._send("POSE", lambda link: link.pose(joint_angles_rad), client, joint_angles_deg=degrees)
+        result = await self._send("POSE", lambda lk: lk.pose(joint_angles_rad), client, joint_angles_deg=degrees)
         self.predictor.hold_acked(tuple(joint_angles_rad), result.ack.t_s)
         self.gait = None
-        self._acked("POSE", result, None, joint_angles_deg=degrees)
         return result
 
     async def stop_fins(self, client: str | None = None) -> CommandResult:
         """STOP: anyone may, always."""
-        result = await self._send("STOP", lambda link: link.stop_fins(), client)
+        result = await self._send("STOP", lambda lk: lk.stop_fins(), client)
         self.predictor.hold_acked(Hold.neutral().joint_angles_rad, result.ack.t_s)
         self.gait = None
-        self._acked("STOP", result, None)
         return result
 
-    def set_params(self, params: FishParams, client: str | None = None) -> None:
+    def set_params(self, params: FishParams, client: str | None = None, profile: str | None = None) -> None:
+        """Switch the prediction's model (variant, parameters, or a profile) while it runs."""
         self.control.check(client)
         self.params = params
+        self.profile = profile
         self.predictor.set_params(params)
+        self.fidelity.clear()
         if self.link is not None:
             self.link.servos = params.servos
-        self.event("model", variant=params.variant_name, flags=params.options.flags(), client=client)
+        self.emit(stream.ModelEvent(source="live", wall_s=time.time(), variant=params.variant_name,
+                                    flags=params.options.flags(), profile=profile, params=to_dict(params),
+                                    client=client))
         self.publish_status()
 
+    # --- control -----------------------------------------------------------------------------
+    def take_control(self, client_id: str, label: str, force: bool) -> stream.Holder:
+        holder, previous = self.control.take(client_id, label, force)
+        self.emit(stream.ControlEvent(source="live", wall_s=time.time(), holder=holder, previous=previous,
+                                      detail="taken over" if previous is not None else "taken"))
+        self.publish_status()
+        return holder
+
+    def release_control(self, client_id: str, detail: str = "released") -> bool:
+        released = self.control.release(client_id)
+        if released is not None:
+            self.emit(stream.ControlEvent(source="live", wall_s=time.time(), holder=None, previous=released,
+                                          detail=detail))
+            self.publish_status()
+        return released is not None
+
     # --- status ------------------------------------------------------------------------------
+    def model_state(self) -> stream.ModelState:
+        return stream.ModelState(variant=self.params.variant_name, flags=self.params.options.flags(),
+                                 profile=self.profile)
+
     def model_info(self) -> dict[str, Any]:
-        return {"variant": self.params.variant_name, "flags": self.params.options.flags(),
+        """The prediction's model as GET /api/model shows it (every parameter)."""
+        return {"variant": self.params.variant_name, "flags": self.params.options.flags(), "profile": self.profile,
                 "params": to_dict(self.params)}
 
     @property
     def uptime_s(self) -> float:
         return round(time.time() - self.started_wall, 1)
 
-    def status(self) -> dict[str, Any]:
-        link = None if self.link is None else self.link.status()
-        return {
-            "type": "status", "source": self.mode,
-            "link": link,
-            "gait": {**self.gait_info, "phase": self.last_phase, "prediction": self.predictor.known},
-            "control": self.control.as_dict(),
-            "model": {"variant": self.params.variant_name, "flags": self.params.options.flags()},
-            "mode": self.mode,
-            "recording": None if self.recorder is None else self.recorder.status(),
-            "replay": None if self.replay is None else self.replay.status(),
-            "clients": sum(1 for s in self.hub.subscribers if s.name.startswith("ws:")),
-            "uptime_s": self.uptime_s,
-        }
-
-    def set_mode(self, mode: str) -> None:
-        """"live" or "replay": while a session plays back, the websockets hold live samples back."""
-        self.mode = mode
-        self.event("mode", mode=mode)
-        self.publish_status()
+    def status(self) -> stream.Status:
+        g = self.gait_state
+        gait = stream.GaitState(robot_state=g.robot_state, battery_v=g.battery_v, faults=g.faults,
+                                acked=g.acked if self.gait is not None else None, t_effective_s=g.t_effective_s,
+                                seq=g.seq, phase=self.last_phase, prediction=self.predictor.known)
+        return stream.Status(
+            source="live", mode="live", link=None if self.link is None else self.link.status(), gait=gait,
+            control=self.control.state(), model=self.model_state(),
+            recording=None if self.recorder is None else self.recorder.status(),
+            fidelity=self.fidelity.summary(),
+            clients=sum(1 for s in self.hub.subscribers if s.name.startswith("ws:")), uptime_s=self.uptime_s)
 
     async def start_recording(self, name: str, notes: str) -> int:
         """A new session of the live stream, with where it came from (link, robot, model);
         its first event says what the fins were doing. Conflict if one is recording."""
+        assert self.recorder is not None
         link = self.link
         sid = await self.recorder.start(name, notes, "" if link is None else link.url.raw,
                                         None if link is None or link.hello is None else link.hello._asdict(),
                                         self.model_info())
-        info = self.gait_info
-        self.event("session", state="recording", session_id=sid, name=name,
-                   gait=info.get("acked") if self.gait is not None else None,
-                   t_effective_s=info.get("t_effective_s"))
+        self.emit(stream.SessionEvent(source="live", wall_s=time.time(), state="recording", session_id=sid, name=name,
+                                      gait=self.gait_state.acked if self.gait is not None else None,
+                                      t_effective_s=self.gait_state.t_effective_s))
         self.publish_status()
         return sid
 
     def publish_status(self) -> None:
-        self.hub.publish(Message(self.status(), kind="state", key="status"))
+        self.hub.publish(self.status())
 
     async def _status_loop(self) -> None:
         period = 1.0 / self.settings.status_hz

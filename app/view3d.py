@@ -1,11 +1,19 @@
 """The 3D view (viser): the only place that turns model frames into scene nodes.
 
-The fish swims at the predicted pose (x, y, heading), with a trail of its path; its fins are
-plates oriented from the servo angles through [Ry Rz Ry] (the prediction's, which follow the
-robot's reported phase; the last reported $FIN angles when there is no prediction); arrows
-show each fin's predicted force; an orange wire hull shows the measured attitude from the IMU
-(AttitudeFilter); a grid marks the tank floor. It updates at up to 20 frames a second from
-its own hub subscription, so it never slows the live stream.
+The fish swims at the predicted pose (x, y, heading) with a trail of its path, which breaks
+at every gap (a link drop, a reconnect, a seek); its fins are plates oriented from the servo
+angles through [Ry Rz Ry] (the prediction's, which follow the robot's reported phase; the
+last reported ``$FIN`` angles when there is no prediction); arrows show each fin's predicted
+force; an orange wire hull shows the measured attitude from the IMU (AttitudeFilter); a
+grid marks the tank floor.
+
+Every viewer sees the live fish in the shared scene. A dashboard that replays a session
+embeds the 3D view with its own viewer id (``?websocket=ws://HOST:PORT/view/ID``): that
+viewer's viser client then gets its own copy of the fish, which shadows the shared one and
+shows the replay, while everyone else stays live. "Follow the fish" is each viewer's own
+option (it moves that viewer's camera). It updates at up to 20 frames a second from its own
+hub subscription, so it never slows the live stream. viser runs its own thread: its
+callbacks hand over to the event loop, which owns every bit of state here.
 """
 
 from __future__ import annotations
@@ -13,11 +21,13 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-from collections import deque
+import re
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from app import stream
 from app.attitude import AttitudeFilter
 from app.hub import Hub
 from model import FishParams
@@ -29,6 +39,8 @@ FPS = 20.0            # scene updates per second: smooth for a 1 Hz fin beat, li
 TRAIL_POINTS = 600
 FORCE_SCALE_M_PER_N = 0.4
 TRAIL_EVERY = 10          # frames between trail updates (the trail is the heaviest node to send)
+GAP_S = 0.5               # a jump of robot time this large breaks the trail
+VIEW_PATH = re.compile(r"^/view/([A-Za-z0-9_.:-]{1,64})$")
 
 
 def ellipsoid_mesh(length_m: float, diameter_m: float, n_lat: int = 16, n_lon: int = 24):
@@ -51,6 +63,139 @@ def wxyz(R: Rotation) -> np.ndarray:
     return R.as_quat(scalar_first=True)
 
 
+class Track:
+    """The fish as one source shows it (live, or one viewer's replay): the latest sample, the
+    measured attitude, the fins, and the trail as polylines broken at gaps."""
+
+    def __init__(self) -> None:
+        self.attitude = AttitudeFilter()
+        self.trail: list[list[tuple[float, float]]] = [[]]
+        self.latest: stream.Sample | None = None
+        self.fins_deg: list[float] = [0.0] * 6
+        self.last_t: float | None = None
+        self.changed = True
+
+    def break_trail(self) -> None:
+        if self.trail[-1]:
+            self.trail.append([])
+        self.attitude.reset()
+        self.last_t = None
+
+    def clear(self) -> None:
+        self.trail = [[]]
+        self.changed = True
+
+    def take(self, v: Any) -> None:
+        if isinstance(v, stream.Fins):
+            if self.latest is None or self.latest.pred is None:
+                self.fins_deg = [*v.left_deg, *v.right_deg]
+            return
+        if isinstance(v, stream.Replay):
+            if v.gap:
+                self.break_trail()
+            return
+        if not isinstance(v, stream.Sample):
+            return
+        if self.last_t is not None and not 0 <= v.t_s - self.last_t < GAP_S:
+            self.break_trail()
+        self.last_t = v.t_s
+        self.attitude.update(v.t_s, v.meas.gyro_rad_s, v.meas.accel_m_s2)
+        p = v.pred
+        if p is not None:
+            self.fins_deg = p.fins_deg
+            line = self.trail[-1]
+            if not line or math.dist(line[-1], (p.x_m, p.y_m)) > 0.005:
+                line.append((p.x_m, p.y_m))
+                self.changed = True
+                total = sum(len(seg) for seg in self.trail)
+                while total > TRAIL_POINTS and self.trail:
+                    if len(self.trail[0]) > 1:
+                        self.trail[0].pop(0)
+                    else:
+                        self.trail.pop(0)
+                    total -= 1
+                if not self.trail:
+                    self.trail = [[]]
+        self.latest = v
+
+    def pose(self) -> tuple[float, float, float]:
+        p = None if self.latest is None else self.latest.pred
+        return (p.x_m, p.y_m, p.heading_rad) if p is not None else (0.0, 0.0, 0.0)
+
+    def segments(self) -> np.ndarray:
+        """The trail as line segments (never across a break)."""
+        segs = []
+        for line in self.trail:
+            if len(line) > 1:
+                pts = np.array([(x, y, -0.02) for x, y in line], dtype=np.float32)
+                segs.append(np.stack([pts[:-1], pts[1:]], axis=1))
+        return np.concatenate(segs) if segs else np.zeros((1, 2, 3), dtype=np.float32)
+
+
+class FishNodes:
+    """The fish's nodes in one scope: the shared scene, or one viewer's own (same names, so
+    a viewer's copy shadows the shared one)."""
+
+    def __init__(self, scene: Any, params: FishParams) -> None:
+        p = params
+        self.params = params
+        verts, faces = ellipsoid_mesh(p.body.length_m, p.body.diameter_m)
+        self.fish = scene.add_frame("/fish", show_axes=True, axes_length=0.08, axes_radius=0.003)
+        self.handles = [self.fish,
+                        scene.add_mesh_simple("/fish/body", verts, faces, color=(70, 140, 220), opacity=0.85),
+                        scene.add_icosphere("/fish/nose", radius=0.008, color=(250, 250, 250),
+                                            position=(p.body.length_m / 2, 0, 0))]
+        self.fins = {}
+        for side, sigma in (("left", 1.0), ("right", -1.0)):
+            fr = scene.add_frame(f"/fish/{side}", show_axes=False,
+                                 position=(p.fin.pivot_x_m, sigma * p.fin.pivot_lateral_m, 0.0))
+            plate = scene.add_box(f"/fish/{side}/plate", color=(230, 190, 60) if sigma > 0 else (230, 120, 60),
+                                  dimensions=(p.fin.chord_m, p.fin.span_m, 0.003),
+                                  position=(0.0, sigma * (p.fin.pivot_to_tip_m - p.fin.span_m / 2), 0.0))
+            self.fins[side] = fr
+            self.handles += [fr, plate]
+        self.measured = scene.add_frame("/measured", show_axes=False)
+        hull = scene.add_mesh_simple("/measured/hull", verts * 1.04, faces, color=(255, 140, 0), wireframe=True,
+                                     opacity=0.5)
+        self.forces = scene.add_line_segments("/forces", np.zeros((2, 2, 3), dtype=np.float32),
+                                              colors=(220, 30, 30), thickness=0.004)
+        self.trail = scene.add_line_segments("/trail", np.zeros((1, 2, 3), dtype=np.float32),
+                                             colors=(120, 120, 120), thickness=0.002)
+        self.handles += [self.measured, hull, self.forces, self.trail]
+        self.frames = 0
+
+    def show(self, track: Track) -> None:
+        x, y, psi = track.pose()
+        yaw = Rotation.from_euler("z", psi)
+        self.fish.position = (x, y, 0.0)
+        self.fish.wxyz = wxyz(yaw)
+        for side, k in (("left", 0), ("right", 3)):
+            th = [a * DEG for a in track.fins_deg[k:k + 3]]
+            self.fins[side].wxyz = wxyz(orientation(*th))
+        self.measured.position = (x, y, 0.0)
+        self.measured.wxyz = wxyz(track.attitude.q)
+        pred = None if track.latest is None else track.latest.pred
+        if pred is not None:
+            fin = self.params.fin
+            seg = []
+            for sigma, force in ((1.0, pred.fin_force_N[0]), (-1.0, pred.fin_force_N[1])):
+                base_b = np.array([fin.pivot_x_m, sigma * (fin.pivot_lateral_m + fin.pivot_to_tip_m / 2), 0.0])
+                tip_b = base_b + FORCE_SCALE_M_PER_N * np.array([force[0], force[1], 0.0])
+                seg.append([yaw.apply(base_b) + (x, y, 0.0), yaw.apply(tip_b) + (x, y, 0.0)])
+            self.forces.points = np.array(seg, dtype=np.float32)
+        if track.changed and self.frames % TRAIL_EVERY == 0:
+            self.trail.points = track.segments()
+            track.changed = False
+        self.frames += 1
+
+    def remove(self) -> None:
+        for h in reversed(self.handles):
+            try:
+                h.remove()
+            except Exception:          # the client went away first
+                pass
+
+
 class Scene3D:
     """Owns the viser server and every node in it."""
 
@@ -59,13 +204,15 @@ class Scene3D:
         self.params = params
         self.host = host
         self.requested_port = port
-        self.server = None
-        self.attitude = AttitudeFilter()
-        self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL_POINTS)
+        self.server: Any = None
+        self.live = Track()
         self.frames = 0
         self._task: asyncio.Task | None = None
-        self._latest: dict | None = None
-        self._fins_deg: list[float] = [0.0] * 6
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._clients: dict[int, dict[str, Any]] = {}     # viser client id -> its view id, follow, camera
+        self._replays: dict[str, Track] = {}              # view id -> the replay it shows
+        self._nodes: dict[int, FishNodes] = {}            # viser client id -> its own fish (while replaying)
+        self.shared: FishNodes | None = None
 
     @property
     def port(self) -> int | None:
@@ -74,6 +221,7 @@ class Scene3D:
     async def start(self) -> None:
         import viser
 
+        self._loop = asyncio.get_running_loop()
         self.server = await asyncio.to_thread(viser.ViserServer, host=self.host, port=self.requested_port,
                                               verbose=False)
         self._build()
@@ -88,51 +236,99 @@ class Scene3D:
 
     def _build(self) -> None:
         gui = self.server.gui
-        gui.configure_theme(control_layout="floating", control_width="small", show_logo=False, show_share_button=False)
-        with gui.add_folder("legend and view", expand_by_default=False):   # folded: the fish stays visible
-            gui.add_markdown("blue: the predicted fish · orange wire: the attitude the IMU measures · "
-                             "red: predicted fin forces")
-            self.follow = gui.add_checkbox("follow the fish", initial_value=True)
-            gui.add_button("clear the trail").on_click(lambda _: self.trail.clear())
+        gui.configure_theme(control_width="small", show_logo=False, show_share_button=False)
+        gui.main_panel.minimize()                         # embedded in the dashboard: the fish first
+        gui.add_markdown("blue: the predicted fish · orange wire: the attitude the IMU measures · "
+                         "red: predicted fin forces · grey: the path (broken at gaps)")
         s = self.server.scene
-        p = self.params
         s.set_up_direction("+z")
-        self.world = s.add_frame("/world", show_axes=False)     # moves under the fish when following it
-        s.add_grid("/world/floor", width=6.0, height=6.0, plane="xy", cell_size=0.1, section_size=0.5,
+        s.add_grid("/floor", width=20.0, height=20.0, plane="xy", cell_size=0.1, section_size=0.5,
                    position=(0.0, 0.0, -0.3))
-        verts, faces = ellipsoid_mesh(p.body.length_m, p.body.diameter_m)
-        self.fish = s.add_frame("/fish", show_axes=True, axes_length=0.08, axes_radius=0.003)
-        s.add_mesh_simple("/fish/body", verts, faces, color=(70, 140, 220), opacity=0.85)
-        s.add_icosphere("/fish/nose", radius=0.008, color=(250, 250, 250), position=(p.body.length_m / 2, 0, 0))
-        self.fins = {}
-        for side, sigma in (("left", 1.0), ("right", -1.0)):
-            fr = s.add_frame(f"/fish/{side}", show_axes=False,
-                             position=(p.fin.pivot_x_m, sigma * p.fin.pivot_lateral_m, 0.0))
-            s.add_box(f"/fish/{side}/plate", color=(230, 190, 60) if sigma > 0 else (230, 120, 60),
-                      dimensions=(p.fin.chord_m, p.fin.span_m, 0.003),
-                      position=(0.0, sigma * (p.fin.pivot_to_tip_m - p.fin.span_m / 2), 0.0))
-            self.fins[side] = fr
-        self.measured = s.add_frame("/measured", show_axes=False)
-        s.add_mesh_simple("/measured/hull", verts * 1.04, faces, color=(255, 140, 0), wireframe=True, opacity=0.5)
-        self.forces = s.add_line_segments("/world/forces", np.zeros((2, 2, 3), dtype=np.float32),
-                                          colors=(220, 30, 30), thickness=0.004)
-        self.trail_node = s.add_line_segments("/world/trail", np.zeros((1, 2, 3), dtype=np.float32),
-                                              colors=(120, 120, 120), thickness=0.002)
+        self.shared = FishNodes(s, self.params)
         self.server.initial_camera.position = (-0.32, -0.38, 0.26)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        self.server.on_client_connect(lambda client: self._handover(self._connected, client))
+        self.server.on_client_disconnect(lambda client: self._handover(self._disconnected, client.client_id))
 
+    # --- viser's thread hands over to the loop ---------------------------------------------------
+    def _handover(self, fn, *args) -> None:
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            loop.call_soon_threadsafe(fn, *args)
+
+    def _connected(self, client: Any) -> None:
+        view_id = self._view_of(client.client_id)
+        state: dict[str, Any] = {"client": client, "view": view_id, "follow": True, "last": None}
+        self._clients[client.client_id] = state
+        follow = client.gui.add_checkbox("follow the fish", initial_value=True)
+        follow.on_update(lambda _: self._handover(self._set_follow, client.client_id, bool(follow.value)))
+        clear = client.gui.add_button("clear the trail")
+        clear.on_click(lambda _: self._handover(self._clear_trail, view_id))
+        if view_id is not None and view_id in self._replays:
+            self._nodes[client.client_id] = FishNodes(client.scene, self.params)
+
+    def _disconnected(self, client_id: int) -> None:
+        self._clients.pop(client_id, None)
+        self._nodes.pop(client_id, None)
+
+    def _set_follow(self, client_id: int, on: bool) -> None:
+        if client_id in self._clients:
+            self._clients[client_id]["follow"] = on
+            self._clients[client_id]["last"] = None
+
+    def _clear_trail(self, view_id: str | None) -> None:
+        track = self._replays.get(view_id) if view_id else None
+        (track or self.live).clear()
+
+    def _view_of(self, client_id: int) -> str | None:
+        """The dashboard viewer a viser client belongs to: the path its websocket opened
+        (``/view/ID``, from the iframe's ``?websocket=``). Reads viser 1.1's connection table."""
+        try:
+            conn = self.server._websock_server._live_connections[client_id]
+            m = VIEW_PATH.match(conn.request.path.partition("?")[0])
+        except (AttributeError, KeyError):
+            return None
+        return m.group(1) if m else None
+
+    # --- replays, per dashboard viewer -------------------------------------------------------
+    def view_sink(self, view_id: str):
+        """Where a viewer's replay sends its messages: that viewer's own fish."""
+        def sink(v: stream.Wire) -> None:
+            if isinstance(v, stream.Replay) and v.state == "stopped":
+                self.detach_view(view_id)
+                return
+            track = self._replays.get(view_id)
+            if track is None:
+                track = self._replays[view_id] = Track()
+                for cid, st in self._clients.items():
+                    if st["view"] == view_id and cid not in self._nodes:
+                        self._nodes[cid] = FishNodes(st["client"].scene, self.params)
+            track.take(v)
+        return sink
+
+    def detach_view(self, view_id: str) -> None:
+        """The viewer is live again (or gone): its viser clients show the shared fish."""
+        self._replays.pop(view_id, None)
+        for cid, st in self._clients.items():
+            if st["view"] == view_id:
+                nodes = self._nodes.pop(cid, None)
+                if nodes is not None:
+                    nodes.remove()
+                st["last"] = None
+
+    # --- the loop ----------------------------------------------------------------------------
     async def _run(self, sub) -> None:
         try:
             loop = asyncio.get_running_loop()
             next_frame = loop.time()
             while True:
                 for msg in await sub.get_batch():
-                    self._take(msg.data)
+                    self.live.take(msg.value)
                 now = loop.time()
-                if now >= next_frame and self._latest is not None:
+                if now >= next_frame and (self.live.latest is not None or self._replays):
                     self.render()
                     next_frame = now + 1.0 / FPS
-                elif self._latest is not None:
+                elif self.live.latest is not None:
                     await asyncio.sleep(max(0.0, next_frame - now))
         except asyncio.CancelledError:
             pass
@@ -141,44 +337,35 @@ class Scene3D:
         finally:
             sub.close()
 
-    def _take(self, d: dict) -> None:
-        if d["type"] == "fins":
-            if self._latest is None or self._latest.get("pred") is None:
-                self._fins_deg = d["left_deg"] + d["right_deg"]
-            return
-        meas = d["meas"]
-        self.attitude.update(d["t_s"], meas["gyro_rad_s"], meas["accel_m_s2"])
-        pred = d.get("pred")
-        if pred is not None:
-            self._fins_deg = pred["fins_deg"]
-            if not self.trail or math.dist(self.trail[-1], (pred["x_m"], pred["y_m"])) > 0.005:
-                self.trail.append((pred["x_m"], pred["y_m"]))
-        self._latest = d
-
     def render(self) -> None:
-        d = self._latest
-        pred = d.get("pred")
-        x, y, psi = (pred["x_m"], pred["y_m"], pred["heading_rad"]) if pred else (0.0, 0.0, 0.0)
-        yaw = Rotation.from_euler("z", psi)
-        follow = bool(self.follow.value)
         with self.server.atomic():
-            self.world.position = (-x, -y, 0.0) if follow else (0.0, 0.0, 0.0)
-            self.fish.position = (0.0, 0.0, 0.0) if follow else (x, y, 0.0)
-            self.fish.wxyz = wxyz(yaw)
-            for side, k in (("left", 0), ("right", 3)):
-                th = [a * DEG for a in self._fins_deg[k:k + 3]]
-                self.fins[side].wxyz = wxyz(orientation(*th))
-            self.measured.position = self.fish.position
-            self.measured.wxyz = wxyz(self.attitude.q)
-            if pred:
-                seg = []
-                for side, sigma, force in (("left", 1.0, pred["fin_force_N"][0]), ("right", -1.0, pred["fin_force_N"][1])):
-                    base_b = np.array([self.params.fin.pivot_x_m, sigma * (self.params.fin.pivot_lateral_m
-                                                                             + self.params.fin.pivot_to_tip_m / 2), 0.0])
-                    tip_b = base_b + FORCE_SCALE_M_PER_N * np.array([force[0], force[1], 0.0])
-                    seg.append([yaw.apply(base_b) + (x, y, 0.0), yaw.apply(tip_b) + (x, y, 0.0)])
-                self.forces.points = np.array(seg, dtype=np.float32)
-            if len(self.trail) > 1 and self.frames % TRAIL_EVERY == 0:
-                pts = np.array([(px, py, -0.02) for px, py in self.trail], dtype=np.float32)
-                self.trail_node.points = np.stack([pts[:-1], pts[1:]], axis=1)
+            assert self.shared is not None
+            self.shared.show(self.live)
+            for cid, nodes in self._nodes.items():
+                st = self._clients.get(cid)
+                track = self._replays.get(st["view"]) if st else None
+                if track is not None:
+                    nodes.show(track)
+            for cid, st in self._clients.items():
+                if st["follow"]:
+                    track = self._replays.get(st["view"]) if st["view"] in self._replays else self.live
+                    self._follow(st, track)
         self.frames += 1
+
+    def _follow(self, st: dict[str, Any], track: Track) -> None:
+        """Move this viewer's camera with the fish (its own offset and angle kept)."""
+        x, y, _ = track.pose()
+        last = st["last"]
+        st["last"] = (x, y)
+        if last is None:
+            return
+        dx, dy = x - last[0], y - last[1]
+        if abs(dx) < 1e-5 and abs(dy) < 1e-5:
+            return
+        cam = st["client"].camera
+        try:
+            with st["client"].atomic():
+                cam.position = tuple(np.asarray(cam.position) + (dx, dy, 0.0))
+                cam.look_at = tuple(np.asarray(cam.look_at) + (dx, dy, 0.0))
+        except Exception:          # the client is going away
+            pass

@@ -180,13 +180,79 @@ class Servos:
 
 
 @dataclass(frozen=True)
+class GaitField:
+    """One field of the gait: its rule, written once for the model, the API, the CLI and the
+    dashboard. ``name`` is the Gait's own (SI) field, ``user_name`` the one people type (degrees
+    for angles: ``gamma1_deg``), ``factor`` turns the user's value into SI."""
+
+    name: str
+    user_name: str
+    label: str
+    doc: str
+    lo: float
+    hi: float
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    factor: float = 1.0
+    step: float = 0.01
+
+    def allowed(self) -> str:
+        """The range in words, in the user's units: "> 0 Hz and <= 5 Hz", "within +/- 90 deg"."""
+        unit = f" {self.unit}" if self.unit else ""
+        if self.lo == -self.hi and not (self.lo_open or self.hi_open):
+            return f"within +/- {self.hi:g}{unit}"
+        lo = ">" if self.lo_open else ">="
+        hi = "<" if self.hi_open else "<="
+        return f"{lo} {self.lo:g}{unit} and {hi} {self.hi:g}{unit}"
+
+    def check(self, value: float) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(f"Gait.{self.name}", value, "must be a number")
+        if not math.isfinite(value):
+            raise ParameterError(f"Gait.{self.name}", value, f"must be finite, {self.allowed()}")
+        x = float(value) / self.factor
+        lo_bad = x < self.lo or (self.lo_open and x == self.lo)
+        hi_bad = x > self.hi or (self.hi_open and x == self.hi)
+        if lo_bad or hi_bad:
+            raise ParameterError(f"Gait.{self.name}", value, f"must be {self.allowed()}")
+        return float(value)
+
+    def to_user(self, value: float) -> float:
+        return value / self.factor
+
+
+GAIT_FIELDS: tuple[GaitField, ...] = (
+    GaitField("freq_hz", "freq_hz", "frequency", "fin beat frequency", 0.0, 5.0, lo_open=True, unit="Hz"),
+    GaitField("tr_pwr", "tr_pwr", "power stroke", "power stroke's share of the cycle", 0.0, 1.0, True, True),
+    GaitField("tr_rec", "tr_rec", "recovery stroke", "recovery stroke's share of the cycle (tr_pwr + tr_rec <= 1)",
+              0.0, 1.0, True, True),
+    GaitField("gamma0_rad", "gamma0_deg", "sweep start", "sweep at the power stroke's start (+ toward the tail)",
+              -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
+    GaitField("gamma1_rad", "gamma1_deg", "sweep end", "sweep at the power stroke's end", -90.0, 90.0, unit="deg",
+              factor=DEG, step=1.0),
+    GaitField("beta_pwr_rad", "beta_pwr_deg", "feather, power", "feathering in the power stroke (90: plate faces "
+              "the stroke)", -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
+    GaitField("beta_rec_rad", "beta_rec_deg", "feather, recovery", "feathering in the recovery (0: plate edge-on)",
+              -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
+    GaitField("scale_left", "scale_left", "left amplitude", "left fin's sweep scale about the sweep start (turning)",
+              0.0, 2.0),
+    GaitField("scale_right", "scale_right", "right amplitude", "right fin's sweep scale (turning)", 0.0, 2.0),
+    GaitField("stroke_plane_rad", "stroke_plane_deg", "stroke plane", "0 rows (horizontal strokes), 90 flaps",
+              -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
+)
+GAIT_FIELD = {f.name: f for f in GAIT_FIELDS}
+GAIT_USER_FIELD = {f.user_name: f for f in GAIT_FIELDS}
+
+
+@dataclass(frozen=True)
 class Gait:
     """The rowing (or flapping) gait of eq 27, the fields of the protocol's ``$GAIT``.
 
     Fractions of the cycle: power ``tr_pwr``, idle, recovery ``tr_rec``, idle; each idle is
-    (1 - tr_pwr - tr_rec) / 2 of the cycle (MODEL.md: the fraction form). ``scale_left`` and
+    (1 - tr_pwr - tr_rec) / 2 of the cycle (docs/model.md: the fraction form). ``scale_left`` and
     ``scale_right`` scale each fin's sweep about gamma_0 (turning). ``stroke_plane_rad`` is
-    theta_1: 0 rows (horizontal strokes), pi/2 flaps.
+    theta_1: 0 rows (horizontal strokes), pi/2 flaps. Each field's range is in ``GAIT_FIELDS``.
     """
 
     freq_hz: float = 1.0
@@ -201,17 +267,26 @@ class Gait:
     stroke_plane_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        check_range("Gait.freq_hz", self.freq_hz, 0, 5, lo_open=True, unit=" Hz")
-        check_range("Gait.tr_pwr", self.tr_pwr, 0, 1, lo_open=True, hi_open=True)
-        check_range("Gait.tr_rec", self.tr_rec, 0, 1, lo_open=True, hi_open=True)
-        if self.tr_pwr + self.tr_rec > 1.0 + 1e-12:
-            raise ParameterError("Gait.tr_rec", self.tr_rec, f"tr_pwr + tr_rec must be <= 1 "
-                                 f"(tr_pwr is {self.tr_pwr:g})")
-        for name in ("gamma0_rad", "gamma1_rad", "beta_pwr_rad", "beta_rec_rad", "stroke_plane_rad"):
-            check_range(f"Gait.{name}", getattr(self, name), -math.pi / 2 - 1e-12, math.pi / 2 + 1e-12,
-                        describe="within +/- 90 deg")
-        check_range("Gait.scale_left", self.scale_left, 0, 2)
-        check_range("Gait.scale_right", self.scale_right, 0, 2)
+        """Every field against its range; the error names the first field at fault and lists
+        the others (``ParameterError.also``), so that one answer can name them all."""
+        errors = []
+        for f in GAIT_FIELDS:
+            value = getattr(self, f.name)
+            if f.factor != 1.0 and isinstance(value, int | float) and not isinstance(value, bool) \
+                    and math.isfinite(value):
+                # compare in the user's units with a hair of slack, so that 90 deg passes exactly
+                value = round(value / f.factor, 9) * f.factor
+            try:
+                f.check(value)
+            except ParameterError as exc:
+                exc.value = getattr(self, f.name)
+                errors.append(exc)
+        if not errors and self.tr_pwr + self.tr_rec > 1.0 + 1e-12:
+            errors.append(ParameterError("Gait.tr_rec", self.tr_rec, f"tr_pwr + tr_rec must be <= 1 "
+                                         f"(tr_pwr is {self.tr_pwr:g})"))
+        if errors:
+            first = errors[0]
+            raise ParameterError(first.field, first.value, first.allowed, first.detail, also=errors[1:])
 
     @property
     def tr_idle(self) -> float:
@@ -231,24 +306,37 @@ class Gait:
 
     @classmethod
     def from_degrees(cls, **kw: float) -> Gait:
-        """Build from ``*_deg`` names (the API's and CLI's): ``gamma0_deg=0, ...``."""
+        """Build from the user's names (``GaitField.user_name``: ``freq_hz=1, gamma1_deg=90``)."""
         args: dict[str, float] = {}
         for key, value in kw.items():
-            if key.endswith("_deg"):
-                args[key[:-4] + "_rad"] = float(value) * DEG
-            else:
-                args[key] = value
+            f = GAIT_USER_FIELD.get(key)
+            if f is None:
+                raise ParameterError(f"Gait.{key}", value, f"is not a gait field (fields: "
+                                     f"{', '.join(GAIT_USER_FIELD)})")
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ParameterError(f"Gait.{f.name}", value, "must be a number")
+            args[f.name] = value * f.factor
         return cls(**args)
 
     def to_degrees(self) -> dict[str, float]:
-        out: dict[str, float] = {}
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.name.endswith("_rad"):
-                out[f.name[:-4] + "_deg"] = value / DEG
-            else:
-                out[f.name] = value
-        return out
+        """The gait in the user's names and units (degrees for angles)."""
+        return {f.user_name: round(f.to_user(getattr(self, f.name)), 9) for f in GAIT_FIELDS}
+
+    def with_user(self, **kw: float) -> Gait:
+        """This gait with some fields changed, in the user's names and units."""
+        return Gait.from_degrees(**{**self.to_degrees(), **kw})
+
+
+def gait_error_in_user_terms(exc: ParameterError) -> tuple[str, object]:
+    """(user field name, value in the user's units) for a ParameterError on a gait field."""
+    name = exc.field.removeprefix("Gait.")
+    f = GAIT_FIELD.get(name)
+    if f is None:
+        return name, exc.value
+    value = exc.value
+    if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
+        value = round(f.to_user(value), 6)
+    return f.user_name, value
 
 
 VariantName = Literal["paper", "extended", "custom"]

@@ -1,6 +1,6 @@
 """The [Ry Rz Ry] joint of each fin: joint angles, fin orientation, calibration and limits.
 
-Conventions (MODEL.md "Servos", and ``docs/frames.md``): the fin's orientation in body axes
+Conventions (docs/model.md, "Servos: the [Ry Rz Ry] joint"): the fin's orientation in body axes
 is R = Ry(theta1) Rz(theta2) Ry(theta3) applied to its rest pose (span (0, sigma, 0), plate
 normal +z, chord toward the tail). For a gait, theta1 is the stroke plane, theta2 = sigma
 gamma and theta3 = -beta for both fins: a positive Ry turns the normal from +z toward the
@@ -140,6 +140,11 @@ def check_gait(gait: Gait, servos: Servos) -> None:
     for name, deg, field in _gait_servo_extremes(gait):
         servo = by_name[name]
         if not servo.min_deg - 1e-9 <= deg <= servo.max_deg + 1e-9:
+            if field == "gamma1_rad":
+                # the sweep's far end: the scale is at fault when the unscaled sweep end is not
+                sigma = 1.0 if name[0] == "L" else -1.0
+                if servo.min_deg - 1e-9 <= sigma * gait.gamma1_rad / DEG <= servo.max_deg + 1e-9:
+                    field = "scale_left" if name[0] == "L" else "scale_right"
             raise ParameterError(f"Gait.{field}", getattr(gait, field),
                                  f"servo {name} would reach {deg:.1f} deg, outside its limits "
                                  f"[{servo.min_deg:g}, {servo.max_deg:g}] deg")

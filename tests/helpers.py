@@ -55,14 +55,14 @@ def wait_for(condition: Callable[[], object], timeout: float = 10.0, what: str =
 class Serve:
     """``fintwin serve`` in a subprocess on free ports; the URLs it prints, parsed."""
 
-    def __init__(self, *args: str, data_dir: Path, timeout: float = 60.0) -> None:
+    def __init__(self, *args: str, data_dir: Path, timeout: float = 60.0, port: int = 0) -> None:
         import queue
         import re
         import threading
 
         env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app", "serve", "--port", "0", "--data", str(data_dir), *args],
+            [sys.executable, "-m", "app", "serve", "--port", str(port), "--data", str(data_dir), *args],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)
         self.lines: queue.Queue[str] = queue.Queue()
         self.output: list[str] = []

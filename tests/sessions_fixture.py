@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 
-from app.hub import Hub, Message
+from app import stream
+from app.hub import Hub
 from app.session.recorder import Recorder
 from app.session.store import Store
 
@@ -24,14 +25,16 @@ def pred_ax(t):
     return 0.4 * np.sin(2 * np.pi * t)
 
 
-def sample(t, robot_t0=100.0):
+def sample(t, robot_t0=100.0, meas_x=None, source="live"):
     ph = (t % 1.0)
-    return {"type": "sample", "t_s": robot_t0 + t, "source": "live", "phase": round(ph, 3),
-            "meas": {"accel_m_s2": [float(meas_ax(t)), 0.01, 9.81], "gyro_rad_s": [0.0, 0.0, 0.001]},
-            "pred": {"accel_m_s2": [float(pred_ax(t)), 0.0, 9.81], "gyro_rad_s": [0.0, 0.0, 0.0],
-                     "thrust_N": 0.2, "speed_m_s": 0.1 * t, "u_m_s": 0.1, "v_m_s": 0.0, "r_rad_s": 0.0,
-                     "x_m": 0.1 * t, "y_m": 0.0, "heading_rad": 0.0, "phase": ph, "quasi_static_accel_m_s2": 0.1,
-                     "fins_deg": [0, 45, -90, 0, -45, -90], "fin_force_N": [[0.1, 0.01], [0.1, -0.01]]}}
+    ax = float(meas_ax(t)) if meas_x is None else meas_x
+    return stream.Sample(
+        t_s=robot_t0 + t, source=source, phase=round(ph, 3),
+        meas=stream.Meas(accel_m_s2=(ax, 0.01, 9.81), gyro_rad_s=(0.0, 0.0, 0.001)),
+        pred=stream.Pred(accel_m_s2=(float(pred_ax(t)), 0.0, 9.81), gyro_rad_s=(0.0, 0.0, 0.0), thrust_N=0.2,
+                         speed_m_s=0.1 * t, u_m_s=0.1, v_m_s=0.0, r_rad_s=0.0, x_m=0.1 * t, y_m=0.0, heading_rad=0.0,
+                         phase=ph, quasi_static_accel_m_s2=0.1, fins_deg=[0, 45, -90, 0, -45, -90],
+                         fin_force_N=[[0.1, 0.01], [0.1, -0.01]]))
 
 
 def record(store: Store, seconds: float = 10.0, peak_at: float | None = None, name: str = "synthetic") -> int:
@@ -42,23 +45,20 @@ def record(store: Store, seconds: float = 10.0, peak_at: float | None = None, na
         rec = Recorder(store, hub)
         sid = await rec.start(name, "notes", "sim://?test", {"firmware": "x", "protocol": 1, "imu_rate_hz": 100},
                               {"variant": "paper", "flags": {}, "params": {}})
-        hub.publish(Message({"type": "event", "kind": "ack", "source": "live", "wall_s": 1.0, "command": "GAIT",
-                             "seq": 1, "t_effective_s": 100.0, "gait": GAIT}, kind="event"))
+        hub.publish(stream.AckEvent(source="live", wall_s=1.0, command="GAIT", seq=1, t_effective_s=100.0,
+                                    gait=GAIT))
         n = int(seconds * RATE)
         for k in range(n):
             t = k / RATE
-            s = sample(t)
-            if peak_at is not None and abs(t - peak_at) < 1e-9:
-                s["meas"]["accel_m_s2"][0] = 7.5          # one spike: the decimation must keep it
-            hub.publish(Message(s))
+            spike = peak_at is not None and abs(t - peak_at) < 1e-9      # one spike: decimation must keep it
+            hub.publish(sample(t, meas_x=7.5 if spike else None))
             if k % 10 == 0:
-                hub.publish(Message({"type": "fins", "t_s": 100.0 + t, "source": "live", "cycle": int(t),
-                                     "left_deg": [0.0, 45.0 * math.sin(t), -90.0], "right_deg": [0.0, -45.0, -90.0]}))
+                hub.publish(stream.Fins(t_s=100.0 + t, source="live", cycle=int(t),
+                                        left_deg=[0.0, 45.0 * math.sin(t), -90.0], right_deg=[0.0, -45.0, -90.0]))
             if k % 200 == 0:
                 await asyncio.sleep(0)
-            hub.publish(Message({"type": "sample", "t_s": 0, "source": "replay", "phase": None,
-                                 "meas": {}, "pred": None})) if k == 5 else None
-        await asyncio.sleep(0.3)
+            if k == 5:                                   # a replayed sample is never recorded
+                hub.publish(sample(0.0, robot_t0=0.0, source="replay"))
         await rec.stop()
         return sid
 

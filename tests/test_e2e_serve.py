@@ -38,23 +38,34 @@ def server(tmp_path_factory):
         yield s
 
 
+def robot_t(api):
+    return api.get("/api/link").json()["robot_t_s"] or 0.0
+
+
+def no_gap(samples, rate_hz):
+    """Every sample the robot sent arrived: counted on the robot's own clock."""
+    t = [m["t_s"] for m in samples]
+    return len(t) == round((t[-1] - t[0]) * rate_hz) + 1
+
+
 def test_samples_arrive_at_the_robots_rate(server):
     got = asyncio.run(collect(server.ws_url, 3.0))
-    samples = [m for _, m in got if m["type"] == "sample"]
-    rate = (len(samples) - 1) / (got[-1][0] - got[0][0])
-    assert rate == pytest.approx(100, rel=0.05)
+    samples = [(w, m) for w, m in got if m["type"] == "sample"]
     assert got[0][1]["type"] == "hello"
+    assert no_gap([m for _, m in samples], 100) and len(samples) > 100
+    lag = [w - m["t_s"] for w, m in samples]          # robot clock against the wall: it never falls behind
+    assert max(lag) - min(lag) < 0.5
 
 
 def test_a_gait_is_acked_and_the_predicted_thrust_follows_it(server):
     api = httpx.Client(base_url=server.url, timeout=10)
     r = api.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 90})
     assert r.status_code == 200 and r.json()["t_effective_s"] > 0
-    time.sleep(0.5)
+    wait_for(lambda: robot_t(api) > r.json()["t_effective_s"], what="the gait to begin")
     big = max(m["pred"]["thrust_N"] for _, m in asyncio.run(collect(server.ws_url, 2.2))
               if m["type"] == "sample" and m["pred"])
     r = api.put("/api/gait", json={"gamma1_deg": 40})
-    time.sleep(1.2)
+    wait_for(lambda: robot_t(api) > r.json()["t_effective_s"], what="the new gait to begin")
     small = max(m["pred"]["thrust_N"] for _, m in asyncio.run(collect(server.ws_url, 2.2))
                 if m["type"] == "sample" and m["pred"])
     assert big > 0.1 and small < 0.5 * big
@@ -62,15 +73,15 @@ def test_a_gait_is_acked_and_the_predicted_thrust_follows_it(server):
 
 def test_a_422_sends_no_byte(server):
     api = httpx.Client(base_url=server.url, timeout=10)
-    assert api.post("/api/stop").status_code == 200     # no gait: no keep-alive pings either
-    time.sleep(1.2)
-    before = api.get("/api/link").json()["bytes_out"]
+    assert api.post("/api/stop").status_code == 200
+    before = api.get("/api/link").json()["sent"].get("GAIT", 0)
     for body in ({"freq_hz": 9}, {"tr_pwr": 0.7, "tr_rec": 0.7}, {"gamma1_deg": 120},
                  {"gamma1_deg": 90, "scale_right": 1.7}, {"freq_hz": 2.5, "gamma1_deg": 90}):
         r = api.put("/api/gait", json=body)
         assert r.status_code == 422, (body, r.text)
-    time.sleep(0.3)
-    assert api.get("/api/link").json()["bytes_out"] == before
+    # commands go out one at a time, in order: once this STOP is acked, nothing refused is queued
+    assert api.post("/api/stop").status_code == 200
+    assert api.get("/api/link").json()["sent"].get("GAIT", 0) == before
 
 
 def test_control_is_exclusive_and_stop_needs_none(server):
@@ -99,14 +110,13 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
 
         got = asyncio.run(collect(s.ws_url, 15.0, client="healthy", before_closing=look))
         samples = [(t, m) for t, m in got if m["type"] == "sample"]
-        rate = (len(samples) - 1) / (samples[-1][0] - samples[0][0])
         lag = [t - m["t_s"] for t, m in samples]
         sock.close()
-    subs = seen
-    assert rate == pytest.approx(1000, rel=0.05)
-    assert max(lag) - min(lag) < 0.25                 # the healthy client kept up all along
-    assert subs["ws:healthy"]["drops"] == 0
-    assert subs["ws:stalled"]["drops"] > 0            # the stalled one only filled its own queue
+    subs = {name.split(":")[1].rsplit("-", 1)[0]: x for name, x in seen.items() if name.startswith("ws:")}
+    assert no_gap([m for _, m in samples], 1000)       # the healthy client lost nothing ...
+    assert max(lag) - min(lag) < 0.25                 # ... and kept up all along
+    assert subs["healthy"]["drops"] == 0
+    assert subs["stalled"]["drops"] > 0               # the stalled one only filled its own queue
     _ = stalled
 
 
@@ -121,7 +131,34 @@ def test_a_taken_port_is_a_clear_error(tmp_path):
 
 def test_a_public_host_needs_a_token(tmp_path):
     out = fintwin("serve", "--host", "0.0.0.0", "--data", str(tmp_path), timeout=60)
-    assert out.returncode == 2 and "give --token" in out.stderr
+    assert out.returncode == 2 and "set a token" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def two_free_ports():
+    """Two free ports in a row (p, p + 1)."""
+    for _ in range(50):
+        p = free_port()
+        with socket.socket() as a:
+            try:
+                a.bind(("127.0.0.1", p + 1))
+            except OSError:
+                continue
+            return p
+    raise AssertionError("no two free ports in a row")
+
+
+def test_the_3d_views_fallback_never_takes_the_http_port(tmp_path):
+    """Another fintwin holds the 3D view's port P; this one asks for HTTP on P + 1: the 3D view
+    moves past both, and the server starts."""
+    p = two_free_ports()
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", p))
+        busy.listen()
+        with Serve("--link", "sim://?seed=35", "--viser-port", str(p), data_dir=tmp_path, port=p + 1) as s:
+            assert s.port == p + 1
+            viser_port = int(s.viser_url.rsplit(":", 1)[1])
+            assert viser_port not in (p, p + 1)
+            assert httpx.get(s.url + "/api/health", timeout=10).status_code == 200
 
 
 def test_a_taken_viser_port_moves_and_the_urls_say_where(tmp_path):
@@ -140,11 +177,13 @@ def test_a_taken_viser_port_moves_and_the_urls_say_where(tmp_path):
 
 
 def test_token_on_a_served_app(tmp_path):
-    with Serve("--link", "sim://?seed=34", "--no-viser", "--token", "abc123", data_dir=tmp_path) as s:
-        assert "#token=abc123" in "".join(s.output)
+    token = "abc123-token"
+    with Serve("--link", "sim://?seed=34", "--no-viser", "--token", token, data_dir=tmp_path) as s:
+        assert f"#token={token}" in "".join(s.output)
         assert httpx.get(s.url + "/api/link").status_code == 401
-        assert httpx.get(s.url + "/api/link", headers={"Authorization": "Bearer abc123"}).status_code == 200
-        with pytest.raises(Exception):
+        assert httpx.get(s.url + "/api/link", headers={"Authorization": f"Bearer {token}"}).status_code == 200
+        with pytest.raises(websockets.exceptions.InvalidStatus):
             with websockets.sync.client.connect(s.ws_url) as ws:
                 ws.recv()
-        _ = wait_for, free_port
+        with websockets.sync.client.connect(s.ws_url, additional_headers={"X-Fintwin-Token": token}) as ws:
+            assert json.loads(ws.recv())["type"] == "hello"

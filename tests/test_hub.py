@@ -1,12 +1,26 @@
 """The hub: every subscriber its own bounded queue, drops counted, state conflated."""
 
 import asyncio
+import threading
 
+from app import stream
 from app.hub import Hub, Message
+
+MEAS = stream.Meas(accel_m_s2=(0.0, 0.0, 9.81), gyro_rad_s=(0.0, 0.0, 0.0))
 
 
 def sample(i, source="live"):
-    return Message({"type": "sample", "t_s": i / 100, "source": source})
+    return Message(stream.Sample(t_s=i / 100, source=source, phase=None, meas=MEAS, pred=None))
+
+
+def status(n):
+    return stream.Status(source="live", mode="live", link=None, gait=stream.GaitState(),
+                         control=stream.ControlState(holder=None), model=stream.ModelState(variant="paper", flags={}),
+                         recording=None, fidelity=None, clients=n, uptime_s=0.0)
+
+
+def ack(i):
+    return stream.AckEvent(source="live", wall_s=1.0, command="GAIT", seq=i, t_effective_s=0.0)
 
 
 def test_a_full_queue_drops_the_oldest_and_counts_it():
@@ -15,7 +29,7 @@ def test_a_full_queue_drops_the_oldest_and_counts_it():
     for i in range(25):
         hub.publish(sample(i))
     got = slow.take()
-    assert [m.data["t_s"] for m in got] == [i / 100 for i in range(15, 25)]
+    assert [m.value.t_s for m in got] == [i / 100 for i in range(15, 25)]
     assert slow.drops == 15
 
 
@@ -48,10 +62,10 @@ def test_state_keeps_only_the_latest_and_new_subscribers_get_it():
     hub = Hub()
     early = hub.subscribe("early")
     for i in range(5):
-        hub.publish(Message({"type": "status", "n": i}, kind="state", key="status"))
+        hub.publish(status(i))
     late = hub.subscribe("late")
-    assert [m.data["n"] for m in early.take()] == [4]
-    assert [m.data["n"] for m in late.take()] == [4]
+    assert [m.value.clients for m in early.take()] == [4]
+    assert [m.value.clients for m in late.take()] == [4]
 
 
 def test_events_are_never_merged_and_come_first():
@@ -59,9 +73,9 @@ def test_events_are_never_merged_and_come_first():
     sub = hub.subscribe("s", maxsize=3)
     for i in range(5):
         hub.publish(sample(i))
-        hub.publish(Message({"type": "event", "kind": "ack", "n": i}, kind="event"))
+        hub.publish(ack(i))
     got = sub.take()
-    assert [m.data.get("n") for m in got[:5]] == [0, 1, 2, 3, 4]
+    assert [m.value.seq for m in got[:5]] == [0, 1, 2, 3, 4]
     assert [m.type for m in got[5:]] == ["sample"] * 3
 
 
@@ -71,14 +85,14 @@ def test_each_message_is_encoded_once():
     msg = sample(1)
     hub.publish(msg)
     texts = {id(s.take()[0].text) for s in subs}
-    assert len(texts) == 1 and msg.text == '{"type":"sample","t_s":0.01,"source":"live"}'
+    assert len(texts) == 1 and msg.text.startswith('{"type":"sample","t_s":0.01,"source":"live"')
 
 
 def test_type_filters():
     hub = Hub()
     only_fins = hub.subscribe("3d", types=("fins",))
     hub.publish(sample(1))
-    hub.publish(Message({"type": "fins", "t_s": 0.0}))
+    hub.publish(stream.Fins(t_s=0.0, source="live", cycle=0, left_deg=[0, 0, 0], right_deg=[0, 0, 0]))
     assert [m.type for m in only_fins.take()] == ["fins"]
 
 
@@ -118,3 +132,22 @@ def test_wait_returns_on_a_message_on_close_and_on_its_timeout():
         return timed_out, got, sub.closed
 
     assert asyncio.run(scenario()) == (True, 1, True)
+
+
+def test_publish_refuses_to_run_off_the_loops_thread():
+    """The hub is the event loop's: another thread must hand its messages over."""
+    hub = Hub()
+    errors = []
+
+    def other():
+        try:
+            hub.publish(sample(1))
+        except RuntimeError as exc:
+            errors.append(str(exc))
+
+    t = threading.Thread(target=other)
+    t.start()
+    t.join()
+    assert errors and "call_soon_threadsafe" in errors[0] and hub.published == 0
+    hub.publish(sample(2))                     # the thread that made it
+    assert hub.published == 1

@@ -63,7 +63,7 @@ def test_every_refused_command_sends_no_byte(robot):
         sent = bytes(robot.received)
         bad = [Gait(freq_hz=3.0), Gait(gamma1_rad=90 * DEG, scale_left=1.2)]
         fields = []
-        for g in bad:
+        for g in bad[:2]:
             with pytest.raises(CommandInvalid) as err:
                 await link.gait(g)
             fields.append(err.value.field)
@@ -73,12 +73,13 @@ def test_every_refused_command_sends_no_byte(robot):
         with pytest.raises(CommandInvalid) as err:
             await link.pose([0, 0, 0])
         fields.append(err.value.field)
-        await asyncio.sleep(0.2)
-        assert bytes(robot.received) == sent
+        # nothing went out: the next line the robot receives is this PING
+        await link.ping()
+        assert bytes(robot.received)[len(sent):].startswith(b"$PING,")
         await link.stop()
         return fields
 
-    assert run(scenario()) == ["Gait.freq_hz", "Gait.gamma1_rad", "pose.L2", "pose"]
+    assert run(scenario()) == ["Gait.freq_hz", "Gait.scale_left", "pose.L2", "pose"]
 
 
 def test_commands_are_acked_and_paced_one_at_a_time(robot):

@@ -1,9 +1,11 @@
 """The app in-process: HTTP routes, the websocket stream, validation, control, tokens."""
 
 import time
+import zlib
 
 import pytest
 from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
 
 from app.config import Settings
 from app.link.sim.protocol_sim import robot_for
@@ -14,7 +16,9 @@ URL = "sim://?seed={seed}&noise=0&truth=model"
 
 
 def make(tmp_path, seed, **kw):
-    settings = Settings(link_url=URL.format(seed=seed), data_dir=tmp_path, viser=False, **kw)
+    """The app in-process; its test client's host name (testserver) is allowed like a lab's own name."""
+    settings = Settings(link_url=URL.format(seed=seed), data_dir=tmp_path, viser=False,
+                        allowed_hosts=["testserver"], **kw)
     return TestClient(create_app(settings))
 
 
@@ -22,9 +26,20 @@ def robot(client):
     return robot_for(client.app.state.twin.link.url.target)
 
 
+def gaits_received(client):
+    return robot(client).decoder.valid.get("GAIT", 0)
+
+
+def nothing_sent_since(client, gaits_before):
+    """True once a STOP sent now is acked and the robot saw no GAIT line before it: the link
+    sends in order, so a refused gait that had gone out would have arrived first."""
+    assert client.post("/api/stop").status_code == 200
+    return gaits_received(client) == gaits_before
+
+
 @pytest.fixture
 def client(tmp_path, request):
-    seed = 100 + abs(hash(request.node.name)) % 100000
+    seed = 100 + zlib.crc32(request.node.name.encode()) % 100000      # fixed per test, different across tests
     with make(tmp_path, seed) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         yield c
@@ -56,17 +71,26 @@ def test_put_gait_answers_after_the_ack_with_the_effective_time(client):
     ({"freq_hz": -1, "tr_pwr": 2, "gamma1_deg": 200}, [["body", "freq_hz"], ["body", "tr_pwr"], ["body", "gamma1_deg"]]),
     ({"tr_pwr": 0.6, "tr_rec": 0.6}, [["body", "tr_rec"]]),
     ({"freq_hz": 2.5}, [["body", "freq_hz"]]),
-    ({"scale_left": 1.5}, [["body", "gamma1_deg"]]),
+    ({"scale_left": 1.5}, [["body", "scale_left"]]),
     ({"colour": "red"}, [["body", "colour"]]),
     ({"freq_hz": "fast"}, [["body", "freq_hz"]]),
 ])
 def test_invalid_gaits_are_422_naming_each_field_and_send_no_byte(client, body, fields):
-    before = robot(client).decoder.bytes_in
+    before = gaits_received(client)
     r = client.put("/api/gait", json=body)
     assert r.status_code == 422
     assert sorted(e["loc"] for e in r.json()["detail"]) == sorted(fields)
-    time.sleep(0.05)
-    assert robot(client).decoder.bytes_in == before
+    assert nothing_sent_since(client, before)
+
+
+def test_a_refused_value_is_named_in_the_apis_own_units(client):
+    """Radians never leak into a _deg field: the model's error comes back in degrees."""
+    r = client.put("/api/gait", json={"gamma0_deg": 0, "gamma1_deg": 90, "tr_pwr": 0.1})
+    assert r.status_code == 422
+    err = r.json()["detail"][0]
+    assert err["loc"] == ["body", "freq_hz"] and "deg/s" in err["msg"]
+    r = client.put("/api/gait", json={"gamma1_deg": 95})
+    assert r.json()["detail"][0]["loc"] == ["body", "gamma1_deg"] and "90" in r.json()["detail"][0]["msg"]
 
 
 def test_pose_and_stop(client):
@@ -101,6 +125,7 @@ def test_model_get_and_put(client):
     r = client.put("/api/model", json={"variant": "extended", "params": {"fin": {"force_scale": 0.8}}})
     assert r.status_code == 200 and r.json()["variant"] == "extended" and r.json()["params"]["fin"]["force_scale"] == 0.8
     bad = client.put("/api/model", json={"variant": "paper", "params": {"fin": {"span_m": -1}}})
+    assert client.get("/api/model").json()["params"]["fin"]["force_scale"] == 0.8     # nothing changed
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "params", "fin", "span_m"]
     assert client.put("/api/model", json={"variant": "fancy"}).status_code == 422
     assert client.get("/api/model").json()["params"]["fin"]["force_scale"] == 0.8
@@ -118,7 +143,8 @@ def test_websocket_streams_samples_fins_and_status(client):
     client.put("/api/gait", json={"freq_hz": 1.0})
     with client.websocket_connect("/ws/live?client=viewer") as ws:
         hello = ws.receive_json()
-        assert hello["type"] == "hello" and hello["client_id"] == "viewer" and hello["model"]["variant"] == "paper"
+        assert hello["type"] == "hello" and hello["client_id"].startswith("viewer-")
+        assert hello["model"]["variant"] == "paper" and hello["stream_version"] == 2
         kinds, samples = set(), []
         t0 = time.monotonic()
         while time.monotonic() - t0 < 2.5:
@@ -155,24 +181,32 @@ def test_predicted_thrust_follows_the_new_gait(client):
 
     client.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 90})
     big = peak_thrust(2.5)
-    client.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 45})
-    time.sleep(1.2)                    # the new gait starts at the next cycle boundary
+    t_eff = client.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 45}).json()["t_effective_s"]
+    # the new gait starts at the next cycle boundary: wait for it on the robot's own clock
+    wait_for(lambda: (client.get("/api/link").json()["robot_t_s"] or 0) > t_eff, what="the new gait")
     small = peak_thrust(2.5)
     assert big > 0.1 and small < 0.5 * big
 
 
 def test_token_guards_commands_and_websockets(tmp_path):
-    with make(tmp_path, 777, token="s3cret") as c:
+    token = "s3cret-token"
+    with make(tmp_path, 777, token=token) as c:
         assert c.get("/api/health").status_code == 200
         assert c.get("/api/link").status_code == 401
         assert c.post("/api/stop").status_code == 401
-        assert c.get("/api/link", headers={"Authorization": "Bearer s3cret"}).status_code == 200
-        assert c.get("/api/link?token=s3cret").status_code == 200
-        with pytest.raises(Exception):
+        assert c.get("/api/link", headers={"Authorization": "Bearer wrong-token"}).status_code == 401
+        for way in ({"headers": {"Authorization": f"Bearer {token}"}}, {"headers": {"X-Fintwin-Token": token}},
+                    {"params": {"token": token}}):
+            assert c.get("/api/link", **way).status_code == 200, way
+        with pytest.raises(WebSocketDisconnect):
             with c.websocket_connect("/ws/live") as ws:
                 ws.receive_json()
-        with c.websocket_connect("/ws/live?token=s3cret") as ws:
+        # the websocket takes the token in the same places as HTTP
+        with c.websocket_connect(f"/ws/live?token={token}") as ws:
             assert ws.receive_json()["type"] == "hello"
+        for header in ({"Authorization": f"Bearer {token}"}, {"X-Fintwin-Token": token}):
+            with c.websocket_connect("/ws/live", headers=header) as ws:
+                assert ws.receive_json()["type"] == "hello"
 
 
 def test_the_dashboard_and_plotly_are_served(client):

@@ -1,7 +1,9 @@
 """Sessions over HTTP and the websocket: record, read, export, tracks, replay."""
 
+import contextlib
 import csv
 import io
+import json
 import time
 
 import numpy as np
@@ -14,9 +16,14 @@ from app.session import tracker
 from helpers import wait_for
 
 
+def recorded_s(c, sid):
+    return c.get(f"/api/sessions/{sid}").json()["duration_s"]
+
+
 @pytest.fixture(scope="module")
 def app_and_session(tmp_path_factory):
-    settings = Settings(link_url="sim://?seed=71&noise=0&truth=model", data_dir=tmp_path_factory.mktemp("d"), viser=False)
+    settings = Settings(link_url="sim://?seed=71&noise=0&truth=model", data_dir=tmp_path_factory.mktemp("d"),
+                        viser=False, allowed_hosts=["testserver"])
     with TestClient(create_app(settings)) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", 15.0, what="the link")
         assert c.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
@@ -24,10 +31,11 @@ def app_and_session(tmp_path_factory):
         assert r.status_code == 201 and r.json()["state"] == "recording"
         sid = r.json()["id"]
         assert c.post("/api/sessions", json={"name": "again"}).status_code == 409
-        time.sleep(2.0)
+        wait_for(lambda: recorded_s(c, sid) >= 2.0, 30.0, what="2 s of robot time recorded")
         assert c.put("/api/gait", json={"freq_hz": 0.8, "gamma1_deg": 70}).status_code == 200
-        time.sleep(2.5)
-        assert c.post("/api/replay", json={"session_id": sid}).status_code == 409      # still recording
+        wait_for(lambda: recorded_s(c, sid) >= 4.5, 30.0, what="4.5 s of robot time recorded")
+        with viewer(c) as (ws, client_id):
+            assert c.post("/api/replay", json={"client_id": client_id, "session_id": sid}).status_code == 409
         stopped = c.post(f"/api/sessions/{sid}/stop")
         assert stopped.status_code == 200 and stopped.json()["state"] == "done"
         assert c.post("/api/stop").status_code == 200
@@ -116,54 +124,100 @@ def test_track_upload_and_bad_uploads(app_and_session):
     assert "video_" in c.get(f"/api/sessions/{sid}/export?format=csv").text.splitlines()[0]
 
 
-def replayed(c, seconds_max=20.0, stop_after=None):
-    """Receive replayed samples over the websocket until the replay ends: (wall, t_s) pairs."""
+@contextlib.contextmanager
+def viewer(c, name="viewer"):
+    """A websocket viewer: (the socket, its client id from hello)."""
+    with c.websocket_connect(f"/ws/live?client={name}") as ws:
+        hello = ws.receive_json()
+        assert hello["type"] == "hello"
+        yield ws, hello["client_id"]
+
+
+def messages(ws, until, seconds_max=30.0):
+    """Every message on ``ws`` until ``until(message)`` is true (then returned too)."""
     out = []
-    with c.websocket_connect("/ws/live?client=replay-test") as ws:
-        ws.receive_json()
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < seconds_max:
-            frame = ws.receive_json()
-            for m in frame if isinstance(frame, list) else [frame]:
-                if m["type"] == "sample":
-                    assert m["source"] == "replay", "live samples are held back during a replay"
-                    out.append((time.monotonic(), m["t_s"]))
-                if m["type"] == "event" and m.get("kind") == "replay" and m.get("ended"):
-                    return out
-                if stop_after and len(out) >= stop_after:
-                    return out
-    return out
+    deadline = time.monotonic() + seconds_max
+    while time.monotonic() < deadline:
+        frame = ws.receive_json()
+        for m in frame if isinstance(frame, list) else [frame]:
+            out.append((time.monotonic(), m))
+            if until(m):
+                return out
+    raise AssertionError("the expected message did not come")
 
 
-def test_replay_order_speed_and_nothing_sent_to_the_robot(app_and_session):
+def ended(m):
+    return m["type"] == "replay" and m["state"] == "ended"
+
+
+def test_replay_is_a_view_of_one_client_and_sends_nothing_to_the_robot(app_and_session):
     c, sid = app_and_session
+
     def commands():                                # lines sent to the robot, keep-alive PINGs aside
         return {k: n for k, n in c.get("/api/link").json()["sent"].items() if k != "PING"}
 
     out0 = commands()
-    durations = {}
-    for speed in (1.0, 2.0):
-        assert c.post("/api/replay", json={"session_id": sid, "speed": speed}).status_code == 200
-        got = replayed(c)
-        times = [t for _, t in got]
-        assert times == sorted(times) and len(got) > 400
-        durations[speed] = got[-1][0] - got[0][0]
-    assert durations[2.0] / durations[1.0] == pytest.approx(0.5, rel=0.05)
+    with viewer(c, "replayer") as (ws, me), viewer(c, "other") as (other, _):
+        assert c.post("/api/replay", json={"client_id": me, "session_id": sid, "speed": 2.0}).status_code == 200
+        got = messages(ws, ended)
+        start = next(i for i, (_, m) in enumerate(got) if m["type"] == "replay")
+        samples = [(w, m) for w, m in got[start:] if m["type"] == "sample"]
+        assert samples and all(m["source"] == "replay" for _, m in samples), "live samples wait while replaying"
+        sess = [m["session_s"] for _, m in samples]
+        assert sess == sorted(sess) and len(samples) > 400
+        # t_s stays the robot's clock; session_s is the session's
+        assert all(m["t_s"] - m["session_s"] == pytest.approx(samples[0][1]["t_s"] - samples[0][1]["session_s"],
+                                                                 abs=1e-6) for _, m in samples)
+        # played at twice the pace: the slope of session time against the wall, fitted over every sample
+        wall = np.array([w for w, _ in samples])
+        slope = np.polyfit(wall - wall[0], np.array(sess), 1)[0]
+        assert slope == pytest.approx(2.0, rel=0.1)
+        # the other viewer stayed live all along
+        live = messages(other, lambda m: m["type"] == "sample")
+        assert live[-1][1]["source"] == "live" and live[-1][1]["session_s"] is None
     assert commands() == out0 and out0["GAIT"] == 2 and out0["STOP"] == 1
-    assert c.get("/api/health").json()["mode"] == "replay"
-    assert c.post("/api/replay/stop").status_code == 200
-    assert c.get("/api/health").json()["mode"] == "live"
 
 
-def test_replay_seek_pause_resume(app_and_session):
+def test_two_viewers_replay_different_sessions_at_once(app_and_session):
     c, sid = app_and_session
-    c.post("/api/replay", json={"session_id": sid, "speed": 1.0})
-    assert c.post("/api/replay/pause").json()["replay"]["playing"] is False
-    assert c.post("/api/replay/seek", json={"t_s": 3.0}).json()["replay"]["position_s"] == pytest.approx(3.0)
-    c.post("/api/replay/resume")
-    got = replayed(c, stop_after=5)
-    assert got[0][1] == pytest.approx(3.0, abs=0.05)
-    assert c.post("/api/replay/speed", json={"speed": 30}).status_code == 422
-    assert c.post("/api/replay", json={"session_id": 999}).status_code == 404
-    c.post("/api/replay/stop")
-    assert c.post("/api/replay/pause").status_code == 422          # nothing to pause
+    short = c.post("/api/sessions", json={"name": "short"}).json()["id"]
+    wait_for(lambda: recorded_s(c, short) >= 0.5, 30.0, what="a short session")
+    c.post(f"/api/sessions/{short}/stop")
+    with viewer(c, "a") as (wa, a), viewer(c, "b") as (wb, b):
+        c.post("/api/replay", json={"client_id": a, "session_id": sid, "speed": 20.0})
+        c.post("/api/replay", json={"client_id": b, "session_id": short, "speed": 20.0})
+        ga, gb = messages(wa, ended), messages(wb, ended)
+    first_a = next(m for _, m in ga if m["type"] == "replay")
+    first_b = next(m for _, m in gb if m["type"] == "replay")
+    assert first_a["session_id"] == sid and first_b["session_id"] == short
+    assert all(m["type"] != "replay" or m["session_id"] == short for _, m in gb)
+    c.delete(f"/api/sessions/{short}")
+
+
+def test_replay_seek_pause_resume_and_refusals_that_change_nothing(app_and_session):
+    c, sid = app_and_session
+    with viewer(c) as (ws, me):
+        c.post("/api/replay", json={"client_id": me, "session_id": sid, "speed": 1.0})
+        assert c.post("/api/replay/pause", json={"client_id": me}).json()["replay"]["state"] == "paused"
+        assert c.post("/api/replay/seek", json={"client_id": me, "t_s": 3.0}).json()["replay"]["position_s"] == \
+            pytest.approx(3.0)
+        c.post("/api/replay/resume", json={"client_id": me})
+        messages(ws, lambda m: m["type"] == "replay" and m["state"] == "playing" and m["position_s"] >= 3.0)
+        got = messages(ws, lambda m: m["type"] == "sample" and m["source"] == "replay")
+        assert got[-1][1]["session_s"] == pytest.approx(3.0, abs=0.05)
+        assert c.post("/api/replay/speed", json={"client_id": me, "speed": 30}).status_code == 422
+        # a refused replay changes nothing: the one playing plays on
+        for body in ({"session_id": 999}, {"session_id": sid, "start_s": 1e400}, {"session_id": sid, "speed": 0}):
+            r = c.post("/api/replay", content=json.dumps({"client_id": me, **body}).replace("Infinity", "1e400"),
+                       headers={"content-type": "application/json"})
+            assert r.status_code in (404, 422), r.text
+            assert c.get(f"/api/replay?client_id={me}").json()["replay"]["session_id"] == sid
+        assert c.post("/api/replay", json={"client_id": "nobody-123456", "session_id": sid}).status_code == 404
+        assert c.delete(f"/api/sessions/{sid}").status_code == 409          # being replayed
+        # seeks in a row while playing never trip over a read in progress
+        for t in (0.5, 4.0, 1.0, 2.0, 0.0, 3.5):
+            assert c.post("/api/replay/seek", json={"client_id": me, "t_s": t}).status_code == 200
+        got = messages(ws, lambda m: m["type"] == "sample" and m["source"] == "replay" and m["session_s"] > 3.6)
+        c.post("/api/replay/stop", json={"client_id": me})
+        assert c.post("/api/replay/pause", json={"client_id": me}).status_code == 422      # nothing to pause
+    assert c.app.state.views.replaying(sid) == []

@@ -11,7 +11,7 @@ import pytest
 from app.session import compare as cmp
 from app.session import export, tracker
 from app.session.schema import VERSION
-from app.session.store import BadInput, Conflict, NotFound, Store, StoreError
+from app.session.store import StoreOpenError, BadInput, Conflict, NotFound, Store, StoreError
 from app.hub import Hub, Message
 from app.session.recorder import Recorder
 from sessions_fixture import GAIT, meas_ax, pred_ax, record, sample
@@ -56,7 +56,7 @@ def test_the_database_is_wal_versioned_and_migrates(tmp_path):
     db = sqlite3.connect(newer / "fintwin.sqlite")
     db.execute(f"PRAGMA user_version = {VERSION + 1}")
     db.close()
-    with pytest.raises(StoreError, match="newer fintwin"):
+    with pytest.raises(StoreOpenError, match="newer fintwin"):
         Store.open(newer)
 
 
@@ -94,19 +94,27 @@ def test_csv_export_reads_back_with_a_csv_reader(store):
 
 
 def test_mcap_export_reads_back_with_the_mcap_reader(store):
+    """Each channel carries the stream's own messages, valid against the schema it declares."""
+    import jsonschema
     from mcap.reader import make_reader
 
     sid = record(store, 2.0)
     data = export.mcap_bytes(store, sid, {"overall": {"rmse": 0.1}, "segments": []})
     reader = make_reader(io.BytesIO(data))
-    topics = {}
+    topics, schemas = {}, {}
     for schema, channel, message in reader.iter_messages():
         topics.setdefault(channel.topic, []).append(json.loads(message.data))
+        schemas[channel.topic] = json.loads(schema.data)
         assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
-    assert len(topics["/imu/measured"]) == 200 and len(topics["/imu/predicted"]) == 200
-    assert len(topics["/fins"]) == 20 and topics["/events"][0]["kind"] == "ack"
+    assert len(topics["/sample"]) == 200 and len(topics["/fins"]) == 20
+    assert topics["/event"][0]["kind"] == "ack" and topics["/event"][0]["gait"]["freq_hz"] == 1.0
     assert topics["/comparison"][0]["overall"]["rmse"] == 0.1
-    assert topics["/imu/measured"][25]["accel_m_s2"][0] == pytest.approx(meas_ax(0.25))
+    s25 = topics["/sample"][25]
+    assert s25["meas"]["accel_m_s2"][0] == pytest.approx(meas_ax(0.25)) and s25["session_s"] == pytest.approx(0.25)
+    assert s25["t_s"] == pytest.approx(100.25) and s25["source"] == "replay"
+    for topic in ("/sample", "/fins", "/event"):
+        for msg in topics[topic][:30]:
+            jsonschema.validate(msg, schemas[topic])
 
 
 def test_phase_folding_of_a_synthetic_signal():

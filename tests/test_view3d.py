@@ -2,14 +2,16 @@
 
 import asyncio
 import math
+import os
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from app.attitude import AttitudeFilter
-from app.hub import Hub, Message
-from app.view3d import Scene3D, ellipsoid_mesh
+from app import stream
+from app.hub import Hub
+from app.view3d import Scene3D, Track, ellipsoid_mesh
 from model import FishParams
 
 
@@ -47,18 +49,28 @@ def test_ellipsoid_mesh_has_the_body_size():
     assert faces.max() < len(v)
 
 
+def pred_at(x, y, heading):
+    return stream.Pred(accel_m_s2=(0.0, 0.0, 9.81), gyro_rad_s=(0.0, 0.0, 0.0), thrust_N=0.2, speed_m_s=0.1,
+                       u_m_s=0.1, v_m_s=0.0, r_rad_s=0.0, x_m=x, y_m=y, heading_rad=heading, phase=0.0,
+                       quasi_static_accel_m_s2=0.0, fins_deg=[0, 40, -90, 0, -40, -90],
+                       fin_force_N=[[0.1, 0.05], [0.1, -0.05]])
+
+
+def sample_at(t, x, y, heading=0.3):
+    return stream.Sample(t_s=t, source="live", phase=0.0, meas=stream.Meas(accel_m_s2=(0, 0, 9.81),
+                                                                           gyro_rad_s=(0, 0, 0)),
+                         pred=pred_at(x, y, heading))
+
+
 def test_the_scene_follows_the_prediction_and_the_servo_angles():
     async def scenario():
         hub = Hub()
         scene = Scene3D(hub, FishParams(), "127.0.0.1", 0)
         await scene.start()
         try:
-            pred = {"x_m": 0.5, "y_m": -0.2, "heading_rad": 0.3, "fins_deg": [0, 40, -90, 0, -40, -90],
-                    "fin_force_N": [[0.1, 0.05], [0.1, -0.05]]}
             for k in range(5):
-                hub.publish(Message({"type": "sample", "t_s": k * 0.01, "source": "live",
-                                     "meas": {"accel_m_s2": [0, 0, 9.81], "gyro_rad_s": [0, 0, 0]}, "pred": pred}))
-            for _ in range(100):
+                hub.publish(sample_at(k * 0.01, 0.5, -0.2))
+            for _ in range(200):
                 await asyncio.sleep(0.02)
                 if scene.frames:
                     break
@@ -68,9 +80,53 @@ def test_the_scene_follows_the_prediction_and_the_servo_angles():
 
     scene, port = asyncio.run(scenario())
     assert port and scene.frames >= 1
-    np.testing.assert_allclose(scene.world.position, (-0.5, 0.2, 0.0))       # following the fish
-    yaw = Rotation.from_quat(scene.fish.wxyz, scalar_first=True).as_euler("zyx")[0]
+    np.testing.assert_allclose(scene.shared.fish.position, (0.5, -0.2, 0.0))
+    yaw = Rotation.from_quat(scene.shared.fish.wxyz, scalar_first=True).as_euler("zyx")[0]
     assert yaw == pytest.approx(0.3)
-    left = Rotation.from_quat(scene.fins["left"].wxyz, scalar_first=True)
+    left = Rotation.from_quat(scene.shared.fins["left"].wxyz, scalar_first=True)
     np.testing.assert_allclose(left.as_matrix(), Rotation.from_euler("YZY", [0, 40, -90], degrees=True).as_matrix(),
                                atol=1e-6)
+
+
+def test_the_trail_breaks_at_gaps_and_never_draws_across_one():
+    track = Track()
+    for k in range(20):                                   # 0.2 s along x
+        track.take(sample_at(k * 0.01, k * 0.01, 0.0))
+    for k in range(20):                                   # 5 s later, elsewhere: a reconnect
+        track.take(sample_at(5.0 + k * 0.01, 1.0, k * 0.01))
+    track.take(stream.Replay(state="playing", session_id=1, gap=True))     # a seek
+    for k in range(20):
+        track.take(sample_at(6.0 + k * 0.01, -1.0, -k * 0.01))
+    assert len([line for line in track.trail if line]) == 3
+    segs = track.segments()
+    lengths = np.linalg.norm(segs[:, 1, :2] - segs[:, 0, :2], axis=1)
+    assert lengths.max() < 0.02                           # no segment spans a gap
+
+
+def listening_addresses(port):
+    """The local addresses the kernel has a listening TCP socket on, for ``port`` (Linux)."""
+    out = []
+    for table, width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
+        try:
+            lines = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.split(":")
+            if int(p, 16) == port and state == "0A":          # 0A: LISTEN
+                out.append(addr)
+    return out
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="reads the kernel's socket table (Linux)")
+def test_the_3d_view_binds_the_apps_host():
+    async def scenario():
+        scene = Scene3D(Hub(), FishParams(), "127.0.0.1", 0)
+        await scene.start()
+        try:
+            return listening_addresses(scene.port)
+        finally:
+            await scene.stop()
+
+    assert asyncio.run(scenario()) == ["0100007F"]          # 127.0.0.1, and nothing else

@@ -1,44 +1,40 @@
-"""``/ws/live``: the live (or replayed) stream, one JSON message per frame, or a JSON array of
-messages when the server catches up with a backlog. docs/api.md shows each type.
+"""``/ws/live``: the live stream, one JSON message per frame, or a JSON array of messages when
+the server catches up with a backlog. ``app.stream`` defines every message; docs/api.md shows them.
 
-Every connection has its own hub subscription and its own sender: a client that stops
-reading only fills (and drops from) its own queue. ``status`` messages carry that client's
-own drop count.
+Every connection is a view (``app.views``): its own hub subscription, its own sender, its own
+id (the first message, ``hello``, gives it) and, when it asks, its own replay. A client that
+stops reading only fills (and drops from) its own queue. Each message is encoded once for
+every client; a ``status`` gets that client's own counters appended to the shared encoding.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
-import secrets
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from app import __version__
-from app.api.deps import websocket_token_ok
+from app import __version__, stream
 
 router = APIRouter()
 log = logging.getLogger("fintwin.live")
-QUEUE = 2000          # messages waiting per client (20 s of samples at 100 Hz)
 BATCH = 64            # messages per frame at most
+MAX_CLIENT_FRAME = 1024
 
 
 @router.websocket("/ws/live")
 async def live(ws: WebSocket) -> None:
-    if not websocket_token_ok(ws):
-        await ws.close(code=1008, reason="a token is required: ?token=...")
-        return
+    """Security (token, Origin, Host) is checked before this runs (``app.api.security``)."""
     await ws.accept()
     app = ws.app
-    twin, hub = app.state.twin, app.state.hub
-    client = (ws.query_params.get("client") or "")[:64] or "anon-" + secrets.token_hex(4)
-    sub = hub.subscribe(f"ws:{client}", maxsize=QUEUE)
-    scene = getattr(app.state, "scene", None)
-    await ws.send_text(json.dumps({
-        "type": "hello", "client_id": client, "version": __version__,
-        "viser_port": None if scene is None else scene.port,
-        "model": twin.model_info(), "status": twin.status()}))
+    twin, views = app.state.twin, app.state.views
+    view = views.open(ws.query_params.get("client") or "")
+    sub = view.sub
+    scene = app.state.scene
+    hello = stream.Hello(client_id=view.id, version=__version__, stream_version=stream.STREAM_VERSION,
+                         viser_port=None if scene is None else scene.port, model=twin.model_info(),
+                         status=twin.status())
+    await ws.send_text(hello.to_json())
     twin.publish_status()
 
     async def sender() -> None:
@@ -47,21 +43,21 @@ async def live(ws: WebSocket) -> None:
             texts = []
             for msg in batch:
                 if msg.type == "status":
-                    texts.append(json.dumps({**msg.data, "drops": sub.drops, "event_drops": sub.event_drops,
-                                             "client_id": client}))
-                elif twin.mode == "replay" and msg.data.get("source") == "live" and msg.type in ("sample", "fins"):
-                    continue          # while a session plays back, the live stream waits
-                else:
+                    texts.append(stream.status_for_client(msg.text, sub.drops, sub.event_drops, view.id))
+                elif view.wants(msg):
                     texts.append(msg.text)
-            if not texts:
-                continue
-            await ws.send_text(texts[0] if len(texts) == 1 else "[" + ",".join(texts) + "]")
+            if texts:
+                await ws.send_text(texts[0] if len(texts) == 1 else "[" + ",".join(texts) + "]")
 
     async def receiver() -> None:
+        pong = stream.Pong().to_json()
         while True:
             text = await ws.receive_text()
             if text == "ping":
-                await ws.send_text('{"type":"pong"}')
+                await ws.send_text(pong)
+            elif len(text) > MAX_CLIENT_FRAME:
+                await ws.close(code=1009, reason="frames from clients are at most 1 KB")
+                return
 
     tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
     try:
@@ -69,12 +65,12 @@ async def live(ws: WebSocket) -> None:
     finally:
         # Synchronous clean-up first: the server may be cancelling this handler right now.
         sub.close()
-        if twin.control.release(client):
-            twin.event("control", holder=None, detail=f"{client} disconnected")
-        twin.publish_status()
+        twin.release_control(view.id, "disconnected")
         for t in tasks:
             t.cancel()
             t.add_done_callback(_quiet)
+        await views.close(view)
+        twin.publish_status()
 
 
 def _quiet(task: asyncio.Task) -> None:

@@ -1,30 +1,89 @@
-"""The model the prediction uses: variant and parameters."""
+"""The model the prediction uses: variant, parameters or a calibrated profile; and profiles."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+import asyncio
+from typing import Any
 
-from app.api.deps import Authorized, client_id, get_twin
-from app.api.errors import http_error
-from app.api.schemas import ModelIn
-from app.control import ControlHeld
-from app.twin import Twin
-from model import FishParams, ParameterError
+from fastapi import APIRouter, Body, HTTPException, Request
+from fastapi.responses import Response
 
-router = APIRouter(prefix="/api", tags=["model"], dependencies=[Authorized])
+from app.api.deps import ClientDep, TwinDep
+from app.api.errors import unprocessable
+from app.api.schemas import COMMON, ModelIn, ProfileName, responses
+from app.profiles import ProfileError, Profiles, parse
+from model import FishParams
+
+router = APIRouter(prefix="/api", tags=["model"])
 
 
-@router.get("/model")
-def get_model(twin: Twin = Depends(get_twin)) -> dict:
-    """The variant, its flags and every parameter of the prediction (SI units in the names)."""
+def profiles(request: Request) -> Profiles:
+    return request.app.state.profiles
+
+
+def profile_error(exc: ProfileError, loc: list[str]) -> HTTPException:
+    if exc.status == 422:
+        return unprocessable([*loc, *exc.field.split(".")] if exc.field not in ("name", "file") else loc, str(exc))
+    return HTTPException(exc.status, detail={"msg": str(exc)})
+
+
+@router.get("/model", responses=responses(*COMMON))
+async def get_model(twin: TwinDep) -> dict:
+    """The variant, its flags, the profile if one predicts, and every parameter (SI units in the names)."""
     return twin.model_info()
 
 
-@router.put("/model")
-def put_model(body: ModelIn, twin: Twin = Depends(get_twin), client: str | None = Depends(client_id)) -> dict:
-    """Change the prediction's variant and parameters; the live stepper keeps its state."""
-    try:
+@router.put("/model", responses=responses(*COMMON, 404, 409))
+async def put_model(body: ModelIn, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+    """Change the prediction (needs control): a variant with parameter overrides, or a profile by
+    name. The live stepper keeps its state; a bad value or profile changes nothing."""
+    twin.control.check(client)
+    if body.profile is not None:
+        try:
+            prof = await asyncio.to_thread(profiles(request).get, body.profile)
+        except ProfileError as exc:
+            raise profile_error(exc, ["profile"]) from None
+        twin.set_params(prof.params, client, profile=prof.name)
+    else:
         twin.set_params(FishParams.variant_with(body.variant, body.params), client)
-    except (ParameterError, ControlHeld) as exc:
-        raise http_error(exc) from None
     return twin.model_info()
+
+
+@router.get("/profiles", responses=responses(*COMMON))
+async def list_profiles(request: Request) -> dict:
+    """Every profile: name, when, from which session, the values fitted."""
+    return {"profiles": await asyncio.to_thread(profiles(request).list)}
+
+
+@router.get("/profiles/{name}", responses=responses(*COMMON, 404))
+async def get_profile(name: ProfileName, request: Request) -> dict:
+    """One profile whole: every parameter, its source and its fit report."""
+    try:
+        prof = await asyncio.to_thread(profiles(request).get, name)
+    except ProfileError as exc:
+        raise profile_error(exc, ["name"]) from None
+    return prof.to_dict()
+
+
+@router.post("/profiles", status_code=201, responses=responses(*COMMON, 409))
+async def import_profile(request: Request, twin: TwinDep, client: ClientDep,
+                         body: dict[str, Any] = Body(..., description="a profile file's JSON")) -> dict:
+    """Add a profile from its JSON (needs control); refused naming the field at fault."""
+    twin.control.check(client)
+    try:
+        prof = parse(body)
+        await asyncio.to_thread(profiles(request).save, prof)
+    except ProfileError as exc:
+        raise profile_error(exc, []) from None
+    return prof.summary()
+
+
+@router.delete("/profiles/{name}", status_code=204, responses=responses(*COMMON, 404, 409))
+async def delete_profile(name: ProfileName, request: Request, twin: TwinDep, client: ClientDep) -> Response:
+    """Delete a profile (needs control). The prediction keeps its parameters if it used it."""
+    twin.control.check(client)
+    try:
+        await asyncio.to_thread(profiles(request).delete, name)
+    except ProfileError as exc:
+        raise profile_error(exc, ["name"]) from None
+    return Response(status_code=204)

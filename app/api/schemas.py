@@ -1,39 +1,115 @@
-"""Request and response bodies (pydantic, at the HTTP boundary only)."""
+"""Request and response bodies (pydantic, at the HTTP boundary only).
+
+Every request body is strict: numbers are JSON numbers (not booleans, not strings), floats are
+finite, strings hold no lone surrogates, and unknown fields are refused. The gait's ranges are
+the model's (``model.params.GAIT_FIELDS``): they are shown in the OpenAPI schema from there and
+checked by the model, whose error becomes a 422 in the API's own names and units.
+"""
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Annotated, Any
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
+
+from model.params import GAIT_FIELDS
 
 
-class GaitIn(BaseModel):
-    """The gait fields of the protocol in SI-ish names. Fields left out keep their current
-    values (the last acked gait, or the defaults)."""
+def _no_surrogates(text: str) -> str:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError("must be valid Unicode (it holds a lone surrogate)") from None
+    return text
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"example": {
-        "freq_hz": 1.0, "tr_pwr": 0.3, "tr_rec": 0.5, "gamma0_deg": 0, "gamma1_deg": 90, "beta_pwr_deg": 90,
-        "beta_rec_deg": 0, "scale_left": 1.0, "scale_right": 1.0, "stroke_plane_deg": 0}})
 
-    freq_hz: float | None = Field(None, gt=0, le=5, description="fin beat frequency, Hz")
-    tr_pwr: float | None = Field(None, gt=0, lt=1, description="power stroke, fraction of the cycle")
-    tr_rec: float | None = Field(None, gt=0, lt=1, description="recovery stroke, fraction of the cycle")
-    gamma0_deg: float | None = Field(None, ge=-90, le=90, description="sweep at the power stroke's start")
-    gamma1_deg: float | None = Field(None, ge=-90, le=90, description="sweep at the power stroke's end")
-    beta_pwr_deg: float | None = Field(None, ge=-90, le=90, description="feathering in the power stroke")
-    beta_rec_deg: float | None = Field(None, ge=-90, le=90, description="feathering in the recovery")
-    scale_left: float | None = Field(None, ge=0, le=2, description="left fin's sweep scale (turning)")
-    scale_right: float | None = Field(None, ge=0, le=2, description="right fin's sweep scale (turning)")
-    stroke_plane_deg: float | None = Field(None, ge=-90, le=90, description="0 rowing, 90 flapping")
+Text = Annotated[str, AfterValidator(_no_surrogates)]
+ClientId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$",
+                                description="the client_id of your websocket's hello message")]
+SessionId = Annotated[int, Field(ge=1, le=(1 << 63) - 1, description="a session's id")]
+ProfileName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$",
+                                   description="letters, digits, _ . - (a file name in the data folder)")]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(strict=True, allow_inf_nan=False, extra="forbid")
+
+
+# --- errors ---------------------------------------------------------------------------------
+class Problem(BaseModel):
+    """``detail`` of every error answer but 422: ``msg`` says what is wrong; some add more
+    (``holder`` for 409 control, ``reason`` for 502)."""
+
+    model_config = ConfigDict(extra="allow")
+    msg: str
+
+
+class ProblemOut(BaseModel):
+    detail: Problem
+
+
+class FieldError(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    loc: list[str | int]
+    msg: str
+    type: str
+    input: Any = Field(None, description="an excerpt of the value at fault")
+
+
+class FieldErrorsOut(BaseModel):
+    detail: list[FieldError]
+
+
+ERRORS = {
+    400: "the Host header is not this server's name, or a malformed request",
+    401: "no token, or the wrong one",
+    403: "a request from another web page's origin, or from another machine to a server without a token",
+    404: "no such session, track, profile, job or viewer",
+    409: "control is held by another client, the link is read-only, or the resource is busy or damaged",
+    413: "the request body is too large",
+    415: "the uploaded file is not text",
+    422: "a bad field: detail lists each, loc names it",
+    502: "the robot refused the command (detail.reason)",
+    503: "the robot link is down, or the server is busy",
+    504: "no ACK from the robot in time",
+    507: "the disk is full",
+}
+
+
+def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` for the error statuses a route really answers."""
+    return {code: {"description": ERRORS[code], "model": FieldErrorsOut if code == 422 else ProblemOut}
+            for code in codes}
+
+
+COMMON = (400, 401, 403, 413, 422)
+
+
+# --- the robot ---------------------------------------------------------------------------------
+def _gait_field(f) -> tuple[Any, Any]:
+    bound: dict[str, float] = {}
+    bound["exclusiveMinimum" if f.lo_open else "minimum"] = f.lo
+    bound["exclusiveMaximum" if f.hi_open else "maximum"] = f.hi
+    unit = f" ({f.unit})" if f.unit else ""
+    return (float | None, Field(None, description=f"{f.doc}{unit}", json_schema_extra=bound))
+
+
+GaitIn = create_model(
+    "GaitIn", __base__=Strict,
+    __doc__="A gait in the API's names (degrees where a name says _deg). Fields left out keep their "
+            "current values (the last acked gait, or the defaults).",
+    **{f.user_name: _gait_field(f) for f in GAIT_FIELDS})
 
 
 class GaitAck(BaseModel):
     seq: int
     t_effective_s: float = Field(description="robot time at which the gait takes effect (a cycle boundary)")
     rtt_ms: float
-    gait: dict[str, float]
+    gait: dict[str, float] = Field(description="the gait the robot runs: as the wire carries it")
 
 
-class PoseIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"example": {"angles_deg": [0, 30, -45, 0, -30, -45]}})
+class PoseIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {"angles_deg": [0, 30, -45, 0, -30, -45]}})
     angles_deg: list[float] = Field(min_length=6, max_length=6,
                                     description="servo angles L1 L2 L3 R1 R2 R3 ([Ry Rz Ry] joint angles), degrees")
 
@@ -44,20 +120,64 @@ class CommandAck(BaseModel):
     rtt_ms: float
 
 
-class LinkIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"example": {"url": "serial:///dev/rfcomm0?baud=57600"}})
-    url: str = Field(min_length=1, max_length=2000)
+class LinkIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {"url": "serial:///dev/rfcomm0?baud=57600"}})
+    url: Text | None = Field(..., max_length=2000, description="the link URL, or null to disconnect")
 
 
-class ControlIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    client_id: str = Field(min_length=1, max_length=64)
-    label: str = Field("", max_length=64)
-    force: bool = False
+class ControlIn(Strict):
+    client_id: ClientId
+    label: Text = Field("", max_length=64, description="the name others see")
+    force: bool = Field(False, description="take control from the client holding it")
 
 
-class ModelIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"example": {
-        "variant": "extended", "params": {"fin": {"force_scale": 0.8}}}})
+class ClientIn(Strict):
+    client_id: ClientId
+
+
+# --- the model ---------------------------------------------------------------------------------
+class ModelIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {"variant": "extended",
+                                                             "params": {"fin": {"force_scale": 0.8}}}})
     variant: str = Field("paper", pattern="^(paper|extended)$")
-    params: dict = Field(default_factory=dict, description="overrides of FishParams, nested as GET /api/model shows")
+    params: dict[str, dict[str, Any]] = Field(default_factory=dict,
+                                              description="overrides of FishParams, nested as GET /api/model shows")
+    profile: ProfileName | None = Field(None, description="switch to this profile (variant and params ignored)")
+
+
+# --- sessions ------------------------------------------------------------------------------
+class SessionIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {"name": "0.99 Hz rowing", "notes": "tank 2"}})
+    name: Text = Field("", max_length=200)
+    notes: Text = Field("", max_length=10_000)
+
+
+class SessionPatch(Strict):
+    name: Text | None = Field(None, min_length=1, max_length=200)
+    notes: Text | None = Field(None, max_length=10_000)
+
+
+class ReplayIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {"client_id": "viewer-1a2b3c", "session_id": 1,
+                                                             "speed": 2.0, "start_s": 0}})
+    client_id: ClientId
+    session_id: SessionId
+    speed: float = Field(1.0, ge=0.1, le=20)
+    start_s: float = Field(0.0, ge=0, le=1e7, description="session time to start at, s")
+
+
+class SeekIn(Strict):
+    client_id: ClientId
+    t_s: float = Field(ge=0, le=1e7, description="session time: seconds from the session's first sample")
+
+
+class SpeedIn(Strict):
+    client_id: ClientId
+    speed: float = Field(ge=0.1, le=20)
+
+
+class WhatIfIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {"variant": "extended", "params": {}}})
+    variant: str = Field("paper", pattern="^(paper|extended)$")
+    params: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    profile: ProfileName | None = Field(None, description="re-run with this profile instead")

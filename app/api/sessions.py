@@ -1,281 +1,219 @@
-"""Sessions: record, list, read, export, import video tracks, compare; and replay."""
+"""Sessions: record, list, read, export, import video tracks, compare, what-if.
+
+Recording, renaming, deleting and adding a track change shared state and need control;
+reading, exporting and comparing do not. Routes that publish or check control run on the
+event loop; the store's work goes to threads, a Tracker file's to a worker process.
+"""
 
 from __future__ import annotations
 
 import asyncio
-import math
-from typing import Any
+import re
+import time
+import urllib.parse
+from typing import Annotated, Any
 
 from fastapi import APIRouter, File, Form, HTTPException, Query, Request, UploadFile
 from fastapi.responses import Response, StreamingResponse
-from pydantic import BaseModel, ConfigDict, Field
 
-from app.api.deps import Authorized
-from app.api.errors import http_error
+from app import stream
+from app.api.deps import ClientDep, TwinDep
+from app.api.model import profile_error
+from app.api.schemas import COMMON, SessionIn, SessionPatch, Text, WhatIfIn, responses
+from app.jobs import JobError, JobsBusy, JobTimeout
+from app.profiles import ProfileError
 from app.session import compare as cmp
 from app.session import export, tracker
-from app.session.store import StoreError
-from model import FishParams, ParameterError
+from app.session.store import Conflict, NotFound, Store
+from model import FishParams
 
-router = APIRouter(prefix="/api", dependencies=[Authorized])
-
-
-class SessionIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"example": {"name": "0.99 Hz rowing", "notes": "tank 2"}})
-    name: str = Field("", max_length=200)
-    notes: str = Field("", max_length=10_000)
+router = APIRouter(prefix="/api", tags=["sessions"])
+READ = responses(*COMMON, 404, 409)
+CHANGE = responses(*COMMON, 404, 409, 503, 507)
 
 
-class SessionPatch(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    name: str | None = Field(None, min_length=1, max_length=200)
-    notes: str | None = Field(None, max_length=10_000)
+def _store(request: Request) -> Store:
+    return request.app.state.store
 
 
-class ReplayIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"example": {"session_id": 1, "speed": 2.0, "start_s": 0}})
-    session_id: int
-    speed: float = Field(1.0, ge=0.1, le=20)
-    start_s: float = Field(0.0, ge=0)
-
-
-class SeekIn(BaseModel):
-    t_s: float = Field(ge=0, description="session time: seconds from the session's first sample")
-
-
-class SpeedIn(BaseModel):
-    speed: float = Field(ge=0.1, le=20)
-
-
-class WhatIfIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"example": {"variant": "extended", "params": {}}})
-    variant: str = Field("paper", pattern="^(paper|extended)$")
-    params: dict = Field(default_factory=dict)
-
-
-def _err(exc: Exception) -> HTTPException:
-    if isinstance(exc, StoreError):
-        return HTTPException(exc.status, detail={"msg": str(exc)})
-    if isinstance(exc, tracker.TrackError):
-        return HTTPException(exc.status, detail={"msg": str(exc)})
-    return http_error(exc)
-
-
-def _state(request: Request):
-    return request.app.state
+def _event(twin, state: str, session_id: int, **fields: Any) -> None:
+    twin.emit(stream.SessionEvent(source="live", wall_s=time.time(), state=state, session_id=session_id, **fields))
 
 
 # --- recording ---------------------------------------------------------------------------------
-@router.post("/sessions", tags=["sessions"], status_code=201)
-async def start_session(body: SessionIn, request: Request) -> dict:
-    """Start recording the live stream as a new session (409 if one is recording)."""
-    st = _state(request)
-    try:
-        sid = await st.twin.start_recording(body.name or "session", body.notes)
-    except StoreError as exc:
-        raise _err(exc) from None
-    return st.store.get(sid)
+@router.post("/sessions", status_code=201, responses=CHANGE)
+async def start_session(body: SessionIn, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+    """Start recording the live stream as a new session (needs control; 409 if one is recording)."""
+    twin.control.check(client)
+    sid = await twin.start_recording(body.name or "session", body.notes)
+    return await asyncio.to_thread(_store(request).get, sid)
 
 
-@router.post("/sessions/{session_id}/stop", tags=["sessions"])
-async def stop_session(session_id: int, request: Request) -> dict:
-    st = _state(request)
-    if st.recorder.session_id != session_id:
-        try:
-            state = st.store.state(session_id)
-        except StoreError as exc:
-            raise _err(exc) from None
-        raise HTTPException(409, detail={"msg": f"session {session_id} is not recording (it is {state})"})
-    await st.recorder.stop()
-    st.twin.event("session", state="done", session_id=session_id)
-    st.twin.publish_status()
-    return st.store.get(session_id)
+@router.post("/sessions/{session_id}/stop", responses=CHANGE)
+async def stop_session(session_id: int, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+    """Stop recording (needs control). A recording a storage fault already stopped answers with
+    the session as kept, and where it was cut."""
+    twin.control.check(client)
+    store, recorder = _store(request), request.app.state.recorder
+    if recorder.session_id != session_id:
+        info = await asyncio.to_thread(store.get, session_id)
+        if info.get("cut_reason"):
+            return info
+        raise Conflict(f"session {session_id} is not recording (it is {info['state']})")
+    await recorder.stop()
+    _event(twin, "done", session_id)
+    twin.publish_status()
+    return await asyncio.to_thread(store.get, session_id)
 
 
 # --- reading -----------------------------------------------------------------------------------
-@router.get("/sessions", tags=["sessions"])
-def list_sessions(request: Request) -> dict:
-    """Every session: name, notes, state, start, duration, sample count, the gaits used."""
-    return {"sessions": _state(request).store.list()}
+@router.get("/sessions", responses=responses(*COMMON, 409, 503))
+async def list_sessions(request: Request) -> dict:
+    """Every session: name, notes, state, start, duration, sample count, the gaits used, the model."""
+    return {"sessions": await asyncio.to_thread(_store(request).list)}
 
 
-@router.get("/sessions/{session_id}", tags=["sessions"])
-def get_session(session_id: int, request: Request) -> dict:
+@router.get("/sessions/{session_id}", responses=READ)
+async def get_session(session_id: int, request: Request) -> dict:
     """One session with its robot, model, timeline marks (gait changes, stops, link drops) and tracks."""
-    try:
-        return _state(request).store.get(session_id)
-    except StoreError as exc:
-        raise _err(exc) from None
+    return await asyncio.to_thread(_store(request).get, session_id)
 
 
-@router.patch("/sessions/{session_id}", tags=["sessions"])
-def patch_session(session_id: int, body: SessionPatch, request: Request) -> dict:
-    try:
-        return _state(request).store.update(session_id, body.name, body.notes)
-    except StoreError as exc:
-        raise _err(exc) from None
+@router.patch("/sessions/{session_id}", responses=CHANGE)
+async def patch_session(session_id: int, body: SessionPatch, request: Request, twin: TwinDep,
+                        client: ClientDep) -> dict:
+    """Rename a session or change its notes (needs control)."""
+    twin.control.check(client)
+    info = await asyncio.to_thread(_store(request).update, session_id, body.name, body.notes)
+    _event(twin, "renamed", session_id, name=info["name"])
+    return info
 
 
-@router.delete("/sessions/{session_id}", tags=["sessions"], status_code=204)
-def delete_session(session_id: int, request: Request) -> Response:
-    st = _state(request)
-    if st.replay.active and st.replay.session["id"] == session_id:
-        raise HTTPException(409, detail={"msg": f"session {session_id} is being replayed: stop the replay first"})
-    try:
-        st.store.delete(session_id)
-    except StoreError as exc:
-        raise _err(exc) from None
+@router.delete("/sessions/{session_id}", status_code=204, responses=CHANGE)
+async def delete_session(session_id: int, request: Request, twin: TwinDep, client: ClientDep) -> Response:
+    """Delete a session (needs control); not while it records or a viewer replays it."""
+    twin.control.check(client)
+    if request.app.state.views.replaying(session_id):
+        raise Conflict(f"session {session_id} is being replayed: stop the replay first")
+    await asyncio.to_thread(_store(request).delete, session_id)
+    _event(twin, "deleted", session_id)
     return Response(status_code=204)
 
 
-@router.get("/sessions/{session_id}/data", tags=["sessions"])
-def session_data(session_id: int, request: Request, t0: float | None = Query(None, description="session time, s"),
-                 t1: float | None = Query(None), max_points: int = Query(2000, ge=10, le=100_000)) -> dict:
+@router.get("/sessions/{session_id}/data", responses=READ)
+async def session_data(session_id: int, request: Request,
+                       t0: Annotated[float | None, Query(allow_inf_nan=False, description="session time, s")] = None,
+                       t1: Annotated[float | None, Query(allow_inf_nan=False)] = None,
+                       max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000) -> dict:
     """The chart channels over [t0, t1] (session time), decimated to at most ``max_points``
     per channel: the min and the max of each bucket, so peaks are kept."""
-    for v, name in ((t0, "t0"), (t1, "t1")):
-        if v is not None and not math.isfinite(v):
-            raise HTTPException(422, detail=[{"loc": ["query", name], "msg": "must be a number", "type": "value_error"}])
-    try:
-        return _state(request).store.window(session_id, t0, t1, max_points)
-    except StoreError as exc:
-        raise _err(exc) from None
+    return await asyncio.to_thread(_store(request).window, session_id, t0, t1, max_points)
 
 
-@router.get("/sessions/{session_id}/export", tags=["sessions"])
-def export_session(session_id: int, request: Request, format: str = Query("csv", pattern="^(csv|mcap)$"),
-                   table: str = Query("samples", pattern="^(samples|comparison)$")):
+def _filename(session: dict[str, Any], suffix: str) -> dict[str, str]:
+    """Content-Disposition naming the file after the session: fintwin-3-tank-run-2.csv."""
+    slug = re.sub(r"[^A-Za-z0-9]+", "-", session["name"]).strip("-").lower()[:60]
+    stem = f"fintwin-{session['id']}" + (f"-{slug}" if slug else "")
+    full = f"fintwin-{session['id']}-{session['name'][:60]}{suffix}"
+    return {"Content-Disposition": f'attachment; filename="{stem}{suffix}"; '
+                                   f"filename*=UTF-8''{urllib.parse.quote(full, safe='')}"}
+
+
+@router.get("/sessions/{session_id}/export", responses=READ)
+async def export_session(session_id: int, request: Request,
+                         format: Annotated[str, Query(pattern="^(csv|mcap)$")] = "csv",
+                         table: Annotated[str, Query(pattern="^(samples|comparison)$")] = "samples"):
     """``csv``: the samples (one row per IMU line, measured and predicted, the fin angles, the
     video tracks), units in the header; ``table=comparison`` the phase folding and metrics per
-    gait segment. ``mcap``: everything, one channel per kind, JSON schemas (opens in Foxglove)."""
-    store = _state(request).store
-    try:
-        store.get(session_id)
-    except StoreError as exc:
-        raise _err(exc) from None
-    stem = f"fintwin-session-{session_id}"
+    gait segment. ``mcap``: the session's stream messages, one channel per message type (opens
+    in Foxglove). A damaged session answers 409, never a file cut short."""
+    store = _store(request)
+    info = await asyncio.to_thread(store.get, session_id)
+    await asyncio.to_thread(store.check_readable, session_id)
     if format == "mcap":
-        body = export.mcap_bytes(store, session_id, _jsonable(cmp.compare(store, session_id)))
-        return Response(body, media_type="application/octet-stream",
-                        headers={"Content-Disposition": f'attachment; filename="{stem}.mcap"'})
+        body = await asyncio.to_thread(lambda: export.mcap_bytes(store, session_id, cmp.plain(cmp.compare(store, session_id))))
+        return Response(body, media_type="application/octet-stream", headers=_filename(info, ".mcap"))
     if table == "comparison":
-        body = export.comparison_csv(cmp.compare(store, session_id))
-        return Response(body, media_type="text/csv", headers={"Content-Disposition": f'attachment; filename="{stem}-comparison.csv"'})
+        body = await asyncio.to_thread(lambda: export.comparison_csv(cmp.compare(store, session_id)))
+        return Response(body, media_type="text/csv", headers=_filename(info, "-comparison.csv"))
     return StreamingResponse(export.csv_chunks(store, session_id), media_type="text/csv",
-                             headers={"Content-Disposition": f'attachment; filename="{stem}.csv"'})
+                             headers=_filename(info, ".csv"))
 
 
 # --- comparison --------------------------------------------------------------------------------
-def _jsonable(result: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in result.items() if k != "prediction"}
+@router.get("/sessions/{session_id}/compare", responses=READ)
+async def compare_session(session_id: int, request: Request) -> dict:
+    """Model against measurement for forward and lateral acceleration and yaw rate: RMSE,
+    correlation and peak ratios, overall and per gait segment; the stroke-phase folding of the
+    longest segment; the video tracks' speed against the predicted speed."""
+    store = _store(request)
+    return cmp.plain(await asyncio.to_thread(cmp.compare, store, session_id))
 
 
-@router.get("/sessions/{session_id}/compare", tags=["sessions"])
-def compare_session(session_id: int, request: Request) -> dict:
-    """RMSE, correlation and peak ratios of predicted against measured forward acceleration,
-    overall and per gait segment, and the stroke-phase folding of the longest segment."""
-    try:
-        return _jsonable(cmp.compare(_state(request).store, session_id))
-    except StoreError as exc:
-        raise _err(exc) from None
-
-
-@router.post("/sessions/{session_id}/whatif", tags=["sessions"])
-def what_if(session_id: int, body: WhatIfIn, request: Request,
-            max_points: int = Query(2000, ge=10, le=100_000)) -> dict:
-    """Re-run the prediction over the recorded session with another variant or parameters:
-    its comparison, and its forward acceleration decimated like /data (``what_if``)."""
-    store = _state(request).store
-    try:
+@router.post("/sessions/{session_id}/whatif", responses=READ)
+async def what_if(session_id: int, body: WhatIfIn, request: Request,
+                  max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000) -> dict:
+    """Re-run the prediction over the recorded session with another variant, parameters or a
+    profile: its comparison, and its forward acceleration decimated like /data (``what_if``).
+    409 for a session without samples."""
+    store = _store(request)
+    if body.profile is not None:
+        try:
+            params = (await asyncio.to_thread(request.app.state.profiles.get, body.profile)).params
+        except ProfileError as exc:
+            raise profile_error(exc, ["profile"]) from None
+    else:
         params = FishParams.variant_with(body.variant, body.params)
-        result = cmp.compare(store, session_id, params)
-    except (StoreError, ParameterError) as exc:
-        raise _err(exc) from None
-    out = _jsonable(result)
-    out["what_if"] = cmp.decimated(store, session_id, result["prediction"], max_points)
+    info = await asyncio.to_thread(store.get, session_id)
+    if not info["samples"]:
+        raise Conflict(f"session {session_id} has no samples to re-run the prediction over")
+    result = await asyncio.to_thread(cmp.compare, store, session_id, params)
+    out = cmp.plain(result)
+    out["model"]["profile"] = body.profile
+    out["what_if"] = await asyncio.to_thread(cmp.decimated, store, session_id, result["prediction"], max_points)
     return out
 
 
 # --- video tracks ------------------------------------------------------------------------------
-@router.post("/sessions/{session_id}/tracks", tags=["sessions"], status_code=201)
-async def import_track(session_id: int, request: Request, file: UploadFile = File(...),
-                       offset_s: float | None = Form(None), name: str | None = Form(None)) -> dict:
-    """Import a Tracker CSV (t, x, y in s and m). Velocity and acceleration come from a
-    Savitzky-Golay filter; the track is aligned by ``offset_s`` (session time = track time +
-    offset) or, without one, by cross-correlating its forward acceleration with the IMU's."""
-    store = _state(request).store
-    length = request.headers.get("content-length")
-    if length and length.isdigit() and int(length) > tracker.MAX_BYTES + 64 * 1024:
-        raise HTTPException(413, detail={"msg": "the file is over 20 MB"})
+@router.post("/sessions/{session_id}/tracks", status_code=201, responses=responses(*COMMON, 404, 409, 415, 503))
+async def import_track(session_id: int, request: Request, twin: TwinDep, client: ClientDep,
+                       file: UploadFile = File(...), offset_s: float | None = Form(None),
+                       name: Text | None = Form(None, max_length=200)) -> dict:
+    """Import a Tracker CSV (t, x, y in s and m; needs control). Velocity and acceleration come
+    from a Savitzky-Golay filter; the track is aligned by ``offset_s`` (session time = track time +
+    offset) or, without one, by cross-correlating its forward acceleration with the IMU's. The
+    work is bounded and done in a worker process with a time limit."""
+    twin.control.check(client)
+    store = _store(request)
     data = await file.read(tracker.MAX_BYTES + 1)
+    if len(data) > tracker.MAX_BYTES:
+        raise HTTPException(413, detail={"msg": f"the file is over {tracker.MAX_BYTES // (1 << 20)} MB"})
+    a = await asyncio.to_thread(lambda: (store.get(session_id), store.array(session_id, ("sess_s", "ax")))[1])
+    filename = (file.filename or "track.csv")[:200]
     try:
-        return await asyncio.to_thread(tracker.import_into, store, session_id, data, file.filename or "track.csv",
-                                       offset_s, name)
-    except (StoreError, tracker.TrackError) as exc:
-        raise _err(exc) from None
+        result = await request.app.state.jobs.run("app.session.tracker:compute", data, filename, a[:, 0], a[:, 1],
+                                                  offset_s, timeout_s=20.0)
+    except JobError as exc:
+        raise HTTPException(exc.status or 422, detail={"msg": str(exc)}) from None
+    except JobTimeout:
+        raise HTTPException(422, detail={"msg": "the track took too long to compute: is it a Tracker export?"}) \
+            from None
+    except JobsBusy as exc:
+        raise HTTPException(503, detail={"msg": str(exc)}) from None
+    out = await asyncio.to_thread(tracker.store_track, store, session_id, result, filename, name)
+    _event(twin, "track", session_id, name=out["name"])
+    return out
 
 
-@router.get("/sessions/{session_id}/tracks/{track_id}", tags=["sessions"])
-def get_track(session_id: int, track_id: int, request: Request) -> dict:
+@router.get("/sessions/{session_id}/tracks/{track_id}", responses=READ)
+async def get_track(session_id: int, track_id: int, request: Request) -> dict:
     """A track's points in session time: x, y (m), velocity, acceleration, forward acceleration."""
-    try:
-        tracks = _state(request).store.tracks(session_id)
-    except StoreError as exc:
-        raise _err(exc) from None
+    tracks = await asyncio.to_thread(_store(request).tracks, session_id)
     t = next((t for t in tracks if t["id"] == track_id), None)
     if t is None:
-        raise HTTPException(404, detail={"msg": f"session {session_id} has no track {track_id}"})
+        raise NotFound(f"session {session_id} has no track {track_id}")
     p = t["points"]
     names = ("t_s", "x_m", "y_m", "vx_m_s", "vy_m_s", "ax_m_s2", "ay_m_s2", "a_forward_m_s2")
     cols = {n: p[:, i].round(6).tolist() for i, n in enumerate(names)}
     cols["t_s"] = (p[:, 0] + t["offset_s"]).round(6).tolist()
     return {**{k: v for k, v in t.items() if k != "points"}, "points": cols}
-
-
-# --- replay ------------------------------------------------------------------------------------
-@router.get("/replay", tags=["replay"])
-def replay_status(request: Request) -> dict:
-    return {"replay": _state(request).replay.status()}
-
-
-@router.post("/replay", tags=["replay"])
-async def start_replay(body: ReplayIn, request: Request) -> dict:
-    """Play a session into the live stream (``source`` "replay"); nothing is sent to the robot."""
-    try:
-        return {"replay": await _state(request).replay.start(body.session_id, body.speed, body.start_s)}
-    except StoreError as exc:
-        raise _err(exc) from None
-
-
-async def _control(request: Request, action: str, *args) -> dict:
-    try:
-        return {"replay": getattr(_state(request).replay, action)(*args)}
-    except StoreError as exc:
-        raise _err(exc) from None
-
-
-@router.post("/replay/pause", tags=["replay"])
-async def pause_replay(request: Request) -> dict:
-    return await _control(request, "pause")
-
-
-@router.post("/replay/resume", tags=["replay"])
-async def resume_replay(request: Request) -> dict:
-    return await _control(request, "resume")
-
-
-@router.post("/replay/seek", tags=["replay"])
-async def seek_replay(body: SeekIn, request: Request) -> dict:
-    """Jump to ``t_s`` seconds from the session's start."""
-    return await _control(request, "seek", body.t_s)
-
-
-@router.post("/replay/speed", tags=["replay"])
-async def speed_replay(body: SpeedIn, request: Request) -> dict:
-    return await _control(request, "set_speed", body.speed)
-
-
-@router.post("/replay/stop", tags=["replay"])
-async def stop_replay(request: Request) -> dict:
-    await _state(request).replay.stop()
-    return {"replay": None}

@@ -1,88 +1,133 @@
-"""``fintwin serve``: the dashboard, the API and the 3D view on the robot (default: simulated)."""
+"""``fintwin serve``: the dashboard, the API and the 3D view on the robot (default: simulated).
+
+Options given on the command line override ``FINTWIN_*`` environment variables, which override
+the defaults (``app.config.Settings`` holds all three). Everything that can stop the server
+is checked before it starts, each with one line that says what to do: the settings (a token
+beyond loopback), the link URL, the session store, the profile, the port.
+"""
 
 from __future__ import annotations
 
 import argparse
 import asyncio
 import errno
-import os
 import socket
 import sys
 import webbrowser
 from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
 
 from app.cli.common import CliError
-from app.config import Settings, default_data_dir, is_loopback
+from app.config import Settings, default_data_dir
 from app.link.url import LinkUrlError, parse
+from app.profiles import ProfileError, Profiles
+from app.session.store import Store, StoreOpenError
 
 HELP = "start the live twin: dashboard, API and 3D view"
+OPTION = {"link_url": "--link", "host": "--host", "port": "--port", "viser_port": "--viser-port",
+          "data_dir": "--data", "token": "--token", "variant": "--variant", "profile": "--profile",
+          "allowed_hosts": "--allow-host", "link_hosts": "--link-host"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help=HELP, description=HELP)
-    p.add_argument("--link", default="sim://", metavar="URL",
-                   help="robot link: sim:// (default), serial:///dev/rfcomm0?baud=57600, COM5, socket://host:port")
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
-    p.add_argument("--port", type=int, default=8000, help="dashboard and API port (default 8000; 0: any free port)")
-    p.add_argument("--viser-port", type=int, default=8080, help="3D view port (default 8080; the next free one if taken)")
+    p.add_argument("--link", default=None, metavar="URL",
+                   help="robot link: sim:// (default), serial:///dev/rfcomm0?baud=57600, COM5, socket://host:port "
+                        "(any URL: the command line is trusted)")
+    p.add_argument("--host", default=None, help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=None, help="dashboard and API port (default 8000; 0: any free port)")
+    p.add_argument("--viser-port", type=int, default=None,
+                   help="3D view port (default 8080; the next free one if taken)")
     p.add_argument("--data", type=Path, default=None, metavar="DIR",
-                   help=f"where sessions are kept (default {default_data_dir()})")
-    p.add_argument("--token", default=os.environ.get("FINTWIN_TOKEN") or None,
+                   help=f"where sessions and profiles are kept (default {default_data_dir()})")
+    p.add_argument("--token", default=None,
                    help="required on every API call and websocket; needed with a non-loopback --host "
                         "(default: $FINTWIN_TOKEN)")
-    p.add_argument("--variant", choices=("paper", "extended"), default="paper", help="the prediction's model")
-    p.add_argument("--record", action="store_true", help="record a session every time the robot connects")
+    p.add_argument("--variant", choices=("paper", "extended"), default=None, help="the prediction's model")
+    p.add_argument("--profile", default=None, metavar="NAME", help="predict with a calibrated profile")
+    p.add_argument("--record", action="store_true", default=None,
+                   help="record a session every time the robot connects")
     p.add_argument("--no-viser", action="store_true", help="no 3D view")
+    p.add_argument("--allow-host", action="append", default=None, metavar="NAME",
+                   help="another name this server answers to (its Host header), e.g. fish.lab.example (repeatable)")
+    p.add_argument("--link-host", action="append", default=None, metavar="HOST",
+                   help="a host that socket:// and rfc2217:// links set from the dashboard may reach (repeatable; "
+                        "loopback always)")
     p.add_argument("--open", action="store_true", help="open the dashboard in a browser")
     p.set_defaults(run=run)
 
 
-def check_port_free(host: str, port: int) -> None:
-    if port == 0:
-        return
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError as exc:
-            if exc.errno == errno.EADDRINUSE:
-                raise CliError(f"port {port} on {host} is taken (is fintwin already running?): use --port", 1) from None
-            raise CliError(f"cannot bind {host}:{port}: {exc.strerror}", 1) from None
-
-
 def settings_from(args: argparse.Namespace) -> Settings:
-    if not 0 <= args.port <= 65535 or not 0 <= args.viser_port <= 65535:
-        raise CliError("ports must be within 0-65535")
+    """The settings: these options over the environment over the defaults; one line if wrong."""
+    given: dict[str, Any] = {"link_url": args.link, "host": args.host, "port": args.port,
+                             "viser_port": args.viser_port, "data_dir": args.data, "token": args.token,
+                             "variant": args.variant, "profile": args.profile, "record": args.record,
+                             "allowed_hosts": args.allow_host, "link_hosts": args.link_host}
+    if args.no_viser:
+        given["viser"] = False
     try:
-        parse(args.link)
+        settings = Settings(**{k: v for k, v in given.items() if v is not None})
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        where = OPTION.get(str(e["loc"][0]), "") if e.get("loc") else ""
+        raise CliError(f"{where + ': ' if where else ''}{e['msg'].removeprefix('Value error, ')}") from None
+    try:
+        parse(settings.link_url)
     except LinkUrlError as exc:
         raise CliError(f"--link: {exc}") from None
-    if not is_loopback(args.host) and not args.token:
-        raise CliError(f"--host {args.host} is reachable from other machines: give --token, which every "
-                       "command and websocket will then need")
-    return Settings(link_url=args.link, host=args.host, port=args.port, viser_port=args.viser_port,
-                    data_dir=args.data or default_data_dir(), token=args.token, variant=args.variant,
-                    record=args.record, viser=not args.no_viser)
+    return settings
 
 
-async def serve(settings: Settings, open_browser: bool) -> None:
+def preflight(settings: Settings) -> None:
+    """The session store and the profile, checked before the server starts."""
+    try:
+        Store.open(settings.data_dir)
+    except StoreOpenError as exc:
+        raise CliError(str(exc), 1) from None
+    if settings.profile:
+        try:
+            Profiles(settings.data_dir).get(settings.profile)
+        except ProfileError as exc:
+            raise CliError(f"--profile {settings.profile}: {exc}", 1) from None
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """The HTTP port, bound before anything else starts (so the 3D view can never take it)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host.strip("[]"), port))
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise CliError(f"port {port} on {host} is taken (is fintwin already running?): stop that, or use "
+                           "--port N (--port 0 for any free port)", 1) from None
+        raise CliError(f"cannot bind {host}:{port}: {exc.strerror or exc}: check --host", 1) from None
+    sock.listen(128)
+    sock.setblocking(False)
+    return sock
+
+
+async def serve(settings: Settings, sock: socket.socket, open_browser: bool) -> None:
     import uvicorn
 
     from app.server import create_app
 
     app = create_app(settings)
-    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning",
-                            ws_per_message_deflate=False, lifespan="on")
+    config = uvicorn.Config(app, log_level="warning", ws_per_message_deflate=False, lifespan="on",
+                            timeout_graceful_shutdown=5)
     server = uvicorn.Server(config)
-    task = asyncio.create_task(server.serve())
+    task = asyncio.create_task(server.serve(sockets=[sock]))
     while not server.started:
         if task.done():
             await task
             raise CliError("the server did not start", 1)
         await asyncio.sleep(0.05)
-    port = server.servers[0].sockets[0].getsockname()[1]
-    shown_host = "127.0.0.1" if settings.host in ("0.0.0.0", "::") else settings.host
+    port = sock.getsockname()[1]
+    shown_host = "127.0.0.1" if settings.wildcard else settings.host
     url = f"http://{shown_host}:{port}/dashboard/" + (f"#token={settings.token}" if settings.token else "")
     print(f"fintwin: dashboard at {url}", flush=True)
     scene = app.state.scene
@@ -97,9 +142,10 @@ async def serve(settings: Settings, open_browser: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     settings = settings_from(args)
-    check_port_free(settings.host, settings.port)
+    preflight(settings)
+    sock = bind(settings.host, settings.port)
     try:
-        asyncio.run(serve(settings, args.open))
+        asyncio.run(serve(settings, sock, args.open))
     except KeyboardInterrupt:
         pass
     except OSError as exc:

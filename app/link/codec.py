@@ -124,6 +124,15 @@ def encode(message: Message) -> bytes:
     return frame(p)
 
 
+def on_the_wire(gait: Gait) -> Gait:
+    """The gait as the robot receives it: rounded to the wire's units (mHz, per mille, 0.1 deg).
+    EncodeError if it cannot be written, or reads back as a gait the robot must refuse."""
+    (cmd,), _ = decode_all(encode(GaitCommand(0, gait)))
+    if not isinstance(cmd, GaitCommand):
+        raise EncodeError(f"the gait rounds to one the robot refuses ({cmd.reason})")
+    return cmd.gait
+
+
 def _six(angles) -> tuple:
     if len(angles) != 6:
         raise EncodeError("six servo angles are needed (L1 L2 L3 R1 R2 R3)")

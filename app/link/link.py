@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 from serial import SerialException
 
-from app.link.codec import Decoder, EncodeError, encode
+from app.link.codec import Decoder, EncodeError, encode, on_the_wire
 from app.link.csvcodec import CsvDecoder
 from app.link.messages import (
     Ack, Command, GaitCommand, Hello, HelloRequest, Imu, PingCommand, PoseCommand, Status, StopCommand,
@@ -56,11 +56,13 @@ class LinkReadOnly(LinkError):
 
 
 class CommandInvalid(LinkError):
-    """A command value is out of range; ``field`` names it. Nothing was sent."""
+    """A command value is out of range; ``field`` names it (as the model does: ``Gait.freq_hz``,
+    ``pose.L2``), ``value`` is the value at fault. Nothing was sent."""
 
-    def __init__(self, field: str, message: str) -> None:
+    def __init__(self, field: str, message: str, value: object = None) -> None:
         super().__init__(message)
         self.field = field
+        self.value = value
 
 
 class CommandRejected(LinkError):
@@ -185,12 +187,22 @@ class Link:
         self._set_state("stopped", "")
 
     # --- commands -----------------------------------------------------------------------
-    async def gait(self, gait: Gait) -> CommandResult:
+    def wire_gait(self, gait: Gait) -> Gait:
+        """The gait as the robot will run it (rounded to the wire's units), after the one check
+        that it keeps every servo within its limits and speed; CommandInvalid otherwise."""
         try:
             check_gait(gait, self.servos)
+            return on_the_wire(gait)
         except ParameterError as exc:
-            raise CommandInvalid(exc.field, str(exc)) from None
-        result = await self._command(lambda seq: GaitCommand(seq, gait))
+            raise CommandInvalid(exc.field, exc.allowed, exc.value) from None
+        except EncodeError as exc:
+            raise CommandInvalid("Gait", str(exc)) from None
+
+    async def gait(self, gait: Gait) -> CommandResult:
+        """Send ``gait``, checked and rounded by :meth:`wire_gait` (CommandInvalid, and no byte
+        sent, if the servos cannot do it); the result's command holds the gait as sent."""
+        wire = self.wire_gait(gait)
+        result = await self._command(lambda seq: GaitCommand(seq, wire))
         self._gait_acked = True
         return result
 
@@ -198,7 +210,7 @@ class Link:
         try:
             check_pose(angles_rad, self.servos)
         except ParameterError as exc:
-            raise CommandInvalid(exc.field, str(exc)) from None
+            raise CommandInvalid(exc.field, exc.allowed, exc.value) from None
         angles = tuple(float(a) for a in angles_rad)
         result = await self._command(lambda seq: PoseCommand(seq, angles))
         self._gait_acked = False
@@ -340,8 +352,7 @@ class Link:
                 try:
                     self._open()
                 except LinkDown as exc:
-                    self._set_state("down" if self._opened_once or self.state != "connecting" else "connecting",
-                                    str(exc))
+                    self._set_state("down", str(exc))
                     self._stopping.wait(backoff)
                     backoff = min(backoff * 2, 2.0)
                     continue
@@ -370,6 +381,7 @@ class Link:
         if not msgs:
             return
         if self.state != "up":
+            self.stats.last_error = ""
             self._set_state("up", "")
         for m in msgs:
             if isinstance(m, Imu):

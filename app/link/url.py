@@ -11,8 +11,13 @@ protocol, or ``csv`` with ``cols``, ``accel``, ``gyro``, ``rate``, ``sep``: a re
 
 from __future__ import annotations
 
+import importlib.util
+import ipaddress
+import os
 import re
+import stat
 import urllib.parse
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from app.link.csvcodec import CsvFormat, CsvFormatError
@@ -83,6 +88,9 @@ def parse(url: str | None) -> LinkUrl:
         return LinkUrl(raw, "serial", device, baud, csv)
     if not re.fullmatch(r"[a-z][a-z0-9+]*", scheme):
         raise LinkUrlError(f"{scheme!r} is not a URL scheme")
+    if importlib.util.find_spec(f"serial.urlhandler.protocol_{scheme}") is None:
+        raise LinkUrlError(f"{scheme}:// is not a link URL scheme: use sim://, serial://DEVICE, socket://HOST:PORT, "
+                           "rfc2217://HOST:PORT or another pyserial URL")
     target = f"{scheme}://{base}" + ("?" + urllib.parse.urlencode(theirs) if theirs else "")
     return LinkUrl(raw, "pyserial", target, baud, csv)
 
@@ -95,3 +103,59 @@ def _baud(text: str) -> int:
     if baud not in BAUDS:
         raise LinkUrlError(f"baud={baud}: use one of {', '.join(map(str, BAUDS))}")
     return baud
+
+
+# --- the rule for URLs that come from the network ----------------------------------------------
+# Serial names a robot's port has: USB and on-board UARTs, Bluetooth RFCOMM, macOS call-out
+# devices, Windows COM ports. Not /dev/tty (the server's own terminal), the virtual consoles
+# (/dev/tty0-63) or pseudo-terminals (/dev/pts/N: someone's shell).
+SERIAL_NAME = re.compile(r"/dev/tty[A-Za-z][A-Za-z0-9_]*|/dev/rfcomm\d+|/dev/cu\.[A-Za-z0-9_.-]+|COM\d+", re.I)
+NETWORK_RULE = ("from the API and the dashboard a link is sim://, a serial port (/dev/tty*, /dev/rfcomm*, "
+                "/dev/cu.*, COMn, or one GET /api/ports lists), or socket:// or rfc2217:// to this machine "
+                "(or a host the server was started with --link-host); fintwin serve --link takes any URL")
+
+
+def check_from_network(url: LinkUrl, link_hosts: Iterable[str] = (), ports: Iterable[str] = ()) -> None:
+    """Refuse (LinkUrlError naming the rule) a link URL that a request may not open: anything
+    but the simulated robot, a serial port, or a socket to loopback or to ``link_hosts``.
+    Decided from the URL alone (and, for a serial name, whether that device is a character
+    device), before anything is opened; the reason never says whether another path exists."""
+    if url.kind == "sim":
+        return
+    if url.kind == "serial":
+        device = url.target
+        if not (SERIAL_NAME.fullmatch(device) or device in set(ports)):
+            raise LinkUrlError(f"{device!r} is not a serial port name: {NETWORK_RULE}")
+        if device.startswith("/"):
+            try:
+                mode = os.stat(device).st_mode
+            except OSError:
+                return              # a port that is not there (yet): the link says so, and retries
+            if not stat.S_ISCHR(mode):
+                raise LinkUrlError(f"{device} is not a serial device: {NETWORK_RULE}")
+        return
+    scheme, _, rest = url.target.partition("://")
+    if scheme not in ("socket", "rfc2217"):
+        raise LinkUrlError(f"{scheme}:// links are not allowed: {NETWORK_RULE}")
+    address, _, query = rest.partition("?")
+    if query:
+        raise LinkUrlError(f"{scheme}:// takes no options from the network: {NETWORK_RULE}")
+    parts = urllib.parse.urlsplit(f"//{address}")
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if not host or port is None or not 0 < port < 65536 or parts.path or parts.username or parts.password:
+        raise LinkUrlError(f"{scheme}://{address}: write {scheme}://HOST:PORT")
+    allowed = {h.strip().lower() for h in link_hosts}
+    if not (_is_loopback_host(host) or host.lower() in allowed):
+        raise LinkUrlError(f"{scheme}:// to {host} is not allowed: {NETWORK_RULE}")
+
+
+def _is_loopback_host(host: str) -> bool:
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False

@@ -1,11 +1,12 @@
 """Model against measurement, per session and per gait segment: the paper's Figs. 9-10 done
 for the user.
 
-For the forward acceleration: RMSE and correlation of predicted against measured, the ratio of
-their peaks (positive and negative), and stroke-phase folding: the samples cut into fin-beat
-cycles by the phase the robot reported and averaged per phase bin, with the spread (standard
-deviation) as a band. What-if: the same, with the prediction re-run over the recorded session
-by another variant or parameters.
+For the forward and lateral acceleration and the yaw rate: RMSE and correlation of predicted
+against measured, the ratio of their peaks (positive and negative), per gait segment and
+overall; stroke-phase folding (the samples cut into fin-beat cycles by the phase the robot
+reported and averaged per phase bin, with the spread as a band); and, for each video track,
+its speed against the predicted speed. What-if: the same, with the prediction re-run over the
+recorded session by another variant, parameters or profile.
 """
 
 from __future__ import annotations
@@ -23,6 +24,11 @@ from model.params import DEG
 from model.stepper import Hold
 
 PHASE_BINS = 50
+# channel -> (measured column, predicted column, what it is)
+CHANNELS = {"accel_x": ("ax", "p_ax", "forward acceleration, m/s^2"),
+            "accel_y": ("ay", "p_ay", "lateral acceleration, m/s^2"),
+            "yaw_rate": ("gz", "p_gz", "yaw rate, rad/s")}
+COLUMNS = ("sess_s", "t_s", "phase", "ax", "ay", "az", "gx", "gy", "gz", "p_ax", "p_ay", "p_gz", "p_speed")
 
 
 def metrics(meas: np.ndarray, pred: np.ndarray) -> dict[str, float | int | None]:
@@ -62,6 +68,18 @@ def fold(phase: np.ndarray, *signals: np.ndarray, bins: int = PHASE_BINS) -> dic
     return out
 
 
+def commands(events: list[dict[str, Any]]) -> list[tuple[float, str, Any, float]]:
+    """The acked commands of a session, in order: (robot time acked, GAIT/STOP/POSE, the gait in
+    degrees or the pose, robot time it took effect); the gait running at the start first."""
+    out = []
+    for e in events:
+        if e["kind"] == "session" and e.get("gait") and e.get("t_effective_s") is not None:
+            out.append((e["t_s"], "GAIT", e["gait"], e["t_effective_s"]))
+        elif e["kind"] == "ack" and e.get("command") in ("GAIT", "STOP", "POSE") and e.get("t_s") is not None:
+            out.append((e["t_s"], e["command"], e.get("gait") or e.get("joint_angles_deg"), e["t_effective_s"]))
+    return out
+
+
 def segments(events: list[dict[str, Any]], end_s: float) -> list[dict[str, Any]]:
     """Gait segments, in session time: from each acked command's effect to the next's."""
     cuts = []
@@ -84,49 +102,76 @@ def segments(events: list[dict[str, Any]], end_s: float) -> list[dict[str, Any]]
 def compare(store: Store, session_id: int, params: FishParams | None = None) -> dict[str, Any]:
     """The comparison of a session (with the recorded prediction, or a what-if one)."""
     info = store.get(session_id)
-    cols = ("sess_s", "t_s", "phase", "ax", "ay", "az", "gx", "gy", "gz", "p_ax")
-    a = store.array(session_id, cols)
+    a = store.array(session_id, COLUMNS)
     events = store.events(session_id)
-    out: dict[str, Any] = {"session_id": session_id, "name": info["name"], "channel": "forward acceleration, m/s^2"}
-    if len(a) == 0:
-        return {**out, "overall": metrics(np.zeros(0), np.zeros(0)), "segments": [], "folding": None}
-    sess, meas, phase = a[:, 0], a[:, 3], a[:, 2]
+    out: dict[str, Any] = {"session_id": session_id, "name": info["name"], "channel": CHANNELS["accel_x"][2]}
+    col = {c: i for i, c in enumerate(COLUMNS)}
     if params is None:
-        pred = a[:, 9]
-        out["model"] = {"variant": info["model"].get("variant"), "flags": info["model"].get("flags"), "what_if": False}
+        out["model"] = {"variant": info["model"].get("variant"), "flags": info["model"].get("flags"),
+                        "profile": info["model"].get("profile"), "what_if": False}
     else:
-        pred = rerun(a, events, params)
         out["model"] = {"variant": params.variant_name, "flags": params.options.flags(), "what_if": True}
-    out["overall"] = metrics(meas, pred)
-    segs = []
-    for seg in segments(events, float(sess[-1]) + 1e-9):
-        m = (sess >= seg["start_s"]) & (sess < seg["end_s"])
-        segs.append({**seg, **metrics(meas[m], pred[m]), "folding": fold(phase[m], meas[m], pred[m])})
-    out["segments"] = segs
-    longest = max(segs, key=lambda s: s["end_s"] - s["start_s"]) if segs else None
+    if len(a) == 0:
+        empty = metrics(np.zeros(0), np.zeros(0))
+        return {**out, "overall": empty, "segments": [], "folding": None, "tracks": [],
+                "channels": {k: {"what": w, "overall": empty, "segments": []} for k, (_, _, w) in CHANNELS.items()},
+                "prediction": np.zeros(0)}
+    sess, phase = a[:, 0], a[:, 2]
+    meas = {k: a[:, col[m]] for k, (m, _, _) in CHANNELS.items()}
+    if params is None:
+        pred = {k: a[:, col[p]] for k, (_, p, _) in CHANNELS.items()}
+        speed = a[:, col["p_speed"]]
+    else:
+        pred, speed = rerun(a, events, params)
+    segs = segments(events, float(sess[-1]) + 1e-9)
+    channels = {}
+    for key, (_, _, what) in CHANNELS.items():
+        per = []
+        for seg in segs:
+            m = (sess >= seg["start_s"]) & (sess < seg["end_s"])
+            per.append({**seg, **metrics(meas[key][m], pred[key][m])})
+        channels[key] = {"what": what, "overall": metrics(meas[key], pred[key]), "segments": per}
+    out["channels"] = channels
+    # the forward acceleration, as version 1 reported it (with the phase folding per segment)
+    out["overall"] = channels["accel_x"]["overall"]
+    out["segments"] = [{**s, "folding": fold(phase[(sess >= s["start_s"]) & (sess < s["end_s"])],
+                                              meas["accel_x"][(sess >= s["start_s"]) & (sess < s["end_s"])],
+                                              pred["accel_x"][(sess >= s["start_s"]) & (sess < s["end_s"])])}
+                       for s in channels["accel_x"]["segments"]]
+    longest = max(out["segments"], key=lambda s: s["end_s"] - s["start_s"]) if out["segments"] else None
     out["folding"] = None if longest is None else {**longest["folding"], "start_s": longest["start_s"],
                                                    "end_s": longest["end_s"], "gait": longest["gait"]}
-    out["prediction"] = pred
+    out["tracks"] = [track_speed(t, sess, speed) for t in store.tracks(session_id)]
+    out["prediction"] = pred["accel_x"]
     return out
 
 
-def rerun(a: np.ndarray, events: list[dict[str, Any]], params: FishParams) -> np.ndarray:
-    """The prediction of forward acceleration re-made over a recorded session with ``params``:
-    the same predictor as live, fed the recorded IMU times and phases and the acked commands
-    (each ack event carries its command's gait or pose)."""
+def track_speed(track: dict[str, Any], sess: np.ndarray, pred_speed: np.ndarray) -> dict[str, Any]:
+    """A video track's speed against the predicted speed, where they overlap."""
+    p = track["points"]
+    ts = p[:, 0] + track["offset_s"]
+    video = np.hypot(p[:, 3], p[:, 4])
+    inside = (sess >= ts[0]) & (sess <= ts[-1])
+    v = np.interp(sess[inside], ts, video)
+    return {"id": track["id"], "name": track["name"], "what": "speed, m/s (video against predicted)",
+            "speed": metrics(v, pred_speed[inside]),
+            "video_mean_speed_m_s": None if not inside.any() else float(np.mean(v)),
+            "predicted_mean_speed_m_s": None if not np.isfinite(pred_speed[inside]).any()
+            else float(np.nanmean(pred_speed[inside]))}
+
+
+def rerun(a: np.ndarray, events: list[dict[str, Any]], params: FishParams) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The prediction re-made over a recorded session (``COLUMNS`` rows) with ``params``: the
+    same predictor as live, fed the recorded IMU times and phases and the acked commands
+    (each ack event carries its command's gait or pose). Per channel, and the speed."""
     pred = Predictor(params)
-    commands = []             # (robot time it was acked, command, payload, robot time it took effect)
-    for e in events:
-        if e["kind"] == "session" and e.get("gait") and e.get("t_effective_s") is not None:
-            commands.append((e["t_s"], "GAIT", e["gait"], e["t_effective_s"]))
-        elif e["kind"] == "ack" and e.get("command") in ("GAIT", "STOP", "POSE"):
-            commands.append((e["t_s"], e["command"], e.get("gait") or e.get("joint_angles_deg"), e["t_effective_s"]))
-    out = np.full(len(a), np.nan)
+    cmds = commands(events)
+    out = np.full((len(a), 4), np.nan)
     k = 0
     for i, row in enumerate(a):
         t_s = row[1]
-        while k < len(commands) and commands[k][0] <= t_s:
-            _, command, payload, t_eff = commands[k]
+        while k < len(cmds) and cmds[k][0] <= t_s:
+            _, command, payload, t_eff = cmds[k]
             if command == "GAIT" and payload:
                 pred.gait_acked(Gait.from_degrees(**payload), t_eff)
             elif command == "STOP":
@@ -137,8 +182,13 @@ def rerun(a: np.ndarray, events: list[dict[str, Any]], params: FishParams) -> np
         ph = None if not math.isfinite(row[2]) else float(row[2])
         p = pred.on_imu(Imu(0, float(t_s), ph, *map(float, row[3:9])))
         if p is not None:
-            out[i] = p["accel_m_s2"][0]
-    return out
+            out[i] = (p.accel_m_s2[0], p.accel_m_s2[1], p.gyro_rad_s[2], p.speed_m_s)
+    return {"accel_x": out[:, 0], "accel_y": out[:, 1], "yaw_rate": out[:, 2]}, out[:, 3]
+
+
+def plain(result: dict[str, Any]) -> dict[str, Any]:
+    """A comparison as JSON (without the prediction array)."""
+    return {k: v for k, v in result.items() if k != "prediction"}
 
 
 def decimated(store: Store, session_id: int, pred: np.ndarray, max_points: int = 2000) -> dict[str, Any]:

@@ -10,17 +10,21 @@ from typing import Any
 
 import numpy as np
 
-from app.session.schema import SUMMARY_CHANNELS
-from app.session.store import Store, unpack_extra
+from app import stream
+from app.session import replay
+from app.session.store import Store
 
-SAMPLE_COLS = ("t_s", "sess_s", *SUMMARY_CHANNELS)     # the chart channels: phase, IMU, prediction
-CSV_HEADER = ("t_s", "session_s", "phase",
-              "meas_ax_m_s2", "meas_ay_m_s2", "meas_az_m_s2", "meas_gx_rad_s", "meas_gy_rad_s", "meas_gz_rad_s",
-              "pred_ax_m_s2", "pred_ay_m_s2", "pred_az_m_s2", "pred_gx_rad_s", "pred_gy_rad_s", "pred_gz_rad_s",
-              "pred_thrust_N", "pred_speed_m_s", "pred_x_m", "pred_y_m", "pred_heading_rad",
-              "pred_quasi_static_accel_m_s2",
-              "fin_l1_deg", "fin_l2_deg", "fin_l3_deg", "fin_r1_deg", "fin_r2_deg", "fin_r3_deg")
-assert len(CSV_HEADER) == len(SAMPLE_COLS) + 6, "CSV_HEADER names every exported column"
+# CSV column -> the session's sample column it holds (by name: a new channel cannot shift another)
+SAMPLE_CSV = {"t_s": "t_s", "session_s": "sess_s", "phase": "phase",
+              "meas_ax_m_s2": "ax", "meas_ay_m_s2": "ay", "meas_az_m_s2": "az",
+              "meas_gx_rad_s": "gx", "meas_gy_rad_s": "gy", "meas_gz_rad_s": "gz",
+              "pred_ax_m_s2": "p_ax", "pred_ay_m_s2": "p_ay", "pred_az_m_s2": "p_az",
+              "pred_gx_rad_s": "p_gx", "pred_gy_rad_s": "p_gy", "pred_gz_rad_s": "p_gz",
+              "pred_thrust_N": "p_thrust", "pred_speed_m_s": "p_speed", "pred_x_m": "p_x", "pred_y_m": "p_y",
+              "pred_heading_rad": "p_heading", "pred_quasi_static_accel_m_s2": "p_qs_accel"}
+SAMPLE_COLS = tuple(SAMPLE_CSV.values())
+FIN_CSV = ("fin_l1_deg", "fin_l2_deg", "fin_l3_deg", "fin_r1_deg", "fin_r2_deg", "fin_r3_deg")
+CSV_HEADER = (*SAMPLE_CSV, *FIN_CSV)
 CHUNK = 20_000
 
 
@@ -38,7 +42,7 @@ def csv_chunks(store: Store, session_id: int) -> Iterator[bytes]:
         out = np.empty((len(a), ncol))
         out[:, :len(SAMPLE_COLS)] = a
         if len(fins):
-            k = np.searchsorted(fins[:, 0], a[:, 1], side="right") - 1
+            k = np.searchsorted(fins[:, 0], a[:, SAMPLE_COLS.index("sess_s")], side="right") - 1
             have = k >= 0
             out[:, len(SAMPLE_COLS):len(SAMPLE_COLS) + 6] = np.where(have[:, None], fins[np.maximum(k, 0), 3:9], np.nan)
         else:
@@ -46,7 +50,7 @@ def csv_chunks(store: Store, session_id: int) -> Iterator[bytes]:
         for j, t in enumerate(tracks):
             p = t["points"]
             ts = p[:, 0] + t["offset_s"]
-            col = np.interp(a[:, 1], ts, p[:, 7], left=np.nan, right=np.nan)
+            col = np.interp(a[:, SAMPLE_COLS.index("sess_s")], ts, p[:, 7], left=np.nan, right=np.nan)
             out[:, len(CSV_HEADER) + j] = col
         text = "".join(fmt % tuple(r) for r in out.tolist())
         yield text.replace("nan", "NaN").encode()
@@ -74,22 +78,13 @@ def _slug(name: str) -> str:
 
 
 # --- MCAP ------------------------------------------------------------------------------------------
-def _schema(title: str, props: dict[str, Any]) -> bytes:
-    return json.dumps({"title": title, "type": "object", "properties": props}).encode()
-
-
-NUM = {"type": "number"}
-VEC3 = {"type": "array", "items": NUM, "minItems": 3, "maxItems": 3}
-SCHEMAS = {
-    "/imu/measured": ("fintwin.ImuMeasured", {"t_s": NUM, "robot_t_s": NUM, "phase": NUM, "accel_m_s2": VEC3,
-                                              "gyro_rad_s": VEC3}),
-    "/imu/predicted": ("fintwin.Prediction", {"t_s": NUM, "accel_m_s2": VEC3, "gyro_rad_s": VEC3, "thrust_N": NUM,
-                                              "speed_m_s": NUM, "x_m": NUM, "y_m": NUM, "heading_rad": NUM,
-                                              "quasi_static_accel_m_s2": NUM, "fins_deg": {"type": "array"}}),
-    "/fins": ("fintwin.Fins", {"t_s": NUM, "cycle": {"type": "integer"}, "left_deg": VEC3, "right_deg": VEC3}),
-    "/events": ("fintwin.Event", {"kind": {"type": "string"}, "sess_s": NUM}),
-    "/comparison": ("fintwin.Comparison", {"overall": {"type": "object"}, "segments": {"type": "array"}}),
-}
+# One channel per stream message type, each message exactly as the live stream (and a replay)
+# carries it, with its JSON Schema from app.stream: log once, many sinks.
+CHANNELS = {"/sample": stream.Sample, "/fins": stream.Fins}
+COMPARISON_SCHEMA = {"title": "Comparison", "type": "object",
+                     "description": "GET /api/sessions/{id}/compare: model against measurement, per channel and "
+                                    "gait segment", "properties": {"channels": {"type": "object"},
+                                                                   "segments": {"type": "array"}}}
 
 
 def mcap_bytes(store: Store, session_id: int, comparison: dict[str, Any] | None = None) -> bytes:
@@ -101,33 +96,32 @@ def mcap_bytes(store: Store, session_id: int, comparison: dict[str, Any] | None 
     out = io.BytesIO()
     w = Writer(out, compression=CompressionType.ZSTD)
     w.start(profile="", library="fintwin")
+    schemas = {topic: (cls.__name__, stream.message_schema(cls)) for topic, cls in CHANNELS.items()}
+    schemas["/event"] = ("Event", stream.events_schema())
+    schemas["/comparison"] = ("Comparison", COMPARISON_SCHEMA)
     ch = {}
-    for topic, (title, props) in SCHEMAS.items():
-        sid = w.register_schema(name=title, encoding="jsonschema", data=_schema(title, props))
+    for topic, (title, schema) in schemas.items():
+        sid = w.register_schema(name=f"fintwin.{title}", encoding="jsonschema", data=json.dumps(schema).encode())
         ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid)
 
-    def put(topic: str, sess_s: float, msg: dict[str, Any]) -> None:
+    def put(topic: str, sess_s: float, text: str) -> None:
         ns = t0_ns + int(max(0.0, sess_s - first) * 1e9)
-        w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=json.dumps(msg).encode())
+        w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=text.encode())
 
-    cols = ("sess_s", "t_s", *SUMMARY_CHANNELS, "p_extra")
-    for rows in store.samples(session_id, cols):
+    for rows in store.samples(session_id, replay.COLUMNS):
         for r in rows:
-            put("/imu/measured", r[0], {"t_s": r[0], "robot_t_s": r[1], "phase": r[2], "accel_m_s2": list(r[3:6]),
-                                        "gyro_rad_s": list(r[6:9])})
-            if r[9] is not None:
-                extra = unpack_extra(r[-1])
-                put("/imu/predicted", r[0], {"t_s": r[0], "accel_m_s2": list(r[9:12]), "gyro_rad_s": list(r[12:15]),
-                                             "thrust_N": r[15], "speed_m_s": r[16], "x_m": r[17], "y_m": r[18],
-                                             "heading_rad": r[19], "quasi_static_accel_m_s2": r[20],
-                                             "fins_deg": extra[0] if extra else None})
+            put("/sample", r[0], replay.sample_message(r).to_json())
     for f in store.fins(session_id):
-        put("/fins", f[0], {"t_s": f[0], "cycle": int(f[2]), "left_deg": list(f[3:6]), "right_deg": list(f[6:9])})
+        put("/fins", f[0], replay.fins_message(f).to_json())
     for e in store.events(session_id):
-        put("/events", e["sess_s"] or first, e)
+        fields = {k: v for k, v in e.items() if k not in ("wall_s", "sess_s", "kind")}
+        ev = stream.event_from_record(e["kind"], e["wall_s"], e["sess_s"], fields)
+        if ev is not None:
+            put("/event", e["sess_s"] or first, ev.to_json())
     if comparison is not None:
-        put("/comparison", first, {k: v for k, v in comparison.items() if k != "prediction"})
+        put("/comparison", first, json.dumps(comparison, allow_nan=False))
     w.add_metadata("session", {k: json.dumps(v) if not isinstance(v, str) else v
                                for k, v in info.items() if k not in ("marks",)})
+    w.add_metadata("fintwin", {"stream_version": str(stream.STREAM_VERSION)})
     w.finish()
     return out.getvalue()

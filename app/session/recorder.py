@@ -3,8 +3,11 @@
 Its task collects the hub's messages and hands them over at most every BATCH_S; its own
 thread writes each batch in one transaction on its own connection. So a crash or a
 ``kill -9`` loses at most the last batch or two (a few tenths of a second), and a slow disk
-only fills the recorder's own queue (60 s deep), never the live stream's. Replayed messages
-are not recorded.
+only fills the recorder's own queue (60 s deep), never the live stream's.
+
+A storage fault (a full disk) stops the recording at once, loudly and once: one log line, one
+``session`` event (state ``cut``), the session keeps every row written before the fault and
+records where it was cut; the live stream goes on and ``stop`` answers as usual.
 """
 
 from __future__ import annotations
@@ -18,9 +21,10 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from app import stream
 from app.hub import Hub
 from app.session.schema import PRED, PRED_KEYS
-from app.session.store import Conflict, Store, pack_extra
+from app.session.store import Conflict, DiskFull, Store, StoreError, is_disk_full, pack_extra
 
 log = logging.getLogger("fintwin.recorder")
 BATCH_S = 0.2
@@ -55,25 +59,31 @@ class Recorder:
         self._sess_s = 0.0
         self._last_robot_t = 0.0
         self._sub = None
-        self._early: list[dict[str, Any]] = []     # events before the first sample: no robot time yet
+        self._early: list[stream.Event] = []       # events before the first sample: no robot time yet
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.cut: tuple[float | None, str] | None = None     # (session time kept to, why) after a fault
+        self.on_cut = None        # callback(session_id, cut_s, reason) on the loop, set by the server
 
     @property
     def recording(self) -> bool:
         return self.session_id is not None
 
-    def status(self) -> dict[str, Any] | None:
+    def status(self) -> stream.RecordingState | None:
         if not self.recording:
             return None
-        return {"session_id": self.session_id, "name": self.name, "since_wall_s": self.started_wall,
-                "duration_s": round(self._sess_s, 2), **self.written, "error": self.error,
-                "drops": self._sub.drops if self._sub is not None else 0}
+        return stream.RecordingState(session_id=self.session_id, name=self.name, since_wall_s=self.started_wall,
+                                     duration_s=round(self._sess_s, 2), samples=self.written["samples"],
+                                     fins=self.written["fins"], events=self.written["events"], error=self.error,
+                                     drops=self._sub.drops if self._sub is not None else 0)
 
     # --- life cycle --------------------------------------------------------------------------
     async def start(self, name: str, notes: str, link_url: str, hello: dict | None, model: dict) -> int:
         if self.recording:
             raise Conflict(f"session {self.session_id} is recording: stop it first")
+        self._loop = asyncio.get_running_loop()
         sid = await asyncio.to_thread(self.store.create, name, notes, link_url, hello, model)
         self.session_id, self.name, self.started_wall = sid, name, time.time()
+        self.cut = None
         self.written = {"samples": 0, "fins": 0, "events": 0}
         self.error = ""
         self._seq = {"sample": 0, "fin": 0, "event": 0}
@@ -99,7 +109,13 @@ class Recorder:
         await asyncio.to_thread(self._q.put, None)
         await asyncio.to_thread(self._thread.join)
         self.session_id = None
-        await asyncio.to_thread(self.store.finish, sid, "done")
+        try:
+            if self.cut is not None:
+                await asyncio.to_thread(self.store.mark_cut, sid, *self.cut)
+            await asyncio.to_thread(self.store.finish, sid, "done")
+        except StoreError as exc:
+            # the disk is still full: the session is closed as 'interrupted' when the store next opens
+            log.warning("session %s could not be closed (%s): it will show as interrupted", sid, exc)
         return sid
 
     # --- the event loop's side ---------------------------------------------------------------
@@ -114,20 +130,20 @@ class Recorder:
         while not sub.closed:
             await sub.wait(flush_at - loop.time())
             for m in sub.take():
-                self._add(m.data, batch)
+                self._add(m.value, batch)
             if loop.time() >= flush_at:
                 if batch:
                     self._hand_over(batch)
                     batch = _Batch()
                 flush_at = loop.time() + BATCH_S
         for m in sub.take():
-            self._add(m.data, batch)
+            self._add(m.value, batch)
         early, self._early = self._early, []
         for e in early:                        # a session with no sample at all keeps its events
             self._seq["event"] += 1
-            data = {k: v for k, v in e.items() if k not in ("type", "kind", "source", "wall_s")}
-            batch.events.append((self.session_id, self._seq["event"], e["wall_s"], 0.0, e["kind"], json.dumps(data)))
-        if batch:
+            batch.events.append((self.session_id, self._seq["event"], e.wall_s, 0.0, e.EVENT_KIND,
+                                 json.dumps(_details(e))))
+        if batch and self.cut is None:
             self._hand_over(batch, block=True)
 
     def _hand_over(self, batch: _Batch, block: bool = False) -> None:
@@ -137,13 +153,12 @@ class Recorder:
             self.error = "the disk cannot keep up: rows were lost"
             log.warning(self.error)
 
-    def _add(self, d: dict[str, Any], batch: _Batch) -> None:
-        if d.get("source") != "live":
+    def _add(self, v: stream.Wire, batch: _Batch) -> None:
+        if getattr(v, "source", None) != "live":
             return
         sid = self.session_id
-        kind = d["type"]
-        if kind == "sample":
-            t = d["t_s"]
+        if isinstance(v, stream.Sample):
+            t = v.t_s
             if self._last_t is not None:
                 dt = t - self._last_t
                 self._sess_s += dt if 0 <= dt < 3600 else 0.01       # a reboot: the clock went back
@@ -152,42 +167,82 @@ class Recorder:
             for e in early:                    # now they have a robot time: the session's start
                 self._add(e, batch)
             self._seq["sample"] += 1
-            m, p = d["meas"], d.get("pred")
+            p = v.pred
             if p is None:
                 pred, extra = _NONE_PRED, None
             else:
-                pred = (*p["accel_m_s2"], *p["gyro_rad_s"], *(p[k] for k in PRED_KEYS))
-                extra = pack_extra(p)
-            batch.samples.append((sid, self._seq["sample"], t, self._sess_s, d.get("phase"),
-                                  *m["accel_m_s2"], *m["gyro_rad_s"], *pred, extra))
-        elif kind == "fins":
+                pred = (*p.accel_m_s2, *p.gyro_rad_s, *(getattr(p, k) for k in PRED_KEYS))
+                extra = pack_extra(p.fins_deg, p.fin_force_N)
+            batch.samples.append((sid, self._seq["sample"], t, self._sess_s, v.phase,
+                                  *v.meas.accel_m_s2, *v.meas.gyro_rad_s, *pred, extra))
+        elif isinstance(v, stream.Fins):
             self._seq["fin"] += 1
-            sess = self._sess_s + (d["t_s"] - self._last_robot_t if self._last_t is not None else 0.0)
-            batch.fins.append((sid, self._seq["fin"], d["t_s"], sess, d["cycle"], *d["left_deg"], *d["right_deg"]))
-        elif kind == "event":
+            sess = self._sess_s + (v.t_s - self._last_robot_t if self._last_t is not None else 0.0)
+            batch.fins.append((sid, self._seq["fin"], v.t_s, sess, v.cycle, *v.left_deg, *v.right_deg))
+        elif isinstance(v, stream.Event):
             if self._last_t is None:
-                self._early.append(d)
+                self._early.append(v)
                 return
             self._seq["event"] += 1
-            data = {k: v for k, v in d.items() if k not in ("type", "kind", "source", "wall_s")}
+            data = _details(v)
             data["t_s"] = self._last_robot_t
-            batch.events.append((sid, self._seq["event"], d["wall_s"], self._sess_s, d["kind"], json.dumps(data)))
+            batch.events.append((sid, self._seq["event"], v.wall_s, self._sess_s, v.EVENT_KIND, json.dumps(data)))
 
     # --- the writer's thread -----------------------------------------------------------------
     def _writer(self, sid: int, q: queue.Queue) -> None:
-        with self.store.connect() as db:
-            while True:
-                batch = q.get()
-                if batch is None:
-                    return
-                try:
-                    self.store.write(db, batch.samples, batch.fins, batch.events)
+        kept_s: float | None = None
+        try:
+            with self.store.connect() as db:
+                while (batch := q.get()) is not None:
+                    try:
+                        self.store.write(db, batch.samples, batch.fins, batch.events)
+                    except Exception as exc:
+                        self._fault(sid, kept_s, exc)
+                        break
                     self.written["samples"] += len(batch.samples)
                     self.written["fins"] += len(batch.fins)
                     self.written["events"] += len(batch.events)
-                except Exception as exc:          # a full disk, a locked file: say so, keep going
-                    self.error = f"writing session {sid} failed: {exc}"
-                    log.exception(self.error)
+                    if batch.samples:
+                        kept_s = batch.samples[-1][3]
+                else:
+                    return                         # stop(): everything was written
+        except Exception as exc:                   # the connection itself failed
+            self._fault(sid, kept_s, exc)
+        while q.get() is not None:                 # after a fault nothing more is written
+            pass
+
+    def _fault(self, sid: int, kept_s: float | None, exc: BaseException) -> None:
+        """A storage fault on the writer's thread: stop the recording where it is, say so once."""
+        at = "the start" if kept_s is None else f"t = {kept_s:.2f} s"
+        if is_disk_full(exc) or isinstance(exc, DiskFull):
+            reason = f"disk full: recording of session {sid} stopped at {at}"
+        else:
+            reason = f"storage fault ({exc}): recording of session {sid} stopped at {at}"
+        self.cut = (kept_s, reason)
+        self.error = reason
+        log.error(reason)
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            try:
+                loop.call_soon_threadsafe(self._cut_on_loop, sid, kept_s, reason)
+            except RuntimeError:
+                pass
+
+    def _cut_on_loop(self, sid: int, kept_s: float | None, reason: str) -> None:
+        if self.session_id != sid:
+            return
+        if self._sub is not None:
+            self._sub.close()                      # nothing more is collected
+        if self.on_cut is not None:
+            self.on_cut(sid, kept_s, reason)
+
+
+def _details(e: stream.Event) -> dict[str, Any]:
+    """An event's own fields, as the session's event table keeps them (JSON)."""
+    d = e.to_dict()
+    for k in ("type", "kind", "source", "wall_s"):
+        d.pop(k, None)
+    return d
 
 
 async def record_on_connect(recorder: Recorder, hub: Hub, twin) -> None:
@@ -197,8 +252,8 @@ async def record_on_connect(recorder: Recorder, hub: Hub, twin) -> None:
     try:
         while True:
             for m in await sub.get_batch():
-                d = m.data
-                if d.get("kind") == "link" and d.get("state") == "up" and not recorder.recording:
+                v = m.value
+                if isinstance(v, stream.LinkEvent) and v.state == "up" and not recorder.recording:
                     await twin.start_recording(time.strftime("run %Y-%m-%d %H:%M:%S"), "recorded on connect")
     finally:
         sub.close()

@@ -83,5 +83,14 @@ CREATE TABLE track (            -- a video track (Tracker), aligned to the sessi
 );
 """
 
-MIGRATIONS: tuple[str, ...] = (V1,)
+# A recording cut short by a storage fault (a full disk) says where and why; the session knows
+# the profile that predicted it; the file says it is fintwin's (PRAGMA application_id).
+V2 = """
+ALTER TABLE session ADD COLUMN cut_s REAL;          -- session time of the last sample kept
+ALTER TABLE session ADD COLUMN cut_reason TEXT;     -- why the recording stopped there
+ALTER TABLE session ADD COLUMN profile TEXT;        -- the calibrated profile that predicted, if any
+"""
+
+APPLICATION_ID = 0x46545731         # "FTW1": PRAGMA application_id of a fintwin session store
+MIGRATIONS: tuple[str, ...] = (V1, V2)
 VERSION = len(MIGRATIONS)

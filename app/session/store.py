@@ -4,27 +4,36 @@ Writers and readers each use their own connection (``Store.connect``): the recor
 writes while API handlers read, which WAL allows without blocking either. Long time ranges
 are served from min/max summaries (built when a session ends, or on first use), so a chart of
 an hour-long session costs a few thousand rows, not 360,000.
+
+Faults are named, not raised raw: a file that is not fintwin's, is from a newer fintwin, or is
+damaged stops :meth:`Store.open` with :class:`StoreOpenError` (the file, what is wrong, what to
+do); a full disk at start-up leaves the store readable; a damaged session answers
+:class:`Damaged` on every read while the other sessions stay readable.
 """
 
 from __future__ import annotations
 
+import functools
 import json
+import logging
 import math
 import sqlite3
 import struct
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from app.session.schema import MIGRATIONS, SAMPLE_COLUMNS, SUMMARY_CHANNELS, VERSION
+from app.session.schema import APPLICATION_ID, MIGRATIONS, SAMPLE_COLUMNS, SUMMARY_CHANNELS, VERSION
 
+log = logging.getLogger("fintwin.store")
 DB_NAME = "fintwin.sqlite"
 SUMMARY_LEVELS_S = (0.1, 1.0, 10.0)
 EXTRA = struct.Struct("<10f")
+MAX_ID = (1 << 63) - 1             # SQLite's integers
 
 
 class StoreError(Exception):
@@ -39,13 +48,66 @@ class Conflict(StoreError):
     status = 409
 
 
+class Damaged(Conflict):
+    """Stored data that SQLite cannot read back (a corrupt page)."""
+
+
 class BadInput(StoreError):
     status = 422
 
 
-def pack_extra(pred: dict[str, Any]) -> bytes:
-    f = pred["fin_force_N"]
-    return EXTRA.pack(*pred["fins_deg"], f[0][0], f[0][1], f[1][0], f[1][1])
+class Busy(StoreError):
+    status = 503
+
+
+class DiskFull(StoreError):
+    status = 507
+
+
+class StoreOpenError(Exception):
+    """The data folder's database cannot be used: the message names the file, what is wrong
+    and what to do, in one line."""
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    return isinstance(exc, sqlite3.OperationalError) and "full" in str(exc)
+
+
+def storage_error(exc: sqlite3.Error, what: str) -> StoreError:
+    """A SQLite failure while working on ``what`` ("session 3", "the session store"), named."""
+    text = str(exc)
+    if is_disk_full(exc):
+        return DiskFull(f"the disk is full: {what} cannot be written ({text}); free some space")
+    if isinstance(exc, sqlite3.OperationalError) and ("locked" in text or "busy" in text):
+        return Busy(f"the session store is busy ({text}): try again")
+    return Damaged(f"{what} is damaged in the database ({text}); the other sessions stay readable")
+
+
+def check_id(session_id: int) -> int:
+    if isinstance(session_id, bool) or not isinstance(session_id, int) or not 0 < session_id <= MAX_ID:
+        raise NotFound(f"no session {session_id}")
+    return session_id
+
+
+def guarded(what: str = "the session store") -> Callable:
+    """Turn SQLite's own errors inside a store method into named StoreErrors (the session
+    named when the method's first argument is a session id)."""
+    def wrap(fn: Callable) -> Callable:
+        @functools.wraps(fn)
+        def inner(self, *args, **kw):
+            try:
+                return fn(self, *args, **kw)
+            except sqlite3.Error as exc:
+                sid = args[0] if args and isinstance(args[0], int) and not isinstance(args[0], bool) else None
+                raise storage_error(exc, what if sid is None else f"session {sid}") from None
+        return inner
+    return wrap
+
+
+def pack_extra(fins_deg: list[float], fin_force_N: list[list[float]]) -> bytes:
+    """The prediction's joint angles (deg) and fin forces (N) as the ``p_extra`` blob."""
+    f = fin_force_N
+    return EXTRA.pack(*fins_deg, f[0][0], f[0][1], f[1][0], f[1][1])
 
 
 def took_effect_s(sess_s: float, ack: dict[str, Any]) -> float:
@@ -71,13 +133,34 @@ class Store:
     @classmethod
     def open(cls, data_dir: Path) -> Store:
         """Open (creating and migrating as needed); sessions left 'recording' by a crash become
-        'interrupted', with the time of their last sample."""
+        'interrupted', with the time of their last sample. StoreOpenError if the file cannot be
+        used; a full disk only leaves the store read-only until space is freed."""
         store = cls(data_dir)
-        store.data_dir.mkdir(parents=True, exist_ok=True)
-        with store.connect() as db:
-            store.migrate(db)
-            for (sid,) in db.execute("SELECT id FROM session WHERE state = 'recording'").fetchall():
-                store._close_session(db, sid, "interrupted")
+        path = store.path
+        try:
+            store.data_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreOpenError(f"{store.data_dir}: cannot make the data folder ({exc.strerror or exc}): "
+                                 "pass --data DIR with a folder you can write") from None
+        try:
+            with store.connect() as db:
+                store.migrate(db)
+                for (sid,) in db.execute("SELECT id FROM session WHERE state = 'recording'").fetchall():
+                    store._close_session(db, sid, "interrupted")
+        except StoreOpenError:
+            raise
+        except sqlite3.Error as exc:
+            if is_disk_full(exc):
+                log.warning("disk full: %s cannot be written; sessions stay readable, recording waits for space", path)
+                return store
+            if "not a database" in str(exc):
+                raise StoreOpenError(f"{path} is not a SQLite database: move it away (or pass --data DIR) "
+                                     "and fintwin starts a new one") from None
+            raise StoreOpenError(f"{path} is damaged ({exc}): move it away (or pass --data DIR); "
+                                 "`sqlite3 FILE .recover` may save its sessions") from None
+        except OSError as exc:
+            raise StoreOpenError(f"{path}: {exc.strerror or exc}: check the data folder's permissions, or pass "
+                                 "--data DIR") from None
         return store
 
     @contextmanager
@@ -91,16 +174,27 @@ class Store:
         finally:
             db.close()
 
-    @staticmethod
-    def migrate(db: sqlite3.Connection) -> int:
+    def migrate(self, db: sqlite3.Connection) -> int:
         (version,) = db.execute("PRAGMA user_version").fetchone()
+        (app_id,) = db.execute("PRAGMA application_id").fetchone()
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        not_ours = StoreOpenError(f"{self.path} is not a fintwin session store (another program's database): "
+                                  "move it away or pass --data DIR")
+        if app_id not in (0, APPLICATION_ID):
+            raise not_ours
         if version > VERSION:
-            raise StoreError(f"this database is from a newer fintwin (schema {version}; this one knows {VERSION})")
+            raise StoreOpenError(f"{self.path} was written by a newer fintwin (schema {version}; this one knows "
+                                 f"{VERSION}): upgrade fintwin, or pass --data DIR for another folder")
+        if (version == 0 and tables) or (version > 0 and "session" not in tables):
+            raise not_ours
         for i in range(version, VERSION):       # each step in one transaction, with its version
             db.executescript(f"BEGIN;\n{MIGRATIONS[i]}\nPRAGMA user_version = {i + 1};\nCOMMIT;")
+        if app_id == 0:
+            db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
         return VERSION
 
     # --- sessions ----------------------------------------------------------------------------
+    @guarded()
     def create(self, name: str, notes: str, link_url: str, hello: dict | None, model: dict) -> int:
         with self.connect() as db:
             cur = db.execute(
@@ -109,10 +203,17 @@ class Store:
                 (name, notes, time.time(), link_url, None if hello is None else json.dumps(hello), json.dumps(model)))
             return int(cur.lastrowid)
 
+    @guarded()
     def finish(self, session_id: int, state: str = "done") -> None:
         with self.connect() as db:
             self._close_session(db, session_id, state)
         self.build_summaries(session_id)
+
+    @guarded()
+    def mark_cut(self, session_id: int, cut_s: float | None, reason: str) -> None:
+        """Record where a recording was cut short, and why (a full disk)."""
+        with self.connect() as db:
+            db.execute("UPDATE session SET cut_s = ?, cut_reason = ? WHERE id = ?", (cut_s, reason, session_id))
 
     def _close_session(self, db: sqlite3.Connection, session_id: int, state: str) -> None:
         n, first, last = db.execute("SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?",
@@ -126,6 +227,7 @@ class Store:
                    (state, ended, n, first, last, session_id))
 
     def _row(self, db: sqlite3.Connection, session_id: int) -> sqlite3.Row:
+        check_id(session_id)
         db.row_factory = sqlite3.Row
         row = db.execute("SELECT * FROM session WHERE id = ?", (session_id,)).fetchone()
         db.row_factory = None
@@ -133,6 +235,7 @@ class Store:
             raise NotFound(f"no session {session_id}")
         return row
 
+    @guarded()
     def state(self, session_id: int) -> str:
         with self.connect() as db:
             return self._row(db, session_id)["state"]
@@ -156,9 +259,11 @@ class Store:
             "started_wall": row["started_wall"], "ended_wall": row["ended_wall"], "link_url": row["link_url"],
             "samples": n, "duration_s": 0.0 if first is None else round(last - first, 3),
             "first_s": first, "last_s": last, "gaits": gaits,
-            "model": {"variant": model.get("variant"), "flags": model.get("flags")},
+            "model": {"variant": model.get("variant"), "flags": model.get("flags"), "profile": row["profile"]},
+            "cut_s": row["cut_s"], "cut_reason": row["cut_reason"],
         }
 
+    @guarded()
     def list(self) -> list[dict[str, Any]]:
         with self.connect() as db:
             db.row_factory = sqlite3.Row
@@ -166,6 +271,7 @@ class Store:
             db.row_factory = None
             return [self.summary(db, r) for r in rows]
 
+    @guarded()
     def get(self, session_id: int) -> dict[str, Any]:
         with self.connect() as db:
             row = self._row(db, session_id)
@@ -181,6 +287,7 @@ class Store:
             out["events"] = db.execute("SELECT count(*) FROM event WHERE session_id = ?", (session_id,)).fetchone()[0]
             return out
 
+    @guarded()
     def update(self, session_id: int, name: str | None = None, notes: str | None = None) -> dict[str, Any]:
         with self.connect() as db:
             self._row(db, session_id)
@@ -190,6 +297,7 @@ class Store:
                 db.execute("UPDATE session SET notes = ? WHERE id = ?", (notes, session_id))
         return self.get(session_id)
 
+    @guarded()
     def delete(self, session_id: int) -> None:
         with self.connect() as db:
             if self._row(db, session_id)["state"] == "recording":
@@ -214,6 +322,7 @@ class Store:
             raise
 
     # --- reading ---------------------------------------------------------------------------------
+    @guarded()
     def events(self, session_id: int) -> list[dict[str, Any]]:
         with self.connect() as db:
             return [{"seq": s, "wall_s": w, "sess_s": t, "kind": k, **json.loads(d)} for s, w, t, k, d in db.execute(
@@ -242,21 +351,58 @@ class Store:
 
     def samples(self, session_id: int, columns: tuple[str, ...], t0: float | None = None, t1: float | None = None,
                 chunk: int = 5000) -> Iterator[list[tuple]]:
-        """Rows of ``columns`` in time order, in chunks."""
+        """Rows of ``columns`` in time order, in chunks (Damaged if SQLite cannot read them)."""
+        check_id(session_id)
         cols = ", ".join(columns)
         lo = -math.inf if t0 is None else t0
         hi = math.inf if t1 is None else t1
+        try:
+            with self.connect() as db:
+                cur = db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? AND sess_s <= ? "
+                                 "ORDER BY session_id, sess_s", (session_id, lo, hi))
+                while rows := cur.fetchmany(chunk):
+                    yield rows
+        except sqlite3.Error as exc:
+            raise storage_error(exc, f"session {session_id}") from None
+
+    @guarded()
+    def sample_rows(self, session_id: int, columns: tuple[str, ...], t0: float, limit: int,
+                    after: tuple[float, int] | None = None) -> list[tuple]:
+        """Up to ``limit`` rows from session time ``t0`` on, or after the row ``(sess_s, seq)``
+        (a page of its own: each call opens, reads and closes, so pages can be read from any
+        thread in any order). ``columns`` must end with ``seq``."""
+        check_id(session_id)
+        cols = ", ".join(columns)
         with self.connect() as db:
-            cur = db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? AND sess_s <= ? "
-                             "ORDER BY session_id, sess_s", (session_id, lo, hi))
-            while rows := cur.fetchmany(chunk):
-                yield rows
+            if after is None:
+                return db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? "
+                                  "ORDER BY sess_s, seq LIMIT ?", (session_id, t0, limit)).fetchall()
+            return db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND (sess_s > ? OR (sess_s = ? AND "
+                              "seq > ?)) ORDER BY sess_s, seq LIMIT ?",
+                              (session_id, after[0], after[0], after[1], limit)).fetchall()
+
+    @guarded()
+    def check_readable(self, session_id: int) -> None:
+        """Read every row of the session once (Damaged if a page of it is corrupt): before an
+        export begins, so that a damaged session never answers 200 with half a file."""
+        check_id(session_id)
+        with self.connect() as db:
+            self._row(db, session_id)
+            # every leaf page of the session's rows, and its part of the time index
+            db.execute("SELECT count(*), sum(length(p_extra)), sum(ax) FROM sample WHERE session_id = ?",
+                       (session_id,)).fetchone()
+            db.execute("SELECT count(*), sum(sess_s) FROM sample INDEXED BY sample_time WHERE session_id = ? "
+                       "AND sess_s > -1e308", (session_id,)).fetchone()
+            db.execute("SELECT count(*), sum(l1) FROM fin WHERE session_id = ?", (session_id,)).fetchone()
+            db.execute("SELECT count(*), sum(length(data)) FROM event WHERE session_id = ?", (session_id,)).fetchone()
+            db.execute("SELECT count(*), sum(length(data)) FROM track WHERE session_id = ?", (session_id,)).fetchone()
 
     def array(self, session_id: int, columns: tuple[str, ...], t0: float | None = None,
               t1: float | None = None) -> np.ndarray:
         parts = [np.array(rows, dtype=np.float64) for rows in self.samples(session_id, columns, t0, t1)]
         return np.concatenate(parts) if parts else np.zeros((0, len(columns)))
 
+    @guarded()
     def fins(self, session_id: int, t0: float | None = None, t1: float | None = None) -> list[tuple]:
         with self.connect() as db:
             return db.execute("SELECT sess_s, t_s, cycle, l1, l2, l3, r1, r2, r3 FROM fin WHERE session_id = ? "
@@ -264,6 +410,7 @@ class Store:
                               (session_id, -math.inf if t0 is None else t0, math.inf if t1 is None else t1)).fetchall()
 
     # --- decimated windows for charts --------------------------------------------------------------
+    @guarded()
     def build_summaries(self, session_id: int) -> None:
         cols = ("sess_s", *SUMMARY_CHANNELS)
         a = self.array(session_id, cols)
@@ -275,6 +422,7 @@ class Store:
                 data = bucketize(a, a[0, 0], level)
                 db.execute("INSERT INTO summary VALUES (?, ?, ?)", (session_id, level, data.astype(np.float64).tobytes()))
 
+    @guarded()
     def window(self, session_id: int, t0: float | None = None, t1: float | None = None,
                max_points: int = 2000) -> dict[str, Any]:
         """Min and max of every chart channel per bucket over [t0, t1] (session time), at most
@@ -316,6 +464,7 @@ class Store:
         return _windowed(data, width, resolution)
 
     # --- tracks ------------------------------------------------------------------------------------
+    @guarded()
     def add_track(self, session_id: int, name: str, source: str, offset_s: float, aligned_by: str,
                   score: float | None, points: np.ndarray) -> int:
         with self.connect() as db:
@@ -326,6 +475,7 @@ class Store:
                               np.ascontiguousarray(points, dtype=np.float64).tobytes()))
             return int(cur.lastrowid)
 
+    @guarded()
     def tracks(self, session_id: int) -> list[dict[str, Any]]:
         with self.connect() as db:
             out = []

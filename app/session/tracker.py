@@ -6,6 +6,11 @@ empty cells where a frame was not marked. fintwin finds the time and position co
 resamples to the video's frame interval if frames were skipped, derives velocity and
 acceleration with a Savitzky-Golay filter (scipy.signal), and aligns the track to the
 session: by a given offset, or by cross-correlating its forward acceleration with the IMU's.
+
+The work is bounded whatever the file holds: at most MAX_ROWS frames, MAX_DURATION_S of
+video, frame intervals of at least MIN_DT_S, a resampling grid at most MAX_GRID_FACTOR times
+the frames marked, a filter window of at most MAX_WINDOW points; every value finite and of a
+plausible size. The server runs :func:`compute` in a worker process with a time limit.
 """
 
 from __future__ import annotations
@@ -20,6 +25,12 @@ import numpy as np
 from scipy.signal import correlate, correlation_lags, savgol_filter
 
 MAX_BYTES = 20 * 1024 * 1024
+MAX_ROWS = 500_000
+MAX_DURATION_S = 24 * 3600.0
+MIN_DT_S = 1e-4                  # a 10,000 fps camera
+MAX_GRID_FACTOR = 4              # the frame grid may hold at most 4x the marked frames (unmarked gaps)
+MAX_WINDOW = 255                 # Savitzky-Golay window, points
+MAX_ABS = 1e6                    # metres or seconds: anything larger is not a track
 ALIGN_RATE_HZ = 50.0
 
 
@@ -66,6 +77,8 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
         delim = dialect.delimiter
     except csv.Error:
         delim = ","
+    if len(lines) > MAX_ROWS + 50:
+        raise TrackError(f"{filename} has {len(lines)} lines: at most {MAX_ROWS} frames are read", 413)
     rows = list(csv.reader(lines, delimiter=delim))
     header_at = next((i for i, r in enumerate(rows[:20]) if any(_T.match(c) for c in r) and any(_X.match(c) for c in r)),
                      None)
@@ -78,15 +91,17 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
     iy = next((i for i, c in enumerate(header) if _Y.match(c)), None)
     name = rows[header_at - 1][0].strip() if header_at > 0 and rows[header_at - 1] else "track"
     t, x, y = [], [], []
-    for r in rows[header_at + 1:]:
+    for n, r in enumerate(rows[header_at + 1:], start=header_at + 2):
         try:
             tv = float(r[it])
         except (ValueError, IndexError):
             if any(c.strip() for c in r) and not _is_units_row(r):
                 raise TrackError(f"{filename}: a row has no number in the time column: {','.join(r)[:60]!r}") from None
             continue
-        xv = _num(r, ix)
-        yv = _num(r, iy) if iy is not None else 0.0
+        xv = _num(r, ix, filename, n)
+        yv = _num(r, iy, filename, n) if iy is not None else 0.0
+        if not math.isfinite(tv) or abs(tv) > MAX_ABS:
+            raise TrackError(f"{filename}, line {n}: the time {r[it][:20]!r} is not a finite number of seconds")
         if xv is None or yv is None:
             continue                        # a frame Tracker did not mark
         t.append(tv)
@@ -99,15 +114,40 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
     t_a, x_a, y_a = t_a[order], x_a[order], y_a[order]
     if np.any(np.diff(t_a) <= 0):
         raise TrackError(f"{filename}: the time column repeats a value")
-    return Track(name or "track", t_a, x_a, y_a)
+    track = Track(name or "track", t_a, x_a, y_a)
+    check_grid(track, filename)
+    return track
 
 
-def _num(r: list[str], i: int) -> float | None:
+def _num(r: list[str], i: int, filename: str, line: int) -> float | None:
+    """A position cell: None where Tracker left it empty; TrackError for NaN, inf or absurd sizes."""
     try:
-        v = float(r[i])
-    except (ValueError, IndexError):
+        cell = r[i]
+    except IndexError:
         return None
-    return v if math.isfinite(v) else None
+    if not cell.strip():
+        return None
+    try:
+        v = float(cell)
+    except ValueError:
+        return None
+    if not math.isfinite(v) or abs(v) > MAX_ABS:
+        raise TrackError(f"{filename}, line {line}: {cell.strip()[:20]!r} is not a finite position in metres")
+    return v
+
+
+def check_grid(track: Track, filename: str = "track") -> None:
+    """Refuse frame times that would make the resampling grid (and the filter) unbounded."""
+    duration = float(track.t_s[-1] - track.t_s[0])
+    if duration > MAX_DURATION_S:
+        raise TrackError(f"{filename}: {duration:.0f} s of video; at most {MAX_DURATION_S:.0f} s are read")
+    dt = track.dt_s
+    if dt < MIN_DT_S:
+        raise TrackError(f"{filename}: frames {dt:.2g} s apart; the shortest frame interval read is {MIN_DT_S:g} s")
+    grid = duration / dt + 1
+    if grid > MAX_GRID_FACTOR * len(track.t_s) + 10:
+        raise TrackError(f"{filename}: the frame times are irregular ({len(track.t_s)} frames, but {grid:.0f} at "
+                         f"their median interval of {dt:.3g} s): export every frame from Tracker")
 
 
 def _is_units_row(r: list[str]) -> bool:
@@ -124,7 +164,7 @@ def derive(track: Track, window_s: float = 0.25, polyorder: int = 3) -> np.ndarr
     grid = np.arange(track.t_s[0], track.t_s[-1] + dt / 2, dt)
     x = np.interp(grid, track.t_s, track.x_m)
     y = np.interp(grid, track.t_s, track.y_m)
-    win = max(polyorder + 2, int(round(window_s / dt)) | 1)
+    win = min(MAX_WINDOW, max(polyorder + 2, int(round(window_s / dt)) | 1))
     if win > len(grid):
         win = len(grid) if len(grid) % 2 else len(grid) - 1
     if win <= polyorder:
@@ -175,24 +215,42 @@ def align(points: np.ndarray, sess_s: np.ndarray, forward_accel: np.ndarray) -> 
     return float(offset), float(score[k])
 
 
-def import_into(store, session_id: int, data: bytes, filename: str, offset_s: float | None = None,
-                name: str | None = None) -> dict:
-    """Parse, derive, align and store a Tracker file in a session; nothing is stored if any
-    step fails (an unknown session, a bad file, a track that does not overlap)."""
-    store.get(session_id)
+def compute(data: bytes, filename: str, sess_s: np.ndarray, forward_accel: np.ndarray,
+            offset_s: float | None = None, progress=None) -> dict:
+    """Parse, derive and align a Tracker file against a session's IMU (``sess_s``, forward
+    acceleration); the points and how they were aligned. Bounded work (see the limits above);
+    the server runs it in a worker process with a time limit."""
     track = parse(data, filename)
     points = derive(track)
     if offset_s is not None:
-        if not math.isfinite(offset_s):
-            raise TrackError("offset_s must be a number of seconds")
+        if not math.isfinite(offset_s) or abs(offset_s) > MAX_DURATION_S:
+            raise TrackError("offset_s must be a finite number of seconds, at most a day")
         by, score = "given", None
     else:
-        a = store.array(session_id, ("sess_s", "ax"))
-        offset_s, score = align(points, a[:, 0], a[:, 1])
+        offset_s, score = align(points, sess_s, forward_accel)
         by = "cross-correlation"
-    tid = store.add_track(session_id, name or track.name, filename, float(offset_s), by, score, points)
-    return {"id": tid, "name": name or track.name, "source": filename, "offset_s": offset_s, "aligned_by": by,
-            "score": score, "frames": int(len(track.t_s)), "frame_interval_s": track.dt_s}
+    return {"name": track.name, "points": points, "offset_s": float(offset_s), "aligned_by": by,
+            "score": None if score is None or not math.isfinite(score) else float(score),
+            "frames": int(len(track.t_s)), "frame_interval_s": track.dt_s}
+
+
+def store_track(store, session_id: int, result: dict, filename: str, name: str | None = None) -> dict:
+    """Keep a computed track in its session."""
+    name = name or result["name"]
+    tid = store.add_track(session_id, name, filename, result["offset_s"], result["aligned_by"], result["score"],
+                          result["points"])
+    return {"id": tid, "name": name, "source": filename, "offset_s": result["offset_s"],
+            "aligned_by": result["aligned_by"], "score": result["score"], "frames": result["frames"],
+            "frame_interval_s": result["frame_interval_s"]}
+
+
+def import_into(store, session_id: int, data: bytes, filename: str, offset_s: float | None = None,
+                name: str | None = None) -> dict:
+    """Parse, derive, align and store a Tracker file in a session, in this process (the CLI);
+    nothing is stored if any step fails (an unknown session, a bad file, no overlap)."""
+    store.get(session_id)
+    a = store.array(session_id, ("sess_s", "ax"))
+    return store_track(store, session_id, compute(data, filename, a[:, 0], a[:, 1], offset_s), filename, name)
 
 
 def synthetic_csv(t: np.ndarray, x: np.ndarray, y: np.ndarray, name: str = "mass A") -> str:

@@ -103,6 +103,8 @@ class Firmware:
                 check_gait(msg.gait, self.servos)
             except ParameterError as exc:
                 short = exc.field.rsplit(".", 1)[-1].removesuffix("_rad").removesuffix("_hz")
+                if short.startswith("scale_"):      # the firmware names the sweep's end (docs/protocol.md)
+                    short = "gamma1"
                 return [Ack(msg.seq, False, t_ms, 0.0, ("speed:" if short == "freq" else "limits:") + short)]
             t_eff = self.next_boundary_ms(t_ms)
             run = Running(msg.gait, int(round(msg.gait.freq_hz * 1000)), t_eff)

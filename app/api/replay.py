@@ -1,0 +1,68 @@
+"""Replay, per viewer: each websocket client plays sessions to itself alone.
+
+Every route names the viewer by the ``client_id`` its websocket's ``hello`` gave it; a replay
+needs no control (it changes nothing shared), and everyone else stays live.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
+
+from app.api.schemas import COMMON, ClientId, ClientIn, ReplayIn, SeekIn, SpeedIn, responses
+from app.stream import Replay
+from app.views import Views
+
+router = APIRouter(prefix="/api/replay", tags=["replay"])
+ERRORS = responses(*COMMON, 404, 409)
+
+
+def views(request: Request) -> Views:
+    return request.app.state.views
+
+
+@router.get("", responses=ERRORS)
+async def replay_status(request: Request, client_id: Annotated[ClientId, Query()]) -> dict:
+    """This viewer's replay (``state`` stopped when it plays none)."""
+    view = views(request).get(client_id)
+    state = view.player.state() if view.player is not None else Replay(state="stopped", session_id=None)
+    return {"replay": state.to_dict()}
+
+
+@router.post("", responses=ERRORS)
+async def start_replay(body: ReplayIn, request: Request) -> dict:
+    """Play a session to this viewer alone (``source`` "replay"); nothing is sent to the robot.
+    Either it starts, or (a bad value, an unknown or empty session) nothing changes."""
+    player = views(request).player(body.client_id)
+    return {"replay": (await player.start(body.session_id, body.speed, body.start_s)).to_dict()}
+
+
+@router.post("/pause", responses=ERRORS)
+async def pause_replay(body: ClientIn, request: Request) -> dict:
+    return {"replay": (await views(request).player(body.client_id).pause()).to_dict()}
+
+
+@router.post("/resume", responses=ERRORS)
+async def resume_replay(body: ClientIn, request: Request) -> dict:
+    return {"replay": (await views(request).player(body.client_id).resume()).to_dict()}
+
+
+@router.post("/seek", responses=ERRORS)
+async def seek_replay(body: SeekIn, request: Request) -> dict:
+    """Jump to ``t_s`` seconds from the session's start."""
+    return {"replay": (await views(request).player(body.client_id).seek(body.t_s)).to_dict()}
+
+
+@router.post("/speed", responses=ERRORS)
+async def speed_replay(body: SpeedIn, request: Request) -> dict:
+    return {"replay": (await views(request).player(body.client_id).set_speed(body.speed)).to_dict()}
+
+
+@router.post("/stop", responses=ERRORS)
+async def stop_replay(body: ClientIn, request: Request) -> dict:
+    """Back to live, for this viewer."""
+    view = views(request).get(body.client_id)
+    if view.player is not None:
+        await view.player.stop()
+    return {"replay": None}

@@ -1,0 +1,532 @@
+"""Every message of the live stream (``/ws/live``), defined once: fields, units, builder.
+
+Each message is a frozen dataclass; ``to_dict()`` (generated from the fields, so a new field
+is one line here) builds its JSON object, and the hub encodes that once for every client.
+The same classes are the channels of the MCAP export, and ``python -m app.stream`` writes
+their JSON Schemas (``docs/stream.schema.json``) and JSDoc typedefs for the dashboard
+(``static/js/stream-types.js``); a test fails when those files are stale.
+
+Times: ``t_s`` is always the robot's own clock (unwrapped); ``session_s`` is session time
+(seconds from a recorded session's first sample) on replayed messages and ``null`` live.
+Stream version 2 (this one): in version 1 a replayed ``t_s`` was session time and
+``robot_t_s`` the robot's clock; ``status.replay`` is now the per-viewer ``replay`` message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import types
+import typing
+from dataclasses import MISSING, dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Literal
+
+STREAM_VERSION = 2
+Source = Literal["live", "replay"]
+Vec3 = tuple[float, float, float]
+
+
+def doc(text: str, unit: str = "", default: Any = MISSING) -> Any:
+    """A field with its meaning and unit (for the schema, the typedefs and docs/api.md)."""
+    meta = {"doc": text, "unit": unit}
+    if default is MISSING:
+        return field(metadata=meta)
+    if isinstance(default, list | dict):
+        return field(default_factory=lambda: type(default)(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+class Wire:
+    """Base of every message and part: ``to_dict`` is generated for each subclass."""
+
+    TYPE: ClassVar[str | None] = None        # the ``type`` of a top-level message
+    KIND: ClassVar[str] = "telemetry"        # how the hub queues it: telemetry, event or state
+
+    def to_dict(self) -> dict[str, Any]:     # replaced by _builder
+        raise NotImplementedError
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False)
+
+
+def _builder(cls: type) -> None:
+    """Generate ``cls.to_dict``: a literal dict of the fields (parts built recursively)."""
+    hints = typing.get_type_hints(cls)
+    parts = []
+    if cls.TYPE:
+        parts.append(f"'type': {cls.TYPE!r}")
+    if getattr(cls, "EVENT_KIND", None):
+        parts.append(f"'kind': {cls.EVENT_KIND!r}")
+    for f in dataclasses.fields(cls):
+        expr = f"self.{f.name}"
+        if _is_wire(hints[f.name]):
+            expr = f"(None if self.{f.name} is None else self.{f.name}.to_dict())"
+        parts.append(f"{f.name!r}: {expr}")
+    src = "def to_dict(self):\n    return {" + ", ".join(parts) + "}\n"
+    scope: dict[str, Any] = {}
+    exec(src, scope)      # noqa: S102 - generated from this module's own field names
+    cls.to_dict = scope["to_dict"]      # type: ignore[attr-defined]
+
+
+def _is_wire(hint: Any) -> bool:
+    args = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+    return any(isinstance(a, type) and issubclass(a, Wire) for a in args)
+
+
+def wire(cls: type) -> type:
+    """Make a frozen, slotted dataclass with a generated builder; register it."""
+    cls = dataclass(frozen=True, slots=True, kw_only=True)(cls)
+    _builder(cls)
+    REGISTRY.append(cls)
+    return cls
+
+
+REGISTRY: list[type] = []
+
+
+# --- parts ---------------------------------------------------------------------------------
+@wire
+class Meas(Wire):
+    """What the robot's IMU measured (body axes: x forward, y left, z up)."""
+
+    accel_m_s2: Vec3 = doc("accelerometer: specific force, +9.81 on z when level", "m/s^2")
+    gyro_rad_s: Vec3 = doc("gyroscope: body rates", "rad/s")
+
+
+@wire
+class Pred(Wire):
+    """The model at the same robot time and phase, in the same axes and units."""
+
+    accel_m_s2: Vec3 = doc("predicted accelerometer reading", "m/s^2")
+    gyro_rad_s: Vec3 = doc("predicted gyroscope reading", "rad/s")
+    thrust_N: float = doc("both fins' force along body x (X)", "N")
+    speed_m_s: float = doc("speed through the water", "m/s")
+    u_m_s: float = doc("surge velocity", "m/s")
+    v_m_s: float = doc("sway velocity", "m/s")
+    r_rad_s: float = doc("yaw rate", "rad/s")
+    x_m: float = doc("position in the tank, X", "m")
+    y_m: float = doc("position in the tank, Y", "m")
+    heading_rad: float = doc("heading, counter-clockwise seen from above", "rad")
+    phase: float = doc("the model's gait phase (cycle fraction)")
+    quasi_static_accel_m_s2: float = doc("the paper's eq 28: X / m_b", "m/s^2")
+    fins_deg: list[float] = doc("the model's six joint angles L1 L2 L3 R1 R2 R3", "deg")
+    fin_force_N: list[list[float]] = doc("each fin's horizontal force [[Fx, Fy] left, [Fx, Fy] right], body axes",
+                                         "N")
+    power_W: float = doc("hydrodynamic power the fins put into the water", "W", 0.0)
+
+
+@wire
+class Holder(Wire):
+    client_id: str = doc("the holder's client id")
+    label: str = doc("the name the holder chose")
+    since_wall_s: float = doc("when control was taken (Unix time)", "s")
+
+
+@wire
+class ControlState(Wire):
+    holder: Holder | None = doc("who may change shared state (null: nobody holds it; anyone may)")
+
+
+@wire
+class ModelState(Wire):
+    variant: str = doc("paper, extended or custom")
+    flags: dict[str, bool] = doc("every extension of the paper's model, on or off")
+    profile: str | None = doc("the calibrated profile predicting, if any", default=None)
+
+
+@wire
+class GaitState(Wire):
+    robot_state: str | None = doc("IDLE, RUN, POSE or FAILSAFE, as the robot reports", default=None)
+    battery_v: float | None = doc("battery voltage (null: unknown)", "V", None)
+    faults: list[str] = doc("sensor faults the robot reports", default=[])
+    acked: dict[str, float] | None = doc("the last gait the robot acked (degrees where the name says _deg)",
+                                         default=None)
+    t_effective_s: float | None = doc("robot time the last acked command took effect", "s", None)
+    seq: int | None = doc("sequence number of the last acked command", default=None)
+    phase: float | None = doc("the gait phase the robot last reported (null: no gait runs)", default=None)
+    prediction: bool = doc("the model knows what the fins do (false: send a gait)", default=True)
+
+
+@wire
+class ChannelFidelity(Wire):
+    n: int = doc("samples with both a measurement and a prediction")
+    rmse: float | None = doc("root mean square of measured minus predicted (SI units of the channel)")
+    correlation: float | None = doc("Pearson correlation of measured and predicted")
+
+
+@wire
+class Fidelity(Wire):
+    """How well the twin tracks the robot over the last seconds."""
+
+    window_s: float = doc("the window the figures cover", "s")
+    accel_x: ChannelFidelity = doc("forward acceleration, m/s^2")
+    accel_y: ChannelFidelity = doc("lateral acceleration, m/s^2")
+    yaw_rate: ChannelFidelity = doc("yaw rate, rad/s")
+
+
+@wire
+class RecordingState(Wire):
+    session_id: int = doc("the session being recorded")
+    name: str = doc("its name")
+    since_wall_s: float = doc("when it started (Unix time)", "s")
+    duration_s: float = doc("session time recorded so far", "s")
+    samples: int = doc("IMU samples written")
+    fins: int = doc("FIN lines written")
+    events: int = doc("events written")
+    error: str = doc("what went wrong writing, if anything")
+    drops: int = doc("messages the recorder's queue dropped")
+
+
+# --- messages -----------------------------------------------------------------------------
+@wire
+class Sample(Wire):
+    """One per ``$IMU`` line (100 Hz by default), live or replayed."""
+
+    TYPE = "sample"
+    t_s: float = doc("robot time: the robot's clock, unwrapped", "s")
+    source: Source = doc("live or replay")
+    phase: float | None = doc("gait phase the robot reported (cycle fraction; null: no gait runs)")
+    meas: Meas = doc("the measurement")
+    pred: Pred | None = doc("the prediction (null: the model cannot know what the fins do)")
+    session_s: float | None = doc("session time on replayed samples; null live", "s", None)
+
+
+@wire
+class Fins(Wire):
+    """One per ``$FIN`` line (10 Hz while a gait runs): the servo angles the robot commanded."""
+
+    TYPE = "fins"
+    t_s: float = doc("robot time", "s")
+    source: Source = doc("live or replay")
+    cycle: int = doc("fin-beat cycles since the gait began")
+    left_deg: list[float] = doc("left fin's joint angles theta1 theta2 theta3", "deg")
+    right_deg: list[float] = doc("right fin's joint angles theta1 theta2 theta3", "deg")
+    session_s: float | None = doc("session time on replayed messages; null live", "s", None)
+
+
+@wire
+class Status(Wire):
+    """Twice a second and at once on any change; the latest replaces any not yet sent.
+
+    Each connection's copy ends with its own ``drops``, ``event_drops`` and ``client_id``
+    (see :func:`status_for_client`)."""
+
+    TYPE = "status"
+    KIND = "state"
+    source: Source = doc("always live: the server's state")
+    mode: str = doc("live (kept for version 1 clients; replay is per viewer now)")
+    link: dict[str, Any] | None = doc("the robot link: URL, state, robot, statistics (GET /api/link)")
+    gait: GaitState = doc("the gait, as acked and as the robot reports it")
+    control: ControlState = doc("who holds control")
+    model: ModelState = doc("the prediction's model")
+    recording: RecordingState | None = doc("the session being recorded, if any")
+    fidelity: Fidelity | None = doc("how well the prediction tracks the robot over the last seconds")
+    clients: int = doc("websocket clients connected")
+    uptime_s: float = doc("seconds since the server started", "s")
+
+
+@wire
+class Hello(Wire):
+    """The first message on every connection."""
+
+    TYPE = "hello"
+    KIND = "state"
+    client_id: str = doc("this connection's id: give it to POST /api/replay and the control routes")
+    version: str = doc("fintwin's version")
+    stream_version: int = doc("this message schema's version")
+    viser_port: int | None = doc("the port of the 3D view (null: no 3D view)")
+    model: dict[str, Any] = doc("the prediction's variant, flags and every parameter (GET /api/model)")
+    status: Status = doc("the current status")
+
+
+@wire
+class Replay(Wire):
+    """This viewer's replay: sent to that connection alone, at every change."""
+
+    TYPE = "replay"
+    KIND = "event"
+    state: Literal["playing", "paused", "ended", "stopped"] = doc("what the replay does now")
+    session_id: int | None = doc("the session replayed (null once stopped)")
+    name: str = doc("its name", default="")
+    position_s: float = doc("session time shown now", "s", 0.0)
+    first_s: float = doc("session time of the first sample", "s", 0.0)
+    last_s: float = doc("session time of the last sample", "s", 0.0)
+    speed: float = doc("playback speed, 0.1-20", default=1.0)
+    gap: bool = doc("the view jumped (a seek or a new replay): charts and trail break here", default=False)
+
+
+@wire
+class Pong(Wire):
+    """The answer to a text frame ``ping``."""
+
+    TYPE = "pong"
+    KIND = "event"
+
+
+@wire
+class Event(Wire):
+    """Something happened. ``kind`` says what; each kind's own fields follow."""
+
+    TYPE = "event"
+    KIND = "event"
+    EVENT_KIND: ClassVar[str] = ""
+    source: Source = doc("live or replay")
+    wall_s: float = doc("when (Unix time)", "s")
+    session_s: float | None = doc("session time, in a recorded session's export; null live", "s", None)
+
+
+def event(cls: type) -> type:
+    """An event kind: a subclass of Event with its own fields (after ``source`` and ``wall_s``)."""
+    cls = wire(cls)
+    EVENT_KINDS[cls.EVENT_KIND] = cls
+    return cls
+
+
+EVENT_KINDS: dict[str, type] = {}
+
+
+@event
+class CommandEvent(Event):
+    EVENT_KIND = "command"
+    command: str = doc("GAIT, POSE or STOP")
+    client: str | None = doc("who sent it (null: a script without a client id)")
+    gait: dict[str, float] | None = doc("the gait sent (degrees where the name says _deg)", default=None)
+    joint_angles_deg: list[float] | None = doc("the pose sent", "deg", None)
+
+
+@event
+class AckEvent(Event):
+    EVENT_KIND = "ack"
+    command: str = doc("GAIT, POSE or STOP")
+    seq: int = doc("its sequence number")
+    t_effective_s: float = doc("robot time it takes effect (a gait: the next cycle boundary)", "s")
+    rtt_ms: float | None = doc("round trip of the command", "ms", None)
+    gait: dict[str, float] | None = doc("the gait acked", default=None)
+    joint_angles_deg: list[float] | None = doc("the pose acked", "deg", None)
+    client: str | None = doc("who sent it", default=None)
+
+
+@event
+class CommandFailedEvent(Event):
+    EVENT_KIND = "command_failed"
+    command: str = doc("GAIT, POSE or STOP")
+    error: str = doc("why it did not reach an OK ACK")
+    client: str | None = doc("who sent it", default=None)
+
+
+@event
+class LinkEvent(Event):
+    EVENT_KIND = "link"
+    state: str = doc("connecting, up, stale, down or stopped")
+    detail: str = doc("the reason, for down and stale", default="")
+    url: str | None = doc("the link's URL, when it was switched", default=None)
+
+
+@event
+class RobotEvent(Event):
+    EVENT_KIND = "robot"
+    state: str | None = doc("FAILSAFE when the robot entered it", default=None)
+    detail: str = doc("why", default="")
+    faults: list[str] | None = doc("the robot's sensor faults, when they changed", default=None)
+    hello: dict[str, Any] | None = doc("the robot's HELLO: firmware, protocol, imu_rate_hz", default=None)
+
+
+@event
+class ControlEvent(Event):
+    EVENT_KIND = "control"
+    holder: Holder | None = doc("the new holder (null: released)")
+    previous: Holder | None = doc("who held it before", default=None)
+    detail: str = doc("how it changed: taken, taken over, released, disconnected", default="")
+
+
+@event
+class ModelEvent(Event):
+    EVENT_KIND = "model"
+    variant: str = doc("paper, extended or custom")
+    flags: dict[str, bool] = doc("the extensions on")
+    profile: str | None = doc("the profile, if one predicts", default=None)
+    params: dict[str, Any] | None = doc("every parameter of the new model", default=None)
+    client: str | None = doc("who changed it", default=None)
+
+
+@event
+class SessionEvent(Event):
+    EVENT_KIND = "session"
+    state: str = doc("recording, done, cut (a storage fault stopped it), renamed, track (one was added) or deleted")
+    session_id: int = doc("the session")
+    name: str | None = doc("its name", default=None)
+    gait: dict[str, float] | None = doc("the gait running when it started", default=None)
+    t_effective_s: float | None = doc("robot time that gait took effect", "s", None)
+    detail: str = doc("why (a cut recording: the storage error)", default="")
+
+
+@event
+class ModeEvent(Event):
+    EVENT_KIND = "mode"
+    mode: str = doc("live")
+
+
+def event_from_record(kind: str, wall_s: float, session_s: float | None, fields: dict[str, Any]) -> Event | None:
+    """A recorded event (the session's event table) as the stream's event; None for a kind this
+    version does not know."""
+    cls = EVENT_KINDS.get(kind)
+    if cls is None:
+        return None
+    names = {f.name for f in dataclasses.fields(cls)} - {"source", "wall_s", "session_s"}
+    try:
+        return cls(source="live", wall_s=wall_s, session_s=session_s, **{k: v for k, v in fields.items() if k in names})
+    except TypeError:               # a field this kind needs is missing (an older recording)
+        return None
+
+
+def events_schema() -> dict[str, Any]:
+    """The JSON Schema of any event (one of the kinds)."""
+    defs: dict[str, Any] = {}
+    kinds = [_schema_of(cls, defs) for cls in EVENT_KINDS.values()]
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "Event", "anyOf": kinds,
+            "$defs": dict(sorted(defs.items()))}
+
+
+def status_for_client(text: str, drops: int, event_drops: int, client_id: str) -> str:
+    """One connection's status: the shared encoding with its own counters appended (no
+    second JSON encoding per client)."""
+    return f'{text[:-1]},"drops":{drops},"event_drops":{event_drops},"client_id":{json.dumps(client_id)}}}'
+
+
+# --- schema and typedefs --------------------------------------------------------------------
+_PRIMITIVE = {float: "number", int: "integer", str: "string", bool: "boolean", type(None): "null"}
+_JS = {float: "number", int: "number", str: "string", bool: "boolean", type(None): "null"}
+
+
+def _schema_of(hint: Any, defs: dict[str, Any]) -> dict[str, Any]:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint in _PRIMITIVE:
+        return {"type": _PRIMITIVE[hint]}
+    if hint is Any:
+        return {}
+    if origin in (typing.Union, types.UnionType):
+        return {"anyOf": [_schema_of(a, defs) for a in args]}
+    if origin is Literal:
+        return {"enum": list(args)}
+    if origin is tuple:
+        return {"type": "array", "items": _schema_of(args[0], defs), "minItems": len(args), "maxItems": len(args)}
+    if origin is list:
+        return {"type": "array", "items": _schema_of(args[0], defs)}
+    if origin is dict:
+        return {"type": "object", "additionalProperties": _schema_of(args[1], defs)}
+    if isinstance(hint, type) and issubclass(hint, Wire):
+        defs.setdefault(hint.__name__, None)
+        if defs[hint.__name__] is None:
+            defs[hint.__name__] = _object_schema(hint, defs)
+        return {"$ref": f"#/$defs/{hint.__name__}"}
+    raise TypeError(f"no schema for {hint!r}")
+
+
+def _object_schema(cls: type, defs: dict[str, Any]) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    props: dict[str, Any] = {}
+    if cls.TYPE:
+        props["type"] = {"const": cls.TYPE}
+    if getattr(cls, "EVENT_KIND", None):
+        props["kind"] = {"const": cls.EVENT_KIND}
+    for f in dataclasses.fields(cls):
+        s = _schema_of(hints[f.name], defs)
+        text = f.metadata.get("doc", "")
+        if f.metadata.get("unit"):
+            text += f" [{f.metadata['unit']}]"
+        props[f.name] = {**s, "description": text} if text else s
+    out: dict[str, Any] = {"title": cls.__name__, "type": "object", "properties": props,
+                           "required": list(props), "additionalProperties": cls is Status}
+    if cls.__doc__:
+        out["description"] = " ".join(cls.__doc__.split())
+    return out
+
+
+def message_schema(cls: type) -> dict[str, Any]:
+    """The JSON Schema (2020-12) of one message, self-contained (its parts in ``$defs``)."""
+    defs: dict[str, Any] = {}
+    top = _object_schema(cls, defs)
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **top,
+            **({"$defs": {k: v for k, v in sorted(defs.items())}} if defs else {})}
+
+
+def stream_schema() -> dict[str, Any]:
+    """Every message of the stream, as one JSON Schema document."""
+    defs: dict[str, Any] = {}
+    for cls in REGISTRY:
+        defs.setdefault(cls.__name__, None)
+        defs[cls.__name__] = _object_schema(cls, defs)
+    tops = [c for c in REGISTRY if c.TYPE and c is not Event]
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": "fintwin-stream",
+            "title": f"fintwin live stream, version {STREAM_VERSION}",
+            "description": "A message of /ws/live (a frame holds one, or an array of them).",
+            "anyOf": [{"$ref": f"#/$defs/{c.__name__}"} for c in tops], "$defs": dict(sorted(defs.items()))}
+
+
+def _js_type(hint: Any) -> str:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint in _JS:
+        return _JS[hint]
+    if hint is Any:
+        return "*"
+    if origin in (typing.Union, types.UnionType):
+        return "(" + "|".join(_js_type(a) for a in args) + ")"
+    if origin is Literal:
+        return "(" + "|".join(json.dumps(a) for a in args) + ")"
+    if origin in (tuple, list):
+        return f"Array<{_js_type(args[0])}>"
+    if origin is dict:
+        return f"Object<string, {_js_type(args[1])}>"
+    if isinstance(hint, type) and issubclass(hint, Wire):
+        return hint.__name__
+    raise TypeError(f"no JS type for {hint!r}")
+
+
+def jsdoc() -> str:
+    """JSDoc typedefs of every message, for the dashboard's editor and reviewers."""
+    lines = ["// Generated by `python -m app.stream --write` from app/stream.py: do not edit.",
+             f"// The messages of /ws/live, stream version {STREAM_VERSION}.", "",
+             f"export const STREAM_VERSION = {STREAM_VERSION};", ""]
+    for cls in REGISTRY:
+        hints = typing.get_type_hints(cls)
+        lines.append("/**")
+        if cls.__doc__:
+            lines.append(f" * {' '.join(cls.__doc__.split())}")
+        lines.append(f" * @typedef {{Object}} {cls.__name__}")
+        if cls.TYPE:
+            lines.append(f" * @property {{{json.dumps(cls.TYPE)}}} type")
+        if getattr(cls, "EVENT_KIND", None):
+            lines.append(f" * @property {{{json.dumps(cls.EVENT_KIND)}}} kind")
+        for f in dataclasses.fields(cls):
+            unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
+            lines.append(f" * @property {{{_js_type(hints[f.name])}}} {f.name} - {f.metadata.get('doc', '')}{unit}")
+        lines.append(" */")
+        lines.append("")
+    return "\n".join(lines)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+GENERATED = {"docs/stream.schema.json": lambda: json.dumps(stream_schema(), indent=2) + "\n",
+             "static/js/stream-types.js": jsdoc}
+
+
+def main(argv: list[str]) -> int:
+    """``python -m app.stream --write``: regenerate the schema and the typedefs; ``--check``:
+    exit 1 if they are stale."""
+    stale = []
+    for rel, make in GENERATED.items():
+        path = ROOT / rel
+        text = make()
+        if "--write" in argv:
+            path.write_text(text, encoding="utf-8")
+        elif not path.is_file() or path.read_text(encoding="utf-8") != text:
+            stale.append(rel)
+    for rel in stale:
+        print(f"{rel} is stale: run python -m app.stream --write", file=sys.stderr)
+    return 1 if stale else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
