@@ -106,8 +106,8 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        detail = exc.detail if isinstance(exc.detail, dict | list) else {"msg": str(exc.detail)}
-        return JSONResponse({"detail": detail}, status_code=exc.status_code, headers=exc.headers)
+        return JSONResponse({"detail": shaped(exc.status_code, exc.detail)}, status_code=exc.status_code,
+                            headers=exc.headers)
 
     for cls in (ParameterError, LinkError, LinkUrlError, ControlHeld, StoreError):
         app.add_exception_handler(cls, _mapped)
@@ -115,4 +115,16 @@ def install(app: FastAPI) -> None:
 
 async def _mapped(request: Request, exc: Exception) -> JSONResponse:
     mapped = http_error(exc)
-    return JSONResponse({"detail": mapped.detail}, status_code=mapped.status_code)
+    return JSONResponse({"detail": shaped(mapped.status_code, mapped.detail)}, status_code=mapped.status_code)
+
+
+def shaped(status: int, detail: Any) -> Any:
+    """The documented shape: a 422 lists field errors; every other error is ``{"msg": ...}``."""
+    if status == 422:
+        if isinstance(detail, list):
+            return detail
+        msg = detail.get("msg", str(detail)) if isinstance(detail, dict) else str(detail)
+        return [field_error(["body"], msg)]
+    if isinstance(detail, dict) and "msg" in detail:
+        return detail
+    return {"msg": str(detail)}

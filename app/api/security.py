@@ -43,10 +43,6 @@ PUBLIC_PATHS = frozenset({"/", "/api/health", "/favicon.ico"})
 UPLOAD_PATHS_SUFFIX = ("/tracks",)
 
 
-class BodyTooLarge(Exception):
-    pass
-
-
 def host_name(host_header: str) -> str | None:
     """The name in a Host header (``name:port``, ``[v6]:port``), lower case; None if malformed."""
     text = host_header.strip().lower()
@@ -164,20 +160,30 @@ class Security:
         await self._http(scope, receive, send, self.body_limit(scope.get("path", ""), headers))
 
     async def _http(self, scope: Scope, receive: Receive, send: Send, limit: int) -> None:
+        """Count the body as it streams in: past ``limit`` answer 413 at once and tell the app the
+        client left (it stops reading, and whatever it answers is dropped)."""
         received = 0
-        started = False
+        started = refused = False
 
         async def counted() -> dict[str, Any]:
-            nonlocal received
+            nonlocal received, refused, started
+            if refused:
+                return {"type": "http.disconnect"}
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > limit:
-                    raise BodyTooLarge
+                    refused = True
+                    if not started:
+                        started = True
+                        await _answer(send, 413, f"the request body is over {limit} bytes")
+                    return {"type": "http.disconnect"}
             return message
 
         async def headed(message: dict[str, Any]) -> None:
             nonlocal started
+            if refused:
+                return
             if message["type"] == "http.response.start":
                 started = True
                 message = {**message, "headers": self._headers(scope, message.get("headers", []))}
@@ -185,9 +191,9 @@ class Security:
 
         try:
             await self.app(scope, counted, headed)
-        except BodyTooLarge:
-            if not started:
-                await _answer(send, 413, f"the request body is over {limit} bytes")
+        except Exception:
+            if not refused:
+                raise
 
     def _headers(self, scope: Scope, headers: list) -> list:
         out = [h for h in headers if h[0].lower() not in (b"x-content-type-options", b"referrer-policy")]

@@ -62,6 +62,7 @@ class Recorder:
         self._early: list[stream.Event] = []       # events before the first sample: no robot time yet
         self._loop: asyncio.AbstractEventLoop | None = None
         self.cut: tuple[float | None, str] | None = None     # (session time kept to, why) after a fault
+        self._closed = False                                   # the fault's handler closed the session
         self.on_cut = None        # callback(session_id, cut_s, reason) on the loop, set by the server
 
     @property
@@ -81,9 +82,11 @@ class Recorder:
         if self.recording:
             raise Conflict(f"session {self.session_id} is recording: stop it first")
         self._loop = asyncio.get_running_loop()
+        await asyncio.to_thread(self.store.keep_reserve)     # space to close it cleanly if the disk fills
         sid = await asyncio.to_thread(self.store.create, name, notes, link_url, hello, model)
         self.session_id, self.name, self.started_wall = sid, name, time.time()
         self.cut = None
+        self._closed = False
         self.written = {"samples": 0, "fins": 0, "events": 0}
         self.error = ""
         self._seq = {"sample": 0, "fin": 0, "event": 0}
@@ -109,12 +112,12 @@ class Recorder:
         await asyncio.to_thread(self._q.put, None)
         await asyncio.to_thread(self._thread.join)
         self.session_id = None
+        if self._closed:
+            return sid                           # the storage fault closed it, as far as it was kept
         try:
-            if self.cut is not None:
-                await asyncio.to_thread(self.store.mark_cut, sid, *self.cut)
             await asyncio.to_thread(self.store.finish, sid, "done")
         except StoreError as exc:
-            # the disk is still full: the session is closed as 'interrupted' when the store next opens
+            # the disk is full: the session is closed as 'interrupted' when the store next opens
             log.warning("session %s could not be closed (%s): it will show as interrupted", sid, exc)
         return sid
 
@@ -221,6 +224,12 @@ class Recorder:
         self.cut = (kept_s, reason)
         self.error = reason
         log.error(reason)
+        self.store.release_reserve()             # the space set aside: enough to close the session
+        try:
+            self.store.close_cut(sid, kept_s, reason)
+            self._closed = True
+        except StoreError:
+            pass                                 # closed as 'interrupted' when the store next opens
         loop = self._loop
         if loop is not None and not loop.is_closed():
             try:

@@ -188,7 +188,7 @@ class Player:
 
     def _need(self) -> dict[str, Any]:
         if self.session is None:
-            raise BadInput("this viewer is not replaying: POST /api/replay first")
+            raise Conflict("this viewer is not replaying: POST /api/replay first")
         return self.session
 
     def _play(self) -> None:

@@ -17,6 +17,7 @@ import functools
 import json
 import logging
 import math
+import os
 import sqlite3
 import struct
 import time
@@ -31,6 +32,8 @@ from app.session.schema import APPLICATION_ID, MIGRATIONS, SAMPLE_COLUMNS, SUMMA
 
 log = logging.getLogger("fintwin.store")
 DB_NAME = "fintwin.sqlite"
+RESERVE_NAME = ".fintwin-reserve"     # space kept aside, freed to close a session when the disk fills
+RESERVE_BYTES = 1 << 20
 SUMMARY_LEVELS_S = (0.1, 1.0, 10.0)
 EXTRA = struct.Struct("<10f")
 MAX_ID = (1 << 63) - 1             # SQLite's integers
@@ -95,6 +98,8 @@ def guarded(what: str = "the session store") -> Callable:
     def wrap(fn: Callable) -> Callable:
         @functools.wraps(fn)
         def inner(self, *args, **kw):
+            if args and isinstance(args[0], int) and not isinstance(args[0], bool):
+                check_id(args[0])              # a session id: beyond SQLite's integers is no session
             try:
                 return fn(self, *args, **kw)
             except sqlite3.Error as exc:
@@ -143,6 +148,7 @@ class Store:
             raise StoreOpenError(f"{store.data_dir}: cannot make the data folder ({exc.strerror or exc}): "
                                  "pass --data DIR with a folder you can write") from None
         try:
+            store.check_identity()
             with store.connect() as db:
                 store.migrate(db)
                 for (sid,) in db.execute("SELECT id FROM session WHERE state = 'recording'").fetchall():
@@ -161,7 +167,40 @@ class Store:
         except OSError as exc:
             raise StoreOpenError(f"{path}: {exc.strerror or exc}: check the data folder's permissions, or pass "
                                  "--data DIR") from None
+        store.keep_reserve()
         return store
+
+    # --- the reserve: a full disk still lets a recording close cleanly ----------------------------
+    def keep_reserve(self) -> bool:
+        """Set RESERVE_BYTES aside in the data folder (if there is room): freed when the disk fills,
+        so that the recording it stopped can still be closed and marked."""
+        path = self.data_dir / RESERVE_NAME
+        if path.exists():
+            return True
+        try:
+            with open(path, "wb") as fh:
+                if hasattr(os, "posix_fallocate"):
+                    os.posix_fallocate(fh.fileno(), 0, RESERVE_BYTES)
+                else:
+                    fh.write(b"\0" * RESERVE_BYTES)
+            return True
+        except OSError:
+            path.unlink(missing_ok=True)
+            return False
+
+    def release_reserve(self) -> bool:
+        try:
+            (self.data_dir / RESERVE_NAME).unlink()
+            return True
+        except OSError:
+            return False
+
+    @guarded()
+    def close_cut(self, session_id: int, cut_s: float | None, reason: str) -> None:
+        """Close a recording a storage fault stopped: done, with where it was cut and why."""
+        with self.connect() as db:
+            db.execute("UPDATE session SET cut_s = ?, cut_reason = ? WHERE id = ?", (cut_s, reason, session_id))
+            self._close_session(db, session_id, "done")
 
     @contextmanager
     def connect(self) -> Iterator[sqlite3.Connection]:
@@ -174,7 +213,18 @@ class Store:
         finally:
             db.close()
 
-    def migrate(self, db: sqlite3.Connection) -> int:
+    def check_identity(self) -> None:
+        """Look at an existing file before anything writes to it (WAL mode changes its header):
+        StoreOpenError if it is not fintwin's, or from a newer fintwin."""
+        if not self.path.exists() or self.path.stat().st_size == 0:
+            return
+        db = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=10.0)
+        try:
+            self._identity(db)
+        finally:
+            db.close()
+
+    def _identity(self, db: sqlite3.Connection) -> int:
         (version,) = db.execute("PRAGMA user_version").fetchone()
         (app_id,) = db.execute("PRAGMA application_id").fetchone()
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
@@ -187,6 +237,11 @@ class Store:
                                  f"{VERSION}): upgrade fintwin, or pass --data DIR for another folder")
         if (version == 0 and tables) or (version > 0 and "session" not in tables):
             raise not_ours
+        return version
+
+    def migrate(self, db: sqlite3.Connection) -> int:
+        version = self._identity(db)
+        (app_id,) = db.execute("PRAGMA application_id").fetchone()
         for i in range(version, VERSION):       # each step in one transaction, with its version
             db.executescript(f"BEGIN;\n{MIGRATIONS[i]}\nPRAGMA user_version = {i + 1};\nCOMMIT;")
         if app_id == 0:
@@ -209,11 +264,6 @@ class Store:
             self._close_session(db, session_id, state)
         self.build_summaries(session_id)
 
-    @guarded()
-    def mark_cut(self, session_id: int, cut_s: float | None, reason: str) -> None:
-        """Record where a recording was cut short, and why (a full disk)."""
-        with self.connect() as db:
-            db.execute("UPDATE session SET cut_s = ?, cut_reason = ? WHERE id = ?", (cut_s, reason, session_id))
 
     def _close_session(self, db: sqlite3.Connection, session_id: int, state: str) -> None:
         n, first, last = db.execute("SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?",
@@ -318,7 +368,12 @@ class Store:
                 db.executemany("INSERT INTO event VALUES (?,?,?,?,?,?)", events)
             db.execute("COMMIT")
         except BaseException:
-            db.execute("ROLLBACK")
+            # SQLite may have rolled back already (a full disk does): the first error is the one to tell
+            if db.in_transaction:
+                try:
+                    db.execute("ROLLBACK")
+                except sqlite3.Error:
+                    pass
             raise
 
     # --- reading ---------------------------------------------------------------------------------
@@ -389,11 +444,12 @@ class Store:
         with self.connect() as db:
             self._row(db, session_id)
             # every leaf page of the session's rows, and its part of the time index
-            db.execute("SELECT count(*), sum(length(p_extra)), sum(ax) FROM sample WHERE session_id = ?",
-                       (session_id,)).fetchone()
-            db.execute("SELECT count(*), sum(sess_s) FROM sample INDEXED BY sample_time WHERE session_id = ? "
-                       "AND sess_s > -1e308", (session_id,)).fetchone()
-            db.execute("SELECT count(*), sum(l1) FROM fin WHERE session_id = ?", (session_id,)).fetchone()
+            every = " + ".join(f"total(length(quote({c})))" for c in SAMPLE_COLUMNS)
+            db.execute(f"SELECT count(*), {every} FROM sample WHERE session_id = ?", (session_id,)).fetchone()
+            db.execute(f"SELECT count(*), {every} FROM sample INDEXED BY sample_time WHERE session_id = ? "   # noqa: S608
+                       "AND sess_s > -1e308", (session_id,)).fetchone()      # as the exports read them
+            db.execute("SELECT count(*), total(length(quote(t_s))) + total(length(quote(l1))) + total(length(quote(r3)))"
+                       " FROM fin WHERE session_id = ?", (session_id,)).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM event WHERE session_id = ?", (session_id,)).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM track WHERE session_id = ?", (session_id,)).fetchone()
 
@@ -446,8 +502,11 @@ class Store:
                 (b, d) for b, d in db.execute("SELECT bucket_s, data FROM summary WHERE session_id = ? ORDER BY bucket_s",
                                               (session_id,))]
         if row["state"] != "recording" and not levels and info["samples"]:
-            self.build_summaries(session_id)
-            return self.window(session_id, t0, t1, max_points)
+            try:
+                self.build_summaries(session_id)
+                return self.window(session_id, t0, t1, max_points)
+            except (DiskFull, Busy):
+                pass                               # a full disk: read the samples themselves
         usable = [(b, d) for b, d in levels if b <= width]
         if width <= 1.5 * period or not usable:
             a = self.array(session_id, ("sess_s", *SUMMARY_CHANNELS), t0, t1)
