@@ -66,6 +66,7 @@ class Settings(BaseSettings):
     profile: str | None = Field(None, description="a calibrated profile to predict with (overrides variant)")
     record: bool = Field(False, description="record a session every time the robot connects")
     status_hz: float = Field(2.0, gt=0, le=50, description="status messages per second")
+    refit_s: float = Field(10.0, ge=0, le=3600, description="the live refit runs at most this often (0: never)")
     allowed_hosts: Names = Field(default_factory=list,
                                  description="more names the server answers to (Host header), e.g. fish.lab.example")
     link_hosts: Names = Field(default_factory=list,

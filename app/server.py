@@ -17,7 +17,8 @@ from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
 from app import __version__, stream
-from app.api import dashboard, errors, live, model, replay, robot, sessions
+from app.api import calibration, dashboard, errors, live, model, replay, robot, sessions
+from app.calibrate import FitJobs, LiveCalibration
 from app.api.schemas import responses
 from app.api.security import Security
 from app.config import Settings
@@ -61,6 +62,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         twin.recorder = recorder
         views = Views(hub, store)
         jobs = Jobs()
+        fits = FitJobs(hub, jobs, settings.data_dir)
+        live_fit = LiveCalibration(twin, hub, jobs, every_s=settings.refit_s)
 
         def on_cut(session_id: int, cut_s: float | None, reason: str) -> None:
             twin.emit(stream.SessionEvent(source="live", wall_s=time.time(), state="cut", session_id=session_id,
@@ -75,9 +78,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         recorder.on_cut = on_cut
         app.state.hub, app.state.twin, app.state.scene, app.state.views = hub, twin, None, views
         app.state.store, app.state.recorder, app.state.profiles, app.state.jobs = store, recorder, profiles, jobs
+        app.state.fits, app.state.live_fit = fits, live_fit
         warm = asyncio.create_task(jobs.warm_up(), name="jobs-warm-up")
         auto = asyncio.create_task(record_on_connect(recorder, hub, twin)) if settings.record else None
         await twin.start()
+        if settings.refit_s > 0:
+            live_fit.start()
         if settings.viser:
             from app.view3d import Scene3D
 
@@ -94,6 +100,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 await views.close(view)
             if app.state.scene is not None:
                 await app.state.scene.stop()
+            live_fit.stop()
+            fits.close()
             await recorder.stop()
             await twin.stop()
             jobs.close()
@@ -103,7 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   responses=responses(400, 403, 413))
     app.state.settings = settings
     errors.install(app)
-    for r in (robot, model, sessions, replay, live, dashboard):
+    for r in (robot, model, sessions, calibration, replay, live, dashboard):
         app.include_router(r.router)
     app.mount("/static", StaticFiles(directory=dashboard.static_dir()), name="static")
 

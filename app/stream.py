@@ -258,6 +258,37 @@ class Replay(Wire):
 
 
 @wire
+class Fit(Wire):
+    """A calibration job: sent to everyone as it starts, progresses and ends."""
+
+    TYPE = "fit"
+    KIND = "event"
+    job_id: str = doc("the job")
+    session_id: int | None = doc("the session fitted (null: the live refit of the last minute)")
+    state: Literal["running", "done", "failed", "cancelled"] = doc("where the job is")
+    started_wall: float = doc("when it started (Unix time)", "s")
+    progress: dict[str, Any] | None = doc("model evaluations so far and the cost", default=None)
+    report: dict[str, Any] | None = doc("the fit's report (POST /api/sessions/{id}/fit), once done", default=None)
+    error: str | None = doc("why it failed", default=None)
+
+
+@wire
+class Suggestion(Wire):
+    """The live refit's offer: a model that would track the robot better (adopt it with
+    POST /api/suggestions/{id}/adopt)."""
+
+    TYPE = "suggestion"
+    KIND = "event"
+    suggestion_id: str = doc("the suggestion")
+    text: str = doc("what it offers, in words: 'force scale 0.62 +- 0.03 would cut the RMSE by 41%'")
+    values: dict[str, float] = doc("the fitted values (dotted parameter names)")
+    ci95: dict[str, list[float | None]] = doc("their 95% intervals")
+    improvement: float = doc("the share by which the forward-acceleration RMSE would fall")
+    window_s: float = doc("the span of the live stream it was fitted to", "s")
+    based_on: str = doc("the model it starts from (variant or profile)")
+
+
+@wire
 class Pong(Wire):
     """The answer to a text frame ``ping``."""
 

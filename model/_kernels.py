@@ -16,11 +16,12 @@ import math
 import numpy as np
 
 from model._layout import (
-    B1, B2, B3, BETA_PWR, BETA_REC, CHORD, DP, DRAG_N, DRAG_X, DRAG_Y, FACES, FIN_AM,
-    FORCE_SCALE, FREQ, GAMMA0, GAMMA1, GRAVITY, HOLD_L1, HOLD_L2, HOLD_L3, HOLD_R1, HOLD_R2,
-    HOLD_R3, IDLE_BLADES, IMU_X, IMU_Y, IZ, MASS, MAX_ADDED, MAY_ADDED, MODE, MUNK, MX, MY,
-    N_OUT, PLANE, RHO, SCALE_L, SCALE_R, SMOOTH_CN, SMOOTH_STROKE, SUM_CYCLE_DIST,
-    SUM_CYCLE_TIME, SUM_CYCLES, SUM_LAST_MEAN, SUM_PEAK_ACCEL, SUM_PEAK_THRUST, XP,
+    ACC_L2, ACC_R2, B1, B2, B3, BETA_PWR, BETA_REC, CHORD, DIRECT_BLADES, DP, DRAG_N, DRAG_X, DRAG_Y, FACES, FIN_AM, FIN_S1,
+    FIN_S2, FORCE_SCALE, FREQ, GAMMA0, GAMMA1, GRAVITY, HOLD_L1, HOLD_L2, HOLD_L3, HOLD_R1, HOLD_R2, HOLD_R3,
+    IDLE_BLADES, IMU_X, IMU_Y, IZ, LAG, MASS, MAX_ADDED, MAY_ADDED, MODE, MUNK, MX, MY, N_OUT, O_IMU_AX, O_IMU_AY,
+    O_IMU_GZ, PLANE, RATE_L2,
+    RATE_L3, RATE_R2, RATE_R3, RHO, SCALE_L, SCALE_R, SMOOTH_CN, SMOOTH_STROKE, SUM_CYCLE_DIST, SUM_CYCLE_TIME,
+    SUM_CYCLES, SUM_LAST_MEAN, SUM_PEAK_ACCEL, SUM_PEAK_THRUST, XP,
 )
 
 # Injected by model.backend before this file runs; the fallbacks make it importable alone.
@@ -42,17 +43,19 @@ BOUNDARY_TOL_S = 1e-9   # see substep
 # ------------------------------------------------------------------------------------------
 @kernel_inline
 def segment_of(G, phase):
-    """Stroke segment at ``phase`` (right-continuous): 0 power, 1 idle, 2 recovery, 3 idle.
+    """Stroke segment at ``phase`` (right-continuous): 0 power, 1 idle, 2 recovery, 3 idle;
+    -1 before the gait begins (a negative phase: the servos' lag, ``Servos.lag_s``).
 
     A zero-length idle is skipped, because its start and end coincide.
     """
-    return (phase >= G[B1]) * 1 + (phase >= G[B2]) * 1 + (phase >= G[B3]) * 1
+    seg = (phase >= G[B1]) * 1 + (phase >= G[B2]) * 1 + (phase >= G[B3]) * 1
+    return select(phase < 0.0, -1, seg)
 
 
 @kernel_inline
 def segment_bounds(G, seg):
-    start = select(seg == 0, 0.0, select(seg == 1, G[B1], select(seg == 2, G[B2], G[B3])))
-    end = select(seg == 0, G[B1], select(seg == 1, G[B2], select(seg == 2, G[B3], 1.0)))
+    start = select(seg <= 0, 0.0, select(seg == 1, G[B1], select(seg == 2, G[B2], G[B3])))
+    end = select(seg < 0, 0.0, select(seg == 0, G[B1], select(seg == 1, G[B2], select(seg == 2, G[B3], 1.0))))
     return start, end
 
 
@@ -92,20 +95,21 @@ def fin_kinematics(P, G, phase, seg, sigma):
     br = G[BETA_REC]
     beta_idle1 = select(smooth, bp + (br - bp) * p, br)       # instant in `paper`
     beta_idle2 = select(smooth, br + (bp - br) * p, bp)
-    beta = select(seg == 0, bp, select(seg == 1, beta_idle1, select(seg == 2, br, beta_idle2)))
+    beta = select(seg <= 0, bp, select(seg == 1, beta_idle1, select(seg == 2, br, beta_idle2)))
     beta_d = select(smooth, select(seg == 1, (br - bp) * pd, select(seg == 3, (bp - br) * pd, 0.0)), 0.0)
 
     left = sigma > 0.0
     scale = select(left, G[SCALE_L], G[SCALE_R])
-    hold = G[MODE] > 0.5
-    stroking = select(hold, 0.0, select((seg == 0) | (seg == 2), 1.0, 0.0))
+    hold = G[MODE] > 0.5            # held still (MODE_HOLD), or driven angle by angle (MODE_DIRECT)
+    direct = G[MODE] > 1.5
+    stroking = select(direct, G[DIRECT_BLADES], select(hold, 0.0, select((seg == 0) | (seg == 2), 1.0, 0.0)))
 
     th1 = select(hold, select(left, G[HOLD_L1], G[HOLD_R1]), G[PLANE])
     th2 = select(hold, select(left, G[HOLD_L2], G[HOLD_R2]), sigma * (g0 + scale * rel))
-    th2d = select(hold, 0.0, sigma * scale * rel_d)
-    th2dd = select(hold, 0.0, sigma * scale * rel_dd)
+    th2d = select(direct, select(left, G[RATE_L2], G[RATE_R2]), select(hold, 0.0, sigma * scale * rel_d))
+    th2dd = select(direct, select(left, G[ACC_L2], G[ACC_R2]), select(hold, 0.0, sigma * scale * rel_dd))
     th3 = select(hold, select(left, G[HOLD_L3], G[HOLD_R3]), -beta)
-    th3d = select(hold, 0.0, -beta_d)
+    th3d = select(direct, select(left, G[RATE_L3], G[RATE_R3]), select(hold, 0.0, -beta_d))
     return th1, th2, th2d, th2dd, th3, th3d, stroking
 
 
@@ -149,16 +153,16 @@ def fin_frame(P, sigma, th1, th2, th2d, th3, u, v, r):
 
 @kernel_inline
 def element_loads(P, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz,
-                  s_bar, weight, rs, rc, qd, blades):
-    """Force and moment of one blade element of length ``weight`` at ``s_bar``.
+                  s_bar, weight, rs, rc, blades):
+    """Force and moment of one blade element of length ``weight`` at ``s_bar`` (eqs 10-20).
 
     dF = -1/2 rho c ds [Cn |v_n| v_n n + Cs |v_s| v_s e_s + Cc |v_c| v_c c_hat], with
     Cn from eq 18 (or the smooth law), Cs |v| v = 1.328 sqrt(nu / l) sqrt(|v|) v
     (eqs 19-20, written so that v -> 0 gives 0), ``rs``/``rc`` = 1.328 sqrt(nu / l) for the
-    spanwise and chordwise reference lengths; plus the plate's acceleration reaction
-    -rho pi c^2/4 ds (d v_n,rel / dt) n when fin added mass is on (``qd`` is d/dt of the
-    normal speed per unit s_bar). Returns (Fx, Fy, Fz, Mx, My, Mz, Fn, Fs, Fc, Fa) with the
-    scalar components signed along n, e_s, c_hat (the force is minus them).
+    spanwise and chordwise reference lengths. Returns (Fx, Fy, Fz, Mx, My, Mz, Fn, Fs, Fc,
+    s Fn, s Fc): the scalar components are signed along n, e_s, c_hat (the force is minus
+    them); the last two, times the fin's own rotation, give the power it puts into the water.
+    The plate's added mass is the fin's, not the element's: see :func:`fin_added_mass`.
     """
     wx = ax + s_bar * bx
     wy = ay + s_bar * by
@@ -180,29 +184,27 @@ def element_loads(P, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, 
     fn = q * cn * an * vn
     fs = q * P[FACES] * rs * np.sqrt(np.abs(vs)) * vs
     fc = q * P[FACES] * rc * np.sqrt(np.abs(vc)) * vc
-    fa = P[FIN_AM] * weight * s_bar * qd * blades * P[FORCE_SCALE]
 
-    fnn = fn + fa
-    fx = -(fnn * nx + fs * esx + fc * cx)
-    fy = -(fnn * ny + fs * esy + fc * cy)
-    fz = -(fnn * nz + fs * esz + fc * cz)
+    fx = -(fn * nx + fs * esx + fc * cx)
+    fy = -(fn * ny + fs * esy + fc * cy)
+    fz = -(fn * nz + fs * esz + fc * cz)
     rx = px + s_bar * esx
     ry = py + s_bar * esy
     rz = s_bar * esz
     mx = ry * fz - rz * fy
     my = rz * fx - rx * fz
     mz = rx * fy - ry * fx
-    return fx, fy, fz, mx, my, mz, fn, fs, fc, fa
+    return fx, fy, fz, mx, my, mz, fn, fs, fc, s_bar * fn, s_bar * fc
 
 
 @kernel_inline
 def fin_loads_loop(P, S, W, RS, RC, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az,
-                   bx, by, bz, qd, blades):
+                   bx, by, bz, blades):
     """Sum of :func:`element_loads` over the span (scalar form: a loop)."""
-    fx = fy = fz = mx = my = mz = fn = fs = fc = fa = 0.0
+    fx = fy = fz = mx = my = mz = fn = fs = fc = sfn = sfc = 0.0
     for k in range(S.shape[0]):
         e = element_loads(P, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz,
-                          S[k], W[k], RS[k], RC[k], qd, blades)
+                          S[k], W[k], RS[k], RC[k], blades)
         fx += e[0]
         fy += e[1]
         fz += e[2]
@@ -212,15 +214,16 @@ def fin_loads_loop(P, S, W, RS, RC, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, p
         fn += e[6]
         fs += e[7]
         fc += e[8]
-        fa += e[9]
-    return fx, fy, fz, mx, my, mz, fn, fs, fc, fa
+        sfn += e[9]
+        sfc += e[10]
+    return fx, fy, fz, mx, my, mz, fn, fs, fc, sfn, sfc
 
 
 def fin_loads_vector(P, S, W, RS, RC, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az,
-                     bx, by, bz, qd, blades):
+                     bx, by, bz, blades):
     """Sum of :func:`element_loads` over the span (array form: the last axis is the element)."""
     e = element_loads(P, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz,
-                      S, W, RS, RC, qd, blades)
+                      S, W, RS, RC, blades)
     return tuple(np.sum(x, axis=-1, keepdims=True) for x in e)
 
 
@@ -228,15 +231,73 @@ fin_loads = fin_loads_loop if BACKEND == "numba" else fin_loads_vector
 
 
 @kernel_inline
+def fin_added_mass(P, sigma, th1, th2d, th2dd, th3, th3d, esx, esy, esz, nx, ny, nz, px, py, k):
+    """The plate's acceleration reaction, momentum-consistent: -d/dt(m_a v_n n) per element.
+
+    With m_a = rho pi c^2 / 4 per unit span and v_n = s_bar q the normal speed of the element
+    relative to the body (q = -sigma theta2_dot sin theta3: the fin's own motion; the body's is
+    carried by the body's added mass), each element holds the fluid impulse p = m_a ds s_bar q n.
+    Its force is -dp/dt = -m_a ds s_bar (q' n + q n'), n' = Omega x n (the plate turns), and
+    its moment about the CG is -d/dt(r_e x p) = r_e x (-dp/dt) - v_rel x p (Kirchhoff's form:
+    the couple of a plate turning in its own fluid). Over a cycle of any periodic gait both
+    have zero mean, and the power the servos spend on them is dT/dt, T = 1/2 m_a int (s_bar q)^2:
+    zero on average. The span integrals are exact: S1 = int s_bar ds, S2 = int s_bar^2 ds.
+    ``k`` is m_a (0 when the extension is off) times the fin's force scale and blade switch.
+    Returns (Fx, Fy, Fz, Mx, My, Mz, F along n, power).
+    """
+    c1 = np.cos(th1)
+    s1 = np.sin(th1)
+    # the fin's rotation relative to the body: the sweep about Ry(th1) z, the feathering about e_s
+    ox = th2d * s1 + sigma * th3d * esx
+    oy = sigma * th3d * esy
+    oz = th2d * c1 + sigma * th3d * esz
+    dnx = oy * nz - oz * ny
+    dny = oz * nx - ox * nz
+    dnz = ox * ny - oy * nx
+    q = -sigma * th2d * np.sin(th3)
+    qd = -sigma * (th2dd * np.sin(th3) + th2d * th3d * np.cos(th3))
+    ax_ = qd * nx + q * dnx
+    ay_ = qd * ny + q * dny
+    az_ = qd * nz + q * dnz
+    s1k = k * P[FIN_S1]
+    s2k = k * P[FIN_S2]
+    fx = -s1k * ax_
+    fy = -s1k * ay_
+    fz = -s1k * az_
+    # the element's velocity per unit s_bar from the fin's own rotation: g = th2_dot Ry(th1) z x e_s
+    gx = -th2d * c1 * esy
+    gy = th2d * (c1 * esx - s1 * esz)
+    gz = th2d * s1 * esy
+    # moment: pivot x F + int s_bar e_s x (-m_a s_bar a) ds - int m_a s_bar^2 q (g x n) ds
+    mx = py * fz - s2k * (esy * az_ - esz * ay_) - s2k * q * (gy * nz - gz * ny)
+    my = -px * fz - s2k * (esz * ax_ - esx * az_) - s2k * q * (gz * nx - gx * nz)
+    mz = px * fy - py * fx - s2k * (esx * ay_ - esy * ax_) - s2k * q * (gx * ny - gy * nx)
+    return fx, fy, fz, mx, my, mz, -s1k * qd, s2k * q * qd
+
+
+@kernel_inline
 def fin_total(P, G, S, W, RS, RC, phase, seg, sigma, u, v, r):
-    """Kinematics and loads of one fin: (th1, th2, th3, Fx, Fy, Fz, Mx, My, Mz, Fn, Fs, Fc, Fa)."""
+    """Kinematics and loads of one fin: (th1, th2, th3, Fx, Fy, Fz, Mx, My, Mz, Fn, Fs, Fc, Fa,
+    power). The power is what the fin puts into the water through its own motion relative to
+    the body (the servos' work on the fluid), W."""
     th1, th2, th2d, th2dd, th3, th3d, stroking = fin_kinematics(P, G, phase, seg, sigma)
     blades = select(P[IDLE_BLADES] > 0.5, 1.0, stroking)
     fr = fin_frame(P, sigma, th1, th2, th2d, th3, u, v, r)
-    qd = -sigma * (th2dd * np.sin(th3) + th2d * th3d * np.cos(th3))
     ld = fin_loads(P, S, W, RS, RC, fr[0], fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7], fr[8],
-                   fr[9], fr[10], fr[11], fr[12], fr[13], fr[14], fr[15], fr[16], qd, blades)
-    return (th1, th2, th3, ld[0], ld[1], ld[2], ld[3], ld[4], ld[5], ld[6], ld[7], ld[8], ld[9])
+                   fr[9], fr[10], fr[11], fr[12], fr[13], fr[14], fr[15], fr[16], blades)
+    am = fin_added_mass(P, sigma, th1, th2d, th2dd, th3, th3d, fr[0], fr[1], fr[2], fr[3], fr[4], fr[5],
+                        fr[9], fr[10], P[FIN_AM] * blades * P[FORCE_SCALE])
+    # drag power: -dF . v_rel = s_bar (Fn g.n + Fc g.c), g the element's speed per unit s_bar
+    c1 = np.cos(th1)
+    s1 = np.sin(th1)
+    gx = -th2d * c1 * fr[1]
+    gy = th2d * (c1 * fr[0] - s1 * fr[2])
+    gz = th2d * s1 * fr[1]
+    gn = gx * fr[3] + gy * fr[4] + gz * fr[5]
+    gc = gx * fr[6] + gy * fr[7] + gz * fr[8]
+    power = gn * ld[9] + gc * ld[10] + am[7]
+    return (th1, th2, th3, ld[0] + am[0], ld[1] + am[1], ld[2] + am[2], ld[3] + am[3], ld[4] + am[4],
+            ld[5] + am[5], ld[6], ld[7], ld[8], am[6], power)
 
 
 # ------------------------------------------------------------------------------------------
@@ -334,6 +395,7 @@ def substep(P, G, S, W, RS, RC, method, phase, h_left, u, v, r, x, y, psi, acc):
     new_phase = select(reach, end, phase + h * G[FREQ])
     wrapped = new_phase >= 1.0
     new_phase = select(wrapped, new_phase - 1.0, new_phase)
+    started = reach & (seg < 0)          # the lag is over: the gait's first cycle begins now
 
     acc[SUM_PEAK_THRUST] = select(s[6] > acc[SUM_PEAK_THRUST], s[6], acc[SUM_PEAK_THRUST])
     acc[SUM_PEAK_ACCEL] = select(s[7] > acc[SUM_PEAK_ACCEL], s[7], acc[SUM_PEAK_ACCEL])
@@ -344,8 +406,8 @@ def substep(P, G, S, W, RS, RC, method, phase, h_left, u, v, r, x, y, psi, acc):
     done = wrapped & row & (time > 0.0)
     acc[SUM_LAST_MEAN] = select(done, dist / select(time > 0.0, time, 1.0), acc[SUM_LAST_MEAN])
     acc[SUM_CYCLES] = acc[SUM_CYCLES] + select(done, 1.0, 0.0)
-    acc[SUM_CYCLE_DIST] = select(done, 0.0, dist)
-    acc[SUM_CYCLE_TIME] = select(done, 0.0, time)
+    acc[SUM_CYCLE_DIST] = select(done | started, 0.0, dist)
+    acc[SUM_CYCLE_TIME] = select(done | started, 0.0, time)
     return new_phase, h_left - h, s[0], s[1], s[2], s[3], s[4], s[5]
 
 
@@ -386,7 +448,8 @@ def sample(P, G, S, W, RS, RC, t, phase, u, v, r, x, y, psi):
             d[0], d[1], d[2], X / P[MASS],
             u, v, r, x, y, psi,
             a[0], a[1], a[2], a[3], a[4], a[5],
-            lf[3], lf[4], rf[3], rf[4])
+            lf[3], lf[4], rf[3], rf[4],
+            lf[13] + rf[13])
 
 
 # ------------------------------------------------------------------------------------------
@@ -440,3 +503,61 @@ def run_batch(P, G, S, W, RS, RC, method, state, phase0, t0, dt, n_steps, every,
     """Every member of the batch, in parallel over the members (numba's prange)."""
     for b in prange(P.shape[0]):
         run_member(b, P, G, S, W, RS, RC, method, state, phase0, t0, dt, n_steps, every, out, acc)
+
+
+# ------------------------------------------------------------------------------------------
+# Drivers: a recorded schedule of commands, replayed for many parameter sets (calibration)
+# ------------------------------------------------------------------------------------------
+@kernel
+def run_schedule_member(b, P, G, S, W, RS, RC, method, t_switch, times, state, dt, out, acc):
+    """Member ``b`` through a schedule: motion ``G[j]`` is commanded at robot time
+    ``t_switch[j]`` and the fins begin it the member's lag later (a gait at phase 0); the IMU
+    and the speed are sampled at every ``times[i]``. ``out[b, i]``: accel x, accel y, yaw rate,
+    speed. Steps are split exactly at every switch, so the result is smooth in the lag."""
+    Pb = P[b]
+    lag = Pb[LAG]
+    Sb = S[b]
+    Wb = W[b]
+    RSb = RS[b]
+    RCb = RC[b]
+    accb = acc[b]
+    u = state[b, 0]
+    v = state[b, 1]
+    r = state[b, 2]
+    x = state[b, 3]
+    y = state[b, 4]
+    psi = state[b, 5]
+    k = t_switch.shape[0]
+    j = 0
+    t = times[0]
+    phase = 0.0
+    for i in range(times.shape[0]):
+        ti = times[i]
+        while j + 1 < k and t_switch[j + 1] + lag <= ti:
+            ts = t_switch[j + 1] + lag
+            if ts > t:
+                n = int(math.ceil((ts - t) / dt - 1e-9))
+                phase, u, v, r, x, y, psi = advance(Pb, G[j], Sb, Wb, RSb, RCb, method, phase, ts - t, max(n, 1),
+                                                    u, v, r, x, y, psi, accb)
+                t = ts
+                phase = 0.0
+            else:                       # began before the first sample: where its cycle is now
+                phase = ((t - ts) * G[j + 1][FREQ]) % 1.0
+            j += 1
+        if ti > t:
+            n = int(math.ceil((ti - t) / dt - 1e-9))
+            phase, u, v, r, x, y, psi = advance(Pb, G[j], Sb, Wb, RSb, RCb, method, phase, ti - t, max(n, 1),
+                                                u, v, r, x, y, psi, accb)
+            t = ti
+        row = sample(Pb, G[j], Sb, Wb, RSb, RCb, t, phase, u, v, r, x, y, psi)
+        out[b, i, 0] = row[O_IMU_AX]
+        out[b, i, 1] = row[O_IMU_AY]
+        out[b, i, 2] = row[O_IMU_GZ]
+        out[b, i, 3] = math.sqrt(u * u + v * v)
+
+
+@kernel_parallel
+def run_schedule(P, G, S, W, RS, RC, method, t_switch, times, state, dt, out, acc):
+    """Every member through the same schedule, in parallel over the members."""
+    for b in prange(P.shape[0]):
+        run_schedule_member(b, P, G, S, W, RS, RC, method, t_switch, times, state, dt, out, acc)

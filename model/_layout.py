@@ -29,7 +29,10 @@ SMOOTH_STROKE = 20
 IDLE_BLADES = 21
 SMOOTH_CN = 22
 MASS = 23          # m_b alone (eq 28)
-N_P = 24
+FIN_S1 = 24        # int s_bar ds over the plate, m^2 (the fin's added mass: its impulse's moments)
+FIN_S2 = 25        # int s_bar^2 ds over the plate, m^3
+LAG = 26           # servos.lag_s: the fins follow their commands this much later, s
+N_P = 27
 
 # --- G: gait (MODE_ROW) or held pose (MODE_HOLD) ---------------------------------------------
 MODE = 0
@@ -50,10 +53,18 @@ HOLD_L3 = 14
 HOLD_R1 = 15
 HOLD_R2 = 16
 HOLD_R3 = 17
-N_G = 18
+RATE_L2 = 18       # MODE_DIRECT: the joint rates (and theta2's acceleration) with the angles above
+ACC_L2 = 19
+RATE_L3 = 20
+RATE_R2 = 21
+ACC_R2 = 22
+RATE_R3 = 23
+DIRECT_BLADES = 24  # MODE_DIRECT: 1 the fins stroke (blade elements on), 0 an idle
+N_G = 25
 
 MODE_ROW = 0.0
 MODE_HOLD = 1.0
+MODE_DIRECT = 2.0  # the fins driven angle by angle (a simulated servo's own response), blades on
 
 # --- methods ------------------------------------------------------------------------------
 METHODS = {"euler": 0, "rk2": 1, "rk4": 2}
@@ -70,9 +81,13 @@ OUT_NAMES = (
     "u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "psi_rad",
     "imu_ax_m_s2", "imu_ay_m_s2", "imu_az_m_s2", "imu_gx_rad_s", "imu_gy_rad_s", "imu_gz_rad_s",
     "Fx_left_N", "Fy_left_N", "Fx_right_N", "Fy_right_N",
+    "P_fins_W",
 )
 N_OUT = len(OUT_NAMES)
 OUT = {name: i for i, name in enumerate(OUT_NAMES)}
+O_IMU_AX = OUT["imu_ax_m_s2"]     # the channels a schedule replay keeps (calibration)
+O_IMU_AY = OUT["imu_ay_m_s2"]
+O_IMU_GZ = OUT["imu_gz_rad_s"]
 
 # --- SUM: per-run summary, accumulated at every sub-step --------------------------------------
 SUM_PEAK_THRUST = 0     # max X over every force evaluation at a sub-step start, N

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from model._vector import flat, packed, unflat
-from model.pack import pack_gait
+from model.pack import pack_direct, pack_gait
 from model.params import FishParams, Gait
 from model.gait import SIGMA
 
@@ -23,7 +23,9 @@ class FinLoads:
 
     ``normal_N``, ``spanwise_N``, ``chordwise_N`` are the signed resultants of each term of
     dF (the force is minus them along n, e_s, c_hat); their magnitudes are the paper's Fn,
-    Fs, Fc. ``added_mass_N`` is the plate's acceleration reaction along n (extension).
+    Fs, Fc. ``added_mass_N`` is the plate's acceleration reaction along n (extension; it also
+    acts along n's rate of turn, inside ``force_N``). ``power_W`` is what the fin puts into the
+    water through its own motion relative to the body.
     """
 
     force_N: np.ndarray       # (..., 3)
@@ -32,6 +34,12 @@ class FinLoads:
     spanwise_N: np.ndarray
     chordwise_N: np.ndarray
     added_mass_N: np.ndarray
+    power_W: np.ndarray
+
+
+def _fin(out, shape) -> FinLoads:
+    f = [unflat(shape, x) for x in out[3:]]
+    return FinLoads(np.stack(f[0:3], axis=-1), np.stack(f[3:6], axis=-1), f[6], f[7], f[8], f[9], f[10])
 
 
 def fin_loads(
@@ -50,19 +58,19 @@ def fin_loads(
     stroking: bool = True,
 ) -> FinLoads:
     """Loads of fin ``side`` at joint angles theta1..3 turning at theta2_dot, on a body moving
-    at (u, v, r). ``stroking=False`` is an idle: zero in ``paper`` (eq 27), blade elements with
-    the fin's own rates when ``idle_blade_elements`` is on."""
+    at (u, v, r): the integrator's own kernel, the fin driven angle by angle.
+    ``stroking=False`` is an idle: zero in ``paper`` (eq 27), blade elements with the fin's own
+    rates when ``idle_blade_elements`` is on."""
     sigma = SIGMA[side]
     K, P, _, S, W, RS, RC = packed(params)
     shape, (t1, t2, t3, t2d, uu, vv, rr, t2dd, t3d) = flat(
         theta1_rad, theta2_rad, theta3_rad, theta2_dot_rad_s, u_m_s, v_m_s, r_rad_s,
         theta2_ddot_rad_s2, theta3_dot_rad_s)
-    blades = 1.0 if (stroking or params.options.idle_blade_elements) else 0.0
-    fr = K.fin_frame(P, sigma, t1, t2, t2d, t3, uu, vv, rr)
-    qd = -sigma * (t2dd * np.sin(t3) + t2d * t3d * np.cos(t3))
-    ld = K.fin_loads(P, S, W, RS, RC, *fr, qd, blades)
-    f = [unflat(shape, x) for x in ld]
-    return FinLoads(np.stack(f[0:3], axis=-1), np.stack(f[3:6], axis=-1), f[6], f[7], f[8], f[9])
+    angles = (t1, t2, t3) * 2
+    rates = (0.0, t2d, t3d) * 2
+    G = pack_direct(angles, rates, (t2dd, t2dd), 1.0 if stroking else 0.0)
+    out = K.fin_total(P, G, S, W, RS, RC, 0.0 * uu, 0 * uu, sigma, uu, vv, rr)
+    return _fin(out, shape)
 
 
 @dataclass(frozen=True)
@@ -86,12 +94,7 @@ def gait_loads(params: FishParams, gait: Gait, phase: float | np.ndarray,
     K, P, G, S, W, RS, RC = packed(params, pack_gait(gait))
     shape, (ph, uu, vv, rr) = flat(np.mod(phase, 1.0), u_m_s, v_m_s, r_rad_s)
     seg = K.segment_of(G, ph)
-    fins = []
-    for sigma in (1.0, -1.0):
-        out = K.fin_total(P, G, S, W, RS, RC, ph, seg, sigma, uu, vv, rr)
-        f = [unflat(shape, x) for x in out[3:]]
-        fins.append(FinLoads(np.stack(f[0:3], axis=-1), np.stack(f[3:6], axis=-1), f[6], f[7], f[8], f[9]))
-    lf, rf = fins
+    lf, rf = (_fin(K.fin_total(P, G, S, W, RS, RC, ph, seg, sigma, uu, vv, rr), shape) for sigma in (1.0, -1.0))
     tot = lf.force_N + rf.force_N
     mom = lf.moment_Nm + rf.moment_Nm
     return BodyLoads(tot[..., 0], tot[..., 1], tot[..., 2], mom[..., 0], mom[..., 1], mom[..., 2], lf, rf)

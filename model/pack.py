@@ -73,6 +73,10 @@ def pack_params(params: FishParams) -> np.ndarray:
     P[L.IDLE_BLADES] = float(opt.idle_blade_elements)
     P[L.SMOOTH_CN] = float(opt.smooth_cn)
     P[L.MASS] = bc.mass_kg
+    lo, hi = params.fin.root_m, params.fin.pivot_to_tip_m
+    P[L.FIN_S1] = (hi**2 - lo**2) / 2.0
+    P[L.FIN_S2] = (hi**3 - lo**3) / 3.0
+    P[L.LAG] = params.servos.lag_s
     return P
 
 
@@ -88,6 +92,24 @@ def pack_gait(gait: Gait) -> np.ndarray:
     G[L.SCALE_L] = gait.scale_left
     G[L.SCALE_R] = gait.scale_right
     G[L.PLANE] = gait.stroke_plane_rad
+    return G
+
+
+def pack_direct(joint_angles_rad: Sequence[float], rates_rad_s: Sequence[float] = (0.0,) * 6,
+                theta2_accel_rad_s2: Sequence[float] = (0.0, 0.0), blades: float = 1.0) -> np.ndarray:
+    """Fins driven angle by angle: six joint angles (L1 L2 L3 R1 R2 R3), their rates, and the
+    sweep joints' accelerations (L2, R2); ``blades`` 0 for an idle (no force in ``paper``).
+    Any of them may be arrays (a batch of instants)."""
+    G = np.zeros((L.N_G, *np.broadcast(*joint_angles_rad, *rates_rad_s, *theta2_accel_rad_s2, blades).shape))
+    G[L.MODE] = L.MODE_DIRECT
+    G[L.FREQ] = 1.0
+    G[L.B1] = G[L.B2] = G[L.B3] = 1.0
+    for slot, a in zip(range(L.HOLD_L1, L.HOLD_R3 + 1), joint_angles_rad):
+        G[slot] = a
+    G[L.RATE_L2], G[L.RATE_L3] = rates_rad_s[1], rates_rad_s[2]
+    G[L.RATE_R2], G[L.RATE_R3] = rates_rad_s[4], rates_rad_s[5]
+    G[L.ACC_L2], G[L.ACC_R2] = theta2_accel_rad_s2
+    G[L.DIRECT_BLADES] = blades
     return G
 
 

@@ -12,6 +12,7 @@ flags is, or ``custom``.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import types
 import typing
@@ -163,16 +164,22 @@ def _three_servos() -> tuple[Servo, Servo, Servo]:
 
 @dataclass(frozen=True)
 class Servos:
-    """The six servos: ``left[k]`` and ``right[k]`` drive joint angle theta_(k+1) of that fin."""
+    """The six servos: ``left[k]`` and ``right[k]`` drive joint angle theta_(k+1) of that fin.
+
+    ``lag_s`` is the servos' response as the model knows it: the fins follow their commanded
+    angles this much later (a pure delay; 0 by default). A calibration fits it to the robot.
+    """
 
     left: tuple[Servo, Servo, Servo] = field(default_factory=_three_servos)
     right: tuple[Servo, Servo, Servo] = field(default_factory=_three_servos)
+    lag_s: float = 0.0
 
     def __post_init__(self) -> None:
         for side in ("left", "right"):
             servos = getattr(self, side)
             if len(servos) != 3 or not all(isinstance(s, Servo) for s in servos):
                 raise ParameterError(f"Servos.{side}", servos, "must be three Servo calibrations")
+        check_range("Servos.lag_s", self.lag_s, 0.0, 1.0, unit=" s")
 
     def all(self) -> tuple[Servo, ...]:
         """The six in protocol order: L1 L2 L3 R1 R2 R3."""
@@ -433,12 +440,25 @@ class FishParams:
     def variant_with(cls, name: str, overrides: dict[str, Any]) -> FishParams:
         """The variant ``name`` with some fields changed, ``{"fin": {"pivot_to_tip_m": 0.12}}``;
         ParameterError names the dotted path of a bad section or field."""
-        data = to_dict(cls.variant(name))
+        return cls.variant(name).with_overrides(overrides)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> FishParams:
+        """These parameters with some fields changed (nested as :meth:`to_dict` shows them)."""
+        data = to_dict(self)
         for section, values in overrides.items():
             if section not in data or not isinstance(values, dict):
                 raise ParameterError(f"FishParams.{section}", values, f"must be one of {', '.join(data)} with fields")
             data[section].update(values)
-        return from_dict(cls, data)
+        return from_dict(FishParams, data)
+
+    def value(self, dotted: str) -> Any:
+        """One parameter by its dotted name (``fin.force_scale``); ParameterError if none."""
+        obj: Any = self
+        for part in dotted.split("."):
+            if not dataclasses.is_dataclass(obj) or part not in {f.name for f in dataclasses.fields(obj)}:
+                raise ParameterError(f"FishParams.{dotted}", None, "is not a model parameter")
+            obj = getattr(obj, part)
+        return obj
 
     @property
     def variant_name(self) -> VariantName:
@@ -516,3 +536,21 @@ def _coerce(hint: Any, value: Any, path: str) -> Any:
             raise ParameterError(path, value, "must be a number")
         return float(value)
     return value
+
+
+def parse_assignments(items: list[tuple[str, str]]) -> dict[str, dict[str, Any]]:
+    """``SECTION.FIELD=VALUE`` pairs (the CLI's ``--set``, ``sim://?truth.SECTION.FIELD=VALUE``)
+    as overrides for :meth:`FishParams.with_overrides`. A value is JSON (``0.6``, ``true``,
+    ``[0.03, 0, 0]``) or else a string. ParameterError names the pair at fault."""
+    sections = [f.name for f in dataclasses.fields(FishParams)]
+    out: dict[str, dict[str, Any]] = {}
+    for key, raw in items:
+        parts = key.strip().split(".")
+        if len(parts) != 2 or parts[0] not in sections or not parts[1]:
+            raise ParameterError(key, raw, f"write SECTION.FIELD=VALUE with SECTION one of {', '.join(sections)}")
+        try:
+            value = json.loads(raw)
+        except ValueError:
+            value = raw
+        out.setdefault(parts[0], {})[parts[1]] = value
+    return out

@@ -154,7 +154,7 @@ def simulate_batch(
     n_steps = max(1, int(round(duration / dt)))
     every = 1 if sample_dt_s is None else max(1, int(round(sample_dt_s / dt)))
     n_steps = int(math.ceil(n_steps / every)) * every
-    phases = np.broadcast_to(np.asarray(initial_phase, dtype=np.float64), (size,)).copy() % 1.0
+    phases = start_phases(gait_list, param_list, initial_phase)
     states = np.array([s.as_array() for s in (initial or [State()] * size)], dtype=np.float64)
     if states.shape != (size, L.N_STATE):
         raise ValueError("initial must hold one State per member")
@@ -181,6 +181,17 @@ def simulate_batch(
             progress(done / n_samples)
     summaries = tuple(summarize(out[i], acc[i], param_list[i], n_steps * dt) for i in range(size))
     return Batch(out, summaries, tuple(gait_list), tuple(param_list))
+
+
+def start_phases(gaits: Sequence[Gait], params: Sequence[FishParams],
+                 initial_phase: Sequence[float] | float) -> np.ndarray:
+    """Each member's phase at t = 0, with its servos' lag: a gait that begins at t = 0
+    (``initial_phase`` 0) starts ``lag_s`` later, its fins held at the gait's first pose until
+    then (a negative phase); a gait already running (``initial_phase`` > 0) runs ``lag_s``
+    behind."""
+    given = np.broadcast_to(np.asarray(initial_phase, dtype=np.float64), (len(gaits),)) % 1.0
+    lag = np.array([p.servos.lag_s * g.freq_hz for g, p in zip(gaits, params)])
+    return np.where(given == 0.0, -lag, (given - lag) % 1.0)
 
 
 def _check_duration(duration_s: float) -> float:

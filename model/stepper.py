@@ -119,17 +119,19 @@ class Stepper:
         return State(*map(float, self._y))
 
     def schedule(self, motion: Motion, t_effective_s: float) -> None:
-        """Begin ``motion`` at robot time ``t_effective_s`` (now, if that has passed).
+        """The robot commands ``motion`` at robot time ``t_effective_s``; the fins begin it
+        ``servos.lag_s`` later (now, if that has passed).
 
-        A gait begins at phase 0 at that time: the robot starts a new gait on a cycle boundary.
+        A gait begins at phase 0 then: the robot starts a new gait on a cycle boundary.
         """
         if isinstance(motion, Gait):
             check_gait(motion, self.params.servos)
         else:
             check_pose(motion.joint_angles_rad, self.params.servos)
         self._serial += 1
-        bisect.insort(self._pending, (float(t_effective_s), self._serial, motion))
-        if t_effective_s <= self.t_s:
+        t_fins = float(t_effective_s) + self.params.servos.lag_s
+        bisect.insort(self._pending, (t_fins, self._serial, motion))
+        if t_fins <= self.t_s:
             self._apply_due(self.t_s)
 
     def _apply_due(self, t: float) -> None:
@@ -144,9 +146,9 @@ class Stepper:
         """Integrate to robot time ``t_s`` and return the prediction there.
 
         ``phase`` is the gait phase the robot reported at ``t_s`` (a cycle fraction, or None
-        when it runs no gait); when a gait runs and the model's phase differs from it by more
-        than PHASE_TOLERANCE, the model takes the robot's. A robot clock that runs backwards
-        (a reboot) restarts the model at rest.
+        when it runs no gait); the fins run ``servos.lag_s`` behind it. When they run that gait
+        and the model's phase differs from the robot's by more than PHASE_TOLERANCE, the model
+        takes the robot's. A robot clock that runs backwards (a reboot) restarts the model at rest.
         """
         t_s = float(t_s)
         if t_s < self.t_s - 1e-9:
@@ -156,10 +158,11 @@ class Stepper:
             self._integrate(t_switch)
             self._apply_due(t_switch)
         self._integrate(t_s)
-        if phase is not None and isinstance(self._motion, Gait):
-            diff = (self.phase - phase + 0.5) % 1.0 - 0.5
+        if phase is not None and isinstance(self._motion, Gait) and not self._pending:
+            fins_phase = (float(phase) - self.params.servos.lag_s * self._motion.freq_hz) % 1.0
+            diff = (self.phase - fins_phase + 0.5) % 1.0 - 0.5
             if abs(diff) > PHASE_TOLERANCE:
-                self.phase = float(phase) % 1.0
+                self.phase = fins_phase
                 self.resyncs += 1
         return self.predict()
 

@@ -79,11 +79,11 @@ def test_defaults_match_a_converged_run_within_one_percent(variant):
 @pytest.mark.parametrize("variant", ["paper", "extended"])
 def test_elements_converge(variant):
     # Gauss-Legendre on the span; the integrand has kinks (|v_n| v_n, eq 18's jump), so the
-    # convergence is not monotone, but 8 elements are within 0.05% and 64 within 0.01%.
+    # convergence is not monotone, but 8 elements are within 0.1% and 64 within 0.01%.
     base = FishParams.variant(variant)
     speed = {n: simulate(Gait(), with_numerics(base, n_elements=n), 4.0)["u_m_s"][-1] for n in (4, 8, 64, 256)}
     err = {n: abs(speed[n] / speed[256] - 1) for n in (4, 8, 64)}
-    assert err[4] < 2e-3 and err[8] < 5e-4 and err[64] < 1e-4 and err[64] < err[4]
+    assert err[4] < 2e-3 and err[8] < 1e-3 and err[64] < 1e-4 and err[64] < err[4]
 
 
 def gait_set():

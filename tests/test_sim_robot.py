@@ -126,7 +126,7 @@ def test_pose_and_stop():
 
 
 def test_sensors_are_exact_without_noise_and_quantised_with_it():
-    clean, noisy = Bench("sim://?noise=0"), Bench("sim://?noise=1&seed=3")
+    clean, noisy = Bench("sim://?noise=0&imu_mount=0"), Bench("sim://?noise=1&seed=3&imu_mount=0")
     for b in (clean, noisy):
         b.run_to(1.0)
     assert all(m.az == pytest.approx(9.81) and m.ax == 0 for m in clean.of(Imu))
@@ -148,7 +148,7 @@ def test_the_truth_fish_differs_from_the_model():
 
 
 def test_corrupted_lines_are_caught_and_the_rest_decode():
-    b = Bench("sim://?noise=0&corrupt=0.1&seed=5")
+    b = Bench("sim://?noise=0&imu_mount=0&corrupt=0.1&seed=5")
     b.run_to(20.0)
     rejected = sum(b.dec.rejected.values())
     assert 0.5 * 0.1 * b.robot.lines_sent < rejected <= 1.2 * b.robot.lines_corrupted + 5

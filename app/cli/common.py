@@ -9,6 +9,7 @@ import sys
 from typing import Any, NoReturn
 
 from model import DEG, FishParams, Gait, ParameterError
+from model.params import parse_assignments
 
 
 class CliError(Exception):
@@ -65,19 +66,16 @@ def gait_from_args(args: argparse.Namespace) -> Gait:
 
 
 def params_from_args(args: argparse.Namespace, **numerics: Any) -> FishParams:
-    sections = [f.name for f in dataclasses.fields(FishParams)]
-    overrides: dict[str, dict[str, Any]] = {}
+    pairs = []
     for item in args.set:
         key, sep, raw = item.partition("=")
-        parts = key.strip().split(".")
-        if not sep or len(parts) != 2 or parts[0] not in sections:
-            raise CliError(f"--set {item!r}: write SECTION.FIELD=VALUE with SECTION one of "
-                           f"{', '.join(sections)}")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        overrides.setdefault(parts[0], {})[parts[1]] = value
+        if not sep:
+            raise CliError(f"--set {item!r}: write SECTION.FIELD=VALUE, e.g. fin.force_scale=0.8")
+        pairs.append((key, raw))
+    try:
+        overrides = parse_assignments(pairs)
+    except ParameterError as exc:
+        raise CliError(f"--set {exc.field}={exc.value}: {exc.allowed}") from None
     overrides.setdefault("numerics", {}).update({k: v for k, v in numerics.items() if v is not None})
     return FishParams.variant_with(args.variant, overrides)
 

@@ -28,7 +28,7 @@ from app.session.store import Store, StoreOpenError
 HELP = "start the live twin: dashboard, API and 3D view"
 OPTION = {"link_url": "--link", "host": "--host", "port": "--port", "viser_port": "--viser-port",
           "data_dir": "--data", "token": "--token", "variant": "--variant", "profile": "--profile",
-          "allowed_hosts": "--allow-host", "link_hosts": "--link-host"}
+          "allowed_hosts": "--allow-host", "link_hosts": "--link-host", "refit_s": "--refit-s"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -50,6 +50,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", action="store_true", default=None,
                    help="record a session every time the robot connects")
     p.add_argument("--no-viser", action="store_true", help="no 3D view")
+    p.add_argument("--refit-s", type=float, default=None, metavar="S",
+                   help="refit the model to the last minute at most every S seconds while the robot swims, and offer "
+                        "the result (default 10; 0: never)")
     p.add_argument("--allow-host", action="append", default=None, metavar="NAME",
                    help="another name this server answers to (its Host header), e.g. fish.lab.example (repeatable)")
     p.add_argument("--link-host", action="append", default=None, metavar="HOST",
@@ -64,7 +67,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
     given: dict[str, Any] = {"link_url": args.link, "host": args.host, "port": args.port,
                              "viser_port": args.viser_port, "data_dir": args.data, "token": args.token,
                              "variant": args.variant, "profile": args.profile, "record": args.record,
-                             "allowed_hosts": args.allow_host, "link_hosts": args.link_host}
+                             "allowed_hosts": args.allow_host, "link_hosts": args.link_host, "refit_s": args.refit_s}
     if args.no_viser:
         given["viser"] = False
     try:

@@ -7,7 +7,10 @@ import json
 import time
 from pathlib import Path
 
-from app.cli.common import CliError, add_model_options, explain, params_from_args
+from app.calibrate import fit_session, parse_names
+from app.cli.common import CliError, Progress, add_model_options, explain, params_from_args
+from app.profiles import ProfileError
+from model.calibrate import FitError
 from app.config import default_data_dir
 from app.session import compare as cmp
 from app.session import export, tracker
@@ -41,6 +44,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     co.add_argument("--json", action="store_true")
     add_model_options(co)
     co.set_defaults(variant=None)
+    fi = s.add_parser("fit", help="fit the model to a session: force scale, servo lag, drag and the IMU's biases",
+                      description="Replays the session's commands through the model and fits the chosen parameters "
+                                  "(and the IMU's biases) to the measured forward and lateral acceleration and yaw "
+                                  "rate by bounded least squares; the end of every gait segment is held out.")
+    fi.add_argument("id", type=int)
+    fi.add_argument("--params", default=None, metavar="A,B,...",
+                    help="dotted model parameters to fit (default fin.force_scale,servos.lag_s,body.drag_coefficient)")
+    fi.add_argument("--from", dest="start", default=None, metavar="VARIANT|PROFILE",
+                    help="the model to start from (default: the one that predicted the session)")
+    fi.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION",
+                    help="the share at the end of every gait segment that is never fitted (default 0.3)")
+    fi.add_argument("--save", default=None, metavar="NAME", help="keep the fitted model as a profile")
+    fi.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.set_defaults(run=run)
 
 
@@ -54,7 +70,8 @@ def _store(args: argparse.Namespace) -> Store:
 def run(args: argparse.Namespace) -> int:
     store = _store(args)
     try:
-        return {"list": _list, "export": _export, "import-tracker": _import, "compare": _compare}[args.action](store, args)
+        return {"list": _list, "export": _export, "import-tracker": _import, "compare": _compare,
+                "fit": _fit}[args.action](store, args)
     except StoreError as exc:
         raise CliError(str(exc), 1) from None
 
@@ -137,4 +154,38 @@ def _compare(store: Store, args: argparse.Namespace) -> int:
         print(f"  gait {i}  {s['start_s']:.1f}-{s['end_s']:.1f} s  {g.get('freq_hz', '?')} Hz  rmse "
               f"{(s['rmse'] or float('nan')):.4f}  r {(s['correlation'] or float('nan')):.3f}  "
               f"peak ratio {(s['peak_ratio'] or float('nan')):.2f}")
+    return 0
+
+
+def _fit(store: Store, args: argparse.Namespace) -> int:
+    progress = Progress("fitting") if not args.json else None
+    try:
+        report = fit_session(store.data_dir, args.id, parse_names(args.params), args.start, args.holdout, args.save,
+                             progress=(lambda info: progress(min(0.99, info["evaluations"] / 60)))
+                             if progress is not None else None)
+    except ParameterError as exc:
+        raise CliError(f"--params: {exc.field.removeprefix('FishParams.')}: {exc.allowed}") from None
+    except (FitError, ProfileError) as exc:
+        raise CliError(str(exc), 1) from None
+    if progress is not None:
+        progress(1.0)
+    if args.json:
+        report.pop("params")
+        print(json.dumps(report))
+        return 0
+    print(f"session {args.id}: fitted from {report['from']} in {report['elapsed_s']:.1f} s "
+          f"({report['iterations']} evaluations)")
+    for name, f in report["fitted"].items():
+        lo, hi = f["ci95"]
+        ci = "not identifiable" if lo is None else f"95% {lo:.5g} .. {hi:.5g}"
+        print(f"  {name:28s} {f['value']:.5g}   ({ci})")
+    for what in ("fit", "holdout"):
+        b, a = report["before"][what], report["after"][what]
+        cells = "  ".join(f"{ch} {b[ch] if b[ch] is not None else float('nan'):.4g} -> "
+                          f"{a[ch] if a[ch] is not None else float('nan'):.4g}" for ch in b)
+        print(f"  RMSE ({what:7s})  {cells}")
+    for w in report["warnings"]:
+        print(f"  warning: {w}")
+    if report["profile"]:
+        print(f"  saved as profile {report['profile']!r}: fintwin serve --profile {report['profile']}")
     return 0

@@ -76,6 +76,12 @@ def parse(url: str | None) -> LinkUrl:
         raise LinkUrlError(f"format={fmt!r}: use nmea (the fintwin protocol) or csv")
     if scheme == "sim":
         target = "sim://" + base + ("?" + urllib.parse.urlencode(theirs + [("baud", baud)]))
+        from app.link.sim.options import SimOptionError, SimOptions
+
+        try:
+            SimOptions.from_url(target)          # a bad option (or truth.*) is refused here, with why
+        except SimOptionError as exc:
+            raise LinkUrlError(str(exc)) from None
         return LinkUrl(raw, "sim", target, baud, csv)
     if scheme == "serial":
         device = base

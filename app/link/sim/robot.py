@@ -75,7 +75,7 @@ class SimRobot:
     def __init__(self, opts: SimOptions) -> None:
         self.opts = opts
         self.fw = Firmware(FishParams().servos, int(round(opts.imu_hz)))
-        self.truth = TruthFish(opts.truth, opts.seed, opts.noise)
+        self.truth = TruthFish(opts.truth_params, opts.seed, opts.noise, opts.servo, opts.misaligned)
         self.decoder = Decoder()
         self.uart = Uart(opts.baud)
         self.rng = random.Random(opts.seed * 7919 + 1)
@@ -196,7 +196,7 @@ class SimRobot:
                 break
             self.fw.tick(timer)
             self._follow_firmware()
-        self.truth.stepper.advance(max(t, self.truth.stepper.t_s))
+        self.truth.catch_up(t)
         self.t = max(self.t, t)
         for name, rate in (("imu", self.opts.imu_hz), ("fin", self.opts.fin_hz), ("sta", self.opts.sta_hz)):
             self._next[name] = max(self._next[name], int(math.ceil(self.t * rate - 1e-9)))

@@ -1,0 +1,106 @@
+"""Calibration over HTTP: fit a session (a background job, its progress on the stream), and
+the live refit's suggestions."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Path, Request
+from pydantic import Field
+
+from app.api.deps import ClientDep, TwinDep
+from app.api.errors import unprocessable
+from app.api.model import profile_error
+from app.api.schemas import COMMON, ProfileName, Strict, Text, responses
+from app.calibrate import Busy, parse_names, recording
+from app.profiles import ProfileError
+from app.session.store import Conflict, NotFound
+from model import FishParams, ParameterError
+from model.calibrate import DEFAULT_PARAMS, FitError, check_names
+
+router = APIRouter(prefix="/api", tags=["calibration"])
+
+
+class FitIn(Strict):
+    params: list[Annotated[Text, Field(max_length=80)]] = Field(
+        default_factory=lambda: list(DEFAULT_PARAMS), max_length=12,
+        description="dotted model parameters to fit (the IMU's biases are always estimated)")
+    start: ProfileName | None = Field(None, alias="from",
+                                      description="the variant or profile to start from (default: the session's own)")
+    holdout: float = Field(0.3, ge=0.0, le=0.9, description="the share at the end of every gait segment never fitted")
+    save: ProfileName | None = Field(None, description="keep the result as a profile of this name (needs control)")
+
+
+class AdoptIn(Strict):
+    name: ProfileName
+
+
+@router.post("/sessions/{session_id}/fit", status_code=202, responses=responses(*COMMON, 404, 409))
+async def start_fit(session_id: int, body: FitIn, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+    """Fit the model to a session: a background job (its progress and its report as ``fit``
+    messages on the stream), one at a time per session (409 while one runs). A session without
+    IMU samples or a gait, or a parameter that does not exist, is refused at once."""
+    if body.save is not None:
+        twin.control.check(client)
+    try:
+        check_names(FishParams(), body.params)
+    except ParameterError as exc:
+        index = next((i for i, n in enumerate(body.params) if exc.field.endswith(n.strip())), 0)
+        raise unprocessable(["params", index], f"{exc.field.removeprefix('FishParams.')}: {exc.allowed}") from None
+    store = request.app.state.store
+    try:
+        await asyncio.to_thread(recording, store, session_id)
+    except FitError as exc:
+        raise Conflict(str(exc)) from None
+    if body.start is not None and body.start not in ("paper", "extended"):
+        try:
+            await asyncio.to_thread(request.app.state.profiles.get, body.start)
+        except ProfileError as exc:
+            raise profile_error(exc, ["from"]) from None
+    try:
+        job = request.app.state.fits.start(session_id, parse_names(",".join(body.params)), body.start, body.holdout,
+                                           body.save)
+    except Busy as exc:
+        raise HTTPException(409, detail={"msg": str(exc)}) from None
+    return {"job": job.to_dict()}
+
+
+@router.get("/sessions/{session_id}/fit", responses=responses(*COMMON, 404))
+async def get_fit(session_id: int, request: Request) -> dict:
+    """The session's latest fit: running (with its progress), done (with its report), failed or cancelled."""
+    job = request.app.state.fits.latest.get(session_id)
+    if job is None:
+        raise NotFound(f"no fit of session {session_id} since the server started: POST one")
+    return {"job": job.to_dict()}
+
+
+@router.delete("/sessions/{session_id}/fit", responses=responses(*COMMON, 404))
+async def cancel_fit(session_id: int, request: Request) -> dict:
+    """Cancel the session's running fit (its worker process is ended)."""
+    if not request.app.state.fits.cancel(session_id):
+        raise NotFound(f"no fit of session {session_id} is running")
+    return {"cancelled": True}
+
+
+@router.get("/suggestions", responses=responses(*COMMON))
+async def suggestions(request: Request) -> dict:
+    """What the live refit offers now (the newest suggestion, if any)."""
+    live = request.app.state.live_fit
+    return {"suggestions": [m.to_dict() for m, _ in live.suggestions.values()], "refits": live.fits}
+
+
+@router.post("/suggestions/{suggestion_id}/adopt", responses=responses(*COMMON, 404, 409))
+async def adopt(suggestion_id: Annotated[str, Path(max_length=64)], body: AdoptIn, request: Request,
+                twin: TwinDep, client: ClientDep) -> dict:
+    """Keep a suggestion as a profile and predict with it from now on (needs control)."""
+    twin.control.check(client)
+    try:
+        prof = await asyncio.to_thread(request.app.state.live_fit.adopt, suggestion_id, body.name,
+                                       request.app.state.profiles)
+    except ProfileError as exc:
+        if exc.field == "suggestion_id":
+            raise NotFound(str(exc)) from None
+        raise profile_error(exc, ["name"]) from None
+    twin.set_params(prof.params, client, profile=prof.name)
+    return twin.model_info()

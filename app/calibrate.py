@@ -1,0 +1,335 @@
+"""Calibration of a recorded session: the store's samples and commands as the model's
+:class:`model.calibrate.Recording`, the fit, and its report. The CLI runs :func:`fit_session`
+in its own process; the server runs :func:`fit_job` in a worker process (``app.jobs``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import dataclasses
+import logging
+import math
+import secrets
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app import stream
+from app.profiles import Profile, ProfileError, Profiles
+from app.session import compare as cmp
+from app.session.store import Store
+from model import DEG, FishParams, Gait
+from model.calibrate import DEFAULT_PARAMS, FitError, FitResult, Recording, fit
+from model.replay import Schedule
+from model.simulate import State
+from model.stepper import Hold
+
+log = logging.getLogger("fintwin.calibrate")
+VARIANTS = ("paper", "extended")
+
+
+def recording(store: Store, session_id: int) -> Recording:
+    """A session as the fit sees it. FitError for a session without IMU samples or gait."""
+    info = store.get(session_id)
+    a = store.array(session_id, ("t_s", "ax", "ay", "gz", "p_u", "p_v", "p_r"))
+    if len(a) == 0:
+        raise FitError(f"session {session_id} has no IMU samples: nothing to fit")
+    t = a[:, 0]
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):                      # the robot rebooted: keep the longest run of its clock
+        edges = np.r_[0, back + 1, len(t)]
+        i = int(np.argmax(np.diff(edges)))
+        a = a[edges[i]:edges[i + 1]]
+        t = a[:, 0]
+    times, motions = [], []
+    for _, command, payload, t_eff in cmp.commands(store.events(session_id)):
+        if command == "GAIT" and payload:
+            motions.append(Gait.from_degrees(**payload))
+        elif command == "POSE" and payload:
+            motions.append(Hold(tuple(x * DEG for x in payload)))
+        elif command == "STOP":
+            motions.append(Hold.neutral())
+        else:
+            continue
+        times.append(float(t_eff))
+    order = np.argsort(times, kind="stable")
+    times = [times[i] for i in order]
+    motions = [motions[i] for i in order]
+    if not any(isinstance(m, Gait) for m in motions):
+        raise FitError(f"no gait ran in session {session_id} ({info['name']!r}): record one while a gait runs")
+    end = float(t[-1]) + 1e-6
+    segments = tuple((ts, times[i + 1] if i + 1 < len(times) else end) for i, (ts, m) in enumerate(zip(times, motions))
+                     if isinstance(m, Gait) and (times[i + 1] if i + 1 < len(times) else end) > max(ts, t[0]))
+    segments = tuple((max(s, float(t[0])), e) for s, e in segments)
+    swimming = bool(times) and times[0] < t[0] and isinstance(motions[0], Gait)
+    p0 = a[0, 4:7]
+    initial = State(*map(float, p0)) if swimming and np.all(np.isfinite(p0)) else State()
+    return Recording(t_s=np.ascontiguousarray(t), meas=np.ascontiguousarray(a[:, 1:4]),
+                     schedule=Schedule(tuple(times), tuple(motions)), segments=segments, initial=initial)
+
+
+def start_params(store: Store, session_id: int, start: str | None, profiles: Profiles) -> tuple[FishParams, str]:
+    """The model the fit starts from: a variant, a profile, or (None) the model that predicted the session."""
+    if start is None:
+        recorded = store.get(session_id)["model"]
+        try:
+            return FishParams.from_dict(recorded.get("params") or {}), recorded.get("profile") or \
+                recorded.get("variant") or "the session's model"
+        except Exception:               # an old or odd recording: its variant, as named
+            start = recorded.get("variant") if recorded.get("variant") in VARIANTS else "paper"
+    if start in VARIANTS:
+        return FishParams.variant(start), start
+    return profiles.get(start).params, start
+
+
+def parse_names(text: str | None) -> list[str]:
+    if not text:
+        return list(DEFAULT_PARAMS)
+    return [n.strip() for n in text.split(",") if n.strip()]
+
+
+def fit_session(data_dir: Path, session_id: int, names: list[str] | None = None, start: str | None = None,
+                holdout: float = 0.3, save: str | None = None, progress=None) -> dict[str, Any]:
+    """Fit a stored session; its report (``fintwin sessions fit --json``), with the fitted
+    parameters as ``params``; ``save`` keeps them as a profile."""
+    store = Store.open(data_dir)
+    profiles = Profiles(data_dir)
+    if save is not None:
+        from app.profiles import check_name
+
+        check_name(save)
+        if save in profiles.names():
+            raise ProfileError("name", f"a profile {save!r} exists: delete it first, or choose another name")
+    rec = recording(store, session_id)
+    params0, from_name = start_params(store, session_id, start, profiles)
+    result = fit(rec, params0, names or list(DEFAULT_PARAMS), holdout, progress=progress)
+    report = report_of(result, session_id, from_name, holdout)
+    info = store.get(session_id)
+    if save is not None:
+        profiles.save(Profile(save, result.params, time.time(),
+                              {"session_id": session_id, "session_name": info["name"], "link_url": info["link_url"],
+                               "from": from_name}, report))
+        report["profile"] = save
+    return report
+
+
+def report_of(result: FitResult, session_id: int, from_name: str, holdout: float) -> dict[str, Any]:
+    out = result.report()
+    out.update({"session_id": session_id, "from": from_name, "holdout": holdout, "profile": None,
+                "params": _params(result.params)})
+    return out
+
+
+def _params(params: FishParams) -> dict[str, Any]:
+    from model.params import to_dict
+
+    return to_dict(params)
+
+
+def fit_job(data_dir: str, session_id: int, names: list[str] | None, start: str | None, holdout: float,
+            save: str | None, progress=None) -> dict[str, Any]:
+    """The server's fit, in a worker process."""
+    return fit_session(Path(data_dir), session_id, names, start, holdout, save, progress)
+
+
+def improvement(before: float | None, after: float | None) -> float | None:
+    if before is None or after is None or before <= 0 or not math.isfinite(before):
+        return None
+    return 1.0 - after / before
+
+
+# --- the server's side: fit jobs, and the live refit -----------------------------------------------
+class Busy(Exception):
+    """A fit of this session is running already."""
+
+
+class FitJobs:
+    """One fit at a time per session, in a worker process; each job's state on the stream."""
+
+    def __init__(self, hub, jobs, data_dir: Path) -> None:
+        self.hub = hub
+        self.jobs = jobs
+        self.data_dir = Path(data_dir)
+        self.latest: dict[int, Any] = {}          # session id -> its last job's message
+        self._tasks: dict[int, asyncio.Task] = {}
+
+    def running(self, session_id: int) -> bool:
+        task = self._tasks.get(session_id)
+        return task is not None and not task.done()
+
+    def start(self, session_id: int, names: list[str], start: str | None, holdout: float,
+              save: str | None) -> Any:
+        if self.running(session_id):
+            raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
+        job_id = f"fit-{session_id}-{secrets.token_hex(3)}"
+        msg = stream.Fit(job_id=job_id, session_id=session_id, state="running", started_wall=round(time.time(), 3))
+        self._publish(msg)
+        self._tasks[session_id] = asyncio.create_task(self._run(msg, names, start, holdout, save), name=job_id)
+        return msg
+
+    async def _run(self, msg, names, start, holdout, save) -> None:
+        def progress(info: dict[str, Any]) -> None:
+            self._publish(dataclasses.replace(msg, progress=info))
+
+        try:
+            report = await self.jobs.run("app.calibrate:fit_job", str(self.data_dir), msg.session_id, names, start,
+                                         holdout, save, timeout_s=600.0, on_progress=progress)
+        except asyncio.CancelledError:
+            self._publish(dataclasses.replace(msg, state="cancelled", error="cancelled"))
+            raise
+        except Exception as exc:          # the job's own error (FitError...), a timeout, no worker
+            self._publish(dataclasses.replace(msg, state="failed", error=str(exc)))
+            return
+        self._publish(dataclasses.replace(msg, state="done", report=report))
+
+    def cancel(self, session_id: int) -> bool:
+        task = self._tasks.get(session_id)
+        if task is None or task.done():
+            return False
+        task.cancel()
+        return True
+
+    def _publish(self, msg) -> None:
+        self.latest[msg.session_id] = msg
+        self.hub.publish(msg)
+
+    def close(self) -> None:
+        for task in self._tasks.values():
+            task.cancel()
+
+
+def fit_live(t_s: np.ndarray, meas: np.ndarray, times: list[float], motions: list, segments: list,
+             initial: tuple[float, float, float], params: dict[str, Any], names: list[str], progress=None) -> dict:
+    """The live refit, in a worker process on one core: the last minute of the stream."""
+    try:
+        import numba
+
+        numba.set_num_threads(1)           # leave the other core to the server
+    except (ImportError, ValueError):
+        pass
+    rec = Recording(t_s=t_s, meas=meas, schedule=Schedule(tuple(times), tuple(motions)),
+                    segments=tuple(segments), initial=State(*initial))
+    result = fit(rec, FishParams.from_dict(params), names, holdout=0.3, progress=progress, max_evaluations=30)
+    out = result.report()
+    out["params"] = _params(result.params)
+    return out
+
+
+class LiveCalibration:
+    """While the robot swims, refit the last minute in the background (at most every
+    ``every_s``), and offer the result when it would track the robot clearly better."""
+
+    WINDOW_S = 60.0
+    MIN_S = 20.0
+
+    def __init__(self, twin, hub, jobs, every_s: float = 10.0, names: list[str] | None = None,
+                 min_improvement: float = 0.1) -> None:
+        self.twin = twin
+        self.hub = hub
+        self.jobs = jobs
+        self.every_s = every_s
+        self.names = names or list(DEFAULT_PARAMS)
+        self.min_improvement = min_improvement
+        self.samples: collections.deque = collections.deque()   # (t, ax, ay, gz, u, v, r)
+        self.commands: list[tuple[float, Any]] = []
+        self.suggestions: dict[str, tuple[stream.Suggestion, dict[str, Any]]] = {}
+        self.fits = 0
+        self._task: asyncio.Task | None = None
+        self._loop_task: asyncio.Task | None = None
+        twin.sample_sinks.append(self.on_sample)
+        twin.command_sinks.append(self.on_command)
+
+    def on_sample(self, imu, pred) -> None:
+        s = self.samples
+        if s and imu.t_s < s[-1][0]:
+            s.clear()                             # a reboot: the clock went back
+            self.commands.clear()
+        if pred is None:
+            return
+        s.append((imu.t_s, imu.ax, imu.ay, imu.gz, pred.u_m_s, pred.v_m_s, pred.r_rad_s))
+        while s and s[0][0] < imu.t_s - self.WINDOW_S:
+            s.popleft()
+
+    def on_command(self, name: str, payload: Any, t_effective_s: float) -> None:
+        if name == "GAIT" and payload:
+            motion: Any = Gait.from_degrees(**payload)
+        elif name == "POSE" and payload:
+            motion = Hold(tuple(x * DEG for x in payload))
+        else:
+            motion = Hold.neutral()
+        self.commands.append((t_effective_s, motion))
+
+    def start(self) -> None:
+        self._loop_task = asyncio.create_task(self._loop(), name="live-calibration")
+
+    def stop(self) -> None:
+        for t in (self._loop_task, self._task):
+            if t is not None:
+                t.cancel()
+
+    async def _loop(self) -> None:
+        while True:
+            await asyncio.sleep(self.every_s)
+            if self._task is None or self._task.done():
+                job = self.prepare()
+                if job is not None:
+                    self._task = asyncio.create_task(self._refit(*job))
+
+    def prepare(self) -> tuple | None:
+        """The refit's input, or None when the last minute has too little of a gait."""
+        s = self.samples
+        if len(s) < 50 or s[-1][0] - s[0][0] < self.MIN_S or not isinstance(self.twin.gait, Gait):
+            return None
+        a = np.array(s, dtype=np.float64)
+        t0, t1 = a[0, 0], a[-1, 0]
+        before = [c for c in self.commands if c[0] <= t0]
+        cmds = before[-1:] + [c for c in self.commands if c[0] > t0]
+        self.commands = cmds                      # older ones are no use any more
+        times, motions = [c[0] for c in cmds], [c[1] for c in cmds]
+        segments = [(max(t, t0), times[i + 1] if i + 1 < len(times) else t1 + 1e-6)
+                    for i, (t, m) in enumerate(cmds) if isinstance(m, Gait)]
+        segments = [(a_, b_) for a_, b_ in segments if b_ > a_]
+        if not segments:
+            return None
+        return (a[:, 0].copy(), a[:, 1:4].copy(), times, motions, segments, tuple(a[0, 4:7]),
+                _params(self.twin.params))
+
+    async def _refit(self, t_s, meas, times, motions, segments, initial, params) -> None:
+        based_on = self.twin.profile or self.twin.params.variant_name
+        try:
+            report = await self.jobs.run("app.calibrate:fit_live", t_s, meas, times, motions, segments, initial,
+                                         params, self.names, timeout_s=120.0)
+        except Exception as exc:                  # a failed refit only means no suggestion this time
+            log.info("the live refit did not finish: %s", exc)
+            return
+        self.fits += 1
+        gain = improvement(report["before"]["holdout"]["accel_x"], report["after"]["holdout"]["accel_x"])
+        if gain is None or gain < self.min_improvement:
+            return
+        fitted = {k: v for k, v in report["fitted"].items() if k in self.names and v["ci95"][0] is not None}
+        if not fitted:
+            return
+        text = ", ".join(f"{k.split('.')[-1].replace('_', ' ')} {v['value']:.3g} +- "
+                         f"{(v['ci95'][1] - v['ci95'][0]) / 2:.2g}" for k, v in fitted.items())
+        sid = f"sug-{secrets.token_hex(4)}"
+        msg = stream.Suggestion(suggestion_id=sid, text=f"{text} would cut the RMSE by {100 * gain:.0f}%",
+                                values={k: v["value"] for k, v in fitted.items()},
+                                ci95={k: v["ci95"] for k, v in fitted.items()}, improvement=round(gain, 4),
+                                window_s=round(float(t_s[-1] - t_s[0]), 2), based_on=based_on)
+        self.suggestions = {sid: (msg, report)}   # only the newest is on offer
+        self.hub.publish(msg)
+
+    def adopt(self, suggestion_id: str, name: str, profiles: Profiles) -> Profile:
+        """Keep a suggestion as a profile (the caller switches the prediction to it)."""
+        if suggestion_id not in self.suggestions:
+            raise ProfileError("suggestion_id", f"no suggestion {suggestion_id!r} is on offer (a newer one replaced "
+                                                "it, or the server restarted)")
+        msg, report = self.suggestions[suggestion_id]
+        prof = Profile(name, FishParams.from_dict(report["params"]), time.time(),
+                       {"live": True, "window_s": msg.window_s, "from": msg.based_on},
+                       {k: v for k, v in report.items() if k != "params"})
+        profiles.save(prof)
+        return prof
