@@ -44,7 +44,8 @@ def recording(store: Store, session_id: int) -> Recording:
         i = int(np.argmax(np.diff(edges)))
         a = a[edges[i]:edges[i + 1]]
         t = a[:, 0]
-    times, motions = [], []
+    times: list[float] = []
+    motions: list[Gait | Hold] = []
     for _, command, payload, t_eff in cmp.commands(store.events(session_id)):
         if command == "GAIT" and payload:
             motions.append(Gait.from_degrees(**payload))
@@ -61,9 +62,9 @@ def recording(store: Store, session_id: int) -> Recording:
     if not any(isinstance(m, Gait) for m in motions):
         raise FitError(f"no gait ran in session {session_id} ({info['name']!r}): record one while a gait runs")
     end = float(t[-1]) + 1e-6
-    segments = tuple((ts, times[i + 1] if i + 1 < len(times) else end) for i, (ts, m) in enumerate(zip(times, motions))
-                     if isinstance(m, Gait) and (times[i + 1] if i + 1 < len(times) else end) > max(ts, t[0]))
-    segments = tuple((max(s, float(t[0])), e) for s, e in segments)
+    ends = [*times[1:], end]
+    segments = tuple((max(ts, float(t[0])), te) for ts, te, m in zip(times, ends, motions, strict=True)
+                     if isinstance(m, Gait) and te > max(ts, t[0]))
     swimming = bool(times) and times[0] < t[0] and isinstance(motions[0], Gait)
     p0 = a[0, 4:7]
     initial = State(*map(float, p0)) if swimming and np.all(np.isfinite(p0)) else State()

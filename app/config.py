@@ -17,7 +17,7 @@ from pydantic import AliasChoices, BeforeValidator, Field, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1", "[::1]"})
-WILDCARD_HOSTS = frozenset({"0.0.0.0", "::", "[::]", ""})
+WILDCARD_HOSTS = frozenset({"0.0.0.0", "::", "[::]", ""})    # noqa: S104 - names to recognise, not to bind
 
 
 def default_data_dir() -> Path:

@@ -14,6 +14,7 @@ arguments and a ``progress`` callable; it returns a picklable result.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import importlib
 import importlib.util
 import logging
@@ -64,10 +65,8 @@ def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
         result = fn(*args, progress=progress, **kwargs)
         conn.send(("ok", result))
     except BaseException as exc:            # report every failure; the parent decides
-        try:
+        with contextlib.suppress(Exception):     # the parent went away: nobody to tell
             conn.send(("error", (type(exc).__name__, str(exc), getattr(exc, "status", None))))
-        except Exception:
-            pass
     finally:
         conn.close()
 
@@ -112,7 +111,7 @@ class Jobs:
                    on_progress: Callable[[Any], None] | None) -> Any:
         loop = asyncio.get_running_loop()
         parent, child = self._ctx.Pipe(duplex=False)
-        proc = self._ctx.Process(target=_child, args=(child, target, args, kwargs), daemon=True,
+        proc = self._ctx.Process(target=_child, args=(child, target, args, kwargs), daemon=True,  # type: ignore[attr-defined]
                                  name=f"fintwin-job-{target}")
         proc.start()
         child.close()

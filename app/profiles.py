@@ -91,7 +91,7 @@ def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profil
         raise ProfileError(unknown[0], "is not a field of a profile")
     prof_name = check_name(name if name is not None else data.get("name"))
     try:
-        params = FishParams.from_dict(data.get("params"))
+        params = FishParams.from_dict(data.get("params"))  # type: ignore[arg-type]
     except ParameterError as exc:
         where = exc.field.removeprefix("FishParams").lstrip(".")
         raise ProfileError(f"params.{where}" if where else "params", f"{exc.allowed}"

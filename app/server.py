@@ -18,9 +18,9 @@ from fastapi.staticfiles import StaticFiles
 
 from app import __version__, stream
 from app.api import calibration, dashboard, errors, live, model, replay, robot, sessions
-from app.calibrate import FitJobs, LiveCalibration
 from app.api.schemas import responses
 from app.api.security import Security
+from app.calibrate import FitJobs, LiveCalibration
 from app.config import Settings
 from app.hub import Hub
 from app.jobs import Jobs

@@ -21,14 +21,14 @@ import types
 import typing
 from dataclasses import MISSING, dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, TypeVar, dataclass_transform
 
 STREAM_VERSION = 2
 Source = Literal["live", "replay"]
 Vec3 = tuple[float, float, float]
 
 
-def doc(text: str, unit: str = "", default: Any = MISSING) -> Any:
+def doc(text: str, unit: str = "", *, default: Any = MISSING) -> Any:
     """A field with its meaning and unit (for the schema, the typedefs and docs/api.md)."""
     meta = {"doc": text, "unit": unit}
     if default is MISSING:
@@ -43,6 +43,7 @@ class Wire:
 
     TYPE: ClassVar[str | None] = None        # the ``type`` of a top-level message
     KIND: ClassVar[str] = "telemetry"        # how the hub queues it: telemetry, event or state
+    EVENT_KIND: ClassVar[str | None] = None  # an event's ``kind``
 
     def to_dict(self) -> dict[str, Any]:     # replaced by _builder
         raise NotImplementedError
@@ -51,7 +52,7 @@ class Wire:
         return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False)
 
 
-def _builder(cls: type) -> None:
+def _builder(cls: type[Wire]) -> None:
     """Generate ``cls.to_dict``: a literal dict of the fields (parts built recursively)."""
     hints = typing.get_type_hints(cls)
     parts = []
@@ -59,7 +60,7 @@ def _builder(cls: type) -> None:
         parts.append(f"'type': {cls.TYPE!r}")
     if getattr(cls, "EVENT_KIND", None):
         parts.append(f"'kind': {cls.EVENT_KIND!r}")
-    for f in dataclasses.fields(cls):
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
         expr = f"self.{f.name}"
         if _is_wire(hints[f.name]):
             expr = f"(None if self.{f.name} is None else self.{f.name}.to_dict())"
@@ -67,7 +68,7 @@ def _builder(cls: type) -> None:
     src = "def to_dict(self):\n    return {" + ", ".join(parts) + "}\n"
     scope: dict[str, Any] = {}
     exec(src, scope)      # noqa: S102 - generated from this module's own field names
-    cls.to_dict = scope["to_dict"]      # type: ignore[attr-defined]
+    cls.to_dict = scope["to_dict"]      # type: ignore[method-assign]
 
 
 def _is_wire(hint: Any) -> bool:
@@ -75,15 +76,19 @@ def _is_wire(hint: Any) -> bool:
     return any(isinstance(a, type) and issubclass(a, Wire) for a in args)
 
 
-def wire(cls: type) -> type:
+W = TypeVar("W", bound="type[Wire]")
+
+
+@dataclass_transform(frozen_default=True, kw_only_default=True, field_specifiers=(field, doc))
+def wire(cls: W) -> W:
     """Make a frozen, slotted dataclass with a generated builder; register it."""
-    cls = dataclass(frozen=True, slots=True, kw_only=True)(cls)
-    _builder(cls)
-    REGISTRY.append(cls)
-    return cls
+    made: W = dataclass(frozen=True, slots=True, kw_only=True)(cls)  # type: ignore[assignment]
+    _builder(made)
+    REGISTRY.append(made)
+    return made
 
 
-REGISTRY: list[type] = []
+REGISTRY: list[type[Wire]] = []
 
 
 # --- parts ---------------------------------------------------------------------------------
@@ -114,7 +119,7 @@ class Pred(Wire):
     fins_deg: list[float] = doc("the model's six joint angles L1 L2 L3 R1 R2 R3", "deg")
     fin_force_N: list[list[float]] = doc("each fin's horizontal force [[Fx, Fy] left, [Fx, Fy] right], body axes",
                                          "N")
-    power_W: float = doc("hydrodynamic power the fins put into the water", "W", 0.0)
+    power_W: float = doc("hydrodynamic power the fins put into the water", "W", default=0.0)
 
 
 @wire
@@ -139,11 +144,11 @@ class ModelState(Wire):
 @wire
 class GaitState(Wire):
     robot_state: str | None = doc("IDLE, RUN, POSE or FAILSAFE, as the robot reports", default=None)
-    battery_v: float | None = doc("battery voltage (null: unknown)", "V", None)
+    battery_v: float | None = doc("battery voltage (null: unknown)", "V", default=None)
     faults: list[str] = doc("sensor faults the robot reports", default=[])
     acked: dict[str, float] | None = doc("the last gait the robot acked (degrees where the name says _deg)",
                                          default=None)
-    t_effective_s: float | None = doc("robot time the last acked command took effect", "s", None)
+    t_effective_s: float | None = doc("robot time the last acked command took effect", "s", default=None)
     seq: int | None = doc("sequence number of the last acked command", default=None)
     phase: float | None = doc("the gait phase the robot last reported (null: no gait runs)", default=None)
     prediction: bool = doc("the model knows what the fins do (false: send a gait)", default=True)
@@ -190,7 +195,7 @@ class Sample(Wire):
     phase: float | None = doc("gait phase the robot reported (cycle fraction; null: no gait runs)")
     meas: Meas = doc("the measurement")
     pred: Pred | None = doc("the prediction (null: the model cannot know what the fins do)")
-    session_s: float | None = doc("session time on replayed samples; null live", "s", None)
+    session_s: float | None = doc("session time on replayed samples; null live", "s", default=None)
 
 
 @wire
@@ -203,7 +208,7 @@ class Fins(Wire):
     cycle: int = doc("fin-beat cycles since the gait began")
     left_deg: list[float] = doc("left fin's joint angles theta1 theta2 theta3", "deg")
     right_deg: list[float] = doc("right fin's joint angles theta1 theta2 theta3", "deg")
-    session_s: float | None = doc("session time on replayed messages; null live", "s", None)
+    session_s: float | None = doc("session time on replayed messages; null live", "s", default=None)
 
 
 @wire
@@ -250,9 +255,9 @@ class Replay(Wire):
     state: Literal["playing", "paused", "ended", "stopped"] = doc("what the replay does now")
     session_id: int | None = doc("the session replayed (null once stopped)")
     name: str = doc("its name", default="")
-    position_s: float = doc("session time shown now", "s", 0.0)
-    first_s: float = doc("session time of the first sample", "s", 0.0)
-    last_s: float = doc("session time of the last sample", "s", 0.0)
+    position_s: float = doc("session time shown now", "s", default=0.0)
+    first_s: float = doc("session time of the first sample", "s", default=0.0)
+    last_s: float = doc("session time of the last sample", "s", default=0.0)
     speed: float = doc("playback speed, 0.1-20", default=1.0)
     gap: bool = doc("the view jumped (a seek or a new replay): charts and trail break here", default=False)
 
@@ -302,20 +307,20 @@ class Event(Wire):
 
     TYPE = "event"
     KIND = "event"
-    EVENT_KIND: ClassVar[str] = ""
     source: Source = doc("live or replay")
     wall_s: float = doc("when (Unix time)", "s")
-    session_s: float | None = doc("session time, in a recorded session's export; null live", "s", None)
+    session_s: float | None = doc("session time, in a recorded session's export; null live", "s", default=None)
 
 
-def event(cls: type) -> type:
+@dataclass_transform(frozen_default=True, kw_only_default=True, field_specifiers=(field, doc))
+def event(cls: W) -> W:
     """An event kind: a subclass of Event with its own fields (after ``source`` and ``wall_s``)."""
-    cls = wire(cls)
-    EVENT_KINDS[cls.EVENT_KIND] = cls
-    return cls
+    made = wire(cls)
+    EVENT_KINDS[str(made.EVENT_KIND)] = made      # type: ignore[assignment]
+    return made
 
 
-EVENT_KINDS: dict[str, type] = {}
+EVENT_KINDS: dict[str, type[Event]] = {}
 
 
 @event
@@ -324,7 +329,7 @@ class CommandEvent(Event):
     command: str = doc("GAIT, POSE or STOP")
     client: str | None = doc("who sent it (null: a script without a client id)")
     gait: dict[str, float] | None = doc("the gait sent (degrees where the name says _deg)", default=None)
-    joint_angles_deg: list[float] | None = doc("the pose sent", "deg", None)
+    joint_angles_deg: list[float] | None = doc("the pose sent", "deg", default=None)
 
 
 @event
@@ -333,9 +338,9 @@ class AckEvent(Event):
     command: str = doc("GAIT, POSE or STOP")
     seq: int = doc("its sequence number")
     t_effective_s: float = doc("robot time it takes effect (a gait: the next cycle boundary)", "s")
-    rtt_ms: float | None = doc("round trip of the command", "ms", None)
+    rtt_ms: float | None = doc("round trip of the command", "ms", default=None)
     gait: dict[str, float] | None = doc("the gait acked", default=None)
-    joint_angles_deg: list[float] | None = doc("the pose acked", "deg", None)
+    joint_angles_deg: list[float] | None = doc("the pose acked", "deg", default=None)
     client: str | None = doc("who sent it", default=None)
 
 
@@ -389,7 +394,7 @@ class SessionEvent(Event):
     session_id: int = doc("the session")
     name: str | None = doc("its name", default=None)
     gait: dict[str, float] | None = doc("the gait running when it started", default=None)
-    t_effective_s: float | None = doc("robot time that gait took effect", "s", None)
+    t_effective_s: float | None = doc("robot time that gait took effect", "s", default=None)
     detail: str = doc("why (a cut recording: the storage error)", default="")
 
 
@@ -455,14 +460,14 @@ def _schema_of(hint: Any, defs: dict[str, Any]) -> dict[str, Any]:
     raise TypeError(f"no schema for {hint!r}")
 
 
-def _object_schema(cls: type, defs: dict[str, Any]) -> dict[str, Any]:
+def _object_schema(cls: type[Wire], defs: dict[str, Any]) -> dict[str, Any]:
     hints = typing.get_type_hints(cls)
     props: dict[str, Any] = {}
     if cls.TYPE:
         props["type"] = {"const": cls.TYPE}
     if getattr(cls, "EVENT_KIND", None):
         props["kind"] = {"const": cls.EVENT_KIND}
-    for f in dataclasses.fields(cls):
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
         s = _schema_of(hints[f.name], defs)
         text = f.metadata.get("doc", "")
         if f.metadata.get("unit"):
@@ -475,7 +480,7 @@ def _object_schema(cls: type, defs: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def message_schema(cls: type) -> dict[str, Any]:
+def message_schema(cls: type[Wire]) -> dict[str, Any]:
     """The JSON Schema (2020-12) of one message, self-contained (its parts in ``$defs``)."""
     defs: dict[str, Any] = {}
     top = _object_schema(cls, defs)
@@ -530,7 +535,7 @@ def jsdoc() -> str:
             lines.append(f" * @property {{{json.dumps(cls.TYPE)}}} type")
         if getattr(cls, "EVENT_KIND", None):
             lines.append(f" * @property {{{json.dumps(cls.EVENT_KIND)}}} kind")
-        for f in dataclasses.fields(cls):
+        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
             unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
             lines.append(f" * @property {{{_js_type(hints[f.name])}}} {f.name} - {f.metadata.get('doc', '')}{unit}")
         lines.append(" */")

@@ -19,6 +19,7 @@ callbacks hand over to the event loop, which owns every bit of state here.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 import re
@@ -190,10 +191,8 @@ class FishNodes:
 
     def remove(self) -> None:
         for h in reversed(self.handles):
-            try:
+            with contextlib.suppress(Exception):    # the client went away first
                 h.remove()
-            except Exception:          # the client went away first
-                pass
 
 
 class Scene3D:
@@ -346,10 +345,9 @@ class Scene3D:
                 track = self._replays.get(st["view"]) if st else None
                 if track is not None:
                     nodes.show(track)
-            for cid, st in self._clients.items():
+            for st in self._clients.values():
                 if st["follow"]:
-                    track = self._replays.get(st["view"]) if st["view"] in self._replays else self.live
-                    self._follow(st, track)
+                    self._follow(st, self._replays.get(st["view"], self.live))
         self.frames += 1
 
     def _follow(self, st: dict[str, Any], track: Track) -> None:
@@ -363,9 +361,6 @@ class Scene3D:
         if abs(dx) < 1e-5 and abs(dy) < 1e-5:
             return
         cam = st["client"].camera
-        try:
-            with st["client"].atomic():
-                cam.position = tuple(np.asarray(cam.position) + (dx, dy, 0.0))
-                cam.look_at = tuple(np.asarray(cam.look_at) + (dx, dy, 0.0))
-        except Exception:          # the client is going away
-            pass
+        with contextlib.suppress(Exception), st["client"].atomic():    # the client may be going away
+            cam.position = tuple(np.asarray(cam.position) + (dx, dy, 0.0))
+            cam.look_at = tuple(np.asarray(cam.look_at) + (dx, dy, 0.0))

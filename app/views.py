@@ -86,7 +86,7 @@ class Views:
         """This viewer's player (made on first use, fed to its queue and its 3D view)."""
         view = self.get(client_id)
         if view.player is None:
-            sinks = [view.deliver]
+            sinks: list[Callable[[stream.Wire], None]] = [view.deliver]
             if self.scene is not None:
                 sinks.append(self.scene.view_sink(view.id))
             view.player = Player(self.store, sinks)

@@ -20,8 +20,10 @@ import tty
 from app.link.codec import Decoder, encode
 from app.link.link import Link
 from app.link.messages import Fin, Imu, Status
-from bench.common import IMU_WRITER, best_of, report
+from app.testing import IMU_WRITER
+from bench.common import best_of, report
 from model import Gait
+
 
 def cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)

@@ -23,12 +23,12 @@ def fin_force(p: FishParams, sigma: float, gamma: float, gamma_dot: float, beta:
     ch = (math.cos(beta) * ep[0], math.cos(beta) * ep[1], -math.sin(beta))
     px, py = p.fin.pivot_x_m, sigma * p.fin.pivot_lateral_m
     X = Y = N = 0.0
-    for s_bar, ds in zip(nodes, weights):
+    for s_bar, ds in zip(nodes, weights, strict=True):
         rx, ry = px + s_bar * es[0], py + s_bar * es[1]
         w = (u - r * ry + s_bar * gamma_dot * ep[0], v + r * rx + s_bar * gamma_dot * ep[1], 0.0)
-        vn = sum(a * b for a, b in zip(w, n))
-        vs = sum(a * b for a, b in zip(w, es))
-        vc = sum(a * b for a, b in zip(w, ch))
+        vn = sum(a * b for a, b in zip(w, n, strict=True))
+        vs = sum(a * b for a, b in zip(w, es, strict=True))
+        vc = sum(a * b for a, b in zip(w, ch, strict=True))
         alpha = math.atan2(abs(vn), math.hypot(vs, vc))
         cn = 2.5 * math.sin(alpha) if alpha <= math.pi / 4 else 1.1
         q = 0.5 * rho * c * ds

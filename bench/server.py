@@ -19,10 +19,10 @@ import time
 import tty
 from pathlib import Path
 
-from bench.common import IMU_WRITER, report
+from app.testing import IMU_WRITER, Serve, launch
+from bench.common import report
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
 
 CLIENTS = r"""
 import asyncio, json, re, sys, time, websockets
@@ -51,8 +51,6 @@ def percentile(xs: list[float], p: float) -> float:
 
 
 def latency_run(rate: float, clients: int, seconds: float = 10.0) -> dict[str, float]:
-    from helpers import Serve
-
     master, slave = os.openpty()
     tty.setraw(master)
     tty.setraw(slave)
@@ -87,8 +85,6 @@ def proc_cpu_s(pid: int) -> float:
 
 
 def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
-    from browser import launch
-    from helpers import Serve
     from playwright.sync_api import sync_playwright
 
     tmp = Path(tempfile.mkdtemp())

@@ -12,21 +12,22 @@ from __future__ import annotations
 
 import asyncio
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+from app.session.schema import PRED_KEYS
+from app.testing import synthetic_sample
 from bench.common import report
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
 async def recording_rate(rate_hz: float = 25_000, seconds: float = 8.0) -> dict[str, float]:
-    from app.hub import Hub, Message
+    import dataclasses
+    import math
+
+    from app.hub import Hub
     from app.session.recorder import Recorder
     from app.session.store import Store
-    from sessions_fixture import sample
 
     store = Store.open(Path(tempfile.mkdtemp()))
     hub = Hub()
@@ -43,15 +44,13 @@ async def recording_rate(rate_hz: float = 25_000, seconds: float = 8.0) -> dict[
             lags.append(loop.time() - t - 0.001)
 
     task = asyncio.create_task(probe())
-    template = [sample(k / 100.0) for k in range(100)]
+    template = [synthetic_sample(k / 100.0, math.sin(k / 16), 0.8 * math.sin(k / 16)) for k in range(100)]
     per_tick = int(rate_hz / 100)
     t0 = time.monotonic()
     n = 0
     while time.monotonic() - t0 < seconds:
         for _ in range(per_tick):
-            d = dict(template[n % 100])
-            d["t_s"] = 100.0 + n / rate_hz
-            hub.publish(Message(d))
+            hub.publish(dataclasses.replace(template[n % 100], t_s=100.0 + n / rate_hz))
             n += 1
         await asyncio.sleep(max(0.0, t0 + n / rate_hz - time.monotonic()))
     published_s = time.monotonic() - t0
@@ -70,9 +69,10 @@ async def recording_rate(rate_hz: float = 25_000, seconds: float = 8.0) -> dict[
 
 
 def one_hour() -> dict[str, float]:
+    import math
+
     from app.session.export import csv_chunks
     from app.session.store import Store, pack_extra
-    from sessions_fixture import sample
 
     d = Path(tempfile.mkdtemp())
     store = Store.open(d)
@@ -82,12 +82,11 @@ def one_hour() -> dict[str, float]:
     with store.connect() as db:
         rows = []
         for k in range(n):
-            s = sample(k / 100.0)
-            m, p = s["meas"], s["pred"]
-            rows.append((sid, k + 1, s["t_s"], k / 100.0, s["phase"], *m["accel_m_s2"], *m["gyro_rad_s"],
-                         *p["accel_m_s2"], *p["gyro_rad_s"], p["thrust_N"], p["speed_m_s"], p["u_m_s"], p["v_m_s"],
-                         p["r_rad_s"], p["x_m"], p["y_m"], p["heading_rad"], p["phase"], p["quasi_static_accel_m_s2"],
-                         pack_extra(p)))
+            s = synthetic_sample(k / 100.0, math.sin(k / 16), 0.8 * math.sin(k / 16))
+            m, p = s.meas, s.pred
+            rows.append((sid, k + 1, s.t_s, k / 100.0, s.phase, *m.accel_m_s2, *m.gyro_rad_s,
+                         *p.accel_m_s2, *p.gyro_rad_s, *(getattr(p, key) for key in PRED_KEYS),
+                         pack_extra(p.fins_deg, p.fin_force_N)))
             if len(rows) == 20_000:
                 store.write(db, rows, [], [])
                 rows = []

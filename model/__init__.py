@@ -5,7 +5,16 @@ No I/O, no threads, no clocks. Values are frozen dataclasses in SI units.
 
 from model.errors import ParameterError
 from model.params import (
-    DEG, Body, FishParams, Fin, Fluid, Gait, Numerics, Options, Servo, Servos,
+    DEG,
+    Body,
+    Fin,
+    FishParams,
+    Fluid,
+    Gait,
+    Numerics,
+    Options,
+    Servo,
+    Servos,
 )
 from model.simulate import Batch, State, Summary, Trajectory, simulate, simulate_batch
 

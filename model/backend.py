@@ -56,19 +56,14 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
         def any_pending(flag):  # pragma: no cover - compiled
             return flag
 
-        module.kernel = numba.njit(cache=True)
-        module.kernel_inline = numba.njit(cache=True, inline="always")
-        module.kernel_parallel = numba.njit(cache=True, parallel=True)
-        module.prange = numba.prange
-        module.select = select
-        module.any_pending = any_pending
+        injected = {"kernel": numba.njit(cache=True), "kernel_inline": numba.njit(cache=True, inline="always"),
+                    "kernel_parallel": numba.njit(cache=True, parallel=True), "prange": numba.prange,
+                    "select": select, "any_pending": any_pending}
     elif backend == "numpy":
-        module.kernel = lambda f: f
-        module.select = np.where
-        module.any_pending = np.any
+        injected = {"kernel": lambda f: f, "select": np.where, "any_pending": np.any}
     else:
         raise ValueError(f"unknown backend {backend!r}: use 'numba' or 'numpy'")
-    module.BACKEND = backend
+    vars(module).update(injected, BACKEND=backend)
     sys.modules[name] = module  # numba's cache finds compiled functions by module name
     spec.loader.exec_module(module)
     return module

@@ -83,7 +83,8 @@ class FitResult:
         names = (*self.names, *BIASES)
         values = np.concatenate([self.values, self.biases])
         cis = np.concatenate([self.ci95, self.biases_ci95])
-        fitted = {n: {"value": _num(v), "ci95": [_num(lo), _num(hi)]} for n, v, (lo, hi) in zip(names, values, cis)}
+        fitted = {n: {"value": _num(v), "ci95": [_num(lo), _num(hi)]}
+                  for n, v, (lo, hi) in zip(names, values, cis, strict=True)}
         corr = {a: {b: _num(self.correlation[i, j]) for j, b in enumerate(names) if j != i}
                 for i, a in enumerate(names)}
         return {"fitted": fitted, "before": self.before, "after": self.after, "correlation": corr,
@@ -111,9 +112,9 @@ def check_names(params: FishParams, names: Sequence[str]) -> list[str]:
     return out
 
 
-def with_values(params: FishParams, names: Sequence[str], values: Sequence[float]) -> FishParams:
+def with_values(params: FishParams, names: Sequence[str], values: Sequence[float] | np.ndarray) -> FishParams:
     overrides: dict[str, dict[str, Any]] = {}
-    for name, v in zip(names, values):
+    for name, v in zip(names, values, strict=True):
         section, key = name.split(".", 1)
         overrides.setdefault(section, {})[key] = float(v)
     return params.with_overrides(overrides)
@@ -164,7 +165,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
     x0 = np.array([float(start.value(n)) for n in names])
     lo, hi = _bounds(names, x0)
     x0 = np.clip(x0, lo, hi)
-    steps = np.array([STEP.get(n, 1e-3 * max(abs(v), 1e-2)) for n, v in zip(names, x0)])
+    steps = np.array([STEP.get(n, 1e-3 * max(abs(v), 1e-2)) for n, v in zip(names, x0, strict=True)])
     k = len(names)
     cache: dict[bytes, np.ndarray] = {}
     evaluations = 0
@@ -174,7 +175,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
         todo = [x for x in xs if x.tobytes() not in cache]
         if todo:
             out = predict([with_values(start, names, x) for x in todo], rec.schedule, rec.t_s, rec.initial)
-            for x, p in zip(todo, out):
+            for x, p in zip(todo, out, strict=True):
                 cache[x.tobytes()] = p[:, :3]
             evaluations += len(todo)
         return [cache[x.tobytes()] for x in xs]
@@ -194,7 +195,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
             probes.append((xi, h))
         base, *moved = run([x] + [p for p, _ in probes])
         J = np.zeros((int(fitted.sum()) * 3, k + 3))
-        for i, ((_, h), p) in enumerate(zip(probes, moved)):
+        for i, ((_, h), p) in enumerate(zip(probes, moved, strict=True)):
             J[:, i] = np.nan_to_num(((p[fitted] - base[fitted]) / h / sigma).ravel())
         for c in range(3):
             col = np.zeros((int(fitted.sum()), 3))
@@ -250,7 +251,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
 
 def _bounds(names: Sequence[str], x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = [], []
-    for n, v in zip(names, x0):
+    for n, v in zip(names, x0, strict=True):
         if n in BOUNDS:
             a, b = BOUNDS[n]
         elif v > 0:

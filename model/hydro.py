@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from model._vector import flat, packed, unflat
+from model.gait import SIGMA
 from model.pack import pack_direct, pack_gait
 from model.params import FishParams, Gait
-from model.gait import SIGMA
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -95,8 +96,8 @@ def pack_gait(gait: Gait) -> np.ndarray:
     return G
 
 
-def pack_direct(joint_angles_rad: Sequence[float], rates_rad_s: Sequence[float] = (0.0,) * 6,
-                theta2_accel_rad_s2: Sequence[float] = (0.0, 0.0), blades: float = 1.0) -> np.ndarray:
+def pack_direct(joint_angles_rad: Sequence[Any], rates_rad_s: Sequence[Any] = (0.0,) * 6,
+                theta2_accel_rad_s2: Sequence[Any] = (0.0, 0.0), blades: Any = 1.0) -> np.ndarray:
     """Fins driven angle by angle: six joint angles (L1 L2 L3 R1 R2 R3), their rates, and the
     sweep joints' accelerations (L2, R2); ``blades`` 0 for an idle (no force in ``paper``).
     Any of them may be arrays (a batch of instants)."""
@@ -104,7 +105,7 @@ def pack_direct(joint_angles_rad: Sequence[float], rates_rad_s: Sequence[float] 
     G[L.MODE] = L.MODE_DIRECT
     G[L.FREQ] = 1.0
     G[L.B1] = G[L.B2] = G[L.B3] = 1.0
-    for slot, a in zip(range(L.HOLD_L1, L.HOLD_R3 + 1), joint_angles_rad):
+    for slot, a in zip(range(L.HOLD_L1, L.HOLD_R3 + 1), joint_angles_rad, strict=True):
         G[slot] = a
     G[L.RATE_L2], G[L.RATE_L3] = rates_rad_s[1], rates_rad_s[2]
     G[L.RATE_R2], G[L.RATE_R3] = rates_rad_s[4], rates_rad_s[5]

@@ -37,7 +37,7 @@ class Schedule:
     def __post_init__(self) -> None:
         if len(self.times_s) != len(self.motions):
             raise ValueError("a schedule needs one time per motion")
-        if any(b < a for a, b in zip(self.times_s, self.times_s[1:])):
+        if any(b < a for a, b in zip(self.times_s, self.times_s[1:], strict=False)):
             raise ValueError("a schedule's times must be in order")
 
     @property
@@ -77,7 +77,7 @@ def predict(params: Sequence[FishParams], schedule: Schedule, times_s: np.ndarra
 
 def _predict_stepping(params: FishParams, schedule: Schedule, times: np.ndarray, initial: State | None) -> np.ndarray:
     st = Stepper(params, t_s=float(times[0]), state=initial)
-    for t, m in zip(schedule.times_s, schedule.motions):
+    for t, m in zip(schedule.times_s, schedule.motions, strict=True):
         st.schedule(m, t)
     out = np.zeros((len(times), 4))
     for i, t in enumerate(times):

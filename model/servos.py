@@ -100,7 +100,7 @@ def check_pose(angles_rad: Sequence[float], servos: Servos, field: str = "pose")
     """Refuse six joint angles any of which is outside its servo's limits."""
     if len(angles_rad) != 6:
         raise ParameterError(field, list(angles_rad), "must be six servo angles (L1 L2 L3 R1 R2 R3)")
-    for name, servo, a in zip(SERVO_NAMES, servos.all(), angles_rad):
+    for name, servo, a in zip(SERVO_NAMES, servos.all(), angles_rad, strict=True):
         deg = float(a) / DEG
         if not np.isfinite(deg) or not servo.min_deg - 1e-9 <= deg <= servo.max_deg + 1e-9:
             raise ParameterError(f"{field}.{name}", round(deg, 3),
@@ -136,7 +136,7 @@ def check_gait(gait: Gait, servos: Servos) -> None:
 
     The error names the gait field to change; its text names the servo.
     """
-    by_name = dict(zip(SERVO_NAMES, servos.all()))
+    by_name = dict(zip(SERVO_NAMES, servos.all(), strict=True))
     for name, deg, field in _gait_servo_extremes(gait):
         servo = by_name[name]
         if not servo.min_deg - 1e-9 <= deg <= servo.max_deg + 1e-9:

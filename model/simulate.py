@@ -147,7 +147,7 @@ def simulate_batch(
     for p in param_list:
         if p.numerics != numerics:
             raise ParameterError("FishParams.numerics", p.numerics, "must be the same for every member of a batch")
-    for g, p in zip(gait_list, param_list):
+    for g, p in zip(gait_list, param_list, strict=True):
         check_gait(g, p.servos)
     duration = _check_duration(duration_s)
     dt = numerics.dt_s
@@ -190,7 +190,7 @@ def start_phases(gaits: Sequence[Gait], params: Sequence[FishParams],
     then (a negative phase); a gait already running (``initial_phase`` > 0) runs ``lag_s``
     behind."""
     given = np.broadcast_to(np.asarray(initial_phase, dtype=np.float64), (len(gaits),)) % 1.0
-    lag = np.array([p.servos.lag_s * g.freq_hz for g, p in zip(gaits, params)])
+    lag = np.array([p.servos.lag_s * g.freq_hz for g, p in zip(gaits, params, strict=True)])
     return np.where(given == 0.0, -lag, (given - lag) % 1.0)
 
 

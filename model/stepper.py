@@ -28,7 +28,7 @@ from model.simulate import State, new_accumulator
 class Hold:
     """Fins held still at six joint angles (L1 L2 L3 R1 R2 R3, radians)."""
 
-    joint_angles_rad: tuple[float, float, float, float, float, float] = (0.0,) * 6
+    joint_angles_rad: tuple[float, ...] = (0.0,) * 6          # six: L1 L2 L3 R1 R2 R3
 
     @classmethod
     def neutral(cls) -> Hold:
@@ -67,7 +67,7 @@ class Prediction:
         return math.hypot(self.row[L.OUT["u_m_s"]], self.row[L.OUT["v_m_s"]])
 
     def as_dict(self) -> dict[str, float]:
-        return {name: float(x) for name, x in zip(L.OUT_NAMES, self.row)}
+        return {name: float(x) for name, x in zip(L.OUT_NAMES, self.row, strict=True)}
 
 
 class Stepper:

@@ -32,7 +32,7 @@ class StrokeStudy:
     columns: dict[str, np.ndarray]
 
     def rows(self) -> list[tuple[float, ...]]:
-        return list(zip(*(self.columns[c] for c in COLUMNS)))
+        return list(zip(*(self.columns[c] for c in COLUMNS), strict=True))
 
 
 def flow_angle_deg(omega: float, s_bar: float, speed: np.ndarray, gamma: np.ndarray) -> np.ndarray:

@@ -10,7 +10,6 @@ from collections import deque
 from pathlib import Path
 
 import pytest
-
 from helpers import ROOT
 
 FIRMWARE = ROOT / "firmware"

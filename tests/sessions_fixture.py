@@ -11,6 +11,7 @@ from app import stream
 from app.hub import Hub
 from app.session.recorder import Recorder
 from app.session.store import Store
+from app.testing import synthetic_sample
 
 GAIT = {"freq_hz": 1.0, "tr_pwr": 0.3, "tr_rec": 0.5, "gamma0_deg": 0.0, "gamma1_deg": 90.0, "beta_pwr_deg": 90.0,
         "beta_rec_deg": 0.0, "scale_left": 1.0, "scale_right": 1.0, "stroke_plane_deg": 0.0}
@@ -26,15 +27,8 @@ def pred_ax(t):
 
 
 def sample(t, robot_t0=100.0, meas_x=None, source="live"):
-    ph = (t % 1.0)
     ax = float(meas_ax(t)) if meas_x is None else meas_x
-    return stream.Sample(
-        t_s=robot_t0 + t, source=source, phase=round(ph, 3),
-        meas=stream.Meas(accel_m_s2=(ax, 0.01, 9.81), gyro_rad_s=(0.0, 0.0, 0.001)),
-        pred=stream.Pred(accel_m_s2=(float(pred_ax(t)), 0.0, 9.81), gyro_rad_s=(0.0, 0.0, 0.0), thrust_N=0.2,
-                         speed_m_s=0.1 * t, u_m_s=0.1, v_m_s=0.0, r_rad_s=0.0, x_m=0.1 * t, y_m=0.0, heading_rad=0.0,
-                         phase=ph, quasi_static_accel_m_s2=0.1, fins_deg=[0, 45, -90, 0, -45, -90],
-                         fin_force_N=[[0.1, 0.01], [0.1, -0.01]]))
+    return synthetic_sample(t, ax, float(pred_ax(t)), robot_t0, source)
 
 
 def record(store: Store, seconds: float = 10.0, peak_at: float | None = None, name: str = "synthetic") -> int:

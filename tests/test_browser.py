@@ -6,7 +6,6 @@ from pathlib import Path
 
 import httpx
 import pytest
-
 from browser import launch, needs_chromium
 from helpers import ROOT, Serve
 

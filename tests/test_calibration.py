@@ -10,7 +10,6 @@ import time
 import httpx
 import pytest
 import websockets.sync.client
-
 from helpers import Serve, fintwin, wait_for
 
 CLEAN = "sim://?truth=model&noise=0&truth.fin.force_scale=0.6&truth.servos.lag_s=0.06&realtime=0&seed=21"
@@ -112,7 +111,8 @@ def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     assert seen[-1]["state"] == "done", seen[-1]
     assert any(m["progress"] for m in seen[:-1])
     report = seen[-1]["report"]
-    assert report["profile"] == "tank-a" and report["fitted"]["fin.force_scale"]["value"] == pytest.approx(0.6, rel=0.05)
+    assert report["profile"] == "tank-a"
+    assert report["fitted"]["fin.force_scale"]["value"] == pytest.approx(0.6, rel=0.05)
     assert api.get(f"/api/sessions/{sid}/fit").json()["job"]["state"] == "done"
     prof = api.get("/api/profiles/tank-a").json()
     assert prof["source"]["session_id"] == sid and prof["params"]["fin"]["force_scale"] == pytest.approx(0.6, rel=0.05)

@@ -2,8 +2,9 @@
 
 import json
 
-from app.link.codec import frame
 from helpers import fintwin
+
+from app.link.codec import frame
 
 
 def test_json_summary_counts_lines_by_type_and_reason():

@@ -5,11 +5,11 @@ import json
 
 import numpy as np
 import pytest
+from helpers import fintwin
+from sessions_fixture import record
 
 from app.session import tracker
 from app.session.store import Store
-from helpers import fintwin
-from sessions_fixture import record
 
 
 @pytest.fixture(scope="module")

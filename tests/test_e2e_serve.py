@@ -9,7 +9,6 @@ import httpx
 import pytest
 import websockets
 import websockets.sync.client
-
 from helpers import Serve, fintwin, free_port, wait_for
 
 

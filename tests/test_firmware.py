@@ -8,11 +8,11 @@ import time
 
 import numpy as np
 import pytest
+from chip import BUILD, FIRMWARE, Chip, build, needs_avr
 
 from app.link.codec import frame
 from app.link.link import CommandRejected, Link
 from app.link.messages import Ack, Fin, Hello, Imu, Status
-from chip import BUILD, FIRMWARE, Chip, build, needs_avr
 from model import DEG, Gait, Servo, Servos
 from model.gait import kinematics
 
@@ -85,11 +85,11 @@ def test_hello_imu_at_100_hz_and_every_checksum_right(robot):
     hello = robot.of(Hello)[0]
     assert (hello.firmware, hello.protocol, hello.imu_rate_hz) == ("fintwin-fw", 1, 100)
     robot.sleep(3.5)
-    arrivals = [t for t, m in zip(robot.times, robot.got) if isinstance(m, Imu)][20:]
+    arrivals = [t for t, m in zip(robot.times, robot.got, strict=True) if isinstance(m, Imu)][20:]
     rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
     assert rate == pytest.approx(100, rel=0.02)
     imus = robot.of(Imu)
-    assert all(b.t_ms - a.t_ms in (9, 10, 11) for a, b in zip(imus, imus[1:]))
+    assert all(b.t_ms - a.t_ms in (9, 10, 11) for a, b in zip(imus, imus[1:], strict=False))
     assert sum(robot.link.stats.rejected.values()) == 0          # every line's checksum is right
     assert [s.state for s in robot.of(Status)][-1] == "IDLE" and robot.of(Status)[-1].faults == 0
 

@@ -16,15 +16,16 @@ import pytest
 schemathesis = pytest.importorskip("schemathesis")
 import httpx  # noqa: E402
 import websockets.sync.client  # noqa: E402
+from helpers import Serve, wait_for  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis.errors import Unsatisfiable  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+from hypothesis.errors import Unsatisfiable  # noqa: E402
 from schemathesis import GenerationMode  # noqa: E402
 from schemathesis.checks import (  # noqa: E402
-    content_type_conformance, response_schema_conformance, status_code_conformance,
+    content_type_conformance,
+    response_schema_conformance,
+    status_code_conformance,
 )
-
-from helpers import Serve, wait_for  # noqa: E402
 
 EXAMPLES = 10          # per operation and mode: bounded, so CI stays quick
 

@@ -1,16 +1,17 @@
 """The link over a real serial device (a pty), and over the simulated robot."""
 
 import asyncio
+import itertools
 import time
 
 import pytest
-
-from app.link.link import CommandInvalid, CommandRejected, CommandTimeout, Link, LinkDown, LinkEvent, LinkReadOnly
-from app.link.codec import frame
-from app.link.messages import Ack, GaitCommand, Imu, PingCommand, StopCommand
-from app.link.url import LinkUrlError, parse
 from fakes import PtyRobot
 from helpers import until
+
+from app.link.codec import frame
+from app.link.link import CommandInvalid, CommandRejected, CommandTimeout, Link, LinkDown, LinkEvent, LinkReadOnly
+from app.link.messages import Ack, GaitCommand, Imu, PingCommand, StopCommand
+from app.link.url import LinkUrlError, parse
 from model import DEG, Gait, Servo, Servos
 
 
@@ -97,7 +98,7 @@ def test_commands_are_acked_and_paced_one_at_a_time(robot):
     assert [type(r.command) for r in results] == [PingCommand] * 5 + [GaitCommand]
     assert all(r.ack.ok and r.rtt_s > 0.02 for r in results)
     cmds = [t for t, m in robot.host_lines if isinstance(m, (PingCommand, GaitCommand))]
-    gaps = [b - a for a, b in zip(cmds, cmds[1:])]
+    gaps = [b - a for a, b in zip(cmds, cmds[1:], strict=False)]
     assert min(gaps) >= 0.025          # each waited for the previous ACK (30 ms away)
     assert link.stats.snapshot()["rtt_ms"] > 20
 
@@ -153,7 +154,7 @@ def test_keepalive_pings_while_a_gait_runs(robot):
 
     pings = run(scenario())
     assert len(pings) >= 3
-    assert max(b - a for a, b in zip([0.0] + pings, pings)) <= 0.5
+    assert max(b - a for a, b in itertools.pairwise([0.0, *pings])) <= 0.5
 
 
 def test_commands_on_a_down_link_fail_at_once(tmp_path):
@@ -257,7 +258,7 @@ def test_a_robot_behind_a_tcp_socket_via_pyserials_socket_url():
                 for m in dec.feed(conn.recv(4096)):
                     if isinstance(m, PingCommand):
                         conn.sendall(encode(Ack(m.seq, True, t, 0, "")))
-            except (socket.timeout, BlockingIOError):
+            except (TimeoutError, BlockingIOError):
                 pass
             except OSError:                  # the host closed the connection: the test is over
                 break

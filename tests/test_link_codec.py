@@ -10,7 +10,17 @@ from hypothesis import strategies as st
 from app.link.codec import MAX_LINE_BYTES, Decoder, EncodeError, checksum, decode_all, encode, frame
 from app.link.csvcodec import CsvDecoder, CsvFormat, CsvFormatError
 from app.link.messages import (
-    Ack, BadCommand, Fin, GaitCommand, Hello, HelloRequest, Imu, PingCommand, PoseCommand, Status, StopCommand,
+    Ack,
+    BadCommand,
+    Fin,
+    GaitCommand,
+    Hello,
+    HelloRequest,
+    Imu,
+    PingCommand,
+    PoseCommand,
+    Status,
+    StopCommand,
 )
 from model import Gait
 
@@ -51,15 +61,15 @@ def same(a, b, with_clock: bool = True) -> bool:
         return False
     if isinstance(a, GaitCommand):
         return a.seq == b.seq and all(math.isclose(x, y, abs_tol=1e-12) for x, y in
-                                      zip(a.gait.__dict__.values(), b.gait.__dict__.values()))
-    for name, x, y in zip(a._fields, a, b):
+                                      zip(a.gait.__dict__.values(), b.gait.__dict__.values(), strict=True))
+    for name, x, y in zip(a._fields, a, b, strict=True):
         if name == "t_s" and not with_clock:
             continue
         if isinstance(x, float) or isinstance(y, float):
             if not (x is None and y is None) and not math.isclose(x, y, rel_tol=1e-12, abs_tol=1e-12):
                 return False
         elif isinstance(x, tuple):
-            if not all(math.isclose(p, q, abs_tol=1e-12) for p, q in zip(x, y)):
+            if not all(math.isclose(p, q, abs_tol=1e-12) for p, q in zip(x, y, strict=True)):
                 return False
         elif x != y:
             return False
@@ -152,7 +162,8 @@ def test_an_endless_line_is_dropped_without_growing_the_buffer():
 
 def test_commands_with_bad_values_become_bad_commands_the_robot_answers():
     out, _ = decode_all(frame("GAIT,5,1000,600,600,0,900,900,0,1000,1000,0") + frame("GAIT,6,1") + frame("STOP,7,8"))
-    assert out == [BadCommand(5, "GAIT", "range:tr_rec"), BadCommand(6, "GAIT", "fields"), BadCommand(7, "STOP", "fields")]
+    assert out == [BadCommand(5, "GAIT", "range:tr_rec"), BadCommand(6, "GAIT", "fields"),
+                   BadCommand(7, "STOP", "fields")]
 
 
 @settings(max_examples=150, deadline=None)
@@ -190,7 +201,7 @@ def test_fuzz_finds_every_valid_line_and_no_false_one(data):
         out += d.feed(bytes(stream[i:i + n]))
         i += n
     assert len(out) == len(valid)
-    assert all(same(a, b, with_clock=False) for a, b in zip(out, valid))
+    assert all(same(a, b, with_clock=False) for a, b in zip(out, valid, strict=True))
 
 
 def test_robot_clock_unwraps_across_uint32_and_resets_on_reboot():

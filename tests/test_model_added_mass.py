@@ -25,7 +25,7 @@ def cycle_mean(f, gait: Gait, n: int = 48):
     edges = [0.0, *gait.boundaries(), 1.0]
     x, w = np.polynomial.legendre.leggauss(n)
     total = 0.0
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in zip(edges[:-1], edges[1:], strict=False):
         if b > a:
             total = total + np.tensordot(0.5 * (b - a) * w, f(0.5 * (b - a) * x + 0.5 * (b + a)), axes=(0, 0))
     return total

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from model import DEG, FishParams, Fin, Gait, Numerics, Options
+from model import DEG, Fin, FishParams, Gait, Numerics, Options
 from model.hydro import fin_loads, gait_loads
 from model.servos import fin_axes
 from model.study import stroke_study

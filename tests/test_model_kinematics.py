@@ -11,8 +11,12 @@ from scipy.spatial.transform import Rotation
 from model import DEG, FishParams, Gait, Options, simulate
 from model.gait import kinematics, kinematics_at, phase_at
 from model.servos import (
-    angles_from_pulses_rad, fin_pose_from_joint_angles, gait_joint_angles,
-    joint_angles_from_orientation, orientation, pulses_us,
+    angles_from_pulses_rad,
+    fin_pose_from_joint_angles,
+    gait_joint_angles,
+    joint_angles_from_orientation,
+    orientation,
+    pulses_us,
 )
 
 

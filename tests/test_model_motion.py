@@ -45,7 +45,7 @@ def test_a_fish_at_rest_with_still_fins_stays_at_rest(variant):
 def test_a_coasting_fish_with_drag_slows_monotonically():
     s = Stepper(FishParams.variant("extended"), state=State(u_m_s=0.3))
     speeds = [s.advance(k * 0.02)["u_m_s"] for k in range(1, 400)]
-    assert all(b < a for a, b in zip(speeds, speeds[1:]))
+    assert all(b < a for a, b in zip(speeds, speeds[1:], strict=False))
     assert speeds[-1] > 0 and speeds[-1] < 0.3 * 0.5
 
 
@@ -96,7 +96,7 @@ def test_batch_equals_singles():
     gaits = gait_set()
     params = [FishParams.variant("paper" if i % 2 else "extended") for i in range(len(gaits))]
     batch = simulate_batch(gaits, params, 3.0, sample_dt_s=0.01)
-    for i, (g, p) in enumerate(zip(gaits, params)):
+    for i, (g, p) in enumerate(zip(gaits, params, strict=True)):
         single = simulate(g, p, 3.0, sample_dt_s=0.01)
         np.testing.assert_array_equal(batch.data[i], single.data)
         assert batch.summaries[i] == single.summary

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from model import Body, FishParams, Fin, Fluid, Gait, Numerics, Options, ParameterError, Servo
+from model import Body, Fin, FishParams, Fluid, Gait, Numerics, Options, ParameterError, Servo
 from model.body import body_constants, lamb_k_factors
 from model.params import DEG
 from model.servos import check_gait

@@ -11,6 +11,7 @@ import time
 
 import pytest
 from fastapi.testclient import TestClient
+from helpers import until, wait_for
 from starlette.websockets import WebSocketDisconnect
 
 from app.config import Settings
@@ -18,7 +19,6 @@ from app.link.link import Link
 from app.link.messages import Hello
 from app.server import create_app
 from app.session import tracker
-from helpers import until, wait_for
 
 SIM = "sim://?seed=91&noise=0&truth=model"
 
@@ -183,11 +183,9 @@ def test_session_ids_out_of_range_are_404(c, method, path):
 
 
 def test_what_if_on_a_session_without_samples_is_409(c):
-    sid = c.post("/api/sessions", json={"name": "empty"}).json()["id"]
-    c.app.state.recorder._sub.close()                  # nothing more is recorded into it
-    c.post(f"/api/sessions/{sid}/stop")
-    if c.get(f"/api/sessions/{sid}").json()["samples"]:
-        pytest.skip("a sample arrived before the recorder closed")
+    store = c.app.state.store                      # a session that ended before its first sample
+    sid = store.create("empty", "", "sim://", None, {"variant": "paper", "flags": {}, "params": {}})
+    store.finish(sid)
     r = c.post(f"/api/sessions/{sid}/whatif", json={"variant": "extended"})
     assert r.status_code == 409 and "no samples" in r.json()["detail"]["msg"]
 
@@ -241,7 +239,7 @@ def test_a_tiny_track_that_asks_for_a_huge_grid_is_refused_at_once(c, session_id
     assert len(data) < 150
     t0 = time.monotonic()
     r = c.post(f"/api/sessions/{session_id}/tracks", files={"file": ("tiny.csv", data, "text/csv")})
-    assert r.status_code == 422 and "frame" in r.json()["detail"]["msg"]
+    assert r.status_code == 422 and "frame" in r.json()["detail"][0]["msg"]
     assert time.monotonic() - t0 < 10
 
 
@@ -251,7 +249,7 @@ def test_a_track_with_non_finite_values_is_refused(c, session_id, row):
     rows[3] = row
     r = c.post(f"/api/sessions/{session_id}/tracks", files={"file": ("bad.csv", b"t,x,y\n" + b"\n".join(rows),
                                                                      "text/csv")})
-    assert r.status_code == 422 and r.json()["detail"]["msg"]
+    assert r.status_code == 422 and r.json()["detail"][0]["msg"]
 
 
 def test_uploads_at_once_never_block_the_server(c, session_id):

@@ -5,12 +5,12 @@ import zlib
 
 import pytest
 from fastapi.testclient import TestClient
+from helpers import wait_for
 from starlette.websockets import WebSocketDisconnect
 
 from app.config import Settings
 from app.link.sim.protocol_sim import robot_for
 from app.server import create_app
-from helpers import wait_for
 
 URL = "sim://?seed={seed}&noise=0&truth=model"
 
@@ -63,12 +63,14 @@ def test_put_gait_answers_after_the_ack_with_the_effective_time(client):
     assert g["gait"]["freq_hz"] == 0.8 and g["t_effective_s"] == body["t_effective_s"]
     # a second gait while the first runs takes effect at the next cycle boundary
     r2 = client.put("/api/gait", json={"freq_hz": 1.0}).json()
-    assert (r2["t_effective_s"] - body["t_effective_s"]) * 0.8 == pytest.approx(round((r2["t_effective_s"] - body["t_effective_s"]) * 0.8), abs=0.002)
+    cycles = (r2["t_effective_s"] - body["t_effective_s"]) * 0.8
+    assert cycles == pytest.approx(round(cycles), abs=0.002)
 
 
 @pytest.mark.parametrize("body, fields", [
     ({"freq_hz": 0}, [["body", "freq_hz"]]),
-    ({"freq_hz": -1, "tr_pwr": 2, "gamma1_deg": 200}, [["body", "freq_hz"], ["body", "tr_pwr"], ["body", "gamma1_deg"]]),
+    ({"freq_hz": -1, "tr_pwr": 2, "gamma1_deg": 200},
+     [["body", "freq_hz"], ["body", "tr_pwr"], ["body", "gamma1_deg"]]),
     ({"tr_pwr": 0.6, "tr_rec": 0.6}, [["body", "tr_rec"]]),
     ({"freq_hz": 2.5}, [["body", "freq_hz"]]),
     ({"scale_left": 1.5}, [["body", "scale_left"]]),
@@ -123,7 +125,8 @@ def test_model_get_and_put(client):
     m = client.get("/api/model").json()
     assert m["variant"] == "paper" and m["params"]["fin"]["span_m"] == 0.09
     r = client.put("/api/model", json={"variant": "extended", "params": {"fin": {"force_scale": 0.8}}})
-    assert r.status_code == 200 and r.json()["variant"] == "extended" and r.json()["params"]["fin"]["force_scale"] == 0.8
+    assert r.status_code == 200 and r.json()["variant"] == "extended"
+    assert r.json()["params"]["fin"]["force_scale"] == 0.8
     bad = client.put("/api/model", json={"variant": "paper", "params": {"fin": {"span_m": -1}}})
     assert client.get("/api/model").json()["params"]["fin"]["force_scale"] == 0.8     # nothing changed
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "params", "fin", "span_m"]

@@ -9,11 +9,11 @@ import time
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from helpers import wait_for
 
 from app.config import Settings
 from app.server import create_app
 from app.session import tracker
-from helpers import wait_for
 
 
 def recorded_s(c, sid):
@@ -118,7 +118,8 @@ def test_track_upload_and_bad_uploads(app_and_session):
     for body, status in ((b"\x00\x01binary", 415), (b"time,distance\n1,2\n", 422),
                          (b"t,x\n" + b"0.000001,1.000001\n" * 1_200_000, 413)):
         r = c.post(f"/api/sessions/{sid}/tracks", files={"file": ("bad.csv", body, "text/csv")})
-        assert r.status_code == status and r.json()["detail"]["msg"]
+        detail = r.json()["detail"]
+        assert r.status_code == status and (detail[0]["msg"] if status == 422 else detail["msg"])
     assert c.post("/api/sessions/999/tracks", files={"file": ("run.csv", good, "text/csv")}).status_code == 404
     assert c.get(f"/api/sessions/{sid}").json()["tracks"] == before
     assert "video_" in c.get(f"/api/sessions/{sid}/export?format=csv").text.splitlines()[0]
@@ -219,5 +220,5 @@ def test_replay_seek_pause_resume_and_refusals_that_change_nothing(app_and_sessi
             assert c.post("/api/replay/seek", json={"client_id": me, "t_s": t}).status_code == 200
         got = messages(ws, lambda m: m["type"] == "sample" and m["source"] == "replay" and m["session_s"] > 3.6)
         c.post("/api/replay/stop", json={"client_id": me})
-        assert c.post("/api/replay/pause", json={"client_id": me}).status_code == 422      # nothing to pause
+        assert c.post("/api/replay/pause", json={"client_id": me}).status_code == 409      # nothing to pause
     assert c.app.state.views.replaying(sid) == []

@@ -8,9 +8,9 @@ import time
 
 import numpy as np
 import websockets
+from helpers import Serve
 
 from app.session.store import DB_NAME, Store
-from helpers import Serve
 
 
 def test_kill_9_loses_at_most_half_a_second_and_the_database_opens_clean(tmp_path):
@@ -33,7 +33,7 @@ def test_kill_9_loses_at_most_half_a_second_and_the_database_opens_clean(tmp_pat
     assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     db.close()
     store = Store.open(tmp_path)
-    (session,) = store.list()
+    (session,) = store.sessions()
     assert session["state"] == "interrupted" and session["name"].startswith("run ")
     t = store.array(session["id"], ("t_s",))[:, 0]
     assert t[-1] >= last_seen - 0.5

@@ -7,14 +7,14 @@ import sqlite3
 
 import numpy as np
 import pytest
+from sessions_fixture import GAIT, meas_ax, pred_ax, record, sample
 
+from app.hub import Hub, Message
 from app.session import compare as cmp
 from app.session import export, tracker
-from app.session.schema import VERSION
-from app.session.store import StoreOpenError, BadInput, Conflict, NotFound, Store, StoreError
-from app.hub import Hub, Message
 from app.session.recorder import Recorder
-from sessions_fixture import GAIT, meas_ax, pred_ax, record, sample
+from app.session.schema import VERSION
+from app.session.store import BadInput, Conflict, NotFound, Store, StoreOpenError
 
 
 @pytest.fixture
@@ -207,7 +207,8 @@ def test_stop_pressed_as_a_sample_arrives_ends_the_recording_with_every_sample(s
         hub = Hub()
         rec = Recorder(store, hub)
         for attempt in range(3):
-            sid = await rec.start(f"stop {attempt}", "", "sim://", None, {"variant": "paper", "flags": {}, "params": {}})
+            model = {"variant": "paper", "flags": {}, "params": {}}
+            sid = await rec.start(f"stop {attempt}", "", "sim://", None, model)
             for k in range(50):
                 hub.publish(Message(sample(k / 100)))
             await asyncio.sleep(0.05)                 # the collector has taken them and waits again

@@ -4,6 +4,7 @@ import asyncio
 import time
 
 import pytest
+from helpers import until
 
 from app.link.codec import Decoder, encode, frame
 from app.link.link import Link, LinkEvent
@@ -11,7 +12,6 @@ from app.link.messages import Ack, Fin, GaitCommand, Imu, PingCommand, PoseComma
 from app.link.sim.options import SimOptionError, SimOptions
 from app.link.sim.robot import SimRobot
 from app.link.sim.truth import ACCEL_LSB_M_S2
-from helpers import until
 from model import DEG, Gait
 
 GAIT_A = Gait()
@@ -156,7 +156,8 @@ def test_corrupted_lines_are_caught_and_the_rest_decode():
 
 
 def test_option_errors_are_clear():
-    for url, says in [("sim://?imu=0", "imu=0"), ("sim://?noise=maybe", "noise"), ("sim://?dropout=5", "start:duration"),
+    for url, says in [("sim://?imu=0", "imu=0"), ("sim://?noise=maybe", "noise"),
+                      ("sim://?dropout=5", "start:duration"),
                       ("sim://?colour=red", "no option 'colour'")]:
         with pytest.raises(SimOptionError, match=says):
             SimOptions.from_url(url)
@@ -214,7 +215,7 @@ def test_a_dropout_takes_the_link_down_and_it_comes_back_with_a_gap():
     link = asyncio.run(scenario())
     assert link.states[:4] == ["connecting", "up", "down", "up"]
     times = [m.t_s for m in got if isinstance(m, Imu)]
-    gaps = [b - a for a, b in zip(times, times[1:])]
+    gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
     assert 1.5 <= max(gaps) <= 1.6      # the window, and the bytes in flight when it began
     assert any(isinstance(e, LinkEvent) and e.state == "down" and "drop" in e.detail for e in got)
 

@@ -14,13 +14,13 @@ import subprocess
 
 import pytest
 from fastapi.testclient import TestClient
+from helpers import fintwin, wait_for
+from sessions_fixture import record
 
 from app.config import Settings
 from app.server import create_app
 from app.session.schema import APPLICATION_ID, VERSION
 from app.session.store import DB_NAME, Store
-from helpers import fintwin, wait_for
-from sessions_fixture import record
 
 
 @pytest.fixture
@@ -145,7 +145,7 @@ def test_a_v1_database_is_migrated_and_keeps_its_sessions(tmp_path):
     db.commit()
     db.close()
     store = Store.open(tmp_path)
-    s = store.list()[0]
+    s = store.sessions()[0]
     assert s["name"] == "old" and s["cut_s"] is None
     with store.connect() as db:
         assert db.execute("PRAGMA user_version").fetchone()[0] == VERSION

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from app.attitude import AttitudeFilter
 from app import stream
+from app.attitude import AttitudeFilter
 from app.hub import Hub
 from app.view3d import Scene3D, Track, ellipsoid_mesh
 from model import FishParams
@@ -106,7 +106,7 @@ def test_the_trail_breaks_at_gaps_and_never_draws_across_one():
 def listening_addresses(port):
     """The local addresses the kernel has a listening TCP socket on, for ``port`` (Linux)."""
     out = []
-    for table, width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
         try:
             lines = open(table).read().splitlines()[1:]
         except OSError:

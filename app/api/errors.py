@@ -8,9 +8,9 @@ import math
 from typing import Any
 
 from fastapi import FastAPI, HTTPException, Request
-from starlette.exceptions import HTTPException as StarletteHTTPException
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.control import ControlHeld
 from app.link.link import CommandInvalid, CommandRejected, CommandTimeout, LinkDown, LinkError, LinkReadOnly

@@ -87,14 +87,14 @@ COMMON = (400, 401, 403, 413, 422)
 
 # --- the robot ---------------------------------------------------------------------------------
 def _gait_field(f) -> tuple[Any, Any]:
-    bound: dict[str, float] = {}
+    bound: dict[str, Any] = {}
     bound["exclusiveMinimum" if f.lo_open else "minimum"] = f.lo
     bound["exclusiveMaximum" if f.hi_open else "maximum"] = f.hi
     unit = f" ({f.unit})" if f.unit else ""
     return (float | None, Field(None, description=f"{f.doc}{unit}", json_schema_extra=bound))
 
 
-GaitIn = create_model(
+GaitIn = create_model(  # type: ignore[call-overload]
     "GaitIn", __base__=Strict,
     __doc__="A gait in the API's names (degrees where a name says _deg). Fields left out keep their "
             "current values (the last acked gait, or the defaults).",

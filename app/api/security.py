@@ -50,7 +50,7 @@ def host_name(host_header: str) -> str | None:
         return None
     parts = urllib.parse.urlsplit("//" + text)
     try:
-        parts.port
+        _ = parts.port                           # a port that is not a number: malformed
     except ValueError:
         return None
     return parts.hostname
@@ -93,12 +93,10 @@ class Security:
     def token_ok(self, headers: dict[str, str], query: dict[str, list[str]]) -> bool:
         if self.token is None:
             return True
-        given = None
         auth = headers.get("authorization", "")
-        if auth.lower().startswith("bearer "):
-            given = auth[7:].strip()
-        given = given or headers.get("x-fintwin-token") or (query.get("token") or [None])[0]
-        return given is not None and hmac.compare_digest(given.encode("utf-8", "replace"), self.token)
+        bearer = auth[7:].strip() if auth.lower().startswith("bearer ") else ""
+        given = bearer or headers.get("x-fintwin-token") or next(iter(query.get("token", [])), "")
+        return bool(given) and hmac.compare_digest(given.encode("utf-8", "replace"), self.token)
 
     @staticmethod
     def needs_token(path: str) -> bool:

@@ -70,7 +70,7 @@ async def stop_session(session_id: int, request: Request, twin: TwinDep, client:
 @router.get("/sessions", responses=responses(*COMMON, 409, 503))
 async def list_sessions(request: Request) -> dict:
     """Every session: name, notes, state, start, duration, sample count, the gaits used, the model."""
-    return {"sessions": await asyncio.to_thread(_store(request).list)}
+    return {"sessions": await asyncio.to_thread(_store(request).sessions)}
 
 
 @router.get("/sessions/{session_id}", responses=READ)
@@ -131,7 +131,10 @@ async def export_session(session_id: int, request: Request,
     info = await asyncio.to_thread(store.get, session_id)
     await asyncio.to_thread(store.check_readable, session_id)
     if format == "mcap":
-        body = await asyncio.to_thread(lambda: export.mcap_bytes(store, session_id, cmp.plain(cmp.compare(store, session_id))))
+        def mcap() -> bytes:
+            return export.mcap_bytes(store, session_id, cmp.plain(cmp.compare(store, session_id)))
+
+        body = await asyncio.to_thread(mcap)
         return Response(body, media_type="application/octet-stream", headers=_filename(info, ".mcap"))
     if table == "comparison":
         body = await asyncio.to_thread(lambda: export.comparison_csv(cmp.compare(store, session_id)))

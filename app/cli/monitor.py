@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import sys
 import time
+from typing import Any
 
 from app.cli.common import CliError
 from app.link.codec import frame
@@ -41,13 +43,14 @@ def framed(text: str) -> bytes:
     return frame(body)
 
 
-def describe(m: object) -> str:
+def describe(m: Any) -> str:
     if isinstance(m, Imu):
         ph = "  -  " if m.phase is None else f"{m.phase:.3f}"
         return (f"IMU   t={m.t_s:10.3f} s  phase {ph}  a=({m.ax:+.3f},{m.ay:+.3f},{m.az:+.3f}) m/s^2  "
                 f"w=({m.gx:+.4f},{m.gy:+.4f},{m.gz:+.4f}) rad/s")
     if isinstance(m, Fin):
-        return f"FIN   t={m.t_s:10.3f} s  cycle {m.cycle}  " + " ".join(f"{a * 57.29578:+6.1f}" for a in m.angles_rad) + " deg"
+        angles = " ".join(f"{math.degrees(a):+6.1f}" for a in m.angles_rad)
+        return f"FIN   t={m.t_s:10.3f} s  cycle {m.cycle}  {angles} deg"
     if isinstance(m, Status):
         batt = "?" if m.battery_v is None else f"{m.battery_v:.2f} V"
         faults = "".join(f"  FAULT: {text}" for bit, text in FAULTS.items() if m.faults & bit)
@@ -109,7 +112,7 @@ async def monitor(args: argparse.Namespace) -> dict[str, object]:
         timeout = None if args.seconds is None else max(0.0, args.seconds - (time.monotonic() - start))
         try:
             await asyncio.wait_for(done.wait(), timeout)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             pass
     finally:
         await link.stop()

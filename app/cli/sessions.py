@@ -9,13 +9,13 @@ from pathlib import Path
 
 from app.calibrate import fit_session, parse_names
 from app.cli.common import CliError, Progress, add_model_options, explain, params_from_args
-from app.profiles import ProfileError
-from model.calibrate import FitError
 from app.config import default_data_dir
+from app.profiles import ProfileError
 from app.session import compare as cmp
 from app.session import export, tracker
 from app.session.store import Store, StoreError
 from model import ParameterError
+from model.calibrate import FitError
 
 HELP = "list, export, import video tracks into and compare recorded sessions"
 
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _list(store: Store, args: argparse.Namespace) -> int:
-    sessions = store.list()
+    sessions = store.sessions()
     if args.json:
         print(json.dumps(sessions))
         return 0

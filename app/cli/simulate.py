@@ -7,7 +7,15 @@ import csv
 import json
 from pathlib import Path
 
-from app.cli.common import CliError, Progress, add_gait_options, add_model_options, explain, gait_from_args, params_from_args
+from app.cli.common import (
+    CliError,
+    Progress,
+    add_gait_options,
+    add_model_options,
+    explain,
+    gait_from_args,
+    params_from_args,
+)
 from model import ParameterError, simulate
 from model.params import DEG
 

@@ -60,7 +60,7 @@ def figures_html(tables: dict[str, StrokeStudy], title: str) -> str:
     divs = []
     for column, axis, caption in FIGURES:
         fig = make_subplots(rows=1, cols=2, subplot_titles=("power stroke", "recovery stroke"))
-        for col, (name, table) in enumerate(tables.items(), start=1):
+        for col, table in enumerate(tables.values(), start=1):
             speeds = sorted(set(table.columns["speed_m_s"]))
             for v in speeds:
                 mask = table.columns["speed_m_s"] == v

@@ -18,8 +18,19 @@ import math
 from collections.abc import Callable
 
 from app.link.messages import (
-    STATES, Ack, BadCommand, Fin, GaitCommand, Hello, HelloRequest, Imu, Message, PingCommand, PoseCommand,
-    Status, StopCommand,
+    STATES,
+    Ack,
+    BadCommand,
+    Fin,
+    GaitCommand,
+    Hello,
+    HelloRequest,
+    Imu,
+    Message,
+    PingCommand,
+    PoseCommand,
+    Status,
+    StopCommand,
 )
 from model import Gait, ParameterError
 
@@ -128,8 +139,9 @@ def on_the_wire(gait: Gait) -> Gait:
     """The gait as the robot receives it: rounded to the wire's units (mHz, per mille, 0.1 deg).
     EncodeError if it cannot be written, or reads back as a gait the robot must refuse."""
     (cmd,), _ = decode_all(encode(GaitCommand(0, gait)))
-    if not isinstance(cmd, GaitCommand):
+    if isinstance(cmd, BadCommand):
         raise EncodeError(f"the gait rounds to one the robot refuses ({cmd.reason})")
+    assert isinstance(cmd, GaitCommand)
     return cmd.gait
 
 

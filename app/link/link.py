@@ -30,7 +30,16 @@ from serial import SerialException
 from app.link.codec import Decoder, EncodeError, encode, on_the_wire
 from app.link.csvcodec import CsvDecoder
 from app.link.messages import (
-    Ack, Command, GaitCommand, Hello, HelloRequest, Imu, PingCommand, PoseCommand, Status, StopCommand,
+    Ack,
+    Command,
+    GaitCommand,
+    Hello,
+    HelloRequest,
+    Imu,
+    PingCommand,
+    PoseCommand,
+    Status,
+    StopCommand,
 )
 from app.link.stats import LinkStats
 from app.link.transport import open_port
@@ -235,7 +244,8 @@ class Link:
         if self.read_only:
             raise LinkReadOnly("this link reads a plain-CSV robot: it cannot send commands")
         if self._port is None:
-            raise LinkDown(f"the link is {self.state}" + (f": {self.stats.last_error}" if self.stats.last_error else ""))
+            why = f": {self.stats.last_error}" if self.stats.last_error else ""
+            raise LinkDown(f"the link is {self.state}{why}")
         seq = self._next_seq()
         command = build(seq)
         try:

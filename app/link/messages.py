@@ -47,7 +47,7 @@ class Fin(NamedTuple):
     t_ms: int
     t_s: float
     cycle: int
-    angles_rad: tuple[float, float, float, float, float, float]   # L1 L2 L3 R1 R2 R3, as commanded
+    angles_rad: tuple[float, ...]   # L1 L2 L3 R1 R2 R3, as commanded
 
 
 class Status(NamedTuple):
@@ -74,7 +74,7 @@ class GaitCommand(NamedTuple):
 
 class PoseCommand(NamedTuple):
     seq: int
-    angles_rad: tuple[float, float, float, float, float, float]
+    angles_rad: tuple[float, ...]
 
 
 class StopCommand(NamedTuple):

@@ -124,20 +124,22 @@ def compare(store: Store, session_id: int, params: FishParams | None = None) -> 
     else:
         pred, speed = rerun(a, events, params)
     segs = segments(events, float(sess[-1]) + 1e-9)
-    channels = {}
+    channels: dict[str, dict[str, Any]] = {}
+    per_channel: dict[str, list[dict[str, Any]]] = {}
     for key, (_, _, what) in CHANNELS.items():
         per = []
         for seg in segs:
             m = (sess >= seg["start_s"]) & (sess < seg["end_s"])
             per.append({**seg, **metrics(meas[key][m], pred[key][m])})
+        per_channel[key] = per
         channels[key] = {"what": what, "overall": metrics(meas[key], pred[key]), "segments": per}
     out["channels"] = channels
     # the forward acceleration, as version 1 reported it (with the phase folding per segment)
     out["overall"] = channels["accel_x"]["overall"]
-    out["segments"] = [{**s, "folding": fold(phase[(sess >= s["start_s"]) & (sess < s["end_s"])],
-                                              meas["accel_x"][(sess >= s["start_s"]) & (sess < s["end_s"])],
-                                              pred["accel_x"][(sess >= s["start_s"]) & (sess < s["end_s"])])}
-                       for s in channels["accel_x"]["segments"]]
+    out["segments"] = []
+    for s in per_channel["accel_x"]:
+        m = (sess >= s["start_s"]) & (sess < s["end_s"])
+        out["segments"].append({**s, "folding": fold(phase[m], meas["accel_x"][m], pred["accel_x"][m])})
     longest = max(out["segments"], key=lambda s: s["end_s"] - s["start_s"]) if out["segments"] else None
     out["folding"] = None if longest is None else {**longest["folding"], "start_s": longest["start_s"],
                                                    "end_s": longest["end_s"], "gait": longest["gait"]}

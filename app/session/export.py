@@ -69,7 +69,8 @@ def comparison_csv(result: dict[str, Any]) -> bytes:
             vals = [i, seg["start_s"], seg["end_s"], gait, seg["n"], seg["rmse"], seg["correlation"],
                     seg["peak_ratio"], seg["trough_ratio"], f["phase"][b], f["count"][b],
                     f["mean_0"][b], f["std_0"][b], f["mean_1"][b], f["std_1"][b]]
-            buf.write(",".join("NaN" if v is None else (f"{v:.9g}" if isinstance(v, float) else str(v)) for v in vals) + "\n")
+            cells = ("NaN" if v is None else (f"{v:.9g}" if isinstance(v, float) else str(v)) for v in vals)
+            buf.write(",".join(cells) + "\n")
     return buf.getvalue().encode()
 
 

@@ -18,18 +18,19 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from app import stream
-from app.hub import Hub
+from app.hub import Hub, Subscriber
 from app.session.schema import PRED, PRED_KEYS
 from app.session.store import Conflict, DiskFull, Store, StoreError, is_disk_full, pack_extra
 
 log = logging.getLogger("fintwin.recorder")
 BATCH_S = 0.2
 QUEUE = 100_000            # messages the recorder's subscription holds (minutes at 100 Hz)
-_NONE_PRED = (None,) * len(PRED)
+_NONE_PRED: tuple[float | None, ...] = (None,) * len(PRED)
 
 
 @dataclass
@@ -58,19 +59,19 @@ class Recorder:
         self._last_t: float | None = None
         self._sess_s = 0.0
         self._last_robot_t = 0.0
-        self._sub = None
+        self._sub: Subscriber | None = None
         self._early: list[stream.Event] = []       # events before the first sample: no robot time yet
         self._loop: asyncio.AbstractEventLoop | None = None
         self.cut: tuple[float | None, str] | None = None     # (session time kept to, why) after a fault
         self._closed = False                                   # the fault's handler closed the session
-        self.on_cut = None        # callback(session_id, cut_s, reason) on the loop, set by the server
+        self.on_cut: Callable[[int, float | None, str], None] | None = None   # set by the server
 
     @property
     def recording(self) -> bool:
         return self.session_id is not None
 
     def status(self) -> stream.RecordingState | None:
-        if not self.recording:
+        if self.session_id is None:
             return None
         return stream.RecordingState(session_id=self.session_id, name=self.name, since_wall_s=self.started_wall,
                                      duration_s=round(self._sess_s, 2), samples=self.written["samples"],
@@ -103,9 +104,10 @@ class Recorder:
     async def stop(self) -> int | None:
         """Write what is left, close the session (its summaries are built), stop."""
         sid = self.session_id
-        if sid is None:
+        if sid is None or self._sub is None or self._task is None or self._thread is None:
             return None
         self._sub.close()                      # the collector drains what is waiting and returns
+        failed: BaseException | None
         (failed,) = await asyncio.gather(self._task, return_exceptions=True)
         if isinstance(failed, BaseException):
             log.error("recording session %s: the collector failed: %r", sid, failed)
@@ -128,6 +130,7 @@ class Recorder:
         closing, not by cancelling, so nothing taken from the queue is dropped on the way out."""
         loop = asyncio.get_running_loop()
         sub = self._sub
+        assert sub is not None
         batch = _Batch()
         flush_at = loop.time() + BATCH_S
         while not sub.closed:
@@ -171,6 +174,7 @@ class Recorder:
                 self._add(e, batch)
             self._seq["sample"] += 1
             p = v.pred
+            pred: tuple[float | None, ...]
             if p is None:
                 pred, extra = _NONE_PRED, None
             else:

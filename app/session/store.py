@@ -256,6 +256,7 @@ class Store:
                 "INSERT INTO session (name, notes, state, started_wall, link_url, hello, model) "
                 "VALUES (?, ?, 'recording', ?, ?, ?, ?)",
                 (name, notes, time.time(), link_url, None if hello is None else json.dumps(hello), json.dumps(model)))
+            assert cur.lastrowid is not None
             return int(cur.lastrowid)
 
     @guarded()
@@ -314,7 +315,7 @@ class Store:
         }
 
     @guarded()
-    def list(self) -> list[dict[str, Any]]:
+    def sessions(self) -> list[dict[str, Any]]:
         with self.connect() as db:
             db.row_factory = sqlite3.Row
             rows = db.execute("SELECT * FROM session ORDER BY id DESC").fetchall()
@@ -397,7 +398,8 @@ class Store:
                 if e["command"] == "GAIT" and e.get("gait"):
                     g = e["gait"]
                     label = f"gait {g['freq_hz']:g} Hz, {g['gamma0_deg']:g}-{g['gamma1_deg']:g} deg"
-                out.append({"sess_s": round(at, 3), "kind": "gait" if e["command"] == "GAIT" else "stop", "label": label})
+                kind_ = "gait" if e["command"] == "GAIT" else "stop"
+                out.append({"sess_s": round(at, 3), "kind": kind_, "label": label})
             elif kind == "link" and e.get("state") in ("down", "up"):
                 out.append({"sess_s": sess_s, "kind": f"link_{e['state']}", "label": f"link {e['state']}"})
             elif kind == "robot" and e.get("state") == "FAILSAFE":
@@ -448,8 +450,8 @@ class Store:
             db.execute(f"SELECT count(*), {every} FROM sample WHERE session_id = ?", (session_id,)).fetchone()
             db.execute(f"SELECT count(*), {every} FROM sample INDEXED BY sample_time WHERE session_id = ? "   # noqa: S608
                        "AND sess_s > -1e308", (session_id,)).fetchone()      # as the exports read them
-            db.execute("SELECT count(*), total(length(quote(t_s))) + total(length(quote(l1))) + total(length(quote(r3)))"
-                       " FROM fin WHERE session_id = ?", (session_id,)).fetchone()
+            db.execute("SELECT count(*), total(length(quote(t_s))) + total(length(quote(l1))) "
+                       "+ total(length(quote(r3))) FROM fin WHERE session_id = ?", (session_id,)).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM event WHERE session_id = ?", (session_id,)).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM track WHERE session_id = ?", (session_id,)).fetchone()
 
@@ -476,7 +478,8 @@ class Store:
                 return
             for level in SUMMARY_LEVELS_S:
                 data = bucketize(a, a[0, 0], level)
-                db.execute("INSERT INTO summary VALUES (?, ?, ?)", (session_id, level, data.astype(np.float64).tobytes()))
+                db.execute("INSERT INTO summary VALUES (?, ?, ?)",
+                           (session_id, level, data.astype(np.float64).tobytes()))
 
     @guarded()
     def window(self, session_id: int, t0: float | None = None, t1: float | None = None,
@@ -499,8 +502,8 @@ class Store:
             width = max((t1 - t0) / buckets, 1e-9)
             period = (last - first) / max(1, info["samples"] - 1) if info["samples"] > 1 else 0.01
             levels = [] if row["state"] == "recording" else [
-                (b, d) for b, d in db.execute("SELECT bucket_s, data FROM summary WHERE session_id = ? ORDER BY bucket_s",
-                                              (session_id,))]
+                (b, d) for b, d in db.execute(
+                    "SELECT bucket_s, data FROM summary WHERE session_id = ? ORDER BY bucket_s", (session_id,))]
         if row["state"] != "recording" and not levels and info["samples"]:
             try:
                 self.build_summaries(session_id)
@@ -532,6 +535,7 @@ class Store:
                              "data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                              (session_id, name, source, time.time(), offset_s, aligned_by, score,
                               np.ascontiguousarray(points, dtype=np.float64).tobytes()))
+            assert cur.lastrowid is not None
             return int(cur.lastrowid)
 
     @guarded()
@@ -539,7 +543,8 @@ class Store:
         with self.connect() as db:
             out = []
             for tid, name, source, offset, by, score, blob in db.execute(
-                    "SELECT id, name, source, offset_s, aligned_by, score, data FROM track WHERE session_id = ? ORDER BY id",
+                    "SELECT id, name, source, offset_s, aligned_by, score, data FROM track WHERE session_id = ? "
+                    "ORDER BY id",
                     (session_id,)):
                 out.append({"id": tid, "name": name, "source": source, "offset_s": offset, "aligned_by": by,
                             "score": score, "points": np.frombuffer(blob, dtype=np.float64).reshape(-1, 8)})
@@ -593,6 +598,7 @@ def _windowed(data: np.ndarray, width: float, resolution: str) -> dict[str, Any]
 
 
 def _raw(a: np.ndarray) -> dict[str, Any]:
-    channels = {ch: {"min": clean_floats(a[:, 1 + i]), "max": clean_floats(a[:, 1 + i])} for i, ch in enumerate(SUMMARY_CHANNELS)}
+    channels = {ch: {"min": clean_floats(a[:, 1 + i]), "max": clean_floats(a[:, 1 + i])}
+                for i, ch in enumerate(SUMMARY_CHANNELS)}
     return {"t_s": clean_floats(a[:, 0]), "bucket_s": None, "resolution": "raw", "channels": channels}
 

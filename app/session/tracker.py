@@ -80,8 +80,8 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
     if len(lines) > MAX_ROWS + 50:
         raise TrackError(f"{filename} has {len(lines)} lines: at most {MAX_ROWS} frames are read", 413)
     rows = list(csv.reader(lines, delimiter=delim))
-    header_at = next((i for i, r in enumerate(rows[:20]) if any(_T.match(c) for c in r) and any(_X.match(c) for c in r)),
-                     None)
+    header_at = next((i for i, r in enumerate(rows[:20])
+                      if any(_T.match(c) for c in r) and any(_X.match(c) for c in r)), None)
     if header_at is None:
         raise TrackError(f"{filename}: no header with a time column (t) and an x column: export the track's "
                          "data table from Tracker with t and x (and y)")
@@ -258,6 +258,6 @@ def synthetic_csv(t: np.ndarray, x: np.ndarray, y: np.ndarray, name: str = "mass
     buf = io.StringIO()
     buf.write(f"{name}\n")
     buf.write("t,x,y\n")
-    for ti, xi, yi in zip(t, x, y):
+    for ti, xi, yi in zip(t, x, y, strict=True):
         buf.write(f"{ti:.6f},{xi:.6f},{yi:.6f}\n")
     return buf.getvalue()

@@ -12,7 +12,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from app.link.messages import (
-    Ack, BadCommand, GaitCommand, Hello, HelloRequest, Message, PingCommand, PoseCommand, StopCommand,
+    Ack,
+    BadCommand,
+    GaitCommand,
+    Hello,
+    HelloRequest,
+    Message,
+    PingCommand,
+    PoseCommand,
+    StopCommand,
 )
 from model import Gait, ParameterError, Servos
 from model.gait import kinematics

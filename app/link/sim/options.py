@@ -1,19 +1,23 @@
 """Options of the simulated robot, read from its URL: ``sim://?seed=3&corrupt=0.01&realtime=0``.
 
-| option | meaning | default |
-| --- | --- | --- |
-| seed | random seed of noise, bias, corruption | 0 |
-| imu, fin, sta | line rates, Hz | 100, 10, 1 |
-| baud | the UART's baud rate (bytes are paced at baud/10 per second) | 57600 |
-| noise | 1: sensor noise, bias and quantisation; 0: exact values | 1 |
-| truth | default: a fish that differs from the model (thrust efficiency 0.75, servo lag 40 ms, body drag, the IMU off the centroid; see ``truth.py``); model: the default model itself | default |
-| truth.SECTION.FIELD | any model parameter of the truth, as ``--set`` names it: ``truth.fin.force_scale=0.6`` | |
-| servo_response | 1: the servos follow their commands as second-order systems with a rate limit (the model knows only a delay) | 1 (default truth), 0 (model) |
-| servo_hz, servo_zeta, servo_rate_dps | the servos' natural frequency, damping and speed limit | 6, 0.8, 450 |
-| imu_mount | 1: the IMU is mounted slightly misaligned (roll 1.5, pitch -2, yaw 2.5 deg) | 1 (default truth), 0 (model) |
-| corrupt | probability that a line the robot sends is corrupted on the way | 0 |
-| dropout | drop-out windows start:duration (seconds of robot time), comma-separated | none |
-| realtime | 1: robot time is wall time; 0: as fast as the host reads | 1 |
+- ``seed``: random seed of noise, bias, corruption (0)
+- ``imu``, ``fin``, ``sta``: line rates, Hz (100, 10, 1)
+- ``baud``: the UART's baud rate; bytes are paced at baud/10 per second (57600)
+- ``noise``: 1 sensor noise, bias and quantisation; 0 exact values (1)
+- ``truth``: ``default``, a fish that differs from the model (thrust efficiency 0.75, servo lag
+  40 ms, body drag, the IMU off the centroid; see ``truth.py``), or ``model``, the default
+  model itself (default)
+- ``truth.SECTION.FIELD``: any model parameter of the truth, as ``--set`` names it:
+  ``truth.fin.force_scale=0.6``
+- ``servo_response``: 1 the servos follow their commands as second-order systems with a speed
+  limit, which the model cannot represent (1 with the default truth, 0 with ``model``)
+- ``servo_hz``, ``servo_zeta``, ``servo_rate_dps``: the servos' natural frequency, damping and
+  speed limit (6, 0.8, 450)
+- ``imu_mount``: 1 the IMU is mounted slightly misaligned (roll 1.5, pitch -2, yaw 2.5 deg),
+  which the model cannot represent (1 with the default truth, 0 with ``model``)
+- ``corrupt``: probability that a line the robot sends is corrupted on the way (0)
+- ``dropout``: drop-out windows start:duration (seconds of robot time), comma-separated (none)
+- ``realtime``: 1 robot time is wall time; 0 as fast as the host reads (1)
 """
 
 from __future__ import annotations

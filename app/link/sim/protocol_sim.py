@@ -16,7 +16,7 @@ from __future__ import annotations
 import threading
 import time
 
-from serial.serialutil import SerialBase, SerialException, PortNotOpenError
+from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
 from app.link.sim.options import SimOptionError, SimOptions
 from app.link.sim.robot import SimRobot
@@ -55,7 +55,7 @@ class Serial(SerialBase):
     def open(self) -> None:
         if self._port is None:
             raise SerialException("Port must be configured before it can be used.")
-        if self.is_open:
+        if self.is_open:  # type: ignore[has-type]
             raise SerialException("Port is already open.")
         url = str(self._port)
         try:

@@ -78,7 +78,7 @@ class SimRobot:
         self.truth = TruthFish(opts.truth_params, opts.seed, opts.noise, opts.servo, opts.misaligned)
         self.decoder = Decoder()
         self.uart = Uart(opts.baud)
-        self.rng = random.Random(opts.seed * 7919 + 1)
+        self.rng = random.Random(opts.seed * 7919 + 1)      # noqa: S311 - simulated line noise, seeded
         self.t = 0.0
         self._next = {"imu": 0, "fin": 0, "sta": 0}
         self._inbox: list[tuple[float, int, bytes]] = []

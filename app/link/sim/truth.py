@@ -29,7 +29,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from model import Body, FishParams, Fin, Gait, Options
+from model import Body, Fin, FishParams, Gait, Options
 from model import _layout as L
 from model.backend import kernels
 from model.pack import nodes, pack_direct, pack_gait, pack_hold, pack_params
@@ -64,7 +64,7 @@ class ServoResponse:
     rate_dps: float = 450.0
 
 
-def _drive(P, Gc, Gd, S, W, RS, RC, method, phase, n, h, srv, lim, wn, zeta, rmax, u, v, r, x, y, psi, acc):
+def _drive(P, Gc, Gd, S, W, RS, RC, method, phase, n, h, srv, lim, wn, zeta, rmax, u, v, r, x, y, psi, acc):  # noqa: E501
     """``n`` steps of ``h``: the servos follow the commands of motion ``Gc`` (a gait at
     ``phase``, or a held pose) and the body moves with the fins where the servos put them.
     ``srv`` holds each joint's angle, rate and acceleration (L1 L2 L3 R1 R2 R3); ``lim`` its
@@ -114,7 +114,8 @@ def _drive(P, Gc, Gd, S, W, RS, RC, method, phase, n, h, srv, lim, wn, zeta, rma
 K = kernels()
 _segment_of, _fin_kinematics, _advance = K.segment_of, K.fin_kinematics, K.advance
 _FREQ, _MODE, _HOLD = L.FREQ, L.MODE, L.HOLD_L1
-_RATE_L2, _ACC_L2, _RATE_L3, _RATE_R2, _ACC_R2, _RATE_R3 = L.RATE_L2, L.ACC_L2, L.RATE_L3, L.RATE_R2, L.ACC_R2, L.RATE_R3
+_RATE_L2, _ACC_L2, _RATE_L3 = L.RATE_L2, L.ACC_L2, L.RATE_L3
+_RATE_R2, _ACC_R2, _RATE_R3 = L.RATE_R2, L.ACC_R2, L.RATE_R3
 if K.BACKEND == "numba":
     import numba
 
@@ -163,8 +164,8 @@ class ServoFish:
         s = self.servo
         y = self._y
         out = _drive(self._P, self._Gc, self._Gd, S, W, RS, RC, self._method, self._phase, n, DT_S, self._srv,
-                     self._lim, 2 * math.pi * s.hz, s.zeta, math.radians(s.rate_dps), y[0], y[1], y[2], y[3], y[4], y[5],
-                     self._acc)
+                     self._lim, 2 * math.pi * s.hz, s.zeta, math.radians(s.rate_dps), y[0], y[1], y[2], y[3], y[4],
+                     y[5], self._acc)
         self._phase = float(out[0])
         y[:] = [float(np.asarray(c).reshape(-1)[0]) for c in out[1:]]
         self.t_s += n * DT_S
@@ -209,7 +210,7 @@ class TruthFish:
         if t_s > self.fish.t_s:
             self.fish.advance(t_s)
 
-    def sense(self, t_s: float) -> tuple[float, float, float, float, float, float]:
+    def sense(self, t_s: float) -> tuple[float, ...]:
         """What the accelerometer and gyro read at ``t_s`` (SI, body axes of the IMU)."""
         if isinstance(self.fish, Stepper):
             p = self.fish.advance(t_s)
