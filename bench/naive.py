@@ -1,4 +1,4 @@
-"""A straight port of MODEL.md's equations for the `paper` variant: plain Python, a loop over
+"""A straight port of docs/model.md's equations for the `paper` variant: plain Python, a loop over
 the blade elements, the same step (RK2, split at the phase boundaries) and the same elements
 as the model. It is the baseline of bench/model.py and an independent check of the kernels
 (tests/test_model_reference.py)."""
@@ -15,7 +15,7 @@ from model.params import FishParams, Gait
 
 def fin_force(p: FishParams, sigma: float, gamma: float, gamma_dot: float, beta: float,
               u: float, v: float, r: float, nodes, weights) -> tuple[float, float, float]:
-    """X, Y, N of one fin: eqs 10-20 in MODEL.md's vector form, element by element."""
+    """X, Y, N of one fin: eqs 10-20 in docs/model.md's vector form, element by element."""
     rho, c, nu = p.fluid.density_kg_m3, p.fin.chord_m, p.fluid.kinematic_viscosity_m2_s
     es = (-math.sin(gamma), sigma * math.cos(gamma), 0.0)
     ep = (-math.cos(gamma), -sigma * math.sin(gamma), 0.0)

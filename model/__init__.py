@@ -1,4 +1,4 @@
-"""fintwin's fish model: the paper's pectoral-fin dynamics (MODEL.md), pure numpy/scipy.
+"""fintwin's fish model: the paper's pectoral-fin dynamics (docs/model.md), pure numpy/scipy.
 
 No I/O, no threads, no clocks. Values are frozen dataclasses in SI units.
 """

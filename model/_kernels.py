@@ -8,7 +8,7 @@ blade elements and the batch driver at the bottom) come in a loop form and a vec
 
 Rules for code in this file: arithmetic and ``np`` ufuncs only, ``select(c, a, b)`` instead
 of ``if`` on data, per-member values indexed by the first axis of P and G (``P[RHO]``), and
-no allocation in the scalar path. Equation numbers are the paper's (MODEL.md).
+no allocation in the scalar path. Equation numbers are the paper's (docs/model.md).
 """
 
 import math
@@ -24,6 +24,8 @@ from model._layout import (
     BETA_PWR,
     BETA_REC,
     CHORD,
+    COS1_L,
+    COS1_R,
     DIRECT_BLADES,
     DP,
     DRAG_N,
@@ -68,6 +70,8 @@ from model._layout import (
     RHO,
     SCALE_L,
     SCALE_R,
+    SIN1_L,
+    SIN1_R,
     SMOOTH_CN,
     SMOOTH_STROKE,
     SUM_CYCLE_DIST,
@@ -82,6 +86,7 @@ from model._layout import (
 # Injected by model.backend before this file runs; the fallbacks make it importable alone.
 kernel = globals().get("kernel", lambda f: f)
 kernel_inline = globals().get("kernel_inline", kernel)   # small hot kernels, inlined by numba
+kernel_sum = globals().get("kernel_sum", kernel)         # the element loop: its sums may be reordered
 select = globals().get("select", np.where)
 any_pending = globals().get("any_pending", np.any)
 BACKEND = globals().get("BACKEND", "numpy")
@@ -118,8 +123,9 @@ def segment_bounds(G, seg):
 def fin_kinematics(P, G, phase, seg, sigma):
     """Joint angles of one fin ([Ry Rz Ry], radians) and their rates at ``phase``.
 
-    Returns (theta1, theta2, theta2_dot, theta2_ddot, theta3, theta3_dot, stroking), with
-    theta2 = sigma * gamma, theta3 = -beta (MODEL.md "Servos"; the sign of theta3 puts the
+    Returns (theta1, theta2, theta2_dot, theta2_ddot, theta3, theta3_dot, stroking, cos theta1,
+    sin theta1), with
+    theta2 = sigma * gamma, theta3 = -beta (docs/model.md "Servos"; the sign of theta3 puts the
     plate normal at n = sin(b) e_p + cos(b) z), and ``stroking`` 1.0 in the power and
     recovery strokes, 0.0 in the idles and while a pose is held.
     Within ``seg`` the formulas are used as they are even at its end, so that a sub-step
@@ -160,32 +166,29 @@ def fin_kinematics(P, G, phase, seg, sigma):
     stroking = select(direct, G[DIRECT_BLADES], select(hold, 0.0, select((seg == 0) | (seg == 2), 1.0, 0.0)))
 
     th1 = select(hold, select(left, G[HOLD_L1], G[HOLD_R1]), G[PLANE])
+    c1 = select(left, G[COS1_L], G[COS1_R])     # theta1's cosine and sine, packed with the motion
+    s1 = select(left, G[SIN1_L], G[SIN1_R])
     th2 = select(hold, select(left, G[HOLD_L2], G[HOLD_R2]), sigma * (g0 + scale * rel))
     th2d = select(direct, select(left, G[RATE_L2], G[RATE_R2]), select(hold, 0.0, sigma * scale * rel_d))
     th2dd = select(direct, select(left, G[ACC_L2], G[ACC_R2]), select(hold, 0.0, sigma * scale * rel_dd))
     th3 = select(hold, select(left, G[HOLD_L3], G[HOLD_R3]), -beta)
     th3d = select(direct, select(left, G[RATE_L3], G[RATE_R3]), select(hold, 0.0, -beta_d))
-    return th1, th2, th2d, th2dd, th3, th3d, stroking
+    return th1, th2, th2d, th2dd, th3, th3d, stroking, c1, s1
 
 
 # ------------------------------------------------------------------------------------------
 # Blade elements (eqs 10-20 in vector form)
 # ------------------------------------------------------------------------------------------
 @kernel_inline
-def fin_frame(P, sigma, th1, th2, th2d, th3, u, v, r):
+def fin_frame(P, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r):
     """Directions of one fin in body axes and the element velocity w(s_bar) = a + s_bar b.
 
     R = Ry(th1) Rz(th2) Ry(th3) maps the rest pose (span (0, sigma, 0), normal z, chord -x)
-    to the span e_s, normal n and chord c_hat. The element at s_bar moves relative to the
-    water at (u, v, 0) + r z x (p + s_bar e_s) + s_bar (omega_fin x e_s), with omega_fin =
-    th2d Ry(th1) z (the feathering rate is about e_s itself and moves no point of the span).
+    to the span e_s, normal n and chord c_hat (given the joint angles' cosines and sines). The
+    element at s_bar moves relative to the water at (u, v, 0) + r z x (p + s_bar e_s) +
+    s_bar (omega_fin x e_s), with omega_fin = th2d Ry(th1) z (the feathering rate is about e_s
+    itself and moves no point of the span).
     """
-    c1 = np.cos(th1)
-    s1 = np.sin(th1)
-    c2 = np.cos(th2)
-    s2 = np.sin(th2)
-    c3 = np.cos(th3)
-    s3 = np.sin(th3)
     esx = -sigma * c1 * s2
     esy = sigma * c2
     esz = sigma * s1 * s2
@@ -252,7 +255,7 @@ def element_loads(P, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, 
     return fx, fy, fz, mx, my, mz, fn, fs, fc, s_bar * fn, s_bar * fc
 
 
-@kernel_inline
+@kernel_sum
 def fin_loads_loop(P, S, W, RS, RC, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az,
                    bx, by, bz, blades):
     """Sum of :func:`element_loads` over the span (scalar form: a loop)."""
@@ -286,7 +289,7 @@ fin_loads = fin_loads_loop if BACKEND == "numba" else fin_loads_vector
 
 
 @kernel_inline
-def fin_added_mass(P, sigma, th1, th2d, th2dd, th3, th3d, esx, esy, esz, nx, ny, nz, px, py, k):
+def fin_added_mass(P, sigma, c1, s1, c3, s3, th2d, th2dd, th3d, esx, esy, esz, nx, ny, nz, px, py, k):
     """The plate's acceleration reaction, momentum-consistent: -d/dt(m_a v_n n) per element.
 
     With m_a = rho pi c^2 / 4 per unit span and v_n = s_bar q the normal speed of the element
@@ -300,8 +303,6 @@ def fin_added_mass(P, sigma, th1, th2d, th2dd, th3, th3d, esx, esy, esz, nx, ny,
     ``k`` is m_a (0 when the extension is off) times the fin's force scale and blade switch.
     Returns (Fx, Fy, Fz, Mx, My, Mz, F along n, power).
     """
-    c1 = np.cos(th1)
-    s1 = np.sin(th1)
     # the fin's rotation relative to the body: the sweep about Ry(th1) z, the feathering about e_s
     ox = th2d * s1 + sigma * th3d * esx
     oy = sigma * th3d * esy
@@ -309,8 +310,8 @@ def fin_added_mass(P, sigma, th1, th2d, th2dd, th3, th3d, esx, esy, esz, nx, ny,
     dnx = oy * nz - oz * ny
     dny = oz * nx - ox * nz
     dnz = ox * ny - oy * nx
-    q = -sigma * th2d * np.sin(th3)
-    qd = -sigma * (th2dd * np.sin(th3) + th2d * th3d * np.cos(th3))
+    q = -sigma * th2d * s3
+    qd = -sigma * (th2dd * s3 + th2d * th3d * c3)
     ax_ = qd * nx + q * dnx
     ay_ = qd * ny + q * dny
     az_ = qd * nz + q * dnz
@@ -335,16 +336,18 @@ def fin_total(P, G, S, W, RS, RC, phase, seg, sigma, u, v, r):
     """Kinematics and loads of one fin: (th1, th2, th3, Fx, Fy, Fz, Mx, My, Mz, Fn, Fs, Fc, Fa,
     power). The power is what the fin puts into the water through its own motion relative to
     the body (the servos' work on the fluid), W."""
-    th1, th2, th2d, th2dd, th3, th3d, stroking = fin_kinematics(P, G, phase, seg, sigma)
+    th1, th2, th2d, th2dd, th3, th3d, stroking, c1, s1 = fin_kinematics(P, G, phase, seg, sigma)
     blades = select(P[IDLE_BLADES] > 0.5, 1.0, stroking)
-    fr = fin_frame(P, sigma, th1, th2, th2d, th3, u, v, r)
+    c2 = np.cos(th2)
+    s2 = np.sin(th2)
+    c3 = np.cos(th3)
+    s3 = np.sin(th3)
+    fr = fin_frame(P, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r)
     ld = fin_loads(P, S, W, RS, RC, fr[0], fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7], fr[8],
                    fr[9], fr[10], fr[11], fr[12], fr[13], fr[14], fr[15], fr[16], blades)
-    am = fin_added_mass(P, sigma, th1, th2d, th2dd, th3, th3d, fr[0], fr[1], fr[2], fr[3], fr[4], fr[5],
+    am = fin_added_mass(P, sigma, c1, s1, c3, s3, th2d, th2dd, th3d, fr[0], fr[1], fr[2], fr[3], fr[4], fr[5],
                         fr[9], fr[10], P[FIN_AM] * blades * P[FORCE_SCALE])
     # drag power: -dF . v_rel = s_bar (Fn g.n + Fc g.c), g the element's speed per unit s_bar
-    c1 = np.cos(th1)
-    s1 = np.sin(th1)
     gx = -th2d * c1 * fr[1]
     gy = th2d * (c1 * fr[0] - s1 * fr[2])
     gz = th2d * s1 * fr[1]

@@ -60,7 +60,11 @@ RATE_R2 = 21
 ACC_R2 = 22
 RATE_R3 = 23
 DIRECT_BLADES = 24  # MODE_DIRECT: 1 the fins stroke (blade elements on), 0 an idle
-N_G = 25
+COS1_L = 25        # cos and sin of each fin's theta1 (the stroke plane, or the held angle): packed once,
+SIN1_L = 26        # not computed at every evaluation
+COS1_R = 27
+SIN1_R = 28
+N_G = 29
 
 MODE_ROW = 0.0
 MODE_HOLD = 1.0

@@ -57,10 +57,11 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
             return flag
 
         injected = {"kernel": numba.njit(cache=True), "kernel_inline": numba.njit(cache=True, inline="always"),
+                    "kernel_sum": numba.njit(cache=True, fastmath={"reassoc", "nsz", "contract"}),
                     "kernel_parallel": numba.njit(cache=True, parallel=True), "prange": numba.prange,
                     "select": select, "any_pending": any_pending}
     elif backend == "numpy":
-        injected = {"kernel": lambda f: f, "select": np.where, "any_pending": np.any}
+        injected = {"kernel": lambda f: f, "kernel_sum": lambda f: f, "select": np.where, "any_pending": np.any}
     else:
         raise ValueError(f"unknown backend {backend!r}: use 'numba' or 'numpy'")
     vars(module).update(injected, BACKEND=backend)

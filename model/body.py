@@ -51,7 +51,7 @@ def ellipsoid_yaw_inertia_kg_m2(mass_kg: float, length_m: float, diameter_m: flo
 def lamb_k_factors(length_m: float, diameter_m: float) -> tuple[float, float, float]:
     """Lamb's added-mass factors (k1 axial, k2 lateral, k' rotational) of a prolate spheroid.
 
-    For l/d = 2.55 they are about 0.15, 0.77 and 0.38 (MODEL.md). A sphere gives 0.5, 0.5, 0.
+    For l/d = 2.55 they are about 0.15, 0.77 and 0.38 (docs/model.md). A sphere gives 0.5, 0.5, 0.
     """
     a = length_m / 2.0
     b = diameter_m / 2.0

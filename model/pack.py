@@ -93,6 +93,8 @@ def pack_gait(gait: Gait) -> np.ndarray:
     G[L.SCALE_L] = gait.scale_left
     G[L.SCALE_R] = gait.scale_right
     G[L.PLANE] = gait.stroke_plane_rad
+    G[L.COS1_L] = G[L.COS1_R] = math.cos(gait.stroke_plane_rad)
+    G[L.SIN1_L] = G[L.SIN1_R] = math.sin(gait.stroke_plane_rad)
     return G
 
 
@@ -111,6 +113,8 @@ def pack_direct(joint_angles_rad: Sequence[Any], rates_rad_s: Sequence[Any] = (0
     G[L.RATE_R2], G[L.RATE_R3] = rates_rad_s[4], rates_rad_s[5]
     G[L.ACC_L2], G[L.ACC_R2] = theta2_accel_rad_s2
     G[L.DIRECT_BLADES] = blades
+    G[L.COS1_L], G[L.SIN1_L] = np.cos(joint_angles_rad[0]), np.sin(joint_angles_rad[0])
+    G[L.COS1_R], G[L.SIN1_R] = np.cos(joint_angles_rad[3]), np.sin(joint_angles_rad[3])
     return G
 
 
@@ -123,4 +127,6 @@ def pack_hold(joint_angles_rad: Sequence[float]) -> np.ndarray:
     G[L.FREQ] = 1.0
     G[L.B1] = G[L.B2] = G[L.B3] = 1.0
     G[L.HOLD_L1:L.HOLD_R3 + 1] = joint_angles_rad
+    G[L.COS1_L], G[L.SIN1_L] = math.cos(joint_angles_rad[0]), math.sin(joint_angles_rad[0])
+    G[L.COS1_R], G[L.SIN1_R] = math.cos(joint_angles_rad[3]), math.sin(joint_angles_rad[3])
     return G

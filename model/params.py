@@ -1,6 +1,6 @@
-"""Parameters of the fish model: frozen dataclasses in SI units (MODEL.md, "Parameters").
+"""Parameters of the fish model: frozen dataclasses in SI units (docs/model.md, "Parameters").
 
-Every value has the default and source of MODEL.md's table; every default marked "assumed"
+Every value has the default and source of docs/model.md's table; every default marked "assumed"
 there is a field here that a user can change. Invalid values raise
 :class:`model.errors.ParameterError` naming ``Class.field`` and the allowed range.
 
@@ -43,7 +43,7 @@ class Body:
     """The rigid hull, an ellipsoid of revolution (eqs 5-7).
 
     ``mass_kg`` and ``yaw_inertia_kg_m2`` left as None mean "a neutrally buoyant solid
-    ellipsoid of this size" (MODEL.md: assumed); ``nose_x_m``/``tail_x_m`` (the paper's x_1,
+    ellipsoid of this size" (docs/model.md: assumed); ``nose_x_m``/``tail_x_m`` (the paper's x_1,
     x_2) left as None mean +/- length/2. The drag coefficients are used only when
     :attr:`Options.body_drag` is on (the paper has no body drag).
     """
@@ -90,7 +90,7 @@ class Body:
 
 @dataclass(frozen=True)
 class Fin:
-    """One rectangular fin; the other is its mirror image (MODEL.md "Frames and signs").
+    """One rectangular fin; the other is its mirror image (docs/model.md "Frames and signs").
 
     ``pivot_to_tip_m`` is L, ``span_m`` S; the plate covers s_bar in [L - S, L].
     ``force_scale`` multiplies the fin's hydrodynamic force: 1 in the model, below 1 for a
@@ -123,7 +123,7 @@ class Fin:
 class Servo:
     """Calibration of one hobby servo: pulse = neutral + direction * us_per_deg * angle.
 
-    ``angle`` is the joint angle of MODEL.md's [Ry Rz Ry] decomposition, in degrees.
+    ``angle`` is the joint angle of docs/model.md's [Ry Rz Ry] decomposition, in degrees.
     Angles outside [min_deg, max_deg] are refused before they reach the robot; so is a gait
     that would turn the servo faster than ``max_speed_deg_s``.
     """
@@ -351,7 +351,7 @@ VariantName = Literal["paper", "extended", "custom"]
 
 @dataclass(frozen=True)
 class Options:
-    """Which extensions of the paper's model are on (MODEL.md, "The variants").
+    """Which extensions of the paper's model are on (docs/model.md, "The variants").
 
     ``Options()`` is the ``paper`` variant: eqs 5-7 added mass, no body drag, no fin added
     mass, friction on one face with s_bar, no Munk moment, constant-rate strokes with instant
@@ -377,7 +377,7 @@ class Options:
 
     @classmethod
     def extended(cls) -> Options:
-        """Every extension MODEL.md lists for ``extended``; the smooth Cn law stays off."""
+        """Every extension docs/model.md lists for ``extended``; the smooth Cn law stays off."""
         return cls(lamb_added_mass=True, body_drag=True, fin_added_mass=True, chord_friction=True,
                    munk_moment=True, smooth_stroke=True, idle_blade_elements=True)
 

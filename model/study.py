@@ -7,7 +7,7 @@ fin turns at the stroke's constant rate (eq 27: omega = (gamma_1 - gamma_0) f / 
 the power stroke, the opposite sign at f / tr_rec in the recovery), feathered at the
 stroke's beta, on a body moving straight at V. Fn, Fs, Fc are one fin's resultants
 (magnitudes, as the paper plots them); Fx is both fins' x force, the stroke's thrust of
-eqs 21 and 24 (corrected, MODEL.md).
+eqs 21 and 24 (corrected, docs/model.md).
 """
 
 from __future__ import annotations

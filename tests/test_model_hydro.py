@@ -16,7 +16,7 @@ RHO, C, S = 1000.0, 0.05, 0.09
 
 
 def root_at_pivot(n_elements=8, quadrature="gauss", **opts):
-    """L = S: the plate starts at the pivot (the exact limit of MODEL.md)."""
+    """L = S: the plate starts at the pivot (the exact limit of docs/model.md)."""
     return FishParams(fin=Fin(pivot_to_tip_m=S), options=Options(**opts),
                       numerics=Numerics(n_elements=n_elements, quadrature=quadrature))
 
@@ -30,7 +30,7 @@ def power(params, omega, u=0.0, gamma=0.0):
 
 def test_exact_limit_normal_force_on_a_plate_rowing_from_rest():
     # u = 0, gamma = 0, beta = 90, L = S: alpha = 90 deg everywhere, Cn = 1.1,
-    # X = rho 1.1 c omega^2 S^3 / 3 for the two fins (MODEL.md)
+    # X = rho 1.1 c omega^2 S^3 / 3 for the two fins (docs/model.md)
     omega = 5.0
     left, right = power(root_at_pivot(), omega)
     X = left.force_N[0] + right.force_N[0]
@@ -67,7 +67,7 @@ def test_power_stroke_is_eq_21(speed, gamma_deg):
     Fn, Fs = left.normal_N, abs(left.spanwise_N)
     assert left.force_N[0] == pytest.approx(Fn * math.cos(g) - Fs * math.sin(g), rel=1e-12, abs=1e-15)
     # lateral: the force on each fin points outward, sigma (Fn sin g + Fs cos g), and the two
-    # cancel (eq 22 corrected; MODEL.md's -sigma is the force on the water)
+    # cancel (eq 22 corrected; the paper's -sigma is the force on the water)
     assert left.force_N[1] == pytest.approx(Fn * math.sin(g) + Fs * math.cos(g), rel=1e-12, abs=1e-15)
     assert right.force_N[1] == pytest.approx(-left.force_N[1], rel=1e-12, abs=1e-15)
     assert right.force_N[0] == pytest.approx(left.force_N[0], rel=1e-12, abs=1e-15)

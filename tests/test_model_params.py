@@ -1,4 +1,4 @@
-"""Parameters: defaults of MODEL.md, and every invalid value refused with its field named."""
+"""Parameters: defaults of docs/model.md, and every invalid value refused with its field named."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""The kernels against an independent, plain-Python port of MODEL.md (bench/naive.py)."""
+"""The kernels against an independent, plain-Python port of docs/model.md (bench/naive.py)."""
 
 import pytest
 

@@ -1,5 +1,7 @@
-"""The repository keeps its promises: the README's commands, CI, no third-party assets."""
+"""The repository keeps its promises: the README's commands, CI, no third-party assets, docs
+that stand on their own, generated files that are fresh."""
 
+import json
 import re
 import subprocess
 
@@ -39,3 +41,41 @@ def test_the_wheel_carries_the_dashboard(tmp_path):
     for f in ("static/index.html", "static/style.css", "static/js/main.js", "static/js/sessions.js",
               "model/_kernels.py", "app/link/sim/protocol_sim.py"):
         assert f in names, f
+
+
+def test_the_streams_schema_and_typedefs_are_generated_from_its_one_definition():
+    """docs/stream.schema.json and static/js/stream-types.js come from app/stream.py:
+    `python -m app.stream --write` after changing a message."""
+    from app import stream
+
+    for rel, make in stream.GENERATED.items():
+        assert (ROOT / rel).read_text(encoding="utf-8") == make(), f"{rel} is stale: python -m app.stream --write"
+
+
+def test_every_stream_message_is_valid_against_its_own_schema():
+    import jsonschema
+
+    from app import stream
+    from app.testing import synthetic_sample
+
+    schema = stream.stream_schema()
+    msgs = [synthetic_sample(1.0, 0.1, 0.2), stream.Pong(),
+            stream.AckEvent(source="live", wall_s=1.0, command="GAIT", seq=1, t_effective_s=2.0, gait={"freq_hz": 1.0}),
+            stream.Replay(state="playing", session_id=3, name="x", position_s=1.0, first_s=0.0, last_s=9.0)]
+    for m in msgs:
+        jsonschema.validate(json.loads(m.to_json()), schema)
+    bad = json.loads(synthetic_sample(1.0, 0.1, 0.2).to_json())
+    bad["t_s"] = "soon"
+    import pytest
+
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+
+
+def test_nothing_in_the_repo_points_outside_it():
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    # the names are split so that this file does not name them itself
+    outside = re.compile("|".join([r"\.\./" + "shared", "MODEL" + r"\.md", "DESIGN" + r"\.md", "FIELD" + "-NOTES"]))
+    bad = [f for f in files if not f.endswith(".png") and (ROOT / f).is_file()
+           and outside.search((ROOT / f).read_text(encoding="utf-8", errors="replace"))]
+    assert not bad, f"these files point outside the repo: {bad}"

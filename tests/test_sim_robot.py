@@ -1,4 +1,4 @@
-"""The simulated robot behaves as DESIGN.md's firmware does, and as a real link would."""
+"""The simulated robot behaves as the firmware does (docs/protocol.md), and as a real link would."""
 
 import asyncio
 import time

@@ -52,7 +52,7 @@ def add_gait_options(parser: argparse.ArgumentParser) -> None:
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variant", choices=("paper", "extended"), default="paper",
-                        help="the paper's model, or every extension of MODEL.md (default paper)")
+                        help="the paper's model, or every extension of docs/model.md (default paper)")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="change one model parameter, e.g. fin.pivot_to_tip_m=0.12 or "
                              "options.body_drag=true (repeatable)")

@@ -19,7 +19,7 @@ from app.cli.common import (
 from model import ParameterError, simulate
 from model.params import DEG
 
-HELP = "simulate a gait with the model (MODEL.md) and print a summary, JSON or a CSV time series"
+HELP = "simulate a gait with the model (docs/model.md) and print a summary, JSON or a CSV time series"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

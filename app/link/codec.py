@@ -1,4 +1,4 @@
-"""The wire protocol (DESIGN.md), bytes <-> messages. Pure: no I/O, no clock.
+"""The wire protocol (docs/protocol.md), bytes <-> messages. Pure: no I/O, no clock.
 
 A line is ``$TYPE,field,...*HH\\r\\n``: HH is the XOR of every byte between ``$`` and ``*``
 as two hex digits, and the whole line is at most 96 bytes. Numbers are integers in the

@@ -1,4 +1,4 @@
-"""The typed messages of the wire protocol (DESIGN.md), in SI units.
+"""The typed messages of the wire protocol (docs/protocol.md), in SI units.
 
 Robot to host: :class:`Hello`, :class:`Imu`, :class:`Fin`, :class:`Status`, :class:`Ack`.
 Host to robot: :class:`GaitCommand`, :class:`PoseCommand`, :class:`StopCommand`,

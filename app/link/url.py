@@ -1,4 +1,4 @@
-"""Link URLs (DESIGN.md "Link URLs"): what to open, at which baud, speaking which format.
+"""Link URLs (docs/protocol.md, "Link URLs"): what to open, at which baud, speaking which format.
 
 - ``sim://`` (the default): the simulated robot; its options follow ``?`` (see
   ``app.link.sim.options``).

@@ -1,4 +1,4 @@
-"""The robot firmware's behaviour (DESIGN.md), in integer milliseconds as the ATmega runs it.
+"""The robot firmware's behaviour (docs/protocol.md), in integer milliseconds as the ATmega runs it.
 
 This is the Python statement of what ``firmware/fintwin/`` does: HELLO, ACK/ERR with a
 reason for every command, a new gait at the next cycle boundary (phase-continuous), POSE,

@@ -96,6 +96,10 @@ def _drive(P, Gc, Gd, S, W, RS, RC, method, phase, n, h, srv, lim, wn, zeta, rma
             srv[j, 0] = angle
         for j in range(6):
             Gd[_HOLD + j] = srv[j, 0]
+        Gd[_COS1_L] = math.cos(srv[0, 0])
+        Gd[_SIN1_L] = math.sin(srv[0, 0])
+        Gd[_COS1_R] = math.cos(srv[3, 0])
+        Gd[_SIN1_R] = math.sin(srv[3, 0])
         Gd[_RATE_L2] = srv[1, 1]
         Gd[_ACC_L2] = srv[1, 2]
         Gd[_RATE_L3] = srv[2, 1]
@@ -116,6 +120,7 @@ _segment_of, _fin_kinematics, _advance = K.segment_of, K.fin_kinematics, K.advan
 _FREQ, _MODE, _HOLD = L.FREQ, L.MODE, L.HOLD_L1
 _RATE_L2, _ACC_L2, _RATE_L3 = L.RATE_L2, L.ACC_L2, L.RATE_L3
 _RATE_R2, _ACC_R2, _RATE_R3 = L.RATE_R2, L.ACC_R2, L.RATE_R3
+_COS1_L, _SIN1_L, _COS1_R, _SIN1_R = L.COS1_L, L.SIN1_L, L.COS1_R, L.SIN1_R
 if K.BACKEND == "numba":
     import numba
 
