@@ -17,7 +17,7 @@ from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
 from app import __version__, stream
-from app.api import calibration, dashboard, errors, live, model, replay, robot, sessions
+from app.api import calibration, dashboard, errors, lab, live, model, replay, robot, sessions
 from app.api.schemas import responses
 from app.api.security import Security
 from app.calibrate import FitJobs, LiveCalibration
@@ -111,7 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   responses=responses(400, 403, 413))
     app.state.settings = settings
     errors.install(app)
-    for r in (robot, model, sessions, calibration, replay, live, dashboard):
+    for r in (robot, model, sessions, calibration, lab, replay, live, dashboard):
         app.include_router(r.router)
     app.mount("/static", StaticFiles(directory=dashboard.static_dir()), name="static")
 

@@ -100,8 +100,56 @@ SUM_CYCLE_DIST = 2      # integral of speed over the cycle in progress, m
 SUM_CYCLE_TIME = 3      # time into the cycle in progress, s
 SUM_LAST_MEAN = 4       # mean speed over the last complete cycle, m/s (NaN until one ends)
 SUM_CYCLES = 5          # complete cycles so far
-N_SUM = 6
+SUM_CYCLE_U = 6         # integrals over the cycle in progress: of u (m), r (rad) and the fins' power (J)
+SUM_CYCLE_R = 7
+SUM_CYCLE_E = 8
+SUM_LAST_U = 9          # means over the last complete cycle: u (m/s), r (rad/s), power (W)
+SUM_LAST_R = 10
+SUM_LAST_POWER = 11
+SUM_PREV_MEAN = 12      # mean speed of the cycle before the last one, m/s (NaN until two ended)
+SUM_TIME = 13           # time integrated so far, s
+SUM_LAST_END = 14       # SUM_TIME when the last complete cycle ended, s
+SUM_EDGE_U = 15         # the state (u, v, r) at the end of the last complete cycle
+SUM_EDGE_V = 16
+SUM_EDGE_R = 17
+N_SUM = 18
 
 # --- S: state ------------------------------------------------------------------------------
 STATE_NAMES = ("u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "psi_rad")
 N_STATE = 6
+
+# --- Lanes: how the compiled kernels lay out a block of members ------------------------------
+# Every array the numba kernels read holds LANES members side by side: slot ``s`` of lane ``l``
+# is element ``s * LANES + l`` (``model.backend`` injects ``at``). A loop over the lanes of a
+# block is then a loop over consecutive doubles, which the compiler turns into SIMD.
+LANES = 8
+
+# Z: the scratch rows of one block: body states, a rate row per Runge-Kutta stage (du, dv, dr,
+# dx, dy, dpsi, then the force X and the fins' power), the sub-step's plan, both fins' poses
+# and summed element loads, the steady-state driver's rows. Every kernel addresses them by
+# these constants only, so the compiler sees that the lanes of a loop never overlap.
+N_RATE = 8
+N_POSE = 28             # see model._kernels.fin_pose
+N_LOADS = 11            # see model._kernels.element_loads
+Z_STATE = 0             # u v r x y psi
+Z_NEW = 6               # the state at the step's end
+Z_TMP = 12              # a stage's state (lane_rates reads its body state here)
+Z_RATE = 18             # lane_rates writes here
+Z_K1 = Z_RATE + N_RATE
+Z_K2 = Z_K1 + N_RATE
+Z_K3 = Z_K2 + N_RATE
+Z_K4 = Z_K3 + N_RATE
+Z_PHASE = Z_K4 + N_RATE
+Z_LEFT = Z_PHASE + 1    # time left of the step
+Z_SEG = Z_PHASE + 2     # the sub-step's segment
+Z_H = Z_PHASE + 3       # its length
+Z_REACH = Z_PHASE + 4   # 1.0 if it ends on the segment's end
+Z_END = Z_PHASE + 5     # the segment's end (phase)
+Z_EVAL = Z_PHASE + 6    # the phase at which lane_rates evaluates
+Z_POSE_L = Z_PHASE + 7
+Z_POSE_R = Z_POSE_L + N_POSE
+Z_LOADS_L = Z_POSE_R + N_POSE
+Z_LOADS_R = Z_LOADS_L + N_LOADS
+Z_STEADY = Z_LOADS_R + N_LOADS     # N_STEADY rows: see model._kernels.steady_check
+N_STEADY = 12
+N_Z = Z_STEADY + N_STEADY

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from model.backend import kernels
-from model.pack import nodes, pack_params
+from model.pack import pack_elements, pack_params
 from model.params import FishParams
 
 
@@ -17,11 +17,12 @@ def flat(*arrays: object) -> tuple[tuple[int, ...], list[np.ndarray]]:
 
 
 def packed(params: FishParams, packed_gait: np.ndarray | None = None):
-    """(K, P, G, S, W, RS, RC) for the numpy kernels, with P and G shaped (N, 1, 1)."""
+    """(K, P, G, E) for the numpy kernels (called with the lane ``...``), P, G and E shaped
+    (N, 1, 1) so that they broadcast against (B, 1) columns."""
     K = kernels("numpy")
     P = pack_params(params)[:, None, None]
     G = None if packed_gait is None else packed_gait[:, None, None]
-    return (K, P, G, *nodes(params).arrays())
+    return K, P, G, pack_elements(params)[:, None, None]
 
 
 def unflat(shape: tuple[int, ...], x: np.ndarray) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Choose how the physics in ``model/_kernels.py`` runs: compiled by numba, or as numpy.
 
 ``kernels("numba")`` compiles the file with ``numba.njit(cache=True)`` (the machine code is
-cached next to the source, so only the first run of a fresh install pays the compile);
-``kernels("numpy")`` runs the same lines on arrays. ``kernels()`` picks numba when it can be
+cached next to the source, so only the first run of a fresh install pays the compile), its
+lane loops over blocks of ``LANES`` members in SIMD; ``kernels("numpy")`` runs the same lines
+on arrays, the whole batch at once. ``kernels()`` picks numba when it can be
 imported and ``FINTWIN_BACKEND`` is not ``numpy``. Both give the same numbers (tests check
 it to 1e-12); numba is about a hundred times faster for one fish.
 """
@@ -18,6 +19,8 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+
+from model._layout import LANES
 
 Backend = Literal["numba", "numpy"]
 _SOURCE = Path(__file__).with_name("_kernels.py")
@@ -38,6 +41,32 @@ def default() -> Backend:
     return "numba"
 
 
+def _select_instruction():
+    """``select(cond, a, b)`` as LLVM's own ``select`` instruction: no branch, so a loop of them
+    stays one basic block (the compiler can vectorise it and prune the reference counts of the
+    arrays it reads), where ``a if cond else b`` would be a branch."""
+    from numba.core import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def select(typingctx, cond, a, b):
+        result = typingctx.unify_types(a, b)
+        if result is None:
+            return None
+        if isinstance(result, types.Literal):
+            result = result.literal_type
+
+        def codegen(context, builder, signature, args):
+            c = context.cast(builder, args[0], signature.args[0], types.boolean)
+            x = context.cast(builder, args[1], signature.args[1], result)
+            y = context.cast(builder, args[2], signature.args[2], result)
+            return builder.select(c, x, y)
+
+        return result(cond, a, b), codegen
+
+    return select
+
+
 @functools.cache
 def kernels(backend: Backend | None = None) -> types.ModuleType:
     backend = backend or default()
@@ -48,20 +77,38 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
     if backend == "numba":
         import numba
 
-        @numba.njit(cache=True)
-        def select(cond, a, b):  # pragma: no cover - compiled
-            return a if cond else b
+        jit = functools.partial(numba.njit, cache=True, error_model="numpy")
+        inline = functools.partial(jit, inline="always")
+        select = _select_instruction()
 
-        @numba.njit(cache=True)
+        @inline
         def any_pending(flag):  # pragma: no cover - compiled
             return flag
 
-        injected = {"kernel": numba.njit(cache=True), "kernel_inline": numba.njit(cache=True, inline="always"),
-                    "kernel_sum": numba.njit(cache=True, fastmath={"reassoc", "nsz", "contract"}),
-                    "kernel_parallel": numba.njit(cache=True, parallel=True), "prange": numba.prange,
-                    "select": select, "any_pending": any_pending}
+        @inline
+        def at(slot, lane):  # pragma: no cover - compiled
+            return slot * LANES + lane
+
+        @inline
+        def lanes(n):  # pragma: no cover - compiled
+            return range(n)
+
+        @inline
+        def member(base, lane):  # pragma: no cover - compiled
+            return base + lane
+
+        @inline
+        def n_rows(X):  # pragma: no cover - compiled
+            return X.shape[0] // LANES
+
+        injected = {"kernel": jit(), "kernel_inline": inline(), "kernel_parallel": jit(parallel=True),
+                    "prange": numba.prange, "select": select, "any_pending": any_pending, "at": at,
+                    "lanes": lanes, "member": member, "n_rows": n_rows}
     elif backend == "numpy":
-        injected = {"kernel": lambda f: f, "kernel_sum": lambda f: f, "select": np.where, "any_pending": np.any}
+        injected = {"kernel": lambda f: f, "kernel_inline": lambda f: f, "kernel_parallel": lambda f: f,
+                    "prange": range, "select": np.where, "any_pending": np.any,
+                    "at": lambda slot, lane: (slot, lane), "lanes": lambda n: (Ellipsis,),
+                    "member": lambda base, lane: slice(None), "n_rows": lambda X: X.shape[0]}
     else:
         raise ValueError(f"unknown backend {backend!r}: use 'numba' or 'numpy'")
     vars(module).update(injected, BACKEND=backend)

@@ -42,8 +42,8 @@ def kinematics(gait: Gait, phase: np.ndarray | float, side: str = "left",
     sigma = SIGMA[side]
     K, P, G, *_ = packed(params, pack_gait(gait))
     shape, (ph,) = flat(np.mod(phase, 1.0))
-    seg = K.segment_of(G, ph)
-    th1, th2, th2d, th2dd, th3, th3d, stroking, _, _ = K.fin_kinematics(P, G, ph, seg, sigma)
+    seg = K.segment_of(G, ..., ph)
+    th1, th2, th2d, th2dd, th3, th3d, stroking, _, _ = K.fin_kinematics(P, G, ..., ph, seg, sigma)
     u = lambda x: unflat(shape, x)  # noqa: E731
     return FinKinematics(
         gamma_rad=u(sigma * th2), gamma_dot_rad_s=u(sigma * th2d), gamma_ddot_rad_s2=u(sigma * th2dd),

@@ -62,14 +62,14 @@ def fin_loads(
     ``stroking=False`` is an idle: zero in ``paper`` (eq 27), blade elements with the fin's own
     rates when ``idle_blade_elements`` is on."""
     sigma = SIGMA[side]
-    K, P, _, S, W, RS, RC = packed(params)
+    K, P, _, E = packed(params)
     shape, (t1, t2, t3, t2d, uu, vv, rr, t2dd, t3d) = flat(
         theta1_rad, theta2_rad, theta3_rad, theta2_dot_rad_s, u_m_s, v_m_s, r_rad_s,
         theta2_ddot_rad_s2, theta3_dot_rad_s)
     angles = (t1, t2, t3) * 2
     rates = (0.0, t2d, t3d) * 2
     G = pack_direct(angles, rates, (t2dd, t2dd), 1.0 if stroking else 0.0)
-    out = K.fin_total(P, G, S, W, RS, RC, 0.0 * uu, 0 * uu, sigma, uu, vv, rr)
+    out = K.fin_total(P, G, E, ..., 0.0 * uu, 0.0 * uu, sigma, uu, vv, rr)
     return _fin(out, shape)
 
 
@@ -91,10 +91,10 @@ def gait_loads(params: FishParams, gait: Gait, phase: float | np.ndarray,
                u_m_s: float | np.ndarray = 0.0, v_m_s: float | np.ndarray = 0.0,
                r_rad_s: float | np.ndarray = 0.0) -> BodyLoads:
     """Quasi-static loads of both fins at ``phase`` of ``gait``, the body moving at (u, v, r)."""
-    K, P, G, S, W, RS, RC = packed(params, pack_gait(gait))
+    K, P, G, E = packed(params, pack_gait(gait))
     shape, (ph, uu, vv, rr) = flat(np.mod(phase, 1.0), u_m_s, v_m_s, r_rad_s)
-    seg = K.segment_of(G, ph)
-    lf, rf = (_fin(K.fin_total(P, G, S, W, RS, RC, ph, seg, sigma, uu, vv, rr), shape) for sigma in (1.0, -1.0))
+    seg = K.segment_of(G, ..., ph)
+    lf, rf = (_fin(K.fin_total(P, G, E, ..., ph, seg, sigma, uu, vv, rr), shape) for sigma in (1.0, -1.0))
     tot = lf.force_N + rf.force_N
     mom = lf.moment_Nm + rf.moment_Nm
     return BodyLoads(tot[..., 0], tot[..., 1], tot[..., 2], mom[..., 0], mom[..., 1], mom[..., 2], lf, rf)

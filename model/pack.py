@@ -130,3 +130,76 @@ def pack_hold(joint_angles_rad: Sequence[float]) -> np.ndarray:
     G[L.COS1_L], G[L.SIN1_L] = math.cos(joint_angles_rad[0]), math.sin(joint_angles_rad[0])
     G[L.COS1_R], G[L.SIN1_R] = math.cos(joint_angles_rad[3]), math.sin(joint_angles_rad[3])
     return G
+
+
+def pack_elements(params: FishParams) -> np.ndarray:
+    """The span's quadrature for the kernels: per element k, rows 4k..4k+3 hold s_bar, the
+    element's length and the two friction factors (see :class:`Nodes`)."""
+    return np.ascontiguousarray(np.stack(nodes(params).arrays(), axis=1).reshape(-1))
+
+
+# --- lanes: the layout the kernels read (model/_layout.py, "Lanes") ---------------------------
+def block_size(size: int, threads: int | None = None) -> int:
+    """Members per block: full blocks of LANES when there are enough to keep every thread
+    busy, fewer (so that every thread gets a block) when there are not."""
+    threads = threads or _threads()
+    return max(1, min(L.LANES, -(-size // threads)))
+
+
+def _threads() -> int:
+    try:
+        import numba
+
+        return int(numba.get_num_threads())
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return 1
+
+
+def laned(rows: np.ndarray, backend: str, per_block: int = L.LANES) -> np.ndarray:
+    """Member rows (members, slots) in the kernels' layout: for numba, (blocks, slots * LANES),
+    ``per_block`` members to a block (the unused lanes repeat the block's last member, so every
+    lane holds a valid fish); for numpy, (slots, members)."""
+    rows = np.asarray(rows, dtype=np.float64)
+    if backend != "numba":
+        return np.ascontiguousarray(rows.T)
+    size, slots = rows.shape
+    blocks = -(-size // per_block)
+    index = np.minimum(np.arange(blocks * per_block), size - 1).reshape(blocks, per_block)
+    lane = np.minimum(np.arange(L.LANES), per_block - 1)
+    out = rows[index[:, lane]]                          # (blocks, LANES, slots)
+    return np.ascontiguousarray(out.transpose(0, 2, 1).reshape(blocks, slots * L.LANES))
+
+
+def unlaned(arr: np.ndarray, backend: str, size: int, per_block: int = L.LANES) -> np.ndarray:
+    """The inverse of :func:`laned`: (members, slots)."""
+    if backend != "numba":
+        return np.ascontiguousarray(arr.T)
+    blocks = arr.shape[0]
+    cube = arr.reshape(blocks, -1, L.LANES)[:, :, :per_block]     # (blocks, slots, per_block)
+    return np.ascontiguousarray(cube.transpose(0, 2, 1).reshape(blocks * per_block, -1)[:size])
+
+
+def block_counts(size: int, per_block: int) -> np.ndarray:
+    """Members in each block (the last may be short)."""
+    blocks = -(-size // per_block)
+    return np.minimum(per_block, size - per_block * np.arange(blocks)).astype(np.int64)
+
+
+def one(vector: np.ndarray, backend: str) -> np.ndarray:
+    """One member's slots in the layout of a block of its own: lane 0 (numba, with ``at(s, 0)``),
+    or the vector itself (numpy, with ``at(s, ...)``)."""
+    out = laned(np.asarray(vector, dtype=np.float64)[None, :], backend, 1)
+    return out[0] if backend == "numba" else np.ascontiguousarray(out[:, 0])
+
+
+def scratch(backend: str, size: int | None = None) -> np.ndarray:
+    """The zeroed scratch rows Z of one block (numba), or of ``size`` members (numpy; one, as a
+    vector, when ``size`` is None)."""
+    if backend == "numba":
+        return np.zeros(L.N_Z * L.LANES)
+    return np.zeros(L.N_Z) if size is None else np.zeros((L.N_Z, size))
+
+
+def rows_of(Z: np.ndarray) -> np.ndarray:
+    """A (rows, lanes) view of scratch rows: ``view[i, 0]`` is row i of lane 0."""
+    return Z.reshape(L.N_Z, -1)

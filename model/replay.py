@@ -18,7 +18,7 @@ import numpy as np
 from model import _layout as L
 from model.backend import Backend, kernels
 from model.errors import ParameterError
-from model.pack import nodes, pack_gait, pack_hold, pack_params
+from model.pack import laned, pack_elements, pack_gait, pack_hold, pack_params
 from model.params import FishParams, Gait
 from model.simulate import State, new_accumulator
 from model.stepper import Hold, Motion, Stepper
@@ -61,17 +61,16 @@ def predict(params: Sequence[FishParams], schedule: Schedule, times_s: np.ndarra
     K = kernels(backend)
     if K.BACKEND != "numba":
         return np.stack([_predict_stepping(p, schedule, times, initial) for p in members])
-    P = np.array([pack_params(p) for p in members])
-    G = np.array([pack_hold(Hold.neutral().joint_angles_rad)]
-                 + [pack_gait(m) if isinstance(m, Gait) else pack_hold(m.joint_angles_rad) for m in schedule.motions])
+    P = laned(np.array([pack_params(p) for p in members]), "numba", 1)      # one member to a block
+    G = laned(np.array([pack_hold(Hold.neutral().joint_angles_rad)]
+                       + [pack_gait(m) if isinstance(m, Gait) else pack_hold(m.joint_angles_rad)
+                          for m in schedule.motions]), "numba", 1)
     t_switch = np.array([BEFORE_ANY, *schedule.times_s], dtype=np.float64)
-    node_sets = [nodes(p) for p in members]
-    S, W, RS, RC = (np.ascontiguousarray(np.array([getattr(n, f) for n in node_sets]))
-                    for f in ("s_bar_m", "weight_m", "friction_span", "friction_chord"))
+    E = laned(np.array([pack_elements(p) for p in members]), "numba", 1)
     state = np.tile((initial or State()).as_array(), (len(members), 1))
     out = np.zeros((len(members), len(times), 4))
-    acc = new_accumulator(len(members))
-    K.run_schedule(P, G, S, W, RS, RC, L.METHODS[numerics.method], t_switch, times, state, numerics.dt_s, out, acc)
+    acc = laned(new_accumulator(len(members)), "numba", 1)
+    K.run_schedule(P, G, E, L.METHODS[numerics.method], t_switch, times, state, numerics.dt_s, out, acc)
     return out
 
 

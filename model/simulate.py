@@ -19,7 +19,7 @@ import numpy as np
 from model import _layout as L
 from model.backend import Backend, kernels
 from model.errors import ParameterError
-from model.pack import nodes, pack_gait, pack_params
+from model.pack import block_counts, block_size, laned, pack_elements, pack_gait, pack_params, scratch, unlaned
 from model.params import FishParams, Gait
 from model.servos import check_gait
 
@@ -161,9 +161,7 @@ def simulate_batch(
 
     P = np.array([pack_params(p) for p in param_list])
     G = np.array([pack_gait(g) for g in gait_list])
-    node_sets = [nodes(p) for p in param_list]
-    S, W, RS, RC = (np.ascontiguousarray(np.array([getattr(n, f) for n in node_sets]))
-                    for f in ("s_bar_m", "weight_m", "friction_span", "friction_chord"))
+    E = np.array([pack_elements(p) for p in param_list])
     method = L.METHODS[numerics.method]
     n_samples = n_steps // every
     out = np.zeros((size, n_samples + 1, L.N_OUT))
@@ -173,8 +171,7 @@ def simulate_batch(
     while done < n_samples:
         m = min(chunk, n_samples - done)
         buf = np.empty((size, m + 1, L.N_OUT))
-        run(backend, P, G, S, W, RS, RC, method, states, phases, done * every * dt, dt, m * every,
-            every, buf, acc)
+        run(backend, P, G, E, method, states, phases, done * every * dt, dt, m * every, every, buf, acc)
         out[:, done:done + m + 1] = buf
         done += m
         if progress is not None:
@@ -212,33 +209,24 @@ def new_accumulator(size: int) -> np.ndarray:
     return acc
 
 
-def run(backend: Backend | None, P: np.ndarray, G: np.ndarray, S: np.ndarray, W: np.ndarray,
-        RS: np.ndarray, RC: np.ndarray, method: int, states: np.ndarray, phases: np.ndarray,
-        t0: float, dt: float, n_steps: int, every: int, out: np.ndarray, acc: np.ndarray) -> None:
+def run(backend: Backend | None, P: np.ndarray, G: np.ndarray, E: np.ndarray, method: int, states: np.ndarray,
+        phases: np.ndarray, t0: float, dt: float, n_steps: int, every: int, out: np.ndarray,
+        acc: np.ndarray) -> None:
     """Fill ``out`` (members, samples, channels) from time ``t0``; update ``states``,
-    ``phases`` and ``acc`` in place."""
+    ``phases`` and ``acc`` in place. ``P``, ``G``, ``E``, ``acc``: one row per member."""
     K = kernels(backend)
+    size = P.shape[0]
     if K.BACKEND == "numba":
-        K.run_batch(P, G, S, W, RS, RC, method, states, phases, t0, dt, n_steps, every, out, acc)
+        per = block_size(size)
+        acc_l = laned(acc, "numba", per)
+        K.run_batch(laned(P, "numba", per), laned(G, "numba", per), laned(E, "numba", per), method,
+                    block_counts(size, per), per, states, phases, t0, dt, n_steps, every, out, acc_l)
+        acc[:] = unlaned(acc_l, "numba", size, per)
         return
-    # numpy: the same kernels, vectorised over the members (axis 1 of P and G, axis 0 of S).
-    Pv, Gv = P.T[:, :, None], G.T[:, :, None]
-    av = np.ascontiguousarray(acc.T[:, :, None])
-    u, v, r, x, y, psi = (states[:, i:i + 1].copy() for i in range(L.N_STATE))
-    phase = phases[:, None].copy()
-
-    def put(k: int, t: float) -> None:
-        row = K.sample(Pv, Gv, S, W, RS, RC, t, phase, u, v, r, x, y, psi)
-        out[:, k, :] = np.stack([np.broadcast_to(c, phase.shape)[:, 0] for c in row], axis=-1)
-
-    put(0, t0)
-    for k in range(1, n_steps // every + 1):
-        phase, u, v, r, x, y, psi = K.advance(Pv, Gv, S, W, RS, RC, method, phase, dt * every, every,
-                                              u, v, r, x, y, psi, av)
-        put(k, t0 + k * every * dt)
-    states[:] = np.concatenate([u, v, r, x, y, psi], axis=1)
-    phases[:] = phase[:, 0]
-    acc[:] = av[:, :, 0].T
+    acc_l = laned(acc, "numpy")
+    K.run_block(laned(P, "numpy"), laned(G, "numpy"), laned(E, "numpy"), method, size, scratch("numpy", size),
+                acc_l, states, phases, 0, t0, dt, n_steps, every, out)
+    acc[:] = acc_l.T
 
 
 def summarize(data: np.ndarray, acc: np.ndarray, params: FishParams, duration_s: float) -> Summary:

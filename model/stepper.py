@@ -18,7 +18,7 @@ import numpy as np
 
 from model import _layout as L
 from model.backend import Backend, kernels
-from model.pack import nodes, pack_gait, pack_hold, pack_params
+from model.pack import one, pack_elements, pack_gait, pack_hold, pack_params
 from model.params import FishParams, Gait
 from model.servos import check_gait, check_pose
 from model.simulate import State, new_accumulator
@@ -76,10 +76,11 @@ class Stepper:
     def __init__(self, params: FishParams | None = None, *, backend: Backend | None = None,
                  t_s: float = 0.0, state: State | None = None) -> None:
         self._K = kernels(backend)
-        self._numba = self._K.BACKEND == "numba"
+        self._backend = self._K.BACKEND
+        self._lane = 0 if self._backend == "numba" else Ellipsis
         self._set_params(params or FishParams())
         self._motion: Motion = Hold.neutral()
-        self._G = pack_hold(self._motion.joint_angles_rad)
+        self._G = one(pack_hold(self._motion.joint_angles_rad), self._backend)
         self._pending: list[tuple[float, int, Motion]] = []
         self._serial = 0
         self.reset(t_s, state)
@@ -87,9 +88,8 @@ class Stepper:
     # --- configuration ------------------------------------------------------------------
     def _set_params(self, params: FishParams) -> None:
         self.params = params
-        self._P = pack_params(params)
-        nd = nodes(params)
-        self._nodes = nd.arrays()
+        self._P = one(pack_params(params), self._backend)
+        self._E = one(pack_elements(params), self._backend)
         self._method = L.METHODS[params.numerics.method]
         self._dt = params.numerics.dt_s
 
@@ -102,7 +102,7 @@ class Stepper:
         self.t_s = float(t_s)
         self._y = (state or State()).as_array()
         self.phase = 0.0
-        self._acc = new_accumulator(1)[0]
+        self._acc = one(new_accumulator(1)[0], self._backend)
         self.resyncs = 0
 
     @property
@@ -138,7 +138,8 @@ class Stepper:
         while self._pending and self._pending[0][0] <= t + 1e-12:
             _, _, motion = self._pending.pop(0)
             self._motion = motion
-            self._G = pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad)
+            self._G = one(pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad),
+                          self._backend)
             self.phase = 0.0
 
     # --- stepping -----------------------------------------------------------------------
@@ -171,33 +172,15 @@ class Stepper:
         if duration <= 0.0:
             return
         n = max(1, int(math.ceil(duration / self._dt - 1e-9)))
-        S, W, RS, RC = self._nodes
         y = self._y
-        if self._numba:
-            out = self._K.advance(self._P, self._G, S, W, RS, RC, self._method, self.phase,
-                                  duration, n, y[0], y[1], y[2], y[3], y[4], y[5], self._acc)
-            self.phase = out[0]
-            y[:] = out[1:]
-        else:
-            acc = self._acc[:, None, None]
-            out = self._K.advance(self._P[:, None, None], self._G[:, None, None], S, W, RS, RC,
-                                  self._method, np.full((1, 1), self.phase), duration, n,
-                                  *(np.full((1, 1), c) for c in y), acc)
-            self._acc[:] = acc[:, 0, 0]
-            self.phase = float(out[0][0, 0])
-            y[:] = [float(c[0, 0]) for c in out[1:]]
+        out = self._K.advance_one(self._P, self._G, self._E, self._method, self._lane, self.phase, duration, n,
+                                  y[0], y[1], y[2], y[3], y[4], y[5], self._acc)
+        self.phase = float(out[0])
+        y[:] = [float(c) for c in out[1:]]
         self.t_s = t_end
 
     def predict(self) -> Prediction:
         """The prediction at the current time, without advancing."""
-        S, W, RS, RC = self._nodes
-        y = self._y
-        if self._numba:
-            row = np.array(self._K.sample(self._P, self._G, S, W, RS, RC, self.t_s, self.phase,
-                                          y[0], y[1], y[2], y[3], y[4], y[5]))
-        else:
-            cols = self._K.sample(self._P[:, None, None], self._G[:, None, None], S, W, RS, RC,
-                                  self.t_s, np.full((1, 1), self.phase),
-                                  *(np.full((1, 1), c) for c in y))
-            row = np.array([float(np.asarray(c).reshape(-1)[0]) for c in cols])
+        cols = self._K.sample(self._P, self._G, self._E, self._lane, self.t_s, self.phase, *map(float, self._y))
+        row = np.array([float(c) for c in cols])
         return Prediction(row)

@@ -12,6 +12,19 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the model once, before any test measures a time (servers and CLI runs started by
+    the tests then load it from numba's cache)."""
+    from app.link.sim.truth import ServoResponse, TruthFish, base_params
+    from model import Gait
+    from model.warmup import warm_up
+
+    warm_up()
+    fish = TruthFish(base_params("default"), seed=0, noise=False, servo=ServoResponse())
+    fish.schedule(Gait(), 0.0)
+    fish.sense(0.02)
+
+
 @pytest.fixture
 def data_dir(tmp_path: Path) -> Path:
     d = tmp_path / "data"

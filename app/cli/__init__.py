@@ -8,10 +8,10 @@ import sys
 from collections.abc import Sequence
 
 from app import __version__
-from app.cli import monitor, profiles, serve, sessions, simulate, study
+from app.cli import lab, monitor, profiles, serve, sessions, simulate, study
 from app.cli.common import CliError, OneLineParser
 
-COMMANDS = (serve, simulate, study, monitor, sessions, profiles)
+COMMANDS = (serve, simulate, study, lab, monitor, sessions, profiles)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 from model import Body, Fin, FishParams, Gait, Options
 from model import _layout as L
 from model.backend import kernels
-from model.pack import nodes, pack_direct, pack_gait, pack_hold, pack_params
+from model.pack import one, pack_direct, pack_elements, pack_gait, pack_hold, pack_params
 from model.simulate import new_accumulator
 from model.stepper import Hold, Motion, Prediction, Stepper
 
@@ -64,19 +64,19 @@ class ServoResponse:
     rate_dps: float = 450.0
 
 
-def _drive(P, Gc, Gd, S, W, RS, RC, method, phase, n, h, srv, lim, wn, zeta, rmax, u, v, r, x, y, psi, acc):  # noqa: E501
+def _drive(P, Gc, Gd, E, method, lane, phase, n, h, srv, lim, wn, zeta, rmax, u, v, r, x, y, psi, acc):
     """``n`` steps of ``h``: the servos follow the commands of motion ``Gc`` (a gait at
     ``phase``, or a held pose) and the body moves with the fins where the servos put them.
     ``srv`` holds each joint's angle, rate and acceleration (L1 L2 L3 R1 R2 R3); ``lim`` its
     travel (min, max, radians), where it stops. Compiled with numba where it can be (it calls
-    the model's own compiled kernels)."""
-    f = Gc[_FREQ]
-    row = Gc[_MODE] < 0.5
+    the model's own compiled kernels, one member in ``lane``)."""
+    f = Gc[_at(_FREQ, lane)]
+    row = Gc[_at(_MODE, lane)] < 0.5
     cmd = np.zeros(6)
     for _ in range(n):
-        seg = _segment_of(Gc, phase)
-        a = _fin_kinematics(P, Gc, phase, seg, 1.0)
-        b = _fin_kinematics(P, Gc, phase, seg, -1.0)
+        seg = _segment_of(Gc, lane, phase)
+        a = _fin_kinematics(P, Gc, lane, phase, seg, 1.0)
+        b = _fin_kinematics(P, Gc, lane, phase, seg, -1.0)
         cmd[0] = a[0]
         cmd[1] = a[1]
         cmd[2] = a[4]
@@ -95,18 +95,18 @@ def _drive(P, Gc, Gd, S, W, RS, RC, method, phase, n, h, srv, lim, wn, zeta, rma
             srv[j, 1] = rate
             srv[j, 0] = angle
         for j in range(6):
-            Gd[_HOLD + j] = srv[j, 0]
-        Gd[_COS1_L] = math.cos(srv[0, 0])
-        Gd[_SIN1_L] = math.sin(srv[0, 0])
-        Gd[_COS1_R] = math.cos(srv[3, 0])
-        Gd[_SIN1_R] = math.sin(srv[3, 0])
-        Gd[_RATE_L2] = srv[1, 1]
-        Gd[_ACC_L2] = srv[1, 2]
-        Gd[_RATE_L3] = srv[2, 1]
-        Gd[_RATE_R2] = srv[4, 1]
-        Gd[_ACC_R2] = srv[4, 2]
-        Gd[_RATE_R3] = srv[5, 1]
-        out = _advance(P, Gd, S, W, RS, RC, method, 0.0, h, 1, u, v, r, x, y, psi, acc)
+            Gd[_at(_HOLD + j, lane)] = srv[j, 0]
+        Gd[_at(_COS1_L, lane)] = math.cos(srv[0, 0])
+        Gd[_at(_SIN1_L, lane)] = math.sin(srv[0, 0])
+        Gd[_at(_COS1_R, lane)] = math.cos(srv[3, 0])
+        Gd[_at(_SIN1_R, lane)] = math.sin(srv[3, 0])
+        Gd[_at(_RATE_L2, lane)] = srv[1, 1]
+        Gd[_at(_ACC_L2, lane)] = srv[1, 2]
+        Gd[_at(_RATE_L3, lane)] = srv[2, 1]
+        Gd[_at(_RATE_R2, lane)] = srv[4, 1]
+        Gd[_at(_ACC_R2, lane)] = srv[4, 2]
+        Gd[_at(_RATE_R3, lane)] = srv[5, 1]
+        out = _advance(P, Gd, E, method, lane, 0.0, h, 1, u, v, r, x, y, psi, acc)
         u, v, r, x, y, psi = out[1], out[2], out[3], out[4], out[5], out[6]
         if row:
             phase = phase + h * f
@@ -116,7 +116,7 @@ def _drive(P, Gc, Gd, S, W, RS, RC, method, phase, n, h, srv, lim, wn, zeta, rma
 
 
 K = kernels()
-_segment_of, _fin_kinematics, _advance = K.segment_of, K.fin_kinematics, K.advance
+_segment_of, _fin_kinematics, _advance, _at = K.segment_of, K.fin_kinematics, K.advance_one, K.at
 _FREQ, _MODE, _HOLD = L.FREQ, L.MODE, L.HOLD_L1
 _RATE_L2, _ACC_L2, _RATE_L3 = L.RATE_L2, L.ACC_L2, L.RATE_L3
 _RATE_R2, _ACC_R2, _RATE_R3 = L.RATE_R2, L.ACC_R2, L.RATE_R3
@@ -133,21 +133,24 @@ class ServoFish:
     def __init__(self, params: FishParams, servo: ServoResponse) -> None:
         self.params = params
         self.servo = servo
-        self._P = pack_params(params)
-        self._nodes = nodes(params).arrays()
+        backend = K.BACKEND
+        self._lane = 0 if backend == "numba" else Ellipsis
+        self._P = one(pack_params(params), backend)
+        self._E = one(pack_elements(params), backend)
         self._method = L.METHODS[params.numerics.method]
-        self._Gd = pack_direct([0.0] * 6)
+        self._Gd = one(pack_direct([0.0] * 6), backend)
         self._srv = np.zeros((6, 3))
         self._lim = np.radians([(sv.min_deg, sv.max_deg) for sv in params.servos.all()])
         self._y = np.zeros(6)
-        self._acc = new_accumulator(1)[0]
+        self._acc = one(new_accumulator(1)[0], backend)
         self._pending: list[tuple[float, Motion]] = []
         self._set(Hold.neutral())
         self.t_s = 0.0
 
     def _set(self, motion: Motion) -> None:
         self.motion = motion
-        self._Gc = pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad)
+        self._Gc = one(pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad),
+                       K.BACKEND)
         self._phase = 0.0
 
     def schedule(self, motion: Motion, t_s: float) -> None:
@@ -165,25 +168,18 @@ class ServoFish:
         n = int(math.floor((t_end - self.t_s) / DT_S + 1e-9))
         if n <= 0:
             return
-        S, W, RS, RC = self._nodes
         s = self.servo
         y = self._y
-        out = _drive(self._P, self._Gc, self._Gd, S, W, RS, RC, self._method, self._phase, n, DT_S, self._srv,
+        out = _drive(self._P, self._Gc, self._Gd, self._E, self._method, self._lane, self._phase, n, DT_S, self._srv,
                      self._lim, 2 * math.pi * s.hz, s.zeta, math.radians(s.rate_dps), y[0], y[1], y[2], y[3], y[4],
                      y[5], self._acc)
         self._phase = float(out[0])
-        y[:] = [float(np.asarray(c).reshape(-1)[0]) for c in out[1:]]
+        y[:] = [float(c) for c in out[1:]]
         self.t_s += n * DT_S
 
     def predict(self) -> Prediction:
-        S, W, RS, RC = self._nodes
-        y = self._y
-        if K.BACKEND == "numba":
-            row = np.array(K.sample(self._P, self._Gd, S, W, RS, RC, self.t_s, 0.0, *y))
-        else:
-            cols = K.sample(self._P, self._Gd, S, W, RS, RC, self.t_s, 0.0, *y)
-            row = np.array([float(np.asarray(c).reshape(-1)[0]) for c in cols])
-        return Prediction(row)
+        cols = K.sample(self._P, self._Gd, self._E, self._lane, self.t_s, 0.0, *map(float, self._y))
+        return Prediction(np.array([float(c) for c in cols]))
 
 
 class TruthFish:

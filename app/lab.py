@@ -1,0 +1,273 @@
+"""The gait lab beside the live robot: maps of the gait space and the optimiser.
+
+Both run the batch model (``model.lab``) with the twin's own model (its profile or variant)
+in a worker process (``app.jobs``), so the stream never waits for them. The optimiser is
+scipy's ``differential_evolution`` with ``vectorized=True``: each generation is one batch
+through the compiled lanes. It searches within the servos' limits and the stroke fractions'
+constraint (a gait outside them scores a penalty, never a metric), is deterministic for a
+seed, and reports its gait beside the current gait and the best point of a coarse grid.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from model import FishParams, Gait, ParameterError
+from model.lab import METRICS, Axis, Point, Steady, Table, evaluate, evaluate_points, points
+from model.params import GAIT_USER_FIELD
+
+MAX_MAP_SIDE = 64
+# what the optimiser varies when it is not told (the rest: the base gait's)
+DEFAULT_SEARCH = ("freq_hz", "gamma1_deg", "tr_pwr", "tr_rec")
+LABELS = {"speed_m_s": "speed", "speed_bl_s": "speed", "yaw_rate_rad_s": "yaw rate", "turn_radius_m": "turn radius",
+          "power_W": "fin power", "cost_of_transport": "cost of transport", "peak_servo_speed_dps": "peak servo speed",
+          "servo_speed_used": "servo speed used", "servo_travel_used": "servo travel used",
+          "steady_after_s": "steady after", "cycles": "cycles"}
+
+
+def metric_list() -> list[dict[str, str]]:
+    """GET /api/lab/metrics: every metric a map carries, with its unit and meaning."""
+    return [{"name": m.name, "label": LABELS.get(m.name, m.name), "unit": m.unit, "text": m.text} for m in METRICS]
+
+
+def _grid(values: np.ndarray, ny: int, nx: int) -> list[list[Any]]:
+    """(ny * nx,) in row-major order (y slow) as rows of plain values (NaN and inf as None)."""
+    grid = values.reshape(ny, nx)
+    return [[_plain(v) for v in row] for row in grid]
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, np.bool_ | bool):
+        return bool(v)
+    if v is None or isinstance(v, str):
+        return v
+    x = float(v)
+    return x if math.isfinite(x) else None
+
+
+def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], params: FishParams,
+             model: dict[str, Any], progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
+    """A map over two gait fields (``{"field", "lo", "hi", "n"}`` each, y the rows), every
+    other field from ``base`` (user units), with ``params``: each metric as rows [y][x],
+    feasible, why and steady alike (a worker-process job)."""
+    ax = Axis(str(x["field"]), float(x["lo"]), float(x["hi"]), int(x["n"]))
+    ay = Axis(str(y["field"]), float(y["lo"]), float(y["hi"]), int(y["n"]))
+    for a in (ax, ay):
+        if a.name not in GAIT_USER_FIELD:
+            raise ParameterError(f"axis.{a.name}", a.name, "must be a gait field")
+    base_gait = Gait.from_degrees(**base)
+    pts = points([ay, ax], base_gait, params)
+    table = evaluate_points(pts, shape=(ay.n, ax.n))
+    return {
+        "x": {"field": ax.name, "values": [float(v) for v in ax.values()]},
+        "y": {"field": ay.name, "values": [float(v) for v in ay.values()]},
+        "metrics": {name: _grid(table.columns[name], ay.n, ax.n) for name in table.columns},
+        "feasible": _grid(table.feasible, ay.n, ax.n),
+        "steady": _grid(table.steady, ay.n, ax.n),
+        "why": [list(table.why[j * ax.n:(j + 1) * ax.n]) for j in range(ay.n)],
+        "base": {"gait": base_gait.to_degrees()},
+        "model": model,
+        "elapsed_s": round(table.elapsed_s, 3),
+        "points": len(pts),
+    }
+
+
+# ------------------------------------------------------------------------------------------
+# The optimiser
+# ------------------------------------------------------------------------------------------
+OBJECTIVES = ("max-speed", "min-cost-of-transport", "yaw-rate")
+PENALTY = 1e6
+
+
+@dataclass(frozen=True)
+class Objective:
+    kind: str
+    target: float | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> Objective:
+        """``max-speed``, ``min-cost-of-transport`` or ``yaw-rate=VALUE`` (rad/s)."""
+        name, sep, value = text.partition("=")
+        name = name.strip()
+        if name not in OBJECTIVES:
+            raise ParameterError("objective", text, f"must be one of {', '.join(OBJECTIVES)} (yaw-rate=VALUE, rad/s)")
+        if name == "yaw-rate":
+            try:
+                target = float(value)
+            except ValueError:
+                raise ParameterError("objective", text,
+                                     "must give the yaw rate to reach: yaw-rate=0.3 (rad/s)") from None
+            if not math.isfinite(target) or abs(target) > 5.0:
+                raise ParameterError("objective", text, "must give a yaw rate within +/- 5 rad/s")
+            return cls(name, target)
+        if sep:
+            raise ParameterError("objective", text, f"{name} takes no value")
+        return cls(name)
+
+    def score(self, table: Table) -> np.ndarray:
+        """Lower is better; infeasible or unsettled gaits get a penalty above any metric."""
+        c = table.columns
+        if self.kind == "max-speed":
+            s = -c["speed_m_s"]
+        elif self.kind == "min-cost-of-transport":
+            s = np.where(c["speed_m_s"] > 1e-3, c["cost_of_transport"], np.inf)
+        else:
+            s = np.abs(c["yaw_rate_rad_s"] - (self.target or 0.0))
+        s = np.where(np.isfinite(s), s, PENALTY)
+        return np.where(table.feasible, s, PENALTY + c["servo_speed_used"].clip(0, 1e3)
+                        + c["servo_travel_used"].clip(0, 1e3))
+
+    def describe(self) -> str:
+        return f"yaw-rate={self.target:g}" if self.kind == "yaw-rate" else self.kind
+
+
+def search_space(fix: dict[str, float], within: dict[str, tuple[float, float]], base: Gait,
+                 params: FishParams) -> tuple[list[str], list[tuple[float, float]], dict[str, float]]:
+    """(fields searched, their bounds, fields pinned) in user units. Fields named in neither
+    are pinned at the base gait's value, unless nothing was said (then DEFAULT_SEARCH moves)."""
+    for name in (*fix, *within):
+        if name not in GAIT_USER_FIELD:
+            raise ParameterError(f"fix.{name}" if name in fix else f"within.{name}", name,
+                                 f"is not a gait field ({', '.join(GAIT_USER_FIELD)})")
+    both = set(fix) & set(within)
+    if both:
+        raise ParameterError(f"within.{sorted(both)[0]}", sorted(both), "cannot be both fixed and searched")
+    pinned = {**base.to_degrees(), **fix}
+    names = list(within) or [n for n in DEFAULT_SEARCH if n not in fix]
+    if not names:
+        raise ParameterError("within", within, "leaves nothing to search: name a field to vary")
+    bounds = []
+    for name in names:
+        f = GAIT_USER_FIELD[name]
+        lo, hi = within.get(name, default_bounds(name, params))
+        for which, v in (("lo", lo), ("hi", hi)):
+            try:
+                f.check(float(v) * f.factor)
+            except ParameterError as exc:
+                raise ParameterError(f"within.{name}", v, f"{which}: {exc.allowed}") from None
+        if not lo < hi:
+            raise ParameterError(f"within.{name}", [lo, hi], "must run from a lower to a higher value")
+        bounds.append((float(lo), float(hi)))
+        pinned.pop(name, None)
+    for name, value in fix.items():
+        f = GAIT_USER_FIELD[name]
+        try:
+            f.check(float(value) * f.factor)
+        except ParameterError as exc:
+            raise ParameterError(f"fix.{name}", value, exc.allowed) from None
+    return names, bounds, pinned
+
+
+def default_bounds(name: str, params: FishParams) -> tuple[float, float]:
+    """The searched range of a field the user gave no range for: its servo's travel for the
+    angles, the field's own range (away from an open end) for the rest."""
+    s = params.servos
+    angle_servo = {"gamma0_deg": s.left[1], "gamma1_deg": s.left[1], "beta_pwr_deg": s.left[2],
+                   "beta_rec_deg": s.left[2], "stroke_plane_deg": s.left[0]}
+    if name in angle_servo:
+        sv = angle_servo[name]
+        lo, hi = sv.min_deg, sv.max_deg
+        if name in ("gamma0_deg", "gamma1_deg"):
+            lo = max(lo, -90.0)
+            hi = min(hi, 90.0)
+        return lo, hi
+    if name == "freq_hz":
+        return 0.2, 3.0
+    if name in ("tr_pwr", "tr_rec"):
+        return 0.1, 0.8
+    f = GAIT_USER_FIELD[name]
+    return f.lo, f.hi
+
+
+def _points_for(xs: np.ndarray, names: Sequence[str], pinned: dict[str, float], params: FishParams) -> list[Point]:
+    out = []
+    for row in xs:
+        values = {**pinned, **{n: float(v) for n, v in zip(names, row, strict=True)}}
+        try:
+            out.append(Point(tuple(float(v) for v in row), Gait.from_degrees(**values), params))
+        except ParameterError as exc:
+            out.append(Point(tuple(float(v) for v in row), None, None, str(exc)))
+    return out
+
+
+def _scores(objective: Objective, pts: list[Point], steady: Steady) -> tuple[np.ndarray, Table]:
+    table = evaluate_points(pts, steady)
+    s = objective.score(table)
+    return np.where([p.gait is None for p in pts], 2 * PENALTY, s), table
+
+
+def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float]], base: dict[str, float],
+             params: FishParams, seed: int, model: dict[str, Any], max_generations: int = 40,
+             grid_side: int = 8, progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
+    """The best gait for ``objective`` (a worker-process job; see the module's text)."""
+    from scipy.optimize import differential_evolution
+
+    t0 = time.perf_counter()
+    obj = Objective.parse(objective)
+    base_gait = Gait.from_degrees(**base)
+    names, bounds, pinned = search_space(dict(fix), {k: (float(v[0]), float(v[1])) for k, v in within.items()},
+                                         base_gait, params)
+    steady = Steady()
+    evaluations = 0
+
+    def f(x: np.ndarray) -> np.ndarray:          # x: (dims, population), vectorized=True
+        nonlocal evaluations
+        pts = _points_for(np.atleast_2d(x.T), names, pinned, params)
+        evaluations += len(pts)
+        s, _ = _scores(obj, pts, steady)
+        if progress is not None:
+            progress({"evaluations": evaluations})
+        return s
+
+    result = differential_evolution(f, bounds, vectorized=True, updating="deferred", seed=seed,
+                                    maxiter=max_generations, popsize=max(5, 40 // len(names)), tol=1e-3,
+                                    polish=False, init="sobol")
+    # the coarse grid over the same space, with the same model
+    side = 8 if len(names) <= 2 else 4 if len(names) <= 4 else 3
+    axes = [Axis(n, lo, hi, side) for n, (lo, hi) in zip(names, bounds, strict=True)]
+    grid = points(axes, Gait.from_degrees(**{**pinned, **{n: lo for n, (lo, _) in zip(names, bounds, strict=True)}}),
+                  params)
+    grid_scores, grid_table = _scores(obj, grid, steady)
+    evaluations += len(grid)
+    g = int(np.argmin(grid_scores))
+    # polish: a compass search from the better of the two, every probe of a round one batch
+    x = np.array(result.x, dtype=float) if result.fun <= grid_scores[g] else np.array(grid[g].values, dtype=float)
+    fx = float(min(result.fun, grid_scores[g]))
+    lo_b = np.array([b[0] for b in bounds])
+    hi_b = np.array([b[1] for b in bounds])
+    step = 0.05 * (hi_b - lo_b)
+    for _ in range(8):
+        probes = np.clip(np.concatenate([x + np.diag(step), x - np.diag(step)]), lo_b, hi_b)
+        s_probe = f(probes.T)
+        k = int(np.argmin(s_probe))
+        if s_probe[k] < fx:
+            x, fx = probes[k], float(s_probe[k])
+        else:
+            step = step / 2
+    best = _points_for(np.atleast_2d(x), names, pinned, params)
+    current = evaluate([base_gait], params, steady)
+    best_table = evaluate([best[0].gait], params, steady) if best[0].gait is not None else None
+    out: dict[str, Any] = {
+        "objective": obj.describe(),
+        "searched": {n: [lo, hi] for n, (lo, hi) in zip(names, bounds, strict=True)},
+        "fixed": {k: v for k, v in pinned.items()},
+        "gait": best[0].gait.to_degrees() if best[0].gait is not None else None,
+        "metrics": best_table.row(0) if best_table is not None else None,
+        "current": {"gait": base_gait.to_degrees(), "metrics": current.row(0)},
+        "grid_best": {"gait": None if (gg := grid[g].gait) is None else gg.to_degrees(),
+                      "metrics": grid_table.row(g), "points": len(grid)},
+        "evaluations": evaluations,
+        "generations": int(result.nit),
+        "seed": seed,
+        "model": model,
+        "elapsed_s": round(time.perf_counter() - t0, 3),
+    }
+    return out
+
+

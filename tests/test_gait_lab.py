@@ -1,0 +1,224 @@
+"""The gait lab (docs/gait-lab.md): steady-state metrics of a batch, sweeps from the command line
+(local and Dask, resumed), the optimiser, and the map and optimiser over HTTP."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from app.testing import ROOT, Serve, fintwin, wait_for
+from model import FishParams, Gait, simulate
+from model.lab import Axis, Steady, evaluate, evaluate_points, points
+from model.params import DEG
+
+SMALL = ["--vary", "freq_hz=0.5:2:4", "--vary", "gamma1_deg=30:90:4"]
+
+
+def sweep(tmp_path, *args, name="t.csv", check=True):
+    out = tmp_path / name
+    r = fintwin("sweep", *args, "--out", str(out), "--json", check=check, timeout=600)
+    return r, out
+
+
+# --- the model ------------------------------------------------------------------------------
+def test_steady_state_metrics_match_a_long_simulation():
+    p = FishParams.variant("extended")
+    gaits = [Gait(freq_hz=1.3, gamma1_rad=70 * DEG), Gait(freq_hz=0.8, scale_right=0.6)]
+    table = evaluate(gaits, p)
+    for i, g in enumerate(gaits):
+        ref = simulate(g, p, 120.0, sample_dt_s=0.01).summary.mean_speed_m_s
+        assert table.columns["speed_m_s"][i] == pytest.approx(ref, rel=5e-3)
+    assert table.steady.all() and (table.columns["steady_after_s"] < 60).all()
+    # the turning gait turns left (the right fin pushes less) with a finite radius, the straight one not
+    assert table.columns["yaw_rate_rad_s"][1] > 0.01 and np.isfinite(table.columns["turn_radius_m"][1])
+    assert abs(table.columns["yaw_rate_rad_s"][0]) < 1e-9 and np.isinf(table.columns["turn_radius_m"][0])
+    assert (table.columns["power_W"] > 0).all() and (table.columns["cost_of_transport"] > 0).all()
+
+
+def test_numba_and_numpy_agree_and_infeasible_gaits_are_marked():
+    gaits = [Gait(), Gait(freq_hz=4.0, gamma1_rad=90 * DEG)]
+    a = evaluate(gaits, None, Steady(max_cycles=12))
+    b = evaluate(gaits, None, Steady(max_cycles=12), backend="numpy")
+    for name in ("speed_m_s", "power_W", "yaw_rate_rad_s"):
+        np.testing.assert_allclose(a.columns[name], b.columns[name], rtol=1e-9)
+    assert list(a.feasible) == [True, False] and "servo L2" in a.why[1]
+    assert a.columns["servo_speed_used"][1] > 1
+
+
+def test_a_warm_started_grid_agrees_with_a_cold_one():
+    pts = points([Axis("freq_hz", 0.6, 1.8, 8), Axis("gamma1_deg", 40, 90, 8)], Gait(), FishParams())
+    warm = evaluate_points(pts, shape=(8, 8), warm=True)
+    cold = evaluate_points(pts, shape=(8, 8), warm=False)
+    np.testing.assert_allclose(warm.columns["speed_m_s"], cold.columns["speed_m_s"], rtol=0.02)
+    assert warm.extra["warm"].sum() > 30 and np.nanmean(warm.columns["steady_after_s"]) < np.nanmean(
+        cold.columns["steady_after_s"])
+
+
+# --- fintwin sweep ----------------------------------------------------------------------------
+def test_a_4x4_sweep_rises_with_frequency_and_agrees_with_simulate(tmp_path):
+    r, out = sweep(tmp_path, *SMALL)
+    info = json.loads(r.stdout)
+    assert info["rows"] == 16 and info["engine"] == "local"
+    df = pd.read_csv(out)
+    assert list(df.columns[:2]) == ["freq_hz", "gamma1_deg"] and len(df) == 16
+    assert df["steady"].all() and df["feasible"].all()
+    for _, group in df.groupby("gamma1_deg"):
+        assert group.sort_values("freq_hz")["speed_m_s"].is_monotonic_increasing
+    for row in df.itertuples():
+        s = fintwin("simulate", "--freq-hz", str(row.freq_hz), "--gamma1-deg", str(row.gamma1_deg),
+                    "--duration-s", "300", "--json")
+        ref = json.loads(s.stdout)["mean_speed_m_s"]
+        assert row.speed_m_s == pytest.approx(ref, rel=0.03), (row.freq_hz, row.gamma1_deg)
+
+
+def test_dask_gives_the_same_table(tmp_path):
+    pytest.importorskip("distributed")
+    _, local = sweep(tmp_path, *SMALL, "--chunk-points", "4", name="local.csv")
+    r, dask = sweep(tmp_path, *SMALL, "--chunk-points", "4", "--engine", "dask", "--workers", "2", name="dask.csv")
+    assert json.loads(r.stdout)["engine"] == "dask"
+    assert dask.read_text() == local.read_text()
+
+
+def test_parquet_reads_back_in_pandas_with_a_fin_design_axis(tmp_path):
+    pytest.importorskip("pyarrow")
+    r, out = sweep(tmp_path, "--vary", "fin.pivot_to_tip_m=0.06:0.12:3", "--vary", "freq_hz=0.8:1.6:2",
+                   name="fin.parquet")
+    df = pd.read_parquet(out)
+    assert list(df.columns[:2]) == ["fin.pivot_to_tip_m", "freq_hz"] and len(df) == 6
+    longer = df[df["freq_hz"] == 1.6].sort_values("fin.pivot_to_tip_m")["speed_m_s"]
+    assert longer.is_monotonic_increasing      # a longer fin rows faster
+    assert df["steady"].dtype == bool
+
+
+def test_an_interrupted_sweep_resumes_to_the_same_table(tmp_path):
+    args = ["--vary", "freq_hz=0.6:1.8:6", "--vary", "gamma1_deg=40:90:6", "--chunk-points", "6"]
+    _, whole = sweep(tmp_path, *args, name="whole.csv")
+    out = tmp_path / "cut.csv"
+    parts = tmp_path / "cut.csv.parts"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "app", "sweep", *args, "--out", str(out)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: parts.is_dir() and any(parts.glob("part-*.csv")), 120, "the first part")
+        proc.send_signal(signal.SIGINT)
+        proc.wait(30)
+    finally:
+        proc.kill()
+    done_before = len(list(parts.glob("part-*.csv")))
+    assert not out.exists() and 1 <= done_before < 6
+    refused = fintwin("sweep", *args, "--out", str(out), check=False)
+    assert refused.returncode == 2 and "--resume" in refused.stderr
+    r = fintwin("sweep", *args, "--out", str(out), "--resume", "--json")
+    info = json.loads(r.stdout)
+    assert info["chunks_resumed"] == done_before and info["rows"] == 36
+    assert out.read_text() == whole.read_text() and not parts.exists()
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--vary", "warp_hz=1:2:3"], "is not a gait field"),
+    (["--vary", "freq_hz=2:1:3"], "reversed range"),
+    (["--vary", "freq_hz=1:2:0"], "1..256"),
+    (["--vary", "freq_hz=1:2"], "LO:HI:N"),
+    (["--vary", "gamma1_deg=30:120:4"], "within +/- 90"),
+    (["--vary", "fin.pivot_to_tip_m=-1:0.1:3"], "fin.pivot_to_tip_m=-1"),
+    (["--vary", "freq_hz=0.5:2:256", "--vary", "gamma1_deg=30:90:256"], "--yes"),
+    (["--vary", "freq_hz=0.5:2:4", "--metrics", "speed,power_W"], "not a metric"),
+])
+def test_bad_axes_are_refused_before_any_work(tmp_path, args, says):
+    r, out = sweep(tmp_path, *args, check=False)
+    assert r.returncode == 2 and says in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists() and not (tmp_path / "t.csv.parts").exists()
+
+
+# --- fintwin optimize -------------------------------------------------------------------------
+def test_the_optimiser_beats_the_best_row_of_a_16x16_grid(tmp_path):
+    space = ["--freq-hz", "1"]
+    _, grid = sweep(tmp_path, "--vary", "gamma1_deg=30:90:16", "--vary", "tr_pwr=0.2:0.5:16", *space,
+                    "--metrics", "speed_m_s")
+    best = pd.read_csv(grid).query("feasible")["speed_m_s"].max()
+    r = fintwin("optimize", "--objective", "max-speed", "--fix", "freq_hz=1", "--within", "gamma1_deg=30:90",
+                "--within", "tr_pwr=0.2:0.5", "--seed", "3", "--json", timeout=600)
+    found = json.loads(r.stdout)
+    assert found["gait"]["freq_hz"] == 1.0 and 0.2 <= found["gait"]["tr_pwr"] <= 0.5
+    assert found["metrics"]["speed_m_s"] >= best * (1 - 1e-9)
+    assert found["metrics"]["speed_m_s"] >= found["current"]["metrics"]["speed_m_s"]
+    again = fintwin("optimize", "--objective", "max-speed", "--fix", "freq_hz=1", "--within", "gamma1_deg=30:90",
+                    "--within", "tr_pwr=0.2:0.5", "--seed", "3", "--json", timeout=600)
+    assert json.loads(again.stdout)["gait"] == found["gait"]       # deterministic for a seed
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--objective", "max-fun"], "must be one of"),
+    (["--objective", "yaw-rate"], "yaw rate to reach"),
+    (["--objective", "max-speed", "--within", "freq_hz=2:1"], "lower to a higher"),
+    (["--objective", "max-speed", "--within", "gamma1_deg=0:200"], "within +/- 90"),
+    (["--objective", "max-speed", "--fix", "freq_hz=1", "--within", "freq_hz=0.5:2"], "both fixed and searched"),
+    (["--objective", "max-speed", "--within", "nope_deg=1:2"], "is not a gait field"),
+])
+def test_bad_objectives_and_bounds_are_refused(args, says):
+    r = fintwin("optimize", *args, check=False)
+    assert r.returncode == 2 and says in r.stderr, r.stderr
+
+
+# --- over HTTP ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    with Serve("--link", "sim://?seed=4", "--refit-s", "0", data_dir=tmp_path_factory.mktemp("lab")) as s:
+        yield s
+
+
+def test_the_map_is_rows_of_every_metric_with_the_model_named(server):
+    import httpx
+
+    body = {"x": {"field": "freq_hz", "lo": 0.5, "hi": 2.5, "n": 5}, "y": {"field": "gamma1_deg", "lo": 40, "hi": 90,
+                                                                             "n": 3}}
+    r = httpx.post(server.url + "/api/lab/map", json=body, timeout=120)
+    assert r.status_code == 200, r.text
+    m = r.json()
+    assert m["x"]["values"] == [0.5, 1.0, 1.5, 2.0, 2.5] and len(m["y"]["values"]) == 3
+    assert len(m["metrics"]["speed_m_s"]) == 3 and len(m["metrics"]["speed_m_s"][0]) == 5
+    assert m["model"]["variant"] == "paper" and m["base"]["gait"]["tr_pwr"] == 0.3
+    assert m["feasible"][2][4] is False and "servo" in m["why"][2][4]      # 2.5 Hz x 90 deg: too fast
+    assert m["feasible"][0][0] is True and m["why"][0][0] is None
+    names = {x["name"] for x in httpx.get(server.url + "/api/lab/metrics").json()["metrics"]}
+    assert set(m["metrics"]) == names
+
+
+@pytest.mark.parametrize("body, loc", [
+    ({"x": {"field": "freq_hz", "lo": 0.5, "hi": 2, "n": 65}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
+     ["body", "x", "n"]),
+    ({"x": {"field": "freq_hz", "lo": 2, "hi": 0.5}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
+     ["body", "x", "hi"]),
+    ({"x": {"field": "freq_hz", "lo": 0.5, "hi": 2}, "y": {"field": "freq_hz", "lo": 1, "hi": 2}},
+     ["body", "y", "field"]),
+    ({"x": {"field": "warp", "lo": 0.5, "hi": 2}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
+     ["body", "x", "field"]),
+])
+def test_bad_maps_are_refused_with_the_field(server, body, loc):
+    import httpx
+
+    r = httpx.post(server.url + "/api/lab/map", json=body, timeout=30)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == loc, r.text
+
+
+def test_the_optimiser_over_http_proposes_and_compares(server):
+    import httpx
+
+    body = {"objective": "max-speed", "fix": {"freq_hz": 1.0, "tr_rec": 0.5},
+            "within": {"gamma1_deg": [40, 90], "tr_pwr": [0.2, 0.45]}, "seed": 1}
+    r = httpx.post(server.url + "/api/lab/optimize", json=body, timeout=300)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["gait"]["freq_hz"] == 1.0 and out["metrics"]["speed_m_s"] >= out["grid_best"]["metrics"]["speed_m_s"]
+    assert out["current"]["gait"] == Gait().to_degrees() and out["evaluations"] > 100
+    assert httpx.get(server.url + "/api/gait").json()["gait"] is None          # nothing was sent
+    bad = httpx.post(server.url + "/api/lab/optimize", json={"objective": "yaw-rate"}, timeout=30)
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "target"]
