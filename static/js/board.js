@@ -1,0 +1,245 @@
+// The live (or replayed) charts: the rings they read, the one shared robot-time range, the
+// charts' own pause and zoom, gaps, staleness, and the drawing budget (one chart per
+// animation frame, each at most ~8 times a second, only when what it shows changed).
+import { emit, on, state } from "./bus.js";
+import { bucketFor, Chart } from "./charts.js";
+import { $, setClass, setText } from "./dom.js";
+import { num } from "./format.js";
+import { Ring } from "./ring.js";
+import { onThemeChange } from "./theme.js";
+
+/** @typedef {import('./stream-types.js').Sample} Sample */
+/** @typedef {import('./stream-types.js').Fins} Fins */
+
+const SAMPLE_COLUMNS = ["ax", "ay", "gz", "p_ax", "p_ay", "p_gz", "thrust", "speed", "power"];
+const FIN_COLUMNS = ["l1", "l2", "l3", "r1", "r2", "r3"];
+const SAMPLE_GAP_S = 0.1;      // consecutive samples further apart than this (robot time): a gap
+const FIN_GAP_S = 0.35;        // $FIN comes at 10 Hz
+const CHART_PERIOD_MS = 125;     // each chart at most 8 times a second
+const DRAW_SHARE = 0.2;          // of the page's time for drawing charts, when frames run late
+const DRAW_COST = 2.5;           // a draw's style, layout and paint cost more than its script time again
+const SMOOTH_MS = 40;            // frames this short (25 fps and more): draw freely
+const STALE_MS = 1000;
+
+export const stats = window.fintwinStats = {
+  fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, messages: 0, gaps: 0, lastSample: null, hello: null,
+};
+
+export class Board {
+  constructor() {
+    this.samples = new Ring(SAMPLE_COLUMNS, 1 << 15);   // 327 s at 100 Hz
+    this.fins = new Ring(FIN_COLUMNS, 1 << 12);
+    this.windowS = 10;
+    this.paused = false;
+    this.pausedRange = null;     // the shared range while paused (the user may zoom it)
+    this.lastSampleWall = 0;
+    this.stale = false;
+    this.themeStamp = 0;
+    this.turn = 0;
+    this.budget = 0;             // ms of drawing this page can afford now (see frame())
+    this.lastFrame = performance.now();
+    this.frameMs = 16;           // frame interval, smoothed
+    const s = this.samples, f = this.fins;
+    const col = (ring, name) => { const c = ring.cols[ring.index[name]]; return slot => c[slot]; };
+    const diff = (a, b) => { const ca = s.cols[s.index[a]], cb = s.cols[s.index[b]]; return slot => ca[slot] - cb[slot]; };
+    const channel = (id, title, unit, m, p) => new Chart($(id), { title, yTitle: unit, ring: s, traces: [
+      { name: "IMU", color: "meas", value: col(s, m) },
+      { name: "model", color: "pred", value: col(s, p) },
+      { name: "IMU − model", color: "resid", value: diff(m, p), residual: true },
+    ] });
+    this.charts = [
+      new Chart($("chart-fins"), { title: "servo angles (solid left, dotted right)", yTitle: "angle (°)", ring: f, traces:
+        FIN_COLUMNS.map((c, i) => ({ name: `θ${(i % 3) + 1}`, value: col(f, c), color: ["#1f77b4", "#2ca02c", "#9467bd"][i % 3],
+                                     dash: i < 3 ? "solid" : "dot", legend: i < 3, group: `j${i % 3}` })) }),
+      channel("chart-ax", "forward acceleration", "a_x (m/s²)", "ax", "p_ax"),
+      channel("chart-ay", "lateral acceleration", "a_y (m/s²)", "ay", "p_ay"),
+      channel("chart-gz", "yaw rate", "ω_z (rad/s)", "gz", "p_gz"),
+      new Chart($("chart-thrust"), { title: "model: thrust and speed", yTitle: "thrust (N)", y2Title: "speed (m/s)",
+        ring: s, traces: [
+          { name: "thrust", color: "pred", value: col(s, "thrust") },
+          { name: "speed", color: "#2ca02c", value: col(s, "speed"), y2: true },
+        ] }),
+    ];
+    this.byEl = new Map(this.charts.map(c => [c.el, c]));
+    for (const c of this.charts) c.init();
+    this.observe();
+    this.wire();
+    onThemeChange(() => { this.themeStamp++; });
+  }
+
+  // --- data ------------------------------------------------------------------------------------
+  /** @param {Sample} m */
+  onSample(m) {
+    stats.samples++;
+    stats.lastSample = m;
+    const a = m.meas.accel_m_s2, g = m.meas.gyro_rad_s, p = m.pred;
+    this.samples.push(m.t_s, [a[0], a[1], g[2],
+      p ? p.accel_m_s2[0] : NaN, p ? p.accel_m_s2[1] : NaN, p ? p.gyro_rad_s[2] : NaN,
+      p ? p.thrust_N : NaN, p ? p.speed_m_s : NaN, p ? p.power_W : NaN], SAMPLE_GAP_S);
+    this.lastSampleWall = performance.now();
+  }
+
+  /** @param {Fins} m */
+  onFins(m) {
+    stats.fins++;
+    this.fins.push(m.t_s, [...m.left_deg, ...m.right_deg], FIN_GAP_S);
+  }
+
+  /** The data jumps here (a link drop, a reconnect, a replay's seek): every chart breaks. */
+  gap() {
+    stats.gaps++;
+    this.samples.markGap();
+    this.fins.markGap();
+  }
+
+  /** A new source (a replay starts, or back to live): the history is another robot time. */
+  reset() {
+    this.samples.clear();
+    this.fins.clear();
+    this.lastSampleWall = 0;
+    if (this.paused) this.setPaused(false);
+  }
+
+  /** The newest robot time of either ring (the shared range ends there). */
+  end() {
+    return Math.max(this.samples.lastT, this.fins.lastT);
+  }
+
+  range() {
+    if (this.paused && this.pausedRange) return this.pausedRange;
+    const end = this.end();
+    if (!Number.isFinite(end)) return [0, this.windowS];
+    return [end - this.windowS, end];
+  }
+
+  // --- the charts' own pause, window, zoom, residuals -------------------------------------------
+  setPaused(p) {
+    this.paused = p;
+    this.pausedRange = p ? this.range() : null;
+    if (!p) for (const c of this.charts) c.yRange = null;
+    setText($("charts-pause"), p ? "resume charts" : "pause charts");
+    $("charts-pause").setAttribute("aria-pressed", String(p));
+    setClass(document.body, "charts-paused", p);
+    emit("charts-paused", p);
+  }
+
+  setWindow(s) {
+    this.windowS = s;
+    if (this.paused && this.pausedRange) this.pausedRange = [this.pausedRange[1] - s, this.pausedRange[1]];
+  }
+
+  wire() {
+    $("charts-pause").addEventListener("click", () => this.setPaused(!this.paused));
+    $("window").addEventListener("change", e => this.setWindow(+e.target.value));
+    $("residuals").addEventListener("change", e => {
+      for (const c of this.charts) c.showResidual = e.target.checked;
+    });
+    for (const c of this.charts) {
+      // a zoom (or pan) on any chart pauses the charts and sets every chart's range
+      c.el.on("plotly_relayout", ev => this.onZoom(c, ev));
+    }
+    on("chart-gap", () => this.gap());
+  }
+
+  onZoom(chart, ev) {
+    if (!ev) return;
+    const x0 = ev["xaxis.range[0]"], x1 = ev["xaxis.range[1]"];
+    const xr = ev["xaxis.range"];
+    const y0 = ev["yaxis.range[0]"], y1 = ev["yaxis.range[1]"];
+    if (x0 !== undefined || xr) {
+      if (!this.paused) this.setPaused(true);
+      this.pausedRange = xr ? [+xr[0], +xr[1]] : [+x0, +x1];
+    }
+    if (y0 !== undefined) chart.yRange = [+y0, +y1];
+    if (ev["xaxis.autorange"] || ev["yaxis.autorange"]) {        // a double click: the whole window again
+      chart.yRange = null;
+      if (this.paused) { const end = this.pausedRange ? this.pausedRange[1] : this.end(); this.pausedRange = [end - this.windowS, end]; }
+    }
+  }
+
+  // --- sizes and visibility ----------------------------------------------------------------
+  observe() {
+    let pending = null;
+    const ro = new ResizeObserver(entries => {
+      pending = pending || new Map();
+      for (const e of entries) pending.set(e.target, e.contentRect);
+      requestAnimationFrame(() => {
+        if (!pending) return;
+        for (const [node, rect] of pending) {
+          const c = this.byEl.get(node);
+          if (c) { c.width = Math.round(rect.width); c.height = Math.round(rect.height); }
+        }
+        pending = null;
+      });
+    });
+    const io = new IntersectionObserver(entries => {
+      for (const e of entries) { const c = this.byEl.get(e.target); if (c) c.visible = e.isIntersecting; }
+    });
+    for (const c of this.charts) { ro.observe(c.el); io.observe(c.el); }
+  }
+
+  // --- each animation frame ------------------------------------------------------------------
+  frame(now) {
+    this.checkStale(now);
+    // a budget of drawing time that accrues with the page's time: a slow, busy machine draws
+    // each chart less often instead of dropping frames
+    const dt = Math.min(500, now - this.lastFrame);
+    this.lastFrame = now;
+    this.frameMs += (dt - this.frameMs) * 0.1;
+    this.budget = Math.min(60, this.budget + dt * (this.frameMs < SMOOTH_MS ? 1 : DRAW_SHARE));
+    if (document.hidden || document.fullscreenElement || this.budget <= 0) return;   // nothing of this is seen
+    const range = this.range();
+    for (let k = 0; k < this.charts.length; k++) {
+      const i = (this.turn + k) % this.charts.length;
+      const c = this.charts[i];
+      if (now - c.lastDraw < CHART_PERIOD_MS) continue;
+      const t0 = performance.now();
+      if (c.draw(range, bucketFor(range, c.width - 62), this.themeStamp)) {
+        this.budget -= (performance.now() - t0) * DRAW_COST;
+        c.lastDraw = now;
+        this.turn = i + 1;
+        stats.draws++;
+        break;                       // one chart per frame
+      }
+    }
+  }
+
+  /** No sample for over a second (and none expected to stop: a paused replay is not stale). */
+  checkStale(now) {
+    const r = state.replay;
+    const quiet = r && r.state !== "playing";
+    const stale = !quiet && state.online && this.samples.length > 0 && now - this.lastSampleWall > STALE_MS
+      || !state.online && this.samples.length > 0;
+    if (stale !== this.stale) {
+      this.stale = stale;
+      setClass(document.body, "data-stale", stale);
+      emit("stale", stale);
+    }
+    if (stale) {
+      const s = this.lastSampleWall ? (now - this.lastSampleWall) / 1000 : 0;
+      const text = !state.online ? "server lost" : `no data for ${num(s, 0)} s`;
+      for (const c of this.charts) c.el.parentElement.dataset.stale = text;
+    }
+  }
+
+  /** Show or hide the residual toggles' traces (from the toolbar). */
+  get residuals() { return this.charts.some(c => c.showResidual); }
+}
+
+/** Readouts beside the charts: robot time, phase, speed, power (greyed when stale). */
+export function readouts(board) {
+  const box = $("readouts");
+  let last = 0;
+  return now => {
+    if (now - last < 250) return;
+    last = now;
+    const m = stats.lastSample;
+    if (!m) { setText(box, "no samples yet"); return; }
+    const p = m.pred;
+    const src = m.source === "replay" ? `replay ${num(m.session_s, 1)} s · ` : "";
+    setText(box, `${src}robot t ${num(m.t_s, 2)} s · phase ${m.phase === null ? "-" : num(m.phase, 2)} · ` +
+      (p ? `speed ${num(p.speed_m_s, 3)} m/s · thrust ${num(p.thrust_N, 3)} N · power ${num(p.power_W, 3)} W`
+         : "no prediction (send a gait)"));
+    setClass(box, "stale", board.stale);
+  };
+}

@@ -1,0 +1,111 @@
+// Rolling charts on plotly.js: SVG "scatter" only (WebGL is software-rendered here and 15x
+// slower). Every chart shares ONE robot-time x range (the fins chart too, so an empty stretch
+// shows as time moves on); a gap in the data is a null, never a line across it.
+import { palette, PLOT_CONFIG, themed } from "./theme.js";
+
+/**
+ * @typedef {Object} TraceSpec
+ * @property {string} name
+ * @property {string} color - a palette key ("meas", "pred", "resid") or a CSS colour
+ * @property {function(number): number} value - the value at a ring slot (NaN: none)
+ * @property {string} [dash]
+ * @property {boolean} [y2] - on the right-hand axis
+ * @property {boolean} [residual] - drawn only when residuals are shown
+ * @property {boolean} [legend] - listed in the legend (default true)
+ * @property {string} [group] - the legend group (one entry for several traces)
+ */
+
+const AXIS_FONT = { size: 10 };
+
+export class Chart {
+  /**
+   * @param {HTMLElement} el - the plot's element (its parent is the grid cell)
+   * @param {Object} opts
+   * @param {string} opts.title
+   * @param {string} opts.yTitle - with its unit
+   * @param {string} [opts.y2Title]
+   * @param {import('./ring.js').Ring} opts.ring
+   * @param {TraceSpec[]} opts.traces
+   */
+  constructor(el, { title, yTitle, y2Title, ring, traces }) {
+    this.el = el;
+    this.ring = ring;
+    this.specs = traces;
+    this.title = title;
+    this.yTitle = yTitle;
+    this.y2Title = y2Title || null;
+    this.showResidual = false;
+    this.visible = true;
+    this.width = 0;
+    this.height = 0;
+    this.drawn = "";          // what the last draw showed (ring version, range, size...)
+    this.lastDraw = 0;
+    this.yRange = null;       // a y range the user zoomed to (null: automatic)
+    this.ready = false;
+  }
+
+  /** Create the plot (once its cell has a size). */
+  init() {
+    const r = this.el.getBoundingClientRect();
+    this.width = Math.round(r.width);
+    this.height = Math.round(r.height);
+    Plotly.newPlot(this.el, [], this.layout([0, 10]), PLOT_CONFIG);
+    this.ready = true;
+  }
+
+  layout(range) {
+    const p = palette();
+    const layout = {
+      width: this.width || undefined, height: this.height || undefined,
+      title: { text: this.title, font: { size: 12 }, x: 0, xref: "container", xanchor: "left", y: 1, yref: "container",
+               yanchor: "top", pad: { t: 5, l: 8 } },
+      margin: { l: 50, r: this.y2Title ? 50 : 12, t: 24, b: 34, pad: 0 },
+      showlegend: true,
+      // inside the plot, top right, below the title's band: title and legend never meet
+      legend: { orientation: "h", x: 1, xanchor: "right", y: 1, yanchor: "top", font: { size: 10 },
+                bgcolor: p.legend, borderwidth: 0, itemwidth: 30, tracegroupgap: 0 },
+      xaxis: { range, autorange: false, title: { text: "robot time (s)", font: AXIS_FONT, standoff: 4 },
+               tickformat: ".3~f", nticks: 7, automargin: false, hoverformat: ".3f" },
+      yaxis: { title: { text: this.yTitle, font: AXIS_FONT, standoff: 4 }, tickformat: ".3~g", nticks: 6,
+               zeroline: true, automargin: false, fixedrange: false,
+               ...(this.yRange ? { range: this.yRange, autorange: false } : { autorange: true }) },
+      hovermode: "x", dragmode: "zoom", uirevision: undefined,
+    };
+    if (this.y2Title) {
+      layout.yaxis2 = { title: { text: this.y2Title, font: AXIS_FONT, standoff: 4 }, overlaying: "y", side: "right",
+                        tickformat: ".3~g", nticks: 6, zeroline: false, showgrid: false, automargin: false };
+    }
+    return themed(layout);
+  }
+
+  /** Redraw if anything it shows changed. Returns whether it drew. */
+  draw(range, bucketS, stamp) {
+    if (!this.ready || !this.visible || this.width < 20 || this.height < 20) return false;
+    const key = `${this.ring.version}|${range[0]}|${range[1]}|${this.width}x${this.height}|${this.showResidual}|${stamp}|${this.yRange}`;
+    if (key === this.drawn) return false;
+    this.drawn = key;
+    const specs = this.specs.filter(s => !s.residual || this.showResidual);
+    const { x, ys } = this.ring.decimate(range[0], range[1], bucketS, specs.map(s => s.value));
+    const p = palette();
+    const data = specs.map((s, i) => ({
+      type: "scatter", mode: "lines", name: s.name, x, y: ys[i], yaxis: s.y2 ? "y2" : "y", connectgaps: false,
+      line: { color: p[s.color] || s.color, width: 1.3, dash: s.dash || "solid" }, hoverlabel: { namelength: -1 },
+      showlegend: s.legend !== false, legendgroup: s.group,
+    }));
+    Plotly.react(this.el, data, this.layout(range), PLOT_CONFIG);
+    return true;
+  }
+
+  /** Force the next draw (a theme change). */
+  invalidate() { this.drawn = ""; }
+}
+
+/**
+ * The decimation for a range on a plot this wide: about 2 points per 3 pixels, never
+ * coarser than ~25 points per second of a 10 s window, full resolution when zoomed in.
+ */
+export function bucketFor(range, widthPx) {
+  const span = Math.max(1e-3, range[1] - range[0]);
+  const buckets = Math.max(40, Math.min(150, Math.round((widthPx || 600) / 3)));
+  return Math.max(0.002, span / buckets);
+}
