@@ -1,0 +1,44 @@
+// The events log: what happened, in words (every detail as text: robot and user strings
+// are never markup). Also breaks the charts where the data jumped (a link drop).
+import { emit, on } from "./bus.js";
+import { $, el } from "./dom.js";
+import { wall } from "./format.js";
+
+/** @typedef {import('./stream-types.js').Event} Event */
+
+const MAX = 200;
+
+/** One line for an event. */
+export function describe(e) {
+  switch (e.kind) {
+    case "command": return `${e.command} sent${e.client ? ` by ${e.client}` : ""}${e.gait ? `: ${gaitText(e.gait)}` : ""}`;
+    case "ack": return `${e.command} acked (seq ${e.seq}${e.rtt_ms !== null ? `, ${Math.round(e.rtt_ms)} ms` : ""})`;
+    case "command_failed": return `${e.command} failed: ${e.error}`;
+    case "link": return `link ${e.state}${e.detail ? `: ${e.detail}` : ""}${e.url ? ` (${e.url})` : ""}`;
+    case "robot":
+      if (e.hello) return `robot HELLO: ${Object.entries(e.hello).map(([k, v]) => `${k} ${v}`).join(", ")}`;
+      if (e.faults) return `robot faults: ${e.faults.length ? e.faults.join(", ") : "none"}`;
+      return `robot ${e.state || ""}${e.detail ? `: ${e.detail}` : ""}`;
+    case "control":
+      return e.holder ? `control ${e.detail || "taken"} by ${e.holder.label}${e.previous ? ` from ${e.previous.label}` : ""}`
+        : `control ${e.detail || "released"}${e.previous ? ` by ${e.previous.label}` : ""}`;
+    case "model": return `model: ${e.profile ? `profile ${e.profile} (${e.variant})` : e.variant}`;
+    case "session": return `session #${e.session_id} ${e.state}${e.name ? ` “${e.name}”` : ""}${e.detail ? `: ${e.detail}` : ""}`;
+    default: return `${e.kind}`;
+  }
+}
+
+function gaitText(g) {
+  return Object.entries(g).map(([k, v]) => `${k} ${v}`).join(" ");
+}
+
+export function setupEvents() {
+  const log = $("event-log");
+  on("event", e => {
+    if (e.kind === "link" && e.state !== "up") emit("chart-gap");
+    if (e.kind === "mode") return;
+    const cls = e.kind === "command_failed" || (e.kind === "link" && e.state === "down") || e.state === "FAILSAFE" ? "bad" : "";
+    log.prepend(el("li", { class: cls }, el("time", { text: wall(e.wall_s) }), " ", el("span", { text: describe(e) })));
+    while (log.children.length > MAX) log.lastElementChild.remove();
+  });
+}
