@@ -22,7 +22,7 @@ const SMOOTH_MS = 40;            // frames this short (25 fps and more): draw fr
 const STALE_MS = 1000;
 
 export const stats = window.fintwinStats = {
-  fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, messages: 0, gaps: 0, lastSample: null, hello: null,
+  fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, drawMs: 0, messages: 0, gaps: 0, lastSample: null, hello: null,
 };
 
 export class Board {
@@ -195,7 +195,9 @@ export class Board {
       if (now - c.lastDraw < CHART_PERIOD_MS) continue;
       const t0 = performance.now();
       if (c.draw(range, bucketFor(range, c.width - 62), this.themeStamp)) {
-        this.budget -= (performance.now() - t0) * DRAW_COST;
+        const spent = performance.now() - t0;
+        stats.drawMs += spent;
+        this.budget -= spent * DRAW_COST;
         c.lastDraw = now;
         this.turn = i + 1;
         stats.draws++;

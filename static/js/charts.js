@@ -72,7 +72,7 @@ export class Chart {
       hovermode: "x", dragmode: "zoom", uirevision: undefined,
     };
     if (this.y2Title) {
-      layout.yaxis2 = { title: { text: this.y2Title, font: AXIS_FONT, standoff: 4 }, overlaying: "y", side: "right",
+      layout.yaxis2 = { title: { text: this.y2Title, font: AXIS_FONT, standoff: 4 }, overlaying: "y", side: "right", tickmode: "auto",
                         tickformat: ".3~g", nticks: 6, zeroline: false, showgrid: false, automargin: false };
     }
     return themed(layout);
