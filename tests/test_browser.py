@@ -1,123 +1,413 @@
-"""The dashboard in a real browser: it loads, its charts move, a slider reaches the robot,
-STOP works, and the 3D view connects."""
+"""The dashboard in a real browser (Debian's headless Chromium) against real servers on free
+ports: it loads clean under its CSP; replay is one tab's view while another stays live and
+keeps control; the gait panel follows the robot; control is handed over and the loser told;
+a drop-out shows in the banner and as a gap in every chart; no chart title meets its legend;
+markup in a session's name stays text; a refused value marks its slider; Esc is STOP; and the
+page keeps >= 15 frames a second with the 3D view and the compare panel.
 
+Every wait polls a condition with a deadline (a function, not a string: the page's CSP
+forbids the eval Playwright would use for a string). To keep this machine's two cores for the
+tests that need them, pages that do not test the 3D view get a stand-in for its iframe.
+"""
+
+from __future__ import annotations
+
+import statistics
 import time
-from pathlib import Path
 
 import httpx
 import pytest
 from browser import launch, needs_chromium
-from helpers import ROOT, Serve
+
+from app.testing import Serve, free_port, wait_for
 
 pytestmark = [pytest.mark.browser, needs_chromium]
 playwright_api = pytest.importorskip("playwright.sync_api")
 
+MARKUP = """<img src=x onerror="fetch('/api/stop',{method:'POST'})">"""
+VIEWPORT = {"width": 1280, "height": 720}
+
+
+# --- fixtures and helpers ------------------------------------------------------------------------
+def serve(tmp_path_factory, link: str) -> Serve:
+    return Serve("--link", link, "--viser-port", str(free_port()), "--refit-s", "0",
+                 data_dir=tmp_path_factory.mktemp("data"))
+
+
+def record(url: str, name: str, seconds: float, client: str | None = None) -> int:
+    """A session of the live stream (a gait running), through the API."""
+    headers = {"X-Fintwin-Client": client} if client else {}
+    with httpx.Client(base_url=url, headers=headers, timeout=20) as c:
+        c.put("/api/gait", json={"freq_hz": 1.0}).raise_for_status()
+        sid = c.post("/api/sessions", json={"name": name, "notes": name}).raise_for_status().json()["id"]
+        time.sleep(seconds)                 # the recording's own length, not a wait for a result
+        c.post(f"/api/sessions/{sid}/stop").raise_for_status()
+    return sid
+
 
 @pytest.fixture(scope="module")
-def page_and_server(tmp_path_factory):
-    with Serve("--link", "sim://?seed=41", data_dir=tmp_path_factory.mktemp("data")) as server:
-        with playwright_api.sync_playwright() as p:
-            browser = launch(p)
-            page = browser.new_page(viewport={"width": 1440, "height": 900})
-            logs = []
-            page.on("console", lambda m: logs.append(m.text))
-            page.on("pageerror", lambda e: logs.append(f"pageerror: {e}"))
-            page.goto(server.url + "/dashboard/")
-            yield page, server, logs
-            browser.close()
+def server(tmp_path_factory):
+    with serve(tmp_path_factory, "sim://?seed=41") as s:
+        s.sessions = {"plain": record(s.url, "a plain run", 5.0), "markup": record(s.url, MARKUP, 1.5)}
+        yield s
 
 
-def test_the_dashboard_loads_and_takes_control(page_and_server):
-    page, server, logs = page_and_server
-    page.wait_for_function("document.querySelector('#link-pill').textContent.includes('up')", timeout=20000)
-    page.wait_for_function("document.querySelector('#control').textContent.includes('you have control')", timeout=10000)
-    assert not [line for line in logs if line.startswith("pageerror")]
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        b = launch(p)
+        yield b
+        b.close()
 
 
-def test_the_charts_move(page_and_server):
-    page, _, _ = page_and_server
-    n = lambda: page.evaluate("document.getElementById('chart-ax').data[0].x.length")  # noqa: E731
-    page.wait_for_function("fintwinStats.samples > 100", timeout=20000)
-    first, draws = n(), page.evaluate("fintwinStats.draws")
-    # polled, not slept on: while the 3D view compiles its shaders (software WebGL) the page
-    # can stall for over a second
-    page.wait_for_function(f"document.getElementById('chart-ax').data[0].x.length > {first} "
-                           f"&& fintwinStats.draws > {draws}", timeout=10000)
-    assert n() > first and page.evaluate("fintwinStats.draws") > draws
+class Tab:
+    """One dashboard in its own browser context (its own sessionStorage and localStorage)."""
+
+    def __init__(self, browser, server, viewport=None, with_3d: bool = False, name: str | None = None):
+        self.context = browser.new_context(viewport=viewport or VIEWPORT)
+        self.logs: list[str] = []
+        self.errors: list[str] = []
+        if not with_3d and server.viser_url:
+            self.context.route(server.viser_url + "/**", lambda route: route.fulfill(
+                status=200, content_type="text/html", body="<!doctype html><title>3D view stand-in</title>"))
+        self.page = self.context.new_page()
+        self.page.on("console", lambda m: self.logs.append(m.text))
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.answers: list[str] = []          # the API's answers, for a failure's message
+        self.page.on("response", self._answer)
+        if name:
+            self.page.add_init_script(f"localStorage.setItem('fintwin-name', {name!r})")
+        self.page.goto(server.url + "/dashboard/")
+        self.wait("() => window.fintwinStats && fintwinStats.hello !== null && fintwinStats.samples > 20")
+
+    def _answer(self, r) -> None:
+        if "/api/" in r.url:
+            self.answers.append(f"{r.request.method} {r.url.split('/api/')[-1]} {r.status}")
+
+    def wait(self, fn: str, timeout_s: float = 15, arg=None):
+        assert fn.lstrip().startswith("(") or fn.lstrip().startswith("function"), "pass a function (CSP: no eval)"
+        try:
+            return self.page.wait_for_function(fn, arg=arg, timeout=timeout_s * 1000)
+        except playwright_api.TimeoutError:
+            state = self.page.evaluate("""() => Object.fromEntries(['control', 'banner', 'gait-msg', 'link-pill']
+                .map(id => [id, document.getElementById(id).textContent]))""")
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {fn}\npage: {state}\n"
+                                 f"errors: {self.errors}\nconsole: {self.logs[-10:]}\n"
+                                 f"api: {self.answers[-12:]}") from None
+
+    def js(self, fn: str, arg=None):
+        return self.page.evaluate(fn, arg)
+
+    def shows(self, selector: str, text: str, timeout_s: float = 15):
+        """Wait until some element matching ``selector`` contains ``text``."""
+        return self.wait("([s, t]) => [...document.querySelectorAll(s)].some(n => n.textContent.includes(t))",
+                         timeout_s, [selector, text])
+
+    def box(self, selector: str) -> list[float]:
+        return self.js("(s) => { const b = document.querySelector(s).getBoundingClientRect(); "
+                       "return [b.left, b.top, b.right, b.bottom]; }", selector)
+
+    @property
+    def client_id(self) -> str:
+        return self.js("() => fintwinStats.hello.client_id")
+
+    def csp_violations(self) -> list[str]:
+        return [m for m in self.logs if "Refused to" in m or "Content Security Policy" in m]
+
+    def close(self):
+        self.context.close()
 
 
-def test_a_slider_change_reaches_the_robot(page_and_server):
-    page, server, _ = page_and_server
-    page.evaluate("""() => { const s = document.getElementById('g-freq_hz'); s.value = 0.8;
-                             s.dispatchEvent(new Event('input')); }""")
-    page.wait_for_function("document.getElementById('ack').textContent.includes('acked')", timeout=10000)
-    gait = httpx.get(server.url + "/api/gait", timeout=10).json()
-    assert gait["gait"]["freq_hz"] == 0.8
-    page.wait_for_function("fintwinStats.lastSample && fintwinStats.lastSample.pred !== null", timeout=10000)
+@pytest.fixture
+def tabs(browser, server):
+    opened: list[Tab] = []
+
+    def open_tab(**kw) -> Tab:
+        tab = Tab(browser, server, **kw)
+        opened.append(tab)
+        return tab
+
+    yield open_tab
+    for tab in opened:
+        assert not tab.errors, f"page errors: {tab.errors}"
+        tab.close()
 
 
-def test_a_refused_value_is_shown_with_its_reason(page_and_server):
-    page, server, _ = page_and_server
-    set_slider = "([id, v]) => { const s = document.getElementById(id); s.value = v; s.dispatchEvent(new Event('input')); }"
-    page.evaluate(set_slider, ["g-tr_pwr", 0.9])                 # 0.9 + 0.5 > 1
-    page.wait_for_function("document.getElementById('ack').textContent.includes('refused')", timeout=10000)
-    assert "tr_rec" in page.inner_text("#ack")
-    assert page.evaluate("document.querySelector('[data-field=tr_rec]').classList.contains('bad')")
-    assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"]["tr_pwr"] == 0.3
-    page.evaluate(set_slider, ["g-tr_pwr", 0.3])
-    page.wait_for_function("document.getElementById('ack').textContent.includes('acked')", timeout=10000)
+def set_slider(tab: Tab, field: str, value: float) -> None:
+    tab.js("""([f, v]) => { const s = document.getElementById('g-' + f); s.value = v;
+                             s.dispatchEvent(new Event('input', {bubbles: true})); }""", [field, value])
 
 
-def test_the_3d_view_connects(page_and_server):
-    page, _, logs = page_and_server
+def stop_count(url: str) -> int:
+    return httpx.get(url + "/api/link", timeout=10).json().get("sent", {}).get("STOP", 0)
+
+
+# --- the tests -------------------------------------------------------------------------------------
+def test_the_page_loads_clean_under_its_csp(tabs, server):
+    tab = tabs(with_3d=True)
+    tab.wait("() => document.getElementById('link-pill').textContent === 'link: up'")
+    tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    tab.wait("() => fintwinStats.draws > 10")
     deadline = time.monotonic() + 30
-    while not any("Connected!" in line for line in logs):
-        assert time.monotonic() < deadline, "the viser view did not connect:\n" + "\n".join(logs[-20:])
-        page.wait_for_timeout(200)
-    page.wait_for_timeout(3000)      # let the scene draw a few frames for the picture
-    # headless Chromium renders WebGL in software and viser says so; not a picture for the docs
-    notice = page.frame_locator("#viser").locator(".mantine-Notification-root .mantine-CloseButton-root")
-    if notice.count():
-        notice.first.click()
-        page.wait_for_timeout(500)
-    docs = Path(ROOT) / "docs"
-    page.screenshot(path=str(docs / "dashboard.png"))
-    assert page.evaluate("fintwinStats.fps") > 3        # a sanity bound; docs/benchmarks.md has the figure
+    while not any("Connected!" in line for line in tab.logs):    # the 3D view's own console line
+        assert time.monotonic() < deadline, "the 3D view did not connect:\n" + "\n".join(tab.logs[-20:])
+        tab.page.wait_for_timeout(200)
+    src = tab.js("() => document.getElementById('viser').src")
+    assert f"/view/{tab.client_id}" in src                        # this viewer's own 3D view
+    assert tab.csp_violations() == []
+    assert tab.errors == []
 
 
-def test_stop_works(page_and_server):
-    page, server, _ = page_and_server
-    page.click("#stop")
-    page.wait_for_function("document.getElementById('ack').textContent.includes('STOP acked')", timeout=10000)
-    deadline = time.monotonic() + 10
-    while httpx.get(server.url + "/api/gait", timeout=10).json().get("robot_state") != "IDLE":
-        assert time.monotonic() < deadline, "the robot did not stop"
-        time.sleep(0.2)
+def test_replay_is_one_tabs_view_while_the_other_stays_live_and_keeps_control(tabs, server):
+    live = tabs(name="Ada")
+    live.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    other = tabs(name="Bo")
+    other.wait("() => document.getElementById('control').textContent.includes('Ada')")
+    sid = server.sessions["plain"]
+    other.page.click(f"#session-list li[data-id='{sid}'] button.replay")
+    other.wait("() => !document.getElementById('timeline').hidden && document.body.classList.contains('replaying')"
+               " && fintwinStats.lastSample && fintwinStats.lastSample.source === 'replay'")
+    other.page.select_option("#replay-speed", "0.25")
+    other.wait("() => document.getElementById('replay-speed').value === '0.25' && "
+               "fintwinStats.lastSample.source === 'replay'")
+    # the replaying tab: its live controls locked, one way back
+    assert other.js("() => document.getElementById('gait-fields').disabled")
+    assert other.js("() => document.getElementById('model-select').disabled && "
+                    "document.getElementById('link-connect').disabled && document.getElementById('record').disabled")
+    assert other.page.is_visible("#gait-section .lock-note") and other.page.is_visible("#live-back")
+    assert other.js("() => document.getElementById('chart-ax').data[0].x.length > 0")
+    # the live tab: live samples, its sliders enabled, and it still commands the robot
+    n = live.js("() => fintwinStats.samples")
+    live.wait(f"() => fintwinStats.samples > {n + 50} && fintwinStats.lastSample.source === 'live'")
+    assert not live.js("() => document.getElementById('gait-fields').disabled")
+    assert not live.js("() => document.body.classList.contains('replaying')") and live.page.is_hidden("#timeline")
+    set_slider(live, "freq_hz", 0.9)
+    live.wait("() => document.getElementById('gait-msg').textContent.startsWith('acked')")
+    assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"]["freq_hz"] == 0.9
+    # the timeline is the replay's: pause, seek, speed; then back to live
+    other.page.click("#replay-play")
+    other.wait("() => document.getElementById('replay-name').textContent.includes('paused')")
+    assert other.js("() => [...document.getElementById('replay-speed').options].map(o => +o.value)") == \
+        [0.1, 0.25, 0.5, 1, 2, 5, 10, 20]
+    other.page.click("#live-back")
+    other.wait("() => document.getElementById('timeline').hidden && !document.body.classList.contains('replaying')"
+               " && fintwinStats.lastSample.source === 'live'")
 
 
-def test_record_replay_and_compare_from_the_dashboard(page_and_server):
-    page, server, logs = page_and_server
-    page.evaluate("""() => { const s = document.getElementById('g-freq_hz'); s.value = 1; s.dispatchEvent(new Event('input')); }""")
-    page.fill("#session-name", "from the dashboard")
-    page.click("#record")
-    page.wait_for_function("document.getElementById('recording').textContent.includes('recording')", timeout=10000)
-    page.wait_for_timeout(3000)
-    page.click("#record")
-    page.wait_for_function("document.getElementById('session-list').textContent.includes('from the dashboard')",
-                           timeout=10000)
-    try:                                               # the stop ended the recording
-        page.wait_for_selector("#session-list li button[title=replay]", timeout=10000)
-    except playwright_api.TimeoutError:
-        raise AssertionError("the session did not stop: " + page.inner_text("#recording")
-                             + "\n" + page.inner_html("#session-list")) from None
-    page.click("#session-list li button[title=replay]")
-    page.wait_for_function("!document.getElementById('timeline').hidden && "
-                           "fintwinStats.lastSample && fintwinStats.lastSample.source === 'replay'", timeout=10000)
-    assert page.inner_text("#mode") == "replay"
-    page.click("#session-list li button[title^=compare]")
-    page.wait_for_selector("#fold .main-svg", timeout=10000)
-    assert "RMSE" in page.inner_text("#compare")
-    page.click("#replay-stop")
-    page.wait_for_function("document.getElementById('timeline').hidden && fintwinStats.lastSample.source === 'live'",
-                           timeout=10000)
-    assert not [line for line in logs if line.startswith("pageerror")]
+def test_a_gait_sent_by_anyone_shows_in_every_tab(tabs, server):
+    a = tabs()
+    a.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    b = tabs()
+    r = httpx.put(server.url + "/api/gait", json={"freq_hz": 0.73, "gamma1_deg": 70},
+                  headers={"X-Fintwin-Client": a.client_id}, timeout=10)
+    assert r.status_code == 200, r.text
+    for tab in (a, b):
+        tab.wait("() => +document.getElementById('g-freq_hz').value === 0.73 && "
+                 "+document.getElementById('g-gamma1_deg').value === 70")
+        assert "0.73" in tab.page.inner_text("[data-field=freq_hz] output")
+        assert not tab.js("() => document.querySelector('[data-field=freq_hz]').classList.contains('pending')")
+
+
+def test_taking_control_asks_first_and_the_tab_that_lost_it_is_told(tabs, server):
+    a = tabs(name="Ada")
+    a.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    b = tabs(name="Bea")
+    b.wait("() => document.getElementById('control').textContent.includes('control: Ada')")
+    assert b.js("() => document.getElementById('gait-fields').disabled")     # without control
+    assert not b.js("() => document.getElementById('stop').disabled")        # STOP: everyone
+    b.page.click("#take-control")
+    b.page.wait_for_selector("dialog[open]")
+    assert "Ada" in b.page.inner_text("dialog[open]")
+    b.page.click("dialog[open] button[type=submit]")
+    b.wait("() => document.getElementById('control').textContent.includes('you have control (Bea)')")
+    a.shows("#notices .notice", "Bea took control from you")
+    a.shows("#control", "Bea")
+    assert a.js("() => document.getElementById('gait-fields').disabled")
+    b.page.click("#release-control")
+    b.wait("() => document.getElementById('control').textContent.includes('control: free')")
+
+
+def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_path_factory):
+    with serve(tmp_path_factory, "sim://?seed=5") as s:
+        tab = Tab(browser, s)
+        try:
+            tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+            me = {"X-Fintwin-Client": tab.client_id}
+            # a fresh robot whose link drops at 3 s of its time for 2.5 s; a gait so that fins flow
+            httpx.put(s.url + "/api/link", json={"url": "sim://?seed=5&dropout=3:2.5"}, headers=me,
+                      timeout=10).raise_for_status()
+            wait_for(lambda: httpx.get(s.url + "/api/link", timeout=10).json()["state"] == "up", 10, "the new link")
+            httpx.put(s.url + "/api/gait", json={"freq_hz": 1.0}, headers=me, timeout=10).raise_for_status()
+            tab.shows("#banner .banner-line", "link down")
+            tab.wait("() => document.body.classList.contains('data-stale')")
+            assert "phase" not in tab.page.inner_text("#gait-state")       # no frozen "RUN · phase 0.98"
+            tab.wait("() => document.getElementById('link-pill').textContent === 'link: up' && "
+                     "!document.body.classList.contains('data-stale')", timeout_s=20)
+            tab.wait("() => fintwinStats.draws > 0")
+            charts = ["chart-fins", "chart-ax", "chart-ay", "chart-gz", "chart-thrust"]
+            tab.wait("""(ids) => ids.every(id => { const d = document.getElementById(id).data;
+                          return d && d.length && d.every(t => t.y.some(v => v === null)); })""", arg=charts)
+            # one robot-time range for every chart, the fins chart included (each is redrawn in its
+            # own animation frame, so they agree once every chart has drawn since the link came back)
+            tab.wait("""(ids) => { const ends = ids.map(id => +document.getElementById(id).layout.xaxis.range[1]);
+                                   return Math.max(...ends) - Math.min(...ends) < 0.5 && Math.min(...ends) > 5.5; }""",
+                     arg=charts)
+            assert not [line for line in tab.logs if "Refused to" in line]
+            assert not tab.errors
+        finally:
+            tab.close()
+
+
+def test_a_lost_server_greys_everything_and_the_page_reconnects(browser, tmp_path_factory):
+    port, viser_port = free_port(), free_port()
+    data = tmp_path_factory.mktemp("data")
+    args = ("--link", "sim://?seed=6", "--viser-port", str(viser_port), "--refit-s", "0")
+    first = Serve(*args, data_dir=data, port=port)
+    tab = Tab(browser, first)
+    try:
+        tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+        old_id = tab.client_id
+        first.stop()
+        tab.wait("() => document.body.classList.contains('offline') && "
+                 "document.getElementById('banner').textContent.includes('server lost')")
+        assert tab.js("() => document.getElementById('gait-fields').disabled && "
+                      "document.getElementById('record').disabled && document.getElementById('link-connect').disabled")
+        assert not tab.js("() => document.getElementById('stop').disabled")
+        with Serve(*args, data_dir=data, port=port):
+            tab.wait("(old) => !document.body.classList.contains('offline') && fintwinStats.hello.client_id !== old"
+                     " && document.getElementById('banner').textContent === ''", arg=old_id, timeout_s=30)
+            tab.wait("() => document.getElementById('control').textContent.includes('you have control') && "
+                     "!document.getElementById('gait-fields').disabled")
+        assert not tab.errors
+    finally:
+        first.stop()
+        tab.close()
+
+
+@pytest.mark.parametrize("size", [(1280, 720), (1920, 1080)])
+def test_no_chart_title_meets_its_legend_and_the_panels_cover_nothing(tabs, server, size):
+    tab = tabs(viewport={"width": size[0], "height": size[1]})
+    tab.page.click(".drawer-open[data-tab=compare]")
+    tab.page.click("#compare-run")
+    tab.page.wait_for_selector("#compare-fold .legend")
+    tab.wait("() => ['chart-fins', 'chart-ax', 'chart-ay', 'chart-gz', 'chart-thrust']"
+             ".every(id => document.querySelector('#' + id + ' .legend'))")
+    boxes = tab.js("""() => [...document.querySelectorAll('.js-plotly-plot')].filter(p => p.offsetParent).map(p => {
+        const r = n => { const b = n.getBoundingClientRect(); return [b.left, b.top, b.right, b.bottom]; };
+        const all = s => [...p.querySelectorAll(s)].map(r);
+        return {id: p.id, titles: all('.gtitle'), legends: all('.legend')};
+      })""")
+    assert len(boxes) >= 7, boxes
+
+    def meet(a, b):
+        return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+    for plot in boxes:
+        assert plot["titles"] and plot["legends"], plot
+        for t in plot["titles"]:
+            for g in plot["legends"]:
+                assert not meet(t, g), f"{plot['id']}: title {t} meets legend {g}"
+    view, drawer = tab.box("#view3d"), tab.box("#drawer")
+    assert not meet(view, drawer) and view[3] - view[1] > 100
+    assert tab.js("() => document.documentElement.scrollWidth <= innerWidth")
+
+
+def test_markup_in_a_session_name_is_text_and_runs_nothing(tabs, server):
+    stops = stop_count(server.url)
+    tab = tabs()
+    tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    sid = server.sessions["markup"]
+    item = f"#session-list li[data-id='{sid}']"
+    tab.page.wait_for_selector(item)
+    assert tab.page.inner_text(f"{item} .name") == f"{sid}. {MARKUP}"
+    assert tab.js("() => document.querySelectorAll('#session-list img, #compare img, #event-log img').length") == 0
+    # everywhere else it is shown: the comparison, the replay's timeline, its dialog, the events log
+    tab.page.click(f"{item} button:has-text('compare')")
+    tab.wait("(m) => document.getElementById('compare-metrics').textContent.includes(m)", arg=MARKUP)
+    httpx.patch(f"{server.url}/api/sessions/{sid}", json={"notes": MARKUP}, headers={"X-Fintwin-Client": tab.client_id},
+                timeout=10).raise_for_status()
+    tab.wait("(m) => document.getElementById('event-log').textContent.includes(m)", arg=MARKUP)
+    tab.page.click(f"{item} button.replay")
+    tab.wait("(m) => document.getElementById('replay-name').textContent.includes(m)", arg=MARKUP)
+    tab.page.click("#live-back")
+    tab.wait("() => document.getElementById('timeline').hidden")
+    assert tab.js("() => document.querySelectorAll('img').length") == 0
+    assert stop_count(server.url) == stops, "the markup ran: a STOP reached the robot"
+
+
+def test_a_refused_value_marks_the_slider_the_server_names(tabs, server):
+    tab = tabs()
+    tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    before = httpx.get(server.url + "/api/gait", timeout=10).json()["gait"]
+    set_slider(tab, "freq_hz", 3)                 # the servos cannot turn that fast: 422 on freq_hz
+    tab.wait("() => document.querySelector('[data-field=freq_hz]').classList.contains('bad')")
+    assert "refused" in tab.page.inner_text("#gait-msg") and "deg/s" in tab.page.inner_text("#gait-msg")
+    assert "deg/s" in tab.js("() => document.querySelector('[data-field=freq_hz]').dataset.error")
+    # the slider shows what the robot runs again, not the refused value
+    tab.wait("(v) => +document.getElementById('g-freq_hz').value === v", arg=before["freq_hz"])
+    set_slider(tab, "tr_pwr", 0.9)                # 0.9 + 0.5 > 1: the server names tr_rec
+    tab.wait("() => document.querySelector('[data-field=tr_rec]').classList.contains('bad')")
+    assert not tab.js("() => document.querySelector('[data-field=freq_hz]').classList.contains('bad')")
+    assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"] == before
+    tooltip = tab.js("() => document.querySelector('[data-field=freq_hz]').title")
+    assert "Hz" in tooltip and "(0, 5]" in tooltip
+
+
+def test_esc_is_stop_and_closes_a_dialog_first(tabs, server):
+    tab = tabs()
+    tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    stops = stop_count(server.url)
+    tab.page.click(f"#session-list li[data-id='{server.sessions['plain']}'] button[aria-label^='rename']")
+    tab.page.wait_for_selector("dialog[open]")
+    tab.page.keyboard.press("Escape")             # the dialog's: it closes, nothing is sent
+    tab.wait("() => !document.querySelector('dialog[open]')")
+    tab.page.focus("#session-name")               # Esc is STOP even while typing
+    tab.page.keyboard.press("Escape")
+    tab.wait("() => document.getElementById('stop-state').textContent.startsWith('STOP acked')")
+    assert stop_count(server.url) == stops + 1
+
+
+def test_the_gait_lab_loads_a_cell_as_a_pending_edit(tabs, server):
+    if httpx.get(server.url + "/api/lab/metrics", timeout=10).status_code == 404:
+        pytest.xfail("lab API not merged yet")
+    tab = tabs()
+    tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    acked = httpx.get(server.url + "/api/gait", timeout=10).json()["gait"]
+    tab.page.click(".drawer-open[data-tab=lab]")
+    tab.wait("() => document.getElementById('lab-metric').options.length > 0")
+    tab.page.click("#lab-compute")
+    tab.page.wait_for_selector("#lab-map .heatmaplayer", timeout=20000)
+    assert "computed with" in tab.page.inner_text("#lab-note")
+    box = tab.page.locator("#lab-map .nsewdrag").first.bounding_box()
+    tab.page.mouse.click(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.3)
+    tab.wait("() => !document.getElementById('gait-pending').hidden")
+    assert tab.js("() => document.querySelectorAll('#gait-fields .slider.pending').length") >= 1
+    assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"] == acked     # nothing sent yet
+    tab.page.click("#gait-apply")
+    tab.wait("() => document.getElementById('gait-msg').textContent.startsWith('acked')")
+
+
+def test_the_page_keeps_15_fps_with_the_3d_view_and_the_compare_panel(tabs, server):
+    """Median of per-second readings over 10 s of steady state, after the 3D view connected."""
+    tab = tabs(with_3d=True)
+    tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers={"X-Fintwin-Client": tab.client_id},
+              timeout=10).raise_for_status()
+    deadline = time.monotonic() + 30
+    while not any("Connected!" in line for line in tab.logs):
+        assert time.monotonic() < deadline, "the 3D view did not connect"
+        tab.page.wait_for_timeout(200)
+    tab.page.click(".drawer-open[data-tab=compare]")
+    tab.page.click("#compare-run")
+    tab.page.wait_for_selector("#compare-time .legend")
+    tab.page.wait_for_timeout(5000)               # the 3D view's shaders compile: not steady yet
+    fps = []
+    draws0, ms0 = tab.js("() => [fintwinStats.draws, fintwinStats.drawMs]")
+    for _ in range(10):
+        tab.page.wait_for_timeout(1000)
+        fps.append(tab.js("() => fintwinStats.fps"))
+    draws1, ms1 = tab.js("() => [fintwinStats.draws, fintwinStats.drawMs]")
+    print(f"fps at 1280x720 with the 3D view and the compare panel: median {statistics.median(fps):.1f}, "
+          f"min {min(fps):.1f}: {[round(f, 1) for f in fps]}; chart draws {(draws1 - draws0) / 10:.1f}/s, "
+          f"{(ms1 - ms0) / 10:.0f} ms/s of script")
+    assert statistics.median(fps) >= 15, fps
