@@ -28,7 +28,7 @@ export class ReplayView {
     scrub.addEventListener("change", () => { this.scrubbing = false; this.seekTo(this.fromScrub()); });
     on("replay", m => this.onReplay(m));
     on("sample", m => { if (m.source === "replay" && m.session_s !== null) { this.position = m.session_s; this.showPosition(); } });
-    on("online", up => { if (!up && this.info) this.ended(); });
+    on("online", up => { if (!up && state.replay) this.ended(); });
   }
 
   async call(path, body = {}) {

@@ -52,8 +52,7 @@ function onHello(m) {
 function lost() {
   const was = state.online;
   state.online = false;
-  state.replay = null;         // a viewer's replay ends with its connection
-  if (was) emit("online", false);
+  if (was) emit("online", false);       // a viewer's replay ends with its connection (replay.js)
   const delay = BACKOFF_MS[Math.min(attempt, BACKOFF_MS.length - 1)];
   attempt++;
   reconnect.at = performance.now() + delay;
