@@ -9,9 +9,7 @@ if (hash.get("token")) {
 }
 export const token = sessionStorage.getItem(TOKEN_KEY) || "";
 
-let clientId = "";
-/** The id the server gave this viewer (hello.client_id); "" until the websocket said hello. */
-export function getClientId() { return clientId; }
+let clientId = "";      // the id the server gave this viewer (hello.client_id); "" until it said hello
 export function setClientId(id) {
   clientId = id;
   sessionStorage.setItem("fintwin-client", id);     // scripts and benchmarks read it here

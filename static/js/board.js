@@ -34,6 +34,7 @@ export class Board {
     this.pausedRange = null;     // the shared range while paused (the user may zoom it)
     this.lastSampleWall = 0;
     this.stale = false;
+    this.staleText = "";
     this.themeStamp = 0;
     this.turn = 0;
     this.budget = 0;             // ms of drawing this page can afford now (see frame())
@@ -120,7 +121,6 @@ export class Board {
     setText($("charts-pause"), p ? "resume charts" : "pause charts");
     $("charts-pause").setAttribute("aria-pressed", String(p));
     setClass(document.body, "charts-paused", p);
-    emit("charts-paused", p);
   }
 
   setWindow(s) {
@@ -220,12 +220,12 @@ export class Board {
     if (stale) {
       const s = this.lastSampleWall ? (now - this.lastSampleWall) / 1000 : 0;
       const text = !state.online ? "server lost" : `no data for ${num(s, 0)} s`;
-      for (const c of this.charts) c.el.parentElement.dataset.stale = text;
+      if (text !== this.staleText) {
+        this.staleText = text;
+        for (const c of this.charts) c.el.parentElement.dataset.stale = text;
+      }
     }
   }
-
-  /** Show or hide the residual toggles' traces (from the toolbar). */
-  get residuals() { return this.charts.some(c => c.showResidual); }
 }
 
 /** Readouts beside the charts: robot time, phase, speed, power (greyed when stale). */

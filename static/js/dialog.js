@@ -53,11 +53,6 @@ export function confirmDialog({ title, text, ok = "OK", cancel = "Cancel", dange
     .then(v => v === true);
 }
 
-/** Tell something (one button). */
-export function inform({ title, text }) {
-  return dialog({ title, body: [el("p", { text })], buttons: [{ label: "OK", value: true, submit: true, kind: "primary" }] });
-}
-
 /**
  * Ask for one line of text; resolves with it (trimmed), or null when cancelled.
  * @param {Object} opts

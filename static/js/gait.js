@@ -4,7 +4,7 @@
 // API's units. Edits go out at most 5 times a second, one request at a time, only the fields
 // that changed. A gait loaded from the gait lab waits for "apply".
 import { api, errorText, fieldErrors } from "./api.js";
-import { emit, on, state } from "./bus.js";
+import { on, state } from "./bus.js";
 import { $, el, setClass, setText } from "./dom.js";
 import { num, stepDigits, withUnit } from "./format.js";
 import { allowed } from "./perms.js";
@@ -124,7 +124,7 @@ export class GaitPanel {
     this.send(body);
   }
 
-  /** PUT /api/gait; `full` resends a whole gait (FAILSAFE's resume). */
+  /** PUT /api/gait with these fields (the server keeps the others as they are). */
   async send(body) {
     this.inFlight = true;
     this.lastSent = performance.now();
@@ -149,7 +149,6 @@ export class GaitPanel {
       this.held = false;
       const why = hit ? `${this.rows[hit.field].f.label} (${hit.field}): ${hit.msg}` : errorText(res);
       this.message(`refused: ${why}`, "bad");
-      emit("gait-refused", { status: res.status, field: hit ? hit.field : null, msg: why });
     }
     this.render();
     if (this.pending.size) this.pump();
@@ -157,7 +156,7 @@ export class GaitPanel {
 
   /** Re-send the last acked gait whole (after a FAILSAFE). */
   resume() {
-    if (!this.lastAcked) return;
+    if (!this.lastAcked || this.inFlight) return;
     this.pending.clear();
     this.held = false;
     this.send({ ...this.lastAcked });

@@ -7,16 +7,14 @@ const plots = new Map();        // element -> {data, layout}
 let pending = null;
 
 const ro = new ResizeObserver(entries => {
-  pending = pending || new Set();
-  for (const e of entries) pending.add(e.target);
+  const first = pending === null;
+  pending = pending || new Map();
+  for (const e of entries) pending.set(e.target, e.contentRect.width);     // no layout read here
+  if (!first) return;
   requestAnimationFrame(() => {
     const todo = pending;
     pending = null;
-    if (!todo) return;
-    for (const node of todo) {
-      const p = plots.get(node);
-      if (p && node.offsetParent !== null && node.clientWidth > 20) Plotly.Plots.resize(node);
-    }
+    for (const [node, width] of todo) if (plots.has(node) && width > 20) Plotly.Plots.resize(node);
   });
 });
 
