@@ -387,9 +387,10 @@ def test_the_gait_lab_loads_a_cell_as_a_pending_edit(tabs, server):
     tab.wait("() => document.getElementById('gait-msg').textContent.startsWith('acked')")
 
 
-def test_the_page_keeps_15_fps_with_the_3d_view_and_the_compare_panel(tabs, server):
+@pytest.mark.parametrize("size", [(1280, 720), (1600, 1000)])
+def test_the_page_keeps_15_fps_with_the_3d_view_and_the_compare_panel(tabs, server, size):
     """Median of per-second readings over 10 s of steady state, after the 3D view connected."""
-    tab = tabs(with_3d=True)
+    tab = tabs(with_3d=True, viewport={"width": size[0], "height": size[1]})
     tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
     httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers={"X-Fintwin-Client": tab.client_id},
               timeout=10).raise_for_status()
@@ -407,7 +408,7 @@ def test_the_page_keeps_15_fps_with_the_3d_view_and_the_compare_panel(tabs, serv
         tab.page.wait_for_timeout(1000)
         fps.append(tab.js("() => fintwinStats.fps"))
     draws1, ms1 = tab.js("() => [fintwinStats.draws, fintwinStats.drawMs]")
-    print(f"fps at 1280x720 with the 3D view and the compare panel: median {statistics.median(fps):.1f}, "
+    print(f"fps at {size[0]}x{size[1]} with the 3D view and the compare panel: median {statistics.median(fps):.1f}, "
           f"min {min(fps):.1f}: {[round(f, 1) for f in fps]}; chart draws {(draws1 - draws0) / 10:.1f}/s, "
           f"{(ms1 - ms0) / 10:.0f} ms/s of script")
     assert statistics.median(fps) >= 15, fps

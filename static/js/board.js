@@ -16,7 +16,7 @@ const FIN_COLUMNS = ["l1", "l2", "l3", "r1", "r2", "r3"];
 const SAMPLE_GAP_S = 0.1;      // consecutive samples further apart than this (robot time): a gap
 const FIN_GAP_S = 0.35;        // $FIN comes at 10 Hz
 const CHART_PERIOD_MS = 125;     // each chart at most 8 times a second
-const DRAW_SHARE = 0.2;          // of the page's time for drawing charts, when frames run late
+const DRAW_SHARE = 0.25;         // of the page's time for drawing charts, when frames run late
 const DRAW_COST = 2.5;           // a draw's style, layout and paint cost more than its script time again
 const SMOOTH_MS = 40;            // frames this short (25 fps and more): draw freely
 const STALE_MS = 1000;
@@ -117,7 +117,10 @@ export class Board {
   setPaused(p) {
     this.paused = p;
     this.pausedRange = p ? this.range() : null;
-    if (!p) for (const c of this.charts) c.yRange = null;
+    for (const c of this.charts) {
+      c.hover = p;
+      if (!p) c.yRange = null;
+    }
     setText($("charts-pause"), p ? "resume charts" : "pause charts");
     $("charts-pause").setAttribute("aria-pressed", String(p));
     setClass(document.body, "charts-paused", p);

@@ -35,6 +35,7 @@ export class Chart {
     this.yTitle = yTitle;
     this.y2Title = y2Title || null;
     this.showResidual = false;
+    this.hover = false;       // hover labels only while the charts are paused (they cost every draw)
     this.visible = true;
     this.width = 0;
     this.height = 0;
@@ -65,15 +66,15 @@ export class Chart {
       legend: { orientation: "h", x: 1, xanchor: "right", y: 1, yanchor: "top", font: { size: 10 },
                 bgcolor: p.legend, borderwidth: 0, itemwidth: 30, tracegroupgap: 0 },
       xaxis: { range, autorange: false, title: { text: "robot time (s)", font: AXIS_FONT, standoff: 4 },
-               tickformat: ".3~f", nticks: 7, automargin: false, hoverformat: ".3f" },
-      yaxis: { title: { text: this.yTitle, font: AXIS_FONT, standoff: 4 }, tickformat: ".3~g", nticks: 6,
+               tickformat: ".3~f", nticks: 6, automargin: false, hoverformat: ".3f" },
+      yaxis: { title: { text: this.yTitle, font: AXIS_FONT, standoff: 4 }, tickformat: ".3~g", nticks: 5,
                zeroline: true, automargin: false, fixedrange: false,
                ...(this.yRange ? { range: this.yRange, autorange: false } : { autorange: true }) },
-      hovermode: "x", dragmode: "zoom", uirevision: undefined,
+      hovermode: this.hover ? "x" : false, dragmode: "zoom",
     };
     if (this.y2Title) {
       layout.yaxis2 = { title: { text: this.y2Title, font: AXIS_FONT, standoff: 4 }, overlaying: "y", side: "right", tickmode: "auto",
-                        tickformat: ".3~g", nticks: 6, zeroline: false, showgrid: false, automargin: false };
+                        tickformat: ".3~g", nticks: 5, zeroline: false, showgrid: false, automargin: false };
     }
     return themed(layout);
   }
@@ -81,7 +82,8 @@ export class Chart {
   /** Redraw if anything it shows changed. Returns whether it drew. */
   draw(range, bucketS, stamp) {
     if (!this.ready || !this.visible || this.width < 20 || this.height < 20) return false;
-    const key = `${this.ring.version}|${range[0]}|${range[1]}|${this.width}x${this.height}|${this.showResidual}|${stamp}|${this.yRange}`;
+    const key = `${this.ring.version}|${range[0]}|${range[1]}|${this.width}x${this.height}|${this.showResidual}|` +
+      `${this.hover}|${stamp}|${this.yRange}`;
     if (key === this.drawn) return false;
     this.drawn = key;
     const specs = this.specs.filter(s => !s.residual || this.showResidual);
