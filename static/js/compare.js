@@ -114,10 +114,14 @@ export class Compare {
     });
     const segs = c.channels && c.channels.accel_x ? c.channels.accel_x.segments.length : (c.segments || []).length;
     const model = c.model ? (c.model.profile || c.model.variant) : "-";
+    // each video track's speed against the predicted speed
+    const tracks = (c.tracks || []).map(t => el("p", { class: "note", text: `video “${t.name}”, speed against the ` +
+      `predicted: RMSE ${sig(t.speed && t.speed.rmse)} m/s, r ${num(t.speed && t.speed.correlation, 3)}, mean ` +
+      `${sig(t.video_mean_speed_m_s)} m/s filmed, ${sig(t.predicted_mean_speed_m_s)} m/s predicted` }));
     fill($("compare-metrics"),
       el("p", { class: "note", text: `#${c.session_id} “${c.name}” · recorded with ${model} · ${segs} gait segment(s)` +
         (w ? ` · what-if: ${w.model.profile || w.model.variant}` : "") }),
-      el("table", { class: "table" }, el("thead", {}, head), el("tbody", {}, ...rows)));
+      el("table", { class: "table" }, el("thead", {}, head), el("tbody", {}, ...rows)), ...tracks);
   }
 
   fold(c, w) {
