@@ -34,10 +34,9 @@ def serve(tmp_path_factory, link: str) -> Serve:
                  data_dir=tmp_path_factory.mktemp("data"))
 
 
-def record(url: str, name: str, seconds: float, client: str | None = None) -> int:
-    """A session of the live stream (a gait running), through the API."""
-    headers = {"X-Fintwin-Client": client} if client else {}
-    with httpx.Client(base_url=url, headers=headers, timeout=20) as c:
+def record(url: str, name: str, seconds: float) -> int:
+    """A session of the live stream (a gait running), through the API, while nobody holds control."""
+    with httpx.Client(base_url=url, timeout=20) as c:
         c.put("/api/gait", json={"freq_hz": 1.0}).raise_for_status()
         sid = c.post("/api/sessions", json={"name": name, "notes": name}).raise_for_status().json()["id"]
         time.sleep(seconds)                 # the recording's own length, not a wait for a result
@@ -128,9 +127,12 @@ def tabs(browser, server):
         return tab
 
     yield open_tab
+    problems = {}
     for tab in opened:
-        assert not tab.errors, f"page errors: {tab.errors}"
+        if tab.errors or tab.csp_violations():
+            problems[tab.client_id] = tab.errors + tab.csp_violations()
         tab.close()
+    assert not problems, f"page errors or CSP violations: {problems}"
 
 
 def set_slider(tab: Tab, field: str, value: float) -> None:
