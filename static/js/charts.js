@@ -1,63 +1,113 @@
-// Rolling charts on plotly.js (SVG "scatter": WebGL is software-rendered on many lab laptops).
-// Points are kept in a ring per trace; each draw appends only what is new (extendTraces).
+// Rolling charts on plotly.js: SVG "scatter" only (WebGL is software-rendered here and 15x
+// slower). Every chart shares ONE robot-time x range (the fins chart too, so an empty stretch
+// shows as time moves on); a gap in the data is a null, never a line across it.
+import { palette, PLOT_CONFIG, themed } from "./theme.js";
+
+/**
+ * @typedef {Object} TraceSpec
+ * @property {string} name
+ * @property {string} color - a palette key ("meas", "pred", "resid") or a CSS colour
+ * @property {function(number): number} value - the value at a ring slot (NaN: none)
+ * @property {string} [dash]
+ * @property {boolean} [y2] - on the right-hand axis
+ * @property {boolean} [residual] - drawn only when residuals are shown
+ * @property {boolean} [legend] - listed in the legend (default true)
+ * @property {string} [group] - the legend group (one entry for several traces)
+ */
+
+const AXIS_FONT = { size: 10 };
+
 export class Chart {
-  constructor(el, { title, yTitle, traces, rateHz = 25, y2Title = null }) {
-    this.el = el; this.traces = traces; this.rateHz = rateHz;
-    this.windowS = 10; this.paused = false; this.lastT = -Infinity;
-    this.ring = traces.map(() => ({ x: [], y: [] }));
-    this.pending = traces.map(() => ({ x: [], y: [] }));
+  /**
+   * @param {HTMLElement} el - the plot's element (its parent is the grid cell)
+   * @param {Object} opts
+   * @param {string} opts.title
+   * @param {string} opts.yTitle - with its unit
+   * @param {string} [opts.y2Title]
+   * @param {import('./ring.js').Ring} opts.ring
+   * @param {TraceSpec[]} opts.traces
+   */
+  constructor(el, { title, yTitle, y2Title, ring, traces }) {
+    this.el = el;
+    this.ring = ring;
+    this.specs = traces;
+    this.title = title;
+    this.yTitle = yTitle;
+    this.y2Title = y2Title || null;
+    this.showResidual = false;
+    this.hover = false;       // hover labels only while the charts are paused (they cost every draw)
+    this.visible = true;
+    this.width = 0;
+    this.height = 0;
+    this.drawn = "";          // what the last draw showed (ring version, range, size...)
+    this.lastDraw = 0;
+    this.yRange = null;       // a y range the user zoomed to (null: automatic)
+    this.ready = false;
+  }
+
+  /** Create the plot (once its cell has a size). */
+  init() {
+    const r = this.el.getBoundingClientRect();
+    this.width = Math.round(r.width);
+    this.height = Math.round(r.height);
+    Plotly.newPlot(this.el, [], this.layout([0, 10]), PLOT_CONFIG);
+    this.ready = true;
+  }
+
+  layout(range) {
+    const p = palette();
     const layout = {
-      title: { text: title, font: { size: 12 }, x: 0.02, y: 0.97 },
-      margin: { l: 46, r: y2Title ? 46 : 10, t: 22, b: 22 }, showlegend: true,
-      legend: { orientation: "h", x: 1, xanchor: "right", y: 1.12, font: { size: 10 } },
-      xaxis: { title: { text: "" }, tickfont: { size: 10 } },
-      yaxis: { title: { text: yTitle, font: { size: 10 } }, tickfont: { size: 10 }, zeroline: true },
-      uirevision: "keep",
+      width: this.width || undefined, height: this.height || undefined,
+      title: { text: this.title, font: { size: 12 }, x: 0, xref: "container", xanchor: "left", y: 1, yref: "container",
+               yanchor: "top", pad: { t: 5, l: 8 } },
+      margin: { l: 50, r: this.y2Title ? 50 : 12, t: 24, b: 34, pad: 0 },
+      showlegend: true,
+      // inside the plot, top right, below the title's band: title and legend never meet
+      legend: { orientation: "h", x: 1, xanchor: "right", y: 1, yanchor: "top", font: { size: 10 },
+                bgcolor: p.legend, borderwidth: 0, itemwidth: 30, tracegroupgap: 0 },
+      xaxis: { range, autorange: false, title: { text: "robot time (s)", font: AXIS_FONT, standoff: 4 },
+               tickformat: ".3~f", nticks: 6, automargin: false, hoverformat: ".3f" },
+      yaxis: { title: { text: this.yTitle, font: AXIS_FONT, standoff: 4 }, tickformat: ".3~g", nticks: 5,
+               zeroline: true, automargin: false, fixedrange: false,
+               ...(this.yRange ? { range: this.yRange, autorange: false } : { autorange: true }) },
+      hovermode: this.hover ? "x" : false, dragmode: "zoom",
     };
-    if (y2Title) layout.yaxis2 = { title: { text: y2Title, font: { size: 10 } }, overlaying: "y", side: "right", tickfont: { size: 10 } };
-    const data = traces.map(t => ({ x: [], y: [], name: t.name, type: "scatter", mode: "lines", yaxis: t.y2 ? "y2" : "y",
-      line: { color: t.color, width: 1.3, dash: t.dash || "solid" }, connectgaps: false }));
-    Plotly.newPlot(el, data, layout, { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] });
-    // follow the cell's size, not only the window's (the comparison panel and the timeline resize the grid)
-    let pending = false;
-    new ResizeObserver(() => {
-      if (pending) return;
-      pending = true;
-      requestAnimationFrame(() => { pending = false; Plotly.Plots.resize(el); });
-    }).observe(el);
-  }
-  get maxPoints() { return Math.ceil(this.windowS * this.rateHz) + 2; }
-  push(t, values) {
-    if (t < this.lastT - 1) this.clear();   // the robot restarted, or live <-> replay
-    this.lastT = t;
-    for (let i = 0; i < values.length; i++) {
-      const v = values[i] === undefined ? null : values[i];
-      this.pending[i].x.push(t); this.pending[i].y.push(v);
-      const r = this.ring[i]; r.x.push(t); r.y.push(v);
-      if (r.x.length > this.maxPoints * 1.5) { const cut = r.x.length - this.maxPoints; r.x.splice(0, cut); r.y.splice(0, cut); }
+    if (this.y2Title) {
+      layout.yaxis2 = { title: { text: this.y2Title, font: AXIS_FONT, standoff: 4 }, overlaying: "y", side: "right", tickmode: "auto",
+                        tickformat: ".3~g", nticks: 5, zeroline: false, showgrid: false, automargin: false };
     }
+    return themed(layout);
   }
-  draw() {
-    if (this.paused || this.pending[0].x.length === 0) return false;
-    const idx = this.traces.map((_, i) => i);
-    Plotly.extendTraces(this.el, { x: this.pending.map(p => p.x), y: this.pending.map(p => p.y) }, idx, this.maxPoints);
-    this.pending = this.traces.map(() => ({ x: [], y: [] }));
+
+  /** Redraw if anything it shows changed. Returns whether it drew. */
+  draw(range, bucketS, stamp) {
+    if (!this.ready || !this.visible || this.width < 20 || this.height < 20) return false;
+    const key = `${this.ring.version}|${range[0]}|${range[1]}|${this.width}x${this.height}|${this.showResidual}|` +
+      `${this.hover}|${stamp}|${this.yRange}`;
+    if (key === this.drawn) return false;
+    this.drawn = key;
+    const specs = this.specs.filter(s => !s.residual || this.showResidual);
+    const { x, ys } = this.ring.decimate(range[0], range[1], bucketS, specs.map(s => s.value));
+    const p = palette();
+    const data = specs.map((s, i) => ({
+      type: "scatter", mode: "lines", name: s.name, x, y: ys[i], yaxis: s.y2 ? "y2" : "y", connectgaps: false,
+      line: { color: p[s.color] || s.color, width: 1.3, dash: s.dash || "solid" }, hoverlabel: { namelength: -1 },
+      showlegend: s.legend !== false, legendgroup: s.group,
+    }));
+    Plotly.react(this.el, data, this.layout(range), PLOT_CONFIG);
     return true;
   }
-  redraw() {   // the whole window at once: after a pause or a new window length
-    const n = this.maxPoints;
-    Plotly.restyle(this.el, { x: this.ring.map(r => r.x.slice(-n)), y: this.ring.map(r => r.y.slice(-n)) });
-    this.pending = this.traces.map(() => ({ x: [], y: [] }));
-  }
-  setPaused(p) {
-    this.paused = p;
-    if (!p) { Plotly.relayout(this.el, { "xaxis.autorange": true, "yaxis.autorange": true }); this.redraw(); }
-  }
-  setWindow(s) { this.windowS = s; this.redraw(); }
-  clear() {
-    this.ring = this.traces.map(() => ({ x: [], y: [] }));
-    this.pending = this.traces.map(() => ({ x: [], y: [] }));
-    this.lastT = -Infinity;
-    Plotly.restyle(this.el, { x: this.traces.map(() => []), y: this.traces.map(() => []) });
-  }
+
+  /** Force the next draw (a theme change). */
+  invalidate() { this.drawn = ""; }
+}
+
+/**
+ * The decimation for a range on a plot this wide: about 2 points per 3 pixels, never
+ * coarser than ~25 points per second of a 10 s window, full resolution when zoomed in.
+ */
+export function bucketFor(range, widthPx) {
+  const span = Math.max(1e-3, range[1] - range[0]);
+  const buckets = Math.max(40, Math.min(150, Math.round((widthPx || 600) / 3)));
+  return Math.max(0.002, span / buckets);
 }
