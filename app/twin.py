@@ -115,7 +115,12 @@ class Twin:
             elif kind is LinkStateChange:
                 self.emit(stream.LinkEvent(source="live", wall_s=m.wall_s, state=m.state, detail=m.detail))
                 if m.state != "up":
+                    # what the robot does now is unknown until its next status line (it may be
+                    # in FAILSAFE already): say so, rather than repeat its last state
                     self.last_phase = None
+                    g = self.gait_state
+                    self.gait_state = stream.GaitState(acked=g.acked, t_effective_s=g.t_effective_s, seq=g.seq,
+                                                       prediction=g.prediction)
                 self.publish_status()
             elif kind is Status:
                 self._robot_status(m)
@@ -133,7 +138,9 @@ class Twin:
         if faults != g.faults:
             self.emit(stream.RobotEvent(source="live", wall_s=time.time(), faults=faults))
         changed = m.state != g.robot_state
-        self.gait_state = stream.GaitState(robot_state=m.state, battery_v=m.battery_v, faults=faults, acked=g.acked,
+        # in FAILSAFE the fins are neutral: no gait of the host's runs any more
+        acked = None if m.state == "FAILSAFE" else g.acked
+        self.gait_state = stream.GaitState(robot_state=m.state, battery_v=m.battery_v, faults=faults, acked=acked,
                                            t_effective_s=g.t_effective_s, seq=g.seq, phase=g.phase,
                                            prediction=g.prediction)
         if changed:

@@ -241,7 +241,9 @@ class Scene3D:
                          "red: predicted fin forces · grey: the path (broken at gaps)")
         s = self.server.scene
         s.set_up_direction("+z")
-        s.add_grid("/floor", width=20.0, height=20.0, plane="xy", cell_size=0.1, section_size=0.5,
+        # a floor of 10 m with 0.25 m cells: a finer, wider one costs the page several frames a
+        # second in software WebGL (docs/dashboard.md)
+        s.add_grid("/floor", width=10.0, height=10.0, plane="xy", cell_size=0.25, section_size=1.0,
                    position=(0.0, 0.0, -0.3))
         self.shared = FishNodes(s, self.params)
         self.server.initial_camera.position = (-0.32, -0.38, 0.26)

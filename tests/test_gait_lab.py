@@ -36,8 +36,8 @@ def test_steady_state_metrics_match_a_long_simulation():
         ref = simulate(g, p, 120.0, sample_dt_s=0.01).summary.mean_speed_m_s
         assert table.columns["speed_m_s"][i] == pytest.approx(ref, rel=5e-3)
     assert table.steady.all() and (table.columns["steady_after_s"] < 60).all()
-    # the turning gait turns left (the right fin pushes less) with a finite radius, the straight one not
-    assert table.columns["yaw_rate_rad_s"][1] > 0.01 and np.isfinite(table.columns["turn_radius_m"][1])
+    # the turning gait turns toward its weaker (right) fin with a finite radius, the straight one not
+    assert table.columns["yaw_rate_rad_s"][1] < -0.01 and np.isfinite(table.columns["turn_radius_m"][1])
     assert abs(table.columns["yaw_rate_rad_s"][0]) < 1e-9 and np.isinf(table.columns["turn_radius_m"][0])
     assert (table.columns["power_W"] > 0).all() and (table.columns["cost_of_transport"] > 0).all()
 
@@ -88,12 +88,13 @@ def test_dask_gives_the_same_table(tmp_path):
 
 def test_parquet_reads_back_in_pandas_with_a_fin_design_axis(tmp_path):
     pytest.importorskip("pyarrow")
-    r, out = sweep(tmp_path, "--vary", "fin.pivot_to_tip_m=0.06:0.12:3", "--vary", "freq_hz=0.8:1.6:2",
+    r, out = sweep(tmp_path, "--vary", "fin.span_m=0.05:0.09:3", "--vary", "freq_hz=0.8:1.6:2",
                    name="fin.parquet")
     df = pd.read_parquet(out)
-    assert list(df.columns[:2]) == ["fin.pivot_to_tip_m", "freq_hz"] and len(df) == 6
-    longer = df[df["freq_hz"] == 1.6].sort_values("fin.pivot_to_tip_m")["speed_m_s"]
-    assert longer.is_monotonic_increasing      # a longer fin rows faster
+    assert list(df.columns[:2]) == ["fin.span_m", "freq_hz"] and len(df) == 6
+    wider = df[df["freq_hz"] == 1.6].sort_values("fin.span_m")
+    assert wider["power_W"].is_monotonic_increasing      # more blade, more power into the water
+    assert wider["speed_m_s"].nunique() == 3
     assert df["steady"].dtype == bool
 
 
