@@ -694,9 +694,9 @@ def lane_loads(P, E, n, Z):
 
 
 @kernel
-def lane_rates(P, G, E, n, Z):
-    """Rows Z_RATE.. (N_RATE) = the rates of the body state in rows Z_TMP.. (u v r x y psi) at
-    phase Z_EVAL in segment Z_SEG, then the force X and the fins' power, every lane."""
+def lane_poses(P, G, E, n, Z):
+    """Both fins' poses (rows Z_POSE_L.., Z_POSE_R..) and summed element loads (Z_LOADS_L..,
+    Z_LOADS_R..) at phase Z_EVAL in segment Z_SEG, body state rows Z_TMP.., every lane."""
     for lane in lanes(n):
         ph = Z[at(Z_EVAL, lane)]
         seg = Z[at(Z_SEG, lane)]
@@ -706,6 +706,13 @@ def lane_rates(P, G, E, n, Z):
         put_pose(Z, Z_POSE_L, lane, fin_pose(P, G, lane, ph, seg, 1.0, u, v, r))
         put_pose(Z, Z_POSE_R, lane, fin_pose(P, G, lane, ph, seg, -1.0, u, v, r))
     lane_loads(P, E, n, Z)
+
+
+@kernel
+def lane_rates(P, G, E, n, Z):
+    """Rows Z_RATE.. (N_RATE) = the rates of the body state in rows Z_TMP.. (u v r x y psi) at
+    phase Z_EVAL in segment Z_SEG, then the force X and the fins' power, every lane."""
+    lane_poses(P, G, E, n, Z)
     for lane in lanes(n):
         u = Z[at(Z_TMP, lane)]
         v = Z[at(Z_TMP + 1, lane)]
@@ -898,10 +905,21 @@ def store_state(n, Z, state, phase0, base):
 
 @kernel
 def write_samples(P, G, E, n, Z, t, out, base, k):
+    """Sample ``k`` of every lane into ``out[b, k]``: the poses and element loads in lanes (as
+    a stage does), then each lane's channels (:func:`sample_row`)."""
     for lane in lanes(n):
-        row = sample(P, G, E, lane, t, Z[at(Z_PHASE, lane)], Z[at(Z_STATE, lane)], Z[at(Z_STATE + 1, lane)],
-                     Z[at(Z_STATE + 2, lane)], Z[at(Z_STATE + 3, lane)], Z[at(Z_STATE + 4, lane)],
-                     Z[at(Z_STATE + 5, lane)])
+        phase = Z[at(Z_PHASE, lane)]
+        Z[at(Z_EVAL, lane)] = phase
+        Z[at(Z_SEG, lane)] = segment_of(G, lane, phase)
+        for i in range(6):
+            Z[at(Z_TMP + i, lane)] = Z[at(Z_STATE + i, lane)]
+    lane_poses(P, G, E, n, Z)
+    for lane in lanes(n):
+        lf = fin_finish(P, lane, 1.0, get_pose(Z, Z_POSE_L, lane), get_loads(Z, Z_LOADS_L, lane))
+        rf = fin_finish(P, lane, -1.0, get_pose(Z, Z_POSE_R, lane), get_loads(Z, Z_LOADS_R, lane))
+        row = sample_row(P, lane, t, Z[at(Z_PHASE, lane)], Z[at(Z_STATE, lane)], Z[at(Z_STATE + 1, lane)],
+                         Z[at(Z_STATE + 2, lane)], Z[at(Z_STATE + 3, lane)], Z[at(Z_STATE + 4, lane)],
+                         Z[at(Z_STATE + 5, lane)], lf, rf)
         b = member(base, lane)
         for i in range(N_OUT):
             out[b, k, i] = row[i]
@@ -1019,6 +1037,18 @@ def aitken(x0, x1, x2):
 
 
 @kernel
+def tick(n, Z, acc):
+    """Count a step in every lane; whether any lane has a cycle end or its last step to look at
+    (:func:`steady_check` is needed only then)."""
+    flag = False
+    for lane in lanes(n):
+        steps = Z[at(Z_STEADY + 10, lane)] + 1.0
+        Z[at(Z_STEADY + 10, lane)] = steps
+        flag = flag | (acc[at(SUM_CYCLES, lane)] > Z[at(Z_STEADY, lane)]) | (steps >= Z[at(Z_STEADY + 11, lane)])
+    return any_pending(flag)
+
+
+@kernel
 def steady_check(n, Z, acc, out, who, tol, min_cycles):
     """After a step, for every lane that has just completed a cycle: if the cycle's mean speed
     is within ``tol`` (relative) of its limit, as its last change tells (a change d shrinking
@@ -1036,9 +1066,7 @@ def steady_check(n, Z, acc, out, who, tol, min_cycles):
     steps run and the steps allowed."""
     flag = False
     for lane in lanes(n):
-        steps = Z[at(Z_STEADY + 10, lane)] + 1.0
-        Z[at(Z_STEADY + 10, lane)] = steps
-        final = steps >= Z[at(Z_STEADY + 11, lane)]
+        final = Z[at(Z_STEADY + 10, lane)] >= Z[at(Z_STEADY + 11, lane)]
         cycles = acc[at(SUM_CYCLES, lane)]
         fresh = cycles > Z[at(Z_STEADY, lane)]
         done = Z[at(Z_STEADY + 1, lane)] > 0.5
@@ -1110,7 +1138,8 @@ def run_steady_block(P, G, E, method, n, Z, acc, state, phase0, limit, dt, tol, 
     running = True
     while running:
         advance(P, G, E, method, n, Z, acc, dt, 1)
-        running = steady_check(n, Z, acc, out, who, tol, min_cycles)
+        if tick(n, Z, acc):
+            running = steady_check(n, Z, acc, out, who, tol, min_cycles)
 
 
 @kernel
@@ -1157,6 +1186,8 @@ def steady_queue(c, P, G, E, method, chunks, state, phase0, limit, dt, tol, min_
     live = n
     while live > 0:
         advance(Pb, Gb, Eb, method, n, Z, accb, dt, 1)
+        if not tick(n, Z, accb):
+            continue
         steady_check(n, Z, accb, out, who, tol, min_cycles)
         for lane in range(n):
             if busy[lane] and Z[at(Z_STEADY + 1, lane)] > 0.5:

@@ -18,6 +18,7 @@ A run stops as soon as it is steady; it never simulates a fixed long time.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -64,7 +65,7 @@ class Steady:
     """When a run counts as settled, and how long it may try."""
 
     tol: float = 1e-3          # relative distance of the cycle mean speed from its limit
-    min_cycles: int = 4        # at least this many cycles (the start-up transient)
+    min_cycles: int = 3        # at least this many cycles (the start-up transient)
     max_cycles: int = 60       # give up after this many (the row says steady = False)
 
     def __post_init__(self) -> None:
@@ -159,9 +160,13 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
     if any(p.numerics != numerics for p in param_list):
         raise ParameterError("FishParams.numerics", None, "must be the same for every member of a batch")
 
-    P = np.array([pack_params(p) for p in param_list])
+    packed: dict[FishParams, tuple[np.ndarray, np.ndarray]] = {}     # one packing per distinct model
+    for p in param_list:
+        if p not in packed:
+            packed[p] = (pack_params(p), pack_elements(p))
+    P = np.array([packed[p][0] for p in param_list])
     G = np.array([pack_gait(g) for g in gait_list])
-    E = np.array([pack_elements(p) for p in param_list])
+    E = np.array([packed[p][1] for p in param_list])
     phases = start_phases(gait_list, param_list, 0.0)
     state = np.zeros((size, L.N_STATE))
     if initial is not None:
@@ -184,7 +189,8 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
 
     speed, _, yaw, power = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
     lengths = np.array([p.body.length_m for p in param_list])
-    weights = np.array([body_constants(p).mass_kg * p.fluid.gravity_m_s2 for p in param_list])
+    weight = {p: body_constants(p).mass_kg * p.fluid.gravity_m_s2 for p in packed}
+    weights = np.array([weight[p] for p in param_list])
     with np.errstate(divide="ignore", invalid="ignore"):
         radius = np.where(np.abs(yaw) > 1e-9, speed / np.abs(yaw), np.inf)
         cot = np.where(speed > 1e-9, power / (weights * speed), np.inf)
@@ -357,12 +363,9 @@ def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape
                          steady, backend=backend)
         _put(columns, steady_col, feasible, why, seeds, first)
         if rest and shape is not None:
-            seed_index = np.array(np.unravel_index(np.array(seeds), shape)).T
-            rest_index = np.array(np.unravel_index(np.array(rest), shape)).T
-            nearest = np.argmin(((rest_index[:, None, :] - seed_index[None, :, :]) ** 2).sum(axis=2), axis=1)
-            edge = np.asarray(first.extra["edge"])
+            initial = _interpolate(np.asarray(first.extra["edge"]), seeds, rest, shape)
             second = evaluate([gaits[i] for i in rest], [params[i] for i in rest],  # type: ignore[misc]
-                              steady, backend=backend, initial=edge[nearest])
+                              dataclasses.replace(steady, min_cycles=2), backend=backend, initial=initial)
             _put(columns, steady_col, feasible, why, rest, second)
             warm_start[rest] = True
     return Table(columns=columns, steady=steady_col, feasible=feasible, why=tuple(why),
@@ -370,6 +373,36 @@ def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape
 
 
 WARM_STRIDE = 4
+
+
+def _interpolate(edge: np.ndarray, seeds: list[int], rest: list[int], shape: tuple[int, ...]) -> np.ndarray:
+    """The steady state (u, v, r) of every point in ``rest``, interpolated (multilinearly, in
+    index space) from the seeds' on the coarse grid; the nearest seed's where a corner is
+    missing (a point that could not be built)."""
+    seed_index = np.array(np.unravel_index(np.array(seeds), shape)).T
+    rest_index = np.array(np.unravel_index(np.array(rest), shape)).T
+    knots = [np.unique(np.concatenate([np.arange(0, n, WARM_STRIDE), [n - 1]])) for n in shape]
+    grid = np.full((*[len(k) for k in knots], 3), np.nan)
+    where = tuple(np.searchsorted(k, seed_index[:, a]) for a, k in enumerate(knots))
+    grid[where] = edge
+    out = np.zeros((len(rest), 3))
+    lo = [np.clip(np.searchsorted(k, rest_index[:, a], side="right") - 1, 0, max(len(k) - 2, 0))
+          for a, k in enumerate(knots)]
+    frac = [np.where(len(k) > 1, (rest_index[:, a] - k[lo[a]]) / np.maximum(k[np.minimum(lo[a] + 1, len(k) - 1)]
+                                                                             - k[lo[a]], 1), 0.0)
+            for a, k in enumerate(knots)]
+    for corner in np.ndindex(*([2] * len(shape))):
+        w = np.ones(len(rest))
+        idx = []
+        for a, c in enumerate(corner):
+            w = w * (frac[a] if c else 1.0 - frac[a])
+            idx.append(np.minimum(lo[a] + c, len(knots[a]) - 1))
+        out += w[:, None] * grid[tuple(idx)]
+    missing = ~np.isfinite(out).all(axis=1)
+    if missing.any():
+        nearest = np.argmin(((rest_index[missing][:, None, :] - seed_index[None, :, :]) ** 2).sum(axis=2), axis=1)
+        out[missing] = edge[nearest]
+    return np.nan_to_num(out)
 
 
 def _put(columns, steady_col, feasible, why, where, table: Table) -> None:

@@ -159,9 +159,13 @@ def simulate_batch(
     if states.shape != (size, L.N_STATE):
         raise ValueError("initial must hold one State per member")
 
-    P = np.array([pack_params(p) for p in param_list])
+    packed: dict[FishParams, tuple[np.ndarray, np.ndarray]] = {}     # one packing per distinct model
+    for p in param_list:
+        if p not in packed:
+            packed[p] = (pack_params(p), pack_elements(p))
+    P = np.array([packed[p][0] for p in param_list])
     G = np.array([pack_gait(g) for g in gait_list])
-    E = np.array([pack_elements(p) for p in param_list])
+    E = np.array([packed[p][1] for p in param_list])
     method = L.METHODS[numerics.method]
     n_samples = n_steps // every
     out = np.zeros((size, n_samples + 1, L.N_OUT))
