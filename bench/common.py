@@ -8,6 +8,7 @@ import datetime
 import json
 import os
 import platform
+import statistics
 import time
 from collections.abc import Callable
 
@@ -25,14 +26,27 @@ def machine() -> dict[str, object]:
             "date": datetime.date.today().isoformat()}
 
 
-def best_of(fn: Callable[[], object], repeat: int = 5) -> float:
-    """Smallest wall time of ``repeat`` calls, in seconds (the least disturbed run)."""
-    best = float("inf")
-    for _ in range(repeat):
+def times(fn: Callable[[], object], runs: int = 5) -> list[float]:
+    """Wall time of each of ``runs`` calls, in seconds."""
+    out = []
+    for _ in range(runs):
         t = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t)
-    return best
+        out.append(time.perf_counter() - t)
+    return out
+
+
+def spread(values: list[float], digits: int = 3) -> dict[str, object]:
+    """The median and the range of several runs (never the best one alone: a figure that does
+    not hold on the next run is not a figure)."""
+    v = sorted(values)
+    return {"median": round(statistics.median(v), digits), "min": round(v[0], digits), "max": round(v[-1], digits),
+            "runs": len(v)}
+
+
+def rate(work: float, seconds: list[float], digits: int = 0) -> dict[str, object]:
+    """``work`` per second over several timed runs: median and range."""
+    return spread([work / s for s in seconds], digits)
 
 
 def report(name: str, figures: dict[str, object]) -> None:

@@ -21,7 +21,7 @@ from app.link.codec import Decoder, encode
 from app.link.link import Link
 from app.link.messages import Fin, Imu, Status
 from app.testing import IMU_WRITER
-from bench.common import best_of, report
+from bench.common import rate, report, spread, times
 from model import Gait
 
 
@@ -30,7 +30,7 @@ def cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def decoder_lines_per_s() -> float:
+def decoder_lines_per_s() -> dict[str, object]:
     lines = [encode(Imu(1000 + i, 0, (i % 1000) / 1000, 0.123, -0.456, 9.81, 0.0012, -0.0034, 0.5678))
              for i in range(9000)]
     lines += [encode(Fin(i, 0, 3, (0, 0.5, -1.5, 0, -0.5, -1.5))) for i in range(900)]
@@ -43,7 +43,7 @@ def decoder_lines_per_s() -> float:
         for c in chunks:
             d.feed(c)
 
-    return len(lines) / best_of(run, 7)
+    return rate(len(lines), times(run, 7))
 
 
 async def reader_share_1khz(seconds: float = 8.0) -> dict[str, float]:
@@ -59,14 +59,14 @@ async def reader_share_1khz(seconds: float = 8.0) -> dict[str, float]:
 
     link = Link(f"serial://{path}?baud=921600", sink=sink)
     await link.start(require_open=True)
-    writer = subprocess.Popen([sys.executable, "-c", IMU_WRITER, str(master), "1000", str(seconds + 1)],
-                              pass_fds=(master,))
+    writer = await asyncio.to_thread(subprocess.Popen, [sys.executable, "-c", IMU_WRITER, str(master), "1000",
+                                                         str(seconds + 1)], pass_fds=(master,))
     await asyncio.sleep(1.0)
     c0, n0, t0 = cpu_s(), count, time.monotonic()
     await asyncio.sleep(seconds)
     c1, n1, t1 = cpu_s(), count, time.monotonic()
     await link.stop()
-    writer.wait()
+    await asyncio.to_thread(writer.wait)
     os.close(master)
     os.close(slave)
     return {"lines_per_s": round((n1 - n0) / (t1 - t0), 1), "cpu_share": round((c1 - c0) / (t1 - t0), 4)}
@@ -87,10 +87,13 @@ async def sim_share(seconds: float = 10.0) -> dict[str, float]:
             "baud_share": st["baud_share"]}
 
 
-def main() -> None:
-    figures = {"decoder_lines_per_s": round(decoder_lines_per_s())}
-    figures["reader_1khz_pty"] = asyncio.run(reader_share_1khz())
-    figures["sim_default_rates"] = asyncio.run(sim_share())
+def main(runs: int = 3) -> None:
+    figures: dict[str, object] = {"decoder_lines_per_s": decoder_lines_per_s()}
+    readers = [asyncio.run(reader_share_1khz()) for _ in range(runs)]
+    figures["reader_1khz_pty_cpu_share"] = spread([r["cpu_share"] for r in readers], 4)
+    figures["reader_1khz_pty_lines_per_s"] = spread([r["lines_per_s"] for r in readers], 1)
+    sims = [asyncio.run(sim_share()) for _ in range(runs)]
+    figures["sim_default_rates_cpu_share"] = spread([r["cpu_share"] for r in sims], 4)
     report("link", figures)
 
 

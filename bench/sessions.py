@@ -11,13 +11,14 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 from app.session.schema import PRED_KEYS
-from app.testing import synthetic_sample
+from app.testing import synthetic_sample, until
 from bench.common import report
 
 
@@ -54,8 +55,8 @@ async def recording_rate(rate_hz: float = 25_000, seconds: float = 8.0) -> dict[
             n += 1
         await asyncio.sleep(max(0.0, t0 + n / rate_hz - time.monotonic()))
     published_s = time.monotonic() - t0
-    while rec.written["samples"] < n and time.monotonic() - t0 < seconds + 30:
-        await asyncio.sleep(0.05)
+    with contextlib.suppress(AssertionError):       # report what was written, however far it got
+        await until(lambda: rec.written["samples"] >= n, seconds + 30, "the recorder")
     done_s = time.monotonic() - t0
     stop = True
     await task

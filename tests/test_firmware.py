@@ -84,11 +84,11 @@ def test_hello_imu_at_100_hz_and_every_checksum_right(robot):
     robot.wait(lambda: robot.of(Hello), what="HELLO")
     hello = robot.of(Hello)[0]
     assert (hello.firmware, hello.protocol, hello.imu_rate_hz) == ("fintwin-fw", 1, 100)
-    robot.sleep(3.5)
-    arrivals = [t for t, m in zip(robot.times, robot.got, strict=True) if isinstance(m, Imu)][20:]
-    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0])
+    robot.wait(lambda: len(robot.of(Imu)) >= 320, timeout=60, what="320 IMU lines")
+    imus = robot.of(Imu)[20:]
+    # the rate on the robot's own clock (the wall's depends on how busy this machine is)
+    rate = (len(imus) - 1) / ((imus[-1].t_ms - imus[0].t_ms) / 1000)
     assert rate == pytest.approx(100, rel=0.02)
-    imus = robot.of(Imu)
     assert all(b.t_ms - a.t_ms in (9, 10, 11) for a, b in zip(imus, imus[1:], strict=False))
     assert sum(robot.link.stats.rejected.values()) == 0          # every line's checksum is right
     assert [s.state for s in robot.of(Status)][-1] == "IDLE" and robot.of(Status)[-1].faults == 0
@@ -171,7 +171,9 @@ def test_a_burst_of_50_commands_is_answered_without_a_lost_line(robot):
     robot.run(robot.link.raw(burst))
     seqs = lambda: {m.seq for m in robot.got if isinstance(m, Ack) and m.ok and 2000 <= m.seq < 2050}  # noqa: E731
     robot.wait(lambda: len(seqs()) == 50, timeout=10, what="50 ACKs")
-    robot.sleep(1.2)
+    n_status = len(robot.of(Status))
+    robot.wait(lambda: len(robot.of(Imu)) > n_imu + 80 and len(robot.of(Status)) > n_status, timeout=30,
+               what="the IMU stream and a status line after the burst")
     assert [s.bad_lines for s in robot.of(Status)][-1] == 0
     assert sum(robot.link.stats.rejected.values()) == 0
     assert len(robot.of(Imu)) > n_imu + 80                      # the IMU stream went on

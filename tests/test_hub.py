@@ -151,3 +151,19 @@ def test_publish_refuses_to_run_off_the_loops_thread():
     assert errors and "call_soon_threadsafe" in errors[0] and hub.published == 0
     hub.publish(sample(2))                     # the thread that made it
     assert hub.published == 1
+
+
+def test_every_route_runs_on_the_event_loop():
+    """A plain ``def`` route would run in FastAPI's thread pool and change the twin off the loop
+    (where Hub.publish refuses to run): every route of every router is a coroutine."""
+    import inspect
+
+    from fastapi.routing import APIRoute, APIWebSocketRoute
+
+    from app.api import calibration, dashboard, lab, live, model, replay, robot, sessions
+
+    routes = [r for m in (robot, model, sessions, calibration, lab, replay, live, dashboard) for r in m.router.routes
+              if isinstance(r, APIRoute | APIWebSocketRoute)]
+    assert len(routes) > 40
+    for r in routes:
+        assert inspect.iscoroutinefunction(r.endpoint), f"{r.path} runs off the loop"

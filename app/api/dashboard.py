@@ -3,6 +3,7 @@ package (``plotly.offline.get_plotlyjs()``): no CDN, no copy of third-party code
 
 from __future__ import annotations
 
+import asyncio
 import functools
 import hashlib
 from importlib import resources
@@ -31,18 +32,18 @@ def plotly_js() -> tuple[bytes, str]:
 
 
 @router.get("/")
-def index() -> RedirectResponse:
+async def index() -> RedirectResponse:
     return RedirectResponse("/dashboard/")
 
 
 @router.get("/dashboard/")
-def dashboard() -> FileResponse:
+async def dashboard() -> FileResponse:
     return FileResponse(static_dir() / "index.html", headers={"Cache-Control": "no-cache"})
 
 
 @router.get("/vendor/plotly.min.js")
-def plotly(request: Request) -> Response:
-    body, etag = plotly_js()
+async def plotly(request: Request) -> Response:
+    body, etag = await asyncio.to_thread(plotly_js)       # read from the plotly wheel once, off the loop
     if request.headers.get("if-none-match") == etag:
         return Response(status_code=304)
     return Response(body, media_type="application/javascript",
