@@ -1,4 +1,5 @@
-"""Parameters of the fish model: frozen dataclasses in SI units (docs/model.md, "Parameters").
+"""Parameters of the fish model: frozen dataclasses in SI units (docs/model.md, "Variants,
+options and parameters").
 
 Every value has the default and source of docs/model.md's table; every default marked "assumed"
 there is a field here that a user can change. Invalid values raise
@@ -90,7 +91,7 @@ class Body:
 
 @dataclass(frozen=True)
 class Fin:
-    """One rectangular fin; the other is its mirror image (docs/model.md "Frames and signs").
+    """One rectangular fin; the other is its mirror image (docs/model.md "Frames, signs, units").
 
     ``pivot_to_tip_m`` is L, ``span_m`` S; the plate covers s_bar in [L - S, L].
     ``force_scale`` multiplies the fin's hydrodynamic force: 1 in the model, below 1 for a
@@ -351,7 +352,8 @@ VariantName = Literal["paper", "extended", "custom"]
 
 @dataclass(frozen=True)
 class Options:
-    """Which extensions of the paper's model are on (docs/model.md, "The variants").
+    """Which extensions of the paper's model are on (docs/model.md, "Variants, options and
+    parameters").
 
     ``Options()`` is the ``paper`` variant: eqs 5-7 added mass, no body drag, no fin added
     mass, friction on one face with s_bar, no Munk moment, constant-rate strokes with instant

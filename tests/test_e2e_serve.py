@@ -113,7 +113,10 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
         sock.close()
     subs = {name.split(":")[1].rsplit("-", 1)[0]: x for name, x in seen.items() if name.startswith("ws:")}
     assert no_gap([m for _, m in samples], 1000)       # the healthy client lost nothing ...
-    assert max(lag) - min(lag) < 0.25                 # ... and kept up all along
+    # ... and kept up all along: a server held up by the stalled client would stop sending once
+    # the stalled socket is full (~9 s in), so its lag would grow by 6 s or more before the end;
+    # a busy machine that cannot quite keep up with 1 kHz moves it by a few tenths (0.64 s on CI)
+    assert max(lag) - min(lag) < 2.5
     assert subs["healthy"]["drops"] == 0
     assert subs["stalled"]["drops"] > 0               # the stalled one only filled its own queue
     _ = stalled

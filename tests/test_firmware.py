@@ -54,8 +54,17 @@ class Session:
                 await asyncio.sleep(0.01)
         self.run(poll())
 
-    def sleep(self, s):
-        self.run(asyncio.sleep(s))
+    def robot_ms(self) -> int:
+        """The robot's clock: the latest time stamp it sent (IMU or status), ms."""
+        stamps = [m.t_ms for m in self.got[-50:] if isinstance(m, Imu | Status)]
+        return max(stamps) if stamps else -1
+
+    def run_for(self, seconds, timeout=60.0):
+        """Wait until the robot's own clock has advanced by ``seconds`` (however busy this
+        machine is, the firmware's time is what the test is about)."""
+        self.wait(lambda: self.robot_ms() >= 0, timeout, "the robot's clock")
+        start = self.robot_ms()
+        self.wait(lambda: self.robot_ms() >= start + seconds * 1000, timeout, f"{seconds} s of robot time")
 
     def of(self, kind):
         return [m for m in self.got if isinstance(m, kind)]
@@ -99,7 +108,7 @@ def test_a_gait_is_acked_and_the_phase_follows(robot):
     g = Gait(freq_hz=0.8, tr_pwr=0.35, tr_rec=0.45, gamma1_rad=70 * DEG)
     result = robot.run(robot.link.gait(g))
     t_eff = result.ack.t_ms
-    robot.sleep(3.0)
+    robot.wait(lambda: robot.robot_ms() >= t_eff + 2500, 60, "2.5 s of the gait on the robot's clock")
     after = [m for m in robot.of(Imu) if m.t_ms >= t_eff]
     assert len(after) > 200
     for m in after:
@@ -117,7 +126,7 @@ def test_servo_pulses_follow_the_gait_within_one_degree_of_the_model(robot):
     robot.wait(lambda: robot.of(Imu), what="IMU lines")
     g = Gait(freq_hz=1.0, tr_pwr=0.3, tr_rec=0.5, scale_right=0.6)
     t_eff = robot.run(robot.link.gait(g)).ack.t_ms
-    robot.sleep(2.5)
+    robot.wait(lambda: robot.robot_ms() >= t_eff + 2500, 60, "2.5 s of the gait on the robot's clock")
     frames = [f for f in list(robot.chip.frames) if f[0] > t_eff + 25]
     assert len(frames) > 80
     worst = 0.0
@@ -185,7 +194,7 @@ def test_failsafe_after_one_and_a_half_seconds_of_silence(binaries):
         s.wait(lambda: s.of(Imu), what="IMU lines")
         t_ack = s.run(s.link.gait(Gait())).ack.t_ms
         s.wait(lambda: any(m.state == "FAILSAFE" for m in s.of(Status)), timeout=5, what="FAILSAFE")
-        s.sleep(0.3)
+        s.run_for(0.3)
         imus = [m for m in s.of(Imu) if m.t_ms >= t_ack]
         first_still = next(m for m in imus if m.phase is None)
         assert 1500 <= first_still.t_ms - t_ack <= 1520
@@ -204,7 +213,9 @@ def test_sensor_values_come_out_in_si_units(robot):
     chip.adc(2, 1650)                  # z: 0 g
     chip.adc(3, 2000)                  # battery: 2 V after a 1:3 divider
     chip.gyro(100, -200, 1000)
-    robot.sleep(1.5)
+    t0 = robot.robot_ms()
+    robot.wait(lambda: any(st.t_ms > t0 + 20 for st in robot.of(Status)) and robot.robot_ms() > t0 + 50, 60,
+               "an IMU line and a status line sampled after the change")
     m = robot.of(Imu)[-1]
     lsb = 3.3 / 1023 / 0.33 * 9.80665
     assert m.ax == pytest.approx(9.80665, abs=lsb) and m.ay == pytest.approx(-4.903, abs=lsb)
@@ -218,7 +229,7 @@ def test_a_missing_gyro_is_reported_in_sta_not_a_hang(binaries):
     s = Session(binaries, "--no-gyro")
     try:
         s.wait(lambda: len(s.of(Status)) >= 2, timeout=10, what="STA lines")
-        s.sleep(2.0)
+        s.run_for(2.0)
         assert s.of(Status)[-1].faults & 1
         imus = s.of(Imu)
         rate = (len(imus) - 1) / ((imus[-1].t_ms - imus[0].t_ms) / 1000)
@@ -232,9 +243,9 @@ def test_pose_and_stop(robot):
     robot.wait(lambda: robot.of(Imu), what="IMU lines")
     angles = (0.0, 30 * DEG, -45 * DEG, 0.0, -30 * DEG, -45 * DEG)
     robot.run(robot.link.pose(angles))
-    robot.sleep(0.5)
+    robot.run_for(0.5)
     widths = list(robot.chip.frames)[-1][1]
     np.testing.assert_allclose([pulse_angle_deg(w) for w in widths], [a / DEG for a in angles], atol=0.2)
     robot.run(robot.link.stop_fins())
-    robot.sleep(1.2)
+    robot.run_for(1.2)
     assert list(robot.chip.frames)[-1][1] == [1500] * 6 and robot.of(Status)[-1].state == "IDLE"

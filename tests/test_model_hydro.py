@@ -119,7 +119,7 @@ def test_idles_carry_no_force_in_paper_and_blade_elements_when_extended():
     assert gait_loads(ext, Gait(), idle, 0.15).X_N < 0  # the held fin meets the flow: drag
 
 
-def test_plate_normal_and_chord_follow_model_md():
+def test_plate_normal_and_chord_follow_the_frames():
     # n = sin(b) e_p + cos(b) z; c_hat = cos(b) e_p - sin(b) z, e_p = (-cos g, -sigma sin g, 0)
     for sigma in (1.0, -1.0):
         for g in (0.0, 0.4, 1.2):
