@@ -4,6 +4,9 @@
   state, warm started from the coarse grid), as model.lab.evaluate_points computes it for
   POST /api/lab/map: wall time, median and range of several runs, and the simulated time the
   gaits needed to settle;
+- the warm start: cycles a 32x32 map needs warm started and from rest;
+- accuracy: the steady-state speed of random gaits against a plain ``simulate`` of 120 s
+  (the mean over its last cycle), relative error, median and worst;
 - the optimiser (max speed at 1 Hz over sweep end and power stroke): wall time, evaluations;
 - a sweep of 100,000 gaits (three axes) with ``fintwin sweep`` on the local engine, on a Dask
   LocalCluster of 1 worker and of 2 workers (single-threaded processes): points per second.
@@ -32,6 +35,36 @@ def gait_map(side: int, runs: int) -> dict[str, object]:
     return {"wall_s": spread(ts, 3), "gaits": len(pts), "steady_share": round(float(table.steady.mean()), 4),
             "settle_s_mean": round(float(np.nanmean(settle)), 2),
             "fish_s_per_wall_s": round(float(np.nansum(settle)) / statistics.median(ts))}
+
+
+def warm_start(side: int = 32) -> dict[str, object]:
+    pts = points([Axis("gamma1_deg", 30, 90, side), Axis("freq_hz", 0.5, 2.0, side)], Gait(), FishParams())
+    warm = evaluate_points(pts, shape=(side, side))
+    cold = evaluate_points(pts, shape=(side, side), warm=False)
+    diff = np.abs(warm.columns["speed_m_s"] / cold.columns["speed_m_s"] - 1)
+    cycles_warm, cycles_cold = float(np.nansum(warm.columns["cycles"])), float(np.nansum(cold.columns["cycles"]))
+    return {"cycles_warm": int(cycles_warm), "cycles_cold": int(cycles_cold),
+            "saved": round(1 - cycles_warm / cycles_cold, 3),
+            "speed_warm_vs_cold_rel_max": float(f"{np.nanmax(diff):.2e}")}
+
+
+def accuracy(n: int, seed: int = 11) -> dict[str, object]:
+    from model import simulate_batch
+
+    rng = np.random.default_rng(seed)
+    out: dict[str, object] = {"gaits": n, "reference": "simulate 120 s, mean speed over its last cycle"}
+    for variant in ("paper", "extended"):
+        params = FishParams.variant(variant)
+        gaits = [Gait.from_degrees(freq_hz=float(rng.uniform(0.5, 1.5)), gamma1_deg=float(rng.uniform(40, 90)),
+                                   tr_pwr=float(rng.uniform(0.2, 0.45)), scale_right=float(rng.uniform(0.6, 1.0)))
+                 for _ in range(n)]
+        table = evaluate(gaits, params)
+        batch = simulate_batch(gaits, params, 120.0)
+        ref = np.array([m.mean_speed_m_s for m in batch.summaries], dtype=float)
+        rel = np.abs(table.columns["speed_m_s"] / ref - 1)
+        out[variant] = {"rel_err_median": float(f"{np.median(rel):.2e}"), "rel_err_max": float(f"{rel.max():.2e}"),
+                        "steady_share": round(float(table.steady.mean()), 3)}
+    return out
 
 
 def optimiser(runs: int) -> dict[str, object]:
@@ -80,9 +113,11 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--sweep-points", type=int, default=100_000)
     ap.add_argument("--sweep-runs", type=int, default=2)
+    ap.add_argument("--accuracy-gaits", type=int, default=200)
     args = ap.parse_args()
     evaluate([Gait()], FishParams())                  # compile (or load the cache) first
     figures: dict[str, object] = {"map_32x32": gait_map(32, args.runs), "map_64x64": gait_map(64, args.runs),
+                                  "warm_start": warm_start(), "accuracy": accuracy(args.accuracy_gaits),
                                   "optimiser": optimiser(max(1, args.runs // 2))}
     if args.sweep_points > 0:
         figures["sweep"] = sweep_engines(args.sweep_points, args.sweep_runs)

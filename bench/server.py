@@ -1,8 +1,11 @@
-"""Live server speed (issue: the live twin). Run: python -m bench.server
+"""Live server speed. Run: python -m bench.server [--runs 5] [--dashboard-runs 3]
 
 - latency from a line written into a pty to its receipt by each websocket client, p50/p99,
   at 100 Hz and 1 kHz with 1 and 10 clients (target p99 <= 5 ms at 1 kHz with 10 clients);
   the writer, the server and the clients are three processes, timed on one monotonic clock;
+  each of ``--runs`` runs (default 5, in a row) gives its p50, p99 and maximum, reported as
+  the median and range over the runs, with whether every run met the targets (p99 <= 5 ms,
+  max <= 20 ms at 100 Hz and 1 kHz with 10 clients);
 - server CPU at 100 Hz (sim://) with one dashboard open in headless Chromium, 3D view included
   (target <= 25% of a core), and that dashboard's frames per second.
 """
@@ -20,7 +23,7 @@ import tty
 from pathlib import Path
 
 from app.testing import IMU_WRITER, Serve, launch
-from bench.common import report
+from bench.common import report, spread
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -90,7 +93,7 @@ def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
     tmp = Path(tempfile.mkdtemp())
     with Serve("--link", "sim://?seed=51", data_dir=tmp) as server, sync_playwright() as p:
         browser = launch(p)
-        page = browser.new_page(viewport={"width": 1440, "height": 900})
+        page = browser.new_page(viewport={"width": 1600, "height": 1000})
         logs: list[str] = []
         page.on("console", lambda m: logs.append(m.text))
         t_load = time.monotonic()
@@ -121,11 +124,29 @@ def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
 
 
 def main() -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=5, help="latency runs in a row (default 5)")
+    ap.add_argument("--dashboard-runs", type=int, default=3, help="dashboard runs (default 3; 0: none)")
+    args = ap.parse_args()
     figures: dict[str, object] = {}
+    met = True
     for rate in (100, 1000):
         for clients in (1, 10):
-            figures[f"latency_{rate}hz_{clients}_clients"] = latency_run(rate, clients)
-    figures["dashboard_100hz"] = dashboard_run()
+            runs = [latency_run(rate, clients) for _ in range(args.runs)]
+            figures[f"latency_{rate}hz_{clients}_clients"] = {
+                **{k: spread([r[k] for r in runs], 3) for k in ("p50_ms", "p99_ms", "max_ms")},
+                "lost": sum(r["lost"] for r in runs), "per_run": runs}
+            if clients == 10:
+                met = met and all(r["p99_ms"] <= 5 and r["max_ms"] <= 20 and r["lost"] == 0 for r in runs)
+    figures["latency_targets_met_in_every_run"] = met
+    if args.dashboard_runs:
+        dash = [dashboard_run() for _ in range(args.dashboard_runs)]
+        figures["dashboard_100hz"] = {
+            "server_cpu_share": spread([d["server_cpu_share"] for d in dash], 4),
+            "fps_median": spread([d["dashboard_fps_median"] for d in dash], 1),
+            "fps_min": spread([d["dashboard_fps_min"] for d in dash], 1), "per_run": dash}
     report("server", figures)
 
 

@@ -4,9 +4,9 @@
 - ``imu``, ``fin``, ``sta``: line rates, Hz (100, 10, 1)
 - ``baud``: the UART's baud rate; bytes are paced at baud/10 per second (57600)
 - ``noise``: 1 sensor noise, bias and quantisation; 0 exact values (1)
-- ``truth``: ``default``, a fish that differs from the model (thrust efficiency 0.75, servo lag
-  40 ms, body drag, the IMU off the centroid; see ``truth.py``), or ``model``, the default
-  model itself (default)
+- ``truth``: ``default`` (the default), a fish that differs from the model (thrust efficiency
+  0.75, servo lag 40 ms, body drag, the IMU off the centroid; see ``truth.py``), or ``model``,
+  the default model itself
 - ``truth.SECTION.FIELD``: any model parameter of the truth, as ``--set`` names it:
   ``truth.fin.force_scale=0.6``
 - ``servo_response``: 1 the servos follow their commands as second-order systems with a speed
