@@ -143,21 +143,24 @@ class FishNodes:
         verts, faces = ellipsoid_mesh(p.body.length_m, p.body.diameter_m)
         self.fish = scene.add_frame("/fish", show_axes=True, axes_length=0.08, axes_radius=0.003)
         self.handles = [self.fish,
-                        scene.add_mesh_simple("/fish/body", verts, faces, color=(70, 140, 220), opacity=0.85),
+                        scene.add_mesh_simple("/fish/body", verts, faces, color=(70, 140, 220), opacity=0.85,
+                                              cast_shadow=False, receive_shadow=False),
                         scene.add_icosphere("/fish/nose", radius=0.008, color=(250, 250, 250),
-                                            position=(p.body.length_m / 2, 0, 0))]
+                                            position=(p.body.length_m / 2, 0, 0), cast_shadow=False,
+                                            receive_shadow=False)]
         self.fins = {}
         for side, sigma in (("left", 1.0), ("right", -1.0)):
             fr = scene.add_frame(f"/fish/{side}", show_axes=False,
                                  position=(p.fin.pivot_x_m, sigma * p.fin.pivot_lateral_m, 0.0))
             plate = scene.add_box(f"/fish/{side}/plate", color=(230, 190, 60) if sigma > 0 else (230, 120, 60),
                                   dimensions=(p.fin.chord_m, p.fin.span_m, 0.003),
-                                  position=(0.0, sigma * (p.fin.pivot_to_tip_m - p.fin.span_m / 2), 0.0))
+                                  position=(0.0, sigma * (p.fin.pivot_to_tip_m - p.fin.span_m / 2), 0.0),
+                                  cast_shadow=False, receive_shadow=False)
             self.fins[side] = fr
             self.handles += [fr, plate]
         self.measured = scene.add_frame("/measured", show_axes=False)
         hull = scene.add_mesh_simple("/measured/hull", verts * 1.04, faces, color=(255, 140, 0), wireframe=True,
-                                     opacity=0.5)
+                                     opacity=0.5, cast_shadow=False, receive_shadow=False)
         self.forces = scene.add_line_segments("/forces", np.zeros((2, 2, 3), dtype=np.float32),
                                               colors=(220, 30, 30), thickness=0.004)
         self.trail = scene.add_line_segments("/trail", np.zeros((1, 2, 3), dtype=np.float32),
@@ -241,10 +244,13 @@ class Scene3D:
                          "red: predicted fin forces · grey: the path (broken at gaps)")
         s = self.server.scene
         s.set_up_direction("+z")
+        # no shadow maps: in software WebGL (a lab PC without a GPU, headless Chromium) each
+        # shadow-casting light renders the scene once more per frame (docs/benchmarks.md)
+        s.configure_default_lights(enabled=True, cast_shadow=False)
         # a floor of 10 m with 0.25 m cells: a finer, wider one costs the page several frames a
         # second in software WebGL (docs/dashboard.md)
         s.add_grid("/floor", width=10.0, height=10.0, plane="xy", cell_size=0.25, section_size=1.0,
-                   position=(0.0, 0.0, -0.3))
+                   shadow_opacity=0.0, position=(0.0, 0.0, -0.3))
         self.shared = FishNodes(s, self.params)
         self.server.initial_camera.position = (-0.32, -0.38, 0.26)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)

@@ -29,7 +29,7 @@ from model import _layout as L
 from model.backend import Backend, kernels
 from model.body import body_constants
 from model.errors import ParameterError
-from model.pack import _threads, laned, pack_elements, pack_gait, pack_params, scratch
+from model.pack import _threads, laned, pack_members, scratch
 from model.params import DEG, FishParams, Gait
 from model.servos import check_gait, gait_servo_ranges_deg
 from model.simulate import new_accumulator, start_phases
@@ -160,13 +160,7 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
     if any(p.numerics != numerics for p in param_list):
         raise ParameterError("FishParams.numerics", None, "must be the same for every member of a batch")
 
-    packed: dict[FishParams, tuple[np.ndarray, np.ndarray]] = {}     # one packing per distinct model
-    for p in param_list:
-        if p not in packed:
-            packed[p] = (pack_params(p), pack_elements(p))
-    P = np.array([packed[p][0] for p in param_list])
-    G = np.array([pack_gait(g) for g in gait_list])
-    E = np.array([packed[p][1] for p in param_list])
+    P, G, E = pack_members(gait_list, param_list)
     phases = start_phases(gait_list, param_list, 0.0)
     state = np.zeros((size, L.N_STATE))
     if initial is not None:
@@ -189,7 +183,7 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
 
     speed, _, yaw, power = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
     lengths = np.array([p.body.length_m for p in param_list])
-    weight = {p: body_constants(p).mass_kg * p.fluid.gravity_m_s2 for p in packed}
+    weight = {p: body_constants(p).mass_kg * p.fluid.gravity_m_s2 for p in set(param_list)}
     weights = np.array([weight[p] for p in param_list])
     with np.errstate(divide="ignore", invalid="ignore"):
         radius = np.where(np.abs(yaw) > 1e-9, speed / np.abs(yaw), np.inf)

@@ -132,6 +132,19 @@ def pack_hold(joint_angles_rad: Sequence[float]) -> np.ndarray:
     return G
 
 
+def pack_members(gaits: Sequence[Gait], params: Sequence[FishParams]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows P (parameters), G (gaits) and E (blade elements) of a batch's members, each
+    distinct model packed once (a map of 4,096 gaits of one profile packs it once)."""
+    packed: dict[FishParams, tuple[np.ndarray, np.ndarray]] = {}
+    for p in params:
+        if p not in packed:
+            packed[p] = (pack_params(p), pack_elements(p))
+    P = np.array([packed[p][0] for p in params])
+    G = np.array([pack_gait(g) for g in gaits])
+    E = np.array([packed[p][1] for p in params])
+    return P, G, E
+
+
 def pack_elements(params: FishParams) -> np.ndarray:
     """The span's quadrature for the kernels: per element k, rows 4k..4k+3 hold s_bar, the
     element's length and the two friction factors (see :class:`Nodes`)."""

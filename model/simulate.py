@@ -19,7 +19,7 @@ import numpy as np
 from model import _layout as L
 from model.backend import Backend, kernels
 from model.errors import ParameterError
-from model.pack import block_counts, block_size, laned, pack_elements, pack_gait, pack_params, scratch, unlaned
+from model.pack import block_counts, block_size, laned, pack_members, scratch, unlaned
 from model.params import FishParams, Gait
 from model.servos import check_gait
 
@@ -159,13 +159,7 @@ def simulate_batch(
     if states.shape != (size, L.N_STATE):
         raise ValueError("initial must hold one State per member")
 
-    packed: dict[FishParams, tuple[np.ndarray, np.ndarray]] = {}     # one packing per distinct model
-    for p in param_list:
-        if p not in packed:
-            packed[p] = (pack_params(p), pack_elements(p))
-    P = np.array([packed[p][0] for p in param_list])
-    G = np.array([pack_gait(g) for g in gait_list])
-    E = np.array([packed[p][1] for p in param_list])
+    P, G, E = pack_members(gait_list, param_list)
     method = L.METHODS[numerics.method]
     n_samples = n_steps // every
     out = np.zeros((size, n_samples + 1, L.N_OUT))

@@ -391,7 +391,8 @@ def test_the_gait_lab_loads_a_cell_as_a_pending_edit(tabs, server):
 
 @pytest.mark.parametrize("size", [(1280, 720), (1600, 1000)])
 def test_the_page_keeps_15_fps_with_the_3d_view_and_the_compare_panel(tabs, server, size):
-    """Median of per-second readings over 10 s of steady state, after the 3D view connected."""
+    """Every per-second reading over 10 s of steady state, after the 3D view connected, at or
+    above 15 (here 20-25 since the 3D view casts no shadows; 15-17 with them)."""
     tab = tabs(with_3d=True, viewport={"width": size[0], "height": size[1]})
     tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
     httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers={"X-Fintwin-Client": tab.client_id},
@@ -413,4 +414,4 @@ def test_the_page_keeps_15_fps_with_the_3d_view_and_the_compare_panel(tabs, serv
     print(f"fps at {size[0]}x{size[1]} with the 3D view and the compare panel: median {statistics.median(fps):.1f}, "
           f"min {min(fps):.1f}: {[round(f, 1) for f in fps]}; chart draws {(draws1 - draws0) / 10:.1f}/s, "
           f"{(ms1 - ms0) / 10:.0f} ms/s of script")
-    assert statistics.median(fps) >= 15, fps
+    assert min(fps) >= 15, fps

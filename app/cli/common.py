@@ -63,7 +63,8 @@ def gait_from_args(args: argparse.Namespace) -> Gait:
     return Gait(**values)
 
 
-def params_from_args(args: argparse.Namespace, **numerics: Any) -> FishParams:
+def overrides_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``--set SECTION.FIELD=VALUE`` options as nested overrides (CliError if one is bad)."""
     pairs = []
     for item in args.set:
         key, sep, raw = item.partition("=")
@@ -71,9 +72,13 @@ def params_from_args(args: argparse.Namespace, **numerics: Any) -> FishParams:
             raise CliError(f"--set {item!r}: write SECTION.FIELD=VALUE, e.g. fin.force_scale=0.8")
         pairs.append((key, raw))
     try:
-        overrides = parse_assignments(pairs)
+        return parse_assignments(pairs)
     except ParameterError as exc:
         raise CliError(f"--set {exc.field}={exc.value}: {exc.allowed}") from None
+
+
+def params_from_args(args: argparse.Namespace, **numerics: Any) -> FishParams:
+    overrides = overrides_from_args(args)
     overrides.setdefault("numerics", {}).update({k: v for k, v in numerics.items() if v is not None})
     return FishParams.variant_with(args.variant, overrides)
 

@@ -7,12 +7,11 @@ import json
 import sys
 from pathlib import Path
 
-from app.cli.common import CliError, add_gait_options, explain, gait_from_args, params_from_args
+from app.cli.common import CliError, add_gait_options, explain, gait_from_args, overrides_from_args, params_from_args
 from app.config import default_data_dir
 from app.profiles import ProfileError, Profiles
 from model import FishParams, ParameterError
 from model.lab import METRIC_NAMES
-from model.params import parse_assignments
 
 SWEEP_HELP = ("the gait lab's metrics (docs/gait-lab.md) over gait fields and model parameters, at periodic "
               "steady state, as a CSV or Parquet table; on this machine or a Dask cluster")
@@ -77,14 +76,8 @@ def model_from_args(args: argparse.Namespace) -> tuple[FishParams, str]:
         raise CliError(f"--profile {args.profile}: {exc}") from None
     args.variant = base.variant_name if base.variant_name in ("paper", "extended") else "paper"
     if args.set:
-        pairs = []
-        for item in args.set:
-            key, sep, raw = item.partition("=")
-            if not sep:
-                raise CliError(f"--set {item!r}: write SECTION.FIELD=VALUE")
-            pairs.append((key, raw))
         try:
-            base = base.with_overrides(parse_assignments(pairs))
+            base = base.with_overrides(overrides_from_args(args))
         except ParameterError as exc:
             raise CliError(f"--set {exc.field}={exc.value}: {exc.allowed}") from None
     return base, f"profile {args.profile}"
