@@ -28,7 +28,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 log = logging.getLogger("fintwin.jobs")
-PRELOAD = ["numpy", "scipy.signal", "scipy.optimize", "model", "model.stepper", "model.replay",
+PRELOAD = ["app.worker_priority", "numpy", "scipy.signal", "scipy.optimize", "model", "model.stepper", "model.replay",
            "app.session.tracker", "app.calibrate"]
 
 
@@ -51,10 +51,9 @@ class JobsBusy(Exception):
 
 
 def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
-    try:
-        os.nice(5)
-    except (AttributeError, OSError):
-        pass
+    from app.worker_priority import lower
+
+    lower()                 # forked from the forkserver, already low; spawned (no forkserver): now
     try:
         module, _, name = target.partition(":")
         fn = getattr(importlib.import_module(module), name)

@@ -30,6 +30,16 @@ class Predictor:
     def set_params(self, params: FishParams) -> None:
         self.stepper.set_params(params)
 
+    def warm_up(self) -> None:
+        """Run a throwaway stepper of the same model through what ``on_imu`` runs, so that the
+        compiled code is loaded (from numba's cache: about 0.15 s) before the first IMU line,
+        not while it waits."""
+        s = Stepper(self.params)
+        s.schedule(Gait(), 0.0)
+        s.advance(0.05, 0.02)
+        s.schedule(Hold.neutral(), 0.06)
+        s.advance(0.08)
+
     def gait_acked(self, gait: Gait, t_effective_s: float) -> None:
         self.stepper.schedule(gait, t_effective_s)
         self.gait = gait

@@ -9,6 +9,7 @@ token, size); every error answer has the documented shape (``app.api.errors``).
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import time
 from contextlib import asynccontextmanager
@@ -58,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         profiles = Profiles(settings.data_dir)
         params, profile = await asyncio.to_thread(initial_model, settings, profiles)
         twin = Twin(settings, hub, params, profile)
+        await asyncio.to_thread(twin.predictor.warm_up)
         recorder = Recorder(store, hub)
         twin.recorder = recorder
         views = Views(hub, store)
@@ -90,6 +92,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             scene = Scene3D(hub, twin.params, settings.host, settings.viser_port)
             await scene.start()
             app.state.scene = views.scene = scene
+        # Everything made so far (the modules, the app, the model) lives as long as the server:
+        # frozen out of the collector, a full collection no longer walks it (it held the loop
+        # for 60-100 ms once the live stream had run for ~2 s at 1 kHz; docs/benchmarks.md)
+        gc.collect()
+        gc.freeze()
         try:
             yield
         finally:

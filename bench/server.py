@@ -53,12 +53,12 @@ def percentile(xs: list[float], p: float) -> float:
     return xs[min(len(xs) - 1, int(round(p / 100 * (len(xs) - 1))))]
 
 
-def latency_run(rate: float, clients: int, seconds: float = 10.0) -> dict[str, float]:
+def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[str, ...] = ()) -> dict[str, float]:
     master, slave = os.openpty()
     tty.setraw(master)
     tty.setraw(slave)
     tmp = Path(tempfile.mkdtemp())
-    with Serve("--link", f"serial://{os.ttyname(slave)}?baud=921600", "--no-viser", data_dir=tmp) as server:
+    with Serve("--link", f"serial://{os.ttyname(slave)}?baud=921600", "--no-viser", *extra, data_dir=tmp) as server:
         time.sleep(1.0)
         cl = subprocess.Popen([sys.executable, "-c", CLIENTS, server.ws_url, str(clients), str(seconds + 2),
                                str(tmp / "recv.json")])
@@ -78,8 +78,10 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0) -> dict[str, f
         warm = [k for k in sent if k > rate]          # skip the first second
         lost += sum(1 for k in warm if k not in got)
         lat += [(got[k] - sent[k]) / 1e6 for k in warm if k in got]
+        worst = max((k for k in warm if k in got), key=lambda k: got[k] - sent[k], default=0)
     return {"p50_ms": round(percentile(lat, 50), 3), "p99_ms": round(percentile(lat, 99), 3),
-            "max_ms": round(max(lat), 3), "samples": len(lat), "lost": lost}
+            "max_ms": round(max(lat), 3), "samples": len(lat), "lost": lost,
+            "worst_at_s": round(worst * period_ms / 1000, 3)}
 
 
 def proc_cpu_s(pid: int) -> float:
@@ -98,24 +100,24 @@ def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
         page.on("console", lambda m: logs.append(m.text))
         t_load = time.monotonic()
         page.goto(server.url + "/dashboard/")
-        page.wait_for_function("document.querySelector('#control').textContent.includes('you have control')",
+        page.wait_for_function("() => document.querySelector('#control').textContent.includes('you have control')",
                                timeout=30000)
         while not any("Connected!" in line for line in logs):
             page.wait_for_timeout(100)
         connected_s = time.monotonic() - t_load
-        page.evaluate("""fetch('/api/gait', {method: 'PUT', headers: {'content-type': 'application/json',
+        page.evaluate("""() => fetch('/api/gait', {method: 'PUT', headers: {'content-type': 'application/json',
                          'X-Fintwin-Client': sessionStorage.getItem('fintwin-client')}, body: '{"freq_hz": 1}'})""")
         startup = []
         for _ in range(6):                       # the 3D view's first renders: shaders compile
             page.wait_for_timeout(1000)
-            startup.append(round(page.evaluate("fintwinStats.fps"), 1))
+            startup.append(round(page.evaluate("() => fintwinStats.fps"), 1))
         c0, t0 = proc_cpu_s(server.proc.pid), time.monotonic()
         fps = []
         while time.monotonic() - t0 < seconds:
             page.wait_for_timeout(1000)
-            fps.append(round(page.evaluate("fintwinStats.fps"), 1))
+            fps.append(round(page.evaluate("() => fintwinStats.fps"), 1))
         c1, t1 = proc_cpu_s(server.proc.pid), time.monotonic()
-        samples = page.evaluate("fintwinStats.samples")
+        samples = page.evaluate("() => fintwinStats.samples")
         browser.close()
     return {"server_cpu_share": round((c1 - c0) / (t1 - t0), 4),
             "dashboard_fps_median": statistics.median(fps), "dashboard_fps_min": min(fps),
@@ -138,6 +140,8 @@ def main() -> None:
             figures[f"latency_{rate}hz_{clients}_clients"] = {
                 **{k: spread([r[k] for r in runs], 3) for k in ("p50_ms", "p99_ms", "max_ms")},
                 "lost": sum(r["lost"] for r in runs), "per_run": runs}
+            print(json.dumps({f"latency_{rate}hz_{clients}_clients": figures[f"latency_{rate}hz_{clients}_clients"]}),
+                  file=sys.stderr, flush=True)
             if clients == 10:
                 met = met and all(r["p99_ms"] <= 5 and r["max_ms"] <= 20 and r["lost"] == 0 for r in runs)
     figures["latency_targets_met_in_every_run"] = met
