@@ -59,7 +59,7 @@ def accuracy(n: int, seed: int = 11) -> dict[str, object]:
                                    tr_pwr=float(rng.uniform(0.2, 0.45)), scale_right=float(rng.uniform(0.6, 1.0)))
                  for _ in range(n)]
         table = evaluate(gaits, params)
-        batch = simulate_batch(gaits, params, 120.0)
+        batch = simulate_batch(gaits, params, 120.0, sample_dt_s=1.0)     # the mean comes from its accumulators
         ref = np.array([m.mean_speed_m_s for m in batch.summaries], dtype=float)
         rel = np.abs(table.columns["speed_m_s"] / ref - 1)
         out[variant] = {"rel_err_median": float(f"{np.median(rel):.2e}"), "rel_err_max": float(f"{rel.max():.2e}"),

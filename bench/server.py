@@ -27,7 +27,10 @@ from bench.common import report, spread
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# The measuring processes (clients, writer) run without the cyclic garbage collector: a full
+# collection of their growing logs would add its own pause to the figures of the server.
 CLIENTS = r"""
+import gc; gc.disable()
 import asyncio, json, re, sys, time, websockets
 url, n, seconds, out = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 pat = re.compile(rb'"type":"sample","t_s":([0-9.]+)')
@@ -63,7 +66,8 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
         cl = subprocess.Popen([sys.executable, "-c", CLIENTS, server.ws_url, str(clients), str(seconds + 2),
                                str(tmp / "recv.json")])
         time.sleep(1.0)
-        wr = subprocess.Popen([sys.executable, "-c", IMU_WRITER, str(master), str(rate), str(seconds),
+        writer = "import gc; gc.disable()\n" + IMU_WRITER
+        wr = subprocess.Popen([sys.executable, "-c", writer, str(master), str(rate), str(seconds),
                                str(tmp / "sent.json")], pass_fds=(master,))
         wr.wait()
         cl.wait()

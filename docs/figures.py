@@ -59,10 +59,11 @@ const freqs = [...new Set(rows.map(r => r.freq_hz))];
 const traces = [];
 freqs.forEach((f, i) => {
   const rs = rows.filter(r => r.freq_hz === f);
-  traces.push({x: rs.map(r => 1000 * r["fin.span_m"]), y: rs.map(r => r.speed_m_s), name: `speed, ${f} Hz`,
+  traces.push({x: rs.map(r => 1000 * r["fin.span_m"]), y: rs.map(r => r.speed_m_s), name: `speed, ${+f.toFixed(2)} Hz`,
                mode: "lines+markers", line: {color: ["#1f77b4", "#2ca02c", "#d62728"][i]}});
-  traces.push({x: rs.map(r => 1000 * r["fin.span_m"]), y: rs.map(r => 1000 * r.power_W), name: `power, ${f} Hz`,
-               yaxis: "y2", mode: "lines", line: {dash: "dot", color: ["#1f77b4", "#2ca02c", "#d62728"][i]}});
+  traces.push({x: rs.map(r => 1000 * r["fin.span_m"]), y: rs.map(r => 1000 * r.power_W),
+               name: `power, ${+f.toFixed(2)} Hz`, yaxis: "y2", mode: "lines",
+               line: {dash: "dot", color: ["#1f77b4", "#2ca02c", "#d62728"][i]}});
 });
 Plotly.newPlot("p", traces, {title: {text: "A fin design study: the span, with the tip 100 mm from the pivot (paper)"},
   xaxis: {title: {text: "fin span (mm)"}}, yaxis: {title: {text: "speed at steady state (m/s)"}},

@@ -1051,7 +1051,9 @@ def tick(n, Z, acc):
 @kernel
 def steady_check(n, Z, acc, out, who, tol, min_cycles):
     """After a step, for every lane that has just completed a cycle: if the cycle's mean speed
-    is within ``tol`` (relative) of its limit, as its last change tells (a change d shrinking
+    is within ``tol`` (relative) of its limit, and so are the sway and the yaw rate at the
+    cycle's end (relative to the speed, and to the yaw rate or 0.01 rad/s), as their last
+    changes tell (a change d shrinking
     by rho per cycle leaves d / (1 - rho) to go; rho from the state at the last three cycle
     ends; two cycles after the last extrapolation, at least ``min_cycles`` in all), the lane
     is steady. If not, it jumps to the limit of those three states (Steffensen's acceleration
@@ -1087,7 +1089,20 @@ def steady_check(n, Z, acc, out, who, tol, min_cycles):
         delta = np.abs(last - acc[at(SUM_PREV_MEAN, lane)])
         known = (raw > 0.0) | (delta < 0.01 * tol * scale)
         change = select((cycles >= 2.0) & (since >= 2.0) & known, delta / (1.0 - rho) / scale, np.inf)
-        steady = fresh & (cycles >= min_cycles) & (change < tol)
+        # the sway and the yaw rate at the cycle's end must have settled too: a turning fish
+        # whose yaw rate still decays can have a speed that creeps for a hundred cycles (two
+        # time scales), and its speed alone would look settled long before it is
+        h1v = Z[at(Z_STEADY + 4, lane)]
+        h1r = Z[at(Z_STEADY + 5, lane)]
+        raw_v = (ev - h1v) / select(np.abs(h1v - Z[at(Z_STEADY + 7, lane)]) > 1e-15,
+                                    h1v - Z[at(Z_STEADY + 7, lane)], np.inf)
+        raw_r = (er - h1r) / select(np.abs(h1r - Z[at(Z_STEADY + 8, lane)]) > 1e-15,
+                                    h1r - Z[at(Z_STEADY + 8, lane)], np.inf)
+        rho_v = select(raw_v > 0.0, select(raw_v < 0.99, raw_v, 0.99), 0.0)
+        rho_r = select(raw_r > 0.0, select(raw_r < 0.99, raw_r, 0.99), 0.0)
+        scale_r = select(np.abs(er) > 0.01, np.abs(er), 0.01)
+        side = np.abs(ev - h1v) / (1.0 - rho_v) / scale + np.abs(er - h1r) / (1.0 - rho_r) / scale_r
+        steady = fresh & (cycles >= min_cycles) & (change < tol) & (side < tol)
         finish = select(done, False, steady | final)
         b = who[lane]
         out[b, 0] = select(finish, last, out[b, 0])
@@ -1103,7 +1118,13 @@ def steady_check(n, Z, acc, out, who, tol, min_cycles):
         out[b, 10] = select(finish, er, out[b, 10])
         over = done | finish
 
-        jump = fresh & (since >= 2.0) & select(over, False, True)
+        # jump only in the asymptotic regime, where u, v and r die at one rate (one slow mode):
+        # with two modes still alive the extrapolation of each alone overshoots
+        still_v = np.abs(ev - h1v) > 1e-9
+        still_r = np.abs(er - h1r) > 1e-9
+        one_mode = (select(still_v, np.abs(raw_v - raw) < 0.05, True)
+                    & select(still_r, np.abs(raw_r - raw) < 0.05, True))
+        jump = fresh & (since >= 2.0) & one_mode & select(over, False, True)
         du = select(jump, aitken(h2u, h1u, eu), 0.0)
         dv = select(jump, aitken(Z[at(Z_STEADY + 7, lane)], Z[at(Z_STEADY + 4, lane)], ev), 0.0)
         dr = select(jump, aitken(Z[at(Z_STEADY + 8, lane)], Z[at(Z_STEADY + 5, lane)], er), 0.0)

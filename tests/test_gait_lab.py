@@ -223,3 +223,16 @@ def test_the_optimiser_over_http_proposes_and_compares(server):
     assert httpx.get(server.url + "/api/gait").json()["gait"] is None          # nothing was sent
     bad = httpx.post(server.url + "/api/lab/optimize", json={"objective": "yaw-rate"}, timeout=30)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "target"]
+
+
+def test_a_turning_fish_that_settles_slowly_is_not_called_steady_too_early():
+    # the paper's fish on a turning gait: its yaw rate dies over ~100 s and its speed creeps up
+    # meanwhile (two time scales); the speed alone looked settled after 6 cycles, 30% off
+    p = FishParams.variant("paper")
+    g = Gait.from_degrees(freq_hz=1.0, gamma1_deg=70, tr_pwr=0.3, scale_right=0.6)
+    ref = simulate(g, p, 240.0, sample_dt_s=0.1).summary.mean_speed_m_s
+    short = evaluate([g], p)                                  # 60 cycles: not enough, and says so
+    assert not short.steady[0]
+    assert short.columns["speed_m_s"][0] == pytest.approx(ref, rel=0.05)
+    long = evaluate([g], p, Steady(max_cycles=200))
+    assert long.steady[0] and long.columns["speed_m_s"][0] == pytest.approx(ref, rel=0.01)

@@ -192,8 +192,8 @@ export class Lab {
     const names = Object.keys(r.metrics || {});
     const cell = (src, n) => el("td", { text: src && src.metrics ? sig(src.metrics[n], 3) : "-" });
     fill($("opt-summary"), el("table", { class: "table" },
-      el("thead", {}, el("tr", {}, el("th", { text: "metric" }), el("th", { text: "found" }), el("th", { text: "current gait" }),
-        el("th", { text: "grid's best" }))),
+      el("thead", {}, el("tr", {}, el("th", { text: "metric" }), el("th", { text: "found" }), el("th", { text: "current" }),
+        el("th", { text: "grid best" }))),
       el("tbody", {}, ...names.map(n => el("tr", {},
         el("th", { text: info[n] ? `${info[n].label}${info[n].unit ? " (" + info[n].unit + ")" : ""}` : n }),
         el("td", { text: sig(r.metrics[n], 3) }), cell(r.current, n), cell(r.grid_best, n))))));
