@@ -120,6 +120,11 @@ def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     m = api.put("/api/model", json={"profile": "tank-a"}).json()
     assert m["profile"] == "tank-a" and m["params"]["servos"]["lag_s"] == pytest.approx(0.06, abs=0.01)
     api.put("/api/gait", json={"freq_hz": 1.0})
+    # the switch keeps the paper model's state (its speed, which the truth never had): let that
+    # die away for 10 s of robot time before judging how the profile tracks
+    t_switch = api.get("/api/link").json()["robot_t_s"] or 0.0
+    wait_for(lambda: (api.get("/api/link").json()["robot_t_s"] or 0.0) >= t_switch + 10, 120,
+             what="10 s of robot time with the profile")
     again = api.post("/api/sessions", json={"name": "with the profile"}).json()["id"]
     wait_for(lambda: api.get(f"/api/sessions/{again}").json()["duration_s"] >= 8, 60, what="a session")
     api.post(f"/api/sessions/{again}/stop")
@@ -128,6 +133,7 @@ def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     # the calibrated twin tracks the robot better than the paper's model did
     now = api.get(f"/api/sessions/{again}/compare").json()["channels"]["accel_x"]["overall"]
     then = api.get(f"/api/sessions/{sid}/compare").json()["channels"]["accel_x"]["overall"]
+    print(f"forward acceleration RMSE: the paper's model {then['rmse']:.4g}, the profile {now['rmse']:.4g} m/s^2")
     assert now["rmse"] < then["rmse"] / 2
     api.put("/api/model", json={"variant": "paper"})
 
