@@ -5,9 +5,9 @@
 // Also the header's live fidelity.
 import { api, errorText, fieldErrors } from "./api.js";
 import { on, state } from "./bus.js";
-import { mids } from "./compare.js";
+import { fillSessionSelect, mids } from "./compare.js";
 import { ask } from "./dialog.js";
-import { $, el, fill, options, setText } from "./dom.js";
+import { $, el, fill, options, say, setText } from "./dom.js";
 import { num, pct, sig } from "./format.js";
 import { loadProfiles, PROFILE_HINT, PROFILE_NAME } from "./model.js";
 import { notify } from "./notices.js";
@@ -43,17 +43,11 @@ export class Calibrate {
   }
 
   message(text, kind = "") {
-    const m = $("fit-msg");
-    setText(m, text);
-    m.className = "msg" + (kind ? " " + kind : "");
+    say($("fit-msg"), text, kind);
   }
 
   fillSessions() {
-    const sel = $("fit-session");
-    const done = state.sessions.filter(s => s.state !== "recording" && s.samples);
-    options(sel, done.length ? done.map(s => [String(s.id), `${s.id}. ${s.name}`]) : [["", "no sessions", true]]);
-    if (this.sessionId && done.some(s => s.id === this.sessionId)) sel.value = String(this.sessionId);
-    else this.sessionId = done.length ? done[0].id : null;
+    this.sessionId = fillSessionSelect($("fit-session"), this.sessionId);
   }
 
   fillFrom() {

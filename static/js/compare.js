@@ -3,7 +3,7 @@
 // profile) and the video tracks. Static plots: drawn once per answer.
 import { api, download, errorText } from "./api.js";
 import { on, state } from "./bus.js";
-import { $, el, fill, options, setText } from "./dom.js";
+import { $, el, fill, options, say } from "./dom.js";
 import { clock, num, sig } from "./format.js";
 import { choiceBody, modelChoices } from "./model.js";
 import { baseLayout, draw } from "./plots.js";
@@ -30,6 +30,18 @@ export function band(x, mean, std, name, color, dash = "solid") {
   return out;
 }
 
+/** Fill a select with the finished sessions that hold samples; keep ``current`` chosen if it
+ * is still there, else choose the newest. Returns the session chosen (or null). */
+export function fillSessionSelect(sel, current) {
+  const done = state.sessions.filter(s => s.state !== "recording" && s.samples);
+  options(sel, done.length ? done.map(s => [String(s.id), `${s.id}. ${s.name}`]) : [["", "no sessions", true]]);
+  if (current && done.some(s => s.id === current)) {
+    sel.value = String(current);
+    return current;
+  }
+  return done.length ? done[0].id : null;
+}
+
 export class Compare {
   constructor() {
     this.sessionId = null;
@@ -47,17 +59,11 @@ export class Compare {
   }
 
   message(text, kind = "") {
-    const m = $("compare-msg");
-    setText(m, text);
-    m.className = "msg" + (kind ? " " + kind : "");
+    say($("compare-msg"), text, kind);
   }
 
   fillSessions() {
-    const sel = $("compare-session");
-    const done = state.sessions.filter(s => s.state !== "recording" && s.samples);
-    options(sel, done.length ? done.map(s => [String(s.id), `${s.id}. ${s.name}`]) : [["", "no sessions", true]]);
-    if (this.sessionId && done.some(s => s.id === this.sessionId)) sel.value = String(this.sessionId);
-    else this.sessionId = done.length ? done[0].id : null;
+    this.sessionId = fillSessionSelect($("compare-session"), this.sessionId);
   }
 
   fillModels() {

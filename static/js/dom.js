@@ -58,6 +58,12 @@ export function setText(node, text) {
   if (node.textContent !== t) node.textContent = t;
 }
 
+/** A message line: its text, and its kind ("", "ok", "bad", ...) as a class beside "msg". */
+export function say(node, text, kind = "") {
+  setText(node, text);
+  node.className = "msg" + (kind ? " " + kind : "");
+}
+
 /** Toggle a class only when needed. */
 export function setClass(node, name, on) {
   if (node.classList.contains(name) !== !!on) node.classList.toggle(name, !!on);

@@ -5,7 +5,7 @@
 // that changed. A gait loaded from the gait lab waits for "apply".
 import { api, errorText, fieldErrors } from "./api.js";
 import { on, state } from "./bus.js";
-import { $, el, setClass, setText } from "./dom.js";
+import { $, el, say, setClass, setText } from "./dom.js";
 import { num, stepDigits, withUnit } from "./format.js";
 import { allowed } from "./perms.js";
 
@@ -187,10 +187,8 @@ export class GaitPanel {
     if (JSON.stringify(acked) !== JSON.stringify(this.acked) && !this.inFlight) this.setAcked(acked);
   }
 
-  message(text, kind) {
-    const m = $("gait-msg");
-    setText(m, text);
-    m.className = "msg" + (kind ? " " + kind : "");
+  message(text, kind = "") {
+    say($("gait-msg"), text, kind);
   }
 
   render() {

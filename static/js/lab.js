@@ -4,7 +4,7 @@
 // "find the best gait" lands the optimizer's gait there the same way.
 import { api, errorText } from "./api.js";
 import { on, state } from "./bus.js";
-import { $, el, fill, options, setClass, setText } from "./dom.js";
+import { $, el, fill, options, say, setClass, setText } from "./dom.js";
 import { num, sig } from "./format.js";
 import { baseLayout, draw } from "./plots.js";
 import { palette } from "./theme.js";
@@ -34,9 +34,7 @@ export class Lab {
   }
 
   message(text, kind = "") {
-    const m = $("lab-msg");
-    setText(m, text);
-    m.className = "msg" + (kind ? " " + kind : "");
+    say($("lab-msg"), text, kind);
   }
 
   /** Ask the server which metrics it has (once, when the panel first opens). */

@@ -3,7 +3,7 @@
 import { api, errorText } from "./api.js";
 import { on, state } from "./bus.js";
 import { confirmDialog } from "./dialog.js";
-import { $, el, fill, setClass, setText } from "./dom.js";
+import { $, el, fill, say, setClass, setText } from "./dom.js";
 import { num, pct } from "./format.js";
 
 function swimming() {
@@ -21,9 +21,7 @@ async function askIfSwimming(doing, ok) {
 }
 
 function message(text, kind = "") {
-  const m = $("link-msg");
-  setText(m, text);
-  m.className = "msg" + (kind ? " " + kind : "");
+  say($("link-msg"), text, kind);
   setClass($("link-url"), "bad", kind === "bad");
 }
 

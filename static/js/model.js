@@ -4,7 +4,7 @@
 import { api, errorText } from "./api.js";
 import { emit, on, state } from "./bus.js";
 import { ask } from "./dialog.js";
-import { $, el, options, setText } from "./dom.js";
+import { $, el, options, say, setText } from "./dom.js";
 import { notify } from "./notices.js";
 import { applyPerms } from "./perms.js";
 
@@ -64,9 +64,7 @@ function show() {
 }
 
 function message(text, kind = "") {
-  const m = $("model-msg");
-  setText(m, text);
-  m.className = "msg" + (kind ? " " + kind : "");
+  say($("model-msg"), text, kind);
 }
 
 async function change() {

@@ -4,7 +4,7 @@
 import { api, download, errorText } from "./api.js";
 import { emit, on, state } from "./bus.js";
 import { confirmDialog, dialog } from "./dialog.js";
-import { $, el, fill, setText } from "./dom.js";
+import { $, el, fill, say, setText } from "./dom.js";
 import { clock } from "./format.js";
 import { notify } from "./notices.js";
 import { allowed, applyPerms } from "./perms.js";
@@ -26,9 +26,7 @@ export class Sessions {
   }
 
   message(text, kind = "") {
-    const m = $("sessions-msg");
-    setText(m, text);
-    m.className = "msg" + (kind ? " " + kind : "");
+    say($("sessions-msg"), text, kind);
   }
 
   reloadSoon() {
