@@ -177,7 +177,7 @@ def test_replay_is_one_tabs_view_while_the_other_stays_live_and_keeps_control(ta
     assert other.js("() => document.getElementById('model-select').disabled && "
                     "document.getElementById('link-connect').disabled && document.getElementById('record').disabled")
     assert other.page.is_visible("#gait-section .lock-note") and other.page.is_visible("#live-back")
-    assert other.js("() => document.getElementById('chart-ax').data[0].x.length > 0")
+    other.wait("() => document.getElementById('chart-ax').data[0].x.length > 0")   # drawn on the next frame
     # the live tab: live samples, its sliders enabled, and it still commands the robot
     n = live.js("() => fintwinStats.samples")
     live.wait(f"() => fintwinStats.samples > {n + 50} && fintwinStats.lastSample.source === 'live'")
