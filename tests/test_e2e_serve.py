@@ -189,3 +189,27 @@ def test_token_on_a_served_app(tmp_path):
                 ws.recv()
         with websockets.sync.client.connect(s.ws_url, additional_headers={"X-Fintwin-Token": token}) as ws:
             assert json.loads(ws.recv())["type"] == "hello"
+
+
+def test_every_connection_to_the_http_port_sends_without_nagle():
+    """The port ``fintwin serve`` binds is a TCP socket by name, so asyncio turns Nagle off on
+    every connection it accepts: with Nagle on, a small stream message sent while the last one
+    waits for the peer's delayed ACK was held for 20-50 ms."""
+    from app.cli.serve import bind
+
+    async def main():
+        seen = asyncio.get_running_loop().create_future()
+
+        async def accepted(reader, writer):
+            seen.set_result(writer.get_extra_info("socket").getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY))
+            writer.close()
+
+        sock = bind("127.0.0.1", 0)
+        server = await asyncio.start_server(accepted, sock=sock)
+        async with server:
+            _, writer = await asyncio.open_connection("127.0.0.1", sock.getsockname()[1])
+            nodelay = await asyncio.wait_for(seen, 10)
+            writer.close()
+        return nodelay
+
+    assert asyncio.run(main()) == 1

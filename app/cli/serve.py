@@ -97,10 +97,16 @@ def preflight(settings: Settings) -> None:
 
 
 def bind(host: str, port: int) -> socket.socket:
-    """The HTTP port, bound before anything else starts (so the 3D view can never take it)."""
+    """The HTTP port, bound before anything else starts (so the 3D view can never take it).
+
+    Made with ``IPPROTO_TCP`` named, not left 0: asyncio turns Nagle's algorithm off
+    (TCP_NODELAY) only on connections whose socket says TCP, and with Nagle on, every small
+    stream message sent while the last one waits for the browser's delayed ACK is held for up
+    to 40 ms (measured here: 20-50 ms stalls at 1 kHz, a few times a minute per client)."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     try:
         sock.bind((host.strip("[]"), port))
     except OSError as exc:
