@@ -306,36 +306,40 @@ def fin_frame(P, lane, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r):
 def fin_pose(P, G, lane, phase, seg, sigma, u, v, r):
     """Everything about one fin at one instant that does not depend on the blade element, as
     N_POSE values: (th1, th2, th2_dot, th2_ddot, th3, th3_dot, blades, cos th1, sin th1,
-    cos th3, sin th3) and the 17 of :func:`fin_frame` (from index 11)."""
+    cos th3, sin th3), e_s, n, c_hat and the pivot's (px, py) from :func:`fin_frame` (from
+    index 11), then the element velocity's components along n, e_s and c_hat as
+    w.n = a.n + s_bar b.n (and so on): (a.n, b.n, a.e_s, b.e_s, a.c, b.c) from index 22. The
+    velocity is linear in s_bar, so its projections are made once per fin, not per element."""
     th1, th2, th2d, th2dd, th3, th3d, stroking, c1, s1 = fin_kinematics(P, G, lane, phase, seg, sigma)
     blades = select(P[at(IDLE_BLADES, lane)] > 0.5, 1.0, stroking)
     s2, c2 = sincos(th2)
     s3, c3 = sincos(th3)
-    fr = fin_frame(P, lane, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r)
+    esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz = fin_frame(
+        P, lane, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r)
     return (th1, th2, th2d, th2dd, th3, th3d, blades, c1, s1, c3, s3,
-            fr[0], fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7], fr[8],
-            fr[9], fr[10], fr[11], fr[12], fr[13], fr[14], fr[15], fr[16])
+            esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py,
+            ax * nx + ay * ny + az * nz, bx * nx + by * ny + bz * nz,
+            ax * esx + ay * esy + az * esz, bx * esx + by * esy + bz * esz,
+            ax * cx + ay * cy + az * cz, bx * cx + by * cy + bz * cz)
 
 
 @kernel_inline
-def element_loads(P, lane, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz,
-                  s_bar, weight, rs, rc, blades):
-    """Force and moment of one blade element of length ``weight`` at ``s_bar`` (eqs 10-20).
+def element_loads(P, lane, an0, bn0, as0, bs0, ac0, bc0, s_bar, weight, rs, rc, blades):
+    """The scalar loads of one blade element of length ``weight`` at ``s_bar`` (eqs 10-20).
 
     dF = -1/2 rho c ds [Cn |v_n| v_n n + Cs |v_s| v_s e_s + Cc |v_c| v_c c_hat], with
     Cn from eq 18 (or the smooth law), Cs |v| v = 1.328 sqrt(nu / lane) sqrt(|v|) v
     (eqs 19-20, written so that v -> 0 gives 0), ``rs``/``rc`` = 1.328 sqrt(nu / lane) for the
-    spanwise and chordwise reference lengths. Returns (Fx, Fy, Fz, Mx, My, Mz, Fn, Fs, Fc,
-    s Fn, s Fc): the scalar components are signed along n, e_s, c_hat (the force is minus
-    them); the last two, times the fin's own rotation, give the power it puts into the water.
+    spanwise and chordwise reference lengths; the element's velocity along n is
+    an0 + s_bar bn0 (and so on, :func:`fin_pose`). Returns (Fn, Fs, Fc, s Fn, s Fc): the
+    components signed along n, e_s, c_hat (the force is minus them), and the first and last
+    times s_bar, which give the moment (:func:`fin_finish` sums the vectors once per fin)
+    and, times the fin's own rotation, the power it puts into the water.
     The plate's added mass is the fin's, not the element's: see :func:`fin_added_mass`.
     """
-    wx = ax + s_bar * bx
-    wy = ay + s_bar * by
-    wz = az + s_bar * bz
-    vn = wx * nx + wy * ny + wz * nz
-    vs = wx * esx + wy * esy + wz * esz
-    vc = wx * cx + wy * cy + wz * cz
+    vn = an0 + s_bar * bn0
+    vs = as0 + s_bar * bs0
+    vc = ac0 + s_bar * bc0
     an = np.abs(vn)
     cross2 = vs * vs + vc * vc
     w2 = an * an + cross2
@@ -350,41 +354,24 @@ def element_loads(P, lane, esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay
     fn = q * cn * an * vn
     fs = q * P[at(FACES, lane)] * rs * np.sqrt(np.abs(vs)) * vs
     fc = q * P[at(FACES, lane)] * rc * np.sqrt(np.abs(vc)) * vc
-
-    fx = -(fn * nx + fs * esx + fc * cx)
-    fy = -(fn * ny + fs * esy + fc * cy)
-    fz = -(fn * nz + fs * esz + fc * cz)
-    rx = px + s_bar * esx
-    ry = py + s_bar * esy
-    rz = s_bar * esz
-    mx = ry * fz - rz * fy
-    my = rz * fx - rx * fz
-    mz = rx * fy - ry * fx
-    return fx, fy, fz, mx, my, mz, fn, fs, fc, s_bar * fn, s_bar * fc
+    return fn, fs, fc, s_bar * fn, s_bar * fc
 
 
 @kernel_inline
 def fin_loads(P, E, lane, pose):
     """Sum of :func:`element_loads` over the span of one member (the elements one by one).
     ``E`` holds, per element k, rows 4k..4k+3: s_bar, length, and the two friction factors."""
-    fx = fy = fz = mx = my = mz = fn = fs = fc = sfn = sfc = 0.0
+    fn = fs = fc = sfn = sfc = 0.0
     for k in range(n_rows(E) // 4):
-        e = element_loads(P, lane, pose[11], pose[12], pose[13], pose[14], pose[15], pose[16], pose[17], pose[18],
-                          pose[19], pose[20], pose[21], pose[22], pose[23], pose[24], pose[25], pose[26], pose[27],
+        e = element_loads(P, lane, pose[22], pose[23], pose[24], pose[25], pose[26], pose[27],
                           E[at(4 * k, lane)], E[at(4 * k + 1, lane)], E[at(4 * k + 2, lane)],
                           E[at(4 * k + 3, lane)], pose[6])
-        fx += e[0]
-        fy += e[1]
-        fz += e[2]
-        mx += e[3]
-        my += e[4]
-        mz += e[5]
-        fn += e[6]
-        fs += e[7]
-        fc += e[8]
-        sfn += e[9]
-        sfc += e[10]
-    return fx, fy, fz, mx, my, mz, fn, fs, fc, sfn, sfc
+        fn += e[0]
+        fs += e[1]
+        fc += e[2]
+        sfn += e[3]
+        sfc += e[4]
+    return fn, fs, fc, sfn, sfc
 
 
 @kernel_inline
@@ -432,15 +419,35 @@ def fin_added_mass(P, lane, sigma, c1, s1, c3, s3, th2d, th2dd, th3d, esx, esy, 
 
 @kernel_inline
 def fin_finish(P, lane, sigma, pose, ld):
-    """One fin's totals from its pose and its summed element loads ``ld``: (th1, th2, th3, Fx,
-    Fy, Fz, Mx, My, Mz, Fn, Fs, Fc, Fa, power). The power is what the fin puts into the water
-    through its own motion relative to the body (the servos' work on the fluid), W."""
+    """One fin's totals from its pose and its summed element loads ``ld`` (:func:`fin_loads`):
+    (th1, th2, th3, Fx, Fy, Fz, Mx, My, Mz, Fn, Fs, Fc, Fa, power). The drag is
+    F = -(Fn n + Fs e_s + Fc c_hat), its moment about the CG, with the element at
+    p + s_bar e_s, p x F + e_s x sum(s_bar dF) = p x F - e_s x (sFn n + sFc c_hat) (e_s x e_s = 0).
+    The power is what the fin puts into the water through its own motion relative to the body
+    (the servos' work on the fluid), W."""
     th2d = pose[2]
     c1 = pose[7]
     s1 = pose[8]
     esx = pose[11]
     esy = pose[12]
     esz = pose[13]
+    nx = pose[14]
+    ny = pose[15]
+    nz = pose[16]
+    cx = pose[17]
+    cy = pose[18]
+    cz = pose[19]
+    px = pose[20]
+    py = pose[21]
+    fx = -(ld[0] * nx + ld[1] * esx + ld[2] * cx)
+    fy = -(ld[0] * ny + ld[1] * esy + ld[2] * cy)
+    fz = -(ld[0] * nz + ld[1] * esz + ld[2] * cz)
+    hx = ld[3] * nx + ld[4] * cx
+    hy = ld[3] * ny + ld[4] * cy
+    hz = ld[3] * nz + ld[4] * cz
+    mx = py * fz - (esy * hz - esz * hy)
+    my = -px * fz - (esz * hx - esx * hz)
+    mz = px * fy - py * fx - (esx * hy - esy * hx)
     am = fin_added_mass(P, lane, sigma, c1, s1, pose[9], pose[10], th2d, pose[3], pose[5], esx, esy, esz,
                         pose[14], pose[15], pose[16], pose[20], pose[21],
                         P[at(FIN_AM, lane)] * pose[6] * P[at(FORCE_SCALE, lane)])
@@ -450,9 +457,9 @@ def fin_finish(P, lane, sigma, pose, ld):
     gz = th2d * s1 * esy
     gn = gx * pose[14] + gy * pose[15] + gz * pose[16]
     gc = gx * pose[17] + gy * pose[18] + gz * pose[19]
-    power = gn * ld[9] + gc * ld[10] + am[7]
-    return (pose[0], pose[1], pose[4], ld[0] + am[0], ld[1] + am[1], ld[2] + am[2], ld[3] + am[3],
-            ld[4] + am[4], ld[5] + am[5], ld[6], ld[7], ld[8], am[6], power)
+    power = gn * ld[3] + gc * ld[4] + am[7]
+    return (pose[0], pose[1], pose[4], fx + am[0], fy + am[1], fz + am[2], mx + am[3],
+            my + am[4], mz + am[5], ld[0], ld[1], ld[2], am[6], power)
 
 
 @kernel_inline
@@ -640,20 +647,16 @@ def get_pose(Z, row, lane):
 @kernel_inline
 def get_loads(Z, row, lane):
     return (Z[at(row, lane)], Z[at(row + 1, lane)], Z[at(row + 2, lane)], Z[at(row + 3, lane)],
-            Z[at(row + 4, lane)], Z[at(row + 5, lane)], Z[at(row + 6, lane)], Z[at(row + 7, lane)],
-            Z[at(row + 8, lane)], Z[at(row + 9, lane)], Z[at(row + 10, lane)])
+            Z[at(row + 4, lane)])
 
 
 @kernel_inline
 def element_of(P, E, Z, pose, k, lane):
     """:func:`element_loads` of element ``k`` of the fin whose pose is in rows ``pose``.."""
-    return element_loads(P, lane, Z[at(pose + 11, lane)], Z[at(pose + 12, lane)], Z[at(pose + 13, lane)],
-                         Z[at(pose + 14, lane)], Z[at(pose + 15, lane)], Z[at(pose + 16, lane)],
-                         Z[at(pose + 17, lane)], Z[at(pose + 18, lane)], Z[at(pose + 19, lane)],
-                         Z[at(pose + 20, lane)], Z[at(pose + 21, lane)], Z[at(pose + 22, lane)],
-                         Z[at(pose + 23, lane)], Z[at(pose + 24, lane)], Z[at(pose + 25, lane)],
-                         Z[at(pose + 26, lane)], Z[at(pose + 27, lane)], E[at(4 * k, lane)], E[at(4 * k + 1, lane)],
-                         E[at(4 * k + 2, lane)], E[at(4 * k + 3, lane)], Z[at(pose + 6, lane)])
+    return element_loads(P, lane, Z[at(pose + 22, lane)], Z[at(pose + 23, lane)], Z[at(pose + 24, lane)],
+                         Z[at(pose + 25, lane)], Z[at(pose + 26, lane)], Z[at(pose + 27, lane)],
+                         E[at(4 * k, lane)], E[at(4 * k + 1, lane)], E[at(4 * k + 2, lane)], E[at(4 * k + 3, lane)],
+                         Z[at(pose + 6, lane)])
 
 
 @kernel
@@ -673,24 +676,12 @@ def lane_loads(P, E, n, Z):
             Z[at(Z_LOADS_L + 2, lane)] += e[2]
             Z[at(Z_LOADS_L + 3, lane)] += e[3]
             Z[at(Z_LOADS_L + 4, lane)] += e[4]
-            Z[at(Z_LOADS_L + 5, lane)] += e[5]
-            Z[at(Z_LOADS_L + 6, lane)] += e[6]
-            Z[at(Z_LOADS_L + 7, lane)] += e[7]
-            Z[at(Z_LOADS_L + 8, lane)] += e[8]
-            Z[at(Z_LOADS_L + 9, lane)] += e[9]
-            Z[at(Z_LOADS_L + 10, lane)] += e[10]
             e = element_of(P, E, Z, Z_POSE_R, k, lane)
             Z[at(Z_LOADS_R, lane)] += e[0]
             Z[at(Z_LOADS_R + 1, lane)] += e[1]
             Z[at(Z_LOADS_R + 2, lane)] += e[2]
             Z[at(Z_LOADS_R + 3, lane)] += e[3]
             Z[at(Z_LOADS_R + 4, lane)] += e[4]
-            Z[at(Z_LOADS_R + 5, lane)] += e[5]
-            Z[at(Z_LOADS_R + 6, lane)] += e[6]
-            Z[at(Z_LOADS_R + 7, lane)] += e[7]
-            Z[at(Z_LOADS_R + 8, lane)] += e[8]
-            Z[at(Z_LOADS_R + 9, lane)] += e[9]
-            Z[at(Z_LOADS_R + 10, lane)] += e[10]
 
 
 @kernel
@@ -737,13 +728,13 @@ def stage(P, G, E, n, Z, k_row, frac, into):
     """One Runge-Kutta stage: the state Z_TMP = state + frac h k (rows ``k_row``) at phase
     Z_EVAL = phase + frac h f, and its rates copied to rows ``into``."""
     for lane in lanes(n):
-        hh = frac * Z[at(Z_H, lane)]
-        Z[at(Z_EVAL, lane)] = Z[at(Z_PHASE, lane)] + hh * G[at(FREQ, lane)]
-        for i in range(6):
-            Z[at(Z_TMP + i, lane)] = Z[at(Z_STATE + i, lane)] + hh * Z[at(k_row + i, lane)]
+        Z[at(Z_EVAL, lane)] = Z[at(Z_PHASE, lane)] + frac * Z[at(Z_H, lane)] * G[at(FREQ, lane)]
+    for i in range(6):                # the lanes innermost, as everywhere: a loop the compiler runs in SIMD
+        for lane in lanes(n):
+            Z[at(Z_TMP + i, lane)] = Z[at(Z_STATE + i, lane)] + frac * Z[at(Z_H, lane)] * Z[at(k_row + i, lane)]
     lane_rates(P, G, E, n, Z)
-    for lane in lanes(n):
-        for i in range(N_RATE):
+    for i in range(N_RATE):
+        for lane in lanes(n):
             Z[at(into + i, lane)] = Z[at(Z_RATE + i, lane)]
 
 
@@ -754,24 +745,21 @@ def rk_step(P, G, E, method, n, Z):
     start are Z_K1's). method 0: explicit Euler; 1: explicit midpoint (RK2); 2: classic RK4."""
     stage(P, G, E, n, Z, Z_K1, 0.0, Z_K1)
     if method == 0:
-        for lane in lanes(n):
-            h = Z[at(Z_H, lane)]
-            for i in range(6):
-                Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + h * Z[at(Z_K1 + i, lane)]
+        for i in range(6):
+            for lane in lanes(n):
+                Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] * Z[at(Z_K1 + i, lane)]
         return
     stage(P, G, E, n, Z, Z_K1, 0.5, Z_K2)
     if method == 1:
-        for lane in lanes(n):
-            h = Z[at(Z_H, lane)]
-            for i in range(6):
-                Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + h * Z[at(Z_K2 + i, lane)]
+        for i in range(6):
+            for lane in lanes(n):
+                Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] * Z[at(Z_K2 + i, lane)]
         return
     stage(P, G, E, n, Z, Z_K2, 0.5, Z_K3)
     stage(P, G, E, n, Z, Z_K3, 1.0, Z_K4)
-    for lane in lanes(n):
-        s6 = Z[at(Z_H, lane)] / 6.0
-        for i in range(6):
-            Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + s6 * (
+    for i in range(6):
+        for lane in lanes(n):
+            Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] / 6.0 * (
                 Z[at(Z_K1 + i, lane)] + 2.0 * Z[at(Z_K2 + i, lane)] + 2.0 * Z[at(Z_K3 + i, lane)]
                 + Z[at(Z_K4 + i, lane)])
 
@@ -859,7 +847,8 @@ def substep(P, G, E, method, n, Z, acc):
             Z[at(Z_STATE, lane)], Z[at(Z_STATE + 1, lane)], Z[at(Z_STATE + 2, lane)], Z[at(Z_NEW, lane)],
             Z[at(Z_NEW + 1, lane)], Z[at(Z_NEW + 2, lane)], Z[at(Z_K1 + 6, lane)], Z[at(Z_K1, lane)], power)
         Z[at(Z_LEFT, lane)] = Z[at(Z_LEFT, lane)] - h
-        for i in range(6):
+    for i in range(6):
+        for lane in lanes(n):
             Z[at(Z_STATE + i, lane)] = Z[at(Z_NEW + i, lane)]
 
 

@@ -130,7 +130,7 @@ LANES = 8
 # these constants only, so the compiler sees that the lanes of a loop never overlap.
 N_RATE = 8
 N_POSE = 28             # see model._kernels.fin_pose
-N_LOADS = 11            # see model._kernels.element_loads
+N_LOADS = 5             # see model._kernels.fin_loads
 Z_STATE = 0             # u v r x y psi
 Z_NEW = 6               # the state at the step's end
 Z_TMP = 12              # a stage's state (lane_rates reads its body state here)

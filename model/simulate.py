@@ -162,10 +162,12 @@ def simulate_batch(
     P, G, E = pack_members(gait_list, param_list)
     method = L.METHODS[numerics.method]
     n_samples = n_steps // every
-    out = np.zeros((size, n_samples + 1, L.N_OUT))
+    out = np.empty((size, n_samples + 1, L.N_OUT))      # the kernels write every sample of every member
     acc = new_accumulator(size)
-    chunk = n_samples if progress is None else max(1, -(-n_samples // 100))
-    done = 0
+    if progress is None:        # in one go, straight into the result (a copy of it would double the memory)
+        run(backend, P, G, E, method, states, phases, 0.0, dt, n_steps, every, out, acc)
+    chunk = max(1, -(-n_samples // 100))
+    done = n_samples if progress is None else 0
     while done < n_samples:
         m = min(chunk, n_samples - done)
         buf = np.empty((size, m + 1, L.N_OUT))
