@@ -185,6 +185,9 @@ class FitJobs:
             self._publish(dataclasses.replace(msg, state="failed", error=str(exc)))
             return
         self._publish(dataclasses.replace(msg, state="done", report=report))
+        if report.get("profile"):
+            self.hub.publish(stream.ProfilesEvent(source="live", wall_s=time.time(), action="saved",
+                                                  name=report["profile"]))
 
     def cancel(self, session_id: int) -> bool:
         task = self._tasks.get(session_id)

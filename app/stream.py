@@ -399,6 +399,14 @@ class SessionEvent(Event):
 
 
 @event
+class ProfilesEvent(Event):
+    EVENT_KIND = "profiles"
+    action: str = doc("saved or deleted")
+    name: str = doc("the profile")
+    client: str | None = doc("who did it", default=None)
+
+
+@event
 class ModeEvent(Event):
     EVENT_KIND = "mode"
     mode: str = doc("live")

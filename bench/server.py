@@ -1,7 +1,9 @@
 """Live server speed. Run: python -m bench.server [--runs 5] [--dashboard-runs 3]
 
 - latency from a line written into a pty to its receipt by each websocket client, p50/p99,
-  at 100 Hz and 1 kHz with 1 and 10 clients (target p99 <= 5 ms at 1 kHz with 10 clients);
+  at 100 Hz and 1 kHz with 1 and 10 clients (target p99 <= 5 ms at 1 kHz with 10 clients),
+  and the writer's own longest pause between two lines (it only sleeps and writes: a pause
+  far beyond its period means the whole machine stalled, and shows where a maximum came from);
   the writer, the server and the clients are three processes, timed on one monotonic clock;
   each of ``--runs`` runs (default 5, in a row) gives its p50, p99 and maximum, reported as
   the median and range over the runs, with whether every run met the targets (p99 <= 5 ms,
@@ -73,8 +75,12 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
         cl.wait()
     os.close(master)
     os.close(slave)
-    sent = {k: t for k, t in json.load(open(tmp / "sent.json"))}
+    sent_log = json.load(open(tmp / "sent.json"))
+    sent = {k: t for k, t in sent_log}
     period_ms = 1000.0 / rate
+    # the robot stand-in's own longest pause between two lines: it only sleeps and writes, so a
+    # pause far beyond its period is the machine's (every process stalled), not the server's
+    writer_gap_ms, writer_gap_k = max(((b[1] - a[1]) / 1e6, a[0]) for a, b in zip(sent_log, sent_log[1:], strict=False))
     lat = []
     lost = 0
     for log in json.load(open(tmp / "recv.json")):
@@ -85,7 +91,8 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
         worst = max((k for k in warm if k in got), key=lambda k: got[k] - sent[k], default=0)
     return {"p50_ms": round(percentile(lat, 50), 3), "p99_ms": round(percentile(lat, 99), 3),
             "max_ms": round(max(lat), 3), "samples": len(lat), "lost": lost,
-            "worst_at_s": round(worst * period_ms / 1000, 3)}
+            "worst_at_s": round(worst * period_ms / 1000, 3),
+            "writer_pause_ms": round(writer_gap_ms, 1), "writer_pause_at_s": round(writer_gap_k * period_ms / 1000, 3)}
 
 
 def proc_cpu_s(pid: int) -> float:

@@ -229,6 +229,32 @@ def test_taking_control_asks_first_and_the_tab_that_lost_it_is_told(tabs, server
     b.wait("() => document.getElementById('control').textContent.includes('control: free')")
 
 
+def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_can_delete_it(tabs, server):
+    a = tabs(name="Ada")
+    a.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    b = tabs(name="Bea")
+    b.wait("() => document.getElementById('control').textContent.includes('control: Ada')")
+    r = httpx.post(server.url + "/api/profiles", json={"fintwin_profile": 1, "name": "tank-b", "params": {}},
+                   headers={"X-Fintwin-Client": a.client_id}, timeout=10)
+    assert r.status_code == 201, r.text
+    has = "() => [...document.getElementById('profile-pick').options].some(o => o.value === 'tank-b')"
+    for tab in (a, b):            # a script saved it: both tabs hear of it
+        tab.wait(has)
+    b.wait("() => document.getElementById('profile-delete').disabled")            # without control
+    a.page.click(".drawer-open[data-tab=calibrate]")
+    a.page.select_option("#profile-pick", "tank-b")
+    a.page.click("#profile-delete")
+    a.page.wait_for_selector("dialog[open]")
+    assert "tank-b" in a.page.inner_text("dialog[open]")
+    a.page.click("dialog[open] button[type=submit]")
+    a.shows("#fit-msg", "profile tank-b deleted")
+    assert "tank-b" not in [p["name"] for p in httpx.get(server.url + "/api/profiles", timeout=10).json()["profiles"]]
+    for tab in (a, b):
+        tab.wait(f"() => !({has.removeprefix('() => ')})")
+    a.wait("() => document.getElementById('profile-delete').disabled")            # nothing left to delete
+    a.shows("#event-log", "profile “tank-b” deleted")
+
+
 def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_path_factory):
     with serve(tmp_path_factory, "sim://?seed=5") as s:
         tab = Tab(browser, s)

@@ -220,3 +220,19 @@ def test_the_dashboard_and_plotly_are_served(client):
     assert client.get("/vendor/plotly.min.js", headers={"If-None-Match": js.headers["etag"]}).status_code == 304
     assert client.get("/static/js/main.js").status_code == 200
     assert client.get("/").status_code == 200
+
+
+def test_a_profile_saved_or_deleted_is_told_to_every_viewer(client):
+    with client.websocket_connect("/ws/live?client=viewer") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        profile = {"fintwin_profile": 1, "name": "tank-c", "params": {}}
+        assert client.post("/api/profiles", json=profile).status_code == 201
+        assert client.delete("/api/profiles/tank-c").status_code == 204
+        assert client.delete("/api/profiles/tank-c").status_code == 404       # gone: nothing more is told
+        told = []
+        t0 = time.monotonic()
+        while len(told) < 2 and time.monotonic() - t0 < 10:
+            frame = ws.receive_json()
+            told += [(m["action"], m["name"]) for m in (frame if isinstance(frame, list) else [frame])
+                     if m["type"] == "event" and m["kind"] == "profiles"]
+    assert told == [("saved", "tank-c"), ("deleted", "tank-c")]

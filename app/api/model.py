@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import asyncio
+import time
 from typing import Any
 
 from fastapi import APIRouter, Body, HTTPException, Request
 from fastapi.responses import Response
 
+from app import stream
 from app.api.deps import ClientDep, TwinDep
 from app.api.errors import unprocessable
 from app.api.schemas import COMMON, ModelIn, ProfileName, responses
@@ -75,6 +77,7 @@ async def import_profile(request: Request, twin: TwinDep, client: ClientDep,
         await asyncio.to_thread(profiles(request).save, prof)
     except ProfileError as exc:
         raise profile_error(exc, []) from None
+    twin.emit(stream.ProfilesEvent(source="live", wall_s=time.time(), action="saved", name=prof.name, client=client))
     return prof.summary()
 
 
@@ -86,4 +89,5 @@ async def delete_profile(name: ProfileName, request: Request, twin: TwinDep, cli
         await asyncio.to_thread(profiles(request).delete, name)
     except ProfileError as exc:
         raise profile_error(exc, ["name"]) from None
+    twin.emit(stream.ProfilesEvent(source="live", wall_s=time.time(), action="deleted", name=name, client=client))
     return Response(status_code=204)

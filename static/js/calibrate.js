@@ -1,12 +1,12 @@
 // Calibration: fit model parameters to a recorded session (a job on the server; its progress
 // and report arrive as `fit` messages), the report (fitted values with 95% intervals, RMSE
 // before and after on the fitted and the held-out data, warnings), the residual over the
-// session and the phase-folded IMU against the model before and after; "save as profile".
-// Also the header's live fidelity.
+// session and the phase-folded IMU against the model before and after; "save as profile",
+// and deleting a saved profile. Also the header's live fidelity.
 import { api, errorText, fieldErrors } from "./api.js";
 import { on, state } from "./bus.js";
 import { fillSessionSelect, mids } from "./compare.js";
-import { ask } from "./dialog.js";
+import { ask, confirmDialog } from "./dialog.js";
 import { $, el, fill, options, say, setText } from "./dom.js";
 import { num, pct, sig } from "./format.js";
 import { loadProfiles, PROFILE_HINT, PROFILE_NAME } from "./model.js";
@@ -36,10 +36,14 @@ export class Calibrate {
     $("fit-cancel").addEventListener("click", () => this.cancel());
     $("fit-session").addEventListener("change", e => { this.sessionId = +e.target.value || null; this.latest(); });
     on("sessions", () => this.fillSessions());
-    on("profiles", () => this.fillFrom());
+    $("profile-delete").addEventListener("click", () => this.deleteProfile());
+    on("profiles", () => { this.fillFrom(); this.fillProfiles(); });
+    // a profile saved or deleted anywhere (another tab, a fit, a script): every tab's lists follow
+    on("event", e => { if (e.kind === "profiles") loadProfiles(); });
     on("fit", m => this.onFit(m));
     on("status", s => setText($("fidelity"), fidelityText(s.fidelity)));
     this.fillFrom();
+    this.fillProfiles();
   }
 
   message(text, kind = "") {
@@ -57,6 +61,29 @@ export class Calibrate {
       { group: "variants", options: [["paper", "paper"], ["extended", "extended"]] },
       { group: "profiles", options: state.profiles.length ? state.profiles.map(p => [p.name, p.name]) : [["-", "no profiles yet", true]] }]);
     sel.value = [...sel.options].some(o => o.value === was) ? was : "";
+  }
+
+  /** The saved profiles, to delete one. */
+  fillProfiles() {
+    const sel = $("profile-pick");
+    const was = sel.value;
+    const names = state.profiles.map(p => p.name);
+    options(sel, names.length ? names.map(n => [n, n]) : [["", "no profiles yet"]]);
+    if (names.includes(was)) sel.value = was;
+    $("profile-delete").dataset.busy = names.length ? "0" : "1";
+    applyPerms($("fit-form"));
+  }
+
+  async deleteProfile() {
+    const name = $("profile-pick").value;
+    if (!name) return;
+    const predicting = state.status && state.status.model && state.status.model.profile === name;
+    const ok = await confirmDialog({ title: "Delete the profile?", ok: "delete", danger: true,
+      text: `Profile “${name}” is deleted for good.` + (predicting ? " It predicts now: the prediction keeps its parameters." : "") });
+    if (!ok) return;
+    const res = await api("DELETE", `/api/profiles/${encodeURIComponent(name)}`);
+    this.message(res.ok ? `profile ${name} deleted` : `not deleted: ${errorText(res)}`, res.ok ? "" : "bad");
+    loadProfiles();
   }
 
   /** Open on a session (from the session list). */

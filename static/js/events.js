@@ -23,6 +23,7 @@ export function describe(e) {
       return e.holder ? `control ${e.detail || "taken"} by ${e.holder.label}${e.previous ? ` from ${e.previous.label}` : ""}`
         : `control ${e.detail || "released"}${e.previous ? ` by ${e.previous.label}` : ""}`;
     case "model": return `model: ${e.profile ? `profile ${e.profile} (${e.variant})` : e.variant}`;
+    case "profiles": return `profile “${e.name}” ${e.action}${e.client ? ` by ${e.client}` : ""}`;
     case "session": return `session #${e.session_id} ${e.state}${e.name ? ` “${e.name}”` : ""}${e.detail ? `: ${e.detail}` : ""}`;
     default: return `${e.kind}`;
   }

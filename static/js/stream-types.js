@@ -319,6 +319,19 @@ export const STREAM_VERSION = 2;
  */
 
 /**
+ * ProfilesEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, action: 'str', name: 'str', client: 'str | None' = None)
+ * @typedef {Object} ProfilesEvent
+ * @property {"event"} type
+ * @property {"profiles"} kind
+ * @property {("live"|"replay")} source - live or replay
+ * @property {number} wall_s - when (Unix time) [s]
+ * @property {(number|null)} session_s - session time, in a recorded session's export; null live [s]
+ * @property {string} action - saved or deleted
+ * @property {string} name - the profile
+ * @property {(string|null)} client - who did it
+ */
+
+/**
  * ModeEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, mode: 'str')
  * @typedef {Object} ModeEvent
  * @property {"event"} type
