@@ -401,7 +401,7 @@ class SessionEvent(Event):
 @event
 class ProfilesEvent(Event):
     EVENT_KIND = "profiles"
-    action: str = doc("saved or deleted")
+    action: Literal["saved", "deleted"] = doc("what happened to it")
     name: str = doc("the profile")
     client: str | None = doc("who did it", default=None)
 

@@ -241,11 +241,15 @@ def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_c
     for tab in (a, b):            # a script saved it: both tabs hear of it
         tab.wait(has)
     b.wait("() => document.getElementById('profile-delete').disabled")            # without control
+    r = httpx.put(server.url + "/api/model", json={"profile": "tank-b"}, headers={"X-Fintwin-Client": a.client_id},
+                  timeout=30)
+    assert r.status_code == 200, r.text
+    a.shows("#model-state", "model: tank-b")
     a.page.click(".drawer-open[data-tab=calibrate]")
     a.page.select_option("#profile-pick", "tank-b")
     a.page.click("#profile-delete")
     a.page.wait_for_selector("dialog[open]")
-    assert "tank-b" in a.page.inner_text("dialog[open]")
+    assert "tank-b" in a.page.inner_text("dialog[open]") and "It predicts now" in a.page.inner_text("dialog[open]")
     a.page.click("dialog[open] button[type=submit]")
     a.shows("#fit-msg", "profile tank-b deleted")
     assert "tank-b" not in [p["name"] for p in httpx.get(server.url + "/api/profiles", timeout=10).json()["profiles"]]
@@ -253,6 +257,12 @@ def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_c
         tab.wait(f"() => !({has.removeprefix('() => ')})")
     a.wait("() => document.getElementById('profile-delete').disabled")            # nothing left to delete
     a.shows("#event-log", "profile “tank-b” deleted")
+    # the model box still says what predicts: the deleted profile's parameters, named as such
+    for tab in (a, b):
+        tab.wait("() => { const o = document.getElementById('model-select').selectedOptions;"
+                 " return o.length > 0 && o[0].text.includes('tank-b (deleted; still predicts)'); }")
+    httpx.put(server.url + "/api/model", json={"variant": "paper"}, headers={"X-Fintwin-Client": a.client_id},
+              timeout=30)
 
 
 def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_path_factory):

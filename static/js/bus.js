@@ -15,6 +15,7 @@ export const state = {
   clientId: "",
   /** @type {Array<Object>} GET /api/gait/fields */ fields: [],
   /** @type {Array<Object>} GET /api/profiles */ profiles: [],
+  /** whether `profiles` has been fetched once (until then an unlisted profile is not "deleted") */ profilesLoaded: false,
   /** @type {Array<Object>} GET /api/sessions */ sessions: [],
 };
 

@@ -60,7 +60,9 @@ export class Calibrate {
     options(sel, [["", "the session's own model"],
       { group: "variants", options: [["paper", "paper"], ["extended", "extended"]] },
       { group: "profiles", options: state.profiles.length ? state.profiles.map(p => [p.name, p.name]) : [["-", "no profiles yet", true]] }]);
-    sel.value = [...sel.options].some(o => o.value === was) ? was : "";
+    const kept = [...sel.options].some(o => o.value === was);
+    sel.value = kept ? was : "";
+    if (!kept && was && was !== "-") this.message(`profile ${was} is gone: a fit now starts from the session's own model`, "bad");
   }
 
   /** The saved profiles, to delete one. */

@@ -26,6 +26,7 @@ export async function loadProfiles() {
   const res = await api("GET", "/api/profiles");
   if (!res.ok) return;
   state.profiles = res.data.profiles || [];
+  state.profilesLoaded = true;
   emit("profiles", state.profiles);
 }
 
@@ -49,7 +50,9 @@ function show() {
   const sel = $("model-select");
   const value = valueOf(m);
   const extra = m && !m.profile && m.variant !== "paper" && m.variant !== "extended"
-    ? [[`variant:${m.variant}`, `${m.variant} (set by a script)`, true]] : [];
+    ? [[`variant:${m.variant}`, `${m.variant} (set by a script)`, true]]
+    : m && m.profile && state.profilesLoaded && !state.profiles.some(p => p.name === m.profile)
+      ? [[`profile:${m.profile}`, `${m.profile} (deleted; still predicts)`, true]] : [];
   const key = JSON.stringify([state.profiles.map(p => p.name), extra]);
   if (sel.dataset.key !== key) {
     options(sel, modelChoices({ extra: extra.length ? [{ group: "now", options: extra }] : [] }));

@@ -319,14 +319,14 @@ export const STREAM_VERSION = 2;
  */
 
 /**
- * ProfilesEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, action: 'str', name: 'str', client: 'str | None' = None)
+ * ProfilesEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, action: "Literal['saved', 'deleted']", name: 'str', client: 'str | None' = None)
  * @typedef {Object} ProfilesEvent
  * @property {"event"} type
  * @property {"profiles"} kind
  * @property {("live"|"replay")} source - live or replay
  * @property {number} wall_s - when (Unix time) [s]
  * @property {(number|null)} session_s - session time, in a recorded session's export; null live [s]
- * @property {string} action - saved or deleted
+ * @property {("saved"|"deleted")} action - what happened to it
  * @property {string} name - the profile
  * @property {(string|null)} client - who did it
  */
