@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import statistics
@@ -80,18 +81,19 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
     period_ms = 1000.0 / rate
     # the robot stand-in's own longest pause between two lines: it only sleeps and writes, so a
     # pause far beyond its period is the machine's (every process stalled), not the server's
-    writer_gap_ms, writer_gap_k = max(((b[1] - a[1]) / 1e6, a[0]) for a, b in zip(sent_log, sent_log[1:], strict=False))
+    writer_gap_ms, writer_gap_k = max(((b[1] - a[1]) / 1e6, a[0]) for a, b in itertools.pairwise(sent_log))
     lat = []
     lost = 0
+    worst = (0.0, 0)                                  # (latency, sample) over every client
     for log in json.load(open(tmp / "recv.json")):
         got = {int(round(t_s * 1000 / period_ms)): t for t_s, t in log}
         warm = [k for k in sent if k > rate]          # skip the first second
         lost += sum(1 for k in warm if k not in got)
         lat += [(got[k] - sent[k]) / 1e6 for k in warm if k in got]
-        worst = max((k for k in warm if k in got), key=lambda k: got[k] - sent[k], default=0)
+        worst = max([worst] + [(got[k] - sent[k], k) for k in warm if k in got])
     return {"p50_ms": round(percentile(lat, 50), 3), "p99_ms": round(percentile(lat, 99), 3),
             "max_ms": round(max(lat), 3), "samples": len(lat), "lost": lost,
-            "worst_at_s": round(worst * period_ms / 1000, 3),
+            "worst_at_s": round(worst[1] * period_ms / 1000, 3),
             "writer_pause_ms": round(writer_gap_ms, 1), "writer_pause_at_s": round(writer_gap_k * period_ms / 1000, 3)}
 
 

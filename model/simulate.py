@@ -166,15 +166,15 @@ def simulate_batch(
     acc = new_accumulator(size)
     if progress is None:        # in one go, straight into the result (a copy of it would double the memory)
         run(backend, P, G, E, method, states, phases, 0.0, dt, n_steps, every, out, acc)
-    chunk = max(1, -(-n_samples // 100))
-    done = n_samples if progress is None else 0
-    while done < n_samples:
-        m = min(chunk, n_samples - done)
-        buf = np.empty((size, m + 1, L.N_OUT))
-        run(backend, P, G, E, method, states, phases, done * every * dt, dt, m * every, every, buf, acc)
-        out[:, done:done + m + 1] = buf
-        done += m
-        if progress is not None:
+    else:                       # in a hundred chunks, saying how far it got after each
+        chunk = max(1, -(-n_samples // 100))
+        done = 0
+        while done < n_samples:
+            m = min(chunk, n_samples - done)
+            buf = np.empty((size, m + 1, L.N_OUT))
+            run(backend, P, G, E, method, states, phases, done * every * dt, dt, m * every, every, buf, acc)
+            out[:, done:done + m + 1] = buf
+            done += m
             progress(done / n_samples)
     summaries = tuple(summarize(out[i], acc[i], param_list[i], n_steps * dt) for i in range(size))
     return Batch(out, summaries, tuple(gait_list), tuple(param_list))

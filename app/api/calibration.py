@@ -4,16 +4,14 @@ the live refit's suggestions."""
 from __future__ import annotations
 
 import asyncio
-import time
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Request
 from pydantic import Field
 
-from app import stream
 from app.api.deps import ClientDep, TwinDep
 from app.api.errors import unprocessable
-from app.api.model import profile_error
+from app.api.model import profile_error, tell_profiles
 from app.api.schemas import COMMON, ProfileName, Strict, Text, responses
 from app.calibrate import Busy, parse_names, recording
 from app.profiles import ProfileError
@@ -104,6 +102,6 @@ async def adopt(suggestion_id: Annotated[str, Path(max_length=64)], body: AdoptI
         if exc.field == "suggestion_id":
             raise NotFound(str(exc)) from None
         raise profile_error(exc, ["name"]) from None
-    twin.emit(stream.ProfilesEvent(source="live", wall_s=time.time(), action="saved", name=prof.name, client=client))
+    tell_profiles(twin, "saved", prof.name, client)
     twin.set_params(prof.params, client, profile=prof.name)
     return twin.model_info()

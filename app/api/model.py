@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Request
 from fastapi.responses import Response
@@ -14,6 +14,7 @@ from app.api.deps import ClientDep, TwinDep
 from app.api.errors import unprocessable
 from app.api.schemas import COMMON, ModelIn, ProfileName, responses
 from app.profiles import ProfileError, Profiles, parse
+from app.twin import Twin
 from model import FishParams
 
 router = APIRouter(prefix="/api", tags=["model"])
@@ -21,6 +22,11 @@ router = APIRouter(prefix="/api", tags=["model"])
 
 def profiles(request: Request) -> Profiles:
     return request.app.state.profiles
+
+
+def tell_profiles(twin: Twin, action: Literal["saved", "deleted"], name: str, client: str | None) -> None:
+    """Tell every viewer that a profile was saved or deleted (their lists follow)."""
+    twin.emit(stream.ProfilesEvent(source="live", wall_s=time.time(), action=action, name=name, client=client))
 
 
 def profile_error(exc: ProfileError, loc: list[str]) -> HTTPException:
@@ -77,7 +83,7 @@ async def import_profile(request: Request, twin: TwinDep, client: ClientDep,
         await asyncio.to_thread(profiles(request).save, prof)
     except ProfileError as exc:
         raise profile_error(exc, []) from None
-    twin.emit(stream.ProfilesEvent(source="live", wall_s=time.time(), action="saved", name=prof.name, client=client))
+    tell_profiles(twin, "saved", prof.name, client)
     return prof.summary()
 
 
@@ -89,5 +95,5 @@ async def delete_profile(name: ProfileName, request: Request, twin: TwinDep, cli
         await asyncio.to_thread(profiles(request).delete, name)
     except ProfileError as exc:
         raise profile_error(exc, ["name"]) from None
-    twin.emit(stream.ProfilesEvent(source="live", wall_s=time.time(), action="deleted", name=name, client=client))
+    tell_profiles(twin, "deleted", name, client)
     return Response(status_code=204)

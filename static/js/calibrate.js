@@ -85,7 +85,7 @@ export class Calibrate {
     if (!ok) return;
     const res = await api("DELETE", `/api/profiles/${encodeURIComponent(name)}`);
     this.message(res.ok ? `profile ${name} deleted` : `not deleted: ${errorText(res)}`, res.ok ? "" : "bad");
-    loadProfiles();
+    if (!res.ok) loadProfiles();          // deleted, the server's profiles event reloads every tab's lists
   }
 
   /** Open on a session (from the session list). */
