@@ -15,6 +15,7 @@ from helpers import Serve, fintwin, wait_for
 CLEAN = "sim://?truth=model&noise=0&truth.fin.force_scale=0.6&truth.servos.lag_s=0.06&realtime=0&seed=21"
 GAITS = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
          {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5})
+STEADY = {**GAITS[0], "scale_left": 1.0, "scale_right": 1.0}      # every field that differs from the default
 
 
 def record(api: httpx.Client, seconds_per_gait: float = 16.0, gaits=GAITS, name: str = "three gaits") -> int:
@@ -77,12 +78,21 @@ def test_bad_requests_are_refused_with_one_line(clean, args, says):
     assert out.returncode != 0 and says in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
 
 
+def swim(api: httpx.Client, gait: dict, settle_s: float) -> float:
+    """Send ``gait`` (again, if it runs: it goes on unchanged) and return the robot time by
+    which both the robot and the model have swum it ``settle_s``."""
+    r = api.put("/api/gait", json=gait)
+    assert r.status_code == 200, r.text
+    return r.json()["t_effective_s"] + settle_s
+
+
 def test_a_session_without_a_gait_or_samples_cannot_be_fitted(clean):
     s, api, _, data = clean
     api.post("/api/stop")
     idle = api.post("/api/sessions", json={"name": "idle"}).json()["id"]
     wait_for(lambda: api.get(f"/api/sessions/{idle}").json()["duration_s"] >= 1.0, 60, what="an idle second")
     api.post(f"/api/sessions/{idle}/stop")
+    swim(api, GAITS[-1], 0)      # leave the robot swimming as the fixture left it
     out = fintwin("sessions", "--data", str(data), "fit", str(idle), timeout=120)
     assert out.returncode == 1 and "no gait ran in session" in out.stderr
     r = api.post(f"/api/sessions/{idle}/fit", json={})
@@ -93,6 +103,14 @@ def test_a_session_without_a_gait_or_samples_cannot_be_fitted(clean):
 
 def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     s, api, sid, data = clean
+    # The switch to the profile below keeps the paper model's state, so the test first brings
+    # the robot to a known one, whatever the tests before it left: two minutes of robot time on
+    # a whole, symmetric gait. At that gait's periodic steady state the paper model and the
+    # truth swim alike (the force scale scales thrust and drag together), and the paper model
+    # forgets a different start only over a minute of swimming (eq 5's added mass is large).
+    # Not a half-sent gait: it would keep the fields of whatever ran before, and a turning gait
+    # of the paper model can end in either of two motions (a spin in place or a circle).
+    settled_at = swim(api, STEADY, 120)
     with websockets.sync.client.connect(s.ws_url, max_size=None) as ws:
         json.loads(ws.recv())
         r = api.post(f"/api/sessions/{sid}/fit", json={"from": "paper", "params": ["fin.force_scale", "servos.lag_s"],
@@ -117,11 +135,12 @@ def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     prof = api.get("/api/profiles/tank-a").json()
     assert prof["source"]["session_id"] == sid and prof["params"]["fin"]["force_scale"] == pytest.approx(0.6, rel=0.05)
     # predict with it, while the robot swims: the next session says so
+    wait_for(lambda: (api.get("/api/link").json()["robot_t_s"] or 0.0) >= settled_at, 120,
+             what="two minutes of robot time on the steady gait")
     m = api.put("/api/model", json={"profile": "tank-a"}).json()
     assert m["profile"] == "tank-a" and m["params"]["servos"]["lag_s"] == pytest.approx(0.06, abs=0.01)
-    api.put("/api/gait", json={"freq_hz": 1.0})
-    # the switch keeps the paper model's state (its speed, which the truth never had): let that
-    # die away for 10 s of robot time before judging how the profile tracks
+    # the state at the switch is the paper model's: let what differs die away for 10 s of robot
+    # time before judging how the profile tracks
     t_switch = api.get("/api/link").json()["robot_t_s"] or 0.0
     wait_for(lambda: (api.get("/api/link").json()["robot_t_s"] or 0.0) >= t_switch + 10, 120,
              what="10 s of robot time with the profile")

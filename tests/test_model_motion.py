@@ -55,6 +55,20 @@ def test_paper_variant_coasts_on_the_fins_friction_only():
     assert s.advance(5.0)["u_m_s"] == pytest.approx(0.2, rel=1e-12)
 
 
+def test_a_turning_gait_of_the_paper_model_ends_in_one_of_two_motions_by_its_start():
+    # docs/model.md: without body drag the paper's fish keeps a memory of how it began
+    gait = Gait(freq_hz=1.0, gamma1_rad=60 * DEG, scale_left=0.5)
+    spin = simulate(gait, FishParams(), 60.0)
+    swim = simulate(gait, FishParams(), 60.0, initial=State(u_m_s=0.22, r_rad_s=0.47))
+    last = slice(-500, None)                                   # the last 5 s
+    assert abs(np.mean(spin["u_m_s"][last])) < 0.02 and np.mean(spin["r_rad_s"][last]) == pytest.approx(0.43, abs=0.02)
+    assert np.mean(swim["u_m_s"][last]) == pytest.approx(0.11, abs=0.02) and abs(np.mean(swim["r_rad_s"][last])) < 0.02
+    # with body drag the same two starts end in the same motion
+    ends = [simulate(gait, FishParams.variant("extended"), 60.0, initial=s)["u_m_s"][last].mean()
+            for s in (State(), State(u_m_s=0.22, r_rad_s=0.47))]
+    assert ends[0] == pytest.approx(ends[1], abs=1e-3)
+
+
 @pytest.mark.parametrize("variant", ["paper", "extended"])
 def test_time_step_converges_at_second_order(variant):
     base = FishParams.variant(variant)
