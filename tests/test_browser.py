@@ -265,6 +265,32 @@ def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_c
               timeout=30)
 
 
+def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_deletion_it_shows(tabs, server):
+    a = tabs(name="Ada")
+    a.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    a.page.click(".drawer-open[data-tab=calibrate]")
+    a.page.select_option("#fit-session", str(server.sessions["plain"]))
+    for name in ("servos.lag_s", "body.drag_coefficient"):      # one parameter: a quick fit
+        a.page.uncheck(f"#fit-form input[value='{name}']")
+    a.page.click("#fit-start")
+    a.wait("() => document.getElementById('fit-status').textContent.startsWith('done in')", 120)
+    a.shows("#fit-report caption", "fitted (from")
+    assert "fin.force_scale" in a.page.inner_text("#fit-report table")
+    for plot in ("fit-residual", "fit-fold"):             # before and after, over the session and one beat
+        a.wait(f"() => (document.getElementById('{plot}').data || []).length >= 2", 60)
+    a.page.click("#fit-report-action button")
+    a.page.wait_for_selector("dialog[open]")
+    a.page.fill("dialog[open] input[name=value]", "panel-fit")
+    a.page.click("dialog[open] button[type=submit]")
+    a.shows("#fit-report-action", "saved as profile panel-fit")
+    assert a.js("() => document.querySelector('#fit-report-action button') === null")
+    r = httpx.delete(server.url + "/api/profiles/panel-fit", headers={"X-Fintwin-Client": a.client_id}, timeout=10)
+    assert r.status_code == 204, r.text
+    # the report no longer claims a profile that is gone, and offers to save it again
+    a.shows("#fit-report-action", "was saved as profile panel-fit, since deleted")
+    a.wait("() => document.querySelector('#fit-report-action button') !== null")
+
+
 def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_path_factory):
     with serve(tmp_path_factory, "sim://?seed=5") as s:
         tab = Tab(browser, s)

@@ -32,12 +32,13 @@ export class Calibrate {
     this.sessionId = null;
     this.job = null;              // the job shown (running or done)
     this.shownReport = null;
+    this.report_ = null;          // the report shown, whose profile line follows the profiles list
     $("fit-form").addEventListener("submit", e => { e.preventDefault(); this.start(); });
     $("fit-cancel").addEventListener("click", () => this.cancel());
     $("fit-session").addEventListener("change", e => { this.sessionId = +e.target.value || null; this.latest(); });
     on("sessions", () => this.fillSessions());
     $("profile-delete").addEventListener("click", () => this.deleteProfile());
-    on("profiles", () => { this.fillFrom(); this.fillProfiles(); });
+    on("profiles", () => { this.fillFrom(); this.fillProfiles(); this.reportAction(); });
     // a profile saved or deleted anywhere (another tab, a fit, a script): every tab's lists follow
     on("event", e => { if (e.kind === "profiles") loadProfiles(); });
     on("fit", m => this.onFit(m));
@@ -101,7 +102,7 @@ export class Calibrate {
     if (!this.sessionId) return;
     const res = await api("GET", `/api/sessions/${this.sessionId}/fit`);
     if (res.ok) this.onFit(res.data.job);
-    else { this.job = null; this.progress(null); fill($("fit-report")); this.clearPlots(); }
+    else { this.job = null; this.progress(null); this.report_ = null; fill($("fit-report")); this.clearPlots(); }
   }
 
   params() {
@@ -185,9 +186,7 @@ export class Calibrate {
         el("td", { text: sig(rmse("before", "fit", ch)) }), el("td", { text: sig(rmse("after", "fit", ch)) }), el("td", { text: cut("fit") }),
         el("td", { text: sig(rmse("before", "holdout", ch)) }), el("td", { text: sig(rmse("after", "holdout", ch)) }), el("td", { text: cut("holdout") }));
     });
-    const saveBtn = r.profile ? null
-      : el("button", { type: "button", class: "primary", text: "save as profile", dataset: { needs: "control" } });
-    if (saveBtn) saveBtn.addEventListener("click", () => this.saveProfile(r));
+    this.report_ = r;
     fill($("fit-report"),
       el("table", { class: "table" }, el("caption", { text: `fitted (from ${r.from}, holdout ${pct(r.holdout)})` }),
         el("thead", {}, el("tr", {}, el("th", { text: "parameter" }), el("th", { text: "value" }), el("th", { text: "95%" }), el("th", { text: "interval" }))),
@@ -197,9 +196,23 @@ export class Calibrate {
           el("th", { text: "holdout: before" }), el("th", { text: "after" }), el("th", { text: "cut" }))),
         el("tbody", {}, ...rmseRows)),
       (r.warnings || []).length ? el("ul", { class: "warnings" }, ...r.warnings.map(w => el("li", { text: w }))) : null,
-      el("div", { class: "row" }, r.profile ? el("span", { class: "note", text: `saved as profile ${r.profile}` }) : saveBtn));
-    applyPerms($("fit-report"));
+      el("div", { class: "row", id: "fit-report-action" }));
+    this.reportAction();
     this.plots(r);
+  }
+
+  /** Under the report: the profile it was saved as, or (never saved, or that profile since
+   * deleted) the button that saves it. */
+  reportAction() {
+    const r = this.report_, row = document.getElementById("fit-report-action");
+    if (!r || !row) return;
+    const gone = !!r.profile && state.profilesLoaded && !state.profiles.some(p => p.name === r.profile);
+    const saveBtn = r.profile && !gone ? null
+      : el("button", { type: "button", class: "primary", text: "save as profile", dataset: { needs: "control" } });
+    if (saveBtn) saveBtn.addEventListener("click", () => this.saveProfile(r));
+    fill(row, gone ? el("span", { class: "note", text: `was saved as profile ${r.profile}, since deleted` }) : null,
+      r.profile && !gone ? el("span", { class: "note", text: `saved as profile ${r.profile}` }) : saveBtn);
+    applyPerms($("fit-report"));
   }
 
   async saveProfile(r) {
@@ -212,7 +225,7 @@ export class Calibrate {
     if (!res.ok) { this.message(`not saved: ${errorText(res)}`, "bad"); return; }
     notify(`profile ${name} saved`);
     r.profile = name;
-    this.report(r);
+    this.reportAction();
     loadProfiles();
   }
 
