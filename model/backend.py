@@ -11,6 +11,7 @@ it to 1e-12); numba is about a hundred times faster for one fish.
 from __future__ import annotations
 
 import functools
+import hashlib
 import importlib.util
 import os
 import sys
@@ -24,6 +25,18 @@ from model._layout import LANES
 
 Backend = Literal["numba", "numpy"]
 _SOURCE = Path(__file__).with_name("_kernels.py")
+# What the compiled kernels are made of: their source, the slots and constants they read from
+# _layout.py, and the helpers this file injects. numba keys its cache on the first alone, so
+# an edit of the others would run stale machine code; the locators below key it on all three.
+_MADE_OF = (_SOURCE, _SOURCE.with_name("_layout.py"), Path(__file__))
+
+
+def source_stamp() -> bytes:
+    """The digest the kernels' numba cache is keyed on (see ``_MADE_OF``)."""
+    digest = hashlib.sha256()
+    for path in _MADE_OF:
+        digest.update(path.read_bytes())
+    return digest.digest()
 
 
 def available() -> tuple[Backend, ...]:
@@ -65,6 +78,34 @@ def _select_instruction():
         return result(cond, a, b), codegen
 
     return select
+
+
+class _KernelsStamp:
+    """Mixed into numba's cache locators: only for the kernels' file, stamped by all it is made of."""
+
+    def get_source_stamp(self) -> bytes:
+        return source_stamp()
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if Path(py_file).resolve() != _SOURCE.resolve():
+            return None
+        return super().from_function(py_func, py_file)  # type: ignore[misc]
+
+
+def _locators() -> str:
+    """numba's cache locators (``NUMBA_CACHE_LOCATOR_CLASSES``) for the kernels: numba's own
+    (the user's ``NUMBA_CACHE_DIR``, else ``__pycache__``, else the user-wide directory), each
+    with the stamp of :func:`source_stamp` instead of the kernels' file's alone."""
+    from numba.core import caching
+
+    names = []
+    for base in (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator):
+        name = f"Kernels{base.__name__}"
+        if name not in globals():
+            globals()[name] = type(name, (_KernelsStamp, base), {"__module__": __name__})
+        names.append(f"{__name__}.{name}")
+    return ",".join(names)
 
 
 @functools.cache
@@ -113,5 +154,18 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
         raise ValueError(f"unknown backend {backend!r}: use 'numba' or 'numpy'")
     vars(module).update(injected, BACKEND=backend)
     sys.modules[name] = module  # numba's cache finds compiled functions by module name
-    spec.loader.exec_module(module)
+    if backend != "numba":
+        spec.loader.exec_module(module)
+        return module
+    from numba.core import config
+
+    settings = vars(config)          # numba's settings module; read as each kernel is decorated
+    chosen = settings.get("CACHE_LOCATOR_CLASSES")           # absent in an older numba: its own locators
+    if chosen is not None and not chosen:
+        settings["CACHE_LOCATOR_CLASSES"] = _locators()
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        if chosen is not None:
+            settings["CACHE_LOCATOR_CLASSES"] = chosen
     return module

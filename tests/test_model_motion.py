@@ -201,3 +201,21 @@ def test_summary_has_the_cli_fields():
         assert key in s
     assert s["variant"] == "paper" and s["cycles"] == 3
     assert simulate(Gait(), FishParams(), 0.5).summary.mean_speed_m_s is None
+
+
+def test_the_compiled_kernels_are_cached_by_everything_they_are_made_of():
+    # numba keys its cache on a function's own file: an edit of _layout.py (the slots) or of
+    # backend.py (the injected helpers) alone would run stale machine code
+    pytest.importorskip("numba")
+    import hashlib
+    from pathlib import Path
+
+    from model import backend
+
+    K = backend.kernels("numba")
+    source = Path(backend.__file__).with_name("_kernels.py")
+    own = [f for f in vars(K).values() if hasattr(f, "_cache") and Path(f.py_func.__code__.co_filename) == source]
+    assert len(own) > 20
+    made_of = ("_kernels.py", "_layout.py", "backend.py")
+    stamp = hashlib.sha256(b"".join(source.with_name(n).read_bytes() for n in made_of))
+    assert {f._cache._impl.locator.get_source_stamp() for f in own} == {stamp.digest()}
