@@ -10,12 +10,17 @@ it to 1e-12); numba is about a hundred times faster for one fish.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import importlib.util
+import inspect
 import os
 import sys
+import threading
 import types
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Literal
 
@@ -24,18 +29,24 @@ import numpy as np
 from model._layout import LANES
 
 Backend = Literal["numba", "numpy"]
-_SOURCE = Path(__file__).with_name("_kernels.py")
+_SOURCE = Path(__file__).resolve().with_name("_kernels.py")
 # What the compiled kernels are made of: their source, the slots and constants they read from
-# _layout.py, and the helpers this file injects. numba keys its cache on the first alone, so
-# an edit of the others would run stale machine code; the locators below key it on all three.
-_MADE_OF = (_SOURCE, _SOURCE.with_name("_layout.py"), Path(__file__))
+# _layout.py, and the helpers this file injects. numba keys a function's cache on its own file
+# alone, so an edit of the others would run stale machine code; the locators below key the
+# kernels' cache on all three, and that of a function elsewhere that calls them
+# (:func:`jit_with_kernels`) on its own file and the three.
+_MADE_OF = (_SOURCE, _SOURCE.with_name("_layout.py"), Path(__file__).resolve())
+_CALLERS: set[Path] = {Path(__file__).resolve()}      # and the helpers injected below
+_LOCK = threading.RLock()            # loading the kernels, and numba's setting while it is changed
+_LOADED: dict[str, types.ModuleType] = {}
 
 
-def source_stamp() -> bytes:
-    """The digest the kernels' numba cache is keyed on (see ``_MADE_OF``)."""
+def source_stamp(path: Path = _SOURCE) -> bytes:
+    """The digest the numba cache of the functions in ``path`` is keyed on: the kernels' files
+    (``_MADE_OF``), and ``path`` itself when it is another file."""
     digest = hashlib.sha256()
-    for path in _MADE_OF:
-        digest.update(path.read_bytes())
+    for part in _MADE_OF + (() if path == _SOURCE else (path,)):
+        digest.update(part.read_bytes())
     return digest.digest()
 
 
@@ -81,36 +92,90 @@ def _select_instruction():
 
 
 class _KernelsStamp:
-    """Mixed into numba's cache locators: only for the kernels' file, stamped by all it is made of."""
+    """Mixed into numba's cache locators: for the kernels' file and the files of
+    :func:`jit_with_kernels`, the stamp of :func:`source_stamp`; other files pass on to
+    numba's own locators."""
+
+    _py_file: str
 
     def get_source_stamp(self) -> bytes:
-        return source_stamp()
+        return source_stamp(Path(self._py_file).resolve())
 
     @classmethod
     def from_function(cls, py_func, py_file):
-        if Path(py_file).resolve() != _SOURCE.resolve():
+        path = Path(py_file).resolve()
+        if path != _SOURCE and path not in _CALLERS:
             return None
         return super().from_function(py_func, py_file)  # type: ignore[misc]
 
 
+NUMBA_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator",
+                  "IPythonCacheLocator", "ZipCacheLocator")      # numba's own, in its order
+
+
 def _locators() -> str:
-    """numba's cache locators (``NUMBA_CACHE_LOCATOR_CLASSES``) for the kernels: numba's own
-    (the user's ``NUMBA_CACHE_DIR``, else ``__pycache__``, else the user-wide directory), each
-    with the stamp of :func:`source_stamp` instead of the kernels' file's alone."""
+    """The value of numba's ``NUMBA_CACHE_LOCATOR_CLASSES`` while cached functions of ours are
+    decorated: numba's own three for source files (the user's ``NUMBA_CACHE_DIR``, else
+    ``__pycache__``, else the user-wide directory) with our stamp, then all of numba's own
+    unchanged, for any other function decorated meanwhile."""
     from numba.core import caching
 
     names = []
-    for base in (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator):
-        name = f"Kernels{base.__name__}"
+    for base_name in NUMBA_LOCATORS[:3]:
+        name = f"Kernels{base_name}"
         if name not in globals():
-            globals()[name] = type(name, (_KernelsStamp, base), {"__module__": __name__})
+            globals()[name] = type(name, (_KernelsStamp, getattr(caching, base_name)), {"__module__": __name__})
         names.append(f"{__name__}.{name}")
+    names += [f"numba.core.caching.{n}" for n in NUMBA_LOCATORS if hasattr(caching, n)]
     return ",".join(names)
 
 
-@functools.cache
+@contextlib.contextmanager
+def _stamped() -> Iterator[None]:
+    """While cached functions of ours are decorated: numba's locator setting (read then) names
+    our locators. Without the setting (an older numba), or when the user has set it, numba's
+    own key stays: the function's own file."""
+    from numba.core import config
+
+    with _LOCK:
+        settings = vars(config)
+        chosen = settings.get("CACHE_LOCATOR_CLASSES")
+        if chosen is None or chosen:
+            why = ("this numba has no NUMBA_CACHE_LOCATOR_CLASSES" if chosen is None
+                   else "NUMBA_CACHE_LOCATOR_CLASSES is set")
+            warnings.warn(f"numba's cache of the model's kernels is keyed on each function's own file here ({why}): "
+                          "after an edit of model/_layout.py or model/backend.py, delete model/__pycache__",
+                          stacklevel=3)
+            yield
+            return
+        settings["CACHE_LOCATOR_CLASSES"] = _locators()
+        try:
+            yield
+        finally:
+            settings["CACHE_LOCATOR_CLASSES"] = chosen
+
+
+def jit_with_kernels(fn: Callable) -> Callable:
+    """``numba.njit(cache=True)`` for a function outside ``_kernels.py`` that calls the kernels:
+    its cache is keyed on its own file and everything the kernels are made of."""
+    import numba
+
+    _CALLERS.add(Path(inspect.getfile(fn)).resolve())
+    with _stamped():
+        return numba.njit(cache=True)(fn)
+
+
 def kernels(backend: Backend | None = None) -> types.ModuleType:
+    """The kernels, compiled by numba or as numpy (``None``: :func:`default`); loaded once per
+    process and backend."""
     backend = backend or default()
+    with _LOCK:
+        if backend not in _LOADED:
+            _LOADED[backend] = _load(backend)
+        return _LOADED[backend]
+
+
+def _load(backend: Backend) -> types.ModuleType:
     name = f"model._kernels_{backend}"
     spec = importlib.util.spec_from_file_location(name, _SOURCE)
     assert spec is not None and spec.loader is not None
@@ -154,18 +219,6 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
         raise ValueError(f"unknown backend {backend!r}: use 'numba' or 'numpy'")
     vars(module).update(injected, BACKEND=backend)
     sys.modules[name] = module  # numba's cache finds compiled functions by module name
-    if backend != "numba":
+    with _stamped() if backend == "numba" else contextlib.nullcontext():
         spec.loader.exec_module(module)
-        return module
-    from numba.core import config
-
-    settings = vars(config)          # numba's settings module; read as each kernel is decorated
-    chosen = settings.get("CACHE_LOCATOR_CLASSES")           # absent in an older numba: its own locators
-    if chosen is not None and not chosen:
-        settings["CACHE_LOCATOR_CLASSES"] = _locators()
-    try:
-        spec.loader.exec_module(module)
-    finally:
-        if chosen is not None:
-            settings["CACHE_LOCATOR_CLASSES"] = chosen
     return module

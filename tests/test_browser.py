@@ -282,13 +282,17 @@ def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_
     a.page.wait_for_selector("dialog[open]")
     a.page.fill("dialog[open] input[name=value]", "panel-fit")
     a.page.click("dialog[open] button[type=submit]")
-    a.shows("#fit-report-action", "saved as profile panel-fit")
-    assert a.js("() => document.querySelector('#fit-report-action button') === null")
+    saved = ("() => { const row = document.getElementById('fit-report-action');"
+             " return row.textContent === 'saved as profile panel-fit' && row.querySelector('button') === null; }")
+    a.wait(saved)
+    a.wait("() => [...document.getElementById('profile-pick').options].some(o => o.value === 'panel-fit')")
+    assert a.js(saved)                                 # the list that names it changes nothing
     r = httpx.delete(server.url + "/api/profiles/panel-fit", headers={"X-Fintwin-Client": a.client_id}, timeout=10)
     assert r.status_code == 204, r.text
     # the report no longer claims a profile that is gone, and offers to save it again
-    a.shows("#fit-report-action", "was saved as profile panel-fit, since deleted")
-    a.wait("() => document.querySelector('#fit-report-action button') !== null")
+    a.wait("() => { const row = document.getElementById('fit-report-action');"
+           " return row.textContent.startsWith('was saved as profile panel-fit, since deleted')"
+           " && row.querySelector('button') !== null; }")
 
 
 def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_path_factory):

@@ -12,10 +12,12 @@ import pytest
 import websockets.sync.client
 from helpers import Serve, fintwin, wait_for
 
+from model import Gait
+
 CLEAN = "sim://?truth=model&noise=0&truth.fin.force_scale=0.6&truth.servos.lag_s=0.06&realtime=0&seed=21"
 GAITS = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
          {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5})
-STEADY = {**GAITS[0], "scale_left": 1.0, "scale_right": 1.0}      # every field that differs from the default
+STEADY = Gait.from_degrees(freq_hz=1.0, gamma1_deg=90).to_degrees()     # every field: nothing kept from before
 
 
 def record(api: httpx.Client, seconds_per_gait: float = 16.0, gaits=GAITS, name: str = "three gaits") -> int:
@@ -92,7 +94,7 @@ def test_a_session_without_a_gait_or_samples_cannot_be_fitted(clean):
     idle = api.post("/api/sessions", json={"name": "idle"}).json()["id"]
     wait_for(lambda: api.get(f"/api/sessions/{idle}").json()["duration_s"] >= 1.0, 60, what="an idle second")
     api.post(f"/api/sessions/{idle}/stop")
-    swim(api, GAITS[-1], 0)      # leave the robot swimming as the fixture left it
+    swim(api, GAITS[-1], 0)      # leave the robot swimming (the fixture's last gait)
     out = fintwin("sessions", "--data", str(data), "fit", str(idle), timeout=120)
     assert out.returncode == 1 and "no gait ran in session" in out.stderr
     r = api.post(f"/api/sessions/{idle}/fit", json={})
@@ -109,7 +111,7 @@ def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     # truth swim alike (the force scale scales thrust and drag together), and the paper model
     # forgets a different start only over a minute of swimming (eq 5's added mass is large).
     # Not a half-sent gait: it would keep the fields of whatever ran before, and a turning gait
-    # of the paper model can end in either of two motions (a spin in place or a circle).
+    # of the paper model can end in either of two motions (spinning in place, or swimming on).
     settled_at = swim(api, STEADY, 120)
     with websockets.sync.client.connect(s.ws_url, max_size=None) as ws:
         json.loads(ws.recv())

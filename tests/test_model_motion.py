@@ -58,13 +58,13 @@ def test_paper_variant_coasts_on_the_fins_friction_only():
 def test_a_turning_gait_of_the_paper_model_ends_in_one_of_two_motions_by_its_start():
     # docs/model.md: without body drag the paper's fish keeps a memory of how it began
     gait = Gait(freq_hz=1.0, gamma1_rad=60 * DEG, scale_left=0.5)
-    spin = simulate(gait, FishParams(), 60.0)
-    swim = simulate(gait, FishParams(), 60.0, initial=State(u_m_s=0.22, r_rad_s=0.47))
-    last = slice(-500, None)                                   # the last 5 s
+    spin = simulate(gait, FishParams(), 60.0, sample_dt_s=0.01)
+    swim = simulate(gait, FishParams(), 60.0, sample_dt_s=0.01, initial=State(u_m_s=0.22, r_rad_s=0.47))
+    last = slice(-500, None)                                   # the last 5 s: five beats
     assert abs(np.mean(spin["u_m_s"][last])) < 0.02 and np.mean(spin["r_rad_s"][last]) == pytest.approx(0.43, abs=0.02)
     assert np.mean(swim["u_m_s"][last]) == pytest.approx(0.11, abs=0.02) and abs(np.mean(swim["r_rad_s"][last])) < 0.02
     # with body drag the same two starts end in the same motion
-    ends = [simulate(gait, FishParams.variant("extended"), 60.0, initial=s)["u_m_s"][last].mean()
+    ends = [simulate(gait, FishParams.variant("extended"), 60.0, sample_dt_s=0.01, initial=s)["u_m_s"][last].mean()
             for s in (State(), State(u_m_s=0.22, r_rad_s=0.47))]
     assert ends[0] == pytest.approx(ends[1], abs=1e-3)
 
@@ -205,17 +205,27 @@ def test_summary_has_the_cli_fields():
 
 def test_the_compiled_kernels_are_cached_by_everything_they_are_made_of():
     # numba keys its cache on a function's own file: an edit of _layout.py (the slots) or of
-    # backend.py (the injected helpers) alone would run stale machine code
-    pytest.importorskip("numba")
+    # backend.py (the injected helpers) alone would run stale machine code, in the kernels and
+    # in the simulated robot's truth, which calls them
+    numba = pytest.importorskip("numba")
     import hashlib
     from pathlib import Path
 
+    import app.link.sim.truth as truth
     from model import backend
 
+    if "CACHE_LOCATOR_CLASSES" not in vars(numba.core.config):
+        pytest.skip("this numba has no NUMBA_CACHE_LOCATOR_CLASSES")
+    before = numba.core.config.CACHE_LOCATOR_CLASSES
     K = backend.kernels("numba")
+    assert numba.core.config.CACHE_LOCATOR_CLASSES == before            # put back
     source = Path(backend.__file__).with_name("_kernels.py")
     own = [f for f in vars(K).values() if hasattr(f, "_cache") and Path(f.py_func.__code__.co_filename) == source]
     assert len(own) > 20
-    made_of = ("_kernels.py", "_layout.py", "backend.py")
-    stamp = hashlib.sha256(b"".join(source.with_name(n).read_bytes() for n in made_of))
-    assert {f._cache._impl.locator.get_source_stamp() for f in own} == {stamp.digest()}
+
+    def digest(*files):
+        return hashlib.sha256(b"".join(Path(f).read_bytes() for f in files)).digest()
+
+    made_of = [source.with_name(n) for n in ("_kernels.py", "_layout.py", "backend.py")]
+    assert {f._cache._impl.locator.get_source_stamp() for f in own} == {digest(*made_of)}
+    assert truth._drive._cache._impl.locator.get_source_stamp() == digest(*made_of, truth.__file__)

@@ -32,7 +32,8 @@ export class Calibrate {
     this.sessionId = null;
     this.job = null;              // the job shown (running or done)
     this.shownReport = null;
-    this.report_ = null;          // the report shown, whose profile line follows the profiles list
+    this.shown = null;            // the report shown, whose profile line follows the profiles list
+    this.listedSince = false;     // whether a list of profiles came after it was shown (or saved)
     $("fit-form").addEventListener("submit", e => { e.preventDefault(); this.start(); });
     $("fit-cancel").addEventListener("click", () => this.cancel());
     $("fit-session").addEventListener("change", e => { this.sessionId = +e.target.value || null; this.latest(); });
@@ -102,7 +103,7 @@ export class Calibrate {
     if (!this.sessionId) return;
     const res = await api("GET", `/api/sessions/${this.sessionId}/fit`);
     if (res.ok) this.onFit(res.data.job);
-    else { this.job = null; this.progress(null); this.report_ = null; fill($("fit-report")); this.clearPlots(); }
+    else { this.job = null; this.progress(null); this.shown = null; fill($("fit-report")); this.clearPlots(); }
   }
 
   params() {
@@ -186,7 +187,8 @@ export class Calibrate {
         el("td", { text: sig(rmse("before", "fit", ch)) }), el("td", { text: sig(rmse("after", "fit", ch)) }), el("td", { text: cut("fit") }),
         el("td", { text: sig(rmse("before", "holdout", ch)) }), el("td", { text: sig(rmse("after", "holdout", ch)) }), el("td", { text: cut("holdout") }));
     });
-    this.report_ = r;
+    this.shown = r;
+    this.listedSince = false;
     fill($("fit-report"),
       el("table", { class: "table" }, el("caption", { text: `fitted (from ${r.from}, holdout ${pct(r.holdout)})` }),
         el("thead", {}, el("tr", {}, el("th", { text: "parameter" }), el("th", { text: "value" }), el("th", { text: "95%" }), el("th", { text: "interval" }))),
@@ -198,15 +200,26 @@ export class Calibrate {
       (r.warnings || []).length ? el("ul", { class: "warnings" }, ...r.warnings.map(w => el("li", { text: w }))) : null,
       el("div", { class: "row", id: "fit-report-action" }));
     this.reportAction();
+    this.relist(r);
     this.plots(r);
+  }
+
+  /** Fetch the profiles afresh; from then on a profile the report names and the list lacks is
+   * one deleted (a fit saved under a name is listed before its report arrives). */
+  async relist(r) {
+    const asked = this.relists = (this.relists || 0) + 1;
+    await loadProfiles();
+    if (this.shown !== r || asked !== this.relists) return;       // another report, or a newer fetch
+    this.listedSince = true;
+    this.reportAction();
   }
 
   /** Under the report: the profile it was saved as, or (never saved, or that profile since
    * deleted) the button that saves it. */
   reportAction() {
-    const r = this.report_, row = document.getElementById("fit-report-action");
+    const r = this.shown, row = document.getElementById("fit-report-action");
     if (!r || !row) return;
-    const gone = !!r.profile && state.profilesLoaded && !state.profiles.some(p => p.name === r.profile);
+    const gone = !!r.profile && this.listedSince && !state.profiles.some(p => p.name === r.profile);
     const saveBtn = r.profile && !gone ? null
       : el("button", { type: "button", class: "primary", text: "save as profile", dataset: { needs: "control" } });
     if (saveBtn) saveBtn.addEventListener("click", () => this.saveProfile(r));
@@ -225,8 +238,9 @@ export class Calibrate {
     if (!res.ok) { this.message(`not saved: ${errorText(res)}`, "bad"); return; }
     notify(`profile ${name} saved`);
     r.profile = name;
+    this.listedSince = false;
     this.reportAction();
-    loadProfiles();
+    this.relist(r);
   }
 
   clearPlots() {

@@ -31,7 +31,7 @@ from scipy.spatial.transform import Rotation
 
 from model import Body, Fin, FishParams, Gait, Options
 from model import _layout as L
-from model.backend import kernels
+from model.backend import jit_with_kernels, kernels
 from model.pack import one, pack_direct, pack_elements, pack_gait, pack_hold, pack_params
 from model.simulate import new_accumulator
 from model.stepper import Hold, Motion, Prediction, Stepper
@@ -122,9 +122,7 @@ _RATE_L2, _ACC_L2, _RATE_L3 = L.RATE_L2, L.ACC_L2, L.RATE_L3
 _RATE_R2, _ACC_R2, _RATE_R3 = L.RATE_R2, L.ACC_R2, L.RATE_R3
 _COS1_L, _SIN1_L, _COS1_R, _SIN1_R = L.COS1_L, L.SIN1_L, L.COS1_R, L.SIN1_R
 if K.BACKEND == "numba":
-    import numba
-
-    _drive = numba.njit(cache=True)(_drive)
+    _drive = jit_with_kernels(_drive)          # cached by this file and everything the kernels are made of
 
 
 class ServoFish:
