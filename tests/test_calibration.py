@@ -170,11 +170,14 @@ def test_a_fit_can_be_cancelled(clean):
 
 def test_profiles_from_the_command_line(clean, tmp_path):
     _, _, sid, data = clean
-    fit_cli(data, sid, "--from", "paper", "--params", "fin.force_scale", "--save", "cli-profile")
+    # both parameters the truth differs in: the force scale fitted alone, with the paper's lag,
+    # absorbs the lag's error and lands anywhere in 0.55-0.59 (by how long each gait ran)
+    fit = fit_cli(data, sid, "--from", "paper", "--params", "fin.force_scale,servos.lag_s", "--save", "cli-profile")
     listed = fintwin("profiles", "--data", str(data), "list", "--json", check=True)
     assert "cli-profile" in [p["name"] for p in json.loads(listed.stdout)]
     shown = json.loads(fintwin("profiles", "--data", str(data), "show", "cli-profile", check=True).stdout)
-    assert shown["fit"]["fitted"]["fin.force_scale"]["value"] == pytest.approx(0.6, rel=0.05)
+    assert shown["fit"]["fitted"] == fit["fitted"]
+    assert shown["params"]["fin"]["force_scale"] == pytest.approx(0.6, rel=0.05)
     path = tmp_path / "p.json"
     fintwin("profiles", "--data", str(data), "export", "cli-profile", str(path), check=True)
     fintwin("profiles", "--data", str(data), "delete", "cli-profile", check=True)
