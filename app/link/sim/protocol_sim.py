@@ -20,6 +20,7 @@ from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
 from app.link.sim.options import SimOptionError, SimOptions
 from app.link.sim.robot import SimRobot
+from app.link.sim.truth import TruthFish
 
 FAST_STEP_S = 0.05
 
@@ -29,6 +30,7 @@ class _Host:
 
     def __init__(self, opts: SimOptions) -> None:
         self.opts = opts
+        warm_up(opts)
         self.robot = SimRobot(opts)
         self.lock = threading.Lock()
         self.t0 = time.monotonic()
@@ -37,6 +39,14 @@ class _Host:
 
     def now(self) -> float:
         return time.monotonic() - self.t0 if self.opts.realtime else self.robot.t
+
+
+def warm_up(opts: SimOptions) -> None:
+    """Sense once with a throwaway truth of the same kind, so that its compiled code is built
+    (a fresh install: about 25 s) or loaded from numba's cache before the robot says HELLO. A
+    robot that compiled on its first lines would leave the host's first command unanswered
+    while the link said up; this way the link says connecting until the robot can answer."""
+    TruthFish(opts.truth_params, opts.seed, False, opts.servo, opts.misaligned).sense(0.02)
 
 
 _hosts: dict[str, _Host] = {}
