@@ -169,6 +169,9 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
     """The kernels, compiled by numba or as numpy (``None``: :func:`default`); loaded once per
     process and backend."""
     backend = backend or default()
+    loaded = _LOADED.get(backend)            # every Stepper and simulate asks: no lock once loaded
+    if loaded is not None:
+        return loaded
     with _LOCK:
         if backend not in _LOADED:
             _LOADED[backend] = _load(backend)

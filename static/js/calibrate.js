@@ -34,6 +34,7 @@ export class Calibrate {
     this.shownReport = null;
     this.shown = null;            // the report shown, whose profile line follows the profiles list
     this.listedSince = false;     // whether a list of profiles came after it was shown (or saved)
+    this.relists = 0;             // fetches of that list asked for (only the newest counts)
     $("fit-form").addEventListener("submit", e => { e.preventDefault(); this.start(); });
     $("fit-cancel").addEventListener("click", () => this.cancel());
     $("fit-session").addEventListener("change", e => { this.sessionId = +e.target.value || null; this.latest(); });
@@ -207,7 +208,7 @@ export class Calibrate {
   /** Fetch the profiles afresh; from then on a profile the report names and the list lacks is
    * one deleted (a fit saved under a name is listed before its report arrives). */
   async relist(r) {
-    const asked = this.relists = (this.relists || 0) + 1;
+    const asked = ++this.relists;
     await loadProfiles();
     if (this.shown !== r || asked !== this.relists) return;       // another report, or a newer fetch
     this.listedSince = true;
