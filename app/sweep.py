@@ -161,16 +161,24 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
-def write_part(folder: Path, index: int, spec: Spec, rows: dict[str, list[Any]]) -> None:
-    """Write a chunk atomically (a temporary file, renamed)."""
-    cols = spec.columns()
+def part_text(spec: dict[str, Any], index: int, threads: int | None = None) -> str:
+    """One chunk as the CSV text of its part, header first: computed and formatted where it
+    runs (a Dask worker formats its own rows, so the client, which shares the machine with
+    the workers of a LocalCluster, only writes them down)."""
+    rows = compute_chunk(spec, index, threads)
+    cols = Spec.from_dict(spec).columns()
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
     for i in range(len(rows[cols[0]])):
         w.writerow([_fmt(rows[c][i]) for c in cols])
+    return buf.getvalue()
+
+
+def write_part(folder: Path, index: int, text: str) -> None:
+    """Write a chunk's part atomically (a temporary file, renamed)."""
     tmp = _part(folder, index).with_suffix(".tmp")
-    tmp.write_text(buf.getvalue())
+    tmp.write_text(text)
     os.replace(tmp, _part(folder, index))
 
 
@@ -238,13 +246,13 @@ def finish(out: Path, spec: Spec, folder: Path) -> int:
 # ------------------------------------------------------------------------------------------
 # Engines
 # ------------------------------------------------------------------------------------------
-def run_local(spec: Spec, todo: list[int]) -> Iterator[tuple[int, dict[str, list[Any]]]]:
+def run_local(spec: Spec, todo: list[int]) -> Iterator[tuple[int, str]]:
     d = spec.to_dict()
     for i in todo:
-        yield i, compute_chunk(d, i)
+        yield i, part_text(d, i)
 
 
-def run_dask(spec: Spec, todo: list[int], scheduler: str | None, workers: int | None) -> Iterator[tuple[int, dict]]:
+def run_dask(spec: Spec, todo: list[int], scheduler: str | None, workers: int | None) -> Iterator[tuple[int, str]]:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -261,7 +269,7 @@ def run_dask(spec: Spec, todo: list[int], scheduler: str | None, workers: int | 
         client = Client(cluster)
     try:
         d = spec.to_dict()
-        futures = {client.submit(compute_chunk, d, i, 1, pure=False): i for i in todo}
+        futures = {client.submit(part_text, d, i, 1, pure=False): i for i in todo}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
     finally:
@@ -303,8 +311,8 @@ def sweep(spec: Spec, out: Path, *, resume: bool = False, engine: str = "local",
     if progress is not None:
         progress(done, spec.size, 0.0)
     stream = run_local(spec, todo) if engine == "local" else run_dask(spec, todo, scheduler, workers)
-    for i, chunk in stream:
-        write_part(folder, i, spec, chunk)
+    for i, text in stream:
+        write_part(folder, i, text)
         n = (chunks[i][1] - chunks[i][0]) * inner
         done += n
         computed += n

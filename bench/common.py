@@ -26,8 +26,12 @@ def machine() -> dict[str, object]:
             "date": datetime.date.today().isoformat()}
 
 
-def times(fn: Callable[[], object], runs: int = 5) -> list[float]:
-    """Wall time of each of ``runs`` calls, in seconds."""
+def times(fn: Callable[[], object], runs: int = 5, warmup: int = 0) -> list[float]:
+    """Wall time of each of ``runs`` calls, in seconds, after ``warmup`` calls not timed (a
+    process's first call that writes hundreds of MB pays for the machine's first touch of
+    that memory: here up to 1 s for 376 MB, against 0.07 s every later time)."""
+    for _ in range(warmup):
+        fn()
     out = []
     for _ in range(runs):
         t = time.perf_counter()

@@ -56,7 +56,7 @@ def variant_figures(p: FishParams, runs: int) -> dict[str, object]:
         "stepper_us_per_10ms": spread([stepper_us(p, "numba", 3000) for _ in range(runs)], 2),
         "stepper_numpy_us_per_10ms": spread([stepper_us(p, "numpy", 50)], 0),
         "batch_fish_s_per_wall_s": rate(10_000, times(lambda: simulate_batch(batch_gaits, p, 10.0, sample_dt_s=0.01),
-                                                      runs)),
+                                                      runs, warmup=1)),
         "batch_numpy_fish_s_per_wall_s": rate(100, times(lambda: simulate_batch(
             batch_gaits[:100], p, 1.0, sample_dt_s=0.01, backend="numpy"), 1), 1),
         "error_vs_converged": {

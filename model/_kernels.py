@@ -700,10 +700,13 @@ def lane_poses(P, G, E, n, Z):
 
 
 @kernel
-def lane_rates(P, G, E, n, Z):
+def lane_rates(P, G, E, n, Z, primed):
     """Rows Z_RATE.. (N_RATE) = the rates of the body state in rows Z_TMP.. (u v r x y psi) at
-    phase Z_EVAL in segment Z_SEG, then the force X and the fins' power, every lane."""
-    lane_poses(P, G, E, n, Z)
+    phase Z_EVAL in segment Z_SEG, then the force X and the fins' power, every lane. ``primed``:
+    the poses and loads in Z are already those of that phase and state (:func:`write_samples`
+    made them), so they are not made again."""
+    if not primed:
+        lane_poses(P, G, E, n, Z)
     for lane in lanes(n):
         u = Z[at(Z_TMP, lane)]
         v = Z[at(Z_TMP + 1, lane)]
@@ -724,39 +727,41 @@ def lane_rates(P, G, E, n, Z):
 
 
 @kernel_inline
-def stage(P, G, E, n, Z, k_row, frac, into):
+def stage(P, G, E, n, Z, k_row, frac, into, primed):
     """One Runge-Kutta stage: the state Z_TMP = state + frac h k (rows ``k_row``) at phase
-    Z_EVAL = phase + frac h f, and its rates copied to rows ``into``."""
+    Z_EVAL = phase + frac h f, and its rates copied to rows ``into`` (``primed``: see
+    :func:`lane_rates`)."""
     for lane in lanes(n):
         Z[at(Z_EVAL, lane)] = Z[at(Z_PHASE, lane)] + frac * Z[at(Z_H, lane)] * G[at(FREQ, lane)]
     for i in range(6):                # the lanes innermost, as everywhere: a loop the compiler runs in SIMD
         for lane in lanes(n):
             Z[at(Z_TMP + i, lane)] = Z[at(Z_STATE + i, lane)] + frac * Z[at(Z_H, lane)] * Z[at(k_row + i, lane)]
-    lane_rates(P, G, E, n, Z)
+    lane_rates(P, G, E, n, Z, primed)
     for i in range(N_RATE):
         for lane in lanes(n):
             Z[at(into + i, lane)] = Z[at(Z_RATE + i, lane)]
 
 
 @kernel
-def rk_step(P, G, E, method, n, Z):
+def rk_step(P, G, E, method, n, Z, primed):
     """One step of length Z_H (per lane) that stays inside segment Z_SEG, from rows Z_STATE to
     rows Z_NEW; the rates of each stage stay in Z_K1.. (the force X and du/dt at the step's
-    start are Z_K1's). method 0: explicit Euler; 1: explicit midpoint (RK2); 2: classic RK4."""
-    stage(P, G, E, n, Z, Z_K1, 0.0, Z_K1)
+    start are Z_K1's). method 0: explicit Euler; 1: explicit midpoint (RK2); 2: classic RK4.
+    ``primed``: the poses and loads of the step's start are in Z already."""
+    stage(P, G, E, n, Z, Z_K1, 0.0, Z_K1, primed)
     if method == 0:
         for i in range(6):
             for lane in lanes(n):
                 Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] * Z[at(Z_K1 + i, lane)]
         return
-    stage(P, G, E, n, Z, Z_K1, 0.5, Z_K2)
+    stage(P, G, E, n, Z, Z_K1, 0.5, Z_K2, False)
     if method == 1:
         for i in range(6):
             for lane in lanes(n):
                 Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] * Z[at(Z_K2 + i, lane)]
         return
-    stage(P, G, E, n, Z, Z_K2, 0.5, Z_K3)
-    stage(P, G, E, n, Z, Z_K3, 1.0, Z_K4)
+    stage(P, G, E, n, Z, Z_K2, 0.5, Z_K3, False)
+    stage(P, G, E, n, Z, Z_K3, 1.0, Z_K4, False)
     for i in range(6):
         for lane in lanes(n):
             Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] / 6.0 * (
@@ -828,16 +833,17 @@ def quadrature(method, p1, p2, p3, p4):
 
 
 @kernel
-def substep(P, G, E, method, n, Z, acc):
+def substep(P, G, E, method, n, Z, acc, primed):
     """Advance every lane by up to its Z_LEFT, stopping at its next phase boundary if that comes
-    first (a lane with nothing left steps by 0), booking each sub-step in ``acc``."""
+    first (a lane with nothing left steps by 0), booking each sub-step in ``acc`` (``primed``:
+    see :func:`rk_step`)."""
     for lane in lanes(n):
         pl = plan(G, lane, Z[at(Z_PHASE, lane)], Z[at(Z_LEFT, lane)])
         Z[at(Z_SEG, lane)] = pl[0]
         Z[at(Z_END, lane)] = pl[1]
         Z[at(Z_H, lane)] = pl[2]
         Z[at(Z_REACH, lane)] = select(pl[3], 1.0, 0.0)
-    rk_step(P, G, E, method, n, Z)
+    rk_step(P, G, E, method, n, Z, primed)
     for lane in lanes(n):
         h = Z[at(Z_H, lane)]
         power = quadrature(method, Z[at(Z_K1 + 7, lane)], Z[at(Z_K2 + 7, lane)], Z[at(Z_K3 + 7, lane)],
@@ -853,22 +859,38 @@ def substep(P, G, E, method, n, Z, acc):
 
 
 @kernel
-def advance(P, G, E, method, n, Z, acc, duration, n_steps):
+def finish_step(P, G, E, method, n, Z, acc, primed):
+    """Advance every lane by its Z_LEFT, in sub-steps split at the phase boundaries of its own
+    gait (``primed``: see :func:`rk_step`)."""
+    guard = 0
+    pending = True
+    while pending and guard < 64:
+        substep(P, G, E, method, n, Z, acc, primed and guard == 0)
+        guard += 1
+        flag = False
+        for lane in lanes(n):
+            flag = flag | (Z[at(Z_LEFT, lane)] > 0.0)
+        pending = any_pending(flag)
+
+
+@kernel
+def advance(P, G, E, method, n, Z, acc, duration, n_steps, primed):
     """Advance every lane by ``duration`` in ``n_steps`` equal steps, each split at the phase
-    boundaries of its own gait."""
+    boundaries of its own gait (``primed``: the first step's start was just sampled, and its
+    poses and loads are in Z)."""
     h = duration / n_steps
-    for _ in range(n_steps):
+    for i in range(n_steps):
         for lane in lanes(n):
             Z[at(Z_LEFT, lane)] = h + 0.0 * Z[at(Z_PHASE, lane)]
-        guard = 0
-        pending = True
-        while pending and guard < 64:
-            substep(P, G, E, method, n, Z, acc)
-            guard += 1
-            flag = False
-            for lane in lanes(n):
-                flag = flag | (Z[at(Z_LEFT, lane)] > 0.0)
-            pending = any_pending(flag)
+        finish_step(P, G, E, method, n, Z, acc, primed and i == 0)
+
+
+@kernel
+def advance_own(P, G, E, method, n, Z, acc):
+    """Advance every lane by one step of its own length (row Z_STEADY + 9)."""
+    for lane in lanes(n):
+        Z[at(Z_LEFT, lane)] = Z[at(Z_STEADY + 9, lane)]
+    finish_step(P, G, E, method, n, Z, acc, False)
 
 
 # ------------------------------------------------------------------------------------------
@@ -895,7 +917,8 @@ def store_state(n, Z, state, phase0, base):
 @kernel
 def write_samples(P, G, E, n, Z, t, out, base, k):
     """Sample ``k`` of every lane into ``out[b, k]``: the poses and element loads in lanes (as
-    a stage does), then each lane's channels (:func:`sample_row`)."""
+    a stage does), then each lane's channels (:func:`sample_row`). They are the poses and
+    loads the next step's first stage needs, so :func:`run_block` starts it ``primed``."""
     for lane in lanes(n):
         phase = Z[at(Z_PHASE, lane)]
         Z[at(Z_EVAL, lane)] = phase
@@ -937,7 +960,7 @@ def run_block(P, G, E, method, n, Z, acc, state, phase0, base, t0, dt, n_steps, 
         if n == 1:
             advance_single(P, G, E, method, Z, acc, dt * every, every)
         else:
-            advance(P, G, E, method, n, Z, acc, dt * every, every)
+            advance(P, G, E, method, n, Z, acc, dt * every, every, True)   # the sample's poses start it
         write_samples(P, G, E, n, Z, t0 + k * every * dt, out, base, k)
     store_state(n, Z, state, phase0, base)
 
@@ -1053,8 +1076,8 @@ def steady_check(n, Z, acc, out, who, tol, min_cycles):
     cycle's end. Returns whether any lane is still running.
 
     Rows Z_STEADY..: cycles seen, done, cycles since the last jump, the state at the last
-    cycle end (or where the jump landed) and at the one before (u v r, u v r), (unused), the
-    steps run and the steps allowed."""
+    cycle end (or where the jump landed) and at the one before (u v r, u v r), the lane's step
+    (s), the steps run and the steps allowed."""
     flag = False
     for lane in lanes(n):
         final = Z[at(Z_STEADY + 10, lane)] >= Z[at(Z_STEADY + 11, lane)]
@@ -1136,25 +1159,27 @@ def steady_check(n, Z, acc, out, who, tol, min_cycles):
 
 @kernel
 def run_steady_block(P, G, E, method, n, Z, acc, state, phase0, limit, dt, tol, min_cycles, out):
-    """Swim the ``n`` members of a block in steps of ``dt`` until each has reached its periodic
-    steady state (:func:`steady_check`) or run its ``limit`` of steps; ``out[b]`` gets each
-    member's metrics (the form for numpy: every member in one block)."""
+    """Swim the ``n`` members of a block, member b in steps of ``dt[b]``, until each has reached
+    its periodic steady state (:func:`steady_check`) or run its ``limit`` of steps; ``out[b]``
+    gets each member's metrics (the form for numpy: every member in one block)."""
     load_state(n, Z, state, phase0, 0)
     who = np.arange(state.shape[0])
     for lane in lanes(n):
+        Z[at(Z_STEADY + 9, lane)] = dt[who[lane]]
         Z[at(Z_STEADY + 11, lane)] = limit[who[lane]]
         for i in range(3):
             Z[at(Z_STEADY + 3 + i, lane)] = Z[at(Z_STATE + i, lane)]
     running = True
     while running:
-        advance(P, G, E, method, n, Z, acc, dt, 1)
+        advance_own(P, G, E, method, n, Z, acc)
         if tick(n, Z, acc):
             running = steady_check(n, Z, acc, out, who, tol, min_cycles)
 
 
 @kernel
-def load_lane(Pb, Gb, Eb, accb, Z, who, lane, m, P, G, E, acc, state, phase0, limit):
-    """Put member ``m`` (rows of P, G, E, acc, state, phase0) into ``lane`` of a block."""
+def load_lane(Pb, Gb, Eb, accb, Z, who, lane, m, P, G, E, acc, state, phase0, limit, dt):
+    """Put member ``m`` (rows of P, G, E, acc, state, phase0, its limit and step) into ``lane``
+    of a block."""
     for s in range(P.shape[1]):
         Pb[at(s, lane)] = P[m, s]
     for s in range(G.shape[1]):
@@ -1170,6 +1195,7 @@ def load_lane(Pb, Gb, Eb, accb, Z, who, lane, m, P, G, E, acc, state, phase0, li
     Z[at(Z_PHASE, lane)] = phase0[m]
     for i in range(3):
         Z[at(Z_STEADY + 3 + i, lane)] = state[m, i]
+    Z[at(Z_STEADY + 9, lane)] = dt[m]
     Z[at(Z_STEADY + 11, lane)] = limit[m]
     who[lane] = m
 
@@ -1189,20 +1215,20 @@ def steady_queue(c, P, G, E, method, chunks, state, phase0, limit, dt, tol, min_
     step = np.int64(chunks)
     n = 0
     while n < LANES and nxt < size:
-        load_lane(Pb, Gb, Eb, accb, Z, who, n, nxt, P, G, E, acc, state, phase0, limit)
+        load_lane(Pb, Gb, Eb, accb, Z, who, n, nxt, P, G, E, acc, state, phase0, limit, dt)
         busy[n] = True
         nxt += step
         n += 1
     live = n
     while live > 0:
-        advance(Pb, Gb, Eb, method, n, Z, accb, dt, 1)
+        advance_own(Pb, Gb, Eb, method, n, Z, accb)
         if not tick(n, Z, accb):
             continue
         steady_check(n, Z, accb, out, who, tol, min_cycles)
         for lane in range(n):
             if busy[lane] and Z[at(Z_STEADY + 1, lane)] > 0.5:
                 if nxt < size:
-                    load_lane(Pb, Gb, Eb, accb, Z, who, lane, nxt, P, G, E, acc, state, phase0, limit)
+                    load_lane(Pb, Gb, Eb, accb, Z, who, lane, nxt, P, G, E, acc, state, phase0, limit, dt)
                     nxt += step
                 else:
                     busy[lane] = False
@@ -1211,7 +1237,8 @@ def steady_queue(c, P, G, E, method, chunks, state, phase0, limit, dt, tol, min_
 
 @kernel_parallel
 def run_steady(P, G, E, method, chunks, state, phase0, limit, dt, tol, min_cycles, out, acc):
-    """Every member (rows of P, G, E, acc) to its steady state: ``chunks`` queues in parallel
+    """Every member (rows of P, G, E, acc) to its steady state, member b in steps of ``dt[b]``
+    and at most ``limit[b]`` of them: ``chunks`` queues in parallel
     (members c, c + chunks, ...), each a block of LANES lanes; a lane that finishes takes the
     queue's next member at once, so no lane waits for the slowest of its block."""
     for c in prange(chunks):

@@ -134,6 +134,16 @@ def feasibility(gait: Gait, params: FishParams) -> str | None:
     return None
 
 
+def cycle_steps(gaits: Sequence[Gait], dt_s: float) -> np.ndarray:
+    """Each gait's step: the longest that is at most ``dt_s`` and fits its cycle a whole number
+    of times. Every cycle is then swum in the same steps, so the cycle map the steady state is
+    judged on is the same map from cycle to cycle; with one step for all, the steps fall
+    differently in each cycle and the cycle means jitter by the step's error (at 2.5 ms, 3 of 128
+    gaits of docs/gait-lab.md's test grid never looked steady within 60 cycles)."""
+    period = np.array([1.0 / g.freq_hz for g in gaits])
+    return period / np.ceil(period / dt_s - 1e-9)
+
+
 def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | None = None,
              steady: Steady | None = None, *, backend: Backend | None = None,
              initial: np.ndarray | None = None) -> Table:
@@ -167,9 +177,9 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
         state[:, :3] = np.asarray(initial, dtype=np.float64).reshape(size, 3)
     out = np.full((size, 11), np.nan)
     acc = new_accumulator(size)
-    dt = numerics.dt_s
-    limit = np.array([math.ceil((steady.max_cycles / g.freq_hz + p.servos.lag_s) / dt) + 1
-                      for g, p in zip(gait_list, param_list, strict=True)], dtype=np.float64)
+    dt = cycle_steps(gait_list, numerics.dt_s)
+    limit = np.array([math.ceil((steady.max_cycles / g.freq_hz + p.servos.lag_s) / h) + 1
+                      for g, p, h in zip(gait_list, param_list, dt, strict=True)], dtype=np.float64)
     method = L.METHODS[numerics.method]
     K = kernels(backend)
     if K.BACKEND == "numba":

@@ -408,7 +408,7 @@ class Numerics:
     """Integration and quadrature settings. The defaults match a converged run within 1% on
     mean speed and peak thrust (docs/benchmarks.md shows the check)."""
 
-    dt_s: float = 1.0e-3
+    dt_s: float = 2.5e-3
     n_elements: int = 8
     quadrature: Literal["gauss", "midpoint"] = "gauss"
     method: Literal["rk2", "rk4", "euler"] = "rk2"

@@ -97,6 +97,18 @@ class Batch:
         return self.data[:, :, L.OUT[name]]
 
 
+def _sampling(dt_s: float, sample_dt_s: float | None) -> tuple[int, float]:
+    """Steps per sample and the step: ``dt_s`` when every step is sampled, else the longest
+    step that is at most ``dt_s`` and divides ``sample_dt_s``, so that the samples fall exactly
+    ``sample_dt_s`` apart (a 1 ms sample interval is sampled every 1 ms, not every 2.5 ms)."""
+    if sample_dt_s is None:
+        return 1, dt_s
+    if not (math.isfinite(sample_dt_s) and sample_dt_s > 0):
+        raise ParameterError("sample_dt_s", sample_dt_s, "must be a positive number of seconds")
+    every = max(1, int(math.ceil(sample_dt_s / dt_s - 1e-9)))
+    return every, sample_dt_s / every
+
+
 def simulate(
     gait: Gait,
     params: FishParams | None = None,
@@ -150,9 +162,8 @@ def simulate_batch(
     for g, p in zip(gait_list, param_list, strict=True):
         check_gait(g, p.servos)
     duration = _check_duration(duration_s)
-    dt = numerics.dt_s
+    every, dt = _sampling(numerics.dt_s, sample_dt_s)
     n_steps = max(1, int(round(duration / dt)))
-    every = 1 if sample_dt_s is None else max(1, int(round(sample_dt_s / dt)))
     n_steps = int(math.ceil(n_steps / every)) * every
     phases = start_phases(gait_list, param_list, initial_phase)
     states = np.array([s.as_array() for s in (initial or [State()] * size)], dtype=np.float64)

@@ -15,7 +15,7 @@ import pytest
 
 from app.testing import ROOT, Serve, fintwin, wait_for
 from model import FishParams, Gait, simulate
-from model.lab import Axis, Steady, evaluate, evaluate_points, points
+from model.lab import Axis, Steady, cycle_steps, evaluate, evaluate_points, points
 from model.params import DEG
 
 SMALL = ["--vary", "freq_hz=0.5:2:4", "--vary", "gamma1_deg=30:90:4"]
@@ -233,6 +233,19 @@ def test_a_turning_fish_that_settles_slowly_is_not_called_steady_too_early():
     ref = simulate(g, p, 240.0, sample_dt_s=0.1).summary.mean_speed_m_s
     short = evaluate([g], p)                                  # 60 cycles: not enough, and says so
     assert not short.steady[0]
-    assert short.columns["speed_m_s"][0] == pytest.approx(ref, rel=0.05)
+    # what it has is the speed still on its way up (1-9% short here, by when the run could
+    # jump to the limit: that takes one rate of decay left, which the threshold judges)
+    assert 0.85 * ref < short.columns["speed_m_s"][0] < ref
     long = evaluate([g], p, Steady(max_cycles=200))
     assert long.steady[0] and long.columns["speed_m_s"][0] == pytest.approx(ref, rel=0.01)
+
+
+def test_every_cycle_is_swum_in_the_same_steps_so_a_coarse_step_still_settles():
+    # with one 2.5 ms step for all, a 1.57 Hz cycle (254.6 steps) was cut differently each time
+    # and its mean speed jittered by 6e-4 from cycle to cycle: never steady within 60 cycles
+    g = Gait.from_degrees(freq_hz=0.5 + 1.5 * 5 / 7, gamma1_deg=90)
+    steps = cycle_steps([g, Gait(freq_hz=1.0)], 2.5e-3)
+    assert steps[1] == 2.5e-3 and steps[0] <= 2.5e-3
+    assert (1 / g.freq_hz) / steps[0] == pytest.approx(round((1 / g.freq_hz) / steps[0]), abs=1e-9)
+    table = evaluate([g], FishParams.variant("extended"))
+    assert table.steady[0] and table.columns["cycles"][0] < 30

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from model import DEG, FishParams, Gait, Numerics, Options, State, simulate, simulate_batch
+from model import DEG, FishParams, Gait, Numerics, Options, ParameterError, State, simulate, simulate_batch
 from model.stepper import Hold, Stepper
 
 
@@ -131,6 +131,27 @@ def test_stepper_in_10_ms_steps_equals_simulate():
     s.schedule(g, 0.0)
     rows = [s.predict().row] + [s.advance(k * 0.01).row for k in range(1, 201)]
     np.testing.assert_allclose(np.array(rows), traj.data, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize(("dt_s", "sample_dt_s"), [(2.5e-3, 1e-3), (1e-3, 2.5e-3), (2.5e-3, 0.01), (4e-3, 0.01)])
+def test_samples_fall_exactly_their_interval_apart_whatever_the_step(dt_s, sample_dt_s):
+    # the step shrinks to divide the interval (a 1 ms series is not sampled every 2.5 ms) and
+    # the run is the one the live stepper makes in those intervals
+    p = with_numerics(FishParams.variant("extended"), dt_s=dt_s)
+    g = Gait(scale_right=0.7)
+    traj = simulate(g, p, 0.5, sample_dt_s=sample_dt_s)
+    n = round(0.5 / sample_dt_s)
+    np.testing.assert_allclose(traj["t_s"], np.arange(n + 1) * sample_dt_s, rtol=0, atol=1e-12)
+    s = Stepper(p)
+    s.schedule(g, 0.0)
+    rows = [s.predict().row] + [s.advance(k * sample_dt_s).row for k in range(1, n + 1)]
+    np.testing.assert_allclose(np.array(rows), traj.data, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.01, math.nan, math.inf])
+def test_a_sample_interval_that_is_no_time_is_refused(bad):
+    with pytest.raises(ParameterError, match="sample_dt_s"):
+        simulate(Gait(), FishParams(), 1.0, sample_dt_s=bad)
 
 
 def test_stepper_changes_gait_at_the_scheduled_time_and_phase_zero():

@@ -16,7 +16,7 @@ from app.cli.common import (
     gait_from_args,
     params_from_args,
 )
-from model import ParameterError, simulate
+from model import Numerics, ParameterError, simulate
 from model.params import DEG
 
 HELP = "simulate a gait with the model (docs/model.md) and print a summary, JSON or a CSV time series"
@@ -27,7 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_model_options(p)
     add_gait_options(p)
     p.add_argument("--duration-s", type=float, default=10.0, metavar="S", help="simulated time (default 10)")
-    p.add_argument("--dt-s", type=float, default=None, metavar="S", help="integration step (default 0.001)")
+    p.add_argument("--dt-s", type=float, default=None, metavar="S",
+                   help=f"integration step (default {Numerics().dt_s:g})")
     p.add_argument("--csv", type=Path, default=None, metavar="PATH", help="write the time series here")
     p.add_argument("--json", action="store_true", help="print one JSON object with the summary")
     p.set_defaults(run=run)
