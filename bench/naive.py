@@ -84,9 +84,9 @@ def simulate_naive(gait: Gait, p: FishParams, duration_s: float) -> dict[str, fl
             h = min(t_end, h_left)
             k1 = rates(phase, seg, y[0], y[1], y[2], y[5])
             peak = max(peak, k1[6])
-            mid = [y[i] + 0.5 * h * k1[i] for i in range(6)]
-            k2 = rates(phase + 0.5 * h * f, seg, mid[0], mid[1], mid[2], mid[5])
-            y = [y[i] + h * k2[i] for i in range(6)]
+            end = [y[i] + h * k1[i] for i in range(6)]                  # Heun's method (RK2)
+            k2 = rates(phase + h * f, seg, end[0], end[1], end[2], end[5])
+            y = [y[i] + 0.5 * h * (k1[i] + k2[i]) for i in range(6)]
             phase = ends[seg] if reach else phase + h * f
             phase = phase - 1.0 if phase >= 1.0 else phase
             h_left -= h

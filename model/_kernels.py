@@ -110,6 +110,7 @@ from model._layout import (
     Z_K2,
     Z_K3,
     Z_K4,
+    Z_KIN,
     Z_LEFT,
     Z_LOADS_L,
     Z_LOADS_R,
@@ -137,6 +138,9 @@ lanes = globals().get("lanes", lambda n: (Ellipsis,))
 member = globals().get("member", lambda base, lane: slice(None))
 n_rows = globals().get("n_rows", lambda X: X.shape[0])
 BACKEND = globals().get("BACKEND", "numpy")
+
+# What a Runge-Kutta stage finds in the block's scratch already (model._kernels.lane_rates)
+KNOWN_NOTHING, KNOWN_KINEMATICS, KNOWN_ALL = 0, 1, 2
 
 PI = math.pi
 CN_LOW_SLOPE = 2.5      # eq 18: Cn = 2.5 sin(alpha) for alpha <= pi/4
@@ -293,13 +297,29 @@ def fin_frame(P, lane, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r):
     cz = s1 * c3 * c2 + c1 * s3
     px = P[at(XP, lane)] + 0.0 * u
     py = sigma * P[at(DP, lane)] + 0.0 * u
+    ax, ay, az, bx, by, bz = element_velocity(esx, esy, esz, px, py, th2d, c1, s1, u, v, r)
+    return esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz
+
+
+@kernel_inline
+def element_velocity(esx, esy, esz, px, py, th2d, c1, s1, u, v, r):
+    """The element velocity w(s_bar) = a + s_bar b of :func:`fin_frame`: the one part of a
+    fin's pose that depends on the body's state, not only on the time."""
     ax = u - r * py
     ay = v + r * px
     az = 0.0 * u
     bx = -r * esy - th2d * c1 * esy
     by = r * esx + th2d * (c1 * esx - s1 * esz)
     bz = th2d * s1 * esy
-    return esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz
+    return ax, ay, az, bx, by, bz
+
+
+@kernel_inline
+def projections(ax, ay, az, bx, by, bz, esx, esy, esz, nx, ny, nz, cx, cy, cz):
+    """(a.n, b.n, a.e_s, b.e_s, a.c, b.c): see :func:`fin_pose`."""
+    return (ax * nx + ay * ny + az * nz, bx * nx + by * ny + bz * nz,
+            ax * esx + ay * esy + az * esz, bx * esx + by * esy + bz * esz,
+            ax * cx + ay * cy + az * cz, bx * cx + by * cy + bz * cz)
 
 
 @kernel_inline
@@ -316,11 +336,9 @@ def fin_pose(P, G, lane, phase, seg, sigma, u, v, r):
     s3, c3 = sincos(th3)
     esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz = fin_frame(
         P, lane, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r)
+    w = projections(ax, ay, az, bx, by, bz, esx, esy, esz, nx, ny, nz, cx, cy, cz)
     return (th1, th2, th2d, th2dd, th3, th3d, blades, c1, s1, c3, s3,
-            esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py,
-            ax * nx + ay * ny + az * nz, bx * nx + by * ny + bz * nz,
-            ax * esx + ay * esy + az * esz, bx * esx + by * esy + bz * esz,
-            ax * cx + ay * cy + az * cz, bx * cx + by * cy + bz * cz)
+            esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, w[0], w[1], w[2], w[3], w[4], w[5])
 
 
 @kernel_inline
@@ -554,12 +572,16 @@ def rk_step_one(P, G, E, method, lane, seg, phase, h, u, v, r, x, y, psi):
     if method == 0:
         return (u + h * k1[0], v + h * k1[1], r + h * k1[2], x + h * k1[3], y + h * k1[4], psi + h * k1[5],
                 k1[6], k1[0], k1[7])
+    if method == 1:           # Heun: the second stage at the step's end
+        k2 = rates(P, G, E, lane, phase + h * f, seg, u + h * k1[0], v + h * k1[1], r + h * k1[2],
+                   psi + h * k1[5])
+        hh = 0.5 * h
+        return (u + hh * (k1[0] + k2[0]), v + hh * (k1[1] + k2[1]), r + hh * (k1[2] + k2[2]),
+                x + hh * (k1[3] + k2[3]), y + hh * (k1[4] + k2[4]), psi + hh * (k1[5] + k2[5]),
+                k1[6], k1[0], 0.5 * (k1[7] + k2[7]))
     hh = 0.5 * h
     k2 = rates(P, G, E, lane, phase + hh * f, seg, u + hh * k1[0], v + hh * k1[1], r + hh * k1[2],
                psi + hh * k1[5])
-    if method == 1:
-        return (u + h * k2[0], v + h * k2[1], r + h * k2[2], x + h * k2[3], y + h * k2[4], psi + h * k2[5],
-                k1[6], k1[0], k2[7])
     k3 = rates(P, G, E, lane, phase + hh * f, seg, u + hh * k2[0], v + hh * k2[1], r + hh * k2[2],
                psi + hh * k2[5])
     k4 = rates(P, G, E, lane, phase + h * f, seg, u + h * k3[0], v + h * k3[1], r + h * k3[2], psi + h * k3[5])
@@ -684,29 +706,55 @@ def lane_loads(P, E, n, Z):
             Z[at(Z_LOADS_R + 4, lane)] += e[4]
 
 
+@kernel_inline
+def put_velocity(Z, row, lane, u, v, r):
+    """Rows 22.. of the pose in rows ``row``.. (the element velocity's projections) from its
+    rows 0..21 (the fin's kinematics and frame, which depend on the time only) and the body
+    state (u, v, r)."""
+    a = element_velocity(Z[at(row + 11, lane)], Z[at(row + 12, lane)], Z[at(row + 13, lane)],
+                         Z[at(row + 20, lane)], Z[at(row + 21, lane)], Z[at(row + 2, lane)],
+                         Z[at(row + 7, lane)], Z[at(row + 8, lane)], u, v, r)
+    w = projections(a[0], a[1], a[2], a[3], a[4], a[5], Z[at(row + 11, lane)], Z[at(row + 12, lane)],
+                    Z[at(row + 13, lane)], Z[at(row + 14, lane)], Z[at(row + 15, lane)], Z[at(row + 16, lane)],
+                    Z[at(row + 17, lane)], Z[at(row + 18, lane)], Z[at(row + 19, lane)])
+    Z[at(row + 22, lane)] = w[0]
+    Z[at(row + 23, lane)] = w[1]
+    Z[at(row + 24, lane)] = w[2]
+    Z[at(row + 25, lane)] = w[3]
+    Z[at(row + 26, lane)] = w[4]
+    Z[at(row + 27, lane)] = w[5]
+
+
 @kernel
-def lane_poses(P, G, E, n, Z):
+def lane_poses(P, G, E, n, Z, kinematics):
     """Both fins' poses (rows Z_POSE_L.., Z_POSE_R..) and summed element loads (Z_LOADS_L..,
-    Z_LOADS_R..) at phase Z_EVAL in segment Z_SEG, body state rows Z_TMP.., every lane."""
+    Z_LOADS_R..) at phase Z_EVAL in segment Z_SEG, body state rows Z_TMP.., every lane.
+    ``kinematics`` False: the poses' rows 0..21 (which depend on the time only) hold that
+    phase's already, and only the state's part is made again."""
     for lane in lanes(n):
-        ph = Z[at(Z_EVAL, lane)]
-        seg = Z[at(Z_SEG, lane)]
         u = Z[at(Z_TMP, lane)]
         v = Z[at(Z_TMP + 1, lane)]
         r = Z[at(Z_TMP + 2, lane)]
-        put_pose(Z, Z_POSE_L, lane, fin_pose(P, G, lane, ph, seg, 1.0, u, v, r))
-        put_pose(Z, Z_POSE_R, lane, fin_pose(P, G, lane, ph, seg, -1.0, u, v, r))
+        if kinematics:
+            ph = Z[at(Z_EVAL, lane)]
+            seg = Z[at(Z_SEG, lane)]
+            put_pose(Z, Z_POSE_L, lane, fin_pose(P, G, lane, ph, seg, 1.0, u, v, r))
+            put_pose(Z, Z_POSE_R, lane, fin_pose(P, G, lane, ph, seg, -1.0, u, v, r))
+        else:
+            put_velocity(Z, Z_POSE_L, lane, u, v, r)
+            put_velocity(Z, Z_POSE_R, lane, u, v, r)
     lane_loads(P, E, n, Z)
 
 
 @kernel
-def lane_rates(P, G, E, n, Z, primed):
+def lane_rates(P, G, E, n, Z, known):
     """Rows Z_RATE.. (N_RATE) = the rates of the body state in rows Z_TMP.. (u v r x y psi) at
-    phase Z_EVAL in segment Z_SEG, then the force X and the fins' power, every lane. ``primed``:
-    the poses and loads in Z are already those of that phase and state (:func:`write_samples`
-    made them), so they are not made again."""
-    if not primed:
-        lane_poses(P, G, E, n, Z)
+    phase Z_EVAL in segment Z_SEG, then the force X and the fins' power, every lane. What Z
+    holds already (``known``): KNOWN_NOTHING; KNOWN_KINEMATICS, the poses' time-only rows of
+    that phase (the last stage of the step before ended there); KNOWN_ALL, the poses and loads
+    of that phase and state (:func:`write_samples` made them), which are not made again."""
+    if known != KNOWN_ALL:
+        lane_poses(P, G, E, n, Z, known == KNOWN_NOTHING)
     for lane in lanes(n):
         u = Z[at(Z_TMP, lane)]
         v = Z[at(Z_TMP + 1, lane)]
@@ -727,16 +775,16 @@ def lane_rates(P, G, E, n, Z, primed):
 
 
 @kernel_inline
-def stage(P, G, E, n, Z, k_row, frac, into, primed):
+def stage(P, G, E, n, Z, k_row, frac, into, known):
     """One Runge-Kutta stage: the state Z_TMP = state + frac h k (rows ``k_row``) at phase
-    Z_EVAL = phase + frac h f, and its rates copied to rows ``into`` (``primed``: see
+    Z_EVAL = phase + frac h f, and its rates copied to rows ``into`` (``known``: see
     :func:`lane_rates`)."""
     for lane in lanes(n):
         Z[at(Z_EVAL, lane)] = Z[at(Z_PHASE, lane)] + frac * Z[at(Z_H, lane)] * G[at(FREQ, lane)]
     for i in range(6):                # the lanes innermost, as everywhere: a loop the compiler runs in SIMD
         for lane in lanes(n):
             Z[at(Z_TMP + i, lane)] = Z[at(Z_STATE + i, lane)] + frac * Z[at(Z_H, lane)] * Z[at(k_row + i, lane)]
-    lane_rates(P, G, E, n, Z, primed)
+    lane_rates(P, G, E, n, Z, known)
     for i in range(N_RATE):
         for lane in lanes(n):
             Z[at(into + i, lane)] = Z[at(Z_RATE + i, lane)]
@@ -746,22 +794,38 @@ def stage(P, G, E, n, Z, k_row, frac, into, primed):
 def rk_step(P, G, E, method, n, Z, primed):
     """One step of length Z_H (per lane) that stays inside segment Z_SEG, from rows Z_STATE to
     rows Z_NEW; the rates of each stage stay in Z_K1.. (the force X and du/dt at the step's
-    start are Z_K1's). method 0: explicit Euler; 1: explicit midpoint (RK2); 2: classic RK4.
-    ``primed``: the poses and loads of the step's start are in Z already."""
-    stage(P, G, E, n, Z, Z_K1, 0.0, Z_K1, primed)
+    start are Z_K1's). method 0: explicit Euler; 1: Heun's (RK2, the explicit trapezoid); 2:
+    classic RK4. ``primed``: the poses and loads of the step's start are in Z already.
+
+    Heun's and RK4's last stage is at the step's end, where the next step starts: unless a
+    lane's step ended on its segment's end (the next runs by another law), the fins' kinematics
+    made for that stage (every pose row but the velocity's) are the next first stage's, and
+    row Z_KIN says so; when it says so for every lane, the first stage makes only the rest."""
+    known = KNOWN_ALL if primed else KNOWN_NOTHING
+    if not primed:
+        stale = False
+        for lane in lanes(n):
+            stale = stale | (Z[at(Z_KIN, lane)] < 0.5)
+        if not any_pending(stale):
+            known = KNOWN_KINEMATICS
+    stage(P, G, E, n, Z, Z_K1, 0.0, Z_K1, known)
+    for lane in lanes(n):
+        Z[at(Z_KIN, lane)] = select((method > 0) & (Z[at(Z_REACH, lane)] < 0.5), 1.0, 0.0)
     if method == 0:
         for i in range(6):
             for lane in lanes(n):
                 Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] * Z[at(Z_K1 + i, lane)]
         return
-    stage(P, G, E, n, Z, Z_K1, 0.5, Z_K2, False)
-    if method == 1:
+    if method == 1:           # Heun: the second stage at the step's end
+        stage(P, G, E, n, Z, Z_K1, 1.0, Z_K2, KNOWN_NOTHING)
         for i in range(6):
             for lane in lanes(n):
-                Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] * Z[at(Z_K2 + i, lane)]
+                Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + 0.5 * Z[at(Z_H, lane)] * (
+                    Z[at(Z_K1 + i, lane)] + Z[at(Z_K2 + i, lane)])
         return
-    stage(P, G, E, n, Z, Z_K2, 0.5, Z_K3, False)
-    stage(P, G, E, n, Z, Z_K3, 1.0, Z_K4, False)
+    stage(P, G, E, n, Z, Z_K1, 0.5, Z_K2, KNOWN_NOTHING)
+    stage(P, G, E, n, Z, Z_K2, 0.5, Z_K3, KNOWN_NOTHING)
+    stage(P, G, E, n, Z, Z_K3, 1.0, Z_K4, KNOWN_NOTHING)
     for i in range(6):
         for lane in lanes(n):
             Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] / 6.0 * (
@@ -829,7 +893,7 @@ def accumulate(G, lane, acc, phase, seg, end, h, reach, u0, v0, r0, u1, v1, r1, 
 @kernel_inline
 def quadrature(method, p1, p2, p3, p4):
     """The fins' mean power over a step, with the weights of the step's own method."""
-    return select(method == 0, p1, select(method == 1, p2, (p1 + 2.0 * p2 + 2.0 * p3 + p4) / 6.0))
+    return select(method == 0, p1, select(method == 1, 0.5 * (p1 + p2), (p1 + 2.0 * p2 + 2.0 * p3 + p4) / 6.0))
 
 
 @kernel
@@ -925,7 +989,7 @@ def write_samples(P, G, E, n, Z, t, out, base, k):
         Z[at(Z_SEG, lane)] = segment_of(G, lane, phase)
         for i in range(6):
             Z[at(Z_TMP + i, lane)] = Z[at(Z_STATE + i, lane)]
-    lane_poses(P, G, E, n, Z)
+    lane_poses(P, G, E, n, Z, True)
     for lane in lanes(n):
         lf = fin_finish(P, lane, 1.0, get_pose(Z, Z_POSE_L, lane), get_loads(Z, Z_LOADS_L, lane))
         rf = fin_finish(P, lane, -1.0, get_pose(Z, Z_POSE_R, lane), get_loads(Z, Z_LOADS_R, lane))

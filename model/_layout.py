@@ -152,4 +152,5 @@ Z_LOADS_L = Z_POSE_R + N_POSE
 Z_LOADS_R = Z_LOADS_L + N_LOADS
 Z_STEADY = Z_LOADS_R + N_LOADS     # N_STEADY rows: see model._kernels.steady_check
 N_STEADY = 12
-N_Z = Z_STEADY + N_STEADY
+Z_KIN = Z_STEADY + N_STEADY        # 1.0: the poses' time-only rows hold the phase the lane is at
+N_Z = Z_KIN + 1

@@ -69,16 +69,23 @@ def test_a_turning_gait_of_the_paper_model_ends_in_one_of_two_motions_by_its_sta
     assert ends[0] == pytest.approx(ends[1], abs=1e-3)
 
 
-@pytest.mark.parametrize("variant", ["paper", "extended"])
-def test_time_step_converges_at_second_order(variant):
-    base = FishParams.variant(variant)
-    ref = simulate(Gait(), with_numerics(base, dt_s=1e-4, method="rk4"), 3.0)
+def extended_smooth_cn() -> FishParams:
+    p = FishParams.variant("extended")
+    return dataclasses.replace(p, options=dataclasses.replace(p.options, smooth_cn=True))
+
+
+@pytest.mark.parametrize("params", [FishParams.variant("paper"), extended_smooth_cn()], ids=["paper", "extended"])
+def test_time_step_converges_at_second_order(params):
+    # (the paper's normal-force law jumps at 45 degrees of attack, eq 18: a jump in the state,
+    # which fixed steps cross at first order whatever the method, RK4 too; `extended` with
+    # that law converges at about 1.5, so the check takes the smooth law there)
+    ref = simulate(Gait(), with_numerics(params, dt_s=1e-4, method="rk4"), 3.0)
     errs = []
     for dt in (4e-3, 2e-3, 1e-3):
-        t = simulate(Gait(), with_numerics(base, dt_s=dt), 3.0)
+        t = simulate(Gait(), with_numerics(params, dt_s=dt), 3.0)
         errs.append(abs(t["u_m_s"][-1] - ref["u_m_s"][-1]))
     assert errs[2] < errs[1] < errs[0]
-    assert errs[0] / errs[2] > 8  # roughly 16 for second order; phase boundaries are exact
+    assert errs[0] / errs[2] > 12  # 16 for second order; phase boundaries are exact
 
 
 @pytest.mark.parametrize("variant", ["paper", "extended"])
