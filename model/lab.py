@@ -193,8 +193,8 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
 
     speed, _, yaw, power = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
     lengths = np.array([p.body.length_m for p in param_list])
-    weight = {p: body_constants(p).mass_kg * p.fluid.gravity_m_s2 for p in set(param_list)}
-    weights = np.array([weight[p] for p in param_list])
+    weight = {id(p): body_constants(p).mass_kg * p.fluid.gravity_m_s2 for p in param_list}   # (see pack_members)
+    weights = np.array([weight[id(p)] for p in param_list])
     with np.errstate(divide="ignore", invalid="ignore"):
         radius = np.where(np.abs(yaw) > 1e-9, speed / np.abs(yaw), np.inf)
         cot = np.where(speed > 1e-9, power / (weights * speed), np.inf)

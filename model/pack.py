@@ -134,14 +134,15 @@ def pack_hold(joint_angles_rad: Sequence[float]) -> np.ndarray:
 
 def pack_members(gaits: Sequence[Gait], params: Sequence[FishParams]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The rows P (parameters), G (gaits) and E (blade elements) of a batch's members, each
-    distinct model packed once (a map of 4,096 gaits of one profile packs it once)."""
-    packed: dict[FishParams, tuple[np.ndarray, np.ndarray]] = {}
+    model object packed once (a map of 4,096 gaits of one profile packs it once; by identity,
+    since a FishParams hashes by walking every field, 35 µs a time)."""
+    packed: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for p in params:
-        if p not in packed:
-            packed[p] = (pack_params(p), pack_elements(p))
-    P = np.array([packed[p][0] for p in params])
+        if id(p) not in packed:
+            packed[id(p)] = (pack_params(p), pack_elements(p))
+    P = np.array([packed[id(p)][0] for p in params])
     G = np.array([pack_gait(g) for g in gaits])
-    E = np.array([packed[p][1] for p in params])
+    E = np.array([packed[id(p)][1] for p in params])
     return P, G, E
 
 
