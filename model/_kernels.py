@@ -800,7 +800,8 @@ def rk_step(P, G, E, method, n, Z, primed):
     Heun's and RK4's last stage is at the step's end, where the next step starts: unless a
     lane's step ended on its segment's end (the next runs by another law), the fins' kinematics
     made for that stage (every pose row but the velocity's) are the next first stage's, and
-    row Z_KIN says so; when it says so for every lane, the first stage makes only the rest."""
+    row Z_KIN says so (:func:`substep` judges it on the phase and segment the lane is at);
+    when it says so for every lane of the block, the first stage makes only the rest."""
     known = KNOWN_ALL if primed else KNOWN_NOTHING
     if not primed:
         stale = False
@@ -809,8 +810,6 @@ def rk_step(P, G, E, method, n, Z, primed):
         if not any_pending(stale):
             known = KNOWN_KINEMATICS
     stage(P, G, E, n, Z, Z_K1, 0.0, Z_K1, known)
-    for lane in lanes(n):
-        Z[at(Z_KIN, lane)] = select((method > 0) & (Z[at(Z_REACH, lane)] < 0.5), 1.0, 0.0)
     if method == 0:
         for i in range(6):
             for lane in lanes(n):
@@ -917,6 +916,11 @@ def substep(P, G, E, method, n, Z, acc, primed):
             Z[at(Z_STATE, lane)], Z[at(Z_STATE + 1, lane)], Z[at(Z_STATE + 2, lane)], Z[at(Z_NEW, lane)],
             Z[at(Z_NEW + 1, lane)], Z[at(Z_NEW + 2, lane)], Z[at(Z_K1 + 6, lane)], Z[at(Z_K1, lane)], power)
         Z[at(Z_LEFT, lane)] = Z[at(Z_LEFT, lane)] - h
+        # the last stage's kinematics are the next first stage's if it ran at the phase the
+        # lane is at now, in the segment it is in (not so after a boundary, nor after Euler)
+        new_phase = Z[at(Z_PHASE, lane)]
+        same = (Z[at(Z_EVAL, lane)] == new_phase) & (segment_of(G, lane, new_phase) == Z[at(Z_SEG, lane)])
+        Z[at(Z_KIN, lane)] = select((method > 0) & same, 1.0, 0.0)
     for i in range(6):
         for lane in lanes(n):
             Z[at(Z_STATE + i, lane)] = Z[at(Z_NEW + i, lane)]

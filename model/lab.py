@@ -138,8 +138,9 @@ def cycle_steps(gaits: Sequence[Gait], dt_s: float) -> np.ndarray:
     """Each gait's step: the longest that is at most ``dt_s`` and fits its cycle a whole number
     of times. Every cycle is then swum in the same steps, so the cycle map the steady state is
     judged on is the same map from cycle to cycle; with one step for all, the steps fall
-    differently in each cycle and the cycle means jitter by the step's error (at 2.5 ms, 3 of 128
-    gaits of docs/gait-lab.md's test grid never looked steady within 60 cycles)."""
+    differently in each cycle and the cycle means jitter by the step's error (at 2.5 ms, 3 of
+    128 gaits of 0.5-2 Hz never looked steady within 60 cycles: tests/test_gait_lab.py,
+    ``test_every_cycle_is_swum_in_the_same_steps_so_a_coarse_step_still_settles``)."""
     period = np.array([1.0 / g.freq_hz for g in gaits])
     return period / np.ceil(period / dt_s - 1e-9)
 
@@ -193,7 +194,10 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
 
     speed, _, yaw, power = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
     lengths = np.array([p.body.length_m for p in param_list])
-    weight = {id(p): body_constants(p).mass_kg * p.fluid.gravity_m_s2 for p in param_list}   # (see pack_members)
+    weight: dict[int, float] = {}           # by identity, as pack_members
+    for p in param_list:
+        if id(p) not in weight:
+            weight[id(p)] = body_constants(p).mass_kg * p.fluid.gravity_m_s2
     weights = np.array([weight[id(p)] for p in param_list])
     with np.errstate(divide="ignore", invalid="ignore"):
         radius = np.where(np.abs(yaw) > 1e-9, speed / np.abs(yaw), np.inf)

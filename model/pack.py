@@ -135,7 +135,8 @@ def pack_hold(joint_angles_rad: Sequence[float]) -> np.ndarray:
 def pack_members(gaits: Sequence[Gait], params: Sequence[FishParams]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The rows P (parameters), G (gaits) and E (blade elements) of a batch's members, each
     model object packed once (a map of 4,096 gaits of one profile packs it once; by identity,
-    since a FishParams hashes by walking every field, 35 µs a time)."""
+    since a FishParams hashes by walking every field: equal objects made apart, as along a
+    parameter axis, are packed each)."""
     packed: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for p in params:
         if id(p) not in packed:

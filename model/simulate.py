@@ -1,10 +1,12 @@
 """Trajectories: one fish (:func:`simulate`) or many at once (:func:`simulate_batch`).
 
 Both integrate eqs 2-4 and 8-9 with the fins' blade-element forces, in fixed steps of
-``Numerics.dt_s`` that are split exactly at the stroke's phase boundaries (so that a step
+``Numerics.dt_s`` (or, when sampled every ``sample_dt_s``, the longest step up to it that
+divides the interval) that are split exactly at the stroke's phase boundaries (so that a step
 never straddles the jump of the fin's angular velocity between a stroke and an idle). The
-batch runs every member in the same kernel as a single run, over a leading batch axis, so
-member ``i`` of a batch equals ``simulate`` of its gait and parameters.
+batch runs its members in blocks of SIMD lanes, a single run in registers, with the same
+arithmetic, so member ``i`` of a batch equals ``simulate`` of its gait and parameters to the
+last bit.
 """
 
 from __future__ import annotations
@@ -97,14 +99,17 @@ class Batch:
         return self.data[:, :, L.OUT[name]]
 
 
+MIN_SAMPLE_DT_S = 1e-6      # as Numerics.dt_s: a sampled run steps no shorter than the shortest step
+
+
 def _sampling(dt_s: float, sample_dt_s: float | None) -> tuple[int, float]:
     """Steps per sample and the step: ``dt_s`` when every step is sampled, else the longest
     step that is at most ``dt_s`` and divides ``sample_dt_s``, so that the samples fall exactly
     ``sample_dt_s`` apart (a 1 ms sample interval is sampled every 1 ms, not every 2.5 ms)."""
     if sample_dt_s is None:
         return 1, dt_s
-    if not (math.isfinite(sample_dt_s) and sample_dt_s > 0):
-        raise ParameterError("sample_dt_s", sample_dt_s, "must be a positive number of seconds")
+    if not (math.isfinite(sample_dt_s) and sample_dt_s >= MIN_SAMPLE_DT_S):
+        raise ParameterError("sample_dt_s", sample_dt_s, f"must be a number of seconds >= {MIN_SAMPLE_DT_S:g}")
     every = max(1, int(math.ceil(sample_dt_s / dt_s - 1e-9)))
     return every, sample_dt_s / every
 

@@ -43,12 +43,13 @@ def test_steady_state_metrics_match_a_long_simulation():
 
 
 def test_numba_and_numpy_agree_and_infeasible_gaits_are_marked():
-    gaits = [Gait(), Gait(freq_hz=4.0, gamma1_rad=90 * DEG)]
+    # (1.3 Hz: a step of its own, 2.497 ms, beside the others' 2.5 ms)
+    gaits = [Gait(), Gait(freq_hz=4.0, gamma1_rad=90 * DEG), Gait(freq_hz=1.3, scale_right=0.7)]
     a = evaluate(gaits, None, Steady(max_cycles=12))
     b = evaluate(gaits, None, Steady(max_cycles=12), backend="numpy")
     for name in ("speed_m_s", "power_W", "yaw_rate_rad_s"):
         np.testing.assert_allclose(a.columns[name], b.columns[name], rtol=1e-9)
-    assert list(a.feasible) == [True, False] and "servo L2" in a.why[1]
+    assert list(a.feasible) == [True, False, True] and "servo L2" in a.why[1]
     assert a.columns["servo_speed_used"][1] > 1
 
 
@@ -235,7 +236,7 @@ def test_a_turning_fish_that_settles_slowly_is_not_called_steady_too_early():
     assert not short.steady[0]
     # what it has is the speed still on its way up (1-9% short here, by when the run could
     # jump to the limit: that takes one rate of decay left, which the threshold judges)
-    assert 0.85 * ref < short.columns["speed_m_s"][0] < ref
+    assert 0.9 * ref < short.columns["speed_m_s"][0] < ref
     long = evaluate([g], p, Steady(max_cycles=200))
     assert long.steady[0] and long.columns["speed_m_s"][0] == pytest.approx(ref, rel=0.01)
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from model import DEG, FishParams, Gait, Numerics, Options, ParameterError, State, simulate, simulate_batch
+from model.pack import block_size
 from model.stepper import Hold, Stepper
 
 
@@ -74,18 +75,22 @@ def extended_smooth_cn() -> FishParams:
     return dataclasses.replace(p, options=dataclasses.replace(p.options, smooth_cn=True))
 
 
-@pytest.mark.parametrize("params", [FishParams.variant("paper"), extended_smooth_cn()], ids=["paper", "extended"])
-def test_time_step_converges_at_second_order(params):
-    # (the paper's normal-force law jumps at 45 degrees of attack, eq 18: a jump in the state,
-    # which fixed steps cross at first order whatever the method, RK4 too; `extended` with
-    # that law converges at about 1.5, so the check takes the smooth law there)
+@pytest.mark.parametrize(("params", "ratio"), [(FishParams.variant("paper"), 12), (extended_smooth_cn(), 12),
+                                               (FishParams.variant("extended"), 2)],
+                         ids=["paper", "extended-smooth-cn", "extended"])
+def test_time_step_converges_at_second_order(params, ratio):
+    # 4 ms -> 1 ms: 16 for second order (phase boundaries are exact). But the paper's normal-
+    # force law jumps at 45 degrees of attack (eq 18), a jump in the state, which fixed steps
+    # cross at first order whatever the method (RK4 too): `extended`, which keeps that law and
+    # whose fins cross it under load, converges at about 1.4 here (2.7 over 4x), and at second
+    # order with the smooth law; `paper`'s fins on this gait converge at second order all the same
     ref = simulate(Gait(), with_numerics(params, dt_s=1e-4, method="rk4"), 3.0)
     errs = []
     for dt in (4e-3, 2e-3, 1e-3):
         t = simulate(Gait(), with_numerics(params, dt_s=dt), 3.0)
         errs.append(abs(t["u_m_s"][-1] - ref["u_m_s"][-1]))
     assert errs[2] < errs[1] < errs[0]
-    assert errs[0] / errs[2] > 12  # 16 for second order; phase boundaries are exact
+    assert errs[0] / errs[2] > ratio
 
 
 @pytest.mark.parametrize("variant", ["paper", "extended"])
@@ -113,12 +118,18 @@ def gait_set():
             Gait(tr_pwr=0.5, tr_rec=0.5), Gait(stroke_plane_rad=math.pi / 2, beta_pwr_rad=45 * DEG)]
 
 
-def test_batch_equals_singles():
-    gaits = gait_set()
-    params = [FishParams.variant("paper" if i % 2 else "extended") for i in range(len(gaits))]
-    batch = simulate_batch(gaits, params, 3.0, sample_dt_s=0.01)
+@pytest.mark.parametrize("sample_dt_s", [0.01, None])
+@pytest.mark.parametrize("method", ["rk2", "rk4", "euler"])
+def test_batch_equals_singles(method, sample_dt_s):
+    # the batch runs in blocks of lanes and reuses the kinematics of a step's last stage and a
+    # sample's poses; a single run does neither: to the last bit the same, servo lag or not
+    gaits = gait_set() * 3
+    params = [with_numerics(FishParams.variant("paper" if i % 2 else "extended"), method=method)
+              .with_overrides({"servos": {"lag_s": 0.05 * (i % 3 == 0)}}) for i in range(len(gaits))]
+    assert block_size(len(gaits)) > 1                 # (the lanes are in play, however many threads)
+    batch = simulate_batch(gaits, params, 3.0, sample_dt_s=sample_dt_s)
     for i, (g, p) in enumerate(zip(gaits, params, strict=True)):
-        single = simulate(g, p, 3.0, sample_dt_s=0.01)
+        single = simulate(g, p, 3.0, sample_dt_s=sample_dt_s)
         np.testing.assert_array_equal(batch.data[i], single.data)
         assert batch.summaries[i] == single.summary
 
