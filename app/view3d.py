@@ -5,7 +5,7 @@ at every gap (a link drop, a reconnect, a seek); its fins are plates oriented fr
 angles through [Ry Rz Ry] (the prediction's, which follow the robot's reported phase; the
 last reported ``$FIN`` angles when there is no prediction); arrows show each fin's predicted
 force; an orange wire hull shows the measured attitude from the IMU (AttitudeFilter); a
-grid marks the tank floor.
+grid marks the tank floor (10 m, moved with the fish in whole 1 m sections: it never ends).
 
 Every viewer sees the live fish in the shared scene. A dashboard that replays a session
 embeds the 3D view with its own viewer id (``?websocket=ws://HOST:PORT/view/ID``): that
@@ -41,7 +41,16 @@ TRAIL_POINTS = 600
 FORCE_SCALE_M_PER_N = 0.4
 TRAIL_EVERY = 10          # frames between trail updates (the trail is the heaviest node to send)
 GAP_S = 0.5               # a jump of robot time this large breaks the trail
+FLOOR_M = 10.0            # the floor grid's side
+FLOOR_SECTION_M = 1.0     # its thick lines; it moves with the fish in whole sections
+FLOOR_Z_M = -0.3
 VIEW_PATH = re.compile(r"^/view/([A-Za-z0-9_.:-]{1,64})$")
+
+
+def floor_centre(x_m: float, y_m: float) -> tuple[float, float]:
+    """Where the floor grid goes under a fish at (x, y): the nearest whole section, so its lines
+    stay where they were on the tank floor while it follows the fish."""
+    return (round(x_m / FLOOR_SECTION_M) * FLOOR_SECTION_M, round(y_m / FLOOR_SECTION_M) * FLOOR_SECTION_M)
 
 
 def ellipsoid_mesh(length_m: float, diameter_m: float, n_lat: int = 16, n_lon: int = 24):
@@ -74,7 +83,8 @@ class Track:
         self.latest: stream.Sample | None = None
         self.fins_deg: list[float] = [0.0] * 6
         self.last_t: float | None = None
-        self.changed = True
+        self.changed = True          # the trail: points not yet sent
+        self.fresh = False           # anything not yet drawn
 
     def break_trail(self) -> None:
         if self.trail[-1]:
@@ -85,8 +95,10 @@ class Track:
     def clear(self) -> None:
         self.trail = [[]]
         self.changed = True
+        self.fresh = True
 
     def take(self, v: Any) -> None:
+        self.fresh = True
         if isinstance(v, stream.Fins):
             if self.latest is None or self.latest.pred is None:
                 self.fins_deg = [*v.left_deg, *v.right_deg]
@@ -165,10 +177,18 @@ class FishNodes:
                                               colors=(220, 30, 30), thickness=0.004)
         self.trail = scene.add_line_segments("/trail", np.zeros((1, 2, 3), dtype=np.float32),
                                              colors=(120, 120, 120), thickness=0.002)
-        self.handles += [self.measured, hull, self.forces, self.trail]
+        # a floor of 10 m with 0.25 m cells (a finer, wider one costs the page several frames a
+        # second in software WebGL, docs/dashboard.md), kept under the fish in whole sections, so
+        # that it looks fixed and never ends (the fish swims off a fixed 10 m in half a minute)
+        self.floor = scene.add_grid("/floor", width=FLOOR_M, height=FLOOR_M, plane="xy", cell_size=0.25,
+                                    section_size=FLOOR_SECTION_M, shadow_opacity=0.0, position=(0.0, 0.0, FLOOR_Z_M))
+        self.floor_at = (0.0, 0.0)
+        self.handles += [self.measured, hull, self.forces, self.trail, self.floor]
         self.frames = 0
 
-    def show(self, track: Track) -> None:
+    def show(self, track: Track, settle: bool = False) -> None:
+        """Draw ``track``; the trail every ``TRAIL_EVERY`` frames, or now when ``settle`` (the
+        fish stopped: its last points)."""
         x, y, psi = track.pose()
         yaw = Rotation.from_euler("z", psi)
         self.fish.position = (x, y, 0.0)
@@ -177,6 +197,10 @@ class FishNodes:
             th = [a * DEG for a in track.fins_deg[k:k + 3]]
             self.fins[side].wxyz = wxyz(orientation(*th))
         self.measured.position = (x, y, 0.0)
+        at = floor_centre(x, y)
+        if at != self.floor_at:
+            self.floor.position = (*at, FLOOR_Z_M)
+            self.floor_at = at
         self.measured.wxyz = wxyz(track.attitude.q)
         pred = None if track.latest is None else track.latest.pred
         if pred is not None:
@@ -187,7 +211,7 @@ class FishNodes:
                 tip_b = base_b + FORCE_SCALE_M_PER_N * np.array([force[0], force[1], 0.0])
                 seg.append([yaw.apply(base_b) + (x, y, 0.0), yaw.apply(tip_b) + (x, y, 0.0)])
             self.forces.points = np.array(seg, dtype=np.float32)
-        if track.changed and self.frames % TRAIL_EVERY == 0:
+        if track.changed and (settle or self.frames % TRAIL_EVERY == 0):
             self.trail.points = track.segments()
             track.changed = False
         self.frames += 1
@@ -247,10 +271,6 @@ class Scene3D:
         # no shadow maps: in software WebGL (a lab PC without a GPU, headless Chromium) each
         # shadow-casting light renders the scene once more per frame (docs/benchmarks.md)
         s.configure_default_lights(enabled=True, cast_shadow=False)
-        # a floor of 10 m with 0.25 m cells: a finer, wider one costs the page several frames a
-        # second in software WebGL (docs/dashboard.md)
-        s.add_grid("/floor", width=10.0, height=10.0, plane="xy", cell_size=0.25, section_size=1.0,
-                   shadow_opacity=0.0, position=(0.0, 0.0, -0.3))
         self.shared = FishNodes(s, self.params)
         self.server.initial_camera.position = (-0.32, -0.38, 0.26)
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
@@ -328,15 +348,23 @@ class Scene3D:
         try:
             loop = asyncio.get_running_loop()
             next_frame = loop.time()
-            while True:
-                for msg in await sub.get_batch():
+            while not sub.closed:
+                # a message, or a frame's time: a replay feeds its viewer's track directly, not
+                # through the hub, and must be drawn when the live stream is silent too
+                await sub.wait(1.0 / FPS)
+                wait = next_frame - loop.time()
+                if wait > 0:
+                    await asyncio.sleep(wait)
+                for msg in sub.take():
                     self.live.take(msg.value)
-                now = loop.time()
-                if now >= next_frame and (self.live.latest is not None or self._replays):
+                tracks = [self.live, *self._replays.values()]
+                if any(t.fresh for t in tracks):
                     self.render()
-                    next_frame = now + 1.0 / FPS
-                elif self.live.latest is not None:
-                    await asyncio.sleep(max(0.0, next_frame - now))
+                    next_frame = loop.time() + 1.0 / FPS
+                elif any(t.changed and t.latest is not None for t in tracks):
+                    self.render(settle=True)            # the fish stopped: draw its trail's last points
+                    for t in tracks:
+                        t.changed = False               # (a track no viewer shows: sent when it moves)
         except asyncio.CancelledError:
             pass
         except Exception:          # the view must never take the server down
@@ -344,18 +372,23 @@ class Scene3D:
         finally:
             sub.close()
 
-    def render(self) -> None:
+    def render(self, settle: bool = False) -> None:
+        """One frame of every fish (the shared live one, each replaying viewer's own) and of every
+        following camera; nothing that has not changed is sent again."""
         with self.server.atomic():
             assert self.shared is not None
-            self.shared.show(self.live)
+            if self.live.latest is not None and (self.live.fresh or settle):
+                self.shared.show(self.live, settle)
             for cid, nodes in self._nodes.items():
                 st = self._clients.get(cid)
                 track = self._replays.get(st["view"]) if st else None
-                if track is not None:
-                    nodes.show(track)
+                if track is not None and track.latest is not None and (track.fresh or settle):
+                    nodes.show(track, settle)
             for st in self._clients.values():
                 if st["follow"]:
                     self._follow(st, self._replays.get(st["view"], self.live))
+        for track in (self.live, *self._replays.values()):
+            track.fresh = False
         self.frames += 1
 
     def _follow(self, st: dict[str, Any], track: Track) -> None:

@@ -88,6 +88,51 @@ def test_the_scene_follows_the_prediction_and_the_servo_angles():
                                atol=1e-6)
 
 
+def test_the_floor_stays_under_a_fish_that_swims_far_and_its_lines_stay_put():
+    async def scenario():
+        hub = Hub()
+        scene = Scene3D(hub, FishParams(), "127.0.0.1", 0)
+        await scene.start()
+        try:
+            seen = []
+            for x, y in ((0.4, -0.2), (12.3, -4.6), (12.45, -4.7)):     # 12 m: beyond a fixed 10 m floor
+                frames = scene.frames
+                hub.publish(sample_at(len(seen) * 0.01, x, y))
+                for _ in range(500):
+                    await asyncio.sleep(0.01)
+                    if scene.frames > frames and tuple(scene.shared.fish.position[:2]) == pytest.approx((x, y)):
+                        break
+                seen.append(tuple(scene.shared.floor.position))
+            return seen
+        finally:
+            await scene.stop()
+
+    near, far, nudged = asyncio.run(scenario())
+    assert near == pytest.approx((0.0, 0.0, -0.3))
+    assert far == pytest.approx((12.0, -5.0, -0.3))       # under the fish, on a whole section
+    assert nudged == far                                  # a little further: the lines did not move
+
+
+def test_a_replay_is_drawn_while_the_live_stream_is_silent_and_the_last_sample_is_drawn():
+    async def scenario():
+        scene = Scene3D(Hub(), FishParams(), "127.0.0.1", 0)
+        await scene.start()
+        try:
+            sink = scene.view_sink("viewer1")               # a viewer replays; no robot streams
+            for k in range(3):
+                sink(sample_at(k * 0.01, 0.1 * k, 0.0))
+            for _ in range(500):
+                await asyncio.sleep(0.01)
+                if scene.frames and not scene._replays["viewer1"].fresh:
+                    break
+            return scene.frames, scene._replays["viewer1"].fresh
+        finally:
+            await scene.stop()
+
+    frames, undrawn = asyncio.run(scenario())
+    assert frames >= 1 and not undrawn
+
+
 def test_the_trail_breaks_at_gaps_and_never_draws_across_one():
     track = Track()
     for k in range(20):                                   # 0.2 s along x
