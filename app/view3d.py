@@ -23,6 +23,7 @@ import contextlib
 import logging
 import math
 import re
+import time
 from typing import Any
 
 import numpy as np
@@ -41,6 +42,7 @@ TRAIL_POINTS = 600
 FORCE_SCALE_M_PER_N = 0.4
 TRAIL_EVERY = 10          # frames between trail updates (the trail is the heaviest node to send)
 GAP_S = 0.5               # a jump of robot time this large breaks the trail
+SETTLE_S = 0.3            # a track quiet this long (wall time) gets its trail's last points at once
 FLOOR_M = 10.0            # the floor grid's side
 FLOOR_SECTION_M = 1.0     # its thick lines; it moves with the fish in whole sections
 FLOOR_Z_M = -0.3
@@ -83,8 +85,11 @@ class Track:
         self.latest: stream.Sample | None = None
         self.fins_deg: list[float] = [0.0] * 6
         self.last_t: float | None = None
-        self.changed = True          # the trail: points not yet sent
-        self.fresh = False           # anything not yet drawn
+        # what changed, counted, so that each fish drawn from this track (the shared one, or
+        # every viser client of a replaying viewer) knows for itself what it has not yet sent
+        self.version = 0             # anything at all
+        self.trail_version = 0       # the trail's points
+        self.touched_s = time.monotonic()
 
     def break_trail(self) -> None:
         if self.trail[-1]:
@@ -94,11 +99,13 @@ class Track:
 
     def clear(self) -> None:
         self.trail = [[]]
-        self.changed = True
-        self.fresh = True
+        self.trail_version += 1
+        self.version += 1
+        self.touched_s = time.monotonic()
 
     def take(self, v: Any) -> None:
-        self.fresh = True
+        self.version += 1
+        self.touched_s = time.monotonic()
         if isinstance(v, stream.Fins):
             if self.latest is None or self.latest.pred is None:
                 self.fins_deg = [*v.left_deg, *v.right_deg]
@@ -119,7 +126,7 @@ class Track:
             line = self.trail[-1]
             if not line or math.dist(line[-1], (p.x_m, p.y_m)) > 0.005:
                 line.append((p.x_m, p.y_m))
-                self.changed = True
+                self.trail_version += 1
                 total = sum(len(seg) for seg in self.trail)
                 while total > TRAIL_POINTS and self.trail:
                     if len(self.trail[0]) > 1:
@@ -185,10 +192,23 @@ class FishNodes:
         self.floor_at = (0.0, 0.0)
         self.handles += [self.measured, hull, self.forces, self.trail, self.floor]
         self.frames = 0
+        self.drawn = -1              # the track's version last drawn here
+        self.trail_drawn = -1        # its trail version last sent here
+        self.trail_frame = -TRAIL_EVERY
 
-    def show(self, track: Track, settle: bool = False) -> None:
-        """Draw ``track``; the trail every ``TRAIL_EVERY`` frames, or now when ``settle`` (the
-        fish stopped: its last points)."""
+    def due(self, track: Track, now_s: float) -> bool:
+        """Whether ``track`` has anything this fish has not shown: a pose, or trail points (every
+        ``TRAIL_EVERY`` frames while it moves, at once when it has been quiet ``SETTLE_S``)."""
+        if track.latest is None:
+            return False
+        return track.version != self.drawn or self._trail_due(track, now_s)
+
+    def _trail_due(self, track: Track, now_s: float) -> bool:
+        return track.trail_version != self.trail_drawn and (
+            self.frames - self.trail_frame >= TRAIL_EVERY or now_s - track.touched_s >= SETTLE_S)
+
+    def show(self, track: Track, now_s: float) -> None:
+        """Draw ``track`` (what ``due`` said is new)."""
         x, y, psi = track.pose()
         yaw = Rotation.from_euler("z", psi)
         self.fish.position = (x, y, 0.0)
@@ -211,9 +231,11 @@ class FishNodes:
                 tip_b = base_b + FORCE_SCALE_M_PER_N * np.array([force[0], force[1], 0.0])
                 seg.append([yaw.apply(base_b) + (x, y, 0.0), yaw.apply(tip_b) + (x, y, 0.0)])
             self.forces.points = np.array(seg, dtype=np.float32)
-        if track.changed and (settle or self.frames % TRAIL_EVERY == 0):
+        if self._trail_due(track, now_s):
             self.trail.points = track.segments()
-            track.changed = False
+            self.trail_drawn = track.trail_version
+            self.trail_frame = self.frames
+        self.drawn = track.version
         self.frames += 1
 
     def remove(self) -> None:
@@ -357,14 +379,8 @@ class Scene3D:
                     await asyncio.sleep(wait)
                 for msg in sub.take():
                     self.live.take(msg.value)
-                tracks = [self.live, *self._replays.values()]
-                if any(t.fresh for t in tracks):
-                    self.render()
+                if self.render():
                     next_frame = loop.time() + 1.0 / FPS
-                elif any(t.changed and t.latest is not None for t in tracks):
-                    self.render(settle=True)            # the fish stopped: draw its trail's last points
-                    for t in tracks:
-                        t.changed = False               # (a track no viewer shows: sent when it moves)
         except asyncio.CancelledError:
             pass
         except Exception:          # the view must never take the server down
@@ -372,36 +388,48 @@ class Scene3D:
         finally:
             sub.close()
 
-    def render(self, settle: bool = False) -> None:
-        """One frame of every fish (the shared live one, each replaying viewer's own) and of every
-        following camera; nothing that has not changed is sent again."""
+    def shown(self) -> list[tuple[FishNodes, Track]]:
+        """Every fish in the scene with the track it shows: the shared live one, and each
+        replaying viewer's viser clients' own."""
+        assert self.shared is not None
+        pairs = [(self.shared, self.live)]
+        for cid, nodes in self._nodes.items():
+            st = self._clients.get(cid)
+            track = self._replays.get(st["view"]) if st else None
+            if track is not None:
+                pairs.append((nodes, track))
+        return pairs
+
+    def render(self) -> bool:
+        """One frame: every fish that has something it has not shown, every following camera
+        whose fish moved. Nothing is sent when nothing changed; False then."""
+        now_s = time.monotonic()
+        due = [(nodes, track) for nodes, track in self.shown() if nodes.due(track, now_s)]
+        moves = [(st, track) for st in self._clients.values() if st["follow"]
+                 for track in (self._replays.get(st["view"], self.live),)
+                 if track.latest is not None and st["last"] != track.pose()[:2]]
+        if not due and not moves:
+            return False
         with self.server.atomic():
-            assert self.shared is not None
-            if self.live.latest is not None and (self.live.fresh or settle):
-                self.shared.show(self.live, settle)
-            for cid, nodes in self._nodes.items():
-                st = self._clients.get(cid)
-                track = self._replays.get(st["view"]) if st else None
-                if track is not None and track.latest is not None and (track.fresh or settle):
-                    nodes.show(track, settle)
-            for st in self._clients.values():
-                if st["follow"]:
-                    self._follow(st, self._replays.get(st["view"], self.live))
-        for track in (self.live, *self._replays.values()):
-            track.fresh = False
+            for nodes, track in due:
+                nodes.show(track, now_s)
+            for st, track in moves:
+                self._follow(st, track)
         self.frames += 1
+        return True
 
     def _follow(self, st: dict[str, Any], track: Track) -> None:
-        """Move this viewer's camera with the fish (its own offset and angle kept)."""
+        """Move this viewer's camera with the fish (its own offset and angle kept); a camera
+        that has not followed yet (a viewer that just came, or came back to live) is put on the
+        fish, wherever it is."""
         x, y, _ = track.pose()
         last = st["last"]
         st["last"] = (x, y)
-        if last is None:
-            return
-        dx, dy = x - last[0], y - last[1]
-        if abs(dx) < 1e-5 and abs(dy) < 1e-5:
-            return
         cam = st["client"].camera
         with contextlib.suppress(Exception), st["client"].atomic():    # the client may be going away
-            cam.position = tuple(np.asarray(cam.position) + (dx, dy, 0.0))
-            cam.look_at = tuple(np.asarray(cam.look_at) + (dx, dy, 0.0))
+            look_at = np.asarray(cam.look_at, dtype=float)
+            # the fish's move since the last frame, or, the first time, the way to the fish
+            move = np.array([x - last[0], y - last[1], 0.0]) if last is not None else \
+                np.array([x - look_at[0], y - look_at[1], 0.0])
+            cam.position = tuple(np.asarray(cam.position, dtype=float) + move)
+            cam.look_at = tuple(look_at + move)

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from app import stream
 from app.attitude import AttitudeFilter
 from app.hub import Hub
-from app.view3d import Scene3D, Track, ellipsoid_mesh
+from app.view3d import FishNodes, Scene3D, Track, ellipsoid_mesh
 from model import FishParams
 
 
@@ -88,6 +88,23 @@ def test_the_scene_follows_the_prediction_and_the_servo_angles():
                                atol=1e-6)
 
 
+async def until(check, timeout_s: float = 10.0) -> None:
+    """Poll ``check`` on the loop until it holds, or fail at the deadline."""
+    deadline = asyncio.get_running_loop().time() + timeout_s
+    while not check():
+        if asyncio.get_running_loop().time() > deadline:
+            pytest.fail(f"not within {timeout_s} s: {check.__doc__ or check}")
+        await asyncio.sleep(0.01)
+
+
+def at_x(nodes, x):
+    return lambda: nodes.fish.position[0] == pytest.approx(x)
+
+
+def trail_reaches(nodes, x):
+    return lambda: float(np.max(nodes.trail.points[..., 0])) == pytest.approx(x)
+
+
 def test_the_floor_stays_under_a_fish_that_swims_far_and_its_lines_stay_put():
     async def scenario():
         hub = Hub()
@@ -95,13 +112,9 @@ def test_the_floor_stays_under_a_fish_that_swims_far_and_its_lines_stay_put():
         await scene.start()
         try:
             seen = []
-            for x, y in ((0.4, -0.2), (12.3, -4.6), (12.45, -4.7)):     # 12 m: beyond a fixed 10 m floor
-                frames = scene.frames
-                hub.publish(sample_at(len(seen) * 0.01, x, y))
-                for _ in range(500):
-                    await asyncio.sleep(0.01)
-                    if scene.frames > frames and tuple(scene.shared.fish.position[:2]) == pytest.approx((x, y)):
-                        break
+            for k, (x, y) in enumerate(((0.4, -0.2), (12.3, -4.6), (12.45, -4.7))):   # 12 m: off a fixed 10 m floor
+                hub.publish(sample_at(k * 0.01, x, y))
+                await until(lambda x=x, y=y: tuple(scene.shared.fish.position[:2]) == pytest.approx((x, y)))
                 seen.append(tuple(scene.shared.floor.position))
             return seen
         finally:
@@ -113,24 +126,40 @@ def test_the_floor_stays_under_a_fish_that_swims_far_and_its_lines_stay_put():
     assert nudged == far                                  # a little further: the lines did not move
 
 
-def test_a_replay_is_drawn_while_the_live_stream_is_silent_and_the_last_sample_is_drawn():
+def test_a_replay_is_drawn_with_the_robot_silent_to_its_last_sample_and_for_a_viewer_who_comes_late():
+    """A viewer replays a session while no robot streams: its own fish (real viser nodes, in a
+    second viser server's scene standing for that viewer's client) follows the replay to its
+    last sample, trail included; a second client of the same viewer that connects while the
+    replay is paused is drawn too."""
+    import viser
+
     async def scenario():
         scene = Scene3D(Hub(), FishParams(), "127.0.0.1", 0)
         await scene.start()
+        other = await asyncio.to_thread(viser.ViserServer, host="127.0.0.1", port=0, verbose=False)
         try:
-            sink = scene.view_sink("viewer1")               # a viewer replays; no robot streams
+            def client_of_viewer(cid):
+                nodes = FishNodes(other.scene, FishParams())
+                scene._clients[cid] = {"client": None, "view": "viewer1", "follow": False, "last": None}
+                scene._nodes[cid] = nodes
+                return nodes
+
+            first = client_of_viewer(1001)
+            sink = scene.view_sink("viewer1")
             for k in range(3):
                 sink(sample_at(k * 0.01, 0.1 * k, 0.0))
-            for _ in range(500):
-                await asyncio.sleep(0.01)
-                if scene.frames and not scene._replays["viewer1"].fresh:
-                    break
-            return scene.frames, scene._replays["viewer1"].fresh
+            await until(at_x(first, 0.2))
+            sink(sample_at(0.03, 0.3, 0.0))     # one more, within a frame of that draw; then it pauses
+            await until(at_x(first, 0.3))
+            await until(trail_reaches(first, 0.3))              # its trail's last points, once quiet
+            late = client_of_viewer(1002)                       # connects while it is paused
+            await until(at_x(late, 0.3))
+            await until(trail_reaches(late, 0.3))
         finally:
+            await asyncio.to_thread(other.stop)
             await scene.stop()
 
-    frames, undrawn = asyncio.run(scenario())
-    assert frames >= 1 and not undrawn
+    asyncio.run(scenario())
 
 
 def test_the_trail_breaks_at_gaps_and_never_draws_across_one():
