@@ -1,6 +1,7 @@
 """The measured attitude filter and the 3D scene."""
 
 import asyncio
+import contextlib
 import math
 import os
 
@@ -62,21 +63,25 @@ def sample_at(t, x, y, heading=0.3):
                          pred=pred_at(x, y, heading))
 
 
+@contextlib.asynccontextmanager
+async def running_scene():
+    """A started 3D view on its own hub, on a free port of 127.0.0.1; stopped after."""
+    hub = Hub()
+    scene = Scene3D(hub, FishParams(), "127.0.0.1", 0)
+    await scene.start()
+    try:
+        yield hub, scene
+    finally:
+        await scene.stop()
+
+
 def test_the_scene_follows_the_prediction_and_the_servo_angles():
     async def scenario():
-        hub = Hub()
-        scene = Scene3D(hub, FishParams(), "127.0.0.1", 0)
-        await scene.start()
-        try:
+        async with running_scene() as (hub, scene):
             for k in range(5):
                 hub.publish(sample_at(k * 0.01, 0.5, -0.2))
-            for _ in range(200):
-                await asyncio.sleep(0.02)
-                if scene.frames:
-                    break
+            await until(lambda: scene.frames and tuple(scene.shared.fish.position[:2]) == pytest.approx((0.5, -0.2)))
             return scene, scene.port
-        finally:
-            await scene.stop()
 
     scene, port = asyncio.run(scenario())
     assert port and scene.frames >= 1
@@ -107,18 +112,13 @@ def trail_reaches(nodes, x):
 
 def test_the_floor_stays_under_a_fish_that_swims_far_and_its_lines_stay_put():
     async def scenario():
-        hub = Hub()
-        scene = Scene3D(hub, FishParams(), "127.0.0.1", 0)
-        await scene.start()
-        try:
+        async with running_scene() as (hub, scene):
             seen = []
             for k, (x, y) in enumerate(((0.4, -0.2), (12.3, -4.6), (12.45, -4.7))):   # 12 m: off a fixed 10 m floor
                 hub.publish(sample_at(k * 0.01, x, y))
                 await until(lambda x=x, y=y: tuple(scene.shared.fish.position[:2]) == pytest.approx((x, y)))
                 seen.append(tuple(scene.shared.floor.position))
             return seen
-        finally:
-            await scene.stop()
 
     near, far, nudged = asyncio.run(scenario())
     assert near == pytest.approx((0.0, 0.0, -0.3))
@@ -134,30 +134,31 @@ def test_a_replay_is_drawn_with_the_robot_silent_to_its_last_sample_and_for_a_vi
     import viser
 
     async def scenario():
-        scene = Scene3D(Hub(), FishParams(), "127.0.0.1", 0)
-        await scene.start()
-        other = await asyncio.to_thread(viser.ViserServer, host="127.0.0.1", port=0, verbose=False)
-        try:
-            def client_of_viewer(cid):
-                nodes = FishNodes(other.scene, FishParams())
-                scene._clients[cid] = {"client": None, "view": "viewer1", "follow": False, "last": None}
-                scene._nodes[cid] = nodes
-                return nodes
+        async with running_scene() as (_, scene):
+            other = await asyncio.to_thread(viser.ViserServer, host="127.0.0.1", port=0, verbose=False)
+            try:
+                await in_replay(scene, other)
+            finally:
+                await asyncio.to_thread(other.stop)
 
-            first = client_of_viewer(1001)
-            sink = scene.view_sink("viewer1")
-            for k in range(3):
-                sink(sample_at(k * 0.01, 0.1 * k, 0.0))
-            await until(at_x(first, 0.2))
-            sink(sample_at(0.03, 0.3, 0.0))     # one more, within a frame of that draw; then it pauses
-            await until(at_x(first, 0.3))
-            await until(trail_reaches(first, 0.3))              # its trail's last points, once quiet
-            late = client_of_viewer(1002)                       # connects while it is paused
-            await until(at_x(late, 0.3))
-            await until(trail_reaches(late, 0.3))
-        finally:
-            await asyncio.to_thread(other.stop)
-            await scene.stop()
+    async def in_replay(scene, other):
+        def client_of_viewer(cid):
+            nodes = FishNodes(other.scene, FishParams())
+            scene._clients[cid] = {"client": None, "view": "viewer1", "follow": False, "last": None}
+            scene._nodes[cid] = nodes
+            return nodes
+
+        first = client_of_viewer(1001)
+        sink = scene.view_sink("viewer1")
+        for k in range(3):
+            sink(sample_at(k * 0.01, 0.1 * k, 0.0))
+        await until(at_x(first, 0.2))
+        sink(sample_at(0.03, 0.3, 0.0))     # one more, within a frame of that draw; then it pauses
+        await until(at_x(first, 0.3))
+        await until(trail_reaches(first, 0.3))              # its trail's last points, once quiet
+        late = client_of_viewer(1002)                       # connects while it is paused
+        await until(at_x(late, 0.3))
+        await until(trail_reaches(late, 0.3))
 
     asyncio.run(scenario())
 
@@ -196,11 +197,7 @@ def listening_addresses(port):
 @pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="reads the kernel's socket table (Linux)")
 def test_the_3d_view_binds_the_apps_host():
     async def scenario():
-        scene = Scene3D(Hub(), FishParams(), "127.0.0.1", 0)
-        await scene.start()
-        try:
+        async with running_scene() as (_, scene):
             return listening_addresses(scene.port)
-        finally:
-            await scene.stop()
 
     assert asyncio.run(scenario()) == ["0100007F"]          # 127.0.0.1, and nothing else
