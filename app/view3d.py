@@ -427,9 +427,8 @@ class Scene3D:
         st["last"] = (x, y)
         cam = st["client"].camera
         with contextlib.suppress(Exception), st["client"].atomic():    # the client may be going away
-            look_at = np.asarray(cam.look_at, dtype=float)
-            # the fish's move since the last frame, or, the first time, the way to the fish
-            move = np.array([x - last[0], y - last[1], 0.0]) if last is not None else \
-                np.array([x - look_at[0], y - look_at[1], 0.0])
+            # the fish's move since the last frame, or, the first time, from where the camera looks
+            fx, fy = last if last is not None else cam.look_at[:2]
+            move = np.array([x - fx, y - fy, 0.0])
             cam.position = tuple(np.asarray(cam.position, dtype=float) + move)
-            cam.look_at = tuple(look_at + move)
+            cam.look_at = tuple(np.asarray(cam.look_at, dtype=float) + move)

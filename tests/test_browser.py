@@ -489,10 +489,12 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
           f"{(ms1 - ms0) / 10:.0f} ms/s of script")
     # board.js: a draw's script time counts DRAW_COST = 2.5 times against a budget that accrues
     # with the page's time, wholly while frames come within 40 ms, DRAW_SHARE = 1/4 of it while
-    # they run late: so the charts' script is at most 40% of the time, and 10% when late
+    # they run late: so the charts' script is at most 40% of the time, and 10% when late, give or
+    # take what the budget carries into the window (up to 60 ms) and one draw's overshoot
+    carry_ms_per_s = 30
     script_ms_per_s, draws_per_s = (ms1 - ms0) / 10, (draws1 - draws0) / 10
-    assert script_ms_per_s <= 1000 / 2.5, (script_ms_per_s, fps)
+    assert script_ms_per_s <= 1000 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
     if max(fps) < 20:                                               # late throughout
-        assert script_ms_per_s <= 1000 * 0.25 / 2.5 + 30, (script_ms_per_s, fps)
+        assert script_ms_per_s <= 1000 * 0.25 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
     assert draws_per_s >= 1, (draws_per_s, fps)                     # the charts are not starved
     assert statistics.median(fps) >= 8, fps                         # the page did not freeze

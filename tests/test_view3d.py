@@ -63,6 +63,15 @@ def sample_at(t, x, y, heading=0.3):
                          pred=pred_at(x, y, heading))
 
 
+async def until(check, timeout_s: float = 10.0) -> None:
+    """Poll ``check`` on the loop until it holds, or fail at the deadline."""
+    deadline = asyncio.get_running_loop().time() + timeout_s
+    while not check():
+        if asyncio.get_running_loop().time() > deadline:
+            pytest.fail(f"not within {timeout_s} s: {check.__doc__ or check}")
+        await asyncio.sleep(0.01)
+
+
 @contextlib.asynccontextmanager
 async def running_scene():
     """A started 3D view on its own hub, on a free port of 127.0.0.1; stopped after."""
@@ -91,15 +100,6 @@ def test_the_scene_follows_the_prediction_and_the_servo_angles():
     left = Rotation.from_quat(scene.shared.fins["left"].wxyz, scalar_first=True)
     np.testing.assert_allclose(left.as_matrix(), Rotation.from_euler("YZY", [0, 40, -90], degrees=True).as_matrix(),
                                atol=1e-6)
-
-
-async def until(check, timeout_s: float = 10.0) -> None:
-    """Poll ``check`` on the loop until it holds, or fail at the deadline."""
-    deadline = asyncio.get_running_loop().time() + timeout_s
-    while not check():
-        if asyncio.get_running_loop().time() > deadline:
-            pytest.fail(f"not within {timeout_s} s: {check.__doc__ or check}")
-        await asyncio.sleep(0.01)
 
 
 def at_x(nodes, x):
