@@ -20,7 +20,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     from model.warmup import warm_up
 
     warm_up()
-    fish = TruthFish(base_params("default"), seed=0, noise=False, servo=ServoResponse())
+    fish = TruthFish(base_params("parametric"), seed=0, noise=False, servo=ServoResponse())   # truth=parametric
     fish.schedule(Gait(), 0.0)
     fish.sense(0.02)
 

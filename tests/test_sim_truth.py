@@ -1,5 +1,7 @@
-"""The simulated robot's truth: set from its URL, and not the model (its servos respond as real
-ones do, its IMU is mounted misaligned), unless it is asked to be exactly the model."""
+"""The simulated robot's parametric truth (``truth=parametric``; the MuJoCo truth, the default, is
+tests/test_sim_mujoco.py's): set from its URL, and not the model (its servos respond as real
+ones do, its IMU is mounted misaligned), unless it is asked to be exactly the model. These tests
+name ``truth=parametric``: they check its exact parameters."""
 
 from __future__ import annotations
 
@@ -21,8 +23,8 @@ def test_the_truth_takes_its_parameters_from_the_url_by_the_same_names_as_set():
     p = o.truth_params
     assert p.fin.force_scale == 0.6 and p.servos.lag_s == 0.06 and p.body.drag_coefficient == 0.9
     assert p.options.body_drag and not p.options.fin_added_mass          # on top of truth=model
-    d = SimOptions.from_url("sim://?truth.fin.force_scale=0.5").truth_params
-    assert d.fin.force_scale == 0.5 and d.options.fin_added_mass and d.servos.lag_s == 0.04   # on default
+    d = SimOptions.from_url("sim://?truth=parametric&truth.fin.force_scale=0.5").truth_params
+    assert d.fin.force_scale == 0.5 and d.options.fin_added_mass and d.servos.lag_s == 0.04   # on parametric
 
 
 @pytest.mark.parametrize("url, says", [
@@ -30,7 +32,8 @@ def test_the_truth_takes_its_parameters_from_the_url_by_the_same_names_as_set():
     ("sim://?truth.fin.colour=red", "is not a field of Fin"),
     ("sim://?truth.servos.lag_s=abc", "must be a number"),
     ("sim://?truth.tail=1", "SECTION.FIELD"),
-    ("sim://?servo_rate_dps=1", "servo_rate_dps"),
+    ("sim://?truth=parametric&servo_rate_dps=1", "servo_rate_dps=1 must be within"),
+    ("sim://?truth=default&servo_response=1", "applies to truth=parametric or truth=model"),
 ])
 def test_a_bad_truth_is_refused_with_the_reason(url, says):
     with pytest.raises(SimOptionError, match=says):
@@ -47,10 +50,10 @@ def test_truth_model_is_exactly_the_model():
         assert truth.sense(t)[0] == model.advance(t).accel_m_s2[0]
 
 
-def test_the_default_truth_has_real_servos_and_a_misaligned_imu():
-    o = SimOptions.from_url("sim://")
+def test_the_parametric_truth_has_real_servos_and_a_misaligned_imu():
+    o = SimOptions.from_url("sim://?truth=parametric")
     assert o.servo == ServoResponse() and o.misaligned
-    assert SimOptions.from_url("sim://?servo_response=0&imu_mount=0").servo is None
+    assert SimOptions.from_url("sim://?truth=parametric&servo_response=0&imu_mount=0").servo is None
 
 
 def test_real_servos_lag_and_never_turn_faster_than_their_limit():
@@ -75,7 +78,7 @@ def test_real_servos_lag_and_never_turn_faster_than_their_limit():
 
 
 def test_a_misaligned_imu_reads_gravity_on_its_own_axes():
-    o = SimOptions.from_url("sim://?noise=0&servo_response=0")
+    o = SimOptions.from_url("sim://?truth=parametric&noise=0&servo_response=0")
     fish = TruthFish(o.truth_params, 1, False, None, misaligned=True)
     ax, ay, az, gx, gy, gz = fish.sense(0.5)                     # at rest
     expected = Rotation.from_euler("xyz", MISALIGNMENT_DEG, degrees=True).inv().apply([0, 0, 9.81])

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from app.link.messages import (
     Ack,
     BadCommand,
@@ -29,6 +31,17 @@ from model.stepper import Hold, Motion
 
 FAILSAFE_MS = 1500
 PROTOCOL_VERSION = 1
+
+
+def gait_angles_rad(gait: Gait, start_ms: int, t_ms: np.ndarray) -> np.ndarray:
+    """The firmware's gait generator: the six servo angles (columns L1 L2 L3 R1 R2 R3) it
+    commands at the integer milliseconds ``t_ms`` of a gait that began at ``start_ms``, with its
+    integer phase arithmetic. The MuJoCo truth feeds its servos from this too."""
+    f_mhz = int(round(gait.freq_hz * 1000))
+    phase = ((np.asarray(t_ms, dtype=np.int64) - start_ms) * f_mhz % 1_000_000) / 1_000_000
+    left, right = (kinematics(gait, phase, side) for side in ("left", "right"))
+    return np.stack([left.theta1_rad, left.theta2_rad, left.theta3_rad,
+                     right.theta1_rad, right.theta2_rad, right.theta3_rad], axis=-1)
 
 
 @dataclass
@@ -80,10 +93,7 @@ class Firmware:
         """The six servo angles commanded at ``t_ms`` (L1 L2 L3 R1 R2 R3)."""
         if self.state == "RUN" and self.running is not None:
             r = self.running
-            phase = ((t_ms - r.start_ms) * r.f_mhz % 1_000_000) / 1_000_000
-            left, right = (kinematics(r.gait, phase, side) for side in ("left", "right"))
-            return (float(left.theta1_rad), float(left.theta2_rad), float(left.theta3_rad),
-                    float(right.theta1_rad), float(right.theta2_rad), float(right.theta3_rad))
+            return tuple(float(a) for a in gait_angles_rad(r.gait, r.start_ms, np.array([t_ms]))[0])
         return self.pose.joint_angles_rad
 
     # --- commands ------------------------------------------------------------------------

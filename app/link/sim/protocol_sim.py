@@ -19,8 +19,7 @@ import time
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
 from app.link.sim.options import SimOptionError, SimOptions
-from app.link.sim.robot import SimRobot
-from app.link.sim.truth import TruthFish
+from app.link.sim.robot import SimRobot, make_truth
 
 FAST_STEP_S = 0.05
 
@@ -43,10 +42,11 @@ class _Host:
 
 def warm_up(opts: SimOptions) -> None:
     """Sense once with a throwaway truth of the same kind, so that its compiled code is built
-    (a fresh install: about 25 s) or loaded from numba's cache before the robot says HELLO. A
-    robot that compiled on its first lines would leave the host's first command unanswered
-    while the link said up; this way the link says connecting until the robot can answer."""
-    TruthFish(opts.truth_params, opts.seed, False, opts.servo, opts.misaligned).sense(0.02)
+    (a fresh install: about 25 s for ``parametric``) or loaded from numba's cache before the
+    robot says HELLO (the MuJoCo truth compiles its MJCF in milliseconds). A robot that compiled
+    on its first lines would leave the host's first command unanswered while the link said up;
+    this way the link says connecting until the robot can answer."""
+    make_truth(opts, noise=False).sense(0.02)
 
 
 _hosts: dict[str, _Host] = {}
@@ -54,7 +54,8 @@ _hosts_lock = threading.Lock()
 
 
 def robot_for(url: str) -> SimRobot | None:
-    """The robot behind ``url`` if one was opened (for tests and the dashboard's 'truth' view)."""
+    """The robot behind ``url`` if one was opened (for tests and benches: its
+    :meth:`SimRobot.truth_state` is the truth's own state)."""
     host = _hosts.get(url)
     return None if host is None else host.robot
 

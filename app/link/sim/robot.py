@@ -16,9 +16,18 @@ from collections import deque
 from app.link.codec import Decoder, encode
 from app.link.messages import Fin, Imu, Message, Status
 from app.link.sim.firmware import Firmware
+from app.link.sim.mujoco_truth import Knobs, MujocoFish
 from app.link.sim.options import SimOptions
 from app.link.sim.truth import TruthFish
 from model import FishParams
+
+
+def make_truth(opts: SimOptions, noise: bool | None = None) -> TruthFish | MujocoFish:
+    """The truth the options ask for (``truth=mujoco``, ``parametric`` or ``model``)."""
+    noise = opts.noise if noise is None else noise
+    if opts.truth == "mujoco":
+        return MujocoFish(opts.truth_params, opts.seed, noise, opts.knobs or Knobs(), opts.misaligned)
+    return TruthFish(opts.truth_params, opts.seed, noise, opts.servo, opts.misaligned)
 
 
 class Uart:
@@ -75,7 +84,7 @@ class SimRobot:
     def __init__(self, opts: SimOptions) -> None:
         self.opts = opts
         self.fw = Firmware(FishParams().servos, int(round(opts.imu_hz)))
-        self.truth = TruthFish(opts.truth_params, opts.seed, opts.noise, opts.servo, opts.misaligned)
+        self.truth = make_truth(opts)
         self.decoder = Decoder()
         self.uart = Uart(opts.baud)
         self.rng = random.Random(opts.seed * 7919 + 1)      # noqa: S311 - simulated line noise, seeded
@@ -183,6 +192,14 @@ class SimRobot:
         for t_ms, motion in self.fw.changes:
             self.truth.schedule(motion, t_ms / 1000.0)
         self.fw.changes.clear()
+
+    def truth_state(self) -> dict[str, float]:
+        """The truth's own state at the robot's time: pose (``x_m``, ``y_m``, ``z_m``,
+        ``psi_rad``, ``roll_rad``, ``pitch_rad``) and body velocities (``u_m_s``, ``v_m_s``,
+        ``w_m_s``, ``p_rad_s``, ``q_rad_s``, ``r_rad_s``). For tests and benches only (reach it
+        with ``protocol_sim.robot_for(url)``); the predictor never reads it."""
+        self.truth.catch_up(self.t)
+        return self.truth.truth_state()
 
     def battery_v(self, t: float) -> float:
         return max(6.6, 8.2 - t / 7200.0)

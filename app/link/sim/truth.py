@@ -180,13 +180,11 @@ class ServoFish:
         return Prediction(np.array([float(c) for c in cols]))
 
 
-class TruthFish:
-    def __init__(self, params: FishParams, seed: int, noise: bool, servo: ServoResponse | None = None,
-                 misaligned: bool = False) -> None:
-        self.params = params
-        self.servo = servo
-        self.fish: Stepper | ServoFish = Stepper(params) if servo is None else ServoFish(params, servo)
-        self.mount = Rotation.from_euler("xyz", MISALIGNMENT_DEG, degrees=True) if misaligned else None
+class ImuNoise:
+    """The parts' errors: a bias drawn once per robot, white noise and quantisation (ADXL335 on
+    a 10-bit ADC, L3G4200D at 8.75 mdps per count); exact values with ``noise=False``."""
+
+    def __init__(self, seed: int, noise: bool) -> None:
         self.noise = noise
         self.rng = np.random.default_rng(seed)
         if noise:
@@ -195,6 +193,25 @@ class TruthFish:
         else:
             self.accel_bias = np.zeros(3)
             self.gyro_bias = np.zeros(3)
+
+    def read(self, accel: np.ndarray, gyro: np.ndarray) -> tuple[float, ...]:
+        if self.noise:
+            accel = accel + self.accel_bias + self.rng.normal(0.0, ACCEL_NOISE_M_S2, 3)
+            gyro = gyro + self.gyro_bias + self.rng.normal(0.0, GYRO_NOISE_RAD_S, 3)
+            accel = np.round(accel / ACCEL_LSB_M_S2) * ACCEL_LSB_M_S2
+            gyro = np.round(gyro / GYRO_LSB_RAD_S) * GYRO_LSB_RAD_S
+        return (*map(float, accel), *map(float, gyro))
+
+
+class TruthFish:
+    def __init__(self, params: FishParams, seed: int, noise: bool, servo: ServoResponse | None = None,
+                 misaligned: bool = False) -> None:
+        self.params = params
+        self.servo = servo
+        self.fish: Stepper | ServoFish = Stepper(params) if servo is None else ServoFish(params, servo)
+        self.mount = Rotation.from_euler("xyz", MISALIGNMENT_DEG, degrees=True) if misaligned else None
+        self.noise = noise
+        self.imu = ImuNoise(seed, noise)
 
     @property
     def stepper(self) -> Stepper | ServoFish:
@@ -221,12 +238,15 @@ class TruthFish:
         if self.mount is not None:
             accel = self.mount.inv().apply(accel)
             gyro = self.mount.inv().apply(gyro)
-        if self.noise:
-            accel = accel + self.accel_bias + self.rng.normal(0.0, ACCEL_NOISE_M_S2, 3)
-            gyro = gyro + self.gyro_bias + self.rng.normal(0.0, GYRO_NOISE_RAD_S, 3)
-            accel = np.round(accel / ACCEL_LSB_M_S2) * ACCEL_LSB_M_S2
-            gyro = np.round(gyro / GYRO_LSB_RAD_S) * GYRO_LSB_RAD_S
-        return (*map(float, accel), *map(float, gyro))
+        return self.imu.read(accel, gyro)
+
+    def truth_state(self) -> dict[str, float]:
+        """The truth's state now (planar: no heave, roll or pitch). For tests and benches only."""
+        fish = self.fish
+        u, v, r, x, y, psi = (fish.state.as_array() if isinstance(fish, Stepper) else fish._y).tolist()
+        return {"t_s": fish.t_s, "x_m": x, "y_m": y, "z_m": 0.0, "psi_rad": psi, "roll_rad": 0.0,
+                "pitch_rad": 0.0, "u_m_s": u, "v_m_s": v, "w_m_s": 0.0, "p_rad_s": 0.0, "q_rad_s": 0.0,
+                "r_rad_s": r}
 
     def describe(self) -> dict[str, object]:
         return {"variant": self.params.variant_name, "flags": self.params.options.flags(),
