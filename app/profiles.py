@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from app.jsoncheck import problem
 from model import FishParams, ParameterError
 from model.params import to_dict
 
@@ -31,9 +32,10 @@ class ProfileError(ValueError):
 
     status = 422
 
-    def __init__(self, field: str, message: str) -> None:
+    def __init__(self, field: str, message: str, loc: tuple[str | int, ...] | None = None) -> None:
         super().__init__(f"{field}: {message}")
         self.field = field
+        self.loc = loc if loc is not None else tuple(field.split("."))   # where in the JSON
 
 
 class ProfileNotFound(ProfileError):
@@ -66,7 +68,7 @@ class Profile:
                 "params": to_dict(self.params), "fit": self.fit}
 
     def summary(self) -> dict[str, Any]:
-        fitted = (self.fit or {}).get("fitted") or {}
+        fitted = (self.fit or {}).get("fitted") or {}       # its shape is checked by parse()
         return {"name": self.name, "created_wall": self.created_wall, "source": self.source,
                 "variant": self.params.variant_name, "notes": self.notes,
                 "fitted": {k: v.get("value") for k, v in fitted.items() if isinstance(v, dict)}}
@@ -81,8 +83,14 @@ def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profil
             data = json.loads(data)
         except (ValueError, UnicodeDecodeError) as exc:
             raise ProfileError("file", f"is not JSON ({exc})") from None
+        except RecursionError:
+            raise ProfileError("file", "is nested too deeply: not a profile") from None
     if not isinstance(data, dict):
         raise ProfileError("file", "must hold a JSON object")
+    found = problem(data)
+    if found is not None:                 # NaN, infinity, a 401-digit integer, a lone surrogate: at any depth
+        loc, msg, _ = found
+        raise ProfileError(".".join(str(x) for x in loc) or "file", msg, loc)
     if data.get("fintwin_profile") != FORMAT:
         raise ProfileError("fintwin_profile", f"must be {FORMAT} (is this a fintwin profile?)")
     unknown = sorted(set(data) - {"fintwin_profile", "name", "created_wall", "source", "notes", "variant", "params",
@@ -102,6 +110,15 @@ def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profil
     for key in ("source", "fit"):
         if data.get(key) is not None and not isinstance(data[key], dict):
             raise ProfileError(key, "must be an object or null")
+    fitted = (data.get("fit") or {}).get("fitted")
+    if fitted is not None:
+        if not isinstance(fitted, dict):
+            raise ProfileError("fit.fitted", "must be an object: each fitted parameter's value and ci95")
+        for key, item in fitted.items():
+            value = item.get("value") if isinstance(item, dict) else item
+            if not isinstance(item, dict) or isinstance(value, bool) or not isinstance(value, int | float | None):
+                raise ProfileError(f"fit.fitted.{key}", 'must be an object {"value": a number or null, "ci95": ...}',
+                                   ("fit", "fitted", key))
     notes = data.get("notes", "")
     if not isinstance(notes, str) or len(notes) > 10_000:
         raise ProfileError("notes", "must be text of at most 10,000 characters")
@@ -123,12 +140,15 @@ class Profiles:
         return sorted(p.stem for p in self.dir.glob("*.json") if NAME.fullmatch(p.stem))
 
     def list(self) -> list[dict[str, Any]]:
+        """Every profile's summary; one that no longer loads as ``{"name", "broken": reason}``."""
         out = []
         for n in self.names():
             try:
                 out.append(self.get(n).summary())
             except ProfileError as exc:
-                out.append({"name": n, "error": str(exc)})
+                out.append({"name": n, "broken": str(exc)})
+            except Exception as exc:      # whatever a file holds, the list answers  # noqa: BLE001
+                out.append({"name": n, "broken": f"cannot be read ({type(exc).__name__}: {str(exc)[:200]})"})
         return out
 
     def get(self, name: str) -> Profile:

@@ -42,7 +42,7 @@ def excerpt(value: Any) -> Any:
 
 
 def field_error(loc: list[Any], msg: str, value: Any = None, kind: str = "value_error") -> dict[str, Any]:
-    return {"loc": [str(x) if not isinstance(x, int) else x for x in loc], "msg": msg, "type": kind,
+    return {"loc": [excerpt(str(x)) if not isinstance(x, int) else x for x in loc], "msg": msg, "type": kind,
             "input": excerpt(value)}
 
 

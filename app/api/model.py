@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from typing import Any, Literal
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Request
 from fastapi.responses import Response
@@ -12,7 +12,7 @@ from fastapi.responses import Response
 from app import stream
 from app.api.deps import ClientDep, TwinDep
 from app.api.errors import unprocessable
-from app.api.schemas import COMMON, ModelIn, ProfileName, responses
+from app.api.schemas import COMMON, ModelIn, PlainObject, ProfileName, responses
 from app.profiles import ProfileError, Profiles, parse
 from app.twin import Twin
 from model import FishParams
@@ -31,7 +31,7 @@ def tell_profiles(twin: Twin, action: Literal["saved", "deleted"], name: str, cl
 
 def profile_error(exc: ProfileError, loc: list[str]) -> HTTPException:
     if exc.status == 422:
-        return unprocessable([*loc, *exc.field.split(".")] if exc.field not in ("name", "file") else loc, str(exc))
+        return unprocessable([*loc, *exc.loc] if exc.field not in ("name", "file") else loc, str(exc))
     return HTTPException(exc.status, detail={"msg": str(exc)})
 
 
@@ -75,7 +75,7 @@ async def get_profile(name: ProfileName, request: Request) -> dict:
 
 @router.post("/profiles", status_code=201, responses=responses(*COMMON, 409))
 async def import_profile(request: Request, twin: TwinDep, client: ClientDep,
-                         body: dict[str, Any] = Body(..., description="a profile file's JSON")) -> dict:
+                         body: Annotated[PlainObject, Body(description="a profile file's JSON")]) -> dict:
     """Add a profile from its JSON (needs control); refused naming the field at fault."""
     twin.control.check(client)
     try:

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, create_model
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
+from app.jsoncheck import problem
 from model.params import GAIT_FIELDS
 
 
@@ -24,6 +26,21 @@ def _no_surrogates(text: str) -> str:
 
 
 Text = Annotated[str, AfterValidator(_no_surrogates)]
+
+
+def _plain(value: Any) -> Any:
+    """Free-form JSON (model parameters, a profile) checked at every depth: finite numbers,
+    integers below 2**53, no lone surrogates; the error's loc names the value at fault."""
+    found = problem(value)
+    if found is not None:
+        loc, msg, bad = found
+        raise ValidationError.from_exception_data("plain JSON", [InitErrorDetails(
+            type=PydanticCustomError("plain_json", msg), loc=loc, input=bad)])
+    return value
+
+
+Params = Annotated[dict[str, dict[str, Any]], AfterValidator(_plain)]
+PlainObject = Annotated[dict[str, Any], AfterValidator(_plain)]
 ClientId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$",
                                 description="the client_id of your websocket's hello message")]
 SessionId = Annotated[int, Field(ge=1, le=(1 << 63) - 1, description="a session's id")]
@@ -140,8 +157,8 @@ class ModelIn(Strict):
     model_config = ConfigDict(json_schema_extra={"example": {"variant": "extended",
                                                              "params": {"fin": {"force_scale": 0.8}}}})
     variant: str = Field("paper", pattern="^(paper|extended)$")
-    params: dict[str, dict[str, Any]] = Field(default_factory=dict,
-                                              description="overrides of FishParams, nested as GET /api/model shows")
+    params: Params = Field(default_factory=dict,
+                           description="overrides of FishParams, nested as GET /api/model shows")
     profile: ProfileName | None = Field(None, description="switch to this profile (variant and params ignored)")
 
 
@@ -179,5 +196,5 @@ class SpeedIn(Strict):
 class WhatIfIn(Strict):
     model_config = ConfigDict(json_schema_extra={"example": {"variant": "extended", "params": {}}})
     variant: str = Field("paper", pattern="^(paper|extended)$")
-    params: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    params: Params = Field(default_factory=dict, description="overrides of FishParams, nested as GET /api/model shows")
     profile: ProfileName | None = Field(None, description="re-run with this profile instead")

@@ -52,8 +52,8 @@ def _list(profiles: Profiles, args: argparse.Namespace) -> int:
         print("no profiles yet: fintwin sessions fit ID --save NAME")
         return 0
     for p in items:
-        if "error" in p:
-            print(f"{p['name']:24s}  damaged: {p['error']}")
+        if "broken" in p:
+            print(f"{p['name']:24s}  damaged: {p['broken']}")
             continue
         when = time.strftime("%Y-%m-%d %H:%M", time.localtime(p["created_wall"]))
         src = p["source"] or {}

@@ -35,7 +35,7 @@ export function modelChoices({ extra = [] } = {}) {
   return [...extra,
     { group: "variants", options: [["variant:paper", "paper (the paper's model)"], ["variant:extended", "extended"]] },
     { group: "profiles", options: state.profiles.length
-      ? state.profiles.map(p => [`profile:${p.name}`, p.error ? `${p.name} (unreadable)` : p.name, !!p.error])
+      ? state.profiles.map(p => [`profile:${p.name}`, p.broken ? `${p.name} (unreadable)` : p.name, !!p.broken])
       : [["", "no profiles yet", true]] }];
 }
 
