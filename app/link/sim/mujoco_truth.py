@@ -89,6 +89,7 @@ FLEX_DAMPING_NMS_RAD = 2e-4                 # of the passive fin joint
 IMU_POSITION_M = (0.04, -0.01, 0.01)
 MUJOCO_FLUIDCOEF = (0.5, 0.25, 1.5, 1.0, 1.0)  # MuJoCo's defaults: blunt, slender, angular drag, Kutta, Magnus
 HULL_BLUNT = 0.25                           # MuJoCo's C rho A v^2 = the model's 1/2 rho Cd A v^2 with Cd 0.5
+END_STOP_DEG = 5.0                          # each hinge's mechanical stop beyond its servo's travel
 BLOCK_MS = 1000                             # commands made this many steps at a time
 
 
@@ -133,7 +134,7 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
         shrink = knobs.asym if (knobs.asym > 0) == (sigma > 0) else 0.0
         chord = fin.chord_m * (1.0 - abs(shrink))
         servo = params.servos.left if sigma > 0 else params.servos.right
-        rng = [f'range="{_v(s.min_deg, s.max_deg)}"' for s in servo]
+        rng = [f'range="{_v(s.min_deg - END_STOP_DEG, s.max_deg + END_STOP_DEG)}"' for s in servo]
         horn = f'<inertial pos="0 0 0" mass="{_f(HORN_MASS_KG)}" diaginertia="{_v(*[HORN_INERTIA_KG_M2] * 3)}"/>'
         plate = (f'<geom name="{side}_fin" type="box" size="{_v(chord / 2, fin.span_m / 2, FIN_THICKNESS_M / 2)}" '
                  f'pos="{_v(0, sigma * (fin.pivot_to_tip_m - fin.span_m / 2), 0)}" '
@@ -147,7 +148,8 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
             f'<body name="{side}_1" pos="{_v(fin.pivot_x_m, sigma * fin.pivot_lateral_m, 0)}" gravcomp="1">{horn}'
             f'<joint name="{side}_1" axis="0 1 0" {rng[0]}/>'
             f'<body name="{side}_2" gravcomp="1">{horn}<joint name="{side}_2" axis="0 0 1" {rng[1]}/>'
-            f'<body name="{side}_3" gravcomp="1"><joint name="{side}_3" axis="0 1 0" {rng[2]}/>'
+            f'<body name="{side}_3" gravcomp="1">{horn if knobs.fin_flex_nm_rad is not None else ""}'
+            f'<joint name="{side}_3" axis="0 1 0" {rng[2]}/>'
             f'{plate}</body></body></body>')
     actuators = "".join(
         f'<position name="{j}" joint="{j}" kp="{_f(SERVO_KP_NM_RAD)}" dampratio="1" '
@@ -165,7 +167,7 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
     return (
         f'<mujoco model="fintwin-truth">'
         f'<compiler angle="degree" autolimits="true"/>'
-        f'<option timestep="{_f(DT_S)}" integrator="implicitfast" gravity="0 0 {_f(-fl.gravity_m_s2)}" '
+        f'<option timestep="{_f(DT_S)}" integrator="Euler" gravity="0 0 {_f(-fl.gravity_m_s2)}" '
         f'density="{_f(fl.density_kg_m3)}" viscosity="{_f(viscosity)}">{flags}</option>'
         f'<default><joint armature="{_f(SERVO_ARMATURE_KG_M2)}"/></default>'
         f'<worldbody>{walls}'
