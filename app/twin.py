@@ -21,7 +21,7 @@ from app.config import Settings
 from app.control import Control
 from app.fidelity import FidelityWindow
 from app.hub import Hub
-from app.link.link import CommandResult, Link, LinkError
+from app.link.link import FAILSAFE_NOTE, STOP_ANSWER_S, CommandResult, CommandTimeout, Link, LinkError
 from app.link.link import LinkEvent as LinkStateChange
 from app.link.messages import FAULTS, Ack, Fin, Hello, Imu, Status
 from app.link.url import LinkUrl, parse
@@ -199,8 +199,13 @@ class Twin:
         return result
 
     async def stop_fins(self, client: str | None = None) -> CommandResult:
-        """STOP: anyone may, always."""
-        result = await self._send("STOP", lambda lk: lk.stop_fins(), client)
+        """STOP: anyone may, always; answered within ``STOP_ANSWER_S`` whatever the link does
+        (the link keeps that deadline itself; this is the last guard)."""
+        try:
+            result = await asyncio.wait_for(self._send("STOP", lambda lk: lk.stop_fins(), client),
+                                            STOP_ANSWER_S + 0.1)
+        except TimeoutError:
+            raise CommandTimeout(f"STOP was not answered within {STOP_ANSWER_S + 0.1:g} s; {FAILSAFE_NOTE}") from None
         self.predictor.hold_acked(Hold.neutral().joint_angles_rad, result.ack.t_s)
         self.gait = None
         return result

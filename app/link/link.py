@@ -11,6 +11,21 @@ Two threads, so that nothing here can block the asyncio loop:
   out, except STOP, which never waits), and sends ``$PING`` while a gait runs, so that the
   robot hears the host at least every 0.5 s of wall or robot time, whichever is shorter.
 
+The fault model (docs/security.md, "The link's fault model"):
+
+- **Supervised threads.** Any exception in the reader or the writer (a pyserial socket that
+  raises ``TypeError`` when its peer vanishes mid-write, a driver bug) is logged once per kind,
+  takes the link *down* (the port is closed, every command in flight fails with LinkDown) and
+  the thread goes on: the reader reopens the port with backoff. A link is never half alive.
+- **Deadlines on the loop's clock.** Every command's ACK time-out is a timer of the asyncio
+  loop, not of the writer: a writer that is stuck or dead cannot hold a command for ever. A
+  command not written by its turn fails as not sent (and is never written later).
+- **STOP answers within** ``STOP_ANSWER_S`` (0.8 s), whatever the link does: acked, or an
+  error that says the robot is in, or will reach, its failsafe.
+- **The keep-alive only while commands flow**: no PING while the writer is not beating, or
+  after ``FLOW_BROKEN_AFTER`` ACK time-outs in a row, so that a robot the host cannot command
+  reaches its failsafe (1.5 s of silence) instead of being kept swimming by PINGs alone.
+
 Commands are validated before anything is written: a bad value raises CommandInvalid and no
 byte reaches the robot.
 """
@@ -19,6 +34,7 @@ from __future__ import annotations
 
 import asyncio
 import itertools
+import logging
 import queue
 import threading
 import time
@@ -30,6 +46,7 @@ from serial import SerialException
 from app.link.codec import Decoder, EncodeError, encode, on_the_wire
 from app.link.csvcodec import CsvDecoder
 from app.link.messages import (
+    FAILSAFE_MS,
     Ack,
     Command,
     GaitCommand,
@@ -50,6 +67,13 @@ from model.servos import check_gait, check_pose
 STATES = ("connecting", "up", "stale", "down", "stopped")
 BACKLOG_BATCHES = 8         # undelivered batches before the reader waits for the consumer
 BACKLOG_WAIT_S = 0.2        # ... for at most this long (a real port's buffer must not overflow)
+STOP_ANSWER_S = 0.8         # POST /api/stop answers within this (plus the loop's own latency)
+STOP_SEND_S = 0.3           # ... and STOP is written within this or not at all
+WRITER_BEAT_S = 0.25        # a writer silent this long is not carrying commands: no keep-alive
+FLOW_BROKEN_AFTER = 2       # ACK time-outs in a row after which commands do not flow
+FAILSAFE_NOTE = f"the robot is in, or will reach within {FAILSAFE_MS / 1000:g} s, its failsafe (fins neutral)"
+
+log = logging.getLogger(__name__)
 
 
 class LinkError(Exception):
@@ -112,6 +136,16 @@ class _Outgoing:
     line: bytes = field(compare=False)
     command: Command = field(compare=False)
     future: asyncio.Future | None = field(compare=False, default=None)
+    # deadlines (time.monotonic); the loop's timer judges them, the writer only reads them
+    send_by: float = field(compare=False, default=float("inf"))
+    answer_by: float = field(compare=False, default=float("inf"))
+    # set under Link._cv: by the writer when written, by the loop's timer when given up
+    sent_wall: float | None = field(compare=False, default=None)
+    abandoned: bool = field(compare=False, default=False)
+
+    @property
+    def name(self) -> str:
+        return type(self.command).__name__.removesuffix("Command").upper()
 
 
 @dataclass
@@ -151,6 +185,8 @@ class Link:
         self._seq = itertools.count(1)
         self._cv = threading.Condition()
         self._inflight: dict[int, _Pending] = {}
+        self._urgent: list[_Outgoing] = []     # STOP: under _cv, taken before anything else
+        self._held: _Outgoing | None = None     # the writer's next command, waiting for its turn
         self._gait_acked = False          # the host sent a gait and has not stopped it since
         self._imu_phase: float | None = None
         self._last_sent_wall = 0.0
@@ -158,6 +194,10 @@ class Link:
         self._ping_lock = threading.Lock()
         self._threads: list[threading.Thread] = []
         self._backlog = threading.BoundedSemaphore(BACKLOG_BATCHES)
+        self._writer_beat = time.monotonic()
+        self._timeouts_in_row = 0         # ACK time-outs since the last ACK: commands do not flow
+        self._logged: set[tuple[str, str]] = set()
+        self.thread_faults = 0            # exceptions the supervisor caught in the reader or writer
         self._opened_once = False
         self._opened_wall = 0.0
         self._decoder: Decoder | CsvDecoder = Decoder() if self.url.csv is None else CsvDecoder(self.url.csv)
@@ -175,8 +215,10 @@ class Link:
             self._queue = asyncio.Queue()
         if require_open:
             await asyncio.to_thread(self._open)
-        self._threads = [threading.Thread(target=self._reader, name="link-reader", daemon=True),
-                         threading.Thread(target=self._writer, name="link-writer", daemon=True)]
+        self._threads = [threading.Thread(target=self._supervised, args=("reader", self._reader),
+                                          name="link-reader", daemon=True),
+                         threading.Thread(target=self._supervised, args=("writer", self._writer),
+                                          name="link-writer", daemon=True)]
         for t in self._threads:
             t.start()
 
@@ -189,8 +231,11 @@ class Link:
         with self._cv:
             pending = list(self._inflight.values())
             self._inflight.clear()
-        for p in pending:
-            self._resolve(p.out.future, LinkDown("the link was stopped"))
+            waiting = [*self._urgent, *([self._held] if self._held is not None else [])]
+            self._urgent.clear()
+            self._held = None
+        for out in [p.out for p in pending] + waiting:
+            self._resolve(out.future, LinkDown("the link was stopped"))
         while not self._out.empty():
             self._resolve(self._out.get_nowait().future, LinkDown("the link was stopped"))
         self._set_state("stopped", "")
@@ -245,17 +290,76 @@ class Link:
             raise LinkReadOnly("this link reads a plain-CSV robot: it cannot send commands")
         if self._port is None:
             why = f": {self.stats.last_error}" if self.stats.last_error else ""
-            raise LinkDown(f"the link is {self.state}{why}")
+            raise LinkDown(f"the link is {self.state}{why}; {FAILSAFE_NOTE}")
         seq = self._next_seq()
         command = build(seq)
         try:
             line = encode(command)
         except EncodeError as exc:
             raise CommandInvalid(type(command).__name__, str(exc)) from None
-        assert self._loop is not None
-        future = self._loop.create_future()
-        self._out.put(_Outgoing(priority, next(self._order), seq, line, command, future))
-        return await future
+        loop = self._loop
+        assert loop is not None
+        future = loop.create_future()
+        now = time.monotonic()
+        if priority == 0:                  # STOP: written at once or not at all, answered in time
+            send_by, answer_by = now + STOP_SEND_S, now + STOP_ANSWER_S
+        else:                              # its turn comes after those queued and in flight
+            with self._cv:
+                ahead = self._out.qsize() + len(self._inflight)
+            send_by, answer_by = now + self.ack_timeout_s * (1 + ahead), float("inf")
+        out = _Outgoing(priority, next(self._order), seq, line, command, future, send_by, answer_by)
+        if priority == 0:
+            with self._cv:
+                self._urgent.append(out)
+                self._cv.notify_all()
+        else:
+            self._out.put(out)
+        handle = loop.call_at(loop.time() + min(send_by, answer_by) - now, self._judge, out)
+        try:
+            return await future
+        finally:
+            handle.cancel()
+            if not future.done():          # the caller was cancelled: never write it later
+                with self._cv:
+                    out.abandoned = True
+                    self._inflight.pop(out.seq, None)
+                    self._cv.notify_all()
+
+    def _judge(self, out: _Outgoing) -> None:
+        """On the loop, at a command's deadline: fail it if it was not written by its turn, or
+        not acked within ``ack_timeout_s`` of being written (or STOP's answer time); otherwise
+        look again at the next deadline."""
+        future = out.future
+        if future is None or future.done():
+            return
+        now = time.monotonic()
+        error: LinkError | None = None
+        with self._cv:
+            if out.sent_wall is None:
+                if now >= min(out.send_by, out.answer_by):
+                    out.abandoned = True
+                    why = f": {self.stats.last_error}" if self.state != "up" and self.stats.last_error else ""
+                    error = LinkDown(f"{out.name} was not sent: the link is not carrying commands "
+                                     f"(it is {self.state}{why}); {FAILSAFE_NOTE}")
+                    if self._timeouts_in_row < FLOW_BROKEN_AFTER:
+                        self._timeouts_in_row = FLOW_BROKEN_AFTER
+            else:
+                due = min(out.sent_wall + self.ack_timeout_s, out.answer_by)
+                if now >= due:
+                    self._inflight.pop(out.seq, None)
+                    self._cv.notify_all()
+                    self._timeouts_in_row += 1
+                    error = CommandTimeout(f"no ACK for {out.name} (seq {out.seq}) within {due - out.sent_wall:.2g} s"
+                                           + (f"; {FAILSAFE_NOTE}" if out.priority == 0 else ""))
+        if error is None:
+            nxt = out.answer_by if out.sent_wall is None and out.answer_by < out.send_by else (
+                out.send_by if out.sent_wall is None else min(out.sent_wall + self.ack_timeout_s, out.answer_by))
+            assert self._loop is not None
+            self._loop.call_at(self._loop.time() + max(0.0, nxt - now), self._judge, out)
+            return
+        if isinstance(error, CommandTimeout):
+            self.stats.acks_timed_out += 1
+        future.set_exception(error)
 
     def _next_seq(self) -> int:
         seq = next(self._seq) % 65536
@@ -275,7 +379,8 @@ class Link:
         return {
             "url": self.url.raw, "kind": self.url.kind, "state": self.state, "read_only": self.read_only,
             "baud": self.url.baud, "robot": None if self.hello is None else self.hello._asdict(),
-            "robot_state": self.robot_state, "robot_t_s": self.robot_t_s, **self.stats.snapshot(),
+            "robot_state": self.robot_state, "robot_t_s": self.robot_t_s, "commands_flow": self.commands_flow,
+            "thread_faults": self.thread_faults, **self.stats.snapshot(),
         }
 
     # --- threads --------------------------------------------------------------------------
@@ -349,10 +454,40 @@ class Link:
                 pass
 
     def _drop(self, exc: BaseException) -> None:
+        """The port failed: close it, fail what is in flight (its ACK cannot come), go down;
+        the reader reopens it."""
         self.stats.last_error = f"{type(exc).__name__}: {exc}"
         self._close_port()
         self._imu_phase = None
+        with self._cv:
+            pending = list(self._inflight.values())
+            self._inflight.clear()
+            self._cv.notify_all()
+        for p in pending:
+            self._resolve(p.out.future, LinkDown(f"the link dropped before the ACK of {p.out.name} "
+                                                 f"({self.stats.last_error}); {FAILSAFE_NOTE}"))
         self._set_state("down", self.stats.last_error)
+
+    def _supervised(self, name: str, body: Callable[[], None]) -> None:
+        """Run a thread's body; any exception takes the link down (logged once per kind) and
+        the body starts again, until the link stops."""
+        while not self._stopping.is_set():
+            try:
+                body()
+                return
+            except Exception as exc:
+                if self._stopping.is_set():
+                    return
+                self.thread_faults += 1
+                key = (name, type(exc).__name__)
+                if key not in self._logged:
+                    self._logged.add(key)
+                    log.exception("link %s: %s; the link goes down and reconnects", name, exc)
+                try:
+                    self._drop(exc)
+                except Exception:          # closing a broken port may fail too: it is closed
+                    log.debug("link %s: dropping after a fault failed", name, exc_info=True)
+                self._stopping.wait(0.05)
 
     def _reader(self) -> None:
         backoff = 0.2
@@ -370,8 +505,8 @@ class Link:
                 continue
             try:
                 data = port.read(port.in_waiting or 1)
-            except (SerialException, OSError, TypeError, AttributeError) as exc:
-                if not self._stopping.is_set():
+            except Exception as exc:        # pyserial raises TypeError/AttributeError mid-close too
+                if not self._stopping.is_set() and port is self._port:
                     self._drop(exc)
                 continue
             if data:
@@ -419,6 +554,7 @@ class Link:
             self._cv.notify_all()
         if pending is None:
             return
+        self._timeouts_in_row = 0
         rtt = time.monotonic() - pending.sent_wall
         self.stats.round_trip(rtt)
         if ack.ok:
@@ -448,77 +584,135 @@ class Link:
         or robot time. Called by the reader after each chunk (so that a robot running faster
         than real time, the simulator's realtime=0, is pinged at its own pace) and by the
         writer when idle (so that a silent robot is still pinged)."""
-        if self.read_only or self._port is None or not self.robot_running:
+        if self.read_only or self._port is None or not self.robot_running or not self.commands_flow:
             return
-        with self._ping_lock:
-            wall_due = time.monotonic() - self._last_sent_wall >= self.keepalive_s
-            robot_due = self.robot_t_s is not None and (
-                self._last_sent_robot is None or self.robot_t_s - self._last_sent_robot >= self.keepalive_s)
-            if not (wall_due or robot_due):
+        if not self._ping_lock.acquire(blocking=False):
+            return                          # the other thread is pinging
+        try:
+            self._ping_once()
+        except Exception as exc:            # the write failed: the port is gone
+            self._drop(exc)
+        finally:
+            self._ping_lock.release()
+
+    def _ping_once(self) -> None:
+        now = time.monotonic()
+        wall_due = now - self._last_sent_wall >= self.keepalive_s
+        robot_due = self.robot_t_s is not None and (
+            self._last_sent_robot is None or self.robot_t_s - self._last_sent_robot >= self.keepalive_s)
+        if not (wall_due or robot_due):
+            return
+        with self._cv:
+            if self._inflight:              # a command is in flight: it keeps the robot awake
                 return
             seq = self._next_seq()
-            out = _Outgoing(1, next(self._order), seq, encode(PingCommand(seq)), PingCommand(seq))
+            out = _Outgoing(1, next(self._order), seq, encode(PingCommand(seq)), PingCommand(seq), sent_wall=now)
+            self._inflight[seq] = _Pending(out, now)
+        try:
+            written = self._write(out.line, wait=False)
+        except Exception:
             with self._cv:
-                self._inflight[seq] = _Pending(out, time.monotonic())
+                self._inflight.pop(seq, None)
+            raise
+        if not written:
+            with self._cv:
+                self._inflight.pop(seq, None)
+            return
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
             try:
-                self._write(out.line)
-            except (SerialException, OSError) as exc:
-                with self._cv:
-                    self._inflight.pop(seq, None)
-                self._drop(exc)
+                loop.call_soon_threadsafe(self._watch_ping, out)
+            except RuntimeError:
+                pass
 
-    def _expire(self) -> None:
-        now = time.monotonic()
-        with self._cv:
-            late = [s for s, p in self._inflight.items() if now - p.sent_wall > self.ack_timeout_s]
-            expired = [self._inflight.pop(s) for s in late]
-            if expired:
+    def _watch_ping(self, out: _Outgoing) -> None:
+        """On the loop: a keep-alive PING's ACK time-out (it has no caller to tell)."""
+        assert self._loop is not None and out.sent_wall is not None
+        delay = out.sent_wall + self.ack_timeout_s - time.monotonic()
+
+        def judge() -> None:
+            with self._cv:
+                late = self._inflight.get(out.seq)
+                if late is None or late.out is not out:
+                    return
+                del self._inflight[out.seq]
                 self._cv.notify_all()
-        for p in expired:
+                self._timeouts_in_row += 1
             self.stats.acks_timed_out += 1
-            name = type(p.out.command).__name__.removesuffix("Command").upper()
-            self._resolve(p.out.future, CommandTimeout(
-                f"no ACK for {name} (seq {p.out.seq}) within {self.ack_timeout_s:g} s"))
+
+        self._loop.call_at(self._loop.time() + max(0.0, delay), judge)
+
+    @property
+    def commands_flow(self) -> bool:
+        """Whether commands can reach the robot, as far as the host can tell: the writer beats
+        and the last ACKs did not all time out. The keep-alive runs only while they do."""
+        return (time.monotonic() - self._writer_beat <= WRITER_BEAT_S
+                and self._timeouts_in_row < FLOW_BROKEN_AFTER)
 
     def _writer(self) -> None:
+        """Write STOP at once; other commands one at a time, each after the previous one's ACK
+        (or its time-out, which the loop decides); PING while idle and a gait runs."""
         while not self._stopping.is_set():
-            self._expire()
-            try:
-                item = self._out.get(timeout=0.02)
-            except queue.Empty:
-                self._keepalive()
+            self._writer_beat = time.monotonic()
+            with self._cv:
+                urgent = self._urgent.pop(0) if self._urgent else None
+            if urgent is not None:
+                self._send(urgent)
                 continue
-            if item.priority < 0 or self._stopping.is_set():
-                break
-            if item.priority > 0:            # one command in flight at a time (STOP excepted)
-                while not self._stopping.is_set():
-                    self._expire()
-                    with self._cv:
-                        if not self._inflight:
-                            break
-                        self._cv.wait(timeout=0.02)
-            if self._port is None:
-                self._resolve(item.future, LinkDown(f"the link is {self.state}"))
-                continue
-            wants_ack = not isinstance(item.command, HelloRequest)
-            if wants_ack:
-                with self._cv:
-                    self._inflight[item.seq] = _Pending(item, time.monotonic())
-            try:
-                self._write(item.line)
-            except (SerialException, OSError) as exc:
-                with self._cv:
-                    self._inflight.pop(item.seq, None)
-                self._resolve(item.future, LinkDown(f"could not write to the robot: {exc}"))
-                self._drop(exc)
+            if self._held is None:
+                try:
+                    item = self._out.get(timeout=0.02)
+                except queue.Empty:
+                    self._keepalive()
+                    continue
+                if item.priority < 0 or self._stopping.is_set():
+                    break
+                self._held = item
+            with self._cv:
+                held = self._held
+                if self._inflight and not held.abandoned and not self._urgent:
+                    self._cv.wait(timeout=0.02)
+                    continue
+                if self._urgent:
+                    continue
+                self._held = None
+            self._send(held)
 
-    def _write(self, line: bytes) -> None:
-        """Write one line; the reader's keep-alive and the writer may both call this."""
-        with self._write_lock:
+    def _send(self, item: _Outgoing) -> None:
+        wants_ack = not isinstance(item.command, HelloRequest)
+        with self._cv:
+            if item.abandoned or (item.future is not None and item.future.done()):
+                return                       # given up by the loop: never written late
+            if self._port is None:
+                item.abandoned = True
+                self._resolve(item.future, LinkDown(f"the link is {self.state}; {FAILSAFE_NOTE}"))
+                return
+            now = time.monotonic()
+            item.sent_wall = now
+            if wants_ack:
+                self._inflight[item.seq] = _Pending(item, now)
+        try:
+            self._write(item.line)
+        except Exception as exc:             # TypeError too: pyserial's socket mid-close
+            with self._cv:
+                self._inflight.pop(item.seq, None)
+            self._resolve(item.future, LinkDown(f"could not write to the robot ({type(exc).__name__}: {exc}); "
+                                                f"{FAILSAFE_NOTE}"))
+            self._drop(exc)
+
+    def _write(self, line: bytes, wait: bool = True) -> bool:
+        """Write one line; the reader's keep-alive and the writer may both call this. With
+        ``wait=False`` give up (False) if the other thread is writing."""
+        if not self._write_lock.acquire(blocking=wait):
+            return False
+        try:
             port = self._port
             if port is None:
                 raise SerialException("the port is closed")
             port.write(line)
             self._last_sent_wall = time.monotonic()
             self._last_sent_robot = self.robot_t_s
+        finally:
+            self._write_lock.release()
         self.stats.count_out(line)
+        return True

@@ -15,6 +15,7 @@ from model import Gait
 
 STATES = ("IDLE", "RUN", "POSE", "FAILSAFE")
 FAULTS = {1: "gyro not answering", 2: "accelerometer at a rail"}
+FAILSAFE_MS = 1500      # the firmware's silence before FAILSAFE (firmware/fintwin/config.h)
 
 
 class Hello(NamedTuple):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.link.messages import (
+    FAILSAFE_MS,
     Ack,
     BadCommand,
     GaitCommand,
@@ -29,7 +30,6 @@ from model.gait import kinematics
 from model.servos import check_gait, check_pose
 from model.stepper import Hold, Motion
 
-FAILSAFE_MS = 1500
 PROTOCOL_VERSION = 1
 
 
