@@ -19,6 +19,17 @@ class ControlHeld(Exception):
         self.holder = holder
 
 
+class LimitsWidened(Exception):
+    """A model or profile change over the network that would let the servos go further or
+    faster than the operator's configuration allows (403): the limits the host enforces only
+    narrow at run time."""
+
+    def __init__(self, widened: list[str]) -> None:
+        super().__init__("the servos' safety limits come from the operator's configuration (fintwin serve "
+                         "--set/--profile) and cannot be widened over the network: " + "; ".join(widened[:6]))
+        self.widened = widened
+
+
 class Control:
     def __init__(self) -> None:
         self.holder: Holder | None = None

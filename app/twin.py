@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from app import stream
 from app.config import Settings
-from app.control import Control
+from app.control import Control, LimitsWidened
 from app.fidelity import FidelityWindow
 from app.hub import Hub
 from app.link.link import FAILSAFE_NOTE, STOP_ANSWER_S, CommandResult, CommandTimeout, Link, LinkError
@@ -28,6 +28,7 @@ from app.link.url import LinkUrl, parse
 from app.predictor import Predictor
 from model import FishParams, Gait
 from model.params import DEG, to_dict
+from model.servos import widened_limits
 from model.stepper import Hold
 
 if TYPE_CHECKING:
@@ -41,6 +42,9 @@ class Twin:
         self.hub = hub
         self.control = Control()
         self.params = params or FishParams.variant(settings.variant)
+        # the limits the host enforces on every command: the operator's configuration at start
+        # (its variant, --set, --profile); a change over the network may only narrow them
+        self.safety_servos = self.params.servos
         self.profile = profile
         self.predictor = Predictor(self.params)
         self.fidelity = FidelityWindow()
@@ -211,8 +215,12 @@ class Twin:
         return result
 
     def set_params(self, params: FishParams, client: str | None = None, profile: str | None = None) -> None:
-        """Switch the prediction's model (variant, parameters, or a profile) while it runs."""
+        """Switch the prediction's model (variant, parameters, or a profile) while it runs.
+        LimitsWidened (and nothing changes) if its servos would go beyond ``safety_servos``."""
         self.control.check(client)
+        widened = widened_limits(self.safety_servos, params.servos)
+        if widened:
+            raise LimitsWidened(widened)
         self.params = params
         self.profile = profile
         self.predictor.set_params(params)

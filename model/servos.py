@@ -160,3 +160,18 @@ def check_gait(gait: Gait, servos: Servos) -> None:
 
 def check(gait: Gait, params: FishParams) -> None:
     check_gait(gait, params.servos)
+
+
+def widened_limits(safe: Servos, new: Servos) -> list[str]:
+    """What ``new`` would allow that ``safe`` does not: each servo's travel (``min_deg``,
+    ``max_deg``) and speed (``max_speed_deg_s``), named as ``L2.max_deg 170 > 90``. Empty if
+    ``new`` keeps within ``safe`` (narrowing is always allowed)."""
+    out = []
+    for name, s, n in zip(SERVO_NAMES, (*safe.left, *safe.right), (*new.left, *new.right), strict=True):
+        if n.min_deg < s.min_deg:
+            out.append(f"{name}.min_deg {n.min_deg:g} < {s.min_deg:g}")
+        if n.max_deg > s.max_deg:
+            out.append(f"{name}.max_deg {n.max_deg:g} > {s.max_deg:g}")
+        if n.max_speed_deg_s > s.max_speed_deg_s:
+            out.append(f"{name}.max_speed_deg_s {n.max_speed_deg_s:g} > {s.max_speed_deg_s:g}")
+    return out

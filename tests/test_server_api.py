@@ -236,3 +236,35 @@ def test_a_profile_saved_or_deleted_is_told_to_every_viewer(client):
             told += [(m["action"], m["name"]) for m in (frame if isinstance(frame, list) else [frame])
                      if m["type"] == "event" and m["kind"] == "profiles"]
     assert told == [("saved", "tank-c"), ("deleted", "tank-c")]
+
+
+def test_the_servos_limits_cannot_be_widened_over_the_network(client):
+    """Issue 18, item 4: PUT /api/model with wider servos was accepted and the next pose
+    wrote $POSE,1,1700 to the robot. Widening is 403 and changes nothing; narrowing holds."""
+    wide = [{"min_deg": -170, "max_deg": 170, "max_speed_deg_s": 1000}] * 3
+    before = client.get("/api/model").json()
+    r = client.put("/api/model", json={"variant": "paper", "params": {"servos": {"left": wide, "right": wide}}})
+    assert r.status_code == 403, r.text
+    assert "cannot be widened" in r.json()["detail"]["msg"] and "L1.max_deg 170 > 90" in r.json()["detail"]["widened"]
+    assert client.get("/api/model").json() == before
+    poses = robot(client).decoder.valid.get("POSE", 0)
+    r = client.post("/api/pose", json={"angles_deg": [170, 0, 0, 0, 0, 0]})
+    assert r.status_code == 422 and robot(client).decoder.valid.get("POSE", 0) == poses
+    # a faster servo alone is a widening too; a narrower one is allowed and then enforced
+    fast = [{"max_speed_deg_s": 601}, {}, {}]
+    assert client.put("/api/model", json={"params": {"servos": {"left": fast}}}).status_code == 403
+    narrow = [{"min_deg": -45, "max_deg": 45}] * 3
+    r = client.put("/api/model", json={"params": {"servos": {"left": narrow, "right": narrow}}})
+    assert r.status_code == 200, r.text
+    assert client.post("/api/pose", json={"angles_deg": [60, 0, 0, 0, 0, 0]}).status_code == 422
+    assert client.post("/api/pose", json={"angles_deg": [40, 0, 0, 0, 0, 0]}).status_code == 200
+    assert robot(client).decoder.valid.get("POSE", 0) == poses + 1
+
+
+def test_a_stored_profile_with_wider_servos_is_refused_when_chosen(client):
+    wide = [{"min_deg": -120, "max_deg": 120}] * 3
+    r = client.post("/api/profiles", json={"fintwin_profile": 1, "name": "loose", "variant": "paper",
+                                           "params": {"servos": {"left": wide, "right": wide}}})
+    assert r.status_code == 201, r.text
+    r = client.put("/api/model", json={"profile": "loose"})
+    assert r.status_code == 403 and "L2.min_deg -120 < -90" in r.json()["detail"]["widened"]

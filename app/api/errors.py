@@ -12,7 +12,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.control import ControlHeld
+from app.control import ControlHeld, LimitsWidened
 from app.link.link import CommandInvalid, CommandRejected, CommandTimeout, LinkDown, LinkError, LinkReadOnly
 from app.link.url import LinkUrlError
 from app.session.store import StoreError
@@ -42,6 +42,7 @@ def excerpt(value: Any) -> Any:
 
 
 def field_error(loc: list[Any], msg: str, value: Any = None, kind: str = "value_error") -> dict[str, Any]:
+    msg = msg.encode("utf-8", "backslashreplace").decode("utf-8")         # a name quoted from the input
     return {"loc": [excerpt(str(x)) if not isinstance(x, int) else x for x in loc], "msg": msg, "type": kind,
             "input": excerpt(value)}
 
@@ -78,6 +79,8 @@ def http_error(exc: Exception) -> HTTPException:
         return unprocessable(loc, str(exc), value)
     if isinstance(exc, LinkUrlError):
         return unprocessable(["url"], str(exc))
+    if isinstance(exc, LimitsWidened):
+        return HTTPException(403, detail={"msg": str(exc), "widened": exc.widened})
     if isinstance(exc, ControlHeld):
         return HTTPException(409, detail={"msg": str(exc), "holder": exc.holder.to_dict()})
     if isinstance(exc, LinkReadOnly):
@@ -109,7 +112,7 @@ def install(app: FastAPI) -> None:
         return JSONResponse({"detail": shaped(exc.status_code, exc.detail)}, status_code=exc.status_code,
                             headers=exc.headers)
 
-    for cls in (ParameterError, LinkError, LinkUrlError, ControlHeld, StoreError):
+    for cls in (ParameterError, LinkError, LinkUrlError, ControlHeld, LimitsWidened, StoreError):
         app.add_exception_handler(cls, _mapped)
 
 
