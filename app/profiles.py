@@ -90,7 +90,8 @@ def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profil
     found = problem(data)
     if found is not None:                 # NaN, infinity, a 401-digit integer, a lone surrogate: at any depth
         loc, msg, _ = found
-        raise ProfileError(".".join(str(x) for x in loc) or "file", msg, loc)
+        where = ".".join(str(x) for x in loc).encode("utf-8", "backslashreplace").decode("utf-8")
+        raise ProfileError(where or "file", msg, loc)
     if data.get("fintwin_profile") != FORMAT:
         raise ProfileError("fintwin_profile", f"must be {FORMAT} (is this a fintwin profile?)")
     unknown = sorted(set(data) - {"fintwin_profile", "name", "created_wall", "source", "notes", "variant", "params",
