@@ -1,0 +1,285 @@
+"""The unscented filter's arithmetic, compiled: sigma points, their propagation through the
+model's own kernels in SIMD lanes, their moments and the measurement update
+(docs/model.md, "The estimator"). No physics here: the lanes run ``model._kernels.run_block``,
+the function every batch runs, each sigma point one member of a block.
+
+The state vector (``model.estimator.STATE_NAMES``): u, v, r, X, Y, psi (the kernels' own six,
+in their order), the accelerometer's x and y biases and the gyro's z bias, then optionally the
+force scale (a multiplier on the profile's ``fin.force_scale``, one per lane).
+
+Compiled with numba when the kernels are (``jit_with_kernels``: the cache is keyed on this
+file and the kernels'); with ``FINTWIN_BACKEND=numpy`` the same functions run as Python (slow,
+for checks only).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from model import _layout as L
+from model.backend import jit_with_kernels, kernels
+
+N_BODY = 6          # u v r X Y psi: what the kernels integrate
+I_BAX, I_BAY, I_BGZ, I_K = 6, 7, 8, 9
+N_MEAS = 3          # accel x, accel y, gyro z
+
+K = kernels()
+_run_block = K.run_block
+_LANES = L.LANES
+_FORCE_SCALE = L.FORCE_SCALE
+_O_AX, _O_AY, _O_GZ = L.O_IMU_AX, L.O_IMU_AY, L.O_IMU_GZ
+NUMBA = K.BACKEND == "numba"
+
+
+def cholesky(A, out):
+    """Lower Cholesky factor of the symmetric ``A`` into ``out``; a pivot that is not positive
+    (a covariance that lost its definiteness to rounding) is taken as 1e-300, so the factor
+    stays finite. Returns False if that happened."""
+    n = A.shape[0]
+    ok = True
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= out[j, k] * out[j, k]
+        if s <= 0.0:
+            s = 1e-300
+            ok = False
+        d = math.sqrt(s)
+        out[j, j] = d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= out[i, k] * out[j, k]
+            out[i, j] = t / d
+        for i in range(j):
+            out[i, j] = 0.0
+    return ok
+
+
+def sigma_points(x, P, Q, gamma, sig, chol, work, states, phases, phase):
+    """Sigma points of N(x, P + Q) (2n + 1 of them: the mean, then the mean plus and minus
+    gamma times each column of the Cholesky factor) into ``sig``; their body states into
+    ``states`` and the phase into ``phases``. Returns False if P + Q was not positive
+    definite (see :func:`cholesky`)."""
+    n = x.shape[0]
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = P[i, j] + Q[i, j]
+    ok = cholesky(work, chol)
+    for j in range(n):
+        sig[0, j] = x[j]
+    for i in range(n):
+        for j in range(n):
+            d = gamma * chol[j, i]
+            sig[1 + i, j] = x[j] + d
+            sig[1 + n + i, j] = x[j] - d
+    for i in range(2 * n + 1):
+        for j in range(N_BODY):
+            states[i, j] = sig[i, j]
+        phases[i] = phase
+    return ok
+
+
+def force_scales_numba(sig, Pl, force_base, per):
+    """Each lane's force scale (the profile's times the point's multiplier) into the laned
+    parameters (blocks of ``per`` lanes; the unused lanes of the last block repeat its last
+    member, as ``model.pack.laned`` does)."""
+    m = sig.shape[0]
+    for i in range(m):
+        Pl[i // per, _FORCE_SCALE * _LANES + i % per] = force_base * sig[i, I_K]
+    last = (m - 1) // per
+    for lane in range(m - last * per, _LANES):
+        Pl[last, _FORCE_SCALE * _LANES + lane] = force_base * sig[m - 1, I_K]
+
+
+def force_scales_numpy(sig, Pl, force_base, per):
+    """:func:`force_scales_numba` for numpy's layout (slots x members)."""
+    Pl[_FORCE_SCALE, :] = force_base * sig[:, I_K]
+
+
+def advance_numba(Pl, G, E, method, counts, per, Z, acc, states, phases, duration, n_steps, out):
+    """Every sigma point (member) by ``duration`` in ``n_steps`` equal steps of motion ``G``
+    (the same for every lane: the stepper's own packed block), each block of ``per`` lanes in
+    turn on this thread; ``out[i, 0]`` and ``out[i, 1]`` the samples at the start and the end
+    (``n_steps`` 0: only the start). Returns the phase at the end (every lane has it)."""
+    every = max(n_steps, 1)
+    for blk in range(Pl.shape[0]):
+        for s in range(Z.shape[0]):
+            Z[s] = 0.0
+        _run_block(Pl[blk], G, E, method, counts[blk], Z, acc[blk], states, phases, blk * per, 0.0,
+                   duration / every, n_steps, every, out)
+    return phases[0]
+
+
+def advance_numpy(Pl, G, E, method, counts, per, Z, acc, states, phases, duration, n_steps, out):
+    """:func:`advance_numba` for numpy: every member in one block (slots x members)."""
+    every = max(n_steps, 1)
+    Z[...] = 0.0
+    _run_block(Pl, G, E, method, states.shape[0], Z, acc, states, phases, 0, 0.0, duration / every, n_steps,
+               every, out)
+    return phases[0]
+
+
+def moments(sig, x0, states, out, col, wm, wc, sigf, zs, xbar, Pbar, zbar, Szz, Pxz, D):
+    """The propagated sigma points (body from the lanes, the rest carried: random walks) and
+    their predicted measurements (the lanes' IMU sample in column ``col`` of ``out`` plus each
+    point's biases); their weighted mean and covariance, the measurements' mean, covariance
+    and cross-covariance with the state, and ``D``, the cross-covariance between the points
+    before (about ``x0``) and after (about the new mean), for the smoother."""
+    m, n = sig.shape
+    for i in range(m):
+        for j in range(N_BODY):
+            sigf[i, j] = states[i, j]
+        for j in range(N_BODY, n):
+            sigf[i, j] = sig[i, j]
+        zs[i, 0] = out[i, col, _O_AX] + sig[i, I_BAX]
+        zs[i, 1] = out[i, col, _O_AY] + sig[i, I_BAY]
+        zs[i, 2] = out[i, col, _O_GZ] + sig[i, I_BGZ]
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += wm[i] * sigf[i, j]
+        xbar[j] = s
+    for j in range(N_MEAS):
+        s = 0.0
+        for i in range(m):
+            s += wm[i] * zs[i, j]
+        zbar[j] = s
+    for a in range(n):
+        for b in range(n):
+            Pbar[a, b] = 0.0
+            D[a, b] = 0.0
+        for b in range(N_MEAS):
+            Pxz[a, b] = 0.0
+    for a in range(N_MEAS):
+        for b in range(N_MEAS):
+            Szz[a, b] = 0.0
+    for i in range(m):
+        w = wc[i]
+        for a in range(n):
+            da = sigf[i, a] - xbar[a]
+            d0 = sig[i, a] - x0[a]
+            for b in range(n):
+                db = sigf[i, b] - xbar[b]
+                Pbar[a, b] += w * da * db
+                D[a, b] += w * d0 * db
+            for b in range(N_MEAS):
+                Pxz[a, b] += w * da * (zs[i, b] - zbar[b])
+        for a in range(N_MEAS):
+            za = zs[i, a] - zbar[a]
+            for b in range(N_MEAS):
+                Szz[a, b] += w * za * (zs[i, b] - zbar[b])
+
+
+def inverse3(S, out):
+    """The inverse of a 3 x 3 matrix (its adjugate over its determinant)."""
+    a, b, c = S[0, 0], S[0, 1], S[0, 2]
+    d, e, f = S[1, 0], S[1, 1], S[1, 2]
+    g, h, k = S[2, 0], S[2, 1], S[2, 2]
+    A = e * k - f * h
+    B = -(d * k - f * g)
+    C = d * h - e * g
+    det = a * A + b * B + c * C
+    inv = 1.0 / det
+    out[0, 0] = A * inv
+    out[1, 0] = B * inv
+    out[2, 0] = C * inv
+    out[0, 1] = -(b * k - c * h) * inv
+    out[1, 1] = (a * k - c * g) * inv
+    out[2, 1] = -(a * h - b * g) * inv
+    out[0, 2] = (b * f - c * e) * inv
+    out[1, 2] = -(a * f - c * d) * inv
+    out[2, 2] = (a * e - b * d) * inv
+
+
+def quantised(mean, var, lsb):
+    """The mean and variance of a reading rounded to a step of ``lsb`` when the value before
+    rounding is Gaussian (``mean``, ``var``: the prediction's and the sensor's noise together):
+    the exact sum over the levels it can land on (a step of at most half the standard
+    deviation: the usual var + lsb^2 / 12, exact to 1e-8 there). A reading whose value dwells
+    inside a step (an idle, a constant bias) then keeps the spread it really has: between 0.6 and
+    1.4 times var + lsb^2 / 12 for the ADXL335's step and 0.03 m/s^2 of noise."""
+    sd = math.sqrt(var)
+    if lsb <= 0.0 or lsb < 0.5 * sd:
+        return mean, var + lsb * lsb / 12.0
+    lo = math.floor((mean - 7.0 * sd) / lsb)
+    hi = math.ceil((mean + 7.0 * sd) / lsb)
+    scale = 1.0 / (sd * math.sqrt(2.0))
+    m1 = 0.0
+    m2 = 0.0
+    for k in range(int(lo), int(hi) + 1):
+        a = (k - 0.5) * lsb
+        b = (k + 0.5) * lsb
+        p = 0.5 * (math.erf((b - mean) * scale) - math.erf((a - mean) * scale))
+        m1 += p * k * lsb
+        m2 += p * (k * lsb) * (k * lsb)
+    v = m2 - m1 * m1
+    return m1, max(v, 1e-30)
+
+
+def update(xbar, Pbar, zbar, Szz, Pxz, R, lsb, z, x, P, S, Sinv, gain, innov):
+    """The Kalman update with the unscented moments: S = Szz + R, K = Pxz S^-1,
+    x = xbar + K (z - zbar), P = Pbar - K S K^T (symmetrised). ``R``: each channel's white
+    noise variance; ``lsb``: its quantisation step (:func:`quantised` gives each channel's
+    predicted reading and its variance, the prediction's spread included). ``innov``: the
+    three innovations, their predicted standard deviations, the three per-channel normalised
+    squares and the overall normalised innovation squared (nu^T S^-1 nu)."""
+    n = xbar.shape[0]
+    for a in range(N_MEAS):
+        for b in range(N_MEAS):
+            S[a, b] = Szz[a, b]
+    for a in range(N_MEAS):
+        mq, vq = quantised(zbar[a], Szz[a, a] + R[a], lsb[a])
+        zbar[a] = mq
+        S[a, a] = vq
+    inverse3(S, Sinv)
+    nu0 = z[0] - zbar[0]
+    nu1 = z[1] - zbar[1]
+    nu2 = z[2] - zbar[2]
+    for a in range(n):
+        for b in range(N_MEAS):
+            gain[a, b] = Pxz[a, 0] * Sinv[0, b] + Pxz[a, 1] * Sinv[1, b] + Pxz[a, 2] * Sinv[2, b]
+        x[a] = xbar[a] + gain[a, 0] * nu0 + gain[a, 1] * nu1 + gain[a, 2] * nu2
+    # K S K^T = Pxz S^-1 Pxz^T = K Pxz^T
+    for a in range(n):
+        for b in range(a, n):
+            v = Pbar[a, b] - (gain[a, 0] * Pxz[b, 0] + gain[a, 1] * Pxz[b, 1] + gain[a, 2] * Pxz[b, 2])
+            P[a, b] = v
+            P[b, a] = v
+    innov[0] = nu0
+    innov[1] = nu1
+    innov[2] = nu2
+    innov[3] = math.sqrt(S[0, 0])
+    innov[4] = math.sqrt(S[1, 1])
+    innov[5] = math.sqrt(S[2, 2])
+    innov[6] = nu0 * nu0 / S[0, 0]
+    innov[7] = nu1 * nu1 / S[1, 1]
+    innov[8] = nu2 * nu2 / S[2, 2]
+    innov[9] = (nu0 * (Sinv[0, 0] * nu0 + Sinv[0, 1] * nu1 + Sinv[0, 2] * nu2)
+                + nu1 * (Sinv[1, 0] * nu0 + Sinv[1, 1] * nu1 + Sinv[1, 2] * nu2)
+                + nu2 * (Sinv[2, 0] * nu0 + Sinv[2, 1] * nu1 + Sinv[2, 2] * nu2))
+
+
+if NUMBA:
+    cholesky = jit_with_kernels(cholesky)
+    sigma_points = jit_with_kernels(sigma_points)
+    force_scales = jit_with_kernels(force_scales_numba)
+    advance_lanes = jit_with_kernels(advance_numba)
+    moments = jit_with_kernels(moments)
+    inverse3 = jit_with_kernels(inverse3)
+    quantised = jit_with_kernels(quantised)
+    update = jit_with_kernels(update)
+else:
+    force_scales = force_scales_numpy
+    advance_lanes = advance_numpy
+
+
+def lane_layout(size: int) -> tuple[int, np.ndarray]:
+    """Lanes per block and the members in each block, for ``size`` sigma points: full blocks
+    of LANES (the SIMD width the kernels are written for), the last one short."""
+    per = L.LANES
+    blocks = -(-size // per)
+    counts = np.minimum(per, size - per * np.arange(blocks)).astype(np.int64)
+    return per, counts
