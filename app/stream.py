@@ -238,7 +238,10 @@ class Hello(Wire):
 
     TYPE = "hello"
     KIND = "state"
-    client_id: str = doc("this connection's id: give it to POST /api/replay and the control routes")
+    client_id: str = doc("this connection's public id (others may see it): X-Fintwin-Client, and the "
+                         "client_id of POST /api/replay and the control routes")
+    client_secret: str = doc("proves client_id: send it as X-Fintwin-Secret with every state-changing request; "
+                             "never share it")
     version: str = doc("fintwin's version")
     stream_version: int = doc("this message schema's version")
     viser_port: int | None = doc("the port of the 3D view (null: no 3D view)")

@@ -8,13 +8,12 @@ affected. The views live on the event loop's thread, like the hub.
 
 from __future__ import annotations
 
-import re
-import secrets
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from app import stream
 from app.hub import Hub, Message, Subscriber
+from app.identity import Identities
 from app.session.replay import Player
 from app.session.store import NotFound, Store
 
@@ -22,12 +21,12 @@ if TYPE_CHECKING:
     from app.view3d import Scene3D
 
 QUEUE = 2000          # messages waiting per client (20 s of samples at 100 Hz)
-_PREFIX = re.compile(r"[^A-Za-z0-9_-]")
 
 
 class View:
-    def __init__(self, client_id: str, sub: Subscriber) -> None:
+    def __init__(self, client_id: str, sub: Subscriber, secret: str = "") -> None:
         self.id = client_id
+        self.secret = secret           # proves this viewer's id (app.identity); never published
         self.sub = sub
         self.player: Player | None = None
         self.extra_sinks: list[Callable[[stream.Wire], None]] = []
@@ -51,24 +50,23 @@ class View:
 
 
 class Views:
-    def __init__(self, hub: Hub, store: Store) -> None:
+    def __init__(self, hub: Hub, store: Store, identities: Identities | None = None) -> None:
         self.hub = hub
         self.store = store
+        self.identities = identities or Identities()
         self.scene: Scene3D | None = None
         self._views: dict[str, View] = {}
 
     def open(self, prefix: str = "") -> View:
         """A new viewer with a fresh id (``prefix`` helps a person read it: ``bench3-1a2b3c``)."""
-        stem = _PREFIX.sub("", prefix)[:24] or "viewer"
-        client_id = f"{stem}-{secrets.token_hex(3)}"
-        while client_id in self._views:
-            client_id = f"{stem}-{secrets.token_hex(3)}"
-        view = View(client_id, self.hub.subscribe(f"ws:{client_id}", maxsize=QUEUE))
+        client_id, secret = self.identities.issue(prefix, self._views)
+        view = View(client_id, self.hub.subscribe(f"ws:{client_id}", maxsize=QUEUE), secret)
         self._views[client_id] = view
         return view
 
     async def close(self, view: View) -> None:
         self._views.pop(view.id, None)
+        self.identities.forget(view.id)
         view.sub.close()
         if view.player is not None:
             await view.player.stop(notify=False)

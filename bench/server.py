@@ -119,7 +119,8 @@ def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
             page.wait_for_timeout(100)
         connected_s = time.monotonic() - t_load
         page.evaluate("""() => fetch('/api/gait', {method: 'PUT', headers: {'content-type': 'application/json',
-                         'X-Fintwin-Client': sessionStorage.getItem('fintwin-client')}, body: '{"freq_hz": 1}'})""")
+                         'X-Fintwin-Client': sessionStorage.getItem('fintwin-client'),
+                         'X-Fintwin-Secret': sessionStorage.getItem('fintwin-secret')}, body: '{"freq_hz": 1}'})""")
         startup = []
         for _ in range(6):                       # the 3D view's first renders: shaders compile
             page.wait_for_timeout(1000)

@@ -85,12 +85,16 @@ def test_a_422_sends_no_byte(server):
 
 def test_control_is_exclusive_and_stop_needs_none(server):
     api = httpx.Client(base_url=server.url, timeout=10)
-    assert api.post("/api/control", json={"client_id": "owner"}).status_code == 200
-    other = {"X-Fintwin-Client": "other"}
+    ids = {}
+    for name in ("owner", "other"):
+        me = api.post("/api/clients", json={"label": name}).json()
+        ids[name] = {"X-Fintwin-Client": me["client_id"], "X-Fintwin-Secret": me["client_secret"]}
+    owner, other = ids["owner"], ids["other"]
+    assert api.post("/api/control", json={"client_id": owner["X-Fintwin-Client"]}, headers=owner).status_code == 200
     assert api.put("/api/gait", json={"freq_hz": 0.9}, headers=other).status_code == 409
     assert api.post("/api/stop", headers=other).status_code == 200
-    assert api.put("/api/gait", json={"freq_hz": 0.9}, headers={"X-Fintwin-Client": "owner"}).status_code == 200
-    api.delete("/api/control", headers={"X-Fintwin-Client": "owner"})
+    assert api.put("/api/gait", json={"freq_hz": 0.9}, headers=owner).status_code == 200
+    api.delete("/api/control", headers=owner)
 
 
 def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_path):

@@ -49,30 +49,31 @@ def world(tmp_path_factory):
     with Serve("--link", "sim://?seed=97", "--no-viser", data_dir=tmp_path_factory.mktemp("fuzz")) as s:
         api = httpx.Client(base_url=s.url, timeout=30)
         with websockets.sync.client.connect(s.ws_url + "?client=fuzz", max_size=None) as ws:
-            me = json.loads(ws.recv())["client_id"]
-            assert api.post("/api/control", json={"client_id": me, "label": "fuzz"}).status_code == 200
-            hdr = {"X-Fintwin-Client": me}
+            hello = json.loads(ws.recv())
+            me = hello["client_id"]
+            hdr = {"X-Fintwin-Client": me, "X-Fintwin-Secret": hello["client_secret"]}
+            assert api.post("/api/control", json={"client_id": me, "label": "fuzz"}, headers=hdr).status_code == 200
             api.put("/api/gait", json={"freq_hz": 1.0}, headers=hdr)
             sid = api.post("/api/sessions", json={"name": "fuzz"}, headers=hdr).json()["id"]
             wait_for(lambda: api.get(f"/api/sessions/{sid}").json()["duration_s"] > 1.0, 30, what="a recording")
             api.post(f"/api/sessions/{sid}/stop", headers=hdr)
-            yield s, me, sid
+            yield s, hdr, sid
 
 
-def realistic(case, use, me, sid):
+def realistic(case, use, hdr, sid):
     """Give a case the values a real client has (some of the time)."""
     if not use:
         return case
     if case.path_parameters and "session_id" in case.path_parameters:
         case.path_parameters["session_id"] = sid
-    case.headers = {**(case.headers or {}), "X-Fintwin-Client": me}
+    case.headers = {**(case.headers or {}), **hdr}
     if isinstance(case.body, dict) and "client_id" in case.body:
-        case.body["client_id"] = me
+        case.body["client_id"] = hdr["X-Fintwin-Client"]
     return case
 
 
 def test_every_operation_answers_within_its_schema_whatever_it_is_sent(world):
-    server, me, sid = world
+    server, hdr, sid = world
     schema = schemathesis.openapi.from_url(server.url + "/openapi.json")
     ops = [result.ok() for result in schema.get_all_operations()]
     assert len(ops) > 30
@@ -80,7 +81,7 @@ def test_every_operation_answers_within_its_schema_whatever_it_is_sent(world):
     for op in ops:
         for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
             strategy = st.tuples(op.as_strategy(generation_mode=mode), st.booleans()).map(
-                lambda pair: realistic(pair[0], pair[1], me, sid))
+                lambda pair: realistic(pair[0], pair[1], hdr, sid))
 
             @given(case=strategy)
             @settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,

@@ -106,19 +106,59 @@ def test_pose_and_stop(client):
     wait_for(lambda: robot(client).fw.state == "IDLE", what="the stop")
 
 
+def register(client, label):
+    """A script's identity over HTTP (POST /api/clients): its id and the headers that prove it."""
+    r = client.post("/api/clients", json={"label": label})
+    assert r.status_code == 201, r.text
+    me = r.json()
+    return me["client_id"], {"X-Fintwin-Client": me["client_id"], "X-Fintwin-Secret": me["client_secret"]}
+
+
 def test_control_is_exclusive_and_stop_works_for_everyone(client):
-    a, b = {"X-Fintwin-Client": "alice"}, {"X-Fintwin-Client": "bob"}
-    assert client.post("/api/control", json={"client_id": "alice", "label": "Alice"}).status_code == 200
+    alice, a = register(client, "alice")
+    bob, b = register(client, "bob")
+    assert client.post("/api/control", json={"client_id": alice, "label": "Alice"}, headers=a).status_code == 200
     assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=a).status_code == 200
     r = client.put("/api/gait", json={"freq_hz": 0.7}, headers=b)
     assert r.status_code == 409 and r.json()["detail"]["holder"]["label"] == "Alice"
     assert client.put("/api/gait", json={"freq_hz": 0.7}).status_code == 409          # a script, too
-    taken = client.post("/api/control", json={"client_id": "bob"})
+    taken = client.post("/api/control", json={"client_id": bob}, headers=b)
     assert taken.status_code == 409 and "Alice" in taken.json()["detail"]["msg"]
     assert client.post("/api/stop", headers=b).status_code == 200
-    assert client.post("/api/control", json={"client_id": "bob", "force": True}).status_code == 200
+    assert client.post("/api/control", json={"client_id": bob, "force": True}, headers=b).status_code == 200
     assert client.put("/api/gait", json={"freq_hz": 0.7}, headers=a).status_code == 409
-    assert client.get("/api/control").json()["holder"]["client_id"] == "bob"
+    assert client.get("/api/control").json()["holder"]["client_id"] == bob
+
+
+def test_the_holder_cannot_be_impersonated(client):
+    """Issue 18, item 2: the holder's id is public (GET /api/control); with it alone, or with
+    another client's secret, nothing is allowed (403), and STOP still is."""
+    alice, a = register(client, "alice")
+    mallory, m = register(client, "mallory")
+    assert client.post("/api/control", json={"client_id": alice, "label": "Alice"}, headers=a).status_code == 200
+    public = client.get("/api/control").json()["holder"]["client_id"]
+    assert public == alice
+    for headers in ({"X-Fintwin-Client": public}, {"X-Fintwin-Client": public, "X-Fintwin-Secret": "guess"},
+                    {"X-Fintwin-Client": public, "X-Fintwin-Secret": m["X-Fintwin-Secret"]}):
+        assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=headers).status_code == 403
+        assert client.put("/api/link", json={"url": "sim://"}, headers=headers).status_code == 403
+        assert client.delete("/api/control", headers=headers).status_code == 403
+    # naming someone else in a body, with one's own proof: 403 too
+    assert client.post("/api/control", json={"client_id": alice, "force": True}, headers=m).status_code == 403
+    assert client.post("/api/control", json={"client_id": alice, "force": True}).status_code == 403
+    assert client.get("/api/control").json()["holder"]["client_id"] == alice
+    assert client.post("/api/stop", headers={"X-Fintwin-Client": public}).status_code == 200     # never refused
+    assert client.post("/api/stop").status_code == 200
+
+
+def test_a_viewer_cannot_replay_into_another_viewers_stream(client):
+    with client.websocket_connect("/ws/live?client=victim") as ws:
+        victim = ws.receive_json()
+        assert "client_secret" in victim and victim["client_secret"] not in client.get("/api/control").text
+        attacker, h = register(client, "attacker")
+        r = client.post("/api/replay", json={"client_id": victim["client_id"], "session_id": 1}, headers=h)
+        assert r.status_code == 403
+        assert client.post("/api/replay", json={"client_id": victim["client_id"], "session_id": 1}).status_code == 403
 
 
 def test_model_get_and_put(client):

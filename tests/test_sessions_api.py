@@ -35,7 +35,8 @@ def app_and_session(tmp_path_factory):
         assert c.put("/api/gait", json={"freq_hz": 0.8, "gamma1_deg": 70}).status_code == 200
         wait_for(lambda: recorded_s(c, sid) >= 4.5, 30.0, what="4.5 s of robot time recorded")
         with viewer(c) as (ws, client_id):
-            assert c.post("/api/replay", json={"client_id": client_id, "session_id": sid}).status_code == 409
+            r = c.post("/api/replay", json={"client_id": client_id, "session_id": sid}, headers=who(client_id))
+            assert r.status_code == 409
         stopped = c.post(f"/api/sessions/{sid}/stop")
         assert stopped.status_code == 200 and stopped.json()["state"] == "done"
         assert c.post("/api/stop").status_code == 200
@@ -127,11 +128,20 @@ def test_track_upload_and_bad_uploads(app_and_session):
 
 @contextlib.contextmanager
 def viewer(c, name="viewer"):
-    """A websocket viewer: (the socket, its client id from hello)."""
+    """A websocket viewer: (the socket, its client id from hello); ``who(id)`` gives the headers
+    that prove the id (its secret came in the same hello)."""
     with c.websocket_connect(f"/ws/live?client={name}") as ws:
         hello = ws.receive_json()
         assert hello["type"] == "hello"
+        SECRETS[hello["client_id"]] = hello["client_secret"]
         yield ws, hello["client_id"]
+
+
+SECRETS: dict[str, str] = {}
+
+
+def who(client_id):
+    return {"X-Fintwin-Client": client_id, "X-Fintwin-Secret": SECRETS.get(client_id, "")}
 
 
 def messages(ws, until, seconds_max=30.0):
@@ -159,7 +169,8 @@ def test_replay_is_a_view_of_one_client_and_sends_nothing_to_the_robot(app_and_s
 
     out0 = commands()
     with viewer(c, "replayer") as (ws, me), viewer(c, "other") as (other, _):
-        assert c.post("/api/replay", json={"client_id": me, "session_id": sid, "speed": 2.0}).status_code == 200
+        r = c.post("/api/replay", json={"client_id": me, "session_id": sid, "speed": 2.0}, headers=who(me))
+        assert r.status_code == 200
         got = messages(ws, ended)
         start = next(i for i, (_, m) in enumerate(got) if m["type"] == "replay")
         samples = [(w, m) for w, m in got[start:] if m["type"] == "sample"]
@@ -185,8 +196,8 @@ def test_two_viewers_replay_different_sessions_at_once(app_and_session):
     wait_for(lambda: recorded_s(c, short) >= 0.5, 30.0, what="a short session")
     c.post(f"/api/sessions/{short}/stop")
     with viewer(c, "a") as (wa, a), viewer(c, "b") as (wb, b):
-        c.post("/api/replay", json={"client_id": a, "session_id": sid, "speed": 20.0})
-        c.post("/api/replay", json={"client_id": b, "session_id": short, "speed": 20.0})
+        c.post("/api/replay", json={"client_id": a, "session_id": sid, "speed": 20.0}, headers=who(a))
+        c.post("/api/replay", json={"client_id": b, "session_id": short, "speed": 20.0}, headers=who(b))
         ga, gb = messages(wa, ended), messages(wb, ended)
     first_a = next(m for _, m in ga if m["type"] == "replay")
     first_b = next(m for _, m in gb if m["type"] == "replay")
@@ -198,27 +209,34 @@ def test_two_viewers_replay_different_sessions_at_once(app_and_session):
 def test_replay_seek_pause_resume_and_refusals_that_change_nothing(app_and_session):
     c, sid = app_and_session
     with viewer(c) as (ws, me):
-        c.post("/api/replay", json={"client_id": me, "session_id": sid, "speed": 1.0})
-        assert c.post("/api/replay/pause", json={"client_id": me}).json()["replay"]["state"] == "paused"
-        assert c.post("/api/replay/seek", json={"client_id": me, "t_s": 3.0}).json()["replay"]["position_s"] == \
+        c.post("/api/replay", json={"client_id": me, "session_id": sid, "speed": 1.0}, headers=who(me))
+        assert c.post("/api/replay/pause", json={"client_id": me}, headers=who(me)).json()["replay"]["state"] == \
+            "paused"
+        assert c.post("/api/replay/seek", json={"client_id": me, "t_s": 3.0},
+                      headers=who(me)).json()["replay"]["position_s"] == \
             pytest.approx(3.0)
-        c.post("/api/replay/resume", json={"client_id": me})
+        c.post("/api/replay/resume", json={"client_id": me}, headers=who(me))
         messages(ws, lambda m: m["type"] == "replay" and m["state"] == "playing" and m["position_s"] >= 3.0)
         got = messages(ws, lambda m: m["type"] == "sample" and m["source"] == "replay")
         assert got[-1][1]["session_s"] == pytest.approx(3.0, abs=0.05)
-        assert c.post("/api/replay/speed", json={"client_id": me, "speed": 30}).status_code == 422
+        assert c.post("/api/replay/speed", json={"client_id": me, "speed": 30}, headers=who(me)).status_code == 422
         # a refused replay changes nothing: the one playing plays on
         for body in ({"session_id": 999}, {"session_id": sid, "start_s": 1e400}, {"session_id": sid, "speed": 0}):
             r = c.post("/api/replay", content=json.dumps({"client_id": me, **body}).replace("Infinity", "1e400"),
-                       headers={"content-type": "application/json"})
+                       headers={"content-type": "application/json", **who(me)})
             assert r.status_code in (404, 422), r.text
-            assert c.get(f"/api/replay?client_id={me}").json()["replay"]["session_id"] == sid
-        assert c.post("/api/replay", json={"client_id": "nobody-123456", "session_id": sid}).status_code == 404
+            assert c.get(f"/api/replay?client_id={me}", headers=who(me)).json()["replay"]["session_id"] == sid
+        assert c.post("/api/replay", json={"client_id": "nobody-123456", "session_id": sid}).status_code == 403
+        # another viewer's id, even with one's own secret, is not one's own
+        stolen = {"X-Fintwin-Client": "nobody-123456", "X-Fintwin-Secret": SECRETS[me]}
+        assert c.post("/api/replay", json={"client_id": "nobody-123456", "session_id": sid},
+                      headers=stolen).status_code == 403
         assert c.delete(f"/api/sessions/{sid}").status_code == 409          # being replayed
         # seeks in a row while playing never trip over a read in progress
         for t in (0.5, 4.0, 1.0, 2.0, 0.0, 3.5):
-            assert c.post("/api/replay/seek", json={"client_id": me, "t_s": t}).status_code == 200
+            assert c.post("/api/replay/seek", json={"client_id": me, "t_s": t}, headers=who(me)).status_code == 200
         got = messages(ws, lambda m: m["type"] == "sample" and m["source"] == "replay" and m["session_s"] > 3.6)
-        c.post("/api/replay/stop", json={"client_id": me})
-        assert c.post("/api/replay/pause", json={"client_id": me}).status_code == 409      # nothing to pause
+        c.post("/api/replay/stop", json={"client_id": me}, headers=who(me))
+        nothing = c.post("/api/replay/pause", json={"client_id": me}, headers=who(me))
+        assert nothing.status_code == 409                                # nothing to pause
     assert c.app.state.views.replaying(sid) == []

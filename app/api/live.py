@@ -31,7 +31,8 @@ async def live(ws: WebSocket) -> None:
     view = views.open(ws.query_params.get("client") or "")
     sub = view.sub
     scene = app.state.scene
-    hello = stream.Hello(client_id=view.id, version=__version__, stream_version=stream.STREAM_VERSION,
+    hello = stream.Hello(client_id=view.id, client_secret=view.secret, version=__version__,
+                         stream_version=stream.STREAM_VERSION,
                          viser_port=None if scene is None else scene.port, model=twin.model_info(),
                          status=twin.status())
     await ws.send_text(hello.to_json())

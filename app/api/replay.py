@@ -10,6 +10,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 
+from app.api.deps import ClientDep, same_client
 from app.api.schemas import COMMON, ClientId, ClientIn, ReplayIn, SeekIn, SpeedIn, responses
 from app.stream import Replay
 from app.views import Views
@@ -23,46 +24,47 @@ def views(request: Request) -> Views:
 
 
 @router.get("", responses=ERRORS)
-async def replay_status(request: Request, client_id: Annotated[ClientId, Query()]) -> dict:
+async def replay_status(request: Request, client_id: Annotated[ClientId, Query()], client: ClientDep) -> dict:
     """This viewer's replay (``state`` stopped when it plays none)."""
-    view = views(request).get(client_id)
+    view = views(request).get(same_client(client_id, client))
     state = view.player.state() if view.player is not None else Replay(state="stopped", session_id=None)
     return {"replay": state.to_dict()}
 
 
 @router.post("", responses=ERRORS)
-async def start_replay(body: ReplayIn, request: Request) -> dict:
+async def start_replay(body: ReplayIn, request: Request, client: ClientDep) -> dict:
     """Play a session to this viewer alone (``source`` "replay"); nothing is sent to the robot.
     Either it starts, or (a bad value, an unknown or empty session) nothing changes."""
-    player = views(request).player(body.client_id)
+    player = views(request).player(same_client(body.client_id, client))
     return {"replay": (await player.start(body.session_id, body.speed, body.start_s)).to_dict()}
 
 
 @router.post("/pause", responses=ERRORS)
-async def pause_replay(body: ClientIn, request: Request) -> dict:
-    return {"replay": (await views(request).player(body.client_id).pause()).to_dict()}
+async def pause_replay(body: ClientIn, request: Request, client: ClientDep) -> dict:
+    return {"replay": (await views(request).player(same_client(body.client_id, client)).pause()).to_dict()}
 
 
 @router.post("/resume", responses=ERRORS)
-async def resume_replay(body: ClientIn, request: Request) -> dict:
-    return {"replay": (await views(request).player(body.client_id).resume()).to_dict()}
+async def resume_replay(body: ClientIn, request: Request, client: ClientDep) -> dict:
+    return {"replay": (await views(request).player(same_client(body.client_id, client)).resume()).to_dict()}
 
 
 @router.post("/seek", responses=ERRORS)
-async def seek_replay(body: SeekIn, request: Request) -> dict:
+async def seek_replay(body: SeekIn, request: Request, client: ClientDep) -> dict:
     """Jump to ``t_s`` seconds from the session's start."""
-    return {"replay": (await views(request).player(body.client_id).seek(body.t_s)).to_dict()}
+    return {"replay": (await views(request).player(same_client(body.client_id, client)).seek(body.t_s)).to_dict()}
 
 
 @router.post("/speed", responses=ERRORS)
-async def speed_replay(body: SpeedIn, request: Request) -> dict:
-    return {"replay": (await views(request).player(body.client_id).set_speed(body.speed)).to_dict()}
+async def speed_replay(body: SpeedIn, request: Request, client: ClientDep) -> dict:
+    player = views(request).player(same_client(body.client_id, client))
+    return {"replay": (await player.set_speed(body.speed)).to_dict()}
 
 
 @router.post("/stop", responses=ERRORS)
-async def stop_replay(body: ClientIn, request: Request) -> dict:
+async def stop_replay(body: ClientIn, request: Request, client: ClientDep) -> dict:
     """Back to live, for this viewer."""
-    view = views(request).get(body.client_id)
+    view = views(request).get(same_client(body.client_id, client))
     if view.player is not None:
         await view.player.stop()
     return {"replay": None}

@@ -9,8 +9,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 
 from app import __version__
-from app.api.deps import ClientDep, TwinDep
-from app.api.schemas import COMMON, CommandAck, ControlIn, GaitAck, GaitIn, LinkIn, PoseIn, responses
+from app.api.deps import AnyoneDep, ClientDep, TwinDep, same_client
+from app.api.schemas import COMMON, ClientLabelIn, CommandAck, ControlIn, GaitAck, GaitIn, LinkIn, PoseIn, responses
 from app.link.transport import list_serial_ports
 from app.link.url import check_from_network, parse
 from model import DEG, Gait
@@ -84,7 +84,7 @@ async def put_gait(body: GaitIn, twin: TwinDep, client: ClientDep) -> GaitAck:
 
 
 @router.post("/stop", tags=["gait"], responses=responses(400, 401, 403, 413, 502, 503, 504))
-async def stop(twin: TwinDep, client: ClientDep) -> CommandAck:
+async def stop(twin: TwinDep, client: AnyoneDep) -> CommandAck:
     """STOP: fins to the neutral pose. For every client, with or without control, always."""
     result = await twin.stop_fins(client)
     return CommandAck(seq=result.ack.seq, t_effective_s=result.ack.t_s, rtt_ms=round(result.rtt_s * 1000, 2))
@@ -104,10 +104,11 @@ async def get_control(twin: TwinDep) -> dict:
 
 
 @router.post("/control", tags=["control"], responses=responses(*COMMON, 409))
-async def take_control(body: ControlIn, twin: TwinDep) -> dict:
+async def take_control(body: ControlIn, twin: TwinDep, client: ClientDep) -> dict:
     """Take control, by the name others will see. Refused (409, naming the holder) while another
-    client holds it, unless ``force``: then the previous holder is told at once."""
-    holder = twin.take_control(body.client_id, body.label, body.force)
+    client holds it, unless ``force``: then the previous holder is told at once. ``client_id``
+    must be your own, proven by X-Fintwin-Client and X-Fintwin-Secret (403 otherwise)."""
+    holder = twin.take_control(same_client(body.client_id, client), body.label, body.force)
     return {"holder": holder.to_dict()}
 
 
@@ -117,6 +118,14 @@ async def release_control(twin: TwinDep, client: ClientDep) -> dict:
     if client:
         twin.release_control(client)
     return twin.control.state().to_dict()
+
+
+@router.post("/clients", tags=["control"], status_code=201, responses=responses(*COMMON))
+async def register_client(body: ClientLabelIn, request: Request) -> dict:
+    """An identity for a script without a websocket: its ``client_id`` (public) and
+    ``client_secret`` (send both, as X-Fintwin-Client and X-Fintwin-Secret, on every request)."""
+    cid, secret = request.app.state.views.identities.register_script(body.label)
+    return {"client_id": cid, "client_secret": secret}
 
 
 @router.get("/clients", tags=["server"], responses=responses(*COMMON))

@@ -152,6 +152,10 @@ class ClientIn(Strict):
     client_id: ClientId
 
 
+class ClientLabelIn(Strict):
+    label: str = Field("", max_length=24, pattern=r"^[A-Za-z0-9_-]*$", description="a prefix of the id, to read it")
+
+
 # --- the model ---------------------------------------------------------------------------------
 class ModelIn(Strict):
     model_config = ConfigDict(json_schema_extra={"example": {"variant": "extended",

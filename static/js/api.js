@@ -10,14 +10,20 @@ if (hash.get("token")) {
 export const token = sessionStorage.getItem(TOKEN_KEY) || "";
 
 let clientId = "";      // the id the server gave this viewer (hello.client_id); "" until it said hello
-export function setClientId(id) {
+let clientSecret = "";  // ... and the secret that proves it (hello.client_secret): never shown, never shared
+export function setClientId(id, secret) {
   clientId = id;
-  sessionStorage.setItem("fintwin-client", id);     // scripts and benchmarks read it here
+  clientSecret = secret;
+  sessionStorage.setItem("fintwin-client", id);     // this tab's scripts and benchmarks read them here
+  sessionStorage.setItem("fintwin-secret", secret);
 }
 
 function headers(json) {
   const h = {};
-  if (clientId) h["X-Fintwin-Client"] = clientId;
+  if (clientId) {
+    h["X-Fintwin-Client"] = clientId;
+    h["X-Fintwin-Secret"] = clientSecret;
+  }
   if (token) h.Authorization = "Bearer " + token;
   if (json) h["Content-Type"] = "application/json";
   return h;

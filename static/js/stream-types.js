@@ -140,7 +140,8 @@ export const STREAM_VERSION = 2;
  * The first message on every connection.
  * @typedef {Object} Hello
  * @property {"hello"} type
- * @property {string} client_id - this connection's id: give it to POST /api/replay and the control routes
+ * @property {string} client_id - this connection's public id (others may see it): X-Fintwin-Client, and the client_id of POST /api/replay and the control routes
+ * @property {string} client_secret - proves client_id: send it as X-Fintwin-Secret with every state-changing request; never share it
  * @property {string} version - fintwin's version
  * @property {number} stream_version - this message schema's version
  * @property {(number|null)} viser_port - the port of the 3D view (null: no 3D view)

@@ -40,7 +40,7 @@ function onHello(m) {
   }
   state.hello = m;
   state.clientId = m.client_id;
-  setClientId(m.client_id);
+  setClientId(m.client_id, m.client_secret);
   state.status = m.status;
   state.online = true;
   attempt = 0;
