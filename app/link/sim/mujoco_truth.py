@@ -72,7 +72,7 @@ from scipy.spatial.transform import Rotation
 
 from app.link.sim.firmware import gait_angles_rad
 from app.link.sim.truth import DT_S, MISALIGNMENT_DEG, ImuNoise
-from model import Body, FishParams, Gait
+from model import Body, FishParams
 from model.stepper import Hold, Motion
 
 SERVO_STALL_NM = 1.8 * 9.80665e-2           # SG90 datasheet: 1.8 kg cm at 4.8 V

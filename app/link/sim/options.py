@@ -120,12 +120,13 @@ class SimOptions:
         truth = q.get("truth", "mujoco")
         truth = "mujoco" if truth == "default" else truth
         if truth not in TRUTHS:
-            raise SimOptionError(f"sim:// option truth={truth!r} must be one of {', '.join(TRUTHS)} (or default: mujoco)")
+            raise SimOptionError(f"sim:// option truth={truth!r} must be one of {', '.join(TRUTHS)} "
+                                 "(or default: mujoco)")
         wrong = [k for k in (SERVO_OPTIONS if truth == "mujoco" else MUJOCO_KNOBS) if k in q]
         if wrong:
-            raise SimOptionError(
-                f"sim:// option {wrong[0]} applies to " + ("truth=parametric or truth=model: the MuJoCo truth's servos are "
-                                                         "its actuators" if truth == "mujoco" else "truth=mujoco only"))
+            where = ("truth=parametric or truth=model: the MuJoCo truth's servos are its actuators"
+                     if truth == "mujoco" else "truth=mujoco only")
+            raise SimOptionError(f"sim:// option {wrong[0]} applies to {where}")
         windows = []
         for item in filter(None, q.get("dropout", "").split(",")):
             try:
