@@ -17,8 +17,15 @@ In order, before the app sees a request:
 5. **Size.** A body over its limit (JSON, or an uploaded file) is refused with 413, from its
    Content-Length or as it streams in, before the app reads it whole.
 
-Every answer carries ``nosniff`` and no-referrer headers; the dashboard's page carries a
-Content-Security-Policy that forbids inline script, and no page may be framed by another.
+6. **Canonical paths.** A path with an empty, ``.`` or ``..`` segment, a backslash, an encoded
+   slash (``%2f``, ``%5c``) or NUL, or a static file's path with a trailing slash, is 404: every
+   page has one address (``/static/index.html/`` once served the dashboard bare).
+
+Every answer, whatever its path or status, carries ``nosniff``, no-referrer,
+``X-Frame-Options: DENY`` and a Content-Security-Policy with ``frame-ancestors 'none'``: no
+page of this server may be framed by another (clickjacking the STOP or gait buttons). Every
+HTML answer but the API's own docs carries the dashboard's whole policy (scripts from this
+server only, no inline script).
 """
 
 from __future__ import annotations
@@ -41,6 +48,24 @@ SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 PUBLIC_PREFIXES = ("/dashboard/", "/static/", "/vendor/", "/docs", "/redoc", "/openapi.json")
 PUBLIC_PATHS = frozenset({"/", "/api/health", "/favicon.ico"})
 UPLOAD_PATHS_SUFFIX = ("/tracks",)
+FILE_PREFIXES = ("/static/", "/vendor/")          # files: never a trailing slash
+DOCS_PREFIXES = ("/docs", "/redoc")                # FastAPI's pages: their own scripts (a CDN, inline)
+NOT_FRAMED = "frame-ancestors 'none'"
+
+
+def canonical(path: str, raw_path: bytes | None) -> bool:
+    """One address per page: no empty, ``.`` or ``..`` segment, no backslash or NUL, no encoded
+    slash, and no trailing slash after a file's name."""
+    if not path.startswith("/") or "\\" in path or "\x00" in path:
+        return False
+    raw = (raw_path or b"").lower()
+    if b"%2f" in raw or b"%5c" in raw or b"%00" in raw:
+        return False
+    segments = path[1:].split("/")
+    inner = segments[:-1] if not path.startswith(FILE_PREFIXES) else segments
+    if any(seg in ("", ".", "..") for seg in inner) or segments[-1] in (".", ".."):
+        return False
+    return True
 
 
 def host_name(host_header: str) -> str | None:
@@ -124,6 +149,8 @@ class Security:
                 and not self.origin_ok(origin, host):
             return 403, f"requests from the web page {origin[:80]!r} may not change this server"
         path = scope.get("path", "")
+        if path != "/" and not canonical(path, scope.get("raw_path")):
+            return 404, "not found: this is not the canonical address of a page"
         if self.needs_token(path):
             query = urllib.parse.parse_qs(scope.get("query_string", b"").decode("latin-1"))
             if not self.token_ok(headers, query):
@@ -194,13 +221,14 @@ class Security:
                 raise
 
     def _headers(self, scope: Scope, headers: list) -> list:
-        out = [h for h in headers if h[0].lower() not in (b"x-content-type-options", b"referrer-policy")]
-        out += [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer")]
+        """Ours on every answer, replacing the app's: never framed, whatever the path or status;
+        the whole policy on every HTML page (found by its content type, not its path)."""
+        html = any(k.lower() == b"content-type" and v.lower().startswith(b"text/html") for k, v in headers)
+        out = [h for h in headers if h[0].lower() not in OURS]
         path = scope.get("path", "")
-        if path == "/dashboard/" or path.endswith(".html"):
-            out.append((b"content-security-policy", self.csp(scope).encode("latin-1")))
-            out.append((b"x-frame-options", b"DENY"))
-        return out
+        policy = self.csp(scope) if (html or path == "/dashboard/") and not path.startswith(DOCS_PREFIXES) \
+            else NOT_FRAMED
+        return out + [*FIXED, (b"content-security-policy", policy.encode("latin-1"))]
 
     def csp(self, scope: Scope) -> str:
         """The dashboard's policy: scripts from this server only, no inline script, the 3D
@@ -213,14 +241,18 @@ class Security:
         return "; ".join([
             "default-src 'self'", "script-src 'self'", "style-src 'self' 'unsafe-inline'",
             "img-src 'self' data: blob:", "font-src 'self' data:", f"connect-src 'self' {ws}".strip(),
-            f"frame-src {frame}" if frame else "frame-src 'none'", "frame-ancestors 'none'", "base-uri 'none'",
+            f"frame-src {frame}" if frame else "frame-src 'none'", NOT_FRAMED, "base-uri 'none'",
             "form-action 'self'", "object-src 'none'"])
+
+
+FIXED = [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer"), (b"x-frame-options", b"DENY")]
+OURS = frozenset({b"x-content-type-options", b"referrer-policy", b"x-frame-options", b"content-security-policy"})
 
 
 async def _answer(send: Send, status: int, reason: str) -> None:
     body = json.dumps({"detail": {"msg": reason}}).encode()
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                            (b"x-content-type-options", b"nosniff")]
+                            *FIXED, (b"content-security-policy", NOT_FRAMED.encode())]
                 + ([(b"www-authenticate", b"Bearer")] if status == 401 else [])})
     await send({"type": "http.response.body", "body": body})
