@@ -58,15 +58,16 @@ def cholesky(A, out):
     return ok
 
 
-def sigma_points(x, P, Q, gamma, sig, chol, work, states, phases, phase):
-    """Sigma points of N(x, P + Q) (2n + 1 of them: the mean, then the mean plus and minus
-    gamma times each column of the Cholesky factor) into ``sig``; their body states into
-    ``states`` and the phase into ``phases``. Returns False if P + Q was not positive
+def sigma_points(x, P, q, gamma, sig, chol, work, states, phases, phase):
+    """Sigma points of N(x, P + diag(q)) (2n + 1 of them: the mean, then the mean plus and
+    minus gamma times each column of the Cholesky factor) into ``sig``; their body states into
+    ``states`` and the phase into ``phases``. Returns False if that covariance was not positive
     definite (see :func:`cholesky`)."""
     n = x.shape[0]
     for i in range(n):
         for j in range(n):
-            work[i, j] = P[i, j] + Q[i, j]
+            work[i, j] = P[i, j]
+        work[i, i] += q[i]
     ok = cholesky(work, chol)
     for j in range(n):
         sig[0, j] = x[j]

@@ -313,7 +313,7 @@ class _Lanes(Stepper):
 
     def predict(self) -> Prediction:
         """The mean sigma point's sample (every channel) where the lanes last sampled."""
-        return Prediction(self.out[0, self.col].copy())
+        return Prediction(self.out[0, self.col])
 
 
 class Estimator:
@@ -387,6 +387,7 @@ class Estimator:
         if self.estimates_force_scale:
             self.x[S.I_K] = 1.0
         self.P = np.diag(self.noise.initial_std(self.n) ** 2)
+        self._spare = (np.zeros(self.n), np.zeros((self.n, self.n)))
         self._fresh = False         # the lanes' moments are those of the current (x, P) at t_s
         self.resets = getattr(self, "resets", -1) + 1
         self.history = []
@@ -424,35 +425,36 @@ class Estimator:
             if phase is not None:
                 lanes.advance(self.t_s, phase)       # the phase lock alone
             return
-        Q = np.diag(self._q * dt)
+        qdt = self._q * dt
         x0, P0 = self.x, self.P
-        S.sigma_points(x0, P0, Q, self._gamma, self._sig, self._chol, self._work, lanes.states, lanes.phases,
+        S.sigma_points(x0, P0, qdt, self._gamma, self._sig, self._chol, self._work, lanes.states, lanes.phases,
                        lanes.phase)
         if self.estimates_force_scale:
             S.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.advance(t_s, phase)
         if lanes.stale:              # a motion began at t_s: the measurement is the new one's (as the stepper's)
             lanes.sample_only()
-        self.x = np.empty(self.n)
-        self.P = np.empty((self.n, self.n))
+        x, P = self._spare            # two buffers in turn: no allocation per sample
         S.moments(self._sig, x0, lanes.states, lanes.out, lanes.col, self._wm, self._wc, self._sigf, self._zs,
-                  self.x, self.P, self._zbar, self._Szz, self._Pxz, self._D)
+                  x, P, self._zbar, self._Szz, self._Pxz, self._D)
         if self.record:
-            self.history.append(_Step(self.t_s, t_s, x0, P0, Q, self._D.copy(), self.x.copy(), self.P.copy()))
+            self.history.append(_Step(self.t_s, t_s, x0.copy(), P0.copy(), np.diag(qdt), self._D.copy(), x.copy(),
+                                      P.copy()))
+        self._spare = (x0, P0)
+        self.x, self.P = x, P
         self.t_s = t_s
         self._fresh = True
 
     def _measurement_moments(self) -> None:
         """The predicted measurement's moments at the current (x, P), without a step."""
         lanes = self._lanes
-        zero = np.zeros((self.n, self.n))
+        zero = np.zeros(self.n)
         S.sigma_points(self.x, self.P, zero, self._gamma, self._sig, self._chol, self._work, lanes.states,
                        lanes.phases, lanes.phase)
         if self.estimates_force_scale:
             S.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.sample_only()
-        x = np.empty(self.n)
-        P = np.empty((self.n, self.n))
+        x, P = self._spare
         S.moments(self._sig, self.x, lanes.states, lanes.out, lanes.col, self._wm, self._wc, self._sigf, self._zs,
                   x, P, self._zbar, self._Szz, self._Pxz, self._D)
         self._fresh = True
@@ -473,17 +475,15 @@ class Estimator:
         z[0] = ax_m_s2
         z[1] = ay_m_s2
         z[2] = gz_rad_s
-        x = np.empty(self.n)
-        P = np.empty((self.n, self.n))
+        x, P = self._spare
         S.update(self.x, self.P, self._zbar, self._Szz, self._Pxz, self._R, self._lsb, z, x, P, self._S, self._Sinv,
                  self._gain, self._innov)
+        self._spare = (self.x, self.P)
         self.x, self.P = x, P
         self._fresh = False
-        v = self._innov
-        return Innovation(self.t_s, CHANNELS, (float(z[0]), float(z[1]), float(z[2])),
-                          (float(self._zbar[0]), float(self._zbar[1]), float(self._zbar[2])),
-                          (float(v[0]), float(v[1]), float(v[2])), (float(v[3]), float(v[4]), float(v[5])),
-                          (float(v[6]), float(v[7]), float(v[8])), float(v[9]))
+        v = self._innov.tolist()
+        return Innovation(self.t_s, CHANNELS, (float(ax_m_s2), float(ay_m_s2), float(gz_rad_s)),
+                          tuple(self._zbar.tolist()), (v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]), v[9])
 
     def update_position(self, x_m: float, y_m: float, sigma_m: float, t_s: float | None = None) -> Innovation:
         """A position fix (tank X, Y; one standard deviation ``sigma_m`` each) at robot time
