@@ -17,9 +17,9 @@ In order, before the app sees a request:
 5. **Size.** A body over its limit (JSON, or an uploaded file) is refused with 413, from its
    Content-Length or as it streams in, before the app reads it whole.
 
-6. **Canonical paths.** A path with an empty, ``.`` or ``..`` segment, a backslash, an encoded
-   slash (``%2f``, ``%5c``) or NUL, or a static file's path with a trailing slash, is 404: every
-   page has one address (``/static/index.html/`` once served the dashboard bare).
+Between 3 and 4, **canonical paths**: a path with an empty, ``.`` or ``..`` segment, a
+backslash, an encoded slash (``%2f``, ``%5c``) or NUL, or a file's path with a trailing slash,
+is 404: every page has one address (``/static/index.html/`` once served the dashboard bare).
 
 Every answer, whatever its path or status, carries ``nosniff``, no-referrer,
 ``X-Frame-Options: DENY`` and a Content-Security-Policy with ``frame-ancestors 'none'``: no
@@ -51,6 +51,9 @@ UPLOAD_PATHS_SUFFIX = ("/tracks",)
 FILE_PREFIXES = ("/static/", "/vendor/")          # files: never a trailing slash
 DOCS_PREFIXES = ("/docs", "/redoc")                # FastAPI's pages: their own scripts (a CDN, inline)
 NOT_FRAMED = "frame-ancestors 'none'"
+# Paths the dashboard itself frames (a 3D view proxied on this port would be one): framed by
+# this server's own pages only (frame-ancestors 'self', X-Frame-Options: SAMEORIGIN).
+SELF_FRAMED_PREFIXES: tuple[str, ...] = ()
 
 
 def canonical(path: str, raw_path: bytes | None) -> bool:
@@ -226,6 +229,9 @@ class Security:
         html = any(k.lower() == b"content-type" and v.lower().startswith(b"text/html") for k, v in headers)
         out = [h for h in headers if h[0].lower() not in OURS]
         path = scope.get("path", "")
+        if SELF_FRAMED_PREFIXES and path.startswith(SELF_FRAMED_PREFIXES):
+            return out + [*FIXED[:2], (b"x-frame-options", b"SAMEORIGIN"),
+                          (b"content-security-policy", b"frame-ancestors 'self'")]
         policy = self.csp(scope) if (html or path == "/dashboard/") and not path.startswith(DOCS_PREFIXES) \
             else NOT_FRAMED
         return out + [*FIXED, (b"content-security-policy", policy.encode("latin-1"))]
