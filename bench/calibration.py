@@ -2,7 +2,8 @@
 
 Records two sessions of 60 s of robot time over three gaits on the simulated robot (as fast as
 it can run, ``realtime=0``): one whose truth is the model with a force scale of 0.6 and a 60 ms
-servo lag, no noise; one on the default truth (unmodelled servo dynamics and IMU mount, noise).
+servo lag, no noise; one on the parametric truth (unmodelled servo dynamics and IMU mount, noise;
+the default before the MuJoCo truth: ``python -m bench.mujoco_session`` fits that one).
 Then fits each (``app.calibrate.fit_session``, what ``fintwin sessions fit`` and
 ``POST /api/sessions/{id}/fit`` run) for the default three parameters plus the IMU's biases:
 wall time of each fit, the median and range of several runs (target <= 10 s), the fitted
@@ -25,7 +26,7 @@ GAITS = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
          {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5})
 ROBOTS = {"model_force_0.6_lag_60ms": ("sim://?truth=model&noise=0&truth.fin.force_scale=0.6"
                                        "&truth.servos.lag_s=0.06&realtime=0&seed=21", "paper"),
-          "default_truth": ("sim://?realtime=0&seed=22", "extended")}
+          "parametric_truth": ("sim://?realtime=0&seed=22&truth=parametric", "extended")}
 
 
 def record(data: Path, url: str, seconds_per_gait: float = 20.0) -> int:
