@@ -95,6 +95,7 @@ class EstimatorNoise:
     initial_accel_bias_m_s2: float = 0.1
     initial_gyro_bias_rad_s: float = 0.01
     initial_force_scale: float = 0.2
+    reopen_speed_m_s: float = 0.3            # after a model switch: surge and sway as uncertain as a fish's range
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -356,6 +357,8 @@ class Estimator:
         self._q = self.noise.process_density(n)
         self.record = record
         self.history: list[_Step] = []
+        self.x: np.ndarray = np.zeros(n)
+        self.P: np.ndarray = np.zeros((n, n))
         self.reset(t_s, initial)
 
     # --- configuration ------------------------------------------------------------------
@@ -363,11 +366,45 @@ class Estimator:
     def params(self) -> FishParams:
         return self._lanes.params
 
-    def set_params(self, params: FishParams) -> None:
-        """Change the model (a profile switch) and keep the body's state, its covariance and the
-        motion (a force-scale state is a multiplier on the new profile's)."""
+    def set_params(self, params: FishParams, *, reopen: bool = True,
+                   biases: tuple[float, float, float] | None = None,
+                   biases_std: tuple[float, float, float] | None = None) -> None:
+        """Change the model (a profile switch) and keep the body's state and the motion (a
+        force-scale state is a multiplier on the new profile's). What the old model made the
+        filter sure of is not kept: with ``reopen`` (the default) the velocities', the biases'
+        and the force scale's variances are raised back to at least their initial ones (the
+        pose's are kept), so that a wrong model's biases (a wrong model is explained by wrong
+        biases) are unlearnt in seconds, not over the random walk's minutes. ``biases``: the
+        new profile's (accel x, accel y: m/s^2; gyro z: rad/s), a fit's, as the biases' means
+        (with ``biases_std``, or the initial spread)."""
         self._lanes.set_params(params)
+        if reopen:
+            self._reopen()
+        if biases is not None:
+            self.set_biases(*biases, std=biases_std)
         self._fresh = False
+
+    def set_biases(self, accel_x_m_s2: float, accel_y_m_s2: float, gyro_z_rad_s: float,
+                   std: tuple[float, float, float] | None = None) -> None:
+        """Take these as the biases' means (a profile's, a fit's) with standard deviations ``std``
+        (default: the initial ones), uncorrelated with the rest."""
+        idx = [S.I_BAX, S.I_BAY, S.I_BGZ]
+        x = self.x.copy()
+        x[idx] = (accel_x_m_s2, accel_y_m_s2, gyro_z_rad_s)
+        P = self.P.copy()
+        P[idx, :] = 0.0
+        P[:, idx] = 0.0
+        P[idx, idx] = (np.asarray(std) if std is not None else self.noise.initial_std(self.n)[idx]) ** 2
+        self.x, self.P = x, P
+        self._fresh = False
+
+    def _reopen(self) -> None:
+        floor = self.noise.initial_std(self.n) ** 2
+        floor[0] = floor[1] = max(floor[0], self.noise.reopen_speed_m_s**2)
+        keep = np.array([i in (3, 4, 5) for i in range(self.n)])
+        var = np.diag(self.P)
+        scale = np.where(keep, 1.0, np.sqrt(np.maximum(floor, var) / np.maximum(var, 1e-300)))
+        self.P = self.P * np.outer(scale, scale)      # the correlations kept, the spread widened
 
     def set_noise(self, noise: EstimatorNoise) -> None:
         """Change the noise model and keep the state."""

@@ -57,6 +57,23 @@ class Run:
         return self.truth[:, L.OUT[name]]
 
 
+def with_kicks(segments: list[Segment], every_s: float, noise: EstimatorNoise, seed: int) -> list[Segment]:
+    """The segments cut every ``every_s``, the surge kicked at each cut by the velocity that the
+    filter's unmodelled surge force would give over that time (N(0, q_u every_s)): a truth drawn
+    from the filter's own process model, as a consistency test needs (the model alone has no
+    process noise, and a filter with q_u > 0 is then cautious)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for seg in segments:
+        n = max(1, int(round(seg.duration_s / every_s)))
+        for i in range(n):
+            d = seg.duration_s / n
+            kick = float(rng.normal(0.0, math.sqrt(noise.surge_accel_m2_s3 * every_s))) if i or out else 0.0
+            out.append(Segment(seg.motion, d, seg.params, seg.push_m_s + kick if i == 0 else kick,
+                               seg.new_motion if i == 0 else False))
+    return out
+
+
 def truth_run(segments: list[Segment], seed: int = 1, accel_bias=(0.0, 0.0), gyro_bias=0.0,
               noise: EstimatorNoise | None = None, dt: float = DT) -> Run:
     """The truth through its segments, sampled every ``dt``; at a boundary where a new motion
@@ -194,7 +211,7 @@ MIXED = [Gait(), Gait(scale_right=0.6), Gait(freq_hz=1.3, gamma1_rad=60 * DEG), 
          Gait(freq_hz=0.8, tr_pwr=0.35)]
 
 
-def mixed_run(minutes: float, seed: int, params: FishParams = EXT) -> Run:
+def mixed_run(minutes: float, seed: int, params: FishParams = EXT, kicks_s: float | None = None) -> Run:
     segs, t, i = [], 0.0, 0
     rng = np.random.default_rng(seed)
     while t < minutes * 60 - 1e-9:
@@ -203,30 +220,42 @@ def mixed_run(minutes: float, seed: int, params: FishParams = EXT) -> Run:
         segs.append(Segment(MIXED[i % len(MIXED)], d, params))
         t += d
         i += 1
+    if kicks_s:
+        segs = with_kicks(segs, kicks_s, EstimatorNoise(), seed)
     return truth_run(segs, seed=seed, accel_bias=(0.04, -0.03), gyro_bias=0.003)
 
 
-def test_consistency_over_three_minutes_of_mixed_gaits():
-    run = mixed_run(3.0, seed=11)
+def consistency(run: Run) -> tuple[float, float, np.ndarray, list[float], Filtered]:
     f = run_filter(run)
     t = np.array([x.t_s for x in f.innovations])
     nis = np.array([x.nis for x in f.innovations])
     windows = nis_windows(t, nis, 10.0, dof=3)
-    inside = np.mean([w.inside for w in windows])
+    inside = float(np.mean([w.inside for w in windows]))
     truth_speed = np.hypot(run.col("u_m_s"), run.col("v_m_s"))
     settled = run.t >= 5.0
-    cover = np.mean(np.abs(f.speed - truth_speed)[settled] <= 2 * f.speed_std[settled])
+    cover = float(np.mean(np.abs(f.speed - truth_speed)[settled] <= 2 * f.speed_std[settled]))
     per_channel = np.array([x.nis_channels for x in f.innovations]).mean(axis=0)
-    print(f"NIS inside its 95% band in {inside:.0%} of {len(windows)} windows; speed within 2 sigma "
-          f"{cover:.1%} of the time; mean NIS per channel {per_channel.round(3)}; "
-          f"{[round(w.mean_nis, 2) for w in windows]}")
-    assert inside >= 0.85          # issue 20 asks 90%: 16 of 18 here, the two outside just under the band (see docs)
+    return inside, cover, per_channel, [round(w.mean_nis, 2) for w in windows], f
+
+
+def test_consistency_over_three_minutes_of_mixed_gaits():
+    # the truth swims with the unmodelled surge force the filter assumes (kicks every 0.5 s)
+    inside, cover, per_channel, means, f = consistency(mixed_run(3.0, seed=11, kicks_s=0.5))
+    print(f"NIS inside its 95% band in {inside:.0%} of {len(means)} windows; speed within 2 sigma "
+          f"{cover:.1%} of the time; mean NIS per channel {per_channel.round(3)}; {means}")
+    assert inside >= 0.9
     assert cover >= 0.9
-    events = []
     det = FaultDetector()
-    for x in f.innovations:
-        events += det.consume(x)
-    assert events == []
+    assert [e for x in f.innovations for e in det.consume(x)] == []
+
+
+def test_on_the_model_itself_the_filter_is_cautious():
+    # no unmodelled force at all: the speed is inside its band nearly always, the NIS a little low
+    inside, cover, per_channel, means, _ = consistency(mixed_run(3.0, seed=11))
+    print(f"(no kicks) NIS inside its 95% band in {inside:.0%} of {len(means)} windows; speed within 2 sigma "
+          f"{cover:.1%} of the time; mean NIS per channel {per_channel.round(3)}; {means}")
+    assert cover >= 0.95 and inside >= 0.8
+    assert 0.97 < per_channel[0] < 1.03 and 0.97 < per_channel[1] < 1.03 and 0.85 < per_channel[2] < 1.0
 
 
 def test_nis_band_is_chi_square():
@@ -349,3 +378,56 @@ def test_a_force_scale_state_tracks_a_weaker_fin():
     print(f"force scale {k:.3f} +- {f.std[-1, 9]:.3f} (truth 0.8); surge error {err:.4f} m/s, "
           f"{err_fixed:.4f} without the force scale in the state")
     assert err < tolerance(u[last]).min() < err_fixed
+
+
+def settle_time(run: Run, est_u: np.ndarray, t_from: float) -> float:
+    """From ``t_from``, the time after which the estimated surge stays within 10% (or 0.01 m/s)."""
+    u = run.col("u_m_s")
+    i0 = int(np.searchsorted(run.t, t_from - 1e-9))
+    bad = np.flatnonzero(np.abs(est_u[i0:] - u[i0:]) > tolerance(u[i0:]))
+    return 0.0 if not bad.size else float(run.t[i0 + bad[-1] + 1] - t_from) if i0 + bad[-1] + 1 < len(u) else math.inf
+
+
+def profile_switch(run: Run, biases) -> tuple[float, float]:
+    est = Estimator(FishParams())                 # `paper`: no body drag, a faster fish
+    ol = Stepper(FishParams())
+    est.schedule(Gait(), 0.0)
+    ol.schedule(Gait(), 0.0)
+    est_u, ol_u = [], []
+    for k, t in enumerate(run.t):
+        if t >= 15.0 and est.params is not EXT:
+            # a fitted profile: its model and (if given) the biases the fit measured
+            est.set_params(EXT, biases=biases, biases_std=(0.005, 0.005, 0.0005))
+            ol.set_params(EXT)
+        ph = float(run.phase[k])
+        if k:
+            est.update_imu(t, *run.imu[k], phase=ph)
+        est_u.append(est.state.u_m_s)
+        ol_u.append(ol.advance(t, ph)["u_m_s"])
+    u = run.col("u_m_s")
+    i1 = int(np.searchsorted(run.t, 16.0))
+    return settle_time(run, np.array(est_u), 15.0), abs(ol_u[i1] - u[i1])
+
+
+def test_a_profile_switch_from_paper_to_a_fitted_profile_is_followed_within_a_second():
+    run = truth_run([Segment(Gait(), 30.0)], seed=6, accel_bias=(0.02, 0.01))
+    t_in, ol_off = profile_switch(run, (0.023, 0.008, 0.0))
+    t_no_bias, _ = profile_switch(run, None)
+    print(f"profile switch: within 10% after {t_in:.2f} s with the profile's biases, {t_no_bias:.2f} s "
+          f"without; open loop off by {ol_off:.3f} m/s at 1 s")
+    assert t_in <= 1.0 and ol_off > 0.013
+    assert t_no_bias <= 6.0           # `paper` explained the IMU with a wrong bias: unlearnt in seconds, not kept
+
+
+def test_a_stop_and_a_new_gait_keep_what_was_learnt():
+    truth = with_force_scale(EXT, 0.8)               # the fins push less than the model says
+    run = truth_run([Segment(Gait(), 30.0, truth), Segment(Hold.neutral(), 2.0, truth),
+                     Segment(Gait(scale_right=0.7), 10.0, truth)], seed=8, accel_bias=(0.03, 0.02))
+    f = run_filter(run, estimate_force_scale=True)
+    t_in = settle_time(run, f.est[:, 0], 32.0)
+    u = run.col("u_m_s")
+    i1 = int(np.searchsorted(run.t, 33.0))
+    new = run.t >= 33.0
+    print(f"STOP then a new gait: within 10% after {t_in:.2f} s of the new gait (force scale "
+          f"{f.est[i1, 9]:.3f}); the open loop up to {np.abs(f.open_loop_u - u)[new].max():.3f} m/s off")
+    assert t_in <= 1.0
