@@ -115,11 +115,11 @@ def advance_numba(Pl, G, E, method, counts, per, Z, acc, states, phases, duratio
 
 
 def advance_numpy(Pl, G, E, method, counts, per, Z, acc, states, phases, duration, n_steps, out):
-    """:func:`advance_numba` for numpy: every member in one block (slots x members)."""
+    """:func:`advance_numba` for numpy's kernels: every member in one block (slots x members)."""
     every = max(n_steps, 1)
     Z[...] = 0.0
-    _run_block(Pl, G, E, method, states.shape[0], Z, acc, states, phases, 0, 0.0, duration / every, n_steps,
-               every, out)
+    kernels("numpy").run_block(Pl, G, E, method, states.shape[0], Z, acc, states, phases, 0, 0.0, duration / every,
+                               n_steps, every, out)
     return phases[0]
 
 
@@ -263,18 +263,57 @@ def update(xbar, Pbar, zbar, Szz, Pxz, R, lsb, z, x, P, S, Sinv, gain, innov):
                 + nu2 * (Sinv[2, 0] * nu0 + Sinv[2, 1] * nu1 + Sinv[2, 2] * nu2))
 
 
+def update_xy(x, P, ix, iy, zx, zy, var, xout, Pout, innov):
+    """A linear measurement of states ``ix`` and ``iy`` (a position fix), each with variance
+    ``var``: Kalman's own update into ``xout``, ``Pout``. ``innov``: the two innovations, their
+    predicted standard deviations, normalised squares and the NIS."""
+    n = x.shape[0]
+    s00 = P[ix, ix] + var
+    s01 = P[ix, iy]
+    s11 = P[iy, iy] + var
+    det = s00 * s11 - s01 * s01
+    i00 = s11 / det
+    i01 = -s01 / det
+    i11 = s00 / det
+    nx = zx - x[ix]
+    ny = zy - x[iy]
+    for a in range(n):
+        k0 = P[a, ix] * i00 + P[a, iy] * i01
+        k1 = P[a, ix] * i01 + P[a, iy] * i11
+        xout[a] = x[a] + k0 * nx + k1 * ny
+        for b in range(n):
+            Pout[a, b] = P[a, b] - (k0 * P[ix, b] + k1 * P[iy, b])
+    for a in range(n):
+        for b in range(a + 1, n):
+            v = 0.5 * (Pout[a, b] + Pout[b, a])
+            Pout[a, b] = v
+            Pout[b, a] = v
+    innov[0] = nx
+    innov[1] = ny
+    innov[2] = math.sqrt(s00)
+    innov[3] = math.sqrt(s11)
+    innov[4] = nx * nx / s00
+    innov[5] = ny * ny / s11
+    innov[6] = nx * (i00 * nx + i01 * ny) + ny * (i01 * nx + i11 * ny)
+
+
 if NUMBA:
+    update_xy = jit_with_kernels(update_xy)
     cholesky = jit_with_kernels(cholesky)
     sigma_points = jit_with_kernels(sigma_points)
-    force_scales = jit_with_kernels(force_scales_numba)
-    advance_lanes = jit_with_kernels(advance_numba)
+    force_scales_numba = jit_with_kernels(force_scales_numba)
+    advance_numba = jit_with_kernels(advance_numba)
     moments = jit_with_kernels(moments)
     inverse3 = jit_with_kernels(inverse3)
     quantised = jit_with_kernels(quantised)
     update = jit_with_kernels(update)
-else:
-    force_scales = force_scales_numpy
-    advance_lanes = advance_numpy
+
+
+def for_backend(backend: str):
+    """(advance the lanes, set the lanes' force scales) for the kernels of ``backend``."""
+    if backend == "numba":
+        return advance_numba, force_scales_numba
+    return advance_numpy, force_scales_numpy
 
 
 def lane_layout(size: int) -> tuple[int, np.ndarray]:

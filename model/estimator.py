@@ -259,6 +259,7 @@ class _Lanes(Stepper):
         self._ready = False
         super().__init__(params, backend=backend)
         numba = self._backend == "numba"
+        self.advance_lanes, self.force_scales = S.for_backend(self._backend)
         self.per, self.counts = S.lane_layout(size)
         blocks = len(self.counts)
         self.states = np.zeros((size, L.N_STATE))
@@ -300,7 +301,7 @@ class _Lanes(Stepper):
         self.stale = False
         self.phases[:] = self.phase          # a motion that began sets it (at 0), the phase lock too
         n = max(1, int(math.ceil(duration / self._dt - 1e-9)))
-        self.phase = float(S.advance_lanes(self.Pl, self._G, self._E, self._method, self.counts, self.per, self.Z,
+        self.phase = float(self.advance_lanes(self.Pl, self._G, self._E, self._method, self.counts, self.per, self.Z,
                                            self.acc, self.states, self.phases, duration, n, self.out))
         self.col = 1
         self.t_s = t_end
@@ -308,7 +309,7 @@ class _Lanes(Stepper):
     def sample_only(self) -> None:
         """The lanes' samples where they are (no step): for a second update at one instant."""
         self.phases[:] = self.phase
-        S.advance_lanes(self.Pl, self._G, self._E, self._method, self.counts, self.per, self.Z, self.acc,
+        self.advance_lanes(self.Pl, self._G, self._E, self._method, self.counts, self.per, self.Z, self.acc,
                         self.states, self.phases, 0.0, 0, self.out)
         self.col = 0
 
@@ -467,7 +468,7 @@ class Estimator:
         S.sigma_points(x0, P0, qdt, self._gamma, self._sig, self._chol, self._work, lanes.states, lanes.phases,
                        lanes.phase)
         if self.estimates_force_scale:
-            S.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
+            lanes.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.advance(t_s, phase)
         if lanes.stale:              # a motion began at t_s: the measurement is the new one's (as the stepper's)
             lanes.sample_only()
@@ -489,7 +490,7 @@ class Estimator:
         S.sigma_points(self.x, self.P, zero, self._gamma, self._sig, self._chol, self._work, lanes.states,
                        lanes.phases, lanes.phase)
         if self.estimates_force_scale:
-            S.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
+            lanes.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.sample_only()
         x, P = self._spare
         S.moments(self._sig, self.x, lanes.states, lanes.out, lanes.col, self._wm, self._wc, self._sigf, self._zs,
@@ -529,22 +530,15 @@ class Estimator:
             self.predict_to(t_s)
         if not sigma_m > 0.0:
             raise ValueError("sigma_m must be > 0")
-        idx = [3, 4]
-        z = np.array([float(x_m), float(y_m)])
-        nu = z - self.x[idx]
-        Sm = self.P[np.ix_(idx, idx)] + np.eye(2) * sigma_m**2
-        Pxz = self.P[:, idx]
-        Sinv = np.linalg.inv(Sm)
-        gain = Pxz @ Sinv
-        self.x = self.x + gain @ nu
-        P = self.P - gain @ Sm @ gain.T
-        self.P = 0.5 * (P + P.T)
+        x, P = self._spare
+        v = self._innov
+        S.update_xy(self.x, self.P, 3, 4, float(x_m), float(y_m), float(sigma_m) ** 2, x, P, v)
+        self._spare = (self.x, self.P)
+        self.x, self.P = x, P
         self._fresh = False
-        std = np.sqrt(np.diag(Sm))
-        return Innovation(self.t_s, ("x", "y"), (float(z[0]), float(z[1])),
-                          (float(z[0] - nu[0]), float(z[1] - nu[1])), (float(nu[0]), float(nu[1])),
-                          (float(std[0]), float(std[1])), (float(nu[0]**2 / Sm[0, 0]), float(nu[1]**2 / Sm[1, 1])),
-                          float(nu @ Sinv @ nu))
+        w = v[:7].tolist()
+        return Innovation(self.t_s, ("x", "y"), (float(x_m), float(y_m)), (float(x_m) - w[0], float(y_m) - w[1]),
+                          (w[0], w[1]), (w[2], w[3]), (w[4], w[5]), w[6])
 
     # --- the estimate -------------------------------------------------------------------
     @property

@@ -431,3 +431,16 @@ def test_a_stop_and_a_new_gait_keep_what_was_learnt():
     print(f"STOP then a new gait: within 10% after {t_in:.2f} s of the new gait (force scale "
           f"{f.est[i1, 9]:.3f}); the open loop up to {np.abs(f.open_loop_u - u)[new].max():.3f} m/s off")
     assert t_in <= 1.0
+
+
+def test_numpy_and_numba_give_the_same_estimate():
+    run = truth_run([Segment(Gait(scale_left=0.8), 0.6)], seed=2, accel_bias=(0.01, 0.0))
+    out = []
+    for backend in ("numba", "numpy"):
+        est = Estimator(EXT, backend=backend, estimate_force_scale=True)
+        est.schedule(run.switches[0][1], 0.0)
+        inns = [est.update_imu(t, *run.imu[k], phase=float(run.phase[k])) for k, t in enumerate(run.t) if k]
+        out.append((est.mean, est.covariance, [i.nis for i in inns]))
+    np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-7, atol=1e-15)
+    np.testing.assert_allclose(out[0][2], out[1][2], rtol=1e-7)
