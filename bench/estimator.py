@@ -4,7 +4,8 @@ Figures, each the median and range of several runs: wall time per IMU update (pr
 19 sigma points through the model in SIMD lanes, then correct), at 100 Hz and at 1 kHz of
 robot time, on the default gait, for the `extended` and `paper` variants; the same with the
 force scale in the state (21 points); and a position fix. Target: at most 100 us per update
-at 1 kHz (10% of one core).
+at 1 kHz (10% of one core). Beside them, in the same sitting, the live stepper's wall time per
+10 ms (bench/model.py's figure): one fish, one call, the yardstick of a shared machine's load.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 import numpy as np
 
 from bench.common import report, spread
+from bench.model import stepper_us
 from model import FishParams, Gait, simulate
 from model.estimator import Estimator
 
@@ -62,6 +64,7 @@ def main(runs: int = 5) -> None:
         "update_us_1khz": spread([update_us(p, 1000.0, 3.0, True) for _ in range(runs)], 1),
     }
     figures["position_fix_us"] = spread([fix_us(p) for _ in range(runs)], 1)
+    figures["stepper_us_per_10ms_extended"] = spread([stepper_us(p, "numba", 3000) for _ in range(runs)], 2)
     report("estimator", figures)
 
 

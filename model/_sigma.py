@@ -58,11 +58,12 @@ def cholesky(A, out):
     return ok
 
 
-def sigma_points(x, P, q, gamma, sig, chol, work, states, phases, phase):
+def sigma_points(x, P, q, gamma, sig, chol, work, states, phases, phase, run_of):
     """Sigma points of N(x, P + diag(q)) (2n + 1 of them: the mean, then the mean plus and
-    minus gamma times each column of the Cholesky factor) into ``sig``; their body states into
-    ``states`` and the phase into ``phases``. Returns False if that covariance was not positive
-    definite (see :func:`cholesky`)."""
+    minus gamma times each column of the Cholesky factor) into ``sig``; the body states of the
+    points that run (lane l runs point ``run_of[l]``) into ``states`` and the phase into
+    ``phases``. Returns False if that covariance was not positive definite (see
+    :func:`cholesky`)."""
     n = x.shape[0]
     for i in range(n):
         for j in range(n):
@@ -76,10 +77,11 @@ def sigma_points(x, P, q, gamma, sig, chol, work, states, phases, phase):
             d = gamma * chol[j, i]
             sig[1 + i, j] = x[j] + d
             sig[1 + n + i, j] = x[j] - d
-    for i in range(2 * n + 1):
+    for lane in range(run_of.shape[0]):
+        i = run_of[lane]
         for j in range(N_BODY):
-            states[i, j] = sig[i, j]
-        phases[i] = phase
+            states[lane, j] = sig[i, j]
+        phases[lane] = phase
     return ok
 
 
@@ -123,21 +125,42 @@ def advance_numpy(Pl, G, E, method, counts, per, Z, acc, states, phases, duratio
     return phases[0]
 
 
-def moments(sig, x0, states, out, col, wm, wc, sigf, zs, xbar, Pbar, zbar, Szz, Pxz, D):
-    """The propagated sigma points (body from the lanes, the rest carried: random walks) and
-    their predicted measurements (the lanes' IMU sample in column ``col`` of ``out`` plus each
-    point's biases); their weighted mean and covariance, the measurements' mean, covariance
-    and cross-covariance with the state, and ``D``, the cross-covariance between the points
-    before (about ``x0``) and after (about the new mean), for the smoother."""
+def moments(sig, x0, states, out, col, lane_of, wm, wc, sigf, zs, xbar, Pbar, zbar, Szz, Pxz, D):
+    """The propagated sigma points and their predicted measurements (the IMU sample in column
+    ``col`` of ``out`` plus each point's biases); their weighted mean and covariance, the
+    measurements' mean, covariance and cross-covariance with the state, and ``D``, the
+    cross-covariance between the points before (about ``x0``) and after (about the new mean),
+    for the smoother.
+
+    Point i ran in lane ``lane_of[i]``, or (-1) differs from the mean point (lane 0) only in
+    X, Y, psi and the biases, which no force depends on: its u, v, r are the mean point's, its
+    heading is the mean's plus its own offset, and its displacement the mean's turned by that
+    offset (the inertial velocity is R(psi) (u, v): exactly so, stage by stage of the
+    integration too). The biases and the force scale are random walks: carried."""
     m, n = sig.shape
     for i in range(m):
-        for j in range(N_BODY):
-            sigf[i, j] = states[i, j]
+        lane = lane_of[i]
+        if lane >= 0:
+            for j in range(N_BODY):
+                sigf[i, j] = states[lane, j]
+        else:
+            lane = 0
+            dpsi = sig[i, 5] - sig[0, 5]
+            c = math.cos(dpsi)
+            s = math.sin(dpsi)
+            dx = states[0, 3] - sig[0, 3]
+            dy = states[0, 4] - sig[0, 4]
+            sigf[i, 0] = states[0, 0]
+            sigf[i, 1] = states[0, 1]
+            sigf[i, 2] = states[0, 2]
+            sigf[i, 3] = sig[i, 3] + c * dx - s * dy
+            sigf[i, 4] = sig[i, 4] + s * dx + c * dy
+            sigf[i, 5] = states[0, 5] + dpsi
         for j in range(N_BODY, n):
             sigf[i, j] = sig[i, j]
-        zs[i, 0] = out[i, col, _O_AX] + sig[i, I_BAX]
-        zs[i, 1] = out[i, col, _O_AY] + sig[i, I_BAY]
-        zs[i, 2] = out[i, col, _O_GZ] + sig[i, I_BGZ]
+        zs[i, 0] = out[lane, col, _O_AX] + sig[i, I_BAX]
+        zs[i, 1] = out[lane, col, _O_AY] + sig[i, I_BAY]
+        zs[i, 2] = out[lane, col, _O_GZ] + sig[i, I_BGZ]
     for j in range(n):
         s = 0.0
         for i in range(m):
@@ -314,6 +337,23 @@ def for_backend(backend: str):
     if backend == "numba":
         return advance_numba, force_scales_numba
     return advance_numpy, force_scales_numpy
+
+
+def lanes_needed(n: int, has_k: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Which of the 2n + 1 sigma points must run through the model (``run_of``: lane -> point)
+    and where each point's result is (``lane_of``: point -> lane, or -1: derived from the mean
+    point, see :func:`moments`). The Cholesky factor is lower triangular and the state's order
+    is u v r X Y psi b_ax b_ay b_gz: the columns after the third move only X, Y, psi and the
+    biases, so without a force scale only the mean and the six points along u, v, r run (one
+    block of lanes, not three). With the force scale (last, in every later column) all run."""
+    m = 2 * n + 1
+    if has_k:
+        run_of = np.arange(m, dtype=np.int64)
+        return run_of, run_of.copy()
+    run_of = np.array([0, 1, 2, 3, n + 1, n + 2, n + 3], dtype=np.int64)
+    lane_of = np.full(m, -1, dtype=np.int64)
+    lane_of[run_of] = np.arange(run_of.size)
+    return run_of, lane_of
 
 
 def lane_layout(size: int) -> tuple[int, np.ndarray]:

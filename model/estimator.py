@@ -22,9 +22,20 @@ Usage by the live predictor (``app/predictor.py``), once per ``$IMU`` line::
     e = est.state                                   # Estimate: u, v, r, psi, X, Y, biases, speed, each +- std
     for event in faults.consume(inn):               # FaultEvent: a channel's innovation beyond 4 sigma
         ...                                         # for 2 s, and again when it clears
-    # a profile switch keeps the body's state:     est.set_params(new_params)
+    # the stream: e.speed_m_s, e.speed_std_m_s, e.u_m_s, e.u_std_m_s, ... and per channel
+    # inn.value (innovation), inn.std (its predicted std), inn.nis; the header's verdict over the
+    # fidelity window: nis_windows(times, nis_values, window_s)[-1].verdict
+    # a profile switch keeps the body's state (and takes the profile's fitted biases if it has them):
+    est.set_params(new_params, biases=(bax, bay, bgz), biases_std=(sax, say, sgz))
     # a reboot (the robot's clock ran backwards) restarts the filter by itself; a link change:
     est.reset(t_s)
+    # while the predictor does not know what the fins do (``known`` False: a gait the host did not
+    # send), do not feed update_imu: the model would be wrong by construction; est.reset(t_s) when a
+    # known motion begins.
+
+The sensor constants ``ACCEL_LSB_M_S2`` and ``GYRO_LSB_RAD_S`` (and the noise defaults in
+:class:`EstimatorNoise`) are the simulated robot's parts' (``app/link/sim/truth.py`` has the same
+numbers: it may import them from here).
 
 The open-loop prediction stays the stepper's: the estimator does not replace it.
 Offline, ``Estimator(..., record=True)`` fed a session's samples (and its track through
@@ -337,7 +348,8 @@ class Estimator:
         self.unscented = unscented or Unscented()
         self._gamma, self._wm, self._wc = self.unscented.weights(self.n)
         m = 2 * self.n + 1
-        self._lanes = _Lanes(params or FishParams(), backend, m)
+        self._run_of, self._lane_of = S.lanes_needed(self.n, estimate_force_scale)
+        self._lanes = _Lanes(params or FishParams(), backend, len(self._run_of))
         n = self.n
         self._sig = np.zeros((m, n))
         self._sigf = np.zeros((m, n))
@@ -466,15 +478,15 @@ class Estimator:
         qdt = self._q * dt
         x0, P0 = self.x, self.P
         S.sigma_points(x0, P0, qdt, self._gamma, self._sig, self._chol, self._work, lanes.states, lanes.phases,
-                       lanes.phase)
+                       lanes.phase, self._run_of)
         if self.estimates_force_scale:
             lanes.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.advance(t_s, phase)
         if lanes.stale:              # a motion began at t_s: the measurement is the new one's (as the stepper's)
             lanes.sample_only()
         x, P = self._spare            # two buffers in turn: no allocation per sample
-        S.moments(self._sig, x0, lanes.states, lanes.out, lanes.col, self._wm, self._wc, self._sigf, self._zs,
-                  x, P, self._zbar, self._Szz, self._Pxz, self._D)
+        S.moments(self._sig, x0, lanes.states, lanes.out, lanes.col, self._lane_of, self._wm, self._wc, self._sigf,
+                  self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D)
         if self.record:
             self.history.append(_Step(self.t_s, t_s, x0.copy(), P0.copy(), np.diag(qdt), self._D.copy(), x.copy(),
                                       P.copy()))
@@ -488,13 +500,13 @@ class Estimator:
         lanes = self._lanes
         zero = np.zeros(self.n)
         S.sigma_points(self.x, self.P, zero, self._gamma, self._sig, self._chol, self._work, lanes.states,
-                       lanes.phases, lanes.phase)
+                       lanes.phases, lanes.phase, self._run_of)
         if self.estimates_force_scale:
             lanes.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.sample_only()
         x, P = self._spare
-        S.moments(self._sig, self.x, lanes.states, lanes.out, lanes.col, self._wm, self._wc, self._sigf, self._zs,
-                  x, P, self._zbar, self._Szz, self._Pxz, self._D)
+        S.moments(self._sig, self.x, lanes.states, lanes.out, lanes.col, self._lane_of, self._wm, self._wc,
+                  self._sigf, self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D)
         self._fresh = True
 
     # --- updates ------------------------------------------------------------------------
