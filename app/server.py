@@ -13,11 +13,12 @@ import gc
 import logging
 import time
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
-from app import __version__, stream
+from app import __version__, logs, stream
 from app.api import calibration, dashboard, errors, lab, live, model, replay, robot, sessions
 from app.api.schemas import responses
 from app.api.security import Security
@@ -25,9 +26,9 @@ from app.calibrate import FitJobs, LiveCalibration
 from app.config import Settings
 from app.hub import Hub
 from app.jobs import Jobs
-from app.profiles import Profiles
+from app.profiles import ProfileError, Profiles
 from app.session.recorder import Recorder, record_on_connect
-from app.session.store import Store
+from app.session.store import Store, StoreOpenError
 from app.twin import Twin
 from app.views import Views
 from model import FishParams
@@ -55,9 +56,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         hub = Hub()
-        store = await asyncio.to_thread(Store.open, settings.data_dir)
-        profiles = Profiles(settings.data_dir)
-        params, profile = await asyncio.to_thread(initial_model, settings, profiles)
+        try:
+            store = await asyncio.to_thread(Store.open, settings.data_dir)
+            profiles = Profiles(settings.data_dir)
+            params, profile = await asyncio.to_thread(initial_model, settings, profiles)
+        except (StoreOpenError, ProfileError) as exc:
+            app.state.startup_error = f"fintwin cannot start: {exc}"     # one line: OneLineStartup
+            raise
         twin = Twin(settings, hub, params, profile)
         await asyncio.to_thread(twin.predictor.warm_up)
         recorder = Recorder(store, hub)
@@ -130,4 +135,28 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return f"http://{name}:{scene.port}"
 
     app.add_middleware(Security, settings=settings, frame_origin=frame_origin)
+    app.add_middleware(OneLineStartup)
+    logs.redact_tokens(settings.token)
     return app
+
+
+class OneLineStartup:
+    """When the app cannot start for a reason it knows (a damaged or foreign database, a full
+    disk, a missing profile), the server logs that one line, not Starlette's traceback (which
+    ``uvicorn app.main:app`` printed whole: 67 lines)."""
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if scope["type"] != "lifespan":
+            await self.app(scope, receive, send)
+            return
+
+        async def sending(message: dict[str, Any]) -> None:
+            reason = getattr(scope["app"].state, "startup_error", None) if "app" in scope else None
+            if message["type"] == "lifespan.startup.failed" and reason:
+                message = {**message, "message": reason}
+            await send(message)
+
+        await self.app(scope, receive, sending)

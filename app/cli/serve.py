@@ -34,7 +34,7 @@ OPTION = {"link_url": "--link", "host": "--host", "port": "--port", "viser_port"
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help=HELP, description=HELP)
     p.add_argument("--link", default=None, metavar="URL",
-                   help="robot link: sim:// (default), serial:///dev/rfcomm0?baud=57600, COM5, socket://host:port "
+                   help="robot link: sim:// (default), serial:///dev/rfcomm0?baud=57600, COM5 (Windows), socket://host:port "
                         "(any URL: the command line is trusted)")
     p.add_argument("--host", default=None, help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=None, help="dashboard and API port (default 8000; 0: any free port)")
@@ -123,11 +123,14 @@ def bind(host: str, port: int) -> socket.socket:
 async def serve(settings: Settings, sock: socket.socket, open_browser: bool) -> None:
     import uvicorn
 
+    from app.api.live import MAX_CLIENT_FRAME
     from app.server import create_app
 
     app = create_app(settings)
+    # ws_max_size: a client's frame over 1 KB is refused by the protocol before it is read whole
+    # (uvicorn's default reads up to 16 MiB first)
     config = uvicorn.Config(app, log_level="warning", ws_per_message_deflate=False, lifespan="on",
-                            timeout_graceful_shutdown=5)
+                            timeout_graceful_shutdown=5, ws_max_size=MAX_CLIENT_FRAME)
     server = uvicorn.Server(config)
     task = asyncio.create_task(server.serve(sockets=[sock]))
     while not server.started:

@@ -193,7 +193,7 @@ class MujocoFish:
         self.knobs = knobs
         self.misaligned = misaligned
         self.noise = noise
-        self.imu = ImuNoise(seed, noise)
+        self.imu = ImuNoise(seed, noise, batch=1000)
         self.xml = mjcf(params, knobs, misaligned)
         self.model = m = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(m)
@@ -310,7 +310,7 @@ class MujocoFish:
         self.advance(t_s)
         s = self.data.sensordata
         a, g = self._accel, self._gyro
-        return self.imu.read(np.array(s[a:a + 3]), np.array(s[g:g + 3]))
+        return self.imu.read(s[a:a + 3].tolist(), s[g:g + 3].tolist())
 
     def truth_state(self) -> dict[str, float]:
         """The truth's state now (world frame X Y Z up, Z-Y-X Euler angles; body velocities

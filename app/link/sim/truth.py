@@ -182,10 +182,14 @@ class ServoFish:
 
 class ImuNoise:
     """The parts' errors: a bias drawn once per robot, white noise and quantisation (ADXL335 on
-    a 10-bit ADC, L3G4200D at 8.75 mdps per count); exact values with ``noise=False``."""
+    a 10-bit ADC, L3G4200D at 8.75 mdps per count); exact values with ``noise=False``.
 
-    def __init__(self, seed: int, noise: bool) -> None:
+    ``batch`` > 0 draws the white noise that many readings at a time (the same distribution,
+    another sequence: the MuJoCo truth's, which reads at up to 1 kHz); 0 draws it per reading."""
+
+    def __init__(self, seed: int, noise: bool, batch: int = 0) -> None:
         self.noise = noise
+        self.batch = batch
         self.rng = np.random.default_rng(seed)
         if noise:
             self.accel_bias = self.rng.normal(0.0, ACCEL_BIAS_M_S2, 3)
@@ -193,14 +197,30 @@ class ImuNoise:
         else:
             self.accel_bias = np.zeros(3)
             self.gyro_bias = np.zeros(3)
+        self._bias = [*map(float, self.accel_bias), *map(float, self.gyro_bias)]
+        self._drawn: list[list[float]] = []
 
-    def read(self, accel: np.ndarray, gyro: np.ndarray) -> tuple[float, ...]:
-        if self.noise:
-            accel = accel + self.accel_bias + self.rng.normal(0.0, ACCEL_NOISE_M_S2, 3)
-            gyro = gyro + self.gyro_bias + self.rng.normal(0.0, GYRO_NOISE_RAD_S, 3)
-            accel = np.round(accel / ACCEL_LSB_M_S2) * ACCEL_LSB_M_S2
-            gyro = np.round(gyro / GYRO_LSB_RAD_S) * GYRO_LSB_RAD_S
-        return (*map(float, accel), *map(float, gyro))
+    def _white(self) -> list[float]:
+        if not self.batch:
+            accel = self.rng.normal(0.0, ACCEL_NOISE_M_S2, 3).tolist()
+            return [*accel, *self.rng.normal(0.0, GYRO_NOISE_RAD_S, 3).tolist()]
+        if not self._drawn:
+            block = np.concatenate([self.rng.normal(0.0, ACCEL_NOISE_M_S2, (self.batch, 3)),
+                                    self.rng.normal(0.0, GYRO_NOISE_RAD_S, (self.batch, 3))], axis=1)
+            self._drawn = block.tolist()[::-1]
+        return self._drawn.pop()
+
+    def read(self, accel, gyro) -> tuple[float, ...]:
+        """The readings of a true specific force ``accel`` and rate ``gyro`` (three each)."""
+        x = [*map(float, accel), *map(float, gyro)]
+        if not self.noise:
+            return tuple(x)
+        w, b = self._white(), self._bias
+        out = []
+        for i in range(6):
+            lsb = ACCEL_LSB_M_S2 if i < 3 else GYRO_LSB_RAD_S
+            out.append(round((x[i] + b[i] + w[i]) / lsb) * lsb)      # np.round's half-to-even, as Python's
+        return tuple(out)
 
 
 class TruthFish:
