@@ -209,8 +209,6 @@ def test_the_simulated_robot_refuses_bad_commands_with_a_reason():
     ("", "sim", "sim://?baud=57600"),
     ("serial:///dev/rfcomm0?baud=57600", "serial", "/dev/rfcomm0"),
     ("/dev/ttyUSB0", "serial", "/dev/ttyUSB0"),
-    ("COM5", "serial", "COM5"),
-    ("serial://COM7?baud=115200", "serial", "COM7"),
     ("socket://127.0.0.1:7000", "pyserial", "socket://127.0.0.1:7000"),
     ("loop://?baud=9600", "pyserial", "loop://"),
     ("rfc2217://host:2217", "pyserial", "rfc2217://host:2217"),

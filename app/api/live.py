@@ -53,7 +53,13 @@ async def live(ws: WebSocket) -> None:
     async def receiver() -> None:
         pong = stream.Pong().to_json()
         while True:
-            text = await ws.receive_text()
+            message = await ws.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            text = message.get("text")
+            if text is None:                      # a binary frame: not KeyError('text') in the log
+                await ws.close(code=1003, reason="frames from clients are text")
+                return
             if text == "ping":
                 await ws.send_text(pong)
             elif len(text) > MAX_CLIENT_FRAME:

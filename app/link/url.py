@@ -2,7 +2,8 @@
 
 - ``sim://`` (the default): the simulated robot; its options follow ``?`` (see
   ``app.link.sim.options``).
-- ``serial:///dev/rfcomm0?baud=57600``, ``serial://COM5``, or a bare device path or COM name.
+- ``serial:///dev/rfcomm0?baud=57600``, or a bare device path; on Windows ``serial://COM5`` or
+  a bare COM name (elsewhere ``COM5`` is refused: pyserial would open a file ``./COM5``).
 - any other pyserial URL: ``socket://host:port``, ``rfc2217://host:port``, ``loop://``, ...
 
 Options fintwin reads itself, on any URL: ``baud`` (default 57600), ``format`` (``nmea``, the
@@ -25,6 +26,7 @@ from app.link.csvcodec import CsvFormat, CsvFormatError
 DEFAULT_URL = "sim://"
 DEFAULT_BAUD = 57600
 OUR_KEYS = {"baud", "format", "cols", "accel", "gyro", "rate", "sep"}
+WINDOWS = os.name == "nt"       # COM names are ports there only
 BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600, 1000000)
 
 
@@ -86,6 +88,9 @@ def parse(url: str | None) -> LinkUrl:
     if scheme == "serial":
         device = base
         if re.fullmatch(r"/?COM\d+", device, re.IGNORECASE):
+            if not WINDOWS:
+                raise LinkUrlError(f"{device.lstrip('/')} is a Windows port name: on this machine name the device, "
+                                   "e.g. /dev/ttyUSB0 or /dev/rfcomm0 (GET /api/ports lists them)")
             device = device.lstrip("/")
         elif not re.fullmatch(r"/[\w./-]+", device):
             raise LinkUrlError(f"serial://{base}: name a device, e.g. serial:///dev/rfcomm0 or serial://COM5")

@@ -7,8 +7,10 @@ an hour-long session costs a few thousand rows, not 360,000.
 
 Faults are named, not raised raw: a file that is not fintwin's, is from a newer fintwin, or is
 damaged stops :meth:`Store.open` with :class:`StoreOpenError` (the file, what is wrong, what to
-do); a full disk at start-up leaves the store readable; a damaged session answers
-:class:`Damaged` on every read while the other sessions stay readable.
+do; a full disk is said to be full, never damage); a full disk at start-up leaves the store
+readable (with the reserve's space if SQLite needs it to open); a damaged session answers
+:class:`Damaged` on every read while the other sessions stay readable, and a store that can no
+longer be read at all (overwritten while running) says so, not that the others stay readable.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import json
 import logging
 import math
 import os
+import shutil
 import sqlite3
 import struct
 import time
@@ -72,17 +75,45 @@ class StoreOpenError(Exception):
     and what to do, in one line."""
 
 
+SQLITE_CORRUPT, SQLITE_NOTADB = 11, 26   # primary result codes: the file's content is wrong
+
+
 def is_disk_full(exc: BaseException) -> bool:
     return isinstance(exc, sqlite3.OperationalError) and "full" in str(exc)
 
 
-def storage_error(exc: sqlite3.Error, what: str) -> StoreError:
-    """A SQLite failure while working on ``what`` ("session 3", "the session store"), named."""
+def is_corrupt(exc: sqlite3.Error) -> bool:
+    """SQLite found the file's content wrong (not a failure to read or write it)."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    if code is not None:
+        return code & 0xFF in (SQLITE_CORRUPT, SQLITE_NOTADB)
+    return isinstance(exc, sqlite3.DatabaseError) and any(w in str(exc) for w in ("malformed", "not a database"))
+
+
+def no_space(folder: Path) -> bool:
+    """The disk holding ``folder`` has (next to) no room left: SQLite's "disk I/O error" or
+    "unable to open" on it mean a full disk, not a damaged file."""
+    try:
+        return shutil.disk_usage(folder).free < RESERVE_BYTES
+    except OSError:
+        return False
+
+
+def storage_error(exc: sqlite3.Error, what: str, store: Store | None = None) -> StoreError:
+    """A SQLite failure while working on ``what`` ("session 3", "the session store"), named;
+    the other sessions are said to stay readable only when the store's own table still reads."""
     text = str(exc)
     if is_disk_full(exc):
         return DiskFull(f"the disk is full: {what} cannot be written ({text}); free some space")
     if isinstance(exc, sqlite3.OperationalError) and ("locked" in text or "busy" in text):
         return Busy(f"the session store is busy ({text}): try again")
+    if store is not None and not is_corrupt(exc) and no_space(store.data_dir):
+        return DiskFull(f"the disk is full: {what} cannot be read or written ({text}); free some space")
+    if store is not None and not store.readable():
+        return Damaged(f"the session store {store.path} cannot be read ({text}): was it replaced or overwritten "
+                       "while fintwin ran? No session can be read: restart fintwin, which says what to do")
+    if not is_corrupt(exc):
+        return Damaged(f"{what} cannot be read from the database ({text})")
     return Damaged(f"{what} is damaged in the database ({text}); the other sessions stay readable")
 
 
@@ -104,7 +135,7 @@ def guarded(what: str = "the session store") -> Callable:
                 return fn(self, *args, **kw)
             except sqlite3.Error as exc:
                 sid = args[0] if args and isinstance(args[0], int) and not isinstance(args[0], bool) else None
-                raise storage_error(exc, what if sid is None else f"session {sid}") from None
+                raise storage_error(exc, what if sid is None else f"session {sid}", self) from None
         return inner
     return wrap
 
@@ -136,7 +167,7 @@ class Store:
         self.path = self.data_dir / DB_NAME
 
     @classmethod
-    def open(cls, data_dir: Path) -> Store:
+    def open(cls, data_dir: Path, _retry: bool = True) -> Store:
         """Open (creating and migrating as needed); sessions left 'recording' by a crash become
         'interrupted', with the time of their last sample. StoreOpenError if the file cannot be
         used; a full disk only leaves the store read-only until space is freed."""
@@ -159,16 +190,39 @@ class Store:
             if is_disk_full(exc):
                 log.warning("disk full: %s cannot be written; sessions stay readable, recording waits for space", path)
                 return store
+            if not is_corrupt(exc) and no_space(store.data_dir):
+                # SQLite says "disk I/O error" when it cannot make its -shm file on a full disk: the
+                # reserve's megabyte lets it open, read-only until space is freed
+                if _retry and store.release_reserve():
+                    log.warning("disk full: %s opened with the space kept in reserve; free some space", path)
+                    return cls.open(data_dir, _retry=False)
+                raise StoreOpenError(f"the disk holding {path} is full ({exc}): free some space, or pass --data DIR "
+                                     "on another disk") from None
             if "not a database" in str(exc):
                 raise StoreOpenError(f"{path} is not a SQLite database: move it away (or pass --data DIR) "
                                      "and fintwin starts a new one") from None
+            if not is_corrupt(exc):
+                raise StoreOpenError(f"{path} cannot be opened ({exc}): check the disk and the data folder's "
+                                     "permissions, or pass --data DIR") from None
             raise StoreOpenError(f"{path} is damaged ({exc}): move it away (or pass --data DIR); "
                                  "`sqlite3 FILE .recover` may save its sessions") from None
         except OSError as exc:
             raise StoreOpenError(f"{path}: {exc.strerror or exc}: check the data folder's permissions, or pass "
                                  "--data DIR") from None
-        store.keep_reserve()
+        store.keep_reserve()                 # unless that would fill the disk again
         return store
+
+    def readable(self) -> bool:
+        """The store's own table still reads (a fresh connection): a fault is then one session's."""
+        try:
+            db = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=2.0)
+            try:
+                db.execute("SELECT count(*) FROM session").fetchone()
+            finally:
+                db.close()
+            return True
+        except sqlite3.Error:
+            return False
 
     # --- the reserve: a full disk still lets a recording close cleanly ----------------------------
     def keep_reserve(self) -> bool:
@@ -178,6 +232,8 @@ class Store:
         if path.exists():
             return True
         try:
+            if shutil.disk_usage(self.data_dir).free < 2 * RESERVE_BYTES:
+                return False              # taking it would leave SQLite no room to open the store
             with open(path, "wb") as fh:
                 if hasattr(os, "posix_fallocate"):
                     os.posix_fallocate(fh.fileno(), 0, RESERVE_BYTES)
@@ -420,7 +476,7 @@ class Store:
                 while rows := cur.fetchmany(chunk):
                     yield rows
         except sqlite3.Error as exc:
-            raise storage_error(exc, f"session {session_id}") from None
+            raise storage_error(exc, f"session {session_id}", self) from None
 
     @guarded()
     def sample_rows(self, session_id: int, columns: tuple[str, ...], t0: float, limit: int,

@@ -31,8 +31,16 @@ export function baseLayout(title, xTitle, yTitle) {
   };
 }
 
-/** Draw (or redraw with new data) a static plot. */
+/** Text as plotly draws it: it reads trace names as markup (<a href>, <b>, <br>), and decodes
+ * entities, so a name escaped this way shows its characters, whatever they are. */
+export function plotText(text) {
+  return String(text).replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+}
+
+/** Draw (or redraw with new data) a static plot. Every trace's name is text, never markup (a
+ * video track's or a profile's name is the user's). */
 export function draw(el, data, layout, config = {}) {
+  data = data.map(t => (typeof t.name === "string" ? { ...t, name: plotText(t.name) } : t));
   plots.set(el, { data, layout });
   Plotly.react(el, data, themed(layout), { ...PLOT_CONFIG, responsive: false, ...config });
   ro.observe(el);
