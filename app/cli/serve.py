@@ -34,8 +34,8 @@ OPTION = {"link_url": "--link", "host": "--host", "port": "--port", "viser_port"
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help=HELP, description=HELP)
     p.add_argument("--link", default=None, metavar="URL",
-                   help="robot link: sim:// (default), serial:///dev/rfcomm0?baud=57600, COM5 (Windows), socket://host:port "
-                        "(any URL: the command line is trusted)")
+                   help="robot link: sim:// (default), serial:///dev/rfcomm0?baud=57600, COM5 (Windows), "
+                        "socket://host:port (any URL: the command line is trusted)")
     p.add_argument("--host", default=None, help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=None, help="dashboard and API port (default 8000; 0: any free port)")
     p.add_argument("--viser-port", type=int, default=None,
