@@ -186,3 +186,27 @@ def test_a_wall_stops_the_fish_and_a_tether_slows_it():
     assert far["tether=2"]["x_m"] < 0.7 * free
     assert far["fin_flex=0.02"]["x_m"] != pytest.approx(free, rel=0.05)
     assert abs(far["asym=0.3"]["psi_rad"]) > 0.05                      # lopsided fins turn it
+
+
+def test_a_test_reaches_the_truth_behind_an_opened_port():
+    """The test-only channel: the robot behind a ``sim://`` URL that a port opened, and its truth's
+    state on the robot's clock (the port's bytes carry only what the firmware sends)."""
+    import serial
+
+    from app.link.sim.protocol_sim import robot_for
+    from app.link.transport import register_sim
+
+    register_sim()
+    url = "sim://?seed=9&realtime=0&noise=0&push=0.2:0.05"
+    port = serial.serial_for_url(url, timeout=0)
+    try:
+        data = b"".join(port.read(4096) for _ in range(20))
+    finally:
+        port.close()
+    assert data.startswith(b"$HELLO,")
+    robot = robot_for(url)
+    assert robot is not None and robot.t >= 0.5
+    s = robot.truth_state()
+    assert s["t_s"] == pytest.approx(robot.t, abs=1e-3)
+    assert 0.02 < s["u_m_s"] < 0.05 and s["x_m"] > 0          # pushed at 0.2 s, slowed by the water since
+    assert {"x_m", "y_m", "z_m", "psi_rad", "roll_rad", "pitch_rad", "v_m_s", "w_m_s", "p_rad_s", "q_rad_s"} <= set(s)
