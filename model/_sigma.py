@@ -345,14 +345,16 @@ def lanes_needed(n: int, has_k: bool) -> tuple[np.ndarray, np.ndarray]:
     point, see :func:`moments`). The Cholesky factor is lower triangular and the state's order
     is u v r X Y psi b_ax b_ay b_gz: the columns after the third move only X, Y, psi and the
     biases, so without a force scale only the mean and the six points along u, v, r run (one
-    block of lanes, not three). With the force scale (last, in every later column) all run."""
+    block of lanes, not three; the eighth lane runs the mean again: a full block of eight is
+    faster than seven, whose loops do not fill the vector registers). With the force scale
+    (last, in every later column) all run."""
     m = 2 * n + 1
     if has_k:
         run_of = np.arange(m, dtype=np.int64)
         return run_of, run_of.copy()
-    run_of = np.array([0, 1, 2, 3, n + 1, n + 2, n + 3], dtype=np.int64)
+    run_of = np.array([0, 1, 2, 3, n + 1, n + 2, n + 3, 0], dtype=np.int64)
     lane_of = np.full(m, -1, dtype=np.int64)
-    lane_of[run_of] = np.arange(run_of.size)
+    lane_of[run_of[:7]] = np.arange(7)
     return run_of, lane_of
 
 
