@@ -33,6 +33,7 @@ from __future__ import annotations
 import hmac
 import ipaddress
 import json
+import re
 import urllib.parse
 from collections.abc import Awaitable, Callable
 from typing import Any
@@ -56,13 +57,17 @@ NOT_FRAMED = "frame-ancestors 'none'"
 SELF_FRAMED_PREFIXES: tuple[str, ...] = ()
 
 
+UNRESERVED_ESCAPE = re.compile(rb"%(?:[46][1-9a-f]|[57][0-9a]|3[0-9]|2[de]|5f|7e)")   # %41 for A, %2e for .
+
+
 def canonical(path: str, raw_path: bytes | None) -> bool:
     """One address per page: no empty, ``.`` or ``..`` segment, no backslash or NUL, no encoded
-    slash, and no trailing slash after a file's name."""
+    slash, no escaped letter, digit or ``-._~`` (``index%2ehtml``), and no trailing slash after
+    a file's name."""
     if not path.startswith("/") or "\\" in path or "\x00" in path:
         return False
     raw = (raw_path or b"").lower()
-    if b"%2f" in raw or b"%5c" in raw or b"%00" in raw:
+    if b"%2f" in raw or b"%5c" in raw or b"%00" in raw or UNRESERVED_ESCAPE.search(raw):
         return False
     segments = path[1:].split("/")
     inner = segments[:-1] if not path.startswith(FILE_PREFIXES) else segments
