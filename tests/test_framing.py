@@ -31,7 +31,8 @@ ODD = ["/static/index.html/", "/static/index.html%2f", "/static/index.html%2F", 
        "/static//index.html", "//static/index.html", "/static/./index.html", "/static/js/../index.html",
        "/static/js/..%2findex.html", "/static/js/%2e%2e/index.html", "/static/index.html/.", "/static/index.html%00",
        "/static/index.html%5c", "/static/index.html//", "/static/", "/static", "/dashboard//", "//dashboard/",
-       "/dashboard/./", "/dashboard/index.html", "/dashboard/%2e/", "/vendor/plotly.min.js/", "/api//health"]
+       "/dashboard/./", "/dashboard/index.html", "/dashboard/%2e/", "/vendor/plotly.min.js/", "/api//health",
+       "/static/index%2ehtml", "/static/index%2Ehtml", "/%64ashboard/", "/static/%69ndex.html", "/dashboard%2f"]
 MARK = b'id="viser"'                 # in the dashboard's page, in nothing else
 
 
