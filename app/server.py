@@ -19,7 +19,7 @@ from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
 from app import __version__, logs, stream
-from app.api import calibration, dashboard, errors, lab, live, model, replay, robot, sessions
+from app.api import calibration, dashboard, errors, lab, live, model, replay, robot, sessions, view3d
 from app.api.schemas import responses
 from app.api.security import Security
 from app.calibrate import FitJobs, LiveCalibration
@@ -94,7 +94,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if settings.viser:
             from app.view3d import Scene3D
 
-            scene = Scene3D(hub, twin.params, settings.host, settings.viser_port)
+            # loopback only, whatever --host says: the network reaches it through /viser/ (app.api.view3d)
+            scene = Scene3D(hub, twin.params, "127.0.0.1", settings.viser_port)
             await scene.start()
             app.state.scene = views.scene = scene
         # Everything made so far (the modules, the app, the model) lives as long as the server:
@@ -123,16 +124,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   responses=responses(400, 403, 413))
     app.state.settings = settings
     errors.install(app)
-    for r in (robot, model, sessions, calibration, lab, replay, live, dashboard):
+    for r in (robot, model, sessions, calibration, lab, replay, live, dashboard, view3d):
         app.include_router(r.router)
     app.mount("/static", StaticFiles(directory=dashboard.static_dir()), name="static")
 
     def frame_origin(host_name: str) -> str | None:
+        """What the dashboard may frame: the 3D view, on this server's own port (/viser/)."""
         scene = getattr(app.state, "scene", None)
-        if scene is None or scene.port is None:
-            return None
-        name = f"[{host_name}]" if ":" in host_name else host_name
-        return f"http://{name}:{scene.port}"
+        return None if scene is None or scene.port is None else "'self'"
 
     app.add_middleware(Security, settings=settings, frame_origin=frame_origin)
     app.add_middleware(OneLineStartup)

@@ -244,7 +244,8 @@ class Hello(Wire):
                              "never share it")
     version: str = doc("fintwin's version")
     stream_version: int = doc("this message schema's version")
-    viser_port: int | None = doc("the port of the 3D view (null: no 3D view)")
+    viser_port: int | None = doc("the loopback port viser listens on (null: no 3D view); browsers reach the 3D "
+                                 "view through this server's own port, at /viser/")
     model: dict[str, Any] = doc("the prediction's variant, flags and every parameter (GET /api/model)")
     status: Status = doc("the current status")
 

@@ -92,6 +92,7 @@ class Serve:
         threading.Thread(target=pump, daemon=True).start()
         self.url: str | None = None
         self.viser_url: str | None = None
+        self.view3d_url: str | None = None
         deadline = time.monotonic() + timeout
         while self.url is None or ("--no-viser" not in args and self.viser_url is None):
             try:
@@ -101,8 +102,9 @@ class Serve:
                 raise AssertionError("fintwin serve did not start:\n" + "".join(self.output)) from None
             if m := re.search(r"dashboard at (http://[\d.]+:\d+)/dashboard/", line):
                 self.url = m.group(1)
-            if m := re.search(r"3D view at (http://[\d.]+:\d+)/", line):
-                self.viser_url = m.group(1)
+            if m := re.search(r"3D view at (http://[\d.]+:\d+/viser)/ \(viser on ([\d.]+:\d+)", line):
+                self.view3d_url = m.group(1)                     # the 3D view as users reach it
+                self.viser_url = "http://" + m.group(2)          # viser itself, on loopback
         self.port = int(self.url.rsplit(":", 1)[1])
         self.ws_url = self.url.replace("http://", "ws://") + "/ws/live"
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import statistics
 import time
+import urllib.parse
 
 import httpx
 import pytest
@@ -67,8 +68,8 @@ class Tab:
         self.context = browser.new_context(viewport=viewport or VIEWPORT)
         self.logs: list[str] = []
         self.errors: list[str] = []
-        if not with_3d and server.viser_url:
-            self.context.route(server.viser_url + "/**", lambda route: route.fulfill(
+        if not with_3d and server.view3d_url:
+            self.context.route(server.view3d_url + "/**", lambda route: route.fulfill(
                 status=200, content_type="text/html", body="<!doctype html><title>3D view stand-in</title>"))
         self.page = self.context.new_page()
         self.page.on("console", lambda m: self.logs.append(m.text))
@@ -110,6 +111,12 @@ class Tab:
     @property
     def client_id(self) -> str:
         return self.js("() => fintwinStats.hello.client_id")
+
+    @property
+    def proof(self) -> dict[str, str]:
+        """The headers that act as this tab (its id and the secret its hello gave it)."""
+        return self.js("() => ({'X-Fintwin-Client': fintwinStats.hello.client_id, "
+                       "'X-Fintwin-Secret': fintwinStats.hello.client_secret})")
 
     def csp_violations(self) -> list[str]:
         return [m for m in self.logs if "Refused to" in m or "Content Security Policy" in m]
@@ -155,8 +162,9 @@ def test_the_page_loads_clean_under_its_csp(tabs, server):
     while not any("Connected!" in line for line in tab.logs):    # the 3D view's own console line
         assert time.monotonic() < deadline, "the 3D view did not connect:\n" + "\n".join(tab.logs[-20:])
         tab.page.wait_for_timeout(200)
-    src = tab.js("() => document.getElementById('viser').src")
-    assert f"/view/{tab.client_id}" in src                        # this viewer's own 3D view
+    src = urllib.parse.unquote(tab.js("() => document.getElementById('viser').src"))
+    assert src.startswith(server.url + "/viser/?websocket=ws://")  # through this server's own port
+    assert f"/viser/view/{tab.client_id}" in src                  # ... to this viewer's own 3D view
     assert tab.csp_violations() == []
     assert tab.errors == []
 
@@ -202,7 +210,7 @@ def test_a_gait_sent_by_anyone_shows_in_every_tab(tabs, server):
     a.wait("() => document.getElementById('control').textContent.includes('you have control')")
     b = tabs()
     r = httpx.put(server.url + "/api/gait", json={"freq_hz": 0.73, "gamma1_deg": 70},
-                  headers={"X-Fintwin-Client": a.client_id}, timeout=10)
+                  headers=a.proof, timeout=10)
     assert r.status_code == 200, r.text
     for tab in (a, b):
         tab.wait("() => +document.getElementById('g-freq_hz').value === 0.73 && "
@@ -236,13 +244,13 @@ def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_c
     b = tabs(name="Bea")
     b.wait("() => document.getElementById('control').textContent.includes('control: Ada')")
     r = httpx.post(server.url + "/api/profiles", json={"fintwin_profile": 1, "name": "tank-b", "params": {}},
-                   headers={"X-Fintwin-Client": a.client_id}, timeout=10)
+                   headers=a.proof, timeout=10)
     assert r.status_code == 201, r.text
     has = "() => [...document.getElementById('profile-pick').options].some(o => o.value === 'tank-b')"
     for tab in (a, b):            # a script saved it: both tabs hear of it
         tab.wait(has)
     b.wait("() => document.getElementById('profile-delete').disabled")            # without control
-    r = httpx.put(server.url + "/api/model", json={"profile": "tank-b"}, headers={"X-Fintwin-Client": a.client_id},
+    r = httpx.put(server.url + "/api/model", json={"profile": "tank-b"}, headers=a.proof,
                   timeout=30)
     assert r.status_code == 200, r.text
     a.shows("#model-state", "model: tank-b")
@@ -262,7 +270,7 @@ def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_c
     for tab in (a, b):
         tab.wait("() => { const o = document.getElementById('model-select').selectedOptions;"
                  " return o.length > 0 && o[0].text.includes('tank-b (deleted; still predicts)'); }")
-    httpx.put(server.url + "/api/model", json={"variant": "paper"}, headers={"X-Fintwin-Client": a.client_id},
+    httpx.put(server.url + "/api/model", json={"variant": "paper"}, headers=a.proof,
               timeout=30)
 
 
@@ -288,7 +296,7 @@ def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_
     a.wait(saved)
     a.wait("() => [...document.getElementById('profile-pick').options].some(o => o.value === 'panel-fit')")
     assert a.js(saved)                                 # the list that names it changes nothing
-    r = httpx.delete(server.url + "/api/profiles/panel-fit", headers={"X-Fintwin-Client": a.client_id}, timeout=10)
+    r = httpx.delete(server.url + "/api/profiles/panel-fit", headers=a.proof, timeout=10)
     assert r.status_code == 204, r.text
     # the report no longer claims a profile that is gone, and offers to save it again
     a.wait("() => { const row = document.getElementById('fit-report-action');"
@@ -301,7 +309,7 @@ def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_
         tab = Tab(browser, s)
         try:
             tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
-            me = {"X-Fintwin-Client": tab.client_id}
+            me = tab.proof
             # a fresh robot whose link drops at 3 s of its time for 2.5 s; a gait so that fins flow
             httpx.put(s.url + "/api/link", json={"url": "sim://?seed=5&dropout=3:2.5"}, headers=me,
                       timeout=10).raise_for_status()
@@ -393,7 +401,7 @@ def test_markup_in_a_session_name_is_text_and_runs_nothing(tabs, server):
     # everywhere else it is shown: the comparison, the replay's timeline, its dialog, the events log
     tab.page.click(f"{item} button:has-text('compare')")
     tab.wait("(m) => document.getElementById('compare-metrics').textContent.includes(m)", arg=MARKUP)
-    httpx.patch(f"{server.url}/api/sessions/{sid}", json={"notes": MARKUP}, headers={"X-Fintwin-Client": tab.client_id},
+    httpx.patch(f"{server.url}/api/sessions/{sid}", json={"notes": MARKUP}, headers=tab.proof,
                 timeout=10).raise_for_status()
     tab.wait("(m) => document.getElementById('event-log').textContent.includes(m)", arg=MARKUP)
     tab.page.click(f"{item} button.replay")
@@ -468,7 +476,7 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
     The 15 fps target is judged by ``python -m bench.server`` (docs/benchmarks.md)."""
     tab = tabs(with_3d=True, viewport={"width": size[0], "height": size[1]})
     tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
-    httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers={"X-Fintwin-Client": tab.client_id},
+    httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers=tab.proof,
               timeout=10).raise_for_status()
     deadline = time.monotonic() + 30
     while not any("Connected!" in line for line in tab.logs):

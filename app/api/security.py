@@ -47,14 +47,14 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 PUBLIC_PREFIXES = ("/dashboard/", "/static/", "/vendor/", "/docs", "/redoc", "/openapi.json")
-PUBLIC_PATHS = frozenset({"/", "/api/health", "/favicon.ico"})
+PUBLIC_PATHS = frozenset({"/", "/api/health", "/favicon.ico", "/viser/"})   # /viser/: viser's client page
 UPLOAD_PATHS_SUFFIX = ("/tracks",)
 FILE_PREFIXES = ("/static/", "/vendor/")          # files: never a trailing slash
 DOCS_PREFIXES = ("/docs", "/redoc")                # FastAPI's pages: their own scripts (a CDN, inline)
 NOT_FRAMED = "frame-ancestors 'none'"
 # Paths the dashboard itself frames (a 3D view proxied on this port would be one): framed by
 # this server's own pages only (frame-ancestors 'self', X-Frame-Options: SAMEORIGIN).
-SELF_FRAMED_PREFIXES: tuple[str, ...] = ()
+SELF_FRAMED_PREFIXES: tuple[str, ...] = ("/viser/",)
 
 
 UNRESERVED_ESCAPE = re.compile(rb"%(?:[46][1-9a-f]|[57][0-9a]|3[0-9]|2[de]|5f|7e)")   # %41 for A, %2e for .

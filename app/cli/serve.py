@@ -145,7 +145,8 @@ async def serve(settings: Settings, sock: socket.socket, open_browser: bool) -> 
     scene = app.state.scene
     if scene is not None:
         moved = "" if scene.port == settings.viser_port else f" (port {settings.viser_port} was taken)"
-        print(f"fintwin: 3D view at http://{shown_host}:{scene.port}/{moved}", flush=True)
+        print(f"fintwin: 3D view at http://{shown_host}:{port}/viser/ (viser on 127.0.0.1:{scene.port}{moved})",
+              flush=True)
     print(f"fintwin: robot link {settings.link_url}; API docs at http://{shown_host}:{port}/docs", flush=True)
     if open_browser:
         webbrowser.open(url)

@@ -144,7 +144,7 @@ export const STREAM_VERSION = 2;
  * @property {string} client_secret - proves client_id: send it as X-Fintwin-Secret with every state-changing request; never share it
  * @property {string} version - fintwin's version
  * @property {number} stream_version - this message schema's version
- * @property {(number|null)} viser_port - the port of the 3D view (null: no 3D view)
+ * @property {(number|null)} viser_port - the loopback port viser listens on (null: no 3D view); browsers reach the 3D view through this server's own port, at /viser/
  * @property {Object<string, *>} model - the prediction's variant, flags and every parameter (GET /api/model)
  * @property {Status} status - the current status
  */

@@ -1,5 +1,6 @@
 // The 3D view (viser) in an iframe, opened on this viewer's own path (/view/CLIENT_ID) so the
 // server shows this viewer's replay there; it can be enlarged or made full screen.
+import { token } from "./api.js";
 import { on } from "./bus.js";
 import { $, setClass, setText } from "./dom.js";
 
@@ -15,9 +16,11 @@ export function setupView3d() {
       setText($("view3d-note"), "no 3D view on this server (--no-viser)");
       return;
     }
-    const host = location.hostname.includes(":") ? `[${location.hostname}]` : location.hostname;
-    const ws = `ws://${host}:${m.viser_port}/view/${encodeURIComponent(m.client_id)}`;
-    const url = `http://${host}:${m.viser_port}/?websocket=${ws}`;
+    // through this server's own port and front door (viser itself listens on loopback only)
+    const scheme = location.protocol === "https:" ? "wss:" : "ws:";
+    const ws = `${scheme}//${location.host}/viser/view/${encodeURIComponent(m.client_id)}` +
+      (token ? `?token=${encodeURIComponent(token)}` : "");
+    const url = `/viser/?websocket=${encodeURIComponent(ws)}`;
     if (url !== src) { src = url; frame.src = url; }
     setText($("view3d-note"), "");
   });
