@@ -25,12 +25,15 @@ from app.link.messages import (
     PoseCommand,
     StopCommand,
 )
-from model import Gait, ParameterError, Servos
+from model import FishParams, Gait, ParameterError, Servos
 from model.gait import kinematics
 from model.servos import check_gait, check_pose
 from model.stepper import Hold, Motion
 
 PROTOCOL_VERSION = 1
+
+
+_PROFILE = FishParams()        # the stroke profile the firmware runs: the paper's (constant rate, instant feathering)
 
 
 def gait_angles_rad(gait: Gait, start_ms: int, t_ms: np.ndarray) -> np.ndarray:
@@ -39,7 +42,7 @@ def gait_angles_rad(gait: Gait, start_ms: int, t_ms: np.ndarray) -> np.ndarray:
     integer phase arithmetic. The MuJoCo truth feeds its servos from this too."""
     f_mhz = int(round(gait.freq_hz * 1000))
     phase = ((np.asarray(t_ms, dtype=np.int64) - start_ms) * f_mhz % 1_000_000) / 1_000_000
-    left, right = (kinematics(gait, phase, side) for side in ("left", "right"))
+    left, right = (kinematics(gait, phase, side, _PROFILE) for side in ("left", "right"))
     return np.stack([left.theta1_rad, left.theta2_rad, left.theta3_rad,
                      right.theta1_rad, right.theta2_rad, right.theta3_rad], axis=-1)
 
