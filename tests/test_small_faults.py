@@ -290,3 +290,14 @@ def test_a_damaged_page_is_still_one_sessions_fault(tmp_path):
     with sqlite3.connect(store.path) as db:
         assert db.execute("SELECT count(*) FROM session").fetchone() == (1,)
     assert store.readable()
+
+
+@pytest.mark.parametrize("name, value", [("FINTWIN_PORT", "abc"), ("FINTWIN_VARIANT", "bogus")])
+def test_uvicorn_app_main_with_a_wrong_setting_prints_one_line(tmp_path, name, value):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **{name: value})
+    proc = subprocess.run([sys.executable, "-m", "uvicorn", "app.main:app", "--port", "0"], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0 and "Traceback" not in out, out
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1 and name in lines[0], out
