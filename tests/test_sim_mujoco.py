@@ -131,6 +131,7 @@ def test_it_steps_many_times_faster_than_real_time():
     ("truth=model&push=1:0.1", "push applies to truth=mujoco only"),
     ("servo_hz=5", "servo_hz applies to truth=parametric or truth=model"),
     ("truth.fin.chord_m=0", "truth.fin.chord_m"),
+    ("truth.fin.chord_m=1e-9", "the MuJoCo truth cannot be made of these parameters: .*mass and inertia"),
 ])
 def test_bad_options_are_refused_with_the_reason(query, says):
     with pytest.raises(SimOptionError, match=says):

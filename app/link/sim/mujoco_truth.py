@@ -124,7 +124,8 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
     b, fin, fl = params.body, params.fin, params.fluid
     a, r = b.length_m / 2, b.diameter_m / 2
     mass = b.mass_kg if b.mass_kg is not None else fl.density_kg_m3 * math.pi * b.length_m * b.diameter_m ** 2 / 6
-    hull_mass = mass - BUOY_MASS_KG
+    buoy = min(BUOY_MASS_KG, mass / 100)
+    hull_mass = mass - buoy
     collide = knobs.wall_m is not None
     con = 'contype="1" conaffinity="0"' if collide else 'contype="0" conaffinity="0"'
     imu_quat = (Rotation.from_euler("xyz", MISALIGNMENT_DEG, degrees=True).as_quat(scalar_first=True)
@@ -175,12 +176,17 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
         f'<geom name="hull" type="ellipsoid" size="{_v(a, r, r)}" mass="{_f(hull_mass)}" fluidshape="ellipsoid" '
         f'fluidcoef="{_v(HULL_BLUNT, *MUJOCO_FLUIDCOEF[1:])}" {con}/>'
         f'<site name="imu" pos="{_v(*b.imu_position_m)}" quat="{_v(*imu_quat)}" size="0.005"/>'
-        f'<body name="buoyancy" pos="{_v(0, 0, METACENTRIC_M)}" gravcomp="{_f(mass / BUOY_MASS_KG)}">'
-        f'<inertial pos="0 0 0" mass="{_f(BUOY_MASS_KG)}" diaginertia="1e-9 1e-9 1e-9"/></body>'
+        f'<body name="buoyancy" pos="{_v(0, 0, METACENTRIC_M)}" gravcomp="{_f(mass / buoy)}">'
+        f'<inertial pos="0 0 0" mass="{_f(buoy)}" diaginertia="1e-9 1e-9 1e-9"/></body>'
         f'{"".join(fins)}</body></worldbody>'
         f'<actuator>{actuators}</actuator>'
         f'<sensor><accelerometer name="accel" site="imu"/><gyro name="gyro" site="imu"/></sensor>'
         f'</mujoco>')
+
+
+def compile_model(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) -> mujoco.MjModel:
+    """The compiled MJCF; ValueError (MuJoCo's reason) if these parameters make no model."""
+    return mujoco.MjModel.from_xml_string(mjcf(params, knobs, misaligned))
 
 
 class MujocoFish:

@@ -148,12 +148,19 @@ class SimOptions:
         if truth != "mujoco" and flag("servo_response", default):
             servo = ServoResponse(hz=number("servo_hz", 6.0, 0.5, 100.0), zeta=number("servo_zeta", 0.8, 0.05, 5.0),
                                   rate_dps=number("servo_rate_dps", 450.0, 10.0, 5000.0))
+        misaligned = flag("imu_mount", truth != "model")
+        if knobs is not None:
+            try:
+                mujoco_truth.compile_model(params, knobs, misaligned)
+            except ValueError as exc:
+                raise SimOptionError(f"sim:// the MuJoCo truth cannot be made of these parameters: "
+                                     f"{str(exc).splitlines()[0]}") from None
         return cls(seed=int(number("seed", 0, 0, 2**32 - 1)), imu_hz=number("imu", 100, 1, 1000),
                    fin_hz=number("fin", 10, 0.1, 100), sta_hz=number("sta", 1, 0.1, 10),
                    baud=int(number("baud", 57600, 1200, 1_000_000)), noise=flag("noise", True), truth=truth,
                    corrupt=number("corrupt", 0.0, 0.0, 1.0), dropouts=tuple(sorted(windows)),
                    realtime=flag("realtime", True), truth_params=params, servo=servo,
-                   misaligned=flag("imu_mount", truth != "model"), knobs=knobs)
+                   misaligned=misaligned, knobs=knobs)
 
     def in_dropout(self, t_s: float) -> tuple[float, float] | None:
         for start, dur in self.dropouts:
