@@ -119,6 +119,7 @@ def test_it_steps_many_times_faster_than_real_time():
     ("asym=0.9", "asym=0.9 must be within -0.5-0.5"),
     ("tether=-1", "tether=-1 must be within"),
     ("wall=0.01", "wall=0.01 must be within"),
+    ("wall=0.15", "wall=0.15 must clear the fish at its start: more than 0.158 m"),
     ("fault=5:left", "write T:SIDE:FACTOR"),
     ("fault=5:middle:0.5", "SIDE left or right"),
     ("fault=5:left:2", "0 <= FACTOR <= 1"),

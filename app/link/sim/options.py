@@ -30,7 +30,8 @@
   - ``asym``: the left fin's chord (and area) this fraction smaller, -0.5-0.5 (negative: the
     right fin's);
   - ``tether``: a linear drag on the hull's translation, N s/m (0-100);
-  - ``wall``: a square tank: four plane walls this far from the start, m (0.1-100);
+  - ``wall``: a square tank: four plane walls this far from the start, m (0.1-100, and clear of
+    the fish: more than its reach, 0.148 m by default, and 1 cm);
   - ``fault=T:SIDE:FACTOR``: from robot time T s the fin on SIDE (left, right) has FACTOR
     (0-1) of its force (its fluid coefficients scaled), comma-separated for several;
   - ``push=T:DV``: at robot time T s the surge velocity changes by DV m/s (-1-1),
@@ -149,6 +150,12 @@ class SimOptions:
             servo = ServoResponse(hz=number("servo_hz", 6.0, 0.5, 100.0), zeta=number("servo_zeta", 0.8, 0.05, 5.0),
                                   rate_dps=number("servo_rate_dps", 450.0, 10.0, 5000.0))
         misaligned = flag("imu_mount", truth != "model")
+        if knobs is not None and knobs.wall_m is not None:
+            reach = max(params.body.length_m / 2 + abs(params.fin.pivot_x_m),
+                        params.fin.pivot_lateral_m + params.fin.pivot_to_tip_m)
+            if knobs.wall_m <= reach + 0.01:
+                raise SimOptionError(f"sim:// option wall={knobs.wall_m:g} must clear the fish at its start: "
+                                     f"more than {reach + 0.01:.3g} m (its reach, and 1 cm)")
         if knobs is not None:
             try:
                 mujoco_truth.compile_model(params, knobs, misaligned)
