@@ -128,8 +128,8 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
     hull_mass = mass - buoy
     collide = knobs.wall_m is not None
     con = 'contype="1" conaffinity="0"' if collide else 'contype="0" conaffinity="0"'
-    imu_quat = (Rotation.from_euler("xyz", MISALIGNMENT_DEG, degrees=True).as_quat(scalar_first=True)
-                if misaligned else np.array([1.0, 0.0, 0.0, 0.0]))
+    x, y, z, w = Rotation.from_euler("xyz", MISALIGNMENT_DEG if misaligned else (0, 0, 0), degrees=True).as_quat()
+    imu_quat = (w, x, y, z)                         # MuJoCo's order (scipy < 1.14 has no scalar_first)
     fins = []
     for side, sigma in (("left", 1.0), ("right", -1.0)):
         shrink = knobs.asym if (knobs.asym > 0) == (sigma > 0) else 0.0
