@@ -727,17 +727,22 @@ class FaultDetector:
     one when it clears (below that for ``hold_s`` again, so that it does not chatter).
 
     "Beyond 4 sigma" is judged on the root mean square of the channel's normalised innovation
-    over the last ``window_s`` (default 1 s: a fin-beat cycle at 1 Hz): its square's mean, chi-square over the
-    samples, is compared with the chi-square quantile of a single sample's 4 sigma (the
-    probability 6.3e-5). ``window_s`` 0 tests each sample alone (then one sample inside
-    4 sigma restarts the hold). The window counts a periodic residual (a fin that pushes half
-    as hard is wrong in the strokes and right in the idles) that a single sample would miss.
+    over the last ``window_s`` (default 1 s: a fin-beat cycle at 1 Hz): with ``test`` "rms"
+    (the default) that RMS must exceed ``sigma``, whatever the sample rate; ``window_s`` 0 is
+    the literal test, each sample's |innovation| beyond 4 sigma (one sample inside restarts the
+    hold). The window counts a periodic residual (a fin that pushes half as hard is wrong in the
+    strokes and right in the idles) that a single sample would miss. With ``test`` "chi2" the
+    window's mean square is compared with chi-square's quantile, over that many samples, of a
+    single sample's 4 sigma (probability 6.3e-5): a significance test, far more sensitive (at
+    1 kHz an RMS of 1.08 sustained is a fault), so that a model that is only a little off (a
+    profile, not the robot) raises faults: for a model known to be close.
     """
 
     sigma: float = FOUR_SIGMA
     hold_s: float = 2.0
     window_s: float = 1.0
     channels: tuple[str, ...] = CHANNELS
+    test: str = "rms"
     _windows: dict[str, collections.deque] = field(default_factory=dict, repr=False)
     _sums: dict[str, float] = field(default_factory=dict, repr=False)
     _since: dict[str, float | None] = field(default_factory=dict, repr=False)
@@ -746,6 +751,8 @@ class FaultDetector:
     _last_t: float | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
+        if self.test not in ("rms", "chi2"):
+            raise ValueError(f"FaultDetector.test must be 'rms' or 'chi2', not {self.test!r}")
         self._p = float(stats.chi2.cdf(self.sigma**2, 1))
         self.reset()
 
@@ -763,6 +770,9 @@ class FaultDetector:
         return tuple(c for c in self.channels if self._active[c])
 
     def _threshold(self, k: int) -> float:
+        """The mean square of ``k`` normalised innovations beyond which the channel is off."""
+        if self.test == "rms":
+            return self.sigma**2
         th = self._thresholds.get(k)
         if th is None:
             th = float(stats.chi2.ppf(self._p, k)) / k
