@@ -226,8 +226,8 @@ def quantised(mean, var, lsb):
     inside a step (an idle, a constant bias) then keeps the spread it really has: between 0.6 and
     1.4 times var + lsb^2 / 12 for the ADXL335's step and 0.03 m/s^2 of noise."""
     sd = math.sqrt(var)
-    if lsb <= 0.0 or lsb < 0.5 * sd:
-        return mean, var + lsb * lsb / 12.0
+    if not (sd > 0.0 and sd < 1e6 and abs(mean) < 1e6) or lsb <= 0.0 or lsb < 0.5 * sd:
+        return mean, var + lsb * lsb / 12.0          # (and a NaN, which must not reach the loop's bounds)
     lo = math.floor((mean - 7.0 * sd) / lsb)
     hi = math.ceil((mean + 7.0 * sd) / lsb)
     scale = 1.0 / (sd * math.sqrt(2.0))

@@ -370,6 +370,7 @@ class Estimator:
         self._q = self.noise.process_density(n)
         self.record = record
         self.history: list[_Step] = []
+        self.diverged = 0             # restarts after a non-finite update
         self.x: np.ndarray = np.zeros(n)
         self.P: np.ndarray = np.zeros((n, n))
         self.reset(t_s, initial)
@@ -532,6 +533,9 @@ class Estimator:
         self.x, self.P = x, P
         self._fresh = False
         v = self._innov.tolist()
+        if not math.isfinite(v[9]):            # the filter diverged (a sample it could not explain at all)
+            self.diverged += 1
+            self.reset(self.t_s)
         return Innovation(self.t_s, CHANNELS, (float(ax_m_s2), float(ay_m_s2), float(gz_rad_s)),
                           tuple(self._zbar.tolist()), (v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]), v[9])
 

@@ -444,3 +444,12 @@ def test_numpy_and_numba_give_the_same_estimate():
     np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-7, atol=1e-15)
     np.testing.assert_allclose(out[0][2], out[1][2], rtol=1e-7)
+
+
+def test_a_sample_it_cannot_explain_restarts_it_instead_of_poisoning_it():
+    est = Estimator(EXT)
+    est.schedule(Gait(), 0.0)
+    est.update_imu(0.01, 0.0, 0.0, 0.0, phase=0.01)
+    inn = est.update_imu(0.02, math.nan, 0.0, 0.0, phase=0.02)
+    assert not math.isfinite(inn.nis) and est.diverged == 1 and np.all(np.isfinite(est.mean))
+    assert math.isfinite(est.update_imu(0.03, 0.1, 0.0, 0.0, phase=0.03).nis)
