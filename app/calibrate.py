@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from app import stream
+from app.jobs import with_eta
 from app.profiles import Profile, ProfileError, Profiles
 from app.session import compare as cmp
 from app.session.store import Store
@@ -106,8 +107,12 @@ def fit_session(data_dir: Path, session_id: int, names: list[str] | None = None,
             raise ProfileError("name", f"a profile {save!r} exists: delete it first, or choose another name")
     rec = recording(store, session_id)
     params0, from_name = start_params(store, session_id, start, profiles)
-    result = fit(rec, params0, names or list(DEFAULT_PARAMS), holdout, progress=progress)
+    report_progress({"evaluations": 0}, "the first model run (the first fit after an install compiles the model first)")
+    result = fit(rec, params0, names, holdout, progress=report_progress)
     report = report_of(result, session_id, from_name, holdout)
+    names = names or list(DEFAULT_PARAMS)
+    report_progress = fit_progress(progress, len(names))
+    report_progress({"evaluations": 0}, "reading the session")
     info = store.get(session_id)
     if save is not None:
         profiles.save(Profile(save, result.params, time.time(),
@@ -121,6 +126,23 @@ def report_of(result: FitResult, session_id: int, from_name: str, holdout: float
     out = result.report()
     out.update({"session_id": session_id, "from": from_name, "holdout": holdout, "profile": None,
                 "params": _params(result.params)})
+FIT_EVALUATIONS = 60           # model.calibrate.fit's max_evaluations: least_squares' max_nfev
+
+
+def fit_progress(progress, k: int, max_evaluations: int = FIT_EVALUATIONS):
+    """The fit's progress as n of N: ``done`` model evaluations so far. The fit stops when it
+    has converged, which it cannot know ahead, so ``of`` is None; ``at_most`` is the bound its
+    budget sets (``max_evaluations`` residuals, each with a Jacobian of ``k`` more runs, and the
+    start's and the end's Jacobians)."""
+    at_most = 1 + 2 * k + max_evaluations * (1 + k)
+
+    def report(info: dict[str, Any], stage: str = "fitting") -> None:
+        if progress is not None:
+            progress({"done": int(info.get("evaluations", 0)), "of": None, "at_most": at_most,
+                      "unit": "model evaluations", "stage": stage, "cost": info.get("cost")})
+    return report
+
+
     return out
 
 
@@ -159,30 +181,42 @@ class FitJobs:
 
     def running(self, session_id: int) -> bool:
         task = self._tasks.get(session_id)
+        self.owners: dict[int, str | None] = {}   # session id -> who started its last job
         return task is not None and not task.done()
 
-    def start(self, session_id: int, names: list[str], start: str | None, holdout: float,
-              save: str | None) -> Any:
+    async def start(self, session_id: int, names: list[str], start: str | None, holdout: float,
+                    save: str | None, owner: str | None = None) -> Any:
+        """Start a fit for ``owner``: Busy while one of this session runs, JobsBusy (app.jobs)
+        when the owner holds its share of the workers or none is free."""
         if self.running(session_id):
             raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
         job_id = f"fit-{session_id}-{secrets.token_hex(3)}"
-        msg = stream.Fit(job_id=job_id, session_id=session_id, state="running", started_wall=round(time.time(), 3))
+        first: list[dict[str, Any]] = []
+        fit_progress(first.append, len(names))({"evaluations": 0}, "starting")
+        msg = stream.Fit(job_id=job_id, session_id=session_id, state="running", started_wall=round(time.time(), 3),
+                         progress=with_eta(first[0], 0.0))
         self._publish(msg)
-        self._tasks[session_id] = asyncio.create_task(self._run(msg, names, start, holdout, save), name=job_id)
+        self.owners[session_id] = owner
+        self._tasks[session_id] = asyncio.create_task(self._run(msg, names, start, holdout, save, slot), name=job_id)
+        slot = await self.jobs.acquire(owner)
+        if self.running(session_id):          # another request started one while this one waited
+            slot.release()
+            raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
         return msg
 
-    async def _run(self, msg, names, start, holdout, save) -> None:
+    async def _run(self, msg, names, start, holdout, save, slot) -> None:
         def progress(info: dict[str, Any]) -> None:
             self._publish(dataclasses.replace(msg, progress=info))
 
         try:
             report = await self.jobs.run("app.calibrate:fit_job", str(self.data_dir), msg.session_id, names, start,
-                                         holdout, save, timeout_s=600.0, on_progress=progress)
+                                         holdout, save, timeout_s=600.0, on_progress=progress, slot=slot)
         except asyncio.CancelledError:
             self._publish(dataclasses.replace(msg, state="cancelled", error="cancelled"))
             raise
         except Exception as exc:          # the job's own error (FitError...), a timeout, no worker
             self._publish(dataclasses.replace(msg, state="failed", error=str(exc)))
+            slot.release()
             return
         self._publish(dataclasses.replace(msg, state="done", report=report))
         if report.get("profile"):
@@ -305,7 +339,7 @@ class LiveCalibration:
         based_on = self.twin.profile or self.twin.params.variant_name
         try:
             report = await self.jobs.run("app.calibrate:fit_live", t_s, meas, times, motions, segments, initial,
-                                         params, self.names, timeout_s=120.0)
+                                         params, self.names, timeout_s=120.0, owner="server")
         except Exception as exc:                  # a failed refit only means no suggestion this time
             log.info("the live refit did not finish: %s", exc)
             return

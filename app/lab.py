@@ -10,6 +10,7 @@ seed, and reports its gait beside the current gait and the best point of a coars
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -19,10 +20,12 @@ from typing import Any
 import numpy as np
 
 from model import FishParams, Gait, ParameterError
+from model import lab as mlab
 from model.lab import METRICS, Axis, Point, Steady, Table, evaluate, evaluate_points, points
 from model.params import GAIT_USER_FIELD
 
 MAX_MAP_SIDE = 64
+MAX_GENERATIONS = 40          # the optimiser's differential evolution
 # what the optimiser varies when it is not told (the rest: the base gait's)
 DEFAULT_SEARCH = ("freq_hz", "gamma1_deg", "tr_pwr", "tr_rec")
 LABELS = {"speed_m_s": "speed", "speed_bl_s": "speed", "yaw_rate_rad_s": "yaw rate", "turn_radius_m": "turn radius",
@@ -63,7 +66,7 @@ def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], param
             raise ParameterError(f"axis.{a.name}", a.name, "must be a gait field")
     base_gait = Gait.from_degrees(**base)
     pts = points([ay, ax], base_gait, params)
-    table = evaluate_points(pts, shape=(ay.n, ax.n))
+    table = map_table(pts, (ay.n, ax.n), progress)
     return {
         "x": {"field": ax.name, "values": [float(v) for v in ax.values()]},
         "y": {"field": ay.name, "values": [float(v) for v in ay.values()]},
@@ -76,6 +79,86 @@ def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], param
         "elapsed_s": round(table.elapsed_s, 3),
         "points": len(pts),
     }
+
+
+BATCH = 256          # gaits per batch of a map: enough to keep both cores' lanes busy
+WARM_GAIN = 10.0     # a gait from rest takes about this many times a warm-started one's time (32x32: 7.4 / 0.64 ms)
+
+
+def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[Any], None] | None = None,
+              batch: int = BATCH) -> Table:
+    """``model.lab.evaluate_points(pts, shape=shape)`` (the same table: each gait is swum on
+    its own lane, whatever batch it is in), in batches that report ``{"done": gaits swum,
+    "of": all of them}``: the warm-start grid's seeds from rest first, then the rest from
+    their neighbours' steady states."""
+    t0 = time.perf_counter()
+    size = len(pts)
+    steady = Steady()
+    done = 0
+    phase: dict[str, Any] = {"seeds": 0, "seeds_s": 0.0, "rest_t0": None, "rest_done": 0, "rest_left": 0}
+
+    def eta() -> float | None:
+        """The time left: a seed (from rest) costs about WARM_GAIN warm gaits; the rest's own
+        rate once it is known."""
+        if phase["rest_t0"] is not None and phase["rest_done"]:
+            rate = (time.perf_counter() - phase["rest_t0"]) / phase["rest_done"]
+            return rate * phase["rest_left"]
+        if phase["seeds"]:
+            seed_rate = phase["seeds_s"] / phase["seeds"]
+            return seed_rate * (phase["seeds_left"] + phase["rest_left"] / WARM_GAIN)
+        return None
+
+    def report(stage: str) -> None:
+        if progress is not None:
+            left = eta()
+            progress({"done": done, "of": size, "unit": "gaits", "stage": stage,
+                      "eta_s": None if left is None else round(left, 1)})
+
+    report("starting (the first map after an install compiles the model first)")
+    ok = [i for i, p in enumerate(pts) if p.gait is not None and p.params is not None]
+    done = size - len(ok)                       # the points that could not be built need no swim
+    columns = {name: np.full(size, np.nan) for name in mlab.METRIC_NAMES}
+    steady_col = np.zeros(size, dtype=bool)
+    feasible = np.zeros(size, dtype=bool)
+    why: list[str | None] = [p.why for p in pts]
+    warm_start = np.zeros(size, dtype=bool)
+    if ok:
+        seeds: list[int] = ok
+        rest: list[int] = []
+        if int(np.prod(shape)) == size and size >= 64:          # as evaluate_points decides
+            index = np.array(np.unravel_index(np.arange(size), shape)).T
+            coarse = np.all((index % mlab.WARM_STRIDE == 0) | (index == np.array(shape) - 1), axis=1)
+            seeds = [i for i in ok if coarse[i]]
+            rest = [i for i in ok if not coarse[i]]
+        edges = []
+        phase["rest_left"] = len(rest)
+        for k in range(0, len(seeds), batch):
+            part = seeds[k:k + batch]
+            t1 = time.perf_counter()
+            t = evaluate([pts[i].gait for i in part], [pts[i].params for i in part], steady)  # type: ignore[misc]
+            mlab._put(columns, steady_col, feasible, why, part, t)
+            edges.append(np.asarray(t.extra["edge"]))
+            done += len(part)
+            phase["seeds"] += len(part)
+            phase["seeds_s"] += time.perf_counter() - t1
+            phase["seeds_left"] = len(seeds) - phase["seeds"]
+            report("from rest: every fourth gait along each axis")
+        phase["rest_t0"] = time.perf_counter()
+        if rest:
+            initial = mlab._interpolate(np.concatenate(edges), seeds, rest, shape)
+            warm = dataclasses.replace(steady, min_cycles=2)
+            for k in range(0, len(rest), batch):
+                part = rest[k:k + batch]
+                t = evaluate([pts[i].gait for i in part], [pts[i].params for i in part],  # type: ignore[misc]
+                             warm, initial=initial[k:k + batch])
+                mlab._put(columns, steady_col, feasible, why, part, t)
+                done += len(part)
+                phase["rest_done"] += len(part)
+                phase["rest_left"] -= len(part)
+                report("the rest, from their neighbours' steady states")
+            warm_start[rest] = True
+    return Table(columns=columns, steady=steady_col, feasible=feasible, why=tuple(why),
+                 elapsed_s=time.perf_counter() - t0, extra={"warm": warm_start})
 
 
 # ------------------------------------------------------------------------------------------
@@ -203,7 +286,7 @@ def _scores(objective: Objective, pts: list[Point], steady: Steady) -> tuple[np.
 
 
 def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float]], base: dict[str, float],
-             params: FishParams, seed: int, model: dict[str, Any], max_generations: int = 40,
+             params: FishParams, seed: int, model: dict[str, Any], max_generations: int = MAX_GENERATIONS,
              grid_side: int = 8, progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
     """The best gait for ``objective`` (a worker-process job; see the module's text)."""
     from scipy.optimize import differential_evolution
@@ -215,15 +298,30 @@ def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float
                                          base_gait, params)
     steady = Steady()
     evaluations = 0
+    batches = 0               # the first: the initial population; then one per generation
+
+    def report(done: int, stage: str) -> None:
+        """``done`` generations of at most ``max_generations``; the time left at the rate of the
+        batches so far (the initial population is one more; the search may settle sooner)."""
+        if progress is not None:
+            spent = time.perf_counter() - t_search
+            left = spent / batches * (max_generations - done) if batches and done < max_generations else None
+            progress({"done": done, "of": max_generations, "unit": "generations", "stage": stage,
+                      "evaluations": evaluations,
+                      "eta_s": 0.0 if done >= max_generations else None if left is None else round(left, 1)})
 
     def f(x: np.ndarray) -> np.ndarray:          # x: (dims, population), vectorized=True
-        nonlocal evaluations
+        nonlocal evaluations, batches
         pts = _points_for(np.atleast_2d(x.T), names, pinned, params)
         evaluations += len(pts)
         s, _ = _scores(obj, pts, steady)
-        if progress is not None:
-            progress({"evaluations": evaluations})
+        batches += 1
+        if batches <= max_generations + 1:
+            report(batches - 1, "searching")
         return s
+
+    t_search = time.perf_counter()
+    report(0, "starting (the first search after an install compiles the model first)")
 
     result = differential_evolution(f, bounds, vectorized=True, updating="deferred", seed=seed,
                                     maxiter=max_generations, popsize=max(5, 40 // len(names)), tol=1e-3,
@@ -233,6 +331,8 @@ def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float
     axes = [Axis(n, lo, hi, side) for n, (lo, hi) in zip(names, bounds, strict=True)]
     grid = points(axes, Gait.from_degrees(**{**pinned, **{n: lo for n, (lo, _) in zip(names, bounds, strict=True)}}),
                   params)
+    report(max_generations, f"the grid and the polish (the search settled after {int(result.nit)} generations)")
+    batches = max_generations + 2             # f's calls from here on are the polish's
     grid_scores, grid_table = _scores(obj, grid, steady)
     evaluations += len(grid)
     g = int(np.argmin(grid_scores))

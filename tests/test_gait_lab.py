@@ -177,14 +177,61 @@ def server(tmp_path_factory):
         yield s
 
 
-def test_the_map_is_rows_of_every_metric_with_the_model_named(server):
+def identity(server, label: str) -> dict[str, str]:
+    """A client of its own (POST /api/clients): the headers that prove it."""
     import httpx
 
-    body = {"x": {"field": "freq_hz", "lo": 0.5, "hi": 2.5, "n": 5}, "y": {"field": "gamma1_deg", "lo": 40, "hi": 90,
-                                                                             "n": 3}}
-    r = httpx.post(server.url + "/api/lab/map", json=body, timeout=120)
-    assert r.status_code == 200, r.text
-    m = r.json()
+    r = httpx.post(server.url + "/api/clients", json={"label": label}, timeout=30)
+    assert r.status_code == 201, r.text
+    return {"X-Fintwin-Client": r.json()["client_id"], "X-Fintwin-Secret": r.json()["client_secret"]}
+
+
+def start(server, path: str, body: dict, headers: dict | None = None):
+    """POST a lab job: the answer (202 at once, the job running, Location to poll)."""
+    import httpx
+
+    return httpx.post(server.url + path, json=body, headers=headers or {}, timeout=60)
+
+
+def finish(server, job_id: str, headers: dict | None = None, limit_s: float = 600.0) -> tuple[dict, list[dict]]:
+    """Poll the job until it ends (a deadline for a stuck server only); the job, and every
+    progress seen on the way."""
+    import httpx
+
+    seen: list[dict] = []
+
+    def ended():
+        r = httpx.get(f"{server.url}/api/lab/jobs/{job_id}", headers=headers or {}, timeout=30)
+        assert r.status_code == 200, r.text
+        job = r.json()["job"]
+        if job["progress"] is not None:
+            seen.append(job["progress"])
+        return job if job["state"] != "running" else None
+
+    return wait_for(ended, limit_s, what=f"job {job_id}", interval=0.1), seen
+
+
+MAP = {"x": {"field": "freq_hz", "lo": 0.5, "hi": 2.5, "n": 5},
+       "y": {"field": "gamma1_deg", "lo": 40, "hi": 90, "n": 3}}
+OPTIMISE = {"objective": "max-speed", "fix": {"freq_hz": 1.0, "tr_rec": 0.5},
+            "within": {"gamma1_deg": [40, 90], "tr_pwr": [0.2, 0.45]}, "seed": 1}
+
+
+def test_the_map_is_a_job_whose_result_is_rows_of_every_metric_with_the_model_named(server):
+    import httpx
+
+    from app import lab
+
+    r = start(server, "/api/lab/map", MAP)
+    assert r.status_code == 202, r.text
+    job = r.json()["job"]
+    assert job["state"] == "running" and job["result"] is None and r.headers["location"] == f"/api/lab/jobs/{job['id']}"
+    assert job["progress"]["done"] == 0 and job["progress"]["of"] == 15 and job["progress"]["unit"] == "gaits"
+    job, seen = finish(server, job["id"])
+    assert job["state"] == "done", job
+    assert job["progress"]["done"] == job["progress"]["of"] == 15 and job["progress"]["eta_s"] == 0
+    assert all(p["of"] == 15 and 0 <= p["done"] <= 15 for p in seen)
+    m = job["result"]
     assert m["x"]["values"] == [0.5, 1.0, 1.5, 2.0, 2.5] and len(m["y"]["values"]) == 3
     assert len(m["metrics"]["speed_m_s"]) == 3 and len(m["metrics"]["speed_m_s"][0]) == 5
     assert m["model"]["variant"] == "paper" and m["base"]["gait"]["tr_pwr"] == 0.3
@@ -192,6 +239,12 @@ def test_the_map_is_rows_of_every_metric_with_the_model_named(server):
     assert m["feasible"][0][0] is True and m["why"][0][0] is None
     names = {x["name"] for x in httpx.get(server.url + "/api/lab/metrics").json()["metrics"]}
     assert set(m["metrics"]) == names
+    # what the synchronous route answered before: the same function, the same fields and values
+    model = {"variant": "paper", "profile": None, "flags": m["model"]["flags"]}
+    before = lab.gait_map(MAP["x"], MAP["y"], Gait().to_degrees(), FishParams(), model)
+    assert set(m) == set(before)
+    assert {k: v for k, v in m.items() if k != "elapsed_s"} == \
+        json.loads(json.dumps({k: v for k, v in before.items() if k != "elapsed_s"}))
 
 
 @pytest.mark.parametrize("body, loc", [
@@ -211,19 +264,85 @@ def test_bad_maps_are_refused_with_the_field(server, body, loc):
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == loc, r.text
 
 
-def test_the_optimiser_over_http_proposes_and_compares(server):
+def test_the_optimiser_is_a_job_that_proposes_and_compares(server):
     import httpx
 
-    body = {"objective": "max-speed", "fix": {"freq_hz": 1.0, "tr_rec": 0.5},
-            "within": {"gamma1_deg": [40, 90], "tr_pwr": [0.2, 0.45]}, "seed": 1}
-    r = httpx.post(server.url + "/api/lab/optimize", json=body, timeout=300)
-    assert r.status_code == 200, r.text
-    out = r.json()
+    from app import lab
+
+    me = identity(server, "optimiser")
+    r = start(server, "/api/lab/optimize", OPTIMISE, me)
+    assert r.status_code == 202, r.text
+    job = r.json()["job"]
+    assert job["state"] == "running" and job["progress"] == {**job["progress"], "done": 0, "of": 40,
+                                                            "unit": "generations"}
+    early = httpx.get(server.url + r.headers["location"], headers=me, timeout=30).json()["job"]
+    assert early["state"] == "running", "the 202 came only once the search had ended"
+    job, seen = finish(server, job["id"], me)
+    assert job["state"] == "done", job
+    assert job["progress"]["done"] == job["progress"]["of"] == 40
+    dones = [p["done"] for p in seen]
+    assert dones == sorted(dones) and all(p["of"] == 40 for p in seen)
+    assert any(p["eta_s"] is not None and p["done"] < 40 for p in seen) or len(seen) < 3
+    out = job["result"]
     assert out["gait"]["freq_hz"] == 1.0 and out["metrics"]["speed_m_s"] >= out["grid_best"]["metrics"]["speed_m_s"]
     assert out["current"]["gait"] == Gait().to_degrees() and out["evaluations"] > 100
     assert httpx.get(server.url + "/api/gait").json()["gait"] is None          # nothing was sent
+    # what the synchronous route answered before (deterministic for its seed): the same
+    before = lab.optimize(OPTIMISE["objective"], OPTIMISE["fix"], OPTIMISE["within"], Gait().to_degrees(),
+                          FishParams(), OPTIMISE["seed"], out["model"])
+    assert set(out) == set(before) and out["gait"] == before["gait"] and out["evaluations"] == before["evaluations"]
     bad = httpx.post(server.url + "/api/lab/optimize", json={"objective": "yaw-rate"}, timeout=30)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "target"]
+
+
+def test_a_client_runs_one_job_at_a_time_and_another_client_still_gets_a_worker(server):
+    import httpx
+
+    a, b = identity(server, "a"), identity(server, "b")
+    first = start(server, "/api/lab/optimize", OPTIMISE, a)
+    assert first.status_code == 202, first.text
+    try:
+        again = start(server, "/api/lab/map", MAP, a)
+        assert again.status_code == 429, again.text
+        assert int(again.headers["retry-after"]) >= 1
+        detail = again.json()["detail"]
+        assert "your own job" in detail["msg"] and detail["reason"] == "yours", detail
+        other = start(server, "/api/lab/map", MAP, b)           # b is not held up by a
+        assert other.status_code == 202, other.text
+        # a's job is a's: b can neither see it nor cancel it
+        jid = first.json()["job"]["id"]
+        for method in ("GET", "DELETE"):
+            r = httpx.request(method, f"{server.url}/api/lab/jobs/{jid}", headers=b, timeout=30)
+            assert r.status_code == 403 and "another client's" in r.json()["detail"]["msg"], r.text
+        r = httpx.get(f"{server.url}/api/lab/jobs/{jid}", timeout=30)         # nor can an anonymous peer
+        assert r.status_code == 403
+        assert httpx.get(f"{server.url}/api/lab/jobs/map-0123456789ab", headers=a, timeout=30).status_code == 404
+        done, _ = finish(server, other.json()["job"]["id"], b)
+        assert done["state"] == "done"
+        mine = httpx.get(server.url + "/api/lab/jobs", headers=b, timeout=30).json()["jobs"]
+        assert [j["id"] for j in mine] == [done["id"]] and "result" not in mine[0]
+    finally:
+        httpx.delete(f"{server.url}/api/lab/jobs/{first.json()['job']['id']}", headers=a, timeout=30)
+
+
+def test_a_job_can_be_cancelled_and_its_worker_is_given_back(server):
+    import httpx
+
+    me = identity(server, "canceller")
+    r = start(server, "/api/lab/optimize", {**OPTIMISE, "seed": 7}, me)
+    assert r.status_code == 202, r.text
+    jid = r.json()["job"]["id"]
+    c = httpx.delete(f"{server.url}/api/lab/jobs/{jid}", headers=me, timeout=30)
+    assert c.status_code == 200 and c.json()["job"]["state"] in ("cancelled", "done"), c.text
+    cancelled = c.json()["job"]["state"] == "cancelled"
+    if cancelled:
+        job = httpx.get(f"{server.url}/api/lab/jobs/{jid}", headers=me, timeout=30).json()["job"]
+        assert job["state"] == "cancelled" and job["result"] is None
+    # the slot is free again at once: the same client starts another job
+    again = start(server, "/api/lab/map", MAP, me)
+    assert again.status_code == 202, again.text
+    assert finish(server, again.json()["job"]["id"], me)[0]["state"] == "done"
+    assert cancelled, "the search ended before the cancel reached it"
 
 
 def test_a_turning_fish_that_settles_slowly_is_not_called_steady_too_early():

@@ -26,3 +26,137 @@ def test_jobs_run_below_the_servers_priority():
             jobs.close()
 
     assert asyncio.run(main()) >= min(19, os.nice(0) + 10)
+
+
+# --- fair slots, progress as n of N, background jobs ---------------------------------------------
+def counting(n: int, step_s: float, progress) -> int:
+    """A job that takes n steps of step_s, saying n of N after each."""
+    import time
+
+    for i in range(n):
+        time.sleep(step_s)
+        progress({"done": i + 1, "of": n, "unit": "steps"})
+    return n
+
+
+def waiting(path: str, progress) -> str:
+    """A job that runs until the file at ``path`` exists (the test decides when it ends)."""
+    import time
+
+    progress({"done": 0, "of": 1, "unit": "files"})
+    while not os.path.exists(path):
+        time.sleep(0.02)
+    return "seen"
+
+
+async def until(check, what: str, timeout_s: float = 60.0) -> None:
+    """Poll ``check()`` until true (a deadline for a stuck test, never an upper bound on speed)."""
+    deadline = asyncio.get_running_loop().time() + timeout_s
+    while not check():
+        assert asyncio.get_running_loop().time() < deadline, f"timed out waiting for {what}"
+        await asyncio.sleep(0.02)
+
+
+def test_one_owner_cannot_hold_every_slot_and_a_full_house_says_when_to_come_back(tmp_path):
+    from app.jobs import JobsBusy
+
+    release = tmp_path / "go"
+
+    async def main() -> None:
+        jobs = Jobs(max_workers=2, queue_wait_s=0.3)
+        try:
+            a = asyncio.create_task(jobs.run("test_jobs:waiting", str(release), owner="client:a"))
+            await until(lambda: len(jobs._held) == 1, "a's job to take its slot")
+            # a second job of a's own: refused at once, however long a's first runs
+            with pytest.raises(JobsBusy) as mine:
+                await jobs.run("test_jobs:counting", 1, 0.0, owner="client:a")
+            assert mine.value.reason == "yours" and mine.value.retry_after >= 1 and "your own job" in str(mine.value)
+            # another owner still gets the other slot
+            b = asyncio.create_task(jobs.run("test_jobs:waiting", str(release), owner="peer:10.0.0.7"))
+            await until(lambda: len(jobs._held) == 2, "b's job to take the other slot")
+            # a third owner: every slot stays busy past the queue's wait
+            with pytest.raises(JobsBusy) as full:
+                await jobs.run("test_jobs:counting", 1, 0.0, owner="server")
+            assert full.value.reason == "full" and full.value.retry_after >= 1 and "busy" in str(full.value)
+            release.touch()
+            assert await a == "seen" and await b == "seen"
+            # slots and shares are given back: a runs again, twice in a row
+            assert await jobs.run("test_jobs:counting", 2, 0.0, owner="client:a") == 2
+            assert await jobs.run("test_jobs:counting", 1, 0.0, owner="client:a") == 1
+            assert jobs._owned == {} and jobs._held == []
+        finally:
+            jobs.close()
+
+    asyncio.run(main())
+
+
+def test_progress_says_n_of_n_with_the_time_left():
+    async def main() -> list[dict]:
+        jobs = Jobs()
+        seen: list[dict] = []
+        try:
+            assert await jobs.run("test_jobs:counting", 4, 0.05, on_progress=seen.append, owner="client:a") == 4
+        finally:
+            jobs.close()
+        return seen
+
+    seen = asyncio.run(main())
+    assert [p["done"] for p in seen] == [1, 2, 3, 4] and all(p["of"] == 4 for p in seen)
+    assert all(p["eta_s"] is not None and p["eta_s"] >= 0 and p["elapsed_s"] >= 0 for p in seen)
+    assert seen[-1]["eta_s"] == 0
+
+
+def test_a_background_job_is_kept_for_its_owner_and_a_cancel_ends_its_worker(tmp_path):
+    from app.jobs import JobError
+
+    def error(exc: Exception) -> tuple[int, str]:
+        return (exc.status or 422) if isinstance(exc, JobError) else 503, str(exc)
+
+    async def main() -> None:
+        jobs = Jobs()
+        try:
+            bg = jobs.background
+            job = await bg.start("client:a", "count", "test_jobs:counting", 3, 0.05, timeout_s=60.0, error=error,
+                                 total={"done": 0, "of": 3, "unit": "steps"})
+            assert job.state == "running" and job.progress["done"] == 0 and job.progress["of"] == 3
+            await until(lambda: job.state != "running", "the job to end")
+            assert job.state == "done" and job.result == 3 and job.progress["done"] == job.progress["of"] == 3
+            assert bg.get(job.id) is job and bg.of("client:a") == [job] and bg.of("client:b") == []
+            # a job that waits for ever, cancelled: its worker process is ended, its slot given back
+            slow = await bg.start("client:a", "wait", "test_jobs:waiting", str(tmp_path / "never"), timeout_s=60.0,
+                                  error=error)
+            await until(lambda: jobs.running == 1, "its worker to start")
+            assert bg.cancel(slow)
+            await bg.cancelled(slow)
+            assert slow.state == "cancelled" and jobs.running == 0 and jobs._owned == {}
+            # the job's own error, with the status it would have had
+            bad = await bg.start("client:a", "count", "test_jobs:counting", "x", 0.0, timeout_s=60.0, error=error)
+            await until(lambda: bad.state != "running", "the bad job to end")
+            assert bad.state == "failed" and bad.error["status"] == 422 and "str" in bad.error["msg"]
+        finally:
+            jobs.close()
+
+    asyncio.run(main())
+
+
+def test_ended_jobs_are_kept_a_while_and_only_so_many():
+    from app.jobs import Background
+
+    async def main() -> None:
+        jobs = Jobs()
+        try:
+            bg = Background(jobs, keep_s=60.0, keep=2)
+            done = []
+            for _ in range(3):
+                j = await bg.start("client:a", "count", "test_jobs:counting", 1, 0.0, timeout_s=60.0,
+                                   error=lambda exc: (422, str(exc)))
+                await until(lambda j=j: j.state == "done", "a job")
+                done.append(j)
+            assert [bg.get(j.id) for j in done] == [None, done[1], done[2]]
+            bg.keep_s = 0.0
+            await asyncio.sleep(0.01)
+            assert bg.get(done[2].id) is None
+        finally:
+            jobs.close()
+
+    asyncio.run(main())

@@ -9,11 +9,12 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path, Request
 from pydantic import Field
 
-from app.api.deps import ClientDep, TwinDep
+from app.api.deps import ClientDep, OwnerDep, TwinDep, too_busy
 from app.api.errors import unprocessable
 from app.api.model import profile_error, tell_profiles
 from app.api.schemas import COMMON, ProfileName, Strict, Text, responses
 from app.calibrate import Busy, parse_names, recording
+from app.jobs import JobsBusy
 from app.profiles import ProfileError
 from app.session.store import Conflict, NotFound
 from model import FishParams, ParameterError
@@ -36,11 +37,14 @@ class AdoptIn(Strict):
     name: ProfileName
 
 
-@router.post("/sessions/{session_id}/fit", status_code=202, responses=responses(*COMMON, 404, 409))
-async def start_fit(session_id: int, body: FitIn, request: Request, twin: TwinDep, client: ClientDep) -> dict:
-    """Fit the model to a session: a background job (its progress and its report as ``fit``
-    messages on the stream), one at a time per session (409 while one runs). A session without
-    IMU samples or a gait, or a parameter that does not exist, is refused at once."""
+@router.post("/sessions/{session_id}/fit", status_code=202, responses=responses(*COMMON, 404, 409, 429))
+async def start_fit(session_id: int, body: FitIn, request: Request, twin: TwinDep, client: ClientDep,
+                    owner: OwnerDep) -> dict:
+    """Fit the model to a session: a background job (its progress, model evaluations so far of
+    at most a bound, and its report as ``fit`` messages on the stream, and here with GET), one
+    at a time per session (409 while one runs) and per client (429 with Retry-After while your
+    own job runs, or when every worker is busy). A session without IMU samples or a gait, or a
+    parameter that does not exist, is refused at once."""
     if body.save is not None:
         twin.control.check(client)
     try:
@@ -59,10 +63,12 @@ async def start_fit(session_id: int, body: FitIn, request: Request, twin: TwinDe
         except ProfileError as exc:
             raise profile_error(exc, ["from"]) from None
     try:
-        job = request.app.state.fits.start(session_id, parse_names(",".join(body.params)), body.start, body.holdout,
-                                           body.save)
+        job = await request.app.state.fits.start(session_id, parse_names(",".join(body.params)), body.start,
+                                                 body.holdout, body.save, owner)
     except Busy as exc:
         raise HTTPException(409, detail={"msg": str(exc)}) from None
+    except JobsBusy as exc:
+        raise too_busy(exc) from None
     return {"job": job.to_dict()}
 
 
@@ -76,10 +82,16 @@ async def get_fit(session_id: int, request: Request) -> dict:
 
 
 @router.delete("/sessions/{session_id}/fit", responses=responses(*COMMON, 404))
-async def cancel_fit(session_id: int, request: Request) -> dict:
-    """Cancel the session's running fit (its worker process is ended)."""
-    if not request.app.state.fits.cancel(session_id):
+async def cancel_fit(session_id: int, request: Request, owner: OwnerDep) -> dict:
+    """Cancel the session's running fit (its worker process is ended): only the client that
+    started it may (403 for another)."""
+    fits = request.app.state.fits
+    if not fits.running(session_id):
         raise NotFound(f"no fit of session {session_id} is running")
+    if fits.owners.get(session_id) != owner:
+        raise HTTPException(403, detail={"msg": f"the fit of session {session_id} is another client's: only the "
+                                                "client that started it may cancel it"})
+    fits.cancel(session_id)
     return {"cancelled": True}
 
 

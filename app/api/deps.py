@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Request
 
+from app.jobs import JobsBusy
 from app.twin import Twin
 
 
@@ -52,3 +53,21 @@ def client_if_proven(request: Request,
 TwinDep = Annotated[Twin, Depends(get_twin)]
 ClientDep = Annotated[str | None, Depends(client_id)]
 AnyoneDep = Annotated[str | None, Depends(client_if_proven)]
+
+
+def job_owner(request: Request, client: ClientDep) -> str:
+    """Whose job a request starts (``app.jobs``: each owner gets a fair share of the workers):
+    the proven client id, or for an anonymous request the peer's address. (The server's own
+    live refit is ``"server"``.)"""
+    if client:
+        return f"client:{client}"
+    return f"peer:{request.client.host if request.client else 'unknown'}"
+
+
+OwnerDep = Annotated[str, Depends(job_owner)]
+
+
+def too_busy(exc: JobsBusy) -> HTTPException:
+    """429 with Retry-After (whole seconds): the owner's own job runs, or every worker is busy."""
+    return HTTPException(429, detail={"msg": str(exc), "reason": exc.reason, "retry_after_s": exc.retry_after},
+                         headers={"Retry-After": str(exc.retry_after)})

@@ -2,21 +2,26 @@
 
 Both computations run the twin's own model (its profile or variant) in a worker process with
 a time limit; the answer says which model it used. Bad axes, objectives or bounds are refused
-with a 422 naming the field before any work starts.
+with a 422 naming the field before any work starts. Both are background jobs: the POST answers
+202 at once with the job (``Location: /api/lab/jobs/{id}``); ``GET /api/lab/jobs/{id}`` gives
+its progress as n of N with the time left, then its result (or its error, with the status it
+would have had); ``DELETE`` cancels it. A job is its owner's (the client that started it):
+another client's is 403. A client runs one job at a time (app.jobs: fair slots); a second, or
+one when every worker is busy, is 429 with Retry-After.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, HTTPException, Request
+from fastapi import APIRouter, HTTPException, Path, Request, Response
 from pydantic import Field
 
 from app import lab
-from app.api.deps import TwinDep
+from app.api.deps import OwnerDep, TwinDep, too_busy
 from app.api.errors import unprocessable
 from app.api.schemas import COMMON, GaitIn, Strict, responses
-from app.jobs import JobError, JobsBusy, JobTimeout
+from app.jobs import Job, JobError, JobsBusy, JobTimeout
 from model import Gait, ParameterError
 from model.lab import Axis
 from model.params import GAIT_USER_FIELD
@@ -63,16 +68,41 @@ def _model(twin) -> dict:
     return {"variant": state.variant, "profile": state.profile, "flags": state.flags}
 
 
-async def _run(request: Request, target: str, *args, timeout_s: float) -> dict:
+MAP_TIMEOUT_S = 600.0          # no request waits for it: long enough for a first map's compile on a slow machine
+OPTIMIZE_TIMEOUT_S = 900.0
+JobId = Annotated[str, Path(max_length=64, pattern=r"^[a-z]+-[0-9a-f]+$", description="the job's id (its 202 said)")]
+
+
+def _failure(what: str, timeout_s: float):
+    def error(exc: Exception) -> tuple[int, str]:
+        if isinstance(exc, JobError):
+            return exc.status or 422, str(exc)
+        if isinstance(exc, JobTimeout):
+            return 503, f"the {what} took longer than {timeout_s:g} s and was stopped: ask for less"
+        return 500, f"the {what} failed: {exc}"
+    return error
+
+
+async def _start(request: Request, response: Response, owner: str, kind: str, target: str, *args,
+                 timeout_s: float, total: dict) -> dict:
     try:
-        return await request.app.state.jobs.run(target, *args, timeout_s=timeout_s)
-    except JobError as exc:
-        raise HTTPException(exc.status or 422, detail={"msg": str(exc)}) from None
-    except JobTimeout:
-        msg = f"the gait lab took longer than {timeout_s:g} s: ask for fewer points"
-        raise HTTPException(503, detail={"msg": msg}) from None
+        job = await request.app.state.jobs.background.start(owner, kind, target, *args, timeout_s=timeout_s,
+                                                            error=_failure(kind, timeout_s), total=total)
     except JobsBusy as exc:
-        raise HTTPException(503, detail={"msg": str(exc)}) from None
+        raise too_busy(exc) from None
+    response.headers["Location"] = f"/api/lab/jobs/{job.id}"
+    return {"job": job.to_dict()}
+
+
+def _job(request: Request, job_id: str, owner: str) -> Job:
+    job = request.app.state.jobs.background.get(job_id)
+    if job is None:
+        raise HTTPException(404, detail={"msg": f"no job {job_id!r}: it never was, or it ended over "
+                                                f"{request.app.state.jobs.background.keep_s:g} s ago"})
+    if job.owner != owner:
+        raise HTTPException(403, detail={"msg": f"job {job_id!r} is another client's: only the client that "
+                                                "started it (its X-Fintwin-Client and -Secret) may see or cancel it"})
+    return job
 
 
 @router.get("/metrics", responses=responses(*COMMON))
@@ -81,11 +111,12 @@ async def metrics() -> dict:
     return {"metrics": lab.metric_list(), "objectives": list(lab.OBJECTIVES), "max_side": lab.MAX_MAP_SIDE}
 
 
-@router.post("/map", responses=responses(*COMMON, 503))
-async def gait_map(body: MapIn, request: Request, twin: TwinDep) -> dict:
-    """A map over two gait fields (x across, y down; up to 64 x 64) with the twin's model, every
-    other field from ``base``: each metric as rows ``[y][x]``, with ``feasible``, ``why`` (the
-    servo limit a cell breaks) and ``steady``. Cells are at the periodic steady state."""
+@router.post("/map", status_code=202, responses=responses(*COMMON, 429))
+async def gait_map(body: MapIn, request: Request, response: Response, twin: TwinDep, owner: OwnerDep) -> dict:
+    """Start a map over two gait fields (x across, y down; up to 64 x 64) with the twin's model,
+    every other field from ``base``: a job (202, ``Location: /api/lab/jobs/{id}``) whose result
+    has each metric as rows ``[y][x]``, with ``feasible``, ``why`` (the servo limit a cell
+    breaks) and ``steady``. Cells are at the periodic steady state. Progress: gaits swum of all."""
     if body.x.field == body.y.field:
         raise unprocessable(["y", "field"], "must differ from x's field", body.y.field)
     for name, a in (("x", body.x), ("y", body.y)):
@@ -97,16 +128,18 @@ async def gait_map(body: MapIn, request: Request, twin: TwinDep) -> dict:
             where = exc.field.rsplit(".", 1)[-1]
             raise unprocessable([name, where if where in ("lo", "hi", "n") else "hi"], exc.allowed, exc.value) from None
     base = _base(twin, body.base)
-    return await _run(request, "app.lab:gait_map", body.x.model_dump(), body.y.model_dump(), base, twin.params,
-                      _model(twin), timeout_s=60.0)
+    return await _start(request, response, owner, "map", "app.lab:gait_map", body.x.model_dump(), body.y.model_dump(),
+                        base, twin.params, _model(twin), timeout_s=MAP_TIMEOUT_S,
+                        total={"done": 0, "of": body.x.n * body.y.n, "unit": "gaits", "stage": "starting"})
 
 
-@router.post("/optimize", responses=responses(*COMMON, 503))
-async def optimize(body: OptimizeIn, request: Request, twin: TwinDep) -> dict:
-    """The best gait for the objective within the servos' limits (scipy's differential
-    evolution, one batch per generation; deterministic for a seed), beside the current gait
-    and the best point of a coarse grid over the same space. The gait is only proposed: send
-    it with PUT /api/gait."""
+@router.post("/optimize", status_code=202, responses=responses(*COMMON, 429))
+async def optimize(body: OptimizeIn, request: Request, response: Response, twin: TwinDep, owner: OwnerDep) -> dict:
+    """Start a search for the best gait for the objective within the servos' limits (scipy's
+    differential evolution, one batch per generation; deterministic for a seed): a job (202,
+    ``Location: /api/lab/jobs/{id}``) whose result is the gait, beside the current gait and the
+    best point of a coarse grid over the same space. The gait is only proposed: send it with
+    PUT /api/gait. Progress: generations of at most 40."""
     objective: str = body.objective
     if objective == "yaw-rate":
         if body.target is None:
@@ -121,5 +154,35 @@ async def optimize(body: OptimizeIn, request: Request, twin: TwinDep) -> dict:
     except ParameterError as exc:
         section, _, name = exc.field.partition(".")
         raise unprocessable([section, name] if name else [section], exc.allowed, exc.value) from None
-    return await _run(request, "app.lab:optimize", objective, dict(body.fix), {k: list(v) for k, v in within.items()},
-                      base, twin.params, body.seed, _model(twin), timeout_s=120.0)
+    return await _start(request, response, owner, "optimize", "app.lab:optimize", objective, dict(body.fix),
+                        {k: list(v) for k, v in within.items()}, base, twin.params, body.seed, _model(twin),
+                        timeout_s=OPTIMIZE_TIMEOUT_S, total={"done": 0, "of": lab.MAX_GENERATIONS,
+                                                             "unit": "generations", "stage": "starting"})
+
+
+@router.get("/jobs", responses=responses(*COMMON))
+async def my_jobs(request: Request, owner: OwnerDep) -> dict:
+    """Your gait lab jobs (running, and those that ended in the last minutes), without their results."""
+    return {"jobs": [j.to_dict(result=False) for j in request.app.state.jobs.background.of(owner)]}
+
+
+@router.get("/jobs/{job_id}", responses=responses(*COMMON, 404))
+async def get_job(job_id: JobId, request: Request, owner: OwnerDep) -> dict:
+    """A job of yours: ``state`` (running, done, failed, cancelled), ``progress`` (``done`` of
+    ``of`` in its ``unit``, ``elapsed_s``, ``eta_s``: the time left at the rate so far), and once
+    done its ``result`` (what the map or optimiser computed) or its ``error`` (``status``: the
+    HTTP status it would have had, ``msg``). Ended jobs are kept for a few minutes."""
+    return {"job": _job(request, job_id, owner).to_dict()}
+
+
+@router.delete("/jobs/{job_id}", responses=responses(*COMMON, 404))
+async def cancel_job(job_id: JobId, request: Request, owner: OwnerDep) -> dict:
+    """Cancel a job of yours (its worker process is ended; the job says ``cancelled``), or
+    forget one that has ended."""
+    background = request.app.state.jobs.background
+    job = _job(request, job_id, owner)
+    if background.cancel(job):
+        await background.cancelled(job)
+    else:
+        background.drop(job)
+    return {"job": job.to_dict(result=False)}

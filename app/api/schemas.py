@@ -86,6 +86,8 @@ ERRORS = {
     413: "the request body is too large",
     415: "the uploaded file is not text",
     422: "a bad field: detail lists each, loc names it",
+    429: "no worker for this job now: your own job is running, or every worker is busy (detail.reason: yours, "
+         "full); try again after Retry-After seconds",
     502: "the robot refused the command (detail.reason)",
     503: "the robot link is down, or the server is busy",
     504: "no ACK from the robot in time",

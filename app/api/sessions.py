@@ -17,7 +17,7 @@ from fastapi import APIRouter, File, Form, HTTPException, Query, Request, Upload
 from fastapi.responses import Response, StreamingResponse
 
 from app import stream
-from app.api.deps import ClientDep, TwinDep
+from app.api.deps import ClientDep, OwnerDep, TwinDep, too_busy
 from app.api.model import profile_error
 from app.api.schemas import COMMON, SessionIn, SessionPatch, Text, WhatIfIn, responses
 from app.jobs import JobError, JobsBusy, JobTimeout
@@ -178,14 +178,15 @@ async def what_if(session_id: int, body: WhatIfIn, request: Request,
 
 
 # --- video tracks ------------------------------------------------------------------------------
-@router.post("/sessions/{session_id}/tracks", status_code=201, responses=responses(*COMMON, 404, 409, 415, 503))
-async def import_track(session_id: int, request: Request, twin: TwinDep, client: ClientDep,
+@router.post("/sessions/{session_id}/tracks", status_code=201, responses=responses(*COMMON, 404, 409, 415, 429))
+async def import_track(session_id: int, request: Request, twin: TwinDep, client: ClientDep, owner: OwnerDep,
                        file: UploadFile = File(...), offset_s: float | None = Form(None),
                        name: Text | None = Form(None, max_length=200)) -> dict:
     """Import a Tracker CSV (t, x, y in s and m; needs control). Velocity and acceleration come
     from a Savitzky-Golay filter; the track is aligned by ``offset_s`` (session time = track time +
     offset) or, without one, by cross-correlating its forward acceleration with the IMU's. The
-    work is bounded and done in a worker process with a time limit."""
+    work is bounded and done in a worker process with a time limit (one at a time per client:
+    429 with Retry-After while your own job runs, or when every worker is busy)."""
     twin.control.check(client)
     store = _store(request)
     data = await file.read(tracker.MAX_BYTES + 1)
@@ -195,14 +196,14 @@ async def import_track(session_id: int, request: Request, twin: TwinDep, client:
     filename = (file.filename or "track.csv")[:200]
     try:
         result = await request.app.state.jobs.run("app.session.tracker:compute", data, filename, a[:, 0], a[:, 1],
-                                                  offset_s, timeout_s=20.0)
+                                                  offset_s, timeout_s=20.0, owner=owner)
     except JobError as exc:
         raise HTTPException(exc.status or 422, detail={"msg": str(exc)}) from None
     except JobTimeout:
         raise HTTPException(422, detail={"msg": "the track took too long to compute: is it a Tracker export?"}) \
             from None
     except JobsBusy as exc:
-        raise HTTPException(503, detail={"msg": str(exc)}) from None
+        raise too_busy(exc) from None
     out = await asyncio.to_thread(tracker.store_track, store, session_id, result, filename, name)
     _event(twin, "track", session_id, name=out["name"])
     return out

@@ -9,6 +9,7 @@ import { fillSessionSelect, mids } from "./compare.js";
 import { ask, confirmDialog } from "./dialog.js";
 import { $, el, fill, options, say, setText } from "./dom.js";
 import { num, pct, sig } from "./format.js";
+import { progressText } from "./jobs.js";
 import { loadProfiles, PROFILE_HINT, PROFILE_NAME } from "./model.js";
 import { notify } from "./notices.js";
 import { allowed, applyPerms } from "./perms.js";
@@ -35,6 +36,8 @@ export class Calibrate {
     this.shown = null;            // the report shown, whose profile line follows the profiles list
     this.listedSince = false;     // whether a list of profiles came after it was shown (or saved)
     this.relists = 0;             // fetches of that list asked for (only the newest counts)
+    this.ticker = null;           // while a fit runs: its status line's clock
+    this.since = null;            // {id, t}: when this page first saw the running fit (its clock)
     $("fit-form").addEventListener("submit", e => { e.preventDefault(); this.start(); });
     $("fit-cancel").addEventListener("click", () => this.cancel());
     $("fit-session").addEventListener("change", e => { this.sessionId = +e.target.value || null; this.latest(); });
@@ -165,9 +168,17 @@ export class Calibrate {
     $("fit-start").dataset.busy = running ? "1" : "0";
     applyPerms($("fit-form"));
     const p = m && m.progress;
+    // the time so far by this page's clock (the server's may differ), from when it first saw the job
+    if (running && (!this.since || this.since.id !== m.job_id)) {
+      this.since = { id: m.job_id, t: Date.now() / 1000 - ((p && p.elapsed_s) || 0) };
+    }
+    const since = running ? Date.now() / 1000 - this.since.t : undefined;
     setText($("fit-status"), !m ? "" : running
-      ? `fitting: ${p ? `${p.evaluations} model evaluations, cost ${sig(p.cost)}` : "starting…"}`
+      ? `fitting: ${progressText(p, since)}`
       : m.state === "done" ? `done in ${num(m.report && m.report.elapsed_s, 1)} s` : m.state);
+    // between the job's reports (the first may take long: the model compiles), the time so far moves on
+    if (running && !this.ticker) this.ticker = setInterval(() => { if (this.job) this.progress(this.job); }, 1000);
+    if (!running && this.ticker) { clearInterval(this.ticker); this.ticker = null; }
   }
 
   report(r) {

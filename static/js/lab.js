@@ -1,11 +1,13 @@
 // The gait lab: a map of the model's answer over two gait fields (a heatmap of one metric,
 // every metric in the hover, infeasible cells crossed out, the robot's gait marked), a click
 // loads that cell's gait into the sliders as a pending edit (sent only on "apply"), and
-// "find the best gait" lands the optimizer's gait there the same way.
+// "find the best gait" lands the optimizer's gait there the same way. Both are jobs on the
+// server (202, then polled): their progress shows as "n of N, about T s left", with a cancel.
 import { api, errorText } from "./api.js";
 import { on, state } from "./bus.js";
 import { $, el, fill, options, say, setClass, setText } from "./dom.js";
 import { num, sig } from "./format.js";
+import { cancel, follow, progressText, retryHint } from "./jobs.js";
 import { baseLayout, draw } from "./plots.js";
 import { palette } from "./theme.js";
 
@@ -20,6 +22,11 @@ export class Lab {
     this.map = null;
     this.stale = false;
     this.available = null;      // null: not asked yet
+    this.job = null;            // the job running (map or optimiser): one at a time per client
+    for (const [spinner, id] of [["lab-spinner", "lab-cancel"], ["opt-spinner", "opt-cancel"]]) {
+      $(spinner).after(el("button", { id, type: "button", hidden: true, text: "cancel",
+                                       "aria-label": "cancel the job", on: { click: () => this.cancelJob() } }));
+    }
     $("lab-form").addEventListener("submit", e => { e.preventDefault(); this.compute(); });
     $("lab-x").addEventListener("change", () => this.rangeFor("x"));
     $("lab-y").addEventListener("change", () => this.rangeFor("y"));
@@ -80,18 +87,54 @@ export class Lab {
     $(button).disabled = on_ || !state.online;
   }
 
+  /**
+   * Start a job (POST answering 202) and follow it to its end: its progress in the message
+   * line, a cancel button beside the spinner; its result, or null (the reason shown).
+   */
+  async run(path, body, what, spinner, button, cancelId) {
+    this.busy(spinner, button, true);
+    this.message(`${what}: starting…`);
+    const res = await api("POST", path, body);
+    if (!res.ok) {
+      this.busy(spinner, button, false);
+      this.message(errorText(res) + retryHint(res), "bad");
+      return null;
+    }
+    this.job = res.data.job;
+    $(cancelId).hidden = false;
+    const out = await follow(this.job, j => {
+      this.job = j;
+      if (j.state === "running") this.message(`${what}: ${progressText(j.progress)}`);
+    });
+    this.job = null;
+    $(cancelId).hidden = true;
+    this.busy(spinner, button, false);
+    if (out.error) { this.message(`${what}: ${errorText(out.error)}`, "bad"); return null; }
+    const j = out.job;
+    if (j.state === "cancelled") { this.message(`${what}: cancelled`); return null; }
+    if (j.state !== "done") {
+      this.message(`${what} failed: ${(j.error && j.error.msg) || "no reason given"}`, "bad");
+      return null;
+    }
+    return j.result;
+  }
+
+  async cancelJob() {
+    if (!this.job) return;
+    const res = await cancel(this.job);
+    if (!res.ok && res.status !== 404) this.message(errorText(res), "bad");
+  }
+
   async compute() {
     await this.load();
     if (!this.available) return;
     const x = this.axis("x"), y = this.axis("y");
     if (x.field === y.field) { this.message("choose two different fields", "bad"); return; }
-    this.busy("lab-spinner", "lab-compute", true);
-    this.message("computing the map…");
-    const res = await api("POST", "/api/lab/map", { x, y, base: this.gait.base() });
-    this.busy("lab-spinner", "lab-compute", false);
-    if (!res.ok) { this.message(errorText(res), "bad"); return; }
+    const map = await this.run("/api/lab/map", { x, y, base: this.gait.base() }, "computing the map",
+                               "lab-spinner", "lab-compute", "lab-cancel");
+    if (!map) return;
     this.message("");
-    this.map = res.data;
+    this.map = map;
     this.stale = false;
     this.drawMap();
     this.note();
@@ -174,12 +217,8 @@ export class Lab {
       const shown = this.gait.base();
       body.fix = Object.fromEntries(Object.entries(shown).filter(([k]) => !(body.within && k in body.within)));
     }
-    this.busy("opt-spinner", "opt-run", true);
-    this.message("searching…");
-    const res = await api("POST", "/api/lab/optimize", body);
-    this.busy("opt-spinner", "opt-run", false);
-    if (!res.ok) { this.message(errorText(res), "bad"); return; }
-    const r = res.data;
+    const r = await this.run("/api/lab/optimize", body, "searching", "opt-spinner", "opt-run", "opt-cancel");
+    if (!r) return;
     this.gait.propose(r.gait, "the optimizer");
     this.message(`found in ${r.evaluations} evaluations (${num(r.elapsed_s, 1)} s): press “apply” in the gait panel to send it`);
     this.summary(r);
