@@ -6,29 +6,66 @@ boundary), as it does on the robot; every IMU line advances the model to its rob
 re-aligns the model's phase with the robot's. When the robot reports no gait (STOP,
 FAILSAFE) the model's fins go still; when the robot runs a gait the host did not send (it was
 swimming before fintwin connected) there is no prediction until a gait is sent.
+
+Beside the open-loop prediction, the estimator (``model.estimator``: an unscented Kalman
+filter on the same stepper's schedule and phase lock) is corrected by every IMU sample: the
+twin's state follows its robot (``est``), with one standard deviation on each value, the
+innovations of the three channels, and a fault detector on them (``fault_events``). It keeps
+its state across a STOP, a new gait and a profile switch; a new Predictor (a link change)
+starts it afresh, and a robot that reboots (its clock runs back) restarts it by itself.
+
+A profile's fitted IMU biases (``biases``) are added to the open-loop prediction of the
+sensors (it then predicts what the IMU reads) and start the estimator's bias states.
+
+The model is planar; the hull also rolls and pitches, which puts gravity into the horizontal
+accelerometer axes. Each sample's specific force is levelled with the attitude the IMU itself
+measures (``model.attitude``: a complementary filter; ``level_accel``), and the estimator and
+the live fidelity compare the levelled x and y with the model.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 from app.link.messages import Imu
-from app.stream import Pred
+from app.stream import Est, FaultEvent, Pred
 from model import FishParams, Gait
+from model.attitude import AttitudeFilter
+from model.estimator import Estimate, Estimator, FaultDetector, Innovation
 from model.params import DEG
 from model.stepper import Hold, Prediction, Stepper
 
+Biases = tuple[float, float, float]        # accel x, accel y (m/s^2), gyro z (rad/s)
+
 
 class Predictor:
-    def __init__(self, params: FishParams) -> None:
+    def __init__(self, params: FishParams, biases: Biases | None = None, *, estimate: bool = True) -> None:
         self.stepper = Stepper(params)
         self.known = True          # the model knows what the fins do
         self.gait: Gait | None = None
+        self.biases: Biases = biases or (0.0, 0.0, 0.0)
+        self.estimator = Estimator(params) if estimate else None
+        if self.estimator is not None and biases is not None:
+            self.estimator.set_biases(*biases)
+        self.faults = FaultDetector()
+        self.attitude = AttitudeFilter()
+        self.level_accel: tuple[float, float] = (0.0, 0.0)   # the last sample's levelled ax, ay
+        self.est: Est | None = None                    # at the last IMU line
+        self.innovation: Innovation | None = None
+        self.fault_events: list[FaultEvent] = []       # raised or cleared at the last IMU line
+        self._fed = False                              # the estimator has followed a known motion
 
     @property
     def params(self) -> FishParams:
         return self.stepper.params
 
-    def set_params(self, params: FishParams) -> None:
+    def set_params(self, params: FishParams, biases: Biases | None = None) -> None:
+        """A profile switch: the open loop keeps its state; so does the estimator's body state,
+        with the new profile's biases (none: zero for the open loop, the estimator keeps its own)."""
         self.stepper.set_params(params)
+        self.biases = biases or (0.0, 0.0, 0.0)
+        if self.estimator is not None:
+            self.estimator.set_params(params, biases=biases)
 
     def warm_up(self) -> None:
         """Run a throwaway stepper of the same model through what ``on_imu`` runs, so that the
@@ -39,14 +76,24 @@ class Predictor:
         s.advance(0.05, 0.02)
         s.schedule(Hold.neutral(), 0.06)
         s.advance(0.08)
+        if self.estimator is not None:          # and the estimator's sigma-point lanes
+            e = Estimator(self.params)
+            e.schedule(Gait(), 0.0)
+            e.update_imu(0.01, 0.0, 0.0, 0.0, phase=0.01)
+            e.update_imu(0.02, 0.0, 0.0, 0.0, phase=0.02)
 
     def gait_acked(self, gait: Gait, t_effective_s: float) -> None:
         self.stepper.schedule(gait, t_effective_s)
+        if self.estimator is not None:
+            self.estimator.schedule(gait, t_effective_s)
         self.gait = gait
         self.known = True
 
     def hold_acked(self, joint_angles_rad: tuple[float, ...], t_s: float) -> None:
-        self.stepper.schedule(Hold(tuple(joint_angles_rad)), t_s)
+        hold = Hold(tuple(joint_angles_rad))
+        self.stepper.schedule(hold, t_s)
+        if self.estimator is not None:
+            self.estimator.schedule(hold, t_s)
         self.gait = None
         self.known = True
 
@@ -55,9 +102,13 @@ class Predictor:
         st = self.stepper
         upcoming = st.upcoming
         running = isinstance(st.motion, Gait) or any(isinstance(m, Gait) for _, m in upcoming)
+        self.est, self.innovation, self.fault_events = None, None, []
         if imu.phase is None:
             if isinstance(st.motion, Gait) and not upcoming:
-                st.schedule(Hold.neutral(), max(imu.t_s, st.t_s))    # the robot stopped its gait
+                stop_at = max(imu.t_s, st.t_s)
+                st.schedule(Hold.neutral(), stop_at)    # the robot stopped its gait
+                if self.estimator is not None:
+                    self.estimator.schedule(Hold.neutral(), stop_at)
                 self.gait = None
             self.known = True
         elif not running:
@@ -67,8 +118,56 @@ class Predictor:
                 st.reset(imu.t_s)
             else:
                 st.advance(imu.t_s)
+            self._fed = False
+            self._level(imu, None)
             return None
-        return prediction(st.advance(imu.t_s, imu.phase))
+        pred = prediction(st.advance(imu.t_s, imu.phase))
+        self._level(imu, pred)
+        if self.estimator is not None:
+            self._estimate(imu)
+        bx, by, bz = self.biases
+        if bx or by or bz:
+            a, g = pred.accel_m_s2, pred.gyro_rad_s
+            pred = dataclasses.replace(pred, accel_m_s2=(a[0] + bx, a[1] + by, a[2]),
+                                       gyro_rad_s=(g[0], g[1], g[2] + bz))
+        return pred
+
+    def _level(self, imu: Imu, pred: Pred | None) -> None:
+        """The attitude the IMU measures, aided by the model's own linear acceleration, and the
+        sample's specific force levelled with it (``level_accel``)."""
+        accel = (imu.ax, imu.ay, imu.az)
+        linear = None if pred is None else (pred.accel_m_s2[0], pred.accel_m_s2[1], 0.0)
+        self.attitude.step(imu.t_s, (imu.gx, imu.gy, imu.gz), accel, linear)
+        lx, ly, _ = self.attitude.level(accel)
+        self.level_accel = (lx, ly)
+
+    def _estimate(self, imu: Imu) -> None:
+        est = self.estimator
+        assert est is not None
+        if not self._fed:           # a known motion begins (at start, or after a gait the host did not send)
+            est.reset(imu.t_s)      # from rest at this robot time, with the profile's biases
+            if self.biases != (0.0, 0.0, 0.0):
+                est.set_biases(*self.biases)
+            self.faults.reset()
+            self._fed = True
+        lx, ly = self.level_accel
+        inn = est.update_imu(imu.t_s, lx, ly, imu.gz, phase=imu.phase)
+        self.innovation = inn
+        self.est = estimate(est.state, inn)
+        self.fault_events = [FaultEvent(source="live", wall_s=0.0, channel=e.channel, state="fault"
+                                        if e.kind == "fault" else "clear", t_s=e.t_s, level=round(e.level, 2),
+                                        causes=e.causes) for e in self.faults.consume(inn)]
+
+
+def estimate(e: Estimate, inn: Innovation) -> Est:
+    """The ``est`` part of a ``sample`` message (``app.stream.Est``)."""
+    return Est(speed_m_s=e.speed_m_s, speed_std_m_s=e.speed_std_m_s, u_m_s=e.u_m_s, u_std_m_s=e.u_std_m_s,
+               v_m_s=e.v_m_s, v_std_m_s=e.v_std_m_s, r_rad_s=e.r_rad_s, r_std_rad_s=e.r_std_rad_s,
+               heading_rad=e.psi_rad, heading_std_rad=e.psi_std_rad, x_m=e.x_m, x_std_m=e.x_std_m, y_m=e.y_m,
+               y_std_m=e.y_std_m, accel_bias_m_s2=[e.accel_bias_x_m_s2, e.accel_bias_y_m_s2],
+               accel_bias_std_m_s2=[e.accel_bias_x_std_m_s2, e.accel_bias_y_std_m_s2],
+               gyro_bias_z_rad_s=e.gyro_bias_z_rad_s, gyro_bias_z_std_rad_s=e.gyro_bias_z_std_rad_s,
+               innovation=list(inn.value), innovation_std=list(inn.std), nis=inn.nis)
 
 
 def prediction(p: Prediction) -> Pred:

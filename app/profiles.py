@@ -10,6 +10,7 @@ the field at fault named, and nothing changes.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import tempfile
@@ -20,6 +21,7 @@ from typing import Any
 
 from app.jsoncheck import problem
 from model import FishParams, ParameterError
+from model.calibrate import BIASES
 from model.params import to_dict
 
 FORMAT = 1
@@ -66,6 +68,17 @@ class Profile:
         return {"fintwin_profile": FORMAT, "name": self.name, "created_wall": self.created_wall,
                 "source": self.source, "notes": self.notes, "variant": self.params.variant_name,
                 "params": to_dict(self.params), "fit": self.fit}
+
+    @property
+    def biases(self) -> tuple[float, float, float] | None:
+        """The IMU biases its fit measured (accel x, accel y: m/s^2; gyro z: rad/s), which the
+        live prediction adds and the estimator starts from; None without a fit that has them."""
+        fitted = (self.fit or {}).get("fitted") or {}
+        try:
+            values = tuple(float(fitted[name]["value"]) for name in BIASES)
+        except (KeyError, TypeError, ValueError):
+            return None
+        return (values[0], values[1], values[2]) if all(math.isfinite(v) for v in values) else None
 
     def summary(self) -> dict[str, Any]:
         fitted = (self.fit or {}).get("fitted") or {}       # its shape is checked by parse()

@@ -43,11 +43,14 @@ another client (or busy, or damaged), 413 too large, 422 a bad field (named in `
 502 the robot refused (its reason), 503 the link is down, 504 no ACK, 507 the disk is full."""
 
 
-def initial_model(settings: Settings, profiles: Profiles) -> tuple[FishParams, str | None]:
-    """The prediction's model at start: the profile named in the settings, or the variant."""
+def initial_model(settings: Settings, profiles: Profiles
+                  ) -> tuple[FishParams, str | None, tuple[float, float, float] | None]:
+    """The prediction's model at start: the profile named in the settings (and the IMU biases
+    its fit measured), or the variant."""
     if settings.profile:
-        return profiles.get(settings.profile).params, settings.profile
-    return FishParams.variant(settings.variant), None
+        prof = profiles.get(settings.profile)
+        return prof.params, settings.profile, prof.biases
+    return FishParams.variant(settings.variant), None, None
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -59,11 +62,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             store = await asyncio.to_thread(Store.open, settings.data_dir)
             profiles = Profiles(settings.data_dir)
-            params, profile = await asyncio.to_thread(initial_model, settings, profiles)
+            params, profile, biases = await asyncio.to_thread(initial_model, settings, profiles)
         except (StoreOpenError, ProfileError) as exc:
             app.state.startup_error = f"fintwin cannot start: {exc}"     # one line: OneLineStartup
             raise
-        twin = Twin(settings, hub, params, profile)
+        twin = Twin(settings, hub, params, profile, biases)
         await asyncio.to_thread(twin.predictor.warm_up)
         recorder = Recorder(store, hub)
         twin.recorder = recorder

@@ -123,6 +123,50 @@ class Pred(Wire):
 
 
 @wire
+class Est(Wire):
+    """The twin's state as an estimate at this sample (``model.estimator``: the model predicts,
+    the IMU corrects), each value with one standard deviation; and this sample's innovations
+    (measured minus predicted, biases included) with their predicted spread."""
+
+    speed_m_s: float = doc("estimated speed through the water", "m/s")
+    speed_std_m_s: float = doc("its standard deviation", "m/s")
+    u_m_s: float = doc("surge", "m/s")
+    u_std_m_s: float = doc("its standard deviation", "m/s")
+    v_m_s: float = doc("sway", "m/s")
+    v_std_m_s: float = doc("its standard deviation", "m/s")
+    r_rad_s: float = doc("yaw rate", "rad/s")
+    r_std_rad_s: float = doc("its standard deviation", "rad/s")
+    heading_rad: float = doc("heading, counter-clockwise seen from above", "rad")
+    heading_std_rad: float = doc("its standard deviation (grows without a position fix)", "rad")
+    x_m: float = doc("position in the tank, X", "m")
+    x_std_m: float = doc("its standard deviation (grows without a position fix)", "m")
+    y_m: float = doc("position in the tank, Y", "m")
+    y_std_m: float = doc("its standard deviation", "m")
+    accel_bias_m_s2: list[float] = doc("the accelerometer's estimated bias [x, y]", "m/s^2")
+    accel_bias_std_m_s2: list[float] = doc("their standard deviations", "m/s^2")
+    gyro_bias_z_rad_s: float = doc("the gyro's estimated bias on z", "rad/s")
+    gyro_bias_z_std_rad_s: float = doc("its standard deviation", "rad/s")
+    innovation: list[float] = doc("measured minus predicted [accel x m/s^2, accel y m/s^2, gyro z rad/s]")
+    innovation_std: list[float] = doc("each innovation's predicted standard deviation, same units")
+    nis: float = doc("normalised innovation squared of the three channels (chi-square, 3 dof, if consistent)")
+
+
+@wire
+class Consistency(Wire):
+    """Whether the innovations are as large as the estimator predicts, over the fidelity window:
+    the mean normalised innovation squared against its chi-square 95% band."""
+
+    samples: int = doc("updates in the window")
+    mean_nis: float = doc("their mean NIS (3 when consistent)")
+    lo: float = doc("the band's lower end")
+    hi: float = doc("the band's upper end")
+    verdict: Literal["consistent", "model mismatch", "overconfident noise"] = doc(
+        "consistent; model mismatch (innovations too large for their predicted spread); overconfident "
+        "noise (too small: the noise model is too pessimistic)")
+    faults: list[str] = doc("the channels in fault now (accel_x, accel_y, gyro_z)")
+
+
+@wire
 class Holder(Wire):
     client_id: str = doc("the holder's client id")
     label: str = doc("the name the holder chose")
@@ -169,6 +213,8 @@ class Fidelity(Wire):
     accel_x: ChannelFidelity = doc("forward acceleration, m/s^2")
     accel_y: ChannelFidelity = doc("lateral acceleration, m/s^2")
     yaw_rate: ChannelFidelity = doc("yaw rate, rad/s")
+    consistency: Consistency | None = doc("the estimator's innovations against their band (null: none yet)",
+                                          default=None)
 
 
 @wire
@@ -196,6 +242,8 @@ class Sample(Wire):
     meas: Meas = doc("the measurement")
     pred: Pred | None = doc("the prediction (null: the model cannot know what the fins do)")
     session_s: float | None = doc("session time on replayed samples; null live", "s", default=None)
+    est: Est | None = doc("the estimate, the model corrected by the IMU (null: the model cannot know what the fins "
+                          "do, or a replay)", default=None)
 
 
 @wire
@@ -408,6 +456,19 @@ class ProfilesEvent(Event):
     action: Literal["saved", "deleted"] = doc("what happened to it")
     name: str = doc("the profile")
     client: str | None = doc("who did it", default=None)
+
+
+@event
+class FaultEvent(Event):
+    """A channel's innovation stayed beyond 4 sigma for 2 s of robot time (``state`` fault), or
+    came back inside (clear): the robot is not doing what the model says."""
+
+    EVENT_KIND = "fault"
+    channel: str = doc("accel_x, accel_y or gyro_z")
+    state: Literal["fault", "clear"] = doc("raised or cleared")
+    t_s: float = doc("robot time", "s")
+    level: float = doc("the channel's RMS normalised innovation over the last second (sigmas)")
+    causes: str = doc("what usually makes it", default="")
 
 
 @event

@@ -12,6 +12,8 @@ Data flow: link -> ``_on_link`` -> predictor -> hub (``sample``, ``fins``, event
 from __future__ import annotations
 
 import asyncio
+import dataclasses
+import math
 import time
 from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any
@@ -25,7 +27,7 @@ from app.link.link import FAILSAFE_NOTE, STOP_ANSWER_S, CommandResult, CommandTi
 from app.link.link import LinkEvent as LinkStateChange
 from app.link.messages import FAULTS, Ack, Fin, Hello, Imu, Status
 from app.link.url import LinkUrl, parse
-from app.predictor import Predictor
+from app.predictor import Biases, Predictor
 from model import FishParams, Gait
 from model.params import DEG, to_dict
 from model.servos import widened_limits
@@ -37,7 +39,7 @@ if TYPE_CHECKING:
 
 class Twin:
     def __init__(self, settings: Settings, hub: Hub, params: FishParams | None = None,
-                 profile: str | None = None) -> None:
+                 profile: str | None = None, biases: Biases | None = None) -> None:
         self.settings = settings
         self.hub = hub
         self.control = Control()
@@ -46,7 +48,8 @@ class Twin:
         # (its variant, --set, --profile); a change over the network may only narrow them
         self.safety_servos = self.params.servos
         self.profile = profile
-        self.predictor = Predictor(self.params)
+        self.biases = biases                        # the profile's fitted IMU biases, applied live
+        self.predictor = Predictor(self.params, biases)
         self.fidelity = FidelityWindow()
         self.link: Link | None = None
         self.gait: Gait | None = None
@@ -78,7 +81,7 @@ class Twin:
             if self.link is not None:
                 await self.link.stop()
                 self.link = None
-            self.predictor = Predictor(self.params)
+            self.predictor = Predictor(self.params, self.biases)      # the estimator starts afresh
             self.fidelity.clear()
             self.gait = None
             self.gait_state = stream.GaitState()
@@ -103,13 +106,18 @@ class Twin:
             kind = type(m)
             if kind is Imu:
                 self.last_phase = m.phase
-                pred = self.predictor.on_imu(m)
+                predictor = self.predictor
+                pred = predictor.on_imu(m)
+                est = predictor.est
                 publish(stream.Sample(t_s=m.t_s, source="live", phase=m.phase,
                                       meas=stream.Meas(accel_m_s2=(m.ax, m.ay, m.az), gyro_rad_s=(m.gx, m.gy, m.gz)),
-                                      pred=pred))
+                                      pred=pred, est=est))
                 if pred is not None:
-                    self.fidelity.add(m.t_s, m.ax, m.ay, m.gz, pred.accel_m_s2[0], pred.accel_m_s2[1],
-                                      pred.gyro_rad_s[2])
+                    lx, ly = predictor.level_accel       # levelled: the model is planar
+                    self.fidelity.add(m.t_s, lx, ly, m.gz, pred.accel_m_s2[0], pred.accel_m_s2[1],
+                                      pred.gyro_rad_s[2], math.nan if est is None else est.nis)
+                for fault in predictor.fault_events:
+                    self.emit(dataclasses.replace(fault, wall_s=time.time()))
                 for sink in self.sample_sinks:
                     sink(m, pred)
             elif kind is Fin:
@@ -214,7 +222,8 @@ class Twin:
         self.gait = None
         return result
 
-    def set_params(self, params: FishParams, client: str | None = None, profile: str | None = None) -> None:
+    def set_params(self, params: FishParams, client: str | None = None, profile: str | None = None,
+                   biases: Biases | None = None) -> None:
         """Switch the prediction's model (variant, parameters, or a profile) while it runs.
         LimitsWidened (and nothing changes) if its servos would go beyond ``safety_servos``."""
         self.control.check(client)
@@ -223,7 +232,8 @@ class Twin:
             raise LimitsWidened(widened)
         self.params = params
         self.profile = profile
-        self.predictor.set_params(params)
+        self.biases = biases
+        self.predictor.set_params(params, biases)      # the estimator keeps the body's state
         self.fidelity.clear()
         if self.link is not None:
             self.link.servos = params.servos
@@ -271,7 +281,7 @@ class Twin:
             source="live", mode="live", link=None if self.link is None else self.link.status(), gait=gait,
             control=self.control.state(), model=self.model_state(),
             recording=None if self.recorder is None else self.recorder.status(),
-            fidelity=self.fidelity.summary(),
+            fidelity=self.fidelity.summary(self.predictor.faults.active),
             clients=sum(1 for s in self.hub.subscribers if s.name.startswith("ws:")), uptime_s=self.uptime_s)
 
     async def start_recording(self, name: str, notes: str) -> int:

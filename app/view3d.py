@@ -30,9 +30,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import stream
-from app.attitude import AttitudeFilter
 from app.hub import Hub
 from model import FishParams
+from model.attitude import AttitudeFilter
 from model.params import DEG
 from model.servos import orientation
 

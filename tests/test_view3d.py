@@ -10,10 +10,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from app import stream
-from app.attitude import AttitudeFilter
 from app.hub import Hub
 from app.view3d import FishNodes, Scene3D, Track, ellipsoid_mesh
 from model import FishParams
+from model.attitude import AttitudeFilter
 
 
 def test_yaw_follows_the_gyro():
@@ -201,3 +201,27 @@ def test_the_3d_view_binds_the_apps_host():
             return listening_addresses(scene.port)
 
     assert asyncio.run(scenario()) == ["0100007F"]          # 127.0.0.1, and nothing else
+
+
+def test_the_quaternion_filter_integrates_as_scipy_does_and_levels_a_tilted_reading():
+    rng = np.random.default_rng(1)
+    f = AttitudeFilter(gain_per_s=0.0)          # the gyro alone
+    truth, t = Rotation.identity(), 0.0
+    f.step(t, (0, 0, 0), (0, 0, 9.81))
+    for _ in range(500):
+        w = rng.normal(0, 0.5, 3)
+        t += 0.01
+        f.step(t, w, (0, 0, 9.81))
+        truth = truth * Rotation.from_rotvec(w * 0.01)
+    assert (f.q.inv() * truth).magnitude() < 1e-9
+    # a hull pitched and rolled, at rest: once the filter has settled, the levelled reading is
+    # gravity alone (the planar model's 0 on x and y), where the raw one leaks g sin(pitch)
+    for roll, pitch in ((0.1, 0.0), (0.0, 0.08), (0.15, -0.1)):
+        body = Rotation.from_euler("ZYX", [0.3, pitch, roll])
+        reading = body.inv().apply([0.0, 0.0, 9.81])
+        g = AttitudeFilter(gain_per_s=5.0)
+        for k in range(2000):
+            g.step(k * 0.01, (0.0, 0.0, 0.0), reading)
+        assert np.allclose(g.roll_pitch(), (roll, pitch), atol=1e-6)
+        assert np.allclose(g.level(reading), (0.0, 0.0, 9.81), atol=1e-5)
+        assert abs(reading[0]) > 0.5 * 9.81 * abs(math.sin(pitch)) - 1e-12

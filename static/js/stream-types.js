@@ -31,6 +31,43 @@ export const STREAM_VERSION = 2;
  */
 
 /**
+ * The twin's state as an estimate at this sample (``model.estimator``: the model predicts, the IMU corrects), each value with one standard deviation; and this sample's innovations (measured minus predicted, biases included) with their predicted spread.
+ * @typedef {Object} Est
+ * @property {number} speed_m_s - estimated speed through the water [m/s]
+ * @property {number} speed_std_m_s - its standard deviation [m/s]
+ * @property {number} u_m_s - surge [m/s]
+ * @property {number} u_std_m_s - its standard deviation [m/s]
+ * @property {number} v_m_s - sway [m/s]
+ * @property {number} v_std_m_s - its standard deviation [m/s]
+ * @property {number} r_rad_s - yaw rate [rad/s]
+ * @property {number} r_std_rad_s - its standard deviation [rad/s]
+ * @property {number} heading_rad - heading, counter-clockwise seen from above [rad]
+ * @property {number} heading_std_rad - its standard deviation (grows without a position fix) [rad]
+ * @property {number} x_m - position in the tank, X [m]
+ * @property {number} x_std_m - its standard deviation (grows without a position fix) [m]
+ * @property {number} y_m - position in the tank, Y [m]
+ * @property {number} y_std_m - its standard deviation [m]
+ * @property {Array<number>} accel_bias_m_s2 - the accelerometer's estimated bias [x, y] [m/s^2]
+ * @property {Array<number>} accel_bias_std_m_s2 - their standard deviations [m/s^2]
+ * @property {number} gyro_bias_z_rad_s - the gyro's estimated bias on z [rad/s]
+ * @property {number} gyro_bias_z_std_rad_s - its standard deviation [rad/s]
+ * @property {Array<number>} innovation - measured minus predicted [accel x m/s^2, accel y m/s^2, gyro z rad/s]
+ * @property {Array<number>} innovation_std - each innovation's predicted standard deviation, same units
+ * @property {number} nis - normalised innovation squared of the three channels (chi-square, 3 dof, if consistent)
+ */
+
+/**
+ * Whether the innovations are as large as the estimator predicts, over the fidelity window: the mean normalised innovation squared against its chi-square 95% band.
+ * @typedef {Object} Consistency
+ * @property {number} samples - updates in the window
+ * @property {number} mean_nis - their mean NIS (3 when consistent)
+ * @property {number} lo - the band's lower end
+ * @property {number} hi - the band's upper end
+ * @property {("consistent"|"model mismatch"|"overconfident noise")} verdict - consistent; model mismatch (innovations too large for their predicted spread); overconfident noise (too small: the noise model is too pessimistic)
+ * @property {Array<string>} faults - the channels in fault now (accel_x, accel_y, gyro_z)
+ */
+
+/**
  * Holder(*, client_id: 'str', label: 'str', since_wall_s: 'float')
  * @typedef {Object} Holder
  * @property {string} client_id - the holder's client id
@@ -80,6 +117,7 @@ export const STREAM_VERSION = 2;
  * @property {ChannelFidelity} accel_x - forward acceleration, m/s^2
  * @property {ChannelFidelity} accel_y - lateral acceleration, m/s^2
  * @property {ChannelFidelity} yaw_rate - yaw rate, rad/s
+ * @property {(Consistency|null)} consistency - the estimator's innovations against their band (null: none yet)
  */
 
 /**
@@ -106,6 +144,7 @@ export const STREAM_VERSION = 2;
  * @property {Meas} meas - the measurement
  * @property {(Pred|null)} pred - the prediction (null: the model cannot know what the fins do)
  * @property {(number|null)} session_s - session time on replayed samples; null live [s]
+ * @property {(Est|null)} est - the estimate, the model corrected by the IMU (null: the model cannot know what the fins do, or a replay)
  */
 
 /**
@@ -330,6 +369,21 @@ export const STREAM_VERSION = 2;
  * @property {("saved"|"deleted")} action - what happened to it
  * @property {string} name - the profile
  * @property {(string|null)} client - who did it
+ */
+
+/**
+ * A channel's innovation stayed beyond 4 sigma for 2 s of robot time (``state`` fault), or came back inside (clear): the robot is not doing what the model says.
+ * @typedef {Object} FaultEvent
+ * @property {"event"} type
+ * @property {"fault"} kind
+ * @property {("live"|"replay")} source - live or replay
+ * @property {number} wall_s - when (Unix time) [s]
+ * @property {(number|null)} session_s - session time, in a recorded session's export; null live [s]
+ * @property {string} channel - accel_x, accel_y or gyro_z
+ * @property {("fault"|"clear")} state - raised or cleared
+ * @property {number} t_s - robot time [s]
+ * @property {number} level - the channel's RMS normalised innovation over the last second (sigmas)
+ * @property {string} causes - what usually makes it
  */
 
 /**

@@ -54,10 +54,20 @@ _hosts_lock = threading.Lock()
 
 
 def robot_for(url: str) -> SimRobot | None:
-    """The robot behind ``url`` if one was opened (for tests and benches: its
-    :meth:`SimRobot.truth_state` is the truth's own state)."""
+    """The robot behind ``url`` if one was opened (for tests and benches). Its port's reader
+    thread steps it: to read its truth from another thread use :func:`truth_state`."""
     host = _hosts.get(url)
     return None if host is None else host.robot
+
+
+def truth_state(url: str) -> dict[str, float] | None:
+    """The truth's own state (:meth:`SimRobot.truth_state`) of the robot behind ``url``, read
+    under the lock its port steps it with (safe from any thread: tests and benches only)."""
+    host = _hosts.get(url)
+    if host is None:
+        return None
+    with host.lock:
+        return host.robot.truth_state()
 
 
 class Serial(SerialBase):
