@@ -13,6 +13,7 @@ tests that need them, pages that do not test the 3D view get a stand-in for its 
 
 from __future__ import annotations
 
+import re
 import statistics
 import time
 import urllib.parse
@@ -281,8 +282,16 @@ def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_
     a.page.select_option("#fit-session", str(server.sessions["plain"]))
     for name in ("servos.lag_s", "body.drag_coefficient"):      # one parameter: a quick fit
         a.page.uncheck(f"#fit-form input[value='{name}']")
+    a.js("""() => { window.fitTexts = []; new MutationObserver(() => fitTexts.push(
+              document.getElementById('fit-status').textContent)).observe(document.getElementById('fit-status'),
+              {childList: true, characterData: true, subtree: true}); }""")
     a.page.click("#fit-start")
     a.wait("() => document.getElementById('fit-status').textContent.startsWith('done in')", 120)
+    # its progress in words: the stage, then "12 model evaluations (at most 247), 3 s so far", never a raw cost
+    texts = [t for t in a.js("() => fitTexts") if t.startswith("fitting: ")]
+    assert texts and not any("cost" in t for t in texts), texts
+    assert all(re.match(r"fitting: (starting|reading the session|the first model run|\d+ model evaluations "
+                        r"\(at most \d+\))", t) for t in texts), texts
     a.shows("#fit-report caption", "fitted (from")
     assert "fin.force_scale" in a.page.inner_text("#fit-report table")
     for plot in ("fit-residual", "fit-fold"):             # before and after, over the session and one beat
@@ -453,8 +462,9 @@ def test_the_gait_lab_loads_a_cell_as_a_pending_edit(tabs, server):
     tab.page.click(".drawer-open[data-tab=lab]")
     tab.wait("() => document.getElementById('lab-metric').options.length > 0")
     tab.page.click("#lab-compute")
-    tab.page.wait_for_selector("#lab-map .heatmaplayer", timeout=20000)
+    tab.page.wait_for_selector("#lab-map .heatmaplayer", timeout=120000)      # a job, polled: n of N as it goes
     assert "computed with" in tab.page.inner_text("#lab-note")
+    assert tab.js("() => document.getElementById('lab-cancel').hidden")
     box = tab.page.locator("#lab-map .nsewdrag").first.bounding_box()
     tab.page.mouse.click(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.3)
     tab.wait("() => !document.getElementById('gait-pending').hidden")
@@ -462,6 +472,26 @@ def test_the_gait_lab_loads_a_cell_as_a_pending_edit(tabs, server):
     assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"] == acked     # nothing sent yet
     tab.page.click("#gait-apply")
     tab.wait("() => document.getElementById('gait-msg').textContent.startsWith('acked')")
+
+
+def test_the_optimiser_shows_n_of_n_with_the_time_left_and_can_be_cancelled(tabs, server):
+    tab = tabs()
+    tab.page.click(".drawer-open[data-tab=lab]")
+    tab.wait("() => document.getElementById('lab-metric').options.length > 0")
+    tab.page.click("#opt-run")
+    # "searching: 12 of 40 generations, about 8 s left" (a job on the server, polled)
+    tab.wait("() => /searching: \\d+ of 40 generations, about \\d+ (s|min) left/"
+             ".test(document.getElementById('lab-msg').textContent)", 120)
+    assert not tab.js("() => document.getElementById('opt-cancel').hidden")
+    tab.page.click("#opt-cancel")
+    tab.shows("#lab-msg", "searching: cancelled", 30)
+    assert tab.js("() => document.getElementById('opt-cancel').hidden")
+    assert not tab.js("() => document.getElementById('opt-run').disabled")
+    # the worker was given back: the same tab computes a map at once
+    tab.page.fill("#lab-x-n", "8")
+    tab.page.fill("#lab-y-n", "8")
+    tab.page.click("#lab-compute")
+    tab.page.wait_for_selector("#lab-map .heatmaplayer", timeout=120000)
 
 
 @pytest.mark.parametrize("size", [(1280, 720), (1600, 1000)])
