@@ -73,9 +73,11 @@ def wait_for(condition: Callable[[], object], limit_s: float = 10.0, what: str =
 
 
 class Serve:
-    """``fintwin serve`` in a subprocess on free ports; the URLs it prints, parsed."""
+    """``fintwin serve`` in a subprocess on free ports; the URLs it prints, parsed. ``timeout``
+    is a deadline for a server that is stuck, not a measure: a fresh process imports numba and
+    MuJoCo and warms its kernels, which on a machine whose cores are busy took over 60 s."""
 
-    def __init__(self, *args: str, data_dir: Path, timeout: float = 60.0, port: int = 0) -> None:
+    def __init__(self, *args: str, data_dir: Path, timeout: float = 180.0, port: int = 0) -> None:
         env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app", "serve", "--port", str(port), "--data", str(data_dir), *args],

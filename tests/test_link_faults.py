@@ -42,7 +42,11 @@ async def press_stop(link: Link) -> tuple[float, CommandResult | LinkError]:
     return time.monotonic() - t, outcome
 
 
+ANSWERS: list[float] = []          # every STOP's answer time in this process (printed with -s)
+
+
 def judge(took: float, outcome: CommandResult | LinkError, case: str) -> None:
+    ANSWERS.append(took)
     assert took < ANSWER_S, f"{case}: STOP answered after {took:.3f} s"
     if isinstance(outcome, LinkError):
         assert "failsafe" in str(outcome), f"{case}: STOP failed without saying what the robot does: {outcome}"
@@ -291,3 +295,10 @@ def test_post_stop_answers_within_a_second_while_the_robot_is_away(tmp_path):
 
 def test_the_stop_budget_leaves_room_for_a_busy_loop():
     assert STOP_ANSWER_S <= 0.8 < ANSWER_S
+
+
+def teardown_module() -> None:
+    if ANSWERS:
+        a = sorted(ANSWERS)
+        print(f"\nSTOP answers: {len(a)}, median {a[len(a) // 2] * 1000:.0f} ms, "
+              f"p99 {a[int(0.99 * (len(a) - 1))] * 1000:.0f} ms, max {a[-1] * 1000:.0f} ms")
