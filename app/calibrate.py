@@ -138,8 +138,9 @@ def fit_progress(progress, k: int, max_evaluations: int = FIT_EVALUATIONS):
 
     def report(info: dict[str, Any], stage: str = "fitting") -> None:
         if progress is not None:
-            progress({"done": int(info.get("evaluations", 0)), "of": None, "at_most": at_most,
-                      "unit": "model evaluations", "stage": stage, "cost": info.get("cost")})
+            n = int(info.get("evaluations", 0))
+            progress({"done": n, "of": None, "at_most": at_most, "unit": "model evaluations", "stage": stage,
+                      "evaluations": n, "cost": info.get("cost")})      # evaluations: as the CLI's bar reads it
     return report
 
 
