@@ -271,7 +271,8 @@ def test_post_stop_answers_within_a_second_while_the_robot_is_away(tmp_path):
             while api.get("/api/link").json()["state"] != "up":
                 assert time.monotonic() < deadline, "the link never came up"
                 time.sleep(0.05)
-            assert api.put("/api/gait", json={}).status_code in (200, 409)
+            while api.put("/api/gait", json={}).status_code != 200:     # swimming (a busy host may miss an ACK)
+                assert time.monotonic() < deadline, "no gait was ever acked"
             robot.drop("read", away_s=3.0)
             assert robot.cut.wait(10)
             codes = []
