@@ -1,7 +1,11 @@
 """The 3D view (viser): the only place that turns model frames into scene nodes.
 
-The fish swims at the predicted pose (x, y, heading) with a trail of its path, which breaks
-at every gap (a link drop, a reconnect, a seek); its fins are plates oriented from the servo
+The fish swims at the estimated pose (x, y, heading: ``model.estimator``, the model corrected by
+the IMU) with a trail of its path, which breaks at every gap (a link drop, a reconnect, a seek)
+and where the pose's source changes; a sample without an estimate (a replay, an older session,
+the model not knowing) puts it at the open-loop prediction's pose, as before. The open-loop
+prediction swims beside it as a faint ghost ("show the open-loop ghost", on by default, for every
+viewer), shown only while there is an estimate to differ from. Its fins are plates oriented from the servo
 angles through [Ry Rz Ry] (the prediction's, which follow the robot's reported phase; the
 last reported ``$FIN`` angles when there is no prediction); arrows show each fin's predicted
 force; an orange wire hull shows the measured attitude from the IMU (AttitudeFilter); a
@@ -85,17 +89,19 @@ class Track:
         self.latest: stream.Sample | None = None
         self.fins_deg: list[float] = [0.0] * 6
         self.last_t: float | None = None
+        self.estimated: bool | None = None   # whether the trail's current line follows the estimate
         # what changed, counted, so that each fish drawn from this track (the shared one, or
         # every viser client of a replaying viewer) knows for itself what it has not yet sent
         self.version = 0             # anything at all
         self.trail_version = 0       # the trail's points
         self.touched_s = time.monotonic()
 
-    def break_trail(self) -> None:
+    def break_trail(self, attitude: bool = True) -> None:
         if self.trail[-1]:
             self.trail.append([])
-        self.attitude.reset()
-        self.last_t = None
+        if attitude:
+            self.attitude.reset()
+            self.last_t = None
 
     def clear(self) -> None:
         self.trail = [[]]
@@ -123,9 +129,14 @@ class Track:
         p = v.pred
         if p is not None:
             self.fins_deg = p.fins_deg
+        at = v.est if v.est is not None else p          # the pose drawn: the estimate's, else the prediction's
+        if at is not None:
+            if self.estimated is not None and self.estimated != (v.est is not None):
+                self.break_trail(attitude=False)       # never a line from one pose's path to the other's
+            self.estimated = v.est is not None
             line = self.trail[-1]
-            if not line or math.dist(line[-1], (p.x_m, p.y_m)) > 0.005:
-                line.append((p.x_m, p.y_m))
+            if not line or math.dist(line[-1], (at.x_m, at.y_m)) > 0.005:
+                line.append((at.x_m, at.y_m))
                 self.trail_version += 1
                 total = sum(len(seg) for seg in self.trail)
                 while total > TRAIL_POINTS and self.trail:
@@ -139,8 +150,17 @@ class Track:
         self.latest = v
 
     def pose(self) -> tuple[float, float, float]:
-        p = None if self.latest is None else self.latest.pred
-        return (p.x_m, p.y_m, p.heading_rad) if p is not None else (0.0, 0.0, 0.0)
+        """The fish's pose: the estimate's, the prediction's without one, the origin with neither."""
+        v = self.latest
+        at = None if v is None else v.est if v.est is not None else v.pred
+        return (at.x_m, at.y_m, at.heading_rad) if at is not None else (0.0, 0.0, 0.0)
+
+    def ghost_pose(self) -> tuple[float, float, float] | None:
+        """The open-loop prediction's pose, when it differs from the fish's (there is an estimate)."""
+        v = self.latest
+        if v is None or v.est is None or v.pred is None:
+            return None
+        return (v.pred.x_m, v.pred.y_m, v.pred.heading_rad)
 
     def segments(self) -> np.ndarray:
         """The trail as line segments (never across a break)."""
@@ -177,6 +197,12 @@ class FishNodes:
                                   cast_shadow=False, receive_shadow=False)
             self.fins[side] = fr
             self.handles += [fr, plate]
+        # the open-loop prediction: a faint body, hidden while there is no estimate (it is the fish then)
+        self.ghost = scene.add_frame("/ghost", show_axes=False, visible=False)
+        self.handles += [self.ghost,
+                         scene.add_mesh_simple("/ghost/body", verts, faces, color=(170, 180, 200), opacity=0.25,
+                                               cast_shadow=False, receive_shadow=False)]
+        self.ghost_shown = False
         self.measured = scene.add_frame("/measured", show_axes=False)
         hull = scene.add_mesh_simple("/measured/hull", verts * 1.04, faces, color=(255, 140, 0), wireframe=True,
                                      opacity=0.5, cast_shadow=False, receive_shadow=False)
@@ -207,12 +233,19 @@ class FishNodes:
         return track.trail_version != self.trail_drawn and (
             self.frames - self.trail_frame >= TRAIL_EVERY or now_s - track.touched_s >= SETTLE_S)
 
-    def show(self, track: Track, now_s: float) -> None:
-        """Draw ``track`` (what ``due`` said is new)."""
+    def show(self, track: Track, now_s: float, ghost: bool = True) -> None:
+        """Draw ``track`` (what ``due`` said is new); the open-loop ghost too if ``ghost``."""
         x, y, psi = track.pose()
         yaw = Rotation.from_euler("z", psi)
         self.fish.position = (x, y, 0.0)
         self.fish.wxyz = wxyz(yaw)
+        gp = track.ghost_pose() if ghost else None
+        if gp is not None:
+            self.ghost.position = (gp[0], gp[1], 0.0)
+            self.ghost.wxyz = wxyz(Rotation.from_euler("z", gp[2]))
+        if (gp is not None) != self.ghost_shown:
+            self.ghost_shown = gp is not None
+            self.ghost.visible = self.ghost_shown
         for side, k in (("left", 0), ("right", 3)):
             th = [a * DEG for a in track.fins_deg[k:k + 3]]
             self.fins[side].wxyz = wxyz(orientation(*th))
@@ -255,6 +288,8 @@ class Scene3D:
         self.server: Any = None
         self.live = Track()
         self.frames = 0
+        self.show_ghost = True        # the open-loop ghost beside the estimated fish (a GUI checkbox)
+        self.ghost_box: Any = None
         self._task: asyncio.Task | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._clients: dict[int, dict[str, Any]] = {}     # viser client id -> its view id, follow, camera
@@ -286,8 +321,12 @@ class Scene3D:
         gui = self.server.gui
         gui.configure_theme(control_width="small", show_logo=False, show_share_button=False)
         gui.main_panel.minimize()                         # embedded in the dashboard: the fish first
-        gui.add_markdown("blue: the predicted fish · orange wire: the attitude the IMU measures · "
-                         "red: predicted fin forces · grey: the path (broken at gaps)")
+        gui.add_markdown("blue: the fish as estimated (the model corrected by the IMU; the prediction when "
+                         "there is no estimate) · faint: the open-loop prediction · orange wire: the attitude "
+                         "the IMU measures · red: predicted fin forces · grey: the path (broken at gaps)")
+        ghost = gui.add_checkbox("show the open-loop ghost", initial_value=True)
+        ghost.on_update(lambda _: self._handover(self.set_ghost, bool(ghost.value)))
+        self.ghost_box = ghost
         s = self.server.scene
         s.set_up_direction("+z")
         # no shadow maps: in software WebGL (a lab PC without a GPU, headless Chromium) each
@@ -319,6 +358,14 @@ class Scene3D:
     def _disconnected(self, client_id: int) -> None:
         self._clients.pop(client_id, None)
         self._nodes.pop(client_id, None)
+
+    def set_ghost(self, on: bool) -> None:
+        """Show the open-loop ghost, or not (for every viewer: it is part of the shared scene)."""
+        if on == self.show_ghost:
+            return
+        self.show_ghost = on
+        for nodes, _ in self.shown():
+            nodes.drawn = -1              # drawn again at the next frame, with or without it
 
     def _set_follow(self, client_id: int, on: bool) -> None:
         if client_id in self._clients:
@@ -412,7 +459,7 @@ class Scene3D:
             return False
         with self.server.atomic():
             for nodes, track in due:
-                nodes.show(track, now_s)
+                nodes.show(track, now_s, ghost=self.show_ghost)
             for st, track in moves:
                 self._follow(st, track)
         self.frames += 1

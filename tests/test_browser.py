@@ -536,3 +536,37 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
         assert script_ms_per_s <= 1000 * 0.25 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
     assert draws_per_s >= 1, (draws_per_s, fps)                     # the charts are not starved
     assert statistics.median(fps) >= 8, fps                         # the page did not freeze
+
+
+def test_the_estimate_shows_its_band_its_consistency_and_a_fault_as_an_event_row(browser, tmp_path_factory):
+    """Issue 20 item 6, on a server of its own whose simulated robot loses its left fin's force
+    (the MuJoCo truth's ``fault=T:left:0``, docs/simulator.md): the header names the verdict of
+    the estimator's innovations with the mean NIS and its band; the speed and heading charts draw
+    the estimate's ±2σ band (their ``data-band-points``); and the fault the server raises
+    (a channel beyond 4σ for 2 s of robot time) is a row in the events log that names the channel,
+    its level and the likely causes."""
+    with Serve("--link", "sim://?seed=43&fault=4:left:0", "--no-viser", "--refit-s", "0",
+               data_dir=tmp_path_factory.mktemp("data")) as srv:
+        tab = Tab(browser, srv)
+        try:
+            tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+            httpx.put(srv.url + "/api/gait", json={"freq_hz": 1.0}, headers=tab.proof,
+                      timeout=10).raise_for_status()
+            tab.wait("() => /^(consistent|model mismatch|overconfident noise) · NIS [\\d.e+]+ \\[[\\d.]+-[\\d.]+\\]/"
+                     ".test(document.getElementById('consistency').textContent)", 30)
+            box = tab.js("() => { const n = document.getElementById('consistency'); "
+                         "return {verdict: n.dataset.verdict, cls: n.className, title: n.title}; }")
+            assert box["verdict"] and ("ok" in box["cls"] or "warn" in box["cls"] or "bad" in box["cls"]), box
+            assert "chi-square" in box["title"], box
+            tab.wait("() => ['chart-speed', 'chart-heading'].every(id => "
+                     "+(document.getElementById(id).dataset.bandPoints || 0) > 10)", 30)
+            tab.page.click(".drawer-open[data-tab=events]")
+            tab.wait("() => [...document.querySelectorAll('#event-log li[data-kind=fault]')]"
+                     ".some(li => li.classList.contains('bad'))", 30)
+            row = tab.js("() => [...document.querySelectorAll('#event-log li[data-kind=fault]')]"
+                         ".find(li => li.classList.contains('bad')).textContent")
+            assert "fault: " in row and "σ RMS, beyond 4σ for 2 s" in row and "Likely: " in row, row
+            assert any(f"({ch})" in row for ch in ("accel_x", "accel_y", "gyro_z")), row
+            assert tab.errors == [] and tab.csp_violations() == [], tab.errors + tab.csp_violations()
+        finally:
+            tab.close()

@@ -2,6 +2,7 @@
 
 import asyncio
 import contextlib
+import dataclasses
 import math
 import os
 
@@ -225,3 +226,48 @@ def test_the_quaternion_filter_integrates_as_scipy_does_and_levels_a_tilted_read
         assert np.allclose(g.roll_pitch(), (roll, pitch), atol=1e-6)
         assert np.allclose(g.level(reading), (0.0, 0.0, 9.81), atol=1e-5)
         assert abs(reading[0]) > 0.5 * 9.81 * abs(math.sin(pitch)) - 1e-12
+
+
+def est_at(x, y, heading):
+    return stream.Est(speed_m_s=0.1, speed_std_m_s=0.01, u_m_s=0.1, u_std_m_s=0.01, v_m_s=0.0, v_std_m_s=0.01,
+                      r_rad_s=0.0, r_std_rad_s=0.01, heading_rad=heading, heading_std_rad=0.02, x_m=x, x_std_m=0.01,
+                      y_m=y, y_std_m=0.01, accel_bias_m_s2=[0.0, 0.0], accel_bias_std_m_s2=[0.01, 0.01],
+                      gyro_bias_z_rad_s=0.0, gyro_bias_z_std_rad_s=0.001, innovation=[0.0, 0.0, 0.0],
+                      innovation_std=[0.1, 0.1, 0.01], nis=3.0)
+
+
+def yaw_of(node):
+    return Rotation.from_quat(node.wxyz, scalar_first=True).as_euler("zyx")[0]
+
+
+def test_the_fish_swims_at_the_estimate_and_the_open_loop_ghost_at_the_prediction():
+    """With an estimate the fish (and its trail and camera) is at the estimated pose and a faint
+    ghost at the open-loop one; the checkbox hides the ghost; a sample without an estimate (a
+    replay) puts the fish back at the prediction, with no ghost."""
+    async def scenario():
+        async with running_scene() as (hub, scene):
+            fish, ghost = scene.shared.fish, scene.shared.ghost
+            for k in range(5):
+                s = sample_at(k * 0.01, 0.5, -0.2, heading=0.3)
+                hub.publish(dataclasses.replace(s, est=est_at(0.45, -0.1, 0.4)))
+            await until(lambda: tuple(fish.position[:2]) == pytest.approx((0.45, -0.1)))
+            seen = {"fish": (tuple(fish.position), yaw_of(fish)), "ghost": (tuple(ghost.position), yaw_of(ghost)),
+                    "ghost visible": ghost.visible, "pose": scene.live.pose()}
+            scene.set_ghost(False)
+            await until(lambda: not ghost.visible)
+            scene.set_ghost(True)
+            await until(lambda: ghost.visible)
+            hub.publish(sample_at(0.05, 0.6, -0.3))                 # no estimate: the prediction, no ghost
+            await until(lambda: tuple(fish.position[:2]) == pytest.approx((0.6, -0.3)))
+            seen["ghost without an estimate"] = ghost.visible
+            seen["trail lines"] = len([line for line in scene.live.trail if line])
+            return seen
+
+    seen = asyncio.run(scenario())
+    (pos, yaw) = seen["fish"]
+    assert pos == pytest.approx((0.45, -0.1, 0.0)) and yaw == pytest.approx(0.4)
+    (gpos, gyaw) = seen["ghost"]
+    assert gpos == pytest.approx((0.5, -0.2, 0.0)) and gyaw == pytest.approx(0.3)
+    assert seen["ghost visible"] and seen["pose"] == pytest.approx((0.45, -0.1, 0.4))
+    assert seen["ghost without an estimate"] is False
+    assert seen["trail lines"] == 2              # the estimate's path and the prediction's, never joined

@@ -1,17 +1,21 @@
 // The live (or replayed) charts: the rings they read, the one shared robot-time range, the
 // charts' own pause and zoom, gaps, staleness, and the drawing budget (one chart per
-// animation frame, each at most ~8 times a second, only when what it shows changed).
+// animation frame, each at most ~8 times a second, only when what it shows changed). Also the
+// header's consistency indicator (the estimator's innovations against their band).
 import { emit, on, state } from "./bus.js";
 import { bucketFor, Chart } from "./charts.js";
 import { $, setClass, setText } from "./dom.js";
-import { num } from "./format.js";
+import { num, sig } from "./format.js";
 import { Ring } from "./ring.js";
 import { onThemeChange } from "./theme.js";
 
 /** @typedef {import('./stream-types.js').Sample} Sample */
 /** @typedef {import('./stream-types.js').Fins} Fins */
+/** @typedef {import('./stream-types.js').Status} Status */
 
-const SAMPLE_COLUMNS = ["ax", "ay", "gz", "p_ax", "p_ay", "p_gz", "thrust", "speed", "power"];
+// e_*: the estimate (model.estimator) and its standard deviation; headings unwrapped, in degrees
+const SAMPLE_COLUMNS = ["ax", "ay", "gz", "p_ax", "p_ay", "p_gz", "thrust", "speed", "power",
+  "e_speed", "e_speed_sd", "p_head", "e_head", "e_head_sd"];
 const FIN_COLUMNS = ["l1", "l2", "l3", "r1", "r2", "r3"];
 const SAMPLE_GAP_S = 0.1;      // consecutive samples further apart than this (robot time): a gap
 const FIN_GAP_S = 0.35;        // $FIN comes at 10 Hz
@@ -20,9 +24,26 @@ const DRAW_SHARE = 0.25;         // of the page's time for drawing charts, when 
 const DRAW_COST = 2.5;           // a draw's style, layout and paint cost more than its script time again
 const SMOOTH_MS = 40;            // frames this short (25 fps and more): draw freely
 const STALE_MS = 1000;
+const EST = "#2ca02c";                      // the estimate's line, and its ±2σ band
+const EST_BAND = "rgba(44, 160, 44, 0.22)";
+const RAD_DEG = 180 / Math.PI;
+
+/** An angle made continuous sample by sample (the nearest turn to the last one); NaN stays NaN. */
+export class Unwrap {
+  constructor() { this.last = NaN; this.turns = 0; }
+  reset() { this.last = NaN; this.turns = 0; }
+  /** @param {number} a - radians */
+  next(a) {
+    if (!Number.isFinite(a)) return NaN;
+    if (Number.isFinite(this.last)) this.turns -= Math.round((a - this.last) / (2 * Math.PI));
+    this.last = a;
+    return a + 2 * Math.PI * this.turns;
+  }
+}
 
 export const stats = window.fintwinStats = {
   fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, drawMs: 0, messages: 0, gaps: 0, lastSample: null, hello: null,
+  /** @type {Object<string, {draws: number, ms: number}>} per chart (its element's id) */ byChart: {},
 };
 
 export class Board {
@@ -43,6 +64,16 @@ export class Board {
     const s = this.samples, f = this.fins;
     const col = (ring, name) => { const c = ring.cols[ring.index[name]]; return slot => c[slot]; };
     const diff = (a, b) => { const ca = s.cols[s.index[a]], cb = s.cols[s.index[b]]; return slot => ca[slot] - cb[slot]; };
+    const band = (v, sd) => {
+      const cv = s.cols[s.index[v]], cs = s.cols[s.index[sd]];
+      return [slot => cv[slot] - 2 * cs[slot], slot => cv[slot] + 2 * cs[slot]];
+    };
+    const estimated = (id, title, unit, e, sd, p) => new Chart($(id), { title, yTitle: unit, ring: s, traces: [
+      { name: "estimate ±2σ", color: EST_BAND, value: col(s, e), band: band(e, sd), group: "est" },
+      { name: "estimate", color: EST, value: col(s, e), legend: false, group: "est" },
+      { name: "open loop", color: "pred", value: col(s, p), dash: "dot" },
+    ] });
+    this.headings = { pred: new Unwrap(), est: new Unwrap() };
     const channel = (id, title, unit, m, p) => new Chart($(id), { title, yTitle: unit, ring: s, traces: [
       { name: "IMU", color: "meas", value: col(s, m) },
       { name: "model", color: "pred", value: col(s, p) },
@@ -60,12 +91,15 @@ export class Board {
           { name: "thrust", color: "pred", value: col(s, "thrust") },
           { name: "speed", color: "#2ca02c", value: col(s, "speed"), y2: true },
         ] }),
+      estimated("chart-speed", "speed: estimate ±2σ, open loop", "speed (m/s)", "e_speed", "e_speed_sd", "speed"),
+      estimated("chart-heading", "heading: estimate ±2σ, open loop", "heading (°)", "e_head", "e_head_sd", "p_head"),
     ];
     this.byEl = new Map(this.charts.map(c => [c.el, c]));
     for (const c of this.charts) c.init();
     this.observe();
     this.wire();
     onThemeChange(() => { this.themeStamp++; });
+    setupConsistency();
   }
 
   // --- data ------------------------------------------------------------------------------------
@@ -73,10 +107,14 @@ export class Board {
   onSample(m) {
     stats.samples++;
     stats.lastSample = m;
-    const a = m.meas.accel_m_s2, g = m.meas.gyro_rad_s, p = m.pred;
+    const a = m.meas.accel_m_s2, g = m.meas.gyro_rad_s, p = m.pred, e = m.est || null;
+    if (m.t_s < this.samples.lastT - 1e-9) { this.headings.pred.reset(); this.headings.est.reset(); }   // a new history
     this.samples.push(m.t_s, [a[0], a[1], g[2],
       p ? p.accel_m_s2[0] : NaN, p ? p.accel_m_s2[1] : NaN, p ? p.gyro_rad_s[2] : NaN,
-      p ? p.thrust_N : NaN, p ? p.speed_m_s : NaN, p ? p.power_W : NaN], SAMPLE_GAP_S);
+      p ? p.thrust_N : NaN, p ? p.speed_m_s : NaN, p ? p.power_W : NaN,
+      e ? e.speed_m_s : NaN, e ? e.speed_std_m_s : NaN,
+      RAD_DEG * this.headings.pred.next(p ? p.heading_rad : NaN),
+      RAD_DEG * this.headings.est.next(e ? e.heading_rad : NaN), e ? RAD_DEG * e.heading_std_rad : NaN], SAMPLE_GAP_S);
     this.lastSampleWall = performance.now();
   }
 
@@ -97,6 +135,8 @@ export class Board {
   reset() {
     this.samples.clear();
     this.fins.clear();
+    this.headings.pred.reset();
+    this.headings.est.reset();
     this.lastSampleWall = 0;
     if (this.paused) this.setPaused(false);
   }
@@ -200,6 +240,9 @@ export class Board {
       if (c.draw(range, bucketFor(range, c.width - 62), this.themeStamp)) {
         const spent = performance.now() - t0;
         stats.drawMs += spent;
+        const by = stats.byChart[c.el.id] || (stats.byChart[c.el.id] = { draws: 0, ms: 0 });
+        by.draws++;
+        by.ms += spent;
         this.budget -= spent * DRAW_COST;
         c.lastDraw = now;
         this.turn = i + 1;
@@ -240,11 +283,46 @@ export function readouts(board) {
     last = now;
     const m = stats.lastSample;
     if (!m) { setText(box, "no samples yet"); return; }
-    const p = m.pred;
+    const p = m.pred, e = m.est || null;
     const src = m.source === "replay" ? `replay ${num(m.session_s, 1)} s · ` : "";
+    const speed = e ? `speed ${num(e.speed_m_s, 3)} ± ${num(e.speed_std_m_s, 3)} m/s (open loop ${num(p ? p.speed_m_s : NaN, 3)})`
+      : `speed ${num(p ? p.speed_m_s : NaN, 3)} m/s`;
     setText(box, `${src}robot t ${num(m.t_s, 2)} s · phase ${m.phase === null ? "-" : num(m.phase, 2)} · ` +
-      (p ? `speed ${num(p.speed_m_s, 3)} m/s · thrust ${num(p.thrust_N, 3)} N · power ${num(p.power_W, 3)} W`
+      (p ? `${speed} · thrust ${num(p.thrust_N, 3)} N · power ${num(p.power_W, 3)} W`
          : "no prediction (send a gait)"));
     setClass(box, "stale", board.stale);
   };
+}
+
+const SHORT = { accel_x: "ax", accel_y: "ay", gyro_z: "yaw" };     // as the fidelity beside it names them
+const VERDICT_CLASS = { "consistent": "ok", "overconfident noise": "warn", "model mismatch": "bad" };
+const CONSISTENCY_HELP = "The estimator's innovations (IMU minus what it expected: forward and lateral acceleration, " +
+  "yaw rate) against the spread it predicted for them, over the fidelity window. NIS: the mean normalised " +
+  "innovation squared, 3 when the noise model is right; [lo-hi]: its chi-square 95% band for this many samples. " +
+  "consistent: inside the band. model mismatch: above it (the robot does not do what the model says). " +
+  "overconfident noise: below it (the noise model is more pessimistic than the robot). " +
+  "A channel beyond 4σ for 2 s of robot time is in fault, named here and in the events.";
+
+/** The consistency indicator's text and class for a status: "consistent · NIS 3.1 [2.6-3.5]", and
+ * " · fault: ax, yaw" while channels are in fault (the class is then "bad" whatever the verdict).
+ * @param {Status|null} s
+ * @returns {{text: string, kind: string, verdict: string}} */
+export function consistencyText(s) {
+  const c = s && s.fidelity ? s.fidelity.consistency : null;
+  if (!c) return { text: "NIS: -", kind: "", verdict: "" };
+  const faults = c.faults && c.faults.length ? ` · fault: ${c.faults.map(ch => SHORT[ch] || ch).join(", ")}` : "";
+  return { text: `${c.verdict} · NIS ${sig(c.mean_nis, 2)} [${sig(c.lo, 2)}-${sig(c.hi, 2)}]${faults}`,
+           kind: c.faults && c.faults.length ? "bad" : VERDICT_CLASS[c.verdict] || "", verdict: c.verdict };
+}
+
+/** The header's indicator follows every status (twice a second). */
+function setupConsistency() {
+  const box = $("consistency");
+  box.title = CONSISTENCY_HELP;
+  on("status", /** @param {Status} s */ s => {
+    const { text, kind, verdict } = consistencyText(s);
+    setText(box, text);
+    for (const k of ["ok", "warn", "bad"]) setClass(box, k, k === kind);
+    if (box.dataset.verdict !== verdict) box.dataset.verdict = verdict;
+  });
 }

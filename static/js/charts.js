@@ -13,6 +13,8 @@ import { palette, PLOT_CONFIG, themed } from "./theme.js";
  * @property {boolean} [residual] - drawn only when residuals are shown
  * @property {boolean} [legend] - listed in the legend (default true)
  * @property {string} [group] - the legend group (one entry for several traces)
+ * @property {Array<function(number): number>} [band] - [lower, upper] edges at a ring slot: drawn as
+ *   one filled polygon per stretch without a gap (behind the lines), not as a line; `value` is unused
  */
 
 const AXIS_FONT = { size: 10 };
@@ -87,19 +89,62 @@ export class Chart {
     if (key === this.drawn) return false;
     this.drawn = key;
     const specs = this.specs.filter(s => !s.residual || this.showResidual);
-    const { x, ys } = this.ring.decimate(range[0], range[1], bucketS, specs.map(s => s.value));
+    // one decimation for every series: a band's two edges are two series of it
+    const series = [], at = [];
+    for (const s of specs) { at.push(series.length); if (s.band) series.push(...s.band); else series.push(s.value); }
+    const { x, ys } = this.ring.decimate(range[0], range[1], bucketS, series);
     const p = palette();
-    const data = specs.map((s, i) => ({
-      type: "scatter", mode: "lines", name: s.name, x, y: ys[i], yaxis: s.y2 ? "y2" : "y", connectgaps: false,
-      line: { color: p[s.color] || s.color, width: 1.3, dash: s.dash || "solid" }, hoverlabel: { namelength: -1 },
-      showlegend: s.legend !== false, legendgroup: s.group,
-    }));
-    Plotly.react(this.el, data, this.layout(range), PLOT_CONFIG);
+    const bands = [], lines = [];
+    let bandPoints = 0;
+    specs.forEach((s, i) => {
+      const base = { type: "scatter", mode: "lines", name: s.name, yaxis: s.y2 ? "y2" : "y", hoverlabel: { namelength: -1 },
+                     showlegend: s.legend !== false, legendgroup: s.group };
+      if (s.band) {
+        const poly = bandPolygon(x, ys[at[i]], ys[at[i] + 1]);
+        bandPoints += poly.x.length;
+        bands.push({ ...base, x: poly.x, y: poly.y, fill: "toself", fillcolor: p[s.color] || s.color,
+                     line: { width: 0 }, hoverinfo: "skip" });
+      } else {
+        lines.push({ ...base, x, y: ys[at[i]], connectgaps: false,
+                     line: { color: p[s.color] || s.color, width: 1.3, dash: s.dash || "solid" } });
+      }
+    });
+    if (bands.length) this.el.dataset.bandPoints = String(bandPoints);     // for scripts and tests
+    Plotly.react(this.el, [...bands, ...lines], this.layout(range), PLOT_CONFIG);
     return true;
   }
 
   /** Force the next draw (a theme change). */
   invalidate() { this.drawn = ""; }
+}
+
+/**
+ * A band between two decimated edges as polygons for a "toself" fill: per stretch without a
+ * null, the upper edge forward and the lower edge back, stretches apart by a null (plotly
+ * closes each one on its own), so a band never spans a gap.
+ * @param {number[]} x
+ * @param {Array<number|null>} lo
+ * @param {Array<number|null>} hi
+ * @returns {{x: Array<number|null>, y: Array<number|null>}}
+ */
+export function bandPolygon(x, lo, hi) {
+  const px = [], py = [];
+  let start = -1;
+  const close = end => {                   // the stretch [start, end)
+    if (start < 0) return;
+    if (end - start > 1) {
+      if (px.length) { px.push(null); py.push(null); }
+      for (let i = start; i < end; i++) { px.push(x[i]); py.push(hi[i]); }
+      for (let i = end - 1; i >= start; i--) { px.push(x[i]); py.push(lo[i]); }
+    }
+    start = -1;
+  };
+  for (let i = 0; i < x.length; i++) {
+    if (lo[i] === null || hi[i] === null) close(i);
+    else if (start < 0) start = i;
+  }
+  close(x.length);
+  return { x: px, y: py };
 }
 
 /**

@@ -2,7 +2,7 @@
 // are never markup). Also breaks the charts where the data jumped (a link drop).
 import { emit, on } from "./bus.js";
 import { $, el } from "./dom.js";
-import { wall } from "./format.js";
+import { CHANNEL_NAMES, num, wall } from "./format.js";
 
 /** @typedef {import('./stream-types.js').Event} Event */
 
@@ -24,9 +24,21 @@ export function describe(e) {
         : `control ${e.detail || "released"}${e.previous ? ` by ${e.previous.label}` : ""}`;
     case "model": return `model: ${e.profile ? `profile ${e.profile} (${e.variant})` : e.variant}`;
     case "profiles": return `profile “${e.name}” ${e.action}${e.client ? ` by ${e.client}` : ""}`;
+    case "fault": return faultText(e);
     case "session": return `session #${e.session_id} ${e.state}${e.name ? ` “${e.name}”` : ""}${e.detail ? `: ${e.detail}` : ""}`;
     default: return `${e.kind}`;
   }
+}
+
+/** A fault raised or cleared: "fault: forward acceleration (accel_x) at 5.2σ RMS, beyond 4σ for 2 s
+ * (robot t 12.34 s). Likely: ...", or "fault cleared: ... back to 1.3σ" (the level: the channel's
+ * normalised innovation, RMS over the last second).
+ * @param {import('./stream-types.js').FaultEvent} e */
+export function faultText(e) {
+  const name = `${CHANNEL_NAMES[e.channel] || e.channel} (${e.channel})`;
+  if (e.state === "clear") return `fault cleared: ${name} back to ${num(e.level, 1)}σ (robot t ${num(e.t_s, 2)} s)`;
+  return `fault: ${name} at ${num(e.level, 1)}σ RMS, beyond 4σ for 2 s (robot t ${num(e.t_s, 2)} s)` +
+    (e.causes ? `. Likely: ${e.causes}` : "");
 }
 
 function gaitText(g) {
@@ -38,8 +50,10 @@ export function setupEvents() {
   on("event", e => {
     if (e.kind === "link" && e.state !== "up") emit("chart-gap");
     if (e.kind === "mode") return;
-    const cls = e.kind === "command_failed" || (e.kind === "link" && e.state === "down") || e.state === "FAILSAFE" ? "bad" : "";
-    log.prepend(el("li", { class: cls }, el("time", { text: wall(e.wall_s) }), " ", el("span", { text: describe(e) })));
+    const cls = e.kind === "command_failed" || (e.kind === "link" && e.state === "down") || e.state === "FAILSAFE" ||
+      (e.kind === "fault" && e.state === "fault") ? "bad" : "";
+    log.prepend(el("li", { class: cls, dataset: { kind: e.kind } }, el("time", { text: wall(e.wall_s) }), " ",
+                   el("span", { text: describe(e) })));
     while (log.children.length > MAX) log.lastElementChild.remove();
   });
 }

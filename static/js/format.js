@@ -44,3 +44,6 @@ export function stepDigits(step) {
   if (!step || step >= 1) return 0;
   return Math.min(6, Math.max(0, Math.ceil(-Math.log10(step) - 1e-9)));
 }
+
+/** The estimator's channels (consistency faults, fault events) as people read them. */
+export const CHANNEL_NAMES = { accel_x: "forward acceleration", accel_y: "lateral acceleration", gyro_z: "yaw rate" };
