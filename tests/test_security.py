@@ -277,7 +277,7 @@ def test_uploads_at_once_never_block_the_server(c, session_id):
     for th in threads:
         th.join()
     codes = [code for code, _ in results]
-    assert set(codes) <= {201, 503} and 201 in codes, results
+    assert set(codes) <= {201, 429} and 201 in codes, results        # 429: your own job runs (Retry-After)
     assert worst < 1.0, f"the server took {worst:.2f} s to answer while uploads ran"
 
 
