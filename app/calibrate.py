@@ -33,9 +33,13 @@ VARIANTS = ("paper", "extended")
 
 
 def recording(store: Store, session_id: int) -> Recording:
-    """A session as the fit sees it. FitError for a session without IMU samples or gait."""
+    """A session as the fit sees it. FitError for a session without IMU samples or gait.
+
+    Its measured channels are the forward and lateral specific force levelled with the IMU's
+    own attitude and the gyro's z (``app.session.compare.measured``: the model is planar; the
+    store keeps the raw readings), as the live fidelity and the estimator compare them."""
     info = store.get(session_id)
-    a = store.array(session_id, ("t_s", "ax", "ay", "gz", "p_u", "p_v", "p_r"))
+    a = store.array(session_id, (*cmp.IMU_COLUMNS, "p_u", "p_v", "p_r"))
     if len(a) == 0:
         raise FitError(f"session {session_id} has no IMU samples: nothing to fit")
     t = a[:, 0]
@@ -67,10 +71,11 @@ def recording(store: Store, session_id: int) -> Recording:
     segments = tuple((max(ts, float(t[0])), te) for ts, te, m in zip(times, ends, motions, strict=True)
                      if isinstance(m, Gait) and te > max(ts, t[0]))
     swimming = bool(times) and times[0] < t[0] and isinstance(motions[0], Gait)
-    p0 = a[0, 4:7]
+    p0 = a[0, 7:10]
     initial = State(*map(float, p0)) if swimming and np.all(np.isfinite(p0)) else State()
-    return Recording(t_s=np.ascontiguousarray(t), meas=np.ascontiguousarray(a[:, 1:4]),
-                     schedule=Schedule(tuple(times), tuple(motions)), segments=segments, initial=initial)
+    return Recording(t_s=np.ascontiguousarray(t), meas=cmp.measured(a[:, :7]),
+                     schedule=Schedule(tuple(times), tuple(motions)), segments=segments, initial=initial,
+                     level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
 
 
 def start_params(store: Store, session_id: int, start: str | None, profiles: Profiles) -> tuple[FishParams, str]:
@@ -240,17 +245,20 @@ class FitJobs:
             task.cancel()
 
 
-def fit_live(t_s: np.ndarray, meas: np.ndarray, times: list[float], motions: list, segments: list,
+def fit_live(t_s: np.ndarray, imu: np.ndarray, times: list[float], motions: list, segments: list,
              initial: tuple[float, float, float], params: dict[str, Any], names: list[str], progress=None) -> dict:
-    """The live refit, in a worker process on one core: the last minute of the stream."""
+    """The live refit, in a worker process on one core: the last minute of the stream (``imu``:
+    its raw readings, ax, ay, az, gx, gy, gz, levelled here as a recording is: the live
+    predictor's levelling is aided by its own model's prediction, which the fit's models are not)."""
     try:
         import numba
 
         numba.set_num_threads(1)           # leave the other core to the server
     except (ImportError, ValueError):
         pass
+    meas = cmp.measured(np.column_stack([t_s, imu]))
     rec = Recording(t_s=t_s, meas=meas, schedule=Schedule(tuple(times), tuple(motions)),
-                    segments=tuple(segments), initial=State(*initial))
+                    segments=tuple(segments), initial=State(*initial), level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
     result = fit(rec, FishParams.from_dict(params), names, holdout=0.3, progress=progress, max_evaluations=30)
     out = result.report()
     out["params"] = _params(result.params)
@@ -272,7 +280,8 @@ class LiveCalibration:
         self.every_s = every_s
         self.names = names or list(DEFAULT_PARAMS)
         self.min_improvement = min_improvement
-        self.samples: collections.deque = collections.deque()   # (t, ax, ay, gz, u, v, r)
+        # (t, ax, ay, az, gx, gy, gz, u, v, r): the raw readings (fit_live levels them) and the prediction's state
+        self.samples: collections.deque = collections.deque()
         self.commands: list[tuple[float, Any]] = []
         self.suggestions: dict[str, tuple[stream.Suggestion, dict[str, Any]]] = {}
         self.fits = 0
@@ -288,7 +297,7 @@ class LiveCalibration:
             self.commands.clear()
         if pred is None:
             return
-        s.append((imu.t_s, imu.ax, imu.ay, imu.gz, pred.u_m_s, pred.v_m_s, pred.r_rad_s))
+        s.append((imu.t_s, imu.ax, imu.ay, imu.az, imu.gx, imu.gy, imu.gz, pred.u_m_s, pred.v_m_s, pred.r_rad_s))
         while s and s[0][0] < imu.t_s - self.WINDOW_S:
             s.popleft()
 
@@ -333,7 +342,7 @@ class LiveCalibration:
         segments = [(a_, b_) for a_, b_ in segments if b_ > a_]
         if not segments:
             return None
-        return (a[:, 0].copy(), a[:, 1:4].copy(), times, motions, segments, tuple(a[0, 4:7]),
+        return (a[:, 0].copy(), a[:, 1:7].copy(), times, motions, segments, tuple(a[0, 7:10]),
                 _params(self.twin.params))
 
     async def _refit(self, t_s, meas, times, motions, segments, initial, params) -> None:

@@ -5,9 +5,10 @@ python -m bench.mujoco_session [--data DIR] [--seed 41] [--url sim://...]
 Records ``SESSION`` (eight gaits of 16 s each, 128 s of robot time, as fast as the robot runs:
 ``realtime=0``) through ``fintwin serve`` into DIR (a temporary folder by default), then fits
 it from ``extended`` with the default parameters (``model.calibrate.fit`` as
-``fintwin sessions fit`` runs it) and prints the report: the fitted values with their 95%
-intervals, each channel's held-out RMSE before and after, and per gait the forward and yaw
-RMSE before and after on that gait's samples. The session stays in DIR:
+``fintwin sessions fit`` runs it: on the levelled accelerometer, the prediction through the
+same filter's response) and prints the report: the fitted values with their 95% intervals,
+each channel's held-out RMSE before and after, its warnings (what is left), and per gait the
+forward and yaw RMSE before and after on that gait's samples. The session stays in DIR:
 ``fintwin sessions --data DIR fit ID`` fits it again with other parameters.
 """
 
@@ -64,7 +65,7 @@ def fitted(data: Path, sid: int) -> dict[str, object]:
     params0, name = start_params(store, sid, "extended", Profiles(data))
     result = fit(rec, params0, list(DEFAULT_PARAMS), 0.3)
     out = report_of(result, sid, name, 0.3)
-    before = predict([params0], rec.schedule, rec.t_s, rec.initial)[0][:, :3]
+    before = rec.as_measured(predict([params0], rec.schedule, rec.t_s, rec.initial)[0][:, :3])
     t = rec.t_s
     gaits = []
     for (ts, te), g in zip(rec.segments, SESSION, strict=False):

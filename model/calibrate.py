@@ -10,7 +10,9 @@ RMSE there says how well the fit predicts what it did not see.
 The result says how sure it is: 95% intervals from the Jacobian at the solution (widened for
 residuals that are not independent), the parameters' correlations, and warnings when the
 session cannot tell a parameter (one gait only, a correlation above 0.95, an interval wider
-than the value, a parameter that does not change the prediction).
+than the value, a parameter that does not change the prediction, a value at its bound), and
+what is left: a channel of which the fitted model explains less than half of the held-out
+variation (the rest is the model's form, which no value of these parameters changes).
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ BOUNDS = {"fin.force_scale": (0.02, 5.0), "servos.lag_s": (0.0, 0.5), "body.drag
           "body.lateral_drag_coefficient": (0.0, 10.0), "fin.chord_m": (0.005, 0.5), "fin.span_m": (0.01, 0.5),
           "body.mass_kg": (0.05, 50.0), "body.yaw_inertia_kg_m2": (1e-5, 1.0)}
 STEP = {"servos.lag_s": 1e-3}           # finite-difference steps where the default (0.1%) is too small
+_G = 9.81                               # m/s^2, as model.attitude
 
 
 class FitError(ValueError):
@@ -49,17 +52,74 @@ class FitError(ValueError):
 class Recording:
     """What a fit needs of a session: the IMU's samples (robot time, forward and lateral
     acceleration, yaw rate), the commands as the robot ran them, and the gait segments (robot
-    times) whose ends are held out."""
+    times) whose ends are held out.
+
+    ``level_gain_per_s``: the forward and lateral channels of ``meas`` were levelled with the
+    IMU's own attitude (``model.attitude.level_series``, a complementary filter of this gain;
+    None: they are the raw readings). The filter takes a little of the real horizontal
+    acceleration for tilt (its low-passed share, about gain / (2 pi f) of a beat at f), so the
+    fit passes the prediction through the same filter's response on a level hull
+    (:meth:`as_measured`) and compares like with like."""
 
     t_s: np.ndarray
     meas: np.ndarray                                   # (n, 3)
     schedule: Schedule
     segments: tuple[tuple[float, float], ...]
     initial: State = field(default_factory=State)
+    level_gain_per_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.meas.shape != (len(self.t_s), 3):
             raise ValueError("meas must hold three channels per sample")
+
+    def as_measured(self, pred: np.ndarray) -> np.ndarray:
+        """A prediction (n, 3: forward and lateral acceleration, yaw rate) as this recording
+        measured it: levelled as its ``meas`` were, when they were."""
+        if self.level_gain_per_s is None:
+            return pred
+        return level_response(self.t_s, pred, np.all(np.isfinite(self.meas), axis=1), self.level_gain_per_s)
+
+
+def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s: float,
+                   block: int = 64) -> np.ndarray:
+    """What ``model.attitude.level_series`` makes of the model's IMU on a level hull (specific
+    force ``pred[:, 0:2]`` and g on z, yaw rate ``pred[:, 2]``, the gyro's x and y zero), to
+    first order in the tilt: the filter's estimated "up" e follows the measured specific force
+    through a first-order low pass, e_n = (1 - k dt) R(-r dt) e_(n-1) + k dt a_n / |a_n| (from
+    level at the first sample; no step across a gap, as the filter does), and levelling takes
+    g e off the horizontal axes. Only the ``ok`` samples move it (the rest are the filter's
+    skipped ones). Vectorised as a complex recurrence solved in blocks; within 1e-4 of the
+    filter itself. (n, 3): the forward and lateral channels levelled, the yaw rate as it was."""
+    p = np.array(pred, dtype=np.float64, copy=True)
+    idx = np.flatnonzero(ok)
+    n = len(idx)
+    if n == 0:
+        return p
+    t, ax, ay, r = t_s[idx], p[idx, 0], p[idx, 1], p[idx, 2]
+    bad = ~(np.isfinite(ax) & np.isfinite(ay) & np.isfinite(r))   # no prediction: it moves nothing, stays NaN
+    ax, ay, r = np.where(bad, 0.0, ax), np.where(bad, 0.0, ay), np.where(bad, 0.0, r)
+    dt = np.diff(t, prepend=t[0])
+    step = (dt > 0) & (dt <= 1.0)
+    step[0] = False
+    alpha = np.where(step, np.minimum(gain_per_s * dt, 0.999), 0.0)
+    drive = alpha * (ax + 1j * ay) / np.sqrt(ax * ax + ay * ay + _G * _G)
+    decay = (1.0 - alpha) * np.exp(-1j * np.where(step, r * dt, 0.0))
+    m = -(-n // block) * block
+    flat_c = np.ones(m, dtype=complex)
+    flat_b = np.zeros(m, dtype=complex)
+    flat_c[:n], flat_b[:n] = decay, drive
+    c, b = flat_c.reshape(-1, block), flat_b.reshape(-1, block)
+    P = np.cumprod(c, axis=1)                          # |P| >= 0.001 ** 64 = 1e-192: no underflow
+    local = P * np.cumsum(b / P, axis=1)               # each block from zero
+    before = np.empty(len(c), dtype=complex)           # e at the end of the block before
+    e = 0j
+    for j in range(len(c)):
+        before[j] = e
+        e = local[j, -1] + P[j, -1] * e
+    up = (local + P * before[:, None]).ravel()[:n]
+    p[idx, 0] = np.where(bad, np.nan, ax - _G * up.real)
+    p[idx, 1] = np.where(bad, np.nan, ay - _G * up.imag)
+    return p
 
 
 @dataclass(frozen=True)
@@ -176,7 +236,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
         if todo:
             out = predict([with_values(start, names, x) for x in todo], rec.schedule, rec.t_s, rec.initial)
             for x, p in zip(todo, out, strict=True):
-                cache[x.tobytes()] = p[:, :3]
+                cache[x.tobytes()] = rec.as_measured(p[:, :3])
             evaluations += len(todo)
         return [cache[x.tobytes()] for x in xs]
 
@@ -242,7 +302,8 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
     after_pred = p_after + b
     report_before = {"fit": rmse(p_start, rec.meas, fitted), "holdout": rmse(p_start, rec.meas, held)}
     report_after = {"fit": rmse(after_pred, rec.meas, fitted), "holdout": rmse(after_pred, rec.meas, held)}
-    warnings = _warnings(names, x, se[:k], corr[:k, :k], live, rec)
+    warnings = _warnings(names, x, se[:k], corr[:k, :k], live, rec, lo, hi)
+    warnings += _left(after_pred, rec.meas, held, sigma)
     return FitResult(names=tuple(names), values=x, ci95=ci[:k], biases=b, biases_ci95=ci[k:], correlation=corr,
                      before=report_before, after=report_after, warnings=tuple(warnings),
                      params=with_values(start, names, x), elapsed_s=time.perf_counter() - t0,
@@ -277,7 +338,28 @@ def _covariance(J: np.ndarray, r: np.ndarray) -> np.ndarray:
     return np.linalg.pinv(J.T @ J) * s2 * (1 + rho) / (1 - rho)
 
 
-def _warnings(names, x, se, corr, live, rec: Recording) -> list[str]:
+def _left(pred: np.ndarray, meas: np.ndarray, held: np.ndarray, sigma: np.ndarray) -> list[str]:
+    """What the fitted model leaves: per channel whose held-out variance is at least twice the
+    noise's, a note when the fit explains less than half of the variance above the noise
+    (the held-out R^2 with the noise taken out: 1 - (MSE - noise^2) / (variance - noise^2))."""
+    out = []
+    for c, ch in enumerate(CHANNELS):
+        ok = held & np.isfinite(pred[:, c]) & np.isfinite(meas[:, c])
+        if ok.sum() < 20:
+            continue
+        spread, s2 = float(np.std(meas[ok, c])), float(sigma[c]) ** 2
+        if spread**2 < 2.0 * s2:
+            continue
+        err = float(np.sqrt(np.mean((pred[ok, c] - meas[ok, c]) ** 2)))
+        explained = 1.0 - max(err**2 - s2, 0.0) / (spread**2 - s2)
+        if explained < 0.5:
+            out.append(f"what is left: {ch}: the fitted model explains {100 * max(explained, 0.0):.0f}% of the "
+                       f"held-out variation (RMSE {err:.3g} against a spread of {spread:.3g}); the rest is not in "
+                       "these parameters but in the model's form (docs/calibration.md)")
+    return out
+
+
+def _warnings(names, x, se, corr, live, rec: Recording, lo, hi) -> list[str]:
     out = []
     gaits = {dataclasses.astuple(g) for g in rec.schedule.gaits}
     if len(gaits) < 2:
@@ -290,6 +372,13 @@ def _warnings(names, x, se, corr, live, rec: Recording) -> list[str]:
         elif not math.isfinite(se[i]) or 1.96 * se[i] > abs(x[i]):
             out.append(f"{n} = {x[i]:.4g} +- {1.96 * se[i]:.2g}: the interval is wider than the value, the session "
                        "cannot tell it")
+        tol = 1e-5 * (hi[i] - lo[i])         # the trust region keeps a bounded value just inside its bound
+        at_lo, at_hi = x[i] <= lo[i] + tol, x[i] >= hi[i] - tol
+        if live[i] and (at_lo or at_hi):
+            edge = "lower" if at_lo else "upper"
+            out.append(f"{n} = {x[i]:.4g} is at its {edge} bound ({lo[i]:.4g}-{hi[i]:.4g}): the fit would take it "
+                       "further, so its interval is not its uncertainty; the model's form, not this parameter, is what "
+                       "is off")
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
             if live[i] and live[j] and math.isfinite(corr[i, j]) and abs(corr[i, j]) > 0.95:

@@ -203,8 +203,9 @@ def test_a_bad_profile_changes_nothing(clean):
 
 def test_on_the_default_robot_a_fit_halves_the_error_it_did_not_see(tmp_path):
     """With the servos' own response and a misaligned IMU, which the model cannot represent."""
-    # truth=parametric: a fit of the model halves its error there (on the MuJoCo truth, the default,
-    # it does not: docs/calibration.md)
+    # truth=parametric: a fit of the model halves its error there and the fitted model explains it
+    # (on the MuJoCo truth, the default, the halving is met by a fit that predicts almost nothing:
+    # the next test, and docs/calibration.md)
     with Serve("--link", "sim://?realtime=0&seed=22&truth=parametric", "--no-viser", "--refit-s", "0",
                data_dir=tmp_path) as s:
         api = httpx.Client(base_url=s.url, timeout=60)
@@ -212,6 +213,32 @@ def test_on_the_default_robot_a_fit_halves_the_error_it_did_not_see(tmp_path):
     r = fit_cli(tmp_path, sid, "--from", "extended")
     b, a = r["before"]["holdout"], r["after"]["holdout"]
     assert a["accel_x"] <= b["accel_x"] / 2 and a["yaw_rate"] < b["yaw_rate"]
+
+
+MIXED = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},     # bench/mujoco_session.py's
+          {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5}, {"freq_hz": 0.8, "gamma1_deg": 90, "scale_right": 0.5},
+          {"freq_hz": 1.5, "gamma1_deg": 45}, {"freq_hz": 0.5, "gamma1_deg": 90},
+          {"freq_hz": 1.0, "gamma1_deg": 80, "tr_pwr": 0.4, "tr_rec": 0.4},
+          {"freq_hz": 1.0, "gamma1_deg": 90, "scale_left": 0.0})
+
+
+@pytest.mark.slow
+def test_on_the_mujoco_truth_a_fit_halves_the_error_and_says_what_is_left(tmp_path):
+    """Issue 19's bar on the default robot (the MuJoCo truth, which rolls and pitches): two
+    minutes of eight gaits, a fit of force scale, lag and drag from ``extended`` on the levelled
+    accelerometer halves the held-out forward and yaw-rate RMSE; and the report says what is
+    left: the fitted model explains little of either channel (its force scale and drag end at
+    their bounds: the halving comes from predicting much less of what the model over-predicts,
+    not from the model's form fitting; docs/calibration.md)."""
+    with Serve("--link", "sim://?realtime=0&seed=41", "--no-viser", "--refit-s", "0", data_dir=tmp_path) as s:
+        api = httpx.Client(base_url=s.url, timeout=60)
+        sid = record(api, 15.0, MIXED, "mixed gaits")
+    r = fit_cli(tmp_path, sid, "--from", "extended")
+    b, a = r["before"]["holdout"], r["after"]["holdout"]
+    assert a["accel_x"] <= b["accel_x"] / 2 and a["yaw_rate"] <= b["yaw_rate"] / 2, (b, a)
+    left = [w for w in r["warnings"] if w.startswith("what is left: ")]
+    assert any("accel_x" in w for w in left) and any("yaw_rate" in w for w in left), r["warnings"]
+    assert any("fin.force_scale" in w and "bound" in w for w in r["warnings"]), r["warnings"]
 
 
 def test_the_live_refit_offers_a_better_model_and_one_click_adopts_it(tmp_path):

@@ -7,6 +7,19 @@ overall; stroke-phase folding (the samples cut into fin-beat cycles by the phase
 reported and averaged per phase bin, with the spread as a band); and, for each video track,
 its speed against the predicted speed. What-if: the same, with the prediction re-run over the
 recorded session by another variant, parameters or profile.
+
+**Which measurement**: the model is planar, so the forward and lateral acceleration compared
+are the accelerometer's specific force *levelled* with the attitude the IMU itself measures
+(:func:`measured`: ``model.attitude.level_series``, the complementary filter the live
+predictor runs), as the live fidelity, the estimator and the fits compare them; the yaw rate
+is the gyro's z. The session keeps the raw readings; levelling is done here, on every
+comparison (the recorded prediction's and a what-if's alike). The filter takes a little of
+the real horizontal acceleration for tilt (its low-passed share), so the prediction is passed
+through the same filter's response on a level hull (``model.calibrate.level_response``, as the
+fits do): a model that is the robot compares at the noise, not at the filter's artefact. Live,
+the filter is aided by the model's own acceleration instead; to first order the two leave the
+same residual (the high-passed measured minus predicted), so these figures agree with the
+live fidelity's.
 """
 
 from __future__ import annotations
@@ -20,15 +33,39 @@ from app.link.messages import Imu
 from app.predictor import Predictor
 from app.session.store import Store, bucketize, clean_floats, took_effect_s
 from model import FishParams, Gait
+from model.attitude import level_series
+from model.calibrate import level_response
 from model.params import DEG
 from model.stepper import Hold
 
 PHASE_BINS = 50
-# channel -> (measured column, predicted column, what it is)
-CHANNELS = {"accel_x": ("ax", "p_ax", "forward acceleration, m/s^2"),
-            "accel_y": ("ay", "p_ay", "lateral acceleration, m/s^2"),
+# channel -> (measured column, predicted column, what it is); ax and ay are compared levelled (``measured``)
+CHANNELS = {"accel_x": ("ax", "p_ax", "forward acceleration (levelled), m/s^2"),
+            "accel_y": ("ay", "p_ay", "lateral acceleration (levelled), m/s^2"),
             "yaw_rate": ("gz", "p_gz", "yaw rate, rad/s")}
 COLUMNS = ("sess_s", "t_s", "phase", "ax", "ay", "az", "gx", "gy", "gz", "p_ax", "p_ay", "p_gz", "p_speed")
+IMU_COLUMNS = ("t_s", "ax", "ay", "az", "gx", "gy", "gz")     # what ``measured`` needs, in its order
+LEVEL_GAIN_PER_S = 1.0          # the attitude filter's gain, as the live predictor's (AttitudeFilter())
+
+
+def measured(imu: np.ndarray) -> np.ndarray:
+    """The channels the model is compared with, from a recording's raw IMU rows (``IMU_COLUMNS``:
+    robot time, the accelerometer's three axes, the gyro's three, body axes): (n, 3) of the
+    forward and lateral specific force levelled with the IMU's own roll and pitch (the live
+    predictor's complementary filter, run over the recording from its first sample) and the
+    gyro's z. A row with a non-finite reading stays non-finite."""
+    if len(imu) == 0:
+        return np.zeros((0, 3))
+    lev = level_series(imu[:, 0], imu[:, 4:7], imu[:, 1:4], LEVEL_GAIN_PER_S)
+    return np.ascontiguousarray(np.column_stack([lev[:, 0], lev[:, 1], imu[:, 6]]))
+
+
+def as_measured(t_s: np.ndarray, meas: np.ndarray, pred: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A prediction per channel as :func:`measured` levels a measurement (``meas``: its output,
+    whose finite rows moved the filter): through the filter's response on a level hull."""
+    p = np.column_stack([pred["accel_x"], pred["accel_y"], pred["yaw_rate"]])
+    out = level_response(t_s, p, np.all(np.isfinite(meas), axis=1), LEVEL_GAIN_PER_S)
+    return {"accel_x": out[:, 0], "accel_y": out[:, 1], "yaw_rate": out[:, 2]}
 
 
 def metrics(meas: np.ndarray, pred: np.ndarray) -> dict[str, float | int | None]:
@@ -117,12 +154,15 @@ def compare(store: Store, session_id: int, params: FishParams | None = None) -> 
                 "channels": {k: {"what": w, "overall": empty, "segments": []} for k, (_, _, w) in CHANNELS.items()},
                 "prediction": np.zeros(0)}
     sess, phase = a[:, 0], a[:, 2]
-    meas = {k: a[:, col[m]] for k, (m, _, _) in CHANNELS.items()}
+    lev = measured(a[:, [col[c] for c in IMU_COLUMNS]])
+    meas = {"accel_x": lev[:, 0], "accel_y": lev[:, 1], "yaw_rate": lev[:, 2]}
     if params is None:
         pred = {k: a[:, col[p]] for k, (_, p, _) in CHANNELS.items()}
         speed = a[:, col["p_speed"]]
     else:
         pred, speed = rerun(a, events, params)
+    shown = pred["accel_x"]                    # the prediction itself, for the what-if's chart
+    pred = as_measured(a[:, col["t_s"]], lev, pred)
     segs = segments(events, float(sess[-1]) + 1e-9)
     channels: dict[str, dict[str, Any]] = {}
     per_channel: dict[str, list[dict[str, Any]]] = {}
@@ -144,7 +184,7 @@ def compare(store: Store, session_id: int, params: FishParams | None = None) -> 
     out["folding"] = None if longest is None else {**longest["folding"], "start_s": longest["start_s"],
                                                    "end_s": longest["end_s"], "gait": longest["gait"]}
     out["tracks"] = [track_speed(t, sess, speed) for t in store.tracks(session_id)]
-    out["prediction"] = pred["accel_x"]
+    out["prediction"] = shown
     return out
 
 
