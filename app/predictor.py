@@ -160,14 +160,19 @@ class Predictor:
 
 
 def estimate(e: Estimate, inn: Innovation) -> Est:
-    """The ``est`` part of a ``sample`` message (``app.stream.Est``)."""
-    return Est(speed_m_s=e.speed_m_s, speed_std_m_s=e.speed_std_m_s, u_m_s=e.u_m_s, u_std_m_s=e.u_std_m_s,
-               v_m_s=e.v_m_s, v_std_m_s=e.v_std_m_s, r_rad_s=e.r_rad_s, r_std_rad_s=e.r_std_rad_s,
-               heading_rad=e.psi_rad, heading_std_rad=e.psi_std_rad, x_m=e.x_m, x_std_m=e.x_std_m, y_m=e.y_m,
-               y_std_m=e.y_std_m, accel_bias_m_s2=[e.accel_bias_x_m_s2, e.accel_bias_y_m_s2],
-               accel_bias_std_m_s2=[e.accel_bias_x_std_m_s2, e.accel_bias_y_std_m_s2],
-               gyro_bias_z_rad_s=e.gyro_bias_z_rad_s, gyro_bias_z_std_rad_s=e.gyro_bias_z_std_rad_s,
-               innovation=list(inn.value), innovation_std=list(inn.std), nis=inn.nis)
+    """The ``est`` part of a ``sample`` message (``app.stream.Est``), to a micro-unit (1 um/s,
+    1 urad): the encoding's cost is in the digits (a float's 17 took 49 us a sample, 20 after)."""
+    def r(x: float) -> float:
+        return round(float(x), 6)
+
+    return Est(speed_m_s=r(e.speed_m_s), speed_std_m_s=r(e.speed_std_m_s), u_m_s=r(e.u_m_s), u_std_m_s=r(e.u_std_m_s),
+               v_m_s=r(e.v_m_s), v_std_m_s=r(e.v_std_m_s), r_rad_s=r(e.r_rad_s), r_std_rad_s=r(e.r_std_rad_s),
+               heading_rad=r(e.psi_rad), heading_std_rad=r(e.psi_std_rad), x_m=r(e.x_m), x_std_m=r(e.x_std_m),
+               y_m=r(e.y_m), y_std_m=r(e.y_std_m), accel_bias_m_s2=[r(e.accel_bias_x_m_s2), r(e.accel_bias_y_m_s2)],
+               accel_bias_std_m_s2=[r(e.accel_bias_x_std_m_s2), r(e.accel_bias_y_std_m_s2)],
+               gyro_bias_z_rad_s=r(e.gyro_bias_z_rad_s), gyro_bias_z_std_rad_s=r(e.gyro_bias_z_std_rad_s),
+               innovation=[r(v) for v in inn.value], innovation_std=[r(v) for v in inn.std],
+               nis=round(float(inn.nis), 4))
 
 
 def prediction(p: Prediction) -> Pred:
