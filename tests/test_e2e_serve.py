@@ -19,7 +19,7 @@ def frames(raw):
 
 async def collect(ws_url, seconds, client="e2e", before_closing=None):
     out = []
-    async with websockets.connect(f"{ws_url}?client={client}", max_size=None) as ws:
+    async with websockets.connect(f"{ws_url}?client={client}", max_size=None, open_timeout=60) as ws:
         t0 = time.monotonic()
         while time.monotonic() - t0 < seconds:
             raw = await asyncio.wait_for(ws.recv(), 5)
@@ -100,6 +100,9 @@ def test_control_is_exclusive_and_stop_needs_none(server):
 def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_path):
     # At 1 kHz the kernel's socket buffers (about 6 MB on loopback) fill in ~9 s; then the
     # stalled client's own queue fills and drops, while the healthy one must not notice.
+    # Judged so that only a server really held up fails: over 25 s, one that stops sending once
+    # the stalled socket is full (~9 s in) puts the healthy client 16 s behind; a busy machine
+    # that cannot quite keep up with 1 kHz moves it by a few seconds (4.4 s once).
     with Serve("--link", "sim://?seed=32&imu=1000&baud=921600", "--no-viser", data_dir=tmp_path) as s:
         sock = socket.create_connection(("127.0.0.1", s.port))
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
@@ -111,16 +114,16 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
         def look():
             seen.update({x["name"]: x for x in api.get("/api/clients").json()["subscribers"]})
 
-        got = asyncio.run(collect(s.ws_url, 15.0, client="healthy", before_closing=look))
+        got = asyncio.run(collect(s.ws_url, 25.0, client="healthy", before_closing=look))
         samples = [(t, m) for t, m in got if m["type"] == "sample"]
         lag = [t - m["t_s"] for t, m in samples]
         sock.close()
     subs = {name.split(":")[1].rsplit("-", 1)[0]: x for name, x in seen.items() if name.startswith("ws:")}
     assert no_gap([m for _, m in samples], 1000)       # the healthy client lost nothing ...
-    # ... and kept up all along: a server held up by the stalled client would stop sending once
-    # the stalled socket is full (~9 s in), so its lag would grow by 6 s or more before the end;
-    # a busy machine that cannot quite keep up with 1 kHz moves it by a few tenths (0.64 s on CI)
-    assert max(lag) - min(lag) < 2.5
+    # ... and kept up all along (0.64 s on CI once; a held-up server: 16 s), receiving most of
+    # the window's robot time (a server held up at ~9 s would have given it 9 of 25 s)
+    assert max(lag) - min(lag) < 8.0
+    assert samples[-1][1]["t_s"] - samples[0][1]["t_s"] > 15.0
     assert subs["healthy"]["drops"] == 0
     assert subs["stalled"]["drops"] > 0               # the stalled one only filled its own queue
     _ = stalled
