@@ -32,7 +32,9 @@ class Session:
         self.got = []
         self.times = []
         self.loop = asyncio.new_event_loop()
-        self.link = Link(f"serial://{self.chip.pty}?baud=57600", sink=self._sink, keepalive_s=keepalive_s)
+        # simavr on busy cores may run slower than real time: ACK deadlines for a stuck chip only
+        self.link = Link(f"serial://{self.chip.pty}?baud=57600", sink=self._sink, keepalive_s=keepalive_s,
+                         ack_timeout_s=5.0, stop_answer_s=5.0)
         self.run(self.link.start(require_open=True))
         self.chip.go()
 
@@ -193,7 +195,9 @@ def test_failsafe_after_one_and_a_half_seconds_of_silence(binaries):
     try:
         s.wait(lambda: s.of(Imu), what="IMU lines")
         t_ack = s.run(s.link.gait(Gait())).ack.t_ms
-        s.wait(lambda: any(m.state == "FAILSAFE" for m in s.of(Status)), timeout=5, what="FAILSAFE")
+        # 1.5 s of the chip's time; simavr on busy cores runs slower than that in wall time: a
+        # deadline for a stuck chip only (the timing itself is judged on the robot's clock below)
+        s.wait(lambda: any(m.state == "FAILSAFE" for m in s.of(Status)), timeout=60, what="FAILSAFE")
         s.run_for(0.3)
         imus = [m for m in s.of(Imu) if m.t_ms >= t_ack]
         first_still = next(m for m in imus if m.phase is None)

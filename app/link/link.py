@@ -160,10 +160,12 @@ Sink = Callable[[list], None]
 class Link:
     def __init__(self, url: str | LinkUrl | None = None, *, sink: Sink | None = None,
                  servos: Servos | None = None, ack_timeout_s: float = 1.0, keepalive_s: float = 0.4,
-                 stale_after_s: float = 2.0, on_bytes: Callable[[bytes], None] | None = None) -> None:
+                 stale_after_s: float = 2.0, on_bytes: Callable[[bytes], None] | None = None,
+                 stop_answer_s: float = STOP_ANSWER_S) -> None:
         self.url = url if isinstance(url, LinkUrl) else parse(url)
         self.servos = servos or FishParams().servos
         self.ack_timeout_s = ack_timeout_s
+        self.stop_answer_s = stop_answer_s        # a simulated chip slower than real time needs more
         self.keepalive_s = keepalive_s
         self.stale_after_s = stale_after_s
         self.stats = LinkStats(self.url.baud)
@@ -302,7 +304,7 @@ class Link:
         future = loop.create_future()
         now = time.monotonic()
         if priority == 0:                  # STOP: written at once or not at all, answered in time
-            send_by, answer_by = now + STOP_SEND_S, now + STOP_ANSWER_S
+            send_by, answer_by = now + min(STOP_SEND_S, self.stop_answer_s), now + self.stop_answer_s
         else:                              # its turn comes after those queued and in flight
             with self._cv:
                 ahead = self._out.qsize() + len(self._inflight)
