@@ -110,14 +110,14 @@ def fit_session(data_dir: Path, session_id: int, names: list[str] | None = None,
         check_name(save)
         if save in profiles.names():
             raise ProfileError("name", f"a profile {save!r} exists: delete it first, or choose another name")
+    names = names or list(DEFAULT_PARAMS)
+    report_progress = fit_progress(progress, len(names))
+    report_progress({"evaluations": 0}, "reading the session")
     rec = recording(store, session_id)
     params0, from_name = start_params(store, session_id, start, profiles)
     report_progress({"evaluations": 0}, "the first model run (the first fit after an install compiles the model first)")
     result = fit(rec, params0, names, holdout, progress=report_progress)
     report = report_of(result, session_id, from_name, holdout)
-    names = names or list(DEFAULT_PARAMS)
-    report_progress = fit_progress(progress, len(names))
-    report_progress({"evaluations": 0}, "reading the session")
     info = store.get(session_id)
     if save is not None:
         profiles.save(Profile(save, result.params, time.time(),
@@ -127,10 +127,6 @@ def fit_session(data_dir: Path, session_id: int, names: list[str] | None = None,
     return report
 
 
-def report_of(result: FitResult, session_id: int, from_name: str, holdout: float) -> dict[str, Any]:
-    out = result.report()
-    out.update({"session_id": session_id, "from": from_name, "holdout": holdout, "profile": None,
-                "params": _params(result.params)})
 FIT_EVALUATIONS = 60           # model.calibrate.fit's max_evaluations: least_squares' max_nfev
 
 
@@ -149,6 +145,10 @@ def fit_progress(progress, k: int, max_evaluations: int = FIT_EVALUATIONS):
     return report
 
 
+def report_of(result: FitResult, session_id: int, from_name: str, holdout: float) -> dict[str, Any]:
+    out = result.report()
+    out.update({"session_id": session_id, "from": from_name, "holdout": holdout, "profile": None,
+                "params": _params(result.params)})
     return out
 
 
@@ -183,11 +183,11 @@ class FitJobs:
         self.jobs = jobs
         self.data_dir = Path(data_dir)
         self.latest: dict[int, Any] = {}          # session id -> its last job's message
+        self.owners: dict[int, str | None] = {}   # session id -> who started its last job
         self._tasks: dict[int, asyncio.Task] = {}
 
     def running(self, session_id: int) -> bool:
         task = self._tasks.get(session_id)
-        self.owners: dict[int, str | None] = {}   # session id -> who started its last job
         return task is not None and not task.done()
 
     async def start(self, session_id: int, names: list[str], start: str | None, holdout: float,
@@ -195,6 +195,10 @@ class FitJobs:
         """Start a fit for ``owner``: Busy while one of this session runs, JobsBusy (app.jobs)
         when the owner holds its share of the workers or none is free."""
         if self.running(session_id):
+            raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
+        slot = await self.jobs.acquire(owner)
+        if self.running(session_id):          # another request started one while this one waited
+            slot.release()
             raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
         job_id = f"fit-{session_id}-{secrets.token_hex(3)}"
         first: list[dict[str, Any]] = []
@@ -204,10 +208,6 @@ class FitJobs:
         self._publish(msg)
         self.owners[session_id] = owner
         self._tasks[session_id] = asyncio.create_task(self._run(msg, names, start, holdout, save, slot), name=job_id)
-        slot = await self.jobs.acquire(owner)
-        if self.running(session_id):          # another request started one while this one waited
-            slot.release()
-            raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
         return msg
 
     async def _run(self, msg, names, start, holdout, save, slot) -> None:
@@ -218,11 +218,11 @@ class FitJobs:
             report = await self.jobs.run("app.calibrate:fit_job", str(self.data_dir), msg.session_id, names, start,
                                          holdout, save, timeout_s=600.0, on_progress=progress, slot=slot)
         except asyncio.CancelledError:
+            slot.release()
             self._publish(dataclasses.replace(msg, state="cancelled", error="cancelled"))
             raise
         except Exception as exc:          # the job's own error (FitError...), a timeout, no worker
             self._publish(dataclasses.replace(msg, state="failed", error=str(exc)))
-            slot.release()
             return
         self._publish(dataclasses.replace(msg, state="done", report=report))
         if report.get("profile"):

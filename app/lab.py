@@ -10,7 +10,6 @@ seed, and reports its gait beside the current gait and the best point of a coars
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -87,78 +86,41 @@ WARM_GAIN = 10.0     # a gait from rest takes about this many times a warm-start
 
 def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[Any], None] | None = None,
               batch: int = BATCH) -> Table:
-    """``model.lab.evaluate_points(pts, shape=shape)`` (the same table: each gait is swum on
-    its own lane, whatever batch it is in), in batches that report ``{"done": gaits swum,
-    "of": all of them}``: the warm-start grid's seeds from rest first, then the rest from
-    their neighbours' steady states."""
-    t0 = time.perf_counter()
+    """``model.lab.evaluate_points(pts, shape=shape)`` in batches of ``batch`` gaits (the same
+    table), reporting ``{"done": gaits swum, "of": all of them, "stage", "eta_s"}``: the
+    warm-start grid's seeds from rest first, then the rest from their neighbours' steady
+    states; the time left from the rest's own rate once known, else from the seeds' (a seed
+    costs about ``WARM_GAIN`` warm gaits)."""
     size = len(pts)
-    steady = Steady()
-    done = 0
-    phase: dict[str, Any] = {"seeds": 0, "seeds_s": 0.0, "rest_t0": None, "rest_done": 0, "rest_left": 0}
+    t0 = time.perf_counter()
+    clock: dict[str, float | None] = {"rest_t0": None}
 
-    def eta() -> float | None:
-        """The time left: a seed (from rest) costs about WARM_GAIN warm gaits; the rest's own
-        rate once it is known."""
-        if phase["rest_t0"] is not None and phase["rest_done"]:
-            rate = (time.perf_counter() - phase["rest_t0"]) / phase["rest_done"]
-            return rate * phase["rest_left"]
-        if phase["seeds"]:
-            seed_rate = phase["seeds_s"] / phase["seeds"]
-            return seed_rate * (phase["seeds_left"] + phase["rest_left"] / WARM_GAIN)
+    def eta(seeds_done: int, seeds: int, rest_done: int, rest: int) -> float | None:
+        now = time.perf_counter()
+        if rest_done and clock["rest_t0"] is not None:
+            return (now - clock["rest_t0"]) / rest_done * (rest - rest_done)
+        if seeds_done:
+            per_seed = (now - t0) / seeds_done
+            return per_seed * ((seeds - seeds_done) + (rest - rest_done) / WARM_GAIN)
         return None
 
-    def report(stage: str) -> None:
-        if progress is not None:
-            left = eta()
-            progress({"done": done, "of": size, "unit": "gaits", "stage": stage,
-                      "eta_s": None if left is None else round(left, 1)})
+    def report(seeds_done: int, seeds: int, rest_done: int, rest: int) -> None:
+        if seeds_done == seeds and clock["rest_t0"] is None:
+            clock["rest_t0"] = time.perf_counter()
+        if progress is None:
+            return
+        unbuilt = size - seeds - rest                     # the points that could not be built need no swim
+        if seeds_done == 0 and rest_done == 0:
+            stage = "starting (the first map after an install compiles the model first)"
+        elif rest_done == 0:
+            stage = "from rest: every fourth gait along each axis"
+        else:
+            stage = "the rest, from their neighbours' steady states"
+        left = eta(seeds_done, seeds, rest_done, rest)
+        progress({"done": unbuilt + seeds_done + rest_done, "of": size, "unit": "gaits", "stage": stage,
+                  "eta_s": None if left is None else round(left, 1)})
 
-    report("starting (the first map after an install compiles the model first)")
-    ok = [i for i, p in enumerate(pts) if p.gait is not None and p.params is not None]
-    done = size - len(ok)                       # the points that could not be built need no swim
-    columns = {name: np.full(size, np.nan) for name in mlab.METRIC_NAMES}
-    steady_col = np.zeros(size, dtype=bool)
-    feasible = np.zeros(size, dtype=bool)
-    why: list[str | None] = [p.why for p in pts]
-    warm_start = np.zeros(size, dtype=bool)
-    if ok:
-        seeds: list[int] = ok
-        rest: list[int] = []
-        if int(np.prod(shape)) == size and size >= 64:          # as evaluate_points decides
-            index = np.array(np.unravel_index(np.arange(size), shape)).T
-            coarse = np.all((index % mlab.WARM_STRIDE == 0) | (index == np.array(shape) - 1), axis=1)
-            seeds = [i for i in ok if coarse[i]]
-            rest = [i for i in ok if not coarse[i]]
-        edges = []
-        phase["rest_left"] = len(rest)
-        for k in range(0, len(seeds), batch):
-            part = seeds[k:k + batch]
-            t1 = time.perf_counter()
-            t = evaluate([pts[i].gait for i in part], [pts[i].params for i in part], steady)  # type: ignore[misc]
-            mlab._put(columns, steady_col, feasible, why, part, t)
-            edges.append(np.asarray(t.extra["edge"]))
-            done += len(part)
-            phase["seeds"] += len(part)
-            phase["seeds_s"] += time.perf_counter() - t1
-            phase["seeds_left"] = len(seeds) - phase["seeds"]
-            report("from rest: every fourth gait along each axis")
-        phase["rest_t0"] = time.perf_counter()
-        if rest:
-            initial = mlab._interpolate(np.concatenate(edges), seeds, rest, shape)
-            warm = dataclasses.replace(steady, min_cycles=2)
-            for k in range(0, len(rest), batch):
-                part = rest[k:k + batch]
-                t = evaluate([pts[i].gait for i in part], [pts[i].params for i in part],  # type: ignore[misc]
-                             warm, initial=initial[k:k + batch])
-                mlab._put(columns, steady_col, feasible, why, part, t)
-                done += len(part)
-                phase["rest_done"] += len(part)
-                phase["rest_left"] -= len(part)
-                report("the rest, from their neighbours' steady states")
-            warm_start[rest] = True
-    return Table(columns=columns, steady=steady_col, feasible=feasible, why=tuple(why),
-                 elapsed_s=time.perf_counter() - t0, extra={"warm": warm_start})
+    return mlab.evaluate_points(pts, shape=shape, batch=batch, progress=report)
 
 
 # ------------------------------------------------------------------------------------------

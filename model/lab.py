@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -340,12 +340,17 @@ def _nested(overrides: dict[str, dict[str, float]]) -> dict[str, dict[str, objec
 
 
 def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape: tuple[int, ...] | None = None,
-                    warm: bool = True, backend: Backend | None = None) -> Table:
+                    warm: bool = True, backend: Backend | None = None, batch: int | None = None,
+                    progress: Callable[[int, int, int, int], None] | None = None) -> Table:
     """:func:`evaluate` for sweep points (those that could not be built get NaN metrics and
     their reason). With ``shape`` (a grid, the last axis fastest) and ``warm``, every fourth
     point along each axis swims from rest first and the rest start from their nearest such
     neighbour's steady state: they settle in a few cycles instead of from rest, and
-    ``steady_after_s`` then counts from there (the grid's own points from rest)."""
+    ``steady_after_s`` then counts from there (the grid's own points from rest).
+
+    ``batch``: swim at most this many gaits at once (the same table: each gait swims on a lane
+    of its own, whatever batch it is in), calling ``progress(seeds_done, seeds, rest_done,
+    rest)`` before the first and after each batch."""
     import time
 
     t0 = time.perf_counter()
@@ -357,24 +362,38 @@ def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape
     feasible = np.zeros(size, dtype=bool)
     why: list[str | None] = [p.why for p in pts]
     warm_start = np.zeros(size, dtype=bool)
-    if ok:
-        seeds: list[int] = ok
-        rest: list[int] = []
-        if warm and shape is not None and int(np.prod(shape)) == size and size >= 64:
-            index = np.array(np.unravel_index(np.arange(size), shape)).T          # (size, axes)
-            coarse = np.all((index % WARM_STRIDE == 0) | (index == np.array(shape) - 1), axis=1)
-            seeds = [i for i in ok if coarse[i]]
-            rest = [i for i in ok if not coarse[i]]
-        gaits = [p.gait for p in pts]
-        params = [p.params for p in pts]
-        first = evaluate([gaits[i] for i in seeds], [params[i] for i in seeds],  # type: ignore[misc]
-                         steady, backend=backend)
-        _put(columns, steady_col, feasible, why, seeds, first)
+    seeds: list[int] = ok
+    rest: list[int] = []
+    if ok and warm and shape is not None and int(np.prod(shape)) == size and size >= 64:
+        index = np.array(np.unravel_index(np.arange(size), shape)).T          # (size, axes)
+        coarse = np.all((index % WARM_STRIDE == 0) | (index == np.array(shape) - 1), axis=1)
+        seeds = [i for i in ok if coarse[i]]
+        rest = [i for i in ok if not coarse[i]]
+    done = [0, 0]
+
+    def tell() -> None:
+        if progress is not None:
+            progress(done[0], len(seeds), done[1], len(rest))
+
+    def swim(which: int, idx: list[int], st: Steady, initial: np.ndarray | None = None) -> list[np.ndarray]:
+        edges = []
+        step = batch or max(len(idx), 1)
+        for k in range(0, len(idx), step):
+            part = idx[k:k + step]
+            t = evaluate([pts[i].gait for i in part], [pts[i].params for i in part], st,  # type: ignore[misc]
+                         backend=backend, initial=None if initial is None else initial[k:k + step])
+            _put(columns, steady_col, feasible, why, part, t)
+            edges.append(np.asarray(t.extra["edge"]))
+            done[which] += len(part)
+            tell()
+        return edges
+
+    tell()
+    if seeds:
+        edges = swim(0, seeds, steady)
         if rest and shape is not None:
-            initial = _interpolate(np.asarray(first.extra["edge"]), seeds, rest, shape)
-            second = evaluate([gaits[i] for i in rest], [params[i] for i in rest],  # type: ignore[misc]
-                              dataclasses.replace(steady, min_cycles=2), backend=backend, initial=initial)
-            _put(columns, steady_col, feasible, why, rest, second)
+            initial = _interpolate(np.concatenate(edges), seeds, rest, shape)
+            swim(1, rest, dataclasses.replace(steady, min_cycles=2), initial)
             warm_start[rest] = True
     return Table(columns=columns, steady=steady_col, feasible=feasible, why=tuple(why),
                  elapsed_s=time.perf_counter() - t0, extra={"warm": warm_start})

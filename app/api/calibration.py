@@ -115,5 +115,5 @@ async def adopt(suggestion_id: Annotated[str, Path(max_length=64)], body: AdoptI
             raise NotFound(str(exc)) from None
         raise profile_error(exc, ["name"]) from None
     tell_profiles(twin, "saved", prof.name, client)
-    twin.set_params(prof.params, client, profile=prof.name)
+    twin.set_params(prof.params, client, profile=prof.name, biases=prof.biases)
     return twin.model_info()

@@ -206,7 +206,7 @@ def rerun(a: np.ndarray, events: list[dict[str, Any]], params: FishParams) -> tu
     """The prediction re-made over a recorded session (``COLUMNS`` rows) with ``params``: the
     same predictor as live, fed the recorded IMU times and phases and the acked commands
     (each ack event carries its command's gait or pose). Per channel, and the speed."""
-    pred = Predictor(params)
+    pred = Predictor(params, estimate=False)
     cmds = commands(events)
     out = np.full((len(a), 4), np.nan)
     k = 0
