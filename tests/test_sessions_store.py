@@ -132,8 +132,11 @@ def test_comparison_per_session_and_gait_segment(store):
     sid = record(store, 6.0)
     c = cmp.compare(store, sid)
     o = c["overall"]
-    assert o["n"] == 600 and o["correlation"] == pytest.approx(1.0)
-    assert o["rmse"] == pytest.approx(0.1 / np.sqrt(2), rel=0.02)        # 0.1 sin: rms 0.1/sqrt2
+    assert o["n"] == 600 and o["correlation"] == pytest.approx(1.0, abs=1e-3)     # levelled: see below
+    # 0.1 sin: rms 0.1/sqrt2, but compared levelled (app.session.compare.measured): with no gyro
+    # to say otherwise, the attitude filter takes a little of a 1 Hz forward beat for a tilt
+    # (its response passes the prediction too), which leaves 2.4% less of the residual
+    assert o["rmse"] == pytest.approx(0.1 / np.sqrt(2), rel=0.04)
     assert o["peak_ratio"] == pytest.approx(0.8, abs=0.01) and o["trough_ratio"] == pytest.approx(0.8, abs=0.01)
     assert len(c["segments"]) == 1 and c["segments"][0]["gait"] == GAIT
     f = c["folding"]

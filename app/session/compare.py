@@ -13,13 +13,14 @@ are the accelerometer's specific force *levelled* with the attitude the IMU itse
 (:func:`measured`: ``model.attitude.level_series``, the complementary filter the live
 predictor runs), as the live fidelity, the estimator and the fits compare them; the yaw rate
 is the gyro's z. The session keeps the raw readings; levelling is done here, on every
-comparison (the recorded prediction's and a what-if's alike). The filter takes a little of
-the real horizontal acceleration for tilt (its low-passed share), so the prediction is passed
-through the same filter's response on a level hull (``model.calibrate.level_response``, as the
-fits do): a model that is the robot compares at the noise, not at the filter's artefact. Live,
-the filter is aided by the model's own acceleration instead; to first order the two leave the
-same residual (the high-passed measured minus predicted), so these figures agree with the
-live fidelity's.
+comparison (the recorded prediction's and a what-if's alike). As live, the filter is aided by
+the prediction being compared (its forward and lateral acceleration are taken out of the
+reading before it is used as "up"): an IMU alone takes a sustained or slow forward
+acceleration for a tilt, and an unaided filter would level a share of the real signal away
+(15% of a 1 Hz beat's folded cycle). So these figures are the live fidelity's. The fits, which
+try many candidate models on one recording, level without aid and pass each candidate through
+the filter's response instead (``model.calibrate.level_response``); to first order both leave
+the same residual.
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ from app.predictor import Predictor
 from app.session.store import Store, bucketize, clean_floats, took_effect_s
 from model import FishParams, Gait
 from model.attitude import level_series
-from model.calibrate import level_response
 from model.params import DEG
 from model.stepper import Hold
 
@@ -48,24 +48,17 @@ IMU_COLUMNS = ("t_s", "ax", "ay", "az", "gx", "gy", "gz")     # what ``measured`
 LEVEL_GAIN_PER_S = 1.0          # the attitude filter's gain, as the live predictor's (AttitudeFilter())
 
 
-def measured(imu: np.ndarray) -> np.ndarray:
+def measured(imu: np.ndarray, linear_m_s2: np.ndarray | None = None) -> np.ndarray:
     """The channels the model is compared with, from a recording's raw IMU rows (``IMU_COLUMNS``:
     robot time, the accelerometer's three axes, the gyro's three, body axes): (n, 3) of the
     forward and lateral specific force levelled with the IMU's own roll and pitch (the live
     predictor's complementary filter, run over the recording from its first sample) and the
-    gyro's z. A row with a non-finite reading stays non-finite."""
+    gyro's z. A row with a non-finite reading stays non-finite. ``linear_m_s2`` (n, 3): the
+    body's acceleration as a model predicts it, to aid the filter (``level_series``)."""
     if len(imu) == 0:
         return np.zeros((0, 3))
-    lev = level_series(imu[:, 0], imu[:, 4:7], imu[:, 1:4], LEVEL_GAIN_PER_S)
+    lev = level_series(imu[:, 0], imu[:, 4:7], imu[:, 1:4], LEVEL_GAIN_PER_S, linear_m_s2)
     return np.ascontiguousarray(np.column_stack([lev[:, 0], lev[:, 1], imu[:, 6]]))
-
-
-def as_measured(t_s: np.ndarray, meas: np.ndarray, pred: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """A prediction per channel as :func:`measured` levels a measurement (``meas``: its output,
-    whose finite rows moved the filter): through the filter's response on a level hull."""
-    p = np.column_stack([pred["accel_x"], pred["accel_y"], pred["yaw_rate"]])
-    out = level_response(t_s, p, np.all(np.isfinite(meas), axis=1), LEVEL_GAIN_PER_S)
-    return {"accel_x": out[:, 0], "accel_y": out[:, 1], "yaw_rate": out[:, 2]}
 
 
 def metrics(meas: np.ndarray, pred: np.ndarray) -> dict[str, float | int | None]:
@@ -154,15 +147,15 @@ def compare(store: Store, session_id: int, params: FishParams | None = None) -> 
                 "channels": {k: {"what": w, "overall": empty, "segments": []} for k, (_, _, w) in CHANNELS.items()},
                 "prediction": np.zeros(0)}
     sess, phase = a[:, 0], a[:, 2]
-    lev = measured(a[:, [col[c] for c in IMU_COLUMNS]])
-    meas = {"accel_x": lev[:, 0], "accel_y": lev[:, 1], "yaw_rate": lev[:, 2]}
     if params is None:
         pred = {k: a[:, col[p]] for k, (_, p, _) in CHANNELS.items()}
         speed = a[:, col["p_speed"]]
     else:
         pred, speed = rerun(a, events, params)
     shown = pred["accel_x"]                    # the prediction itself, for the what-if's chart
-    pred = as_measured(a[:, col["t_s"]], lev, pred)
+    linear = np.column_stack([pred["accel_x"], pred["accel_y"], np.zeros(len(a))])
+    lev = measured(a[:, [col[c] for c in IMU_COLUMNS]], linear)
+    meas = {"accel_x": lev[:, 0], "accel_y": lev[:, 1], "yaw_rate": lev[:, 2]}
     segs = segments(events, float(sess[-1]) + 1e-9)
     channels: dict[str, dict[str, Any]] = {}
     per_channel: dict[str, list[dict[str, Any]]] = {}
