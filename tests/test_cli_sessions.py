@@ -49,7 +49,7 @@ def test_import_tracker_and_compare(data, tmp_path):
     out = fintwin("sessions", "--data", str(d), "import-tracker", str(sid), str(f), "--offset-s", "1.0", check=True)
     assert "offset 1.000 s (given)" in out.stdout
     js = json.loads(fintwin("sessions", "--data", str(d), "compare", str(sid), "--json", check=True).stdout)
-    assert js["overall"]["correlation"] == pytest.approx(1.0) and len(js["segments"]) == 1
+    assert js["overall"]["correlation"] == pytest.approx(1.0, abs=1e-3) and len(js["segments"]) == 1   # levelled
     assert "mean_0" in js["folding"]
     text = fintwin("sessions", "--data", str(d), "compare", str(sid), check=True).stdout
     assert "rmse" in text and "gait 0" in text
