@@ -26,6 +26,8 @@ the live fidelity compare the levelled x and y with the model.
 from __future__ import annotations
 
 import dataclasses
+import logging
+import threading
 
 from app.link.messages import Imu
 from app.stream import Est, FaultEvent, Pred
@@ -36,6 +38,28 @@ from model.params import DEG
 from model.stepper import Hold, Prediction, Stepper
 
 Biases = tuple[float, float, float]        # accel x, accel y (m/s^2), gyro z (rad/s)
+log = logging.getLogger("fintwin.predictor")
+# The estimator's compiled lanes: on a fresh install they take a minute or more to compile, so
+# they are compiled in a thread of their own (``warm_estimator``), never before the robot's
+# HELLO, never on the loop; until then the samples carry no ``est``.
+ESTIMATOR_READY = threading.Event()
+_warming = threading.Lock()
+
+
+def warm_estimator(params: FishParams) -> None:
+    """Compile (or load from numba's cache) the estimator's kernels; then ESTIMATOR_READY."""
+    if ESTIMATOR_READY.is_set() or not _warming.acquire(blocking=False):
+        return
+    try:
+        e = Estimator(params)
+        e.schedule(Gait(), 0.0)
+        e.update_imu(0.01, 0.0, 0.0, 0.0, phase=0.01)
+        e.update_imu(0.02, 0.0, 0.0, 0.0, phase=0.02)
+        ESTIMATOR_READY.set()
+    except Exception:                      # no estimate then, and the prediction goes on
+        log.exception("the estimator could not be compiled: the twin runs open loop")
+    finally:
+        _warming.release()
 
 
 class Predictor:
@@ -44,9 +68,10 @@ class Predictor:
         self.known = True          # the model knows what the fins do
         self.gait: Gait | None = None
         self.biases: Biases = biases or (0.0, 0.0, 0.0)
-        self.estimator = Estimator(params) if estimate else None
-        if self.estimator is not None and biases is not None:
-            self.estimator.set_biases(*biases)
+        self.estimates = estimate
+        self.estimator: Estimator | None = None
+        if estimate and ESTIMATOR_READY.is_set():
+            self._start_estimator()
         self.faults = FaultDetector()
         self.attitude = AttitudeFilter()
         self.level_accel: tuple[float, float] = (0.0, 0.0)   # the last sample's levelled ax, ay
@@ -58,6 +83,16 @@ class Predictor:
     @property
     def params(self) -> FishParams:
         return self.stepper.params
+
+    def _start_estimator(self) -> None:
+        """The estimator, on the stepper's schedule so far (its kernels are compiled)."""
+        est = Estimator(self.params)
+        for t, motion in [(self.stepper.t_s, self.stepper.motion), *self.stepper.upcoming]:
+            est.schedule(motion, t)
+        if self.biases != (0.0, 0.0, 0.0):
+            est.set_biases(*self.biases)
+        self.estimator = est
+        self._fed = False
 
     def set_params(self, params: FishParams, biases: Biases | None = None) -> None:
         """A profile switch: the open loop keeps its state; so does the estimator's body state,
@@ -76,11 +111,9 @@ class Predictor:
         s.advance(0.05, 0.02)
         s.schedule(Hold.neutral(), 0.06)
         s.advance(0.08)
-        if self.estimator is not None:          # and the estimator's sigma-point lanes
-            e = Estimator(self.params)
-            e.schedule(Gait(), 0.0)
-            e.update_imu(0.01, 0.0, 0.0, 0.0, phase=0.01)
-            e.update_imu(0.02, 0.0, 0.0, 0.0, phase=0.02)
+        if self.estimates and not ESTIMATOR_READY.is_set():     # the estimator's lanes: in a thread
+            threading.Thread(target=warm_estimator, args=(self.params,), name="estimator-warm-up",
+                             daemon=True).start()
 
     def gait_acked(self, gait: Gait, t_effective_s: float) -> None:
         self.stepper.schedule(gait, t_effective_s)
@@ -123,6 +156,8 @@ class Predictor:
             return None
         pred = prediction(st.advance(imu.t_s, imu.phase))
         self._level(imu, pred)
+        if self.estimator is None and self.estimates and ESTIMATOR_READY.is_set():
+            self._start_estimator()
         if self.estimator is not None:
             self._estimate(imu)
         bx, by, bz = self.biases

@@ -17,6 +17,7 @@ from helpers import wait_for
 
 from app.config import Settings
 from app.link.sim.protocol_sim import truth_state
+from app.predictor import ESTIMATOR_READY
 from app.server import create_app
 
 
@@ -26,6 +27,8 @@ def client(tmp_path):
                         allowed_hosts=["testserver"], variant="paper")
     with TestClient(create_app(settings)) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
+        # the estimator's kernels compile in a thread of their own (a minute on a fresh install)
+        wait_for(ESTIMATOR_READY.is_set, 600, what="the estimator's compiled kernels")
         yield c
 
 
