@@ -43,6 +43,7 @@ log = logging.getLogger("fintwin.predictor")
 # they are compiled in a thread of their own (``warm_estimator``), never before the robot's
 # HELLO, never on the loop; until then the samples carry no ``est``.
 ESTIMATOR_READY = threading.Event()
+_WARMING = threading.Event()             # its thread was started (once per process)
 _warming = threading.Lock()
 
 
@@ -111,9 +112,6 @@ class Predictor:
         s.advance(0.05, 0.02)
         s.schedule(Hold.neutral(), 0.06)
         s.advance(0.08)
-        if self.estimates and not ESTIMATOR_READY.is_set():     # the estimator's lanes: in a thread
-            threading.Thread(target=warm_estimator, args=(self.params,), name="estimator-warm-up",
-                             daemon=True).start()
 
     def gait_acked(self, gait: Gait, t_effective_s: float) -> None:
         self.stepper.schedule(gait, t_effective_s)
@@ -156,8 +154,13 @@ class Predictor:
             return None
         pred = prediction(st.advance(imu.t_s, imu.phase))
         self._level(imu, pred)
-        if self.estimator is None and self.estimates and ESTIMATOR_READY.is_set():
-            self._start_estimator()
+        if self.estimator is None and self.estimates:
+            if ESTIMATOR_READY.is_set():
+                self._start_estimator()
+            elif not _WARMING.is_set():       # after the robot's HELLO, never before it: in a thread
+                _WARMING.set()
+                threading.Thread(target=warm_estimator, args=(self.params,), name="estimator-warm-up",
+                                 daemon=True).start()
         if self.estimator is not None:
             self._estimate(imu)
         bx, by, bz = self.biases
