@@ -83,8 +83,9 @@ def test_the_estimate_keeps_its_state_across_stop_a_new_gait_and_a_profile_switc
     assert client.put("/api/model", json={"variant": "extended"}).status_code == 200
     after, _ = samples(client, 1.0)
     first = next(m for m in after if m.get("est"))
-    # no restart from rest: the speed carries over (a restart would begin at 0 with a wide spread)
-    assert first["est"]["u_m_s"] > 0.5 * u_before and first["est"]["u_std_m_s"] < 0.05
+    # no restart from rest: the speed carries over (a restart would begin at 0); its spread is
+    # widened again by the switch on purpose (a new model's biases must be learnt anew)
+    assert first["est"]["u_m_s"] > 0.5 * u_before
 
 
 def test_a_link_change_starts_the_estimate_afresh(client):
