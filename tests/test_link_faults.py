@@ -19,7 +19,7 @@ import time
 import httpx
 import pytest
 from fakes import PtyRobot, TcpRobot
-from helpers import Serve, until
+from helpers import Serve, until, wait_for
 
 from app.link.link import STOP_ANSWER_S, CommandResult, Link, LinkDown, LinkError
 from app.link.messages import PingCommand
@@ -170,64 +170,61 @@ def test_simulated_robot_out_of_reach_in_a_drop_out():
     run(scenario())
 
 
-def test_a_writer_that_raises_anything_takes_the_link_down_and_it_comes_back():
-    """The bug of issue 18: pyserial's socket write raised TypeError, the writer thread died,
-    and every command after it waited for ever. Here the port's write raises TypeError once."""
+def raise_once(obj, name: str, exc: Exception) -> None:
+    """The next call of ``obj.name`` raises ``exc``; the ones after it are the real method."""
+    real = getattr(obj, name)
+
+    def broken(*args):
+        setattr(obj, name, real)
+        raise exc
+
+    setattr(obj, name, broken)
+
+
+def swimming_on_a_tcp_robot(then) -> Link:
+    """A link to a TCP robot, swimming; ``then(link)`` (a coroutine) injects the fault and
+    judges it; the link is stopped and returned."""
     robot = TcpRobot().start()
 
     async def scenario():
         link = Link(robot.url, sink=lambda batch: None)
         await link.start()
         await swimming(link)
-        port = link._port
-        real = port.write
+        await then(link)
+        await link.stop()
+        return link
 
-        def broken(data):
-            port.write = real
-            raise TypeError("'NoneType' object has no attribute 'send'")
+    try:
+        return run(scenario())
+    finally:
+        robot.stop()
 
-        port.write = broken
+
+def test_a_writer_that_raises_anything_takes_the_link_down_and_it_comes_back():
+    """The bug of issue 18: pyserial's socket write raised TypeError, the writer thread died,
+    and every command after it waited for ever. Here the port's write raises TypeError once."""
+
+    async def fault(link):
+        raise_once(link._port, "write", TypeError("'NoneType' object has no attribute 'send'"))
         took, outcome = await press_stop(link)
         judge(took, outcome, "a writer fault")
         assert isinstance(outcome, LinkDown) and "TypeError" in str(outcome)
         await back_whole(link, "a writer fault")
-        faults = link.thread_faults
-        await link.stop()
-        return faults, link
 
-    try:
-        faults, link = run(scenario())
-    finally:
-        robot.stop()
+    link = swimming_on_a_tcp_robot(fault)
     assert link.stats.reconnects >= 1
 
 
 def test_a_reader_that_raises_anything_is_restarted():
     """An exception anywhere in the reader (here: the decoder, once) is caught by its
     supervisor: logged, the link goes down and reconnects, and never stays half alive."""
-    robot = TcpRobot().start()
 
-    async def scenario():
-        link = Link(robot.url, sink=lambda batch: None)
-        await link.start()
-        await swimming(link)
-        dec = link._decoder
-        real = dec.feed
-
-        def broken(data):
-            dec.feed = real
-            raise RuntimeError("a decoder bug")
-
-        dec.feed = broken
+    async def fault(link):
+        raise_once(link._decoder, "feed", RuntimeError("a decoder bug"))
         await until(lambda: link.thread_faults >= 1, 5, "the fault to be caught")
         await back_whole(link, "a reader fault")
-        await link.stop()
-        return link
 
-    try:
-        link = run(scenario())
-    finally:
-        robot.stop()
+    link = swimming_on_a_tcp_robot(fault)
     assert link.thread_faults == 1 and link.stats.reconnects >= 1
 
 
@@ -267,16 +264,13 @@ def test_post_stop_answers_within_a_second_while_the_robot_is_away(tmp_path):
     try:
         with Serve("--link", robot.url, "--no-viser", data_dir=tmp_path) as s:
             api = httpx.Client(base_url=s.url, timeout=10)
-            deadline = time.monotonic() + 30
-            while api.get("/api/link").json()["state"] != "up":
-                assert time.monotonic() < deadline, "the link never came up"
-                time.sleep(0.05)
-            while api.put("/api/gait", json={}).status_code != 200:     # swimming (a busy host may miss an ACK)
-                assert time.monotonic() < deadline, "no gait was ever acked"
+            wait_for(lambda: api.get("/api/link").json()["state"] == "up", 30, "the link to come up")
+            # swimming (a busy host may miss an ACK: send again until one is acked)
+            wait_for(lambda: api.put("/api/gait", json={}).status_code == 200, 30, "a gait acked")
             robot.drop("read", away_s=3.0)
             assert robot.cut.wait(10)
             codes = []
-            for _ in range(6):
+            while time.monotonic() < robot.away_until and len(codes) < 60:     # STOP pressed while it is away
                 t = time.monotonic()
                 r = api.post("/api/stop")
                 took = time.monotonic() - t
@@ -284,12 +278,9 @@ def test_post_stop_answers_within_a_second_while_the_robot_is_away(tmp_path):
                 codes.append(r.status_code)
                 if r.status_code != 200:
                     assert "failsafe" in r.json()["detail"]["msg"]
-                time.sleep(0.25)
             assert any(c in (503, 504) for c in codes)
-            deadline = time.monotonic() + 20
-            while api.post("/api/stop").status_code != 200:
-                assert time.monotonic() < deadline, "STOP was never acked after the robot came back"
-                time.sleep(0.1)
+            wait_for(lambda: api.post("/api/stop").status_code == 200, 20, "STOP acked after the robot came back",
+                     interval=0.1)
     finally:
         robot.stop()
 
