@@ -33,7 +33,8 @@ from app.link.messages import Imu
 from app.stream import Est, FaultEvent, Pred
 from model import FishParams, Gait
 from model.attitude import AttitudeFilter
-from model.estimator import Estimate, Estimator, FaultDetector, Innovation
+from model.estimator import DISTURBANCE_NAMES, ChangeDetector, Estimate, Estimator, FaultDetector, Innovation
+from model.estimator import FaultEvent as ModelFault
 from model.params import DEG
 from model.stepper import Hold, Prediction, Stepper
 
@@ -73,7 +74,8 @@ class Predictor:
         self.estimator: Estimator | None = None
         if estimate and ESTIMATOR_READY.is_set():
             self._start_estimator()
-        self.faults = FaultDetector()
+        self.faults = FaultDetector()              # innovations beyond 4 sigma (a sensor, a model known close)
+        self.changes = ChangeDetector()            # the unmodelled forces changing within a motion (a fin)
         self.attitude = AttitudeFilter()
         self.level_accel: tuple[float, float] = (0.0, 0.0)   # the last sample's levelled ax, ay
         self.est: Est | None = None                    # at the last IMU line
@@ -99,6 +101,7 @@ class Predictor:
         """A profile switch: the open loop keeps its state; so does the estimator's body state,
         with the new profile's biases (none: zero for the open loop, the estimator keeps its own)."""
         self.stepper.set_params(params)
+        self.changes.restart()
         self.biases = biases or (0.0, 0.0, 0.0)
         if self.estimator is not None:
             self.estimator.set_params(params, biases=biases)
@@ -115,6 +118,7 @@ class Predictor:
 
     def gait_acked(self, gait: Gait, t_effective_s: float) -> None:
         self.stepper.schedule(gait, t_effective_s)
+        self.changes.restart(t_effective_s)
         if self.estimator is not None:
             self.estimator.schedule(gait, t_effective_s)
         self.gait = gait
@@ -123,6 +127,7 @@ class Predictor:
     def hold_acked(self, joint_angles_rad: tuple[float, ...], t_s: float) -> None:
         hold = Hold(tuple(joint_angles_rad))
         self.stepper.schedule(hold, t_s)
+        self.changes.restart(t_s)
         if self.estimator is not None:
             self.estimator.schedule(hold, t_s)
         self.gait = None
@@ -187,6 +192,7 @@ class Predictor:
             if self.biases != (0.0, 0.0, 0.0):
                 est.set_biases(*self.biases)
             self.faults.reset()
+            self.changes.reset()
             self._fed = True
         lx, ly = self.level_accel
         inn = est.update_imu(imu.t_s, lx, ly, imu.gz, phase=imu.phase)
@@ -194,7 +200,14 @@ class Predictor:
         self.est = estimate(est.state, inn)
         self.fault_events = [FaultEvent(source="live", wall_s=0.0, channel=e.channel, state="fault"
                                         if e.kind == "fault" else "clear", t_s=e.t_s, level=round(e.level, 2),
-                                        causes=e.causes) for e in self.faults.consume(inn)]
+                                        causes=e.causes) for e in self._fault_events(est, inn)]
+
+    def _fault_events(self, est: Estimator, inn: Innovation) -> list[ModelFault]:
+        events = self.faults.consume(inn)
+        if est.disturbances:
+            i = est.names.index(DISTURBANCE_NAMES[0])
+            events += self.changes.consume(inn.t_s, est.x[i:i + 3].tolist())
+        return events
 
 
 def estimate(e: Estimate, inn: Innovation) -> Est:

@@ -5,7 +5,14 @@ the function every batch runs, each sigma point one member of a block.
 
 The state vector (``model.estimator.STATE_NAMES``): u, v, r, X, Y, psi (the kernels' own six,
 in their order), the accelerometer's x and y biases and the gyro's z bias, then optionally the
-force scale (a multiplier on the profile's ``fin.force_scale``, one per lane).
+force scale (a multiplier on the profile's ``fin.force_scale``, one per lane), then the
+unmodelled accelerations (docs/model.md, "Unmodelled forces"): fast ones of surge, sway and yaw
+(first-order Gauss-Markov, correlation time tau: what the model's form gets wrong within a
+stroke) and slow ones of surge and yaw (random walks: a mean thrust or turning moment the model
+does not have). They enter linearly (eq E2-E3 of docs/model.md): over an interval dt a fast
+one d adds d tau (1 - exp(-dt / tau)) to its velocity and decays by exp(-dt / tau), a slow one
+c adds c dt; both are read by the accelerometer (at the IMU's lever arm for yaw). No lane runs
+for them: the kernels never see them.
 
 Compiled with numba when the kernels are (``jit_with_kernels``: the cache is keyed on this
 file and the kernels'); with ``FINTWIN_BACKEND=numpy`` the same functions run as Python (slow,
@@ -23,6 +30,7 @@ from model.backend import jit_with_kernels, kernels
 
 N_BODY = 6          # u v r X Y psi: what the kernels integrate
 I_BAX, I_BAY, I_BGZ, I_K = 6, 7, 8, 9
+N_DIST = 5          # fast d_u d_v d_r, slow c_u c_r: after the force scale (or the biases)
 N_MEAS = 3          # accel x, accel y, gyro z
 
 K = kernels()
@@ -125,7 +133,8 @@ def advance_numpy(Pl, G, E, method, counts, per, Z, acc, states, phases, duratio
     return phases[0]
 
 
-def moments(sig, x0, states, out, col, lane_of, wm, wc, sigf, zs, xbar, Pbar, zbar, Szz, Pxz, D):
+def moments(sig, x0, states, out, col, lane_of, wm, wc, sigf, zs, xbar, Pbar, zbar, Szz, Pxz, D, i_d, gain_fast,
+            decay_fast, dt, imu_x_m, imu_y_m):
     """The propagated sigma points and their predicted measurements (the IMU sample in column
     ``col`` of ``out`` plus each point's biases); their weighted mean and covariance, the
     measurements' mean, covariance and cross-covariance with the state, and ``D``, the
@@ -136,7 +145,12 @@ def moments(sig, x0, states, out, col, lane_of, wm, wc, sigf, zs, xbar, Pbar, zb
     X, Y, psi and the biases, which no force depends on: its u, v, r are the mean point's, its
     heading is the mean's plus its own offset, and its displacement the mean's turned by that
     offset (the inertial velocity is R(psi) (u, v): exactly so, stage by stage of the
-    integration too). The biases and the force scale are random walks: carried."""
+    integration too). The biases and the force scale are random walks: carried. The unmodelled
+    accelerations from index ``i_d`` (``N_DIST`` of them; -1: none in the state) act linearly: a fast one adds
+    ``gain_fast`` (tau (1 - exp(-dt / tau))) times itself to its velocity and decays by
+    ``decay_fast``, a slow one adds ``dt`` times itself; the accelerometer reads both at the end
+    of the interval, the yaw ones through the IMU's lever arm (``imu_x_m``, ``imu_y_m``: a_x -=
+    rdot y, a_y += rdot x)."""
     m, n = sig.shape
     for i in range(m):
         lane = lane_of[i]
@@ -161,6 +175,23 @@ def moments(sig, x0, states, out, col, lane_of, wm, wc, sigf, zs, xbar, Pbar, zb
         zs[i, 0] = out[lane, col, _O_AX] + sig[i, I_BAX]
         zs[i, 1] = out[lane, col, _O_AY] + sig[i, I_BAY]
         zs[i, 2] = out[lane, col, _O_GZ] + sig[i, I_BGZ]
+        if i_d >= 0:
+            du = sig[i, i_d]
+            dv = sig[i, i_d + 1]
+            dr = sig[i, i_d + 2]
+            cu = sig[i, i_d + 3]
+            cr = sig[i, i_d + 4]
+            sigf[i, 0] += gain_fast * du + dt * cu
+            sigf[i, 1] += gain_fast * dv
+            sigf[i, 2] += gain_fast * dr + dt * cr
+            sigf[i, i_d] = decay_fast * du
+            sigf[i, i_d + 1] = decay_fast * dv
+            sigf[i, i_d + 2] = decay_fast * dr
+            au = decay_fast * du + cu
+            ar = decay_fast * dr + cr
+            zs[i, 0] += au - ar * imu_y_m
+            zs[i, 1] += decay_fast * dv + ar * imu_x_m
+            zs[i, 2] += gain_fast * dr + dt * cr
     for j in range(n):
         s = 0.0
         for i in range(m):
@@ -343,8 +374,9 @@ def lanes_needed(n: int, has_k: bool) -> tuple[np.ndarray, np.ndarray]:
     """Which of the 2n + 1 sigma points must run through the model (``run_of``: lane -> point)
     and where each point's result is (``lane_of``: point -> lane, or -1: derived from the mean
     point, see :func:`moments`). The Cholesky factor is lower triangular and the state's order
-    is u v r X Y psi b_ax b_ay b_gz: the columns after the third move only X, Y, psi and the
-    biases, so without a force scale only the mean and the six points along u, v, r run (one
+    is u v r X Y psi b_ax b_ay b_gz, then the unmodelled accelerations: the columns after the
+    third move only X, Y, psi, the biases and those accelerations, which no force of the kernels
+    depends on, so without a force scale only the mean and the six points along u, v, r run (one
     block of lanes, not three; the eighth lane runs the mean again: a full block of eight is
     faster than seven, whose loops do not fill the vector registers). With the force scale
     (last, in every later column) all run."""

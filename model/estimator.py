@@ -64,6 +64,14 @@ ACCEL_LSB_M_S2 = 3.3 / 1023 / 0.330 * 9.80665     # ADXL335 (330 mV/g at 3.3 V) 
 GYRO_LSB_RAD_S = 8.75e-3 * math.pi / 180          # L3G4200D at 250 dps full scale
 STATE_NAMES = ("u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "psi_rad",
                "accel_bias_x_m_s2", "accel_bias_y_m_s2", "gyro_bias_z_rad_s", "force_scale")
+DISTURBANCE_NAMES = ("surge_force_m_s2", "sway_force_m_s2", "yaw_moment_rad_s2",      # fast: Gauss-Markov
+                     "surge_offset_m_s2", "yaw_offset_rad_s2")                       # slow: random walks
+
+
+def state_names(estimate_force_scale: bool, disturbances: bool = True) -> tuple[str, ...]:
+    """The state vector's names: the body, the biases, the force scale if estimated, then the
+    unmodelled accelerations (``DISTURBANCE_NAMES``) unless told the model is the robot."""
+    return (*STATE_NAMES[:10 if estimate_force_scale else 9], *(DISTURBANCE_NAMES if disturbances else ()))
 CHANNELS = ("accel_x", "accel_y", "gyro_z")
 FOUR_SIGMA = 4.0
 
@@ -82,6 +90,18 @@ class EstimatorNoise:
     not quite the fish), small ones on the pose (the kinematics are exact), the biases' and the
     force scale's random walks.
 
+    Unmodelled accelerations (docs/model.md, "Unmodelled forces"): what the model's form gets
+    wrong. Fast ones of surge, sway and yaw, each a first-order Gauss-Markov process of
+    stationary standard deviation ``*_force_*`` and correlation time ``disturbance_time_s``
+    (the stroke-phase shape of a fin's force that the blade elements miss: they let the
+    innovations stay white, and a real push, a force, is followed at once); slow ones of surge
+    and yaw, random walks from an initial spread (a mean thrust or turning moment the model does
+    not have: what a profile fitted on another day, or on no robot at all, leaves). The accelerometer
+    reads them; so they are how the estimate follows a robot the model does not represent,
+    and why the speed's spread stays honest where the IMU cannot see it (a steady swim's mean
+    thrust is not measured by any accelerometer: docs/model.md, "What it cannot observe").
+    Defaults: what the default ``sim://`` robot (the MuJoCo fish) leaves of a fitted profile.
+
     Initial: one standard deviation of the state at a start or a reset (the body starts at rest
     where the stepper starts, the biases at zero).
     """
@@ -98,6 +118,14 @@ class EstimatorNoise:
     accel_bias_walk_m2_s5: float = 1e-6       # (m/s^2)^2 / s: 0.001 m/s^2 per sqrt(s)
     gyro_bias_walk_rad2_s3: float = 1e-8      # (rad/s)^2 / s: 1e-4 rad/s per sqrt(s)
     force_scale_walk_per_s: float = 1e-4      # (1)^2 / s: 0.01 per sqrt(s), when estimated
+    surge_force_m_s2: float = 0.15            # fast unmodelled accelerations: stationary std
+    sway_force_m_s2: float = 0.05
+    yaw_moment_rad_s2: float = 0.3
+    disturbance_time_s: float = 0.1           # their correlation time
+    surge_offset_walk_m2_s5: float = 1e-6     # slow ones: (m/s^2)^2 / s
+    yaw_offset_walk_rad2_s5: float = 1e-5     # (rad/s^2)^2 / s
+    initial_surge_offset_m_s2: float = 0.01
+    initial_yaw_offset_rad_s2: float = 0.05
     initial_speed_m_s: float = 0.05
     initial_sway_m_s: float = 0.005
     initial_yaw_rate_rad_s: float = 0.01
@@ -132,18 +160,25 @@ class EstimatorNoise:
         """The quantisation steps of accel x, accel y, gyro z."""
         return np.array([self.accel_lsb_m_s2, self.accel_lsb_m_s2, self.gyro_lsb_rad_s])
 
-    def process_density(self, n: int) -> np.ndarray:
-        """The diagonal of the process noise's spectral density for a state of ``n``."""
+    def process_density(self, n: int, disturbances: bool = True) -> np.ndarray:
+        """The diagonal of the process noise's spectral density for a state of ``n`` (the force
+        scale in it when ``n`` counts it): a Gauss-Markov process of std s and time tau has the
+        density 2 s^2 / tau."""
         q = [self.surge_accel_m2_s3, self.sway_accel_m2_s3, self.yaw_accel_rad2_s3, self.pose_m2_s,
              self.pose_m2_s, self.heading_rad2_s, self.accel_bias_walk_m2_s5, self.accel_bias_walk_m2_s5,
              self.gyro_bias_walk_rad2_s3, self.force_scale_walk_per_s]
-        return np.array(q[:n])
+        tau = max(self.disturbance_time_s, 1e-6)
+        d = [2 * self.surge_force_m_s2**2 / tau, 2 * self.sway_force_m_s2**2 / tau,
+             2 * self.yaw_moment_rad_s2**2 / tau, self.surge_offset_walk_m2_s5, self.yaw_offset_walk_rad2_s5]
+        return np.array(q[:n - S.N_DIST] + d) if disturbances else np.array(q[:n])
 
-    def initial_std(self, n: int) -> np.ndarray:
+    def initial_std(self, n: int, disturbances: bool = True) -> np.ndarray:
         s = [self.initial_speed_m_s, self.initial_sway_m_s, self.initial_yaw_rate_rad_s, self.initial_position_m,
              self.initial_position_m, self.initial_heading_rad, self.initial_accel_bias_m_s2,
              self.initial_accel_bias_m_s2, self.initial_gyro_bias_rad_s, self.initial_force_scale]
-        return np.array(s[:n])
+        d = [self.surge_force_m_s2, self.sway_force_m_s2, self.yaw_moment_rad_s2, self.initial_surge_offset_m_s2,
+             self.initial_yaw_offset_rad_s2]
+        return np.array(s[:n - S.N_DIST] + d) if disturbances else np.array(s[:n])
 
 
 @dataclass(frozen=True)
@@ -335,21 +370,27 @@ class Estimator:
     ``params``: the model (a profile's); ``noise``: :class:`EstimatorNoise`; ``t_s``, ``initial``:
     where it starts (at rest by default); ``estimate_force_scale``: add a multiplier on the fins'
     force to the state, a slow random walk (a fin that loosens, a battery that sags);
-    ``record``: keep every propagation for :meth:`smooth`.
+    ``record``: keep every propagation for :meth:`smooth`; ``disturbances``: the unmodelled
+    accelerations in the state (the default: a model is never quite its robot; False for a
+    robot known to be the model itself, where they would only widen the estimate).
     """
 
     def __init__(self, params: FishParams | None = None, noise: EstimatorNoise | None = None, *,
                  t_s: float = 0.0, initial: State | None = None, estimate_force_scale: bool = False,
-                 unscented: Unscented | None = None, backend: Backend | None = None, record: bool = False) -> None:
+                 unscented: Unscented | None = None, backend: Backend | None = None, record: bool = False,
+                 disturbances: bool = True) -> None:
         self.noise = noise or EstimatorNoise()
-        self.n = 10 if estimate_force_scale else 9
+        self.disturbances = disturbances
+        self.names = state_names(estimate_force_scale, disturbances)
+        self.n = len(self.names)
+        self._i_d = self.n - S.N_DIST if disturbances else -1
         self.estimates_force_scale = estimate_force_scale
-        self.names = STATE_NAMES[:self.n]
         self.unscented = unscented or Unscented()
         self._gamma, self._wm, self._wc = self.unscented.weights(self.n)
         m = 2 * self.n + 1
         self._run_of, self._lane_of = S.lanes_needed(self.n, estimate_force_scale)
         self._lanes = _Lanes(params or FishParams(), backend, len(self._run_of))
+        self._lever()
         n = self.n
         self._sig = np.zeros((m, n))
         self._sigf = np.zeros((m, n))
@@ -367,7 +408,7 @@ class Estimator:
         self._zin = np.zeros(S.N_MEAS)
         self._R = self.noise.white_variance
         self._lsb = self.noise.lsb
-        self._q = self.noise.process_density(n)
+        self._q = self.noise.process_density(n, disturbances)
         self.record = record
         self.history: list[_Step] = []
         self.diverged = 0             # restarts after a non-finite update
@@ -392,11 +433,23 @@ class Estimator:
         new profile's (accel x, accel y: m/s^2; gyro z: rad/s), a fit's, as the biases' means
         (with ``biases_std``, or the initial spread)."""
         self._lanes.set_params(params)
+        self._lever()
         if reopen:
             self._reopen()
         if biases is not None:
             self.set_biases(*biases, std=biases_std)
         self._fresh = False
+
+    def _lever(self) -> None:
+        pos = self.params.body.imu_position_m
+        self._imu_x, self._imu_y = float(pos[0]), float(pos[1])
+
+    def _linear(self, dt: float) -> tuple[float, float]:
+        """(tau (1 - exp(-dt / tau)), exp(-dt / tau)): what a fast unmodelled acceleration adds
+        to its velocity over ``dt``, and its decay."""
+        tau = max(self.noise.disturbance_time_s, 1e-6)
+        decay = math.exp(-dt / tau)
+        return tau * (1.0 - decay), decay
 
     def set_biases(self, accel_x_m_s2: float, accel_y_m_s2: float, gyro_z_rad_s: float,
                    std: tuple[float, float, float] | None = None) -> None:
@@ -408,14 +461,15 @@ class Estimator:
         P = self.P.copy()
         P[idx, :] = 0.0
         P[:, idx] = 0.0
-        P[idx, idx] = (np.asarray(std) if std is not None else self.noise.initial_std(self.n)[idx]) ** 2
+        spread = np.asarray(std) if std is not None else self.noise.initial_std(self.n, self.disturbances)[idx]
+        P[idx, idx] = spread**2
         self.x, self.P = x, P
         self._fresh = False
 
     def _reopen(self) -> None:
-        floor = self.noise.initial_std(self.n) ** 2
+        floor = self.noise.initial_std(self.n, self.disturbances) ** 2
         floor[0] = floor[1] = max(floor[0], self.noise.reopen_speed_m_s**2)
-        keep = np.array([i in (3, 4, 5) for i in range(self.n)])
+        keep = np.array([i in (3, 4, 5) or 0 <= self._i_d <= i < self._i_d + 3 for i in range(self.n)])
         var = np.diag(self.P)
         scale = np.where(keep, 1.0, np.sqrt(np.maximum(floor, var) / np.maximum(var, 1e-300)))
         self.P = self.P * np.outer(scale, scale)      # the correlations kept, the spread widened
@@ -425,7 +479,7 @@ class Estimator:
         self.noise = noise
         self._R = noise.white_variance
         self._lsb = noise.lsb
-        self._q = noise.process_density(self.n)
+        self._q = noise.process_density(self.n, self.disturbances)
         self._fresh = False
 
     def reset(self, t_s: float = 0.0, state: State | None = None) -> None:
@@ -437,7 +491,7 @@ class Estimator:
         self.x[:S.N_BODY] = (state or State()).as_array()
         if self.estimates_force_scale:
             self.x[S.I_K] = 1.0
-        self.P = np.diag(self.noise.initial_std(self.n) ** 2)
+        self.P = np.diag(self.noise.initial_std(self.n, self.disturbances) ** 2)
         self._spare = (np.zeros(self.n), np.zeros((self.n, self.n)))
         self._fresh = False         # the lanes' moments are those of the current (x, P) at t_s
         self.resets = getattr(self, "resets", -1) + 1
@@ -486,8 +540,10 @@ class Estimator:
         if lanes.stale:              # a motion began at t_s: the measurement is the new one's (as the stepper's)
             lanes.sample_only()
         x, P = self._spare            # two buffers in turn: no allocation per sample
+        gain, decay = self._linear(dt)
         S.moments(self._sig, x0, lanes.states, lanes.out, lanes.col, self._lane_of, self._wm, self._wc, self._sigf,
-                  self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D)
+                  self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D, self._i_d, gain, decay, dt,
+                  self._imu_x, self._imu_y)
         if self.record:
             self.history.append(_Step(self.t_s, t_s, x0.copy(), P0.copy(), np.diag(qdt), self._D.copy(), x.copy(),
                                       P.copy()))
@@ -507,7 +563,8 @@ class Estimator:
         lanes.sample_only()
         x, P = self._spare
         S.moments(self._sig, self.x, lanes.states, lanes.out, lanes.col, self._lane_of, self._wm, self._wc,
-                  self._sigf, self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D)
+                  self._sigf, self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D, self._i_d, 0.0, 1.0, 0.0,
+                  self._imu_x, self._imu_y)
         self._fresh = True
 
     # --- updates ------------------------------------------------------------------------
@@ -573,7 +630,7 @@ class Estimator:
 
     @property
     def state(self) -> Estimate:
-        return estimate_of(self.t_s, self.x, self.P)
+        return estimate_of(self.t_s, self.x, self.P, self.estimates_force_scale)
 
     # --- offline ------------------------------------------------------------------------
     def smooth(self) -> Smoothed:
@@ -595,10 +652,9 @@ def speed_of(x: np.ndarray, P: np.ndarray) -> tuple[float, float]:
     return s, math.sqrt(max(var, 0.0))
 
 
-def estimate_of(t_s: float, x: np.ndarray, P: np.ndarray) -> Estimate:
+def estimate_of(t_s: float, x: np.ndarray, P: np.ndarray, k: bool = False) -> Estimate:
     sd = np.sqrt(np.maximum(np.diag(P), 0.0))
     speed, speed_std = speed_of(x, P)
-    k = x.shape[0] > S.I_K
     return Estimate(
         t_s=float(t_s), u_m_s=float(x[0]), u_std_m_s=float(sd[0]), v_m_s=float(x[1]), v_std_m_s=float(sd[1]),
         r_rad_s=float(x[2]), r_std_rad_s=float(sd[2]), psi_rad=float(x[5]), psi_std_rad=float(sd[5]),
@@ -825,4 +881,118 @@ class FaultDetector:
                 self._since[c] = None
                 events.append(FaultEvent(t_s, c, "fault" if beyond else "clear", math.sqrt(mean),
                                          LIKELY_CAUSES.get(c, "") if beyond else ""))
+        return events
+
+
+# ------------------------------------------------------------------------------------------
+# Faults the model cannot explain: a change in the unmodelled accelerations within one motion
+# ------------------------------------------------------------------------------------------
+DISTURBANCE_CHANNELS = {"surge_force_m_s2": "accel_x", "sway_force_m_s2": "accel_y", "yaw_moment_rad_s2": "gyro_z"}
+
+
+@dataclass
+class ChangeDetector:
+    """Faults as a change in what the model cannot explain (docs/model.md, "Faults").
+
+    With the unmodelled accelerations in the state, the innovations stay white even when a fin
+    loses half its force: the filter explains the loss as an unmodelled force at once (that is
+    what makes it follow a robot the model does not represent). A fault is then a *change* of
+    those forces within one motion: each fast one's RMS over the last ``window_s`` (1 s: a
+    stroke or more) against its RMS over the motion so far (the baseline, learnt from
+    ``settle_s`` (5 s) after the motion began: what this model gets wrong on this gait, once its
+    speed has settled; judged once it has ``baseline_s`` (5 s) of it), beyond
+    ``ratio`` (3) times it and beyond ``floor`` times the prior spread, for ``hold_s`` (2 s) of
+    robot time; one event when it begins, one when it clears (below again for ``hold_s``). A new
+    motion (a gait, a hold, a profile) starts a new baseline (:meth:`restart`): a fault that
+    begins with a new gait is the new gait's model error and is not told apart.
+
+    ``consume(t_s, values)``: ``values`` the fast unmodelled accelerations (surge m/s^2, sway
+    m/s^2, yaw rad/s^2, as :data:`DISTURBANCE_NAMES` [:3]); ``spread`` their prior standard
+    deviations (``EstimatorNoise``). Returns :class:`FaultEvent` s named by the channel that
+    sees them (``DISTURBANCE_CHANNELS``)."""
+
+    spread: tuple[float, float, float] = (0.15, 0.05, 0.3)
+    ratio: float = 3.0
+    floor: float = 1.0
+    window_s: float = 1.0
+    settle_s: float = 5.0
+    baseline_s: float = 5.0
+    hold_s: float = 2.0
+    _win: list[collections.deque] = field(default_factory=list, repr=False)
+    _sums: list[float] = field(default_factory=list, repr=False)
+    _base: list[float] = field(default_factory=list, repr=False)
+    _base_n: int = field(default=0, repr=False)
+    _delay: collections.deque = field(default_factory=collections.deque, repr=False)
+    _t0: float | None = field(default=None, repr=False)
+    _since: list[float | None] = field(default_factory=list, repr=False)
+    _active: list[bool] = field(default_factory=list, repr=False)
+    _last_t: float | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        self.channels = tuple(DISTURBANCE_CHANNELS.values())
+        self.restart()
+        self._active = [False] * 3
+        self._since = [None] * 3
+
+    def restart(self, t_s: float | None = None) -> None:
+        """A new motion: a new baseline from ``t_s`` (default: the next sample). Active faults
+        stay until they clear."""
+        self._win = [collections.deque() for _ in range(3)]
+        self._sums = [0.0] * 3
+        self._base = [0.0] * 3
+        self._base_n = 0
+        self._delay = collections.deque()
+        self._t0 = t_s
+
+    def reset(self) -> None:
+        self.restart()
+        self._active = [False] * 3
+        self._since = [None] * 3
+        self._last_t = None
+
+    @property
+    def active(self) -> tuple[str, ...]:
+        return tuple(c for c, a in zip(self.channels, self._active, strict=True) if a)
+
+    def consume(self, t_s: float, values: Sequence[float]) -> list[FaultEvent]:
+        if self._last_t is not None and t_s < self._last_t - 1e-9:
+            self.reset()
+        self._last_t = t_s
+        if self._t0 is None:
+            self._t0 = t_s
+        # the baseline learns each sample once it is window_s + hold_s old (a fault in progress is
+        # never learnt), from settle_s after the motion began, and not while a fault is raised
+        self._delay.append((t_s, [float(v) ** 2 for v in values[:3]]))
+        while self._delay and self._delay[0][0] <= t_s - self.window_s - self.hold_s:
+            t_old, old = self._delay.popleft()
+            if t_old - self._t0 >= self.settle_s and not any(self._active):
+                for c in range(3):
+                    self._base[c] += old[c]
+                self._base_n += 1
+        events: list[FaultEvent] = []
+        for c in range(3):
+            z2 = float(values[c]) ** 2
+            w = self._win[c]
+            w.append((t_s, z2))
+            self._sums[c] += z2
+            while len(w) > 1 and w[0][0] <= t_s - self.window_s:
+                self._sums[c] -= w.popleft()[1]
+            now = math.sqrt(max(self._sums[c], 0.0) / len(w))
+            judging = t_s - self._t0 >= self.settle_s + self.baseline_s
+            base = math.sqrt(self._base[c] / self._base_n) if self._base_n and judging else math.inf
+            beyond = now > self.ratio * base and now > self.floor * self.spread[c]
+            if beyond == self._active[c]:
+                self._since[c] = None
+                continue
+            if self._since[c] is None:
+                self._since[c] = t_s
+            since = self._since[c]
+            assert since is not None
+            if t_s - since >= self.hold_s - 1e-9:
+                self._active[c] = beyond
+                self._since[c] = None
+                channel = self.channels[c]
+                events.append(FaultEvent(t_s, channel, "fault" if beyond else "clear", round(now / base, 2)
+                                         if math.isfinite(base) and base > 0 else 0.0,
+                                         LIKELY_CAUSES.get(channel, "") if beyond else ""))
         return events

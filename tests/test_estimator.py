@@ -131,7 +131,7 @@ def run_filter(run: Run, params: FishParams = EXT, noise: EstimatorNoise | None 
                fixes: tuple[float, float] | None = None, seed: int = 7, **kw) -> Filtered:
     """The estimator (and the open-loop stepper beside it) through the run's IMU samples;
     ``fixes``: position fixes every ``fixes[0]`` s with ``fixes[1]`` m of noise."""
-    est = Estimator(params, noise, **kw)
+    est = Estimator(params, noise, **{"disturbances": False, **kw})   # the truth is the model: none unmodelled
     open_loop = Stepper(params)
     rng = np.random.default_rng(seed)
     pending = list(run.switches)
@@ -200,7 +200,7 @@ def test_biases_in_the_truth_are_estimated():
     f = run_filter(run)
     end = f.est[-1, 6:9]
     sd = f.std[-1, 6:9]
-    start_sd = EstimatorNoise().initial_std(9)[6:9]
+    start_sd = EstimatorNoise().initial_std(9, disturbances=False)[6:9]
     assert np.all(np.abs(end - bias) <= 3 * sd + 1e-12), (end, sd)
     assert np.all(np.abs(end - bias) < [0.01, 0.01, 0.0005])
     assert np.all(sd < 0.1 * start_sd)
@@ -329,7 +329,7 @@ def test_position_fixes_and_the_smoother_give_the_path_within_two_centimetres():
 
 
 def test_state_is_kept_across_a_stop_a_new_gait_and_a_profile_switch():
-    est = Estimator(EXT)
+    est = Estimator(EXT, disturbances=False)
     est.schedule(Gait(), 0.0)
     est.predict_to(5.0, 0.0)
     before = est.state
@@ -353,7 +353,7 @@ def test_the_lanes_step_the_model_as_the_stepper_does():
                                         initial_accel_bias_m_s2=1e-9, initial_gyro_bias_rad_s=1e-9,
                                         surge_accel_m2_s3=0.0, sway_accel_m2_s3=0.0, yaw_accel_rad2_s3=0.0,
                                         pose_m2_s=0.0, heading_rad2_s=0.0, accel_bias_walk_m2_s5=0.0,
-                                        gyro_bias_walk_rad2_s3=0.0))
+                                        gyro_bias_walk_rad2_s3=0.0), disturbances=False)
     s = Stepper(EXT)
     g = Gait(scale_right=0.7)
     for m in (est, s):
@@ -389,7 +389,7 @@ def settle_time(run: Run, est_u: np.ndarray, t_from: float) -> float:
 
 
 def profile_switch(run: Run, biases) -> tuple[float, float]:
-    est = Estimator(FishParams())                 # `paper`: no body drag, a faster fish
+    est = Estimator(FishParams(), disturbances=False)                 # `paper`: no body drag, a faster fish
     ol = Stepper(FishParams())
     est.schedule(Gait(), 0.0)
     ol.schedule(Gait(), 0.0)
@@ -437,7 +437,7 @@ def test_numpy_and_numba_give_the_same_estimate():
     run = truth_run([Segment(Gait(scale_left=0.8), 0.6)], seed=2, accel_bias=(0.01, 0.0))
     out = []
     for backend in ("numba", "numpy"):
-        est = Estimator(EXT, backend=backend, estimate_force_scale=True)
+        est = Estimator(EXT, backend=backend, estimate_force_scale=True, disturbances=False)
         est.schedule(run.switches[0][1], 0.0)
         inns = [est.update_imu(t, *run.imu[k], phase=float(run.phase[k])) for k, t in enumerate(run.t) if k]
         out.append((est.mean, est.covariance, [i.nis for i in inns]))
@@ -447,7 +447,7 @@ def test_numpy_and_numba_give_the_same_estimate():
 
 
 def test_a_sample_it_cannot_explain_restarts_it_instead_of_poisoning_it():
-    est = Estimator(EXT)
+    est = Estimator(EXT, disturbances=False)
     est.schedule(Gait(), 0.0)
     est.update_imu(0.01, 0.0, 0.0, 0.0, phase=0.01)
     inn = est.update_imu(0.02, math.nan, 0.0, 0.0, phase=0.02)

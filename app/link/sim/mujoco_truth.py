@@ -51,8 +51,11 @@ chord, of that stiffness (N m/rad); ``asym`` the left fin's chord (area) that fr
 of the free joint's translational dofs); ``wall`` a square tank of four plane walls that
 distance from the start (contacts with the hull and the fins); ``fault=T:left:0.5`` from robot
 time T the left fin's fluid coefficients (drag, lift, added mass: ``model.geom_fluid``) scaled by
-0.5, so its force is halved; ``push=T:0.1`` at robot time T the surge velocity changes by
-+0.1 m/s (``qvel``). ``fin.force_scale`` scales both fins' coefficients the same way from the
+0.5, so its force is halved; ``push=T:0.1`` at robot time T a hand pushes the hull along its x
+axis for ``PUSH_S`` (50 ms) with the force that changes the surge by +0.1 m/s (the fish's whole
+mass times 0.1 m/s over 50 ms; the water's drag takes a little of it): a push is a force, which
+the accelerometer feels as a real one does (a velocity set directly would be invisible to any
+accelerometer). ``fin.force_scale`` scales both fins' coefficients the same way from the
 start, and ``servos.lag_s`` delays the commands.
 
 :meth:`MujocoFish.truth_state` is the truth's own state (pose, body velocities), for tests and
@@ -91,6 +94,7 @@ MUJOCO_FLUIDCOEF = (0.5, 0.25, 1.5, 1.0, 1.0)  # MuJoCo's defaults: blunt, slend
 HULL_BLUNT = 0.25                           # MuJoCo's C rho A v^2 = the model's 1/2 rho Cd A v^2 with Cd 0.5
 END_STOP_DEG = 5.0                          # each hinge's mechanical stop beyond its servo's travel
 BLOCK_MS = 1000                             # commands made this many steps at a time
+PUSH_S = 0.05                               # a push's duration (a hand's shove)
 
 
 def base_params() -> FishParams:
@@ -223,6 +227,8 @@ class MujocoFish:
             self._events.append((_ms(t), i, "fault", (side, factor)))
         for i, (t, dv) in enumerate(knobs.pushes):
             self._events.append((_ms(t), len(knobs.faults) + i, "push", (dv,)))
+            self._events.append((_ms(t) + round(PUSH_S * 1000), len(knobs.faults) + i, "push_end", ()))
+        self._mass_kg = float(sum(m.body_mass))
         self._events.sort()
         self.motion: Motion = Hold.neutral()
         self._start_ms = 0
@@ -284,10 +290,12 @@ class MujocoFish:
         if kind == "fault":
             side, factor = args
             m.geom_fluid[self._fin_geoms[side], 1:] *= factor
-        else:
+        elif kind == "push":          # a force along the hull's x axis, held by MuJoCo in the world frame
             (dv,) = args
             x_axis = d.xmat[self._hull].reshape(3, 3)[:, 0]
-            d.qvel[0:3] += dv * x_axis
+            d.xfrc_applied[self._hull, 0:3] = self._mass_kg * dv / PUSH_S * x_axis
+        else:
+            d.xfrc_applied[self._hull, :] = 0.0
 
     def advance(self, t_s: float) -> None:
         k_target = _ms(t_s)

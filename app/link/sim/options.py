@@ -34,7 +34,7 @@
     the fish: more than its reach, 0.148 m by default, and 1 cm);
   - ``fault=T:SIDE:FACTOR``: from robot time T s the fin on SIDE (left, right) has FACTOR
     (0-1) of its force (its fluid coefficients scaled), comma-separated for several;
-  - ``push=T:DV``: at robot time T s the surge velocity changes by DV m/s (-1-1),
+  - ``push=T:DV``: at robot time T s a 50 ms shove changes the surge by about DV m/s (-1-1),
     comma-separated for several
 - ``corrupt``: probability that a line the robot sends is corrupted on the way (0)
 - ``dropout``: drop-out windows start:duration (seconds of robot time), comma-separated (none)
