@@ -41,7 +41,7 @@ class Recording:
     starts: list[tuple[float, Gait]]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def record(knobs: str, plan: tuple[tuple[float, Gait], ...], t_end: float) -> Recording:
     """The fish at ``sim://?realtime=0&seed=41&knobs`` swimming ``plan`` (a gait command at each
     time), a host pinging every 0.4 s; every IMU line with the truth's surge at its time."""
