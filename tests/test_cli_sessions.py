@@ -71,3 +71,16 @@ def test_errors_are_one_line(data, args, says):
     d, _ = data
     out = fintwin("sessions", "--data", str(d), *args)
     assert out.returncode == 1 and says in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_smooth_writes_the_path_with_its_spread(data, tmp_path):
+    d, sid = data
+    out = tmp_path / "path.csv"
+    r = fintwin("sessions", "--data", str(d), "smooth", str(sid), "--out", str(out), "--json", check=True)
+    js = json.loads(r.stdout)
+    assert js["samples"] > 300 and js["points"] == str(out)
+    rows = list(csv.DictReader(out.open()))
+    assert {"t_s", "x_m", "x_std_m", "speed_m_s", "speed_std_m_s", "heading_rad"} <= set(rows[0])
+    assert all(float(row["speed_std_m_s"]) > 0 for row in rows)
+    bad = fintwin("sessions", "--data", str(d), "smooth", str(sid), "--track", "99")
+    assert bad.returncode == 1 and "no track 99" in bad.stderr

@@ -24,6 +24,7 @@ from app.jobs import JobError, JobsBusy, JobTimeout
 from app.profiles import ProfileError
 from app.session import compare as cmp
 from app.session import export, tracker
+from app.session import smooth as smoothing
 from app.session.store import Conflict, NotFound, Store
 from model import FishParams
 
@@ -221,3 +222,31 @@ async def get_track(session_id: int, track_id: int, request: Request) -> dict:
     cols = {n: p[:, i].round(6).tolist() for i, n in enumerate(names)}
     cols["t_s"] = (p[:, 0] + t["offset_s"]).round(6).tolist()
     return {**{k: v for k, v in t.items() if k != "points"}, "points": cols}
+
+
+@router.get("/sessions/{session_id}/smoothed", responses=responses(*COMMON, 404, 409, 422, 429))
+async def smoothed(session_id: int, request: Request, owner: OwnerDep,
+                   track: Annotated[int | None, Query(ge=1, description="a track's id (default: the last)")] = None,
+                   sigma_m: Annotated[float, Query(ge=1e-4, le=1.0, description="the track's position error, m")] =
+                   smoothing.DEFAULT_SIGMA_M,
+                   start: Annotated[str | None, Query(max_length=100, description="a variant or profile (default: "
+                                                      "the model that predicted the session)")] = None,
+                   from_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None,
+                   to_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None) -> dict:
+    """The session smoothed (docs/sessions.md, "Smoothed"): the estimator forward over its IMU
+    samples with the track's positions as fixes, then the unscented RTS smoother backwards; per
+    instant (session time) the path, heading, surge, sway and speed with one standard
+    deviation, and the smoothed path's RMS distance from the track. At most
+    300 s of robot time at once (the track's span by default). Work in a worker process with a
+    time limit (429 with Retry-After while your own job runs or every worker is busy)."""
+    data_dir = str(_store(request).data_dir)
+    try:
+        return await request.app.state.jobs.run("app.session.smooth:smooth_job", data_dir, session_id, start, track,
+                                                sigma_m, from_s, to_s, timeout_s=180.0, owner=owner)
+    except JobError as exc:
+        raise HTTPException(exc.status or 422, detail={"msg": str(exc)}) from None
+    except JobTimeout:
+        raise HTTPException(422, detail={"msg": "smoothing took too long: ask for a shorter window (from_s, to_s)"}) \
+            from None
+    except JobsBusy as exc:
+        raise too_busy(exc) from None

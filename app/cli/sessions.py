@@ -13,6 +13,7 @@ from app.config import default_data_dir
 from app.profiles import ProfileError
 from app.session import compare as cmp
 from app.session import export, tracker
+from app.session import smooth as smoothing
 from app.session.store import Store, StoreError
 from model import ParameterError
 from model.calibrate import FitError
@@ -57,6 +58,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="the share at the end of every gait segment that is never fitted (default 0.3)")
     fi.add_argument("--save", default=None, metavar="NAME", help="keep the fitted model as a profile")
     fi.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    sm = s.add_parser("smooth", help="the session's path, speed and heading from the IMU and its video track together",
+                      description="Runs the estimator over the session's IMU samples with the track's positions as "
+                                  "fixes, then the RTS smoother backwards (docs/sessions.md, Smoothed).")
+    sm.add_argument("id", type=int)
+    sm.add_argument("--track", type=int, default=None, help="a track's id (default: the last imported)")
+    sm.add_argument("--sigma-m", type=float, default=smoothing.DEFAULT_SIGMA_M,
+                    help=f"the track's position error, m (default {smoothing.DEFAULT_SIGMA_M})")
+    sm.add_argument("--from", dest="start", default=None, metavar="VARIANT|PROFILE",
+                    help="the model (default: the one that predicted the session)")
+    sm.add_argument("--out", type=Path, default=None, metavar="FILE", help="write the points as CSV")
+    sm.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(run=run)
 
 
@@ -71,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     store = _store(args)
     try:
         return {"list": _list, "export": _export, "import-tracker": _import, "compare": _compare,
-                "fit": _fit}[args.action](store, args)
+                "fit": _fit, "smooth": _smooth}[args.action](store, args)
     except StoreError as exc:
         raise CliError(str(exc), 1) from None
 
@@ -188,4 +200,32 @@ def _fit(store: Store, args: argparse.Namespace) -> int:
         print(f"  warning: {w}")
     if report["profile"]:
         print(f"  saved as profile {report['profile']!r}: fintwin serve --profile {report['profile']}")
+    return 0
+
+
+def _smooth(store: Store, args: argparse.Namespace) -> int:
+    try:
+        out = smoothing.smooth(store, args.id, start=args.start, track_id=args.track, sigma_m=args.sigma_m)
+    except (smoothing.SmoothError, FitError) as exc:
+        raise CliError(str(exc), 1) from None
+    points = out.pop("points")
+    if args.out is not None:
+        names = list(points)
+        with open(args.out, "w", newline="") as f:
+            f.write(",".join(names) + "\n")
+            for row in zip(*(points[n] for n in names), strict=True):
+                f.write(",".join(f"{v:.6g}" for v in row) + "\n")
+    if args.json:
+        print(json.dumps({**out, "points": points if args.out is None else str(args.out)}))
+        return 0
+    track = out["track"]
+    print(f"session {args.id}: {out['samples']} IMU samples and {out['fixes']} position fixes smoothed with "
+          f"{out['model']}" + (f"; {track['rms_m'] * 100:.2f} cm RMS from track {track['id']} ({track['name']})"
+                               if track and track["rms_m"] is not None else "; no track"))
+    if points["t_s"]:
+        print(f"  end: x {points['x_m'][-1]:.3f} +- {points['x_std_m'][-1]:.3f} m, y {points['y_m'][-1]:.3f} "
+              f"+- {points['y_std_m'][-1]:.3f} m, speed {points['speed_m_s'][-1]:.3f} +- "
+              f"{points['speed_std_m_s'][-1]:.3f} m/s")
+    if args.out is not None:
+        print(f"  wrote {len(points['t_s'])} rows to {args.out}")
     return 0
