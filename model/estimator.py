@@ -118,10 +118,10 @@ class EstimatorNoise:
     accel_bias_walk_m2_s5: float = 1e-6       # (m/s^2)^2 / s: 0.001 m/s^2 per sqrt(s)
     gyro_bias_walk_rad2_s3: float = 1e-8      # (rad/s)^2 / s: 1e-4 rad/s per sqrt(s)
     force_scale_walk_per_s: float = 1e-4      # (1)^2 / s: 0.01 per sqrt(s), when estimated
-    surge_force_m_s2: float = 0.15            # fast unmodelled accelerations: stationary std
+    surge_force_m_s2: float = 0.12            # fast unmodelled accelerations: stationary std
     sway_force_m_s2: float = 0.05
-    yaw_moment_rad_s2: float = 0.3
-    disturbance_time_s: float = 0.1           # their correlation time
+    yaw_moment_rad_s2: float = 0.45
+    disturbance_time_s: float = 0.07          # their correlation time
     surge_offset_walk_m2_s5: float = 1e-6     # slow ones: (m/s^2)^2 / s
     yaw_offset_walk_rad2_s5: float = 1e-5     # (rad/s^2)^2 / s
     initial_surge_offset_m_s2: float = 0.01
@@ -911,7 +911,7 @@ class ChangeDetector:
     deviations (``EstimatorNoise``). Returns :class:`FaultEvent` s named by the channel that
     sees them (``DISTURBANCE_CHANNELS``)."""
 
-    spread: tuple[float, float, float] = (0.15, 0.05, 0.3)
+    spread: tuple[float, float, float] = (0.12, 0.05, 0.45)
     ratio: float = 3.0
     floor: float = 1.0
     window_s: float = 1.0

@@ -106,7 +106,7 @@ def filtered(rec: Recording, params: FishParams, disturbances: bool = True) -> F
 
 def test_unmodelled_forces_whiten_the_innovations_on_the_mujoco_fish():
     """Four gaits of 12 s (straight, a turn, fast, slow): with the unmodelled accelerations in the
-    state each channel's mean normalised innovation squared is near 1 (measured 0.6-1.2 here);
+    state each channel's mean normalised innovation squared is near 1 (measured 0.79-0.95 here);
     without them (a filter that trusts the model's form) the yaw channel's is in the hundreds."""
     rec = record("", MIXED, 48.0)
     with_d = filtered(rec, NEAR)
@@ -115,21 +115,22 @@ def test_unmodelled_forces_whiten_the_innovations_on_the_mujoco_fish():
     per_channel = np.nanmean(with_d.nis_channels[ok], axis=0)
     per_channel_without = np.nanmean(without.nis_channels[ok], axis=0)
     print(f"mean NIS per channel (ax, ay, gz): {per_channel.round(2)} with, {per_channel_without.round(1)} without")
-    assert np.all((per_channel > 0.3) & (per_channel < 3.0)), per_channel
+    assert np.all((per_channel > 0.5) & (per_channel < 1.5)), per_channel
     assert np.nanmean(without.nis[ok]) > 10 * np.nanmean(with_d.nis[ok])
     windows = nis_windows(with_d.t[ok], with_d.nis[ok], 10.0)
     print("10 s windows' mean NIS:", [round(w.mean_nis, 2) for w in windows], "band", windows[0].lo, windows[0].hi)
-    # the speed: the truth inside the estimate's 2 sigma most of the time (measured 0.84 on the
-    # standard session's 128 s; unobservable in a steady swim, the spread says so)
+    # the speed: the truth inside the estimate's 2 sigma most of the time (measured 0.81; not
+    # observable in a steady swim, the spread says so)
     inside = np.mean(np.abs(with_d.u - rec.truth_u) <= 2 * with_d.u_std)
     print(f"truth's surge within 2 sigma: {inside:.2f}")
-    assert inside >= 0.5           # issue 20 asks 0.9: not met on this fish (docs/model.md)
+    assert inside >= 0.7           # issue 20 asks 0.9: not met on this fish (docs/model.md)
 
 
 def test_a_push_on_the_mujoco_fish_is_followed_and_the_open_loop_is_not():
     """A hand's push (``push=20:0.1``: a 50 ms shove) raises the truth's surge by about 0.1 m/s;
     the estimate takes at least 60% of the rise within 0.3 s of robot time (the accelerometer
-    feels the shove), the open loop none of it."""
+    feels the shove), the open loop none of it; 1 s after the shove the estimate is within 10%
+    (or 0.01 m/s) of the truth, and then no further from it than before the shove."""
     rec = record("&push=20:0.1", ((0.0, Gait()),), 26.0)
     f = filtered(rec, NEAR)
     before = (f.t > 19.0) & (f.t < 20.0)
@@ -141,6 +142,14 @@ def test_a_push_on_the_mujoco_fish_is_followed_and_the_open_loop_is_not():
     assert rise_truth > 0.07
     assert rise_est > 0.6 * rise_truth
     assert abs(rise_open) < 0.3 * rise_truth
+    at = int(np.searchsorted(f.t, 21.0))
+    assert abs(f.u[at] - rec.truth_u[at]) <= max(0.1 * rec.truth_u[at], 0.01), (f.u[at], rec.truth_u[at])
+    # and then stays as close as it was before the shove (within a stroke the fish's surge
+    # swings in ways the model's does not: the steady error, measured 0.02 m/s, is the model's)
+    steady = np.max(np.abs(f.u[(f.t >= 14.0) & (f.t < 20.0)] - rec.truth_u[(f.t >= 14.0) & (f.t < 20.0)]))
+    after = np.max(np.abs(f.u[f.t >= 21.0] - rec.truth_u[f.t >= 21.0]))
+    print(f"largest error 14-20 s {steady:.4f} m/s, from 21 s on {after:.4f} m/s")
+    assert after <= steady + 0.005
     assert not f.events                                 # a push is not a fault
 
 
