@@ -82,11 +82,14 @@ def test_the_estimate_keeps_its_state_across_stop_a_new_gait_and_a_profile_switc
     assert client.post("/api/stop").status_code == 200
     assert client.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
     assert client.put("/api/model", json={"variant": "extended"}).status_code == 200
-    after, _ = samples(client, 1.0)
+    after, _ = samples(client, 1.0, truth=True)
     first = next(m for m in after if m.get("est"))
-    # no restart from rest: the speed carries over (a restart would begin at 0); its spread is
-    # widened again by the switch on purpose (a new model's biases must be learnt anew)
-    assert first["est"]["u_m_s"] > 0.5 * u_before
+    # no restart from rest: the speed carries over (a restart would begin at 0), judged against
+    # the truth's own surge then (a loaded machine lets more robot time pass between the calls,
+    # and the fish slows meanwhile); its spread is widened again by the switch on purpose (a new
+    # model's biases must be learnt anew)
+    assert first["truth_u_m_s"] > 0.25 * u_before, "the fish still swims"
+    assert first["est"]["u_m_s"] > 0.5 * first["truth_u_m_s"], (first["est"], first["truth_u_m_s"])
 
 
 def test_a_link_change_starts_the_estimate_afresh(client):
