@@ -115,7 +115,7 @@ class EstimatorNoise:
     yaw_accel_rad2_s3: float = 1e-7
     pose_m2_s: float = 1e-8                   # X and Y
     heading_rad2_s: float = 1e-8
-    accel_bias_walk_m2_s5: float = 1e-6       # (m/s^2)^2 / s: 0.001 m/s^2 per sqrt(s)
+    accel_bias_walk_m2_s5: float = 1e-4       # (m/s^2)^2 / s: 0.01 m/s^2 per sqrt(s) (the levelled offset moves with the gait)
     gyro_bias_walk_rad2_s3: float = 1e-8      # (rad/s)^2 / s: 1e-4 rad/s per sqrt(s)
     force_scale_walk_per_s: float = 1e-4      # (1)^2 / s: 0.01 per sqrt(s), when estimated
     surge_force_m_s2: float = 0.12            # fast unmodelled accelerations: stationary std
@@ -429,13 +429,22 @@ class Estimator:
         filter sure of is not kept: with ``reopen`` (the default) the velocities', the biases'
         and the force scale's variances are raised back to at least their initial ones (the
         pose's are kept), so that a wrong model's biases (a wrong model is explained by wrong
-        biases) are unlearnt in seconds, not over the random walk's minutes. ``biases``: the
-        new profile's (accel x, accel y: m/s^2; gyro z: rad/s), a fit's, as the biases' means
-        (with ``biases_std``, or the initial spread)."""
+        biases) are unlearnt in seconds, not over the random walk's minutes. The unmodelled
+        accelerations are the old model's errors, not the robot's: they start again from zero
+        with their initial spread. ``biases``: the new profile's (accel x, accel y: m/s^2; gyro
+        z: rad/s), a fit's, as the biases' means (with ``biases_std``, or the initial spread)."""
         self._lanes.set_params(params)
         self._lever()
         if reopen:
             self._reopen()
+        if self.disturbances:
+            idx = list(range(self._i_d, self.n))
+            x, P = self.x.copy(), self.P.copy()
+            x[idx] = 0.0
+            P[idx, :] = 0.0
+            P[:, idx] = 0.0
+            P[idx, idx] = self.noise.initial_std(self.n)[idx] ** 2
+            self.x, self.P = x, P
         if biases is not None:
             self.set_biases(*biases, std=biases_std)
         self._fresh = False

@@ -27,6 +27,9 @@ from model.stepper import Hold, Stepper
 
 EXT = FishParams.variant("extended")
 DT = 0.01
+# the truth here is the model with constant biases: the filter for it (the default noise model
+# is the default robot's, whose levelled accelerometer's offset moves with the gait)
+EXACT = EstimatorNoise(accel_bias_walk_m2_s5=1e-6)
 
 
 def with_force_scale(p: FishParams, k: float) -> FishParams:
@@ -131,7 +134,7 @@ def run_filter(run: Run, params: FishParams = EXT, noise: EstimatorNoise | None 
                fixes: tuple[float, float] | None = None, seed: int = 7, **kw) -> Filtered:
     """The estimator (and the open-loop stepper beside it) through the run's IMU samples;
     ``fixes``: position fixes every ``fixes[0]`` s with ``fixes[1]`` m of noise."""
-    est = Estimator(params, noise, **{"disturbances": False, **kw})   # the truth is the model: none unmodelled
+    est = Estimator(params, noise or EXACT, **{"disturbances": False, **kw})   # the truth is the model: none unmodelled
     open_loop = Stepper(params)
     rng = np.random.default_rng(seed)
     pending = list(run.switches)
@@ -389,7 +392,7 @@ def settle_time(run: Run, est_u: np.ndarray, t_from: float) -> float:
 
 
 def profile_switch(run: Run, biases) -> tuple[float, float]:
-    est = Estimator(FishParams(), disturbances=False)                 # `paper`: no body drag, a faster fish
+    est = Estimator(FishParams(), EXACT, disturbances=False)                 # `paper`: no body drag, a faster fish
     ol = Stepper(FishParams())
     est.schedule(Gait(), 0.0)
     ol.schedule(Gait(), 0.0)
