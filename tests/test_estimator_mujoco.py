@@ -171,3 +171,13 @@ def test_the_state_names_the_unmodelled_forces():
     est = PR.Estimator(NEAR)
     assert est.names[-5:] == DISTURBANCE_NAMES and est.n == 14
     assert PR.Estimator(NEAR, disturbances=False).n == 9
+
+
+def test_ten_minutes_of_healthy_swimming_raise_no_fault():
+    """Ten minutes of robot time, four gaits (a turn among them) of 30 s each in turn, nothing
+    broken: no fault event, from either detector."""
+    gaits = [g for _, g in MIXED]
+    plan = tuple((30.0 * k, gaits[k % len(gaits)]) for k in range(20))
+    f = filtered(record("", plan, 600.0), NEAR)
+    print("events in 10 minutes:", f.events)
+    assert not f.events
