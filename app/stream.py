@@ -23,6 +23,8 @@ from dataclasses import MISSING, dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar, dataclass_transform
 
+from app.link.messages import LinkState, RobotState
+
 STREAM_VERSION = 2
 Source = Literal["live", "replay"]
 Vec3 = tuple[float, float, float]
@@ -187,7 +189,7 @@ class ModelState(Wire):
 
 @wire
 class GaitState(Wire):
-    robot_state: str | None = doc("IDLE, RUN, POSE or FAILSAFE, as the robot reports", default=None)
+    robot_state: RobotState | None = doc("as the robot reports", default=None)
     battery_v: float | None = doc("battery voltage (null: unknown)", "V", default=None)
     faults: list[str] = doc("sensor faults the robot reports", default=[])
     acked: dict[str, float] | None = doc("the last gait the robot acked (degrees where the name says _deg)",
@@ -407,7 +409,7 @@ class CommandFailedEvent(Event):
 @event
 class LinkEvent(Event):
     EVENT_KIND = "link"
-    state: str = doc("connecting, up, stale, down or stopped")
+    state: LinkState = doc("the link's state")
     detail: str = doc("the reason, for down and stale", default="")
     url: str | None = doc("the link's URL, when it was switched", default=None)
 
@@ -415,7 +417,7 @@ class LinkEvent(Event):
 @event
 class RobotEvent(Event):
     EVENT_KIND = "robot"
-    state: str | None = doc("FAILSAFE when the robot entered it", default=None)
+    state: RobotState | None = doc("FAILSAFE when the robot entered it", default=None)
     detail: str = doc("why", default="")
     faults: list[str] | None = doc("the robot's sensor faults, when they changed", default=None)
     hello: dict[str, Any] | None = doc("the robot's HELLO: firmware, protocol, imu_rate_hz", default=None)

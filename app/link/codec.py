@@ -31,6 +31,7 @@ from app.link.messages import (
     PoseCommand,
     Status,
     StopCommand,
+    robot_state,
 )
 from model import Gait, ParameterError
 
@@ -306,9 +307,7 @@ class Decoder:
     def _sta(self, f: list[bytes]) -> Status:
         if len(f) not in (5, 6):              # the sixth field, faults, is optional
             raise ValueError
-        state = f[2].decode("ascii")
-        if state not in STATES:
-            raise ValueError
+        state = robot_state(f[2].decode("ascii"))
         t = _ranged(f[1], 0, U32 - 1)
         mv = _ranged(f[3], 0, 65535)
         faults = _ranged(f[5], 0, 255) if len(f) == 6 else 0

@@ -40,6 +40,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import get_args
 
 from serial import SerialException
 
@@ -53,6 +54,7 @@ from app.link.messages import (
     Hello,
     HelloRequest,
     Imu,
+    LinkState,
     PingCommand,
     PoseCommand,
     Status,
@@ -64,7 +66,7 @@ from app.link.url import LinkUrl, parse
 from model import FishParams, Gait, ParameterError, Servos
 from model.servos import check_gait, check_pose
 
-STATES = ("connecting", "up", "stale", "down", "stopped")
+STATES: tuple[str, ...] = get_args(LinkState)
 BACKLOG_BATCHES = 8         # undelivered batches before the reader waits for the consumer
 BACKLOG_WAIT_S = 0.2        # ... for at most this long (a real port's buffer must not overflow)
 STOP_ANSWER_S = 0.8         # POST /api/stop answers within this (plus the loop's own latency)

@@ -9,11 +9,21 @@ the decoder makes 100 to 10,000 a second). Times: ``t_ms`` is the robot's raw ui
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 from model import Gait
 
-STATES = ("IDLE", "RUN", "POSE", "FAILSAFE")
+RobotState = Literal["IDLE", "RUN", "POSE", "FAILSAFE"]                  # what the robot reports ($STA)
+LinkState = Literal["connecting", "up", "stale", "down", "stopped"]      # the host's link (app.link.link)
+STATES: tuple[str, ...] = get_args(RobotState)
+
+
+def robot_state(text: str) -> RobotState:
+    """``text`` as a robot state; ValueError if it is none of ``STATES``."""
+    for s in get_args(RobotState):
+        if text == s:
+            return s
+    raise ValueError(f"{text!r} is not a robot state ({', '.join(STATES)})")
 FAULTS = {1: "gyro not answering", 2: "accelerometer at a rail"}
 FAILSAFE_MS = 1500      # the firmware's silence before FAILSAFE (firmware/fintwin/config.h)
 
@@ -54,7 +64,7 @@ class Fin(NamedTuple):
 class Status(NamedTuple):
     t_ms: int
     t_s: float
-    state: str               # one of STATES
+    state: RobotState        # checked by the decoder
     battery_v: float | None  # None when the robot does not know
     bad_lines: int           # lines the robot could not read, since boot
     faults: int = 0          # bit mask: 1 the gyro does not answer, 2 the accelerometer reads a rail

@@ -90,9 +90,9 @@ export const STREAM_VERSION = 2;
  */
 
 /**
- * GaitState(*, robot_state: 'str | None' = None, battery_v: 'float | None' = None, faults: 'list[str]' = <factory>, acked: 'dict[str, float] | None' = None, t_effective_s: 'float | None' = None, seq: 'int | None' = None, phase: 'float | None' = None, prediction: 'bool' = True)
+ * GaitState(*, robot_state: 'RobotState | None' = None, battery_v: 'float | None' = None, faults: 'list[str]' = <factory>, acked: 'dict[str, float] | None' = None, t_effective_s: 'float | None' = None, seq: 'int | None' = None, phase: 'float | None' = None, prediction: 'bool' = True)
  * @typedef {Object} GaitState
- * @property {(string|null)} robot_state - IDLE, RUN, POSE or FAILSAFE, as the robot reports
+ * @property {(("IDLE"|"RUN"|"POSE"|"FAILSAFE")|null)} robot_state - as the robot reports
  * @property {(number|null)} battery_v - battery voltage (null: unknown) [V]
  * @property {Array<string>} faults - sensor faults the robot reports
  * @property {(Object<string, number>|null)} acked - the last gait the robot acked (degrees where the name says _deg)
@@ -288,27 +288,27 @@ export const STREAM_VERSION = 2;
  */
 
 /**
- * LinkEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, state: 'str', detail: 'str' = '', url: 'str | None' = None)
+ * LinkEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, state: 'LinkState', detail: 'str' = '', url: 'str | None' = None)
  * @typedef {Object} LinkEvent
  * @property {"event"} type
  * @property {"link"} kind
  * @property {("live"|"replay")} source - live or replay
  * @property {number} wall_s - when (Unix time) [s]
  * @property {(number|null)} session_s - session time, in a recorded session's export; null live [s]
- * @property {string} state - connecting, up, stale, down or stopped
+ * @property {("connecting"|"up"|"stale"|"down"|"stopped")} state - the link's state
  * @property {string} detail - the reason, for down and stale
  * @property {(string|null)} url - the link's URL, when it was switched
  */
 
 /**
- * RobotEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, state: 'str | None' = None, detail: 'str' = '', faults: 'list[str] | None' = None, hello: 'dict[str, Any] | None' = None)
+ * RobotEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, state: 'RobotState | None' = None, detail: 'str' = '', faults: 'list[str] | None' = None, hello: 'dict[str, Any] | None' = None)
  * @typedef {Object} RobotEvent
  * @property {"event"} type
  * @property {"robot"} kind
  * @property {("live"|"replay")} source - live or replay
  * @property {number} wall_s - when (Unix time) [s]
  * @property {(number|null)} session_s - session time, in a recorded session's export; null live [s]
- * @property {(string|null)} state - FAILSAFE when the robot entered it
+ * @property {(("IDLE"|"RUN"|"POSE"|"FAILSAFE")|null)} state - FAILSAFE when the robot entered it
  * @property {string} detail - why
  * @property {(Array<string>|null)} faults - the robot's sensor faults, when they changed
  * @property {(Object<string, *>|null)} hello - the robot's HELLO: firmware, protocol, imu_rate_hz

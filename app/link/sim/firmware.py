@@ -23,6 +23,7 @@ from app.link.messages import (
     Message,
     PingCommand,
     PoseCommand,
+    RobotState,
     StopCommand,
 )
 from model import FishParams, Gait, ParameterError, Servos
@@ -62,7 +63,7 @@ class Firmware:
         self.servos = servos
         self.name = name
         self.imu_rate_hz = imu_rate_hz
-        self.state = "IDLE"
+        self.state: RobotState = "IDLE"
         self.running: Running | None = None
         self.pending: tuple[Running, int] | None = None   # (gait, t_effective_ms)
         self.pose = Hold.neutral()
@@ -136,7 +137,7 @@ class Firmware:
             return [Ack(msg.seq, True, t_eff, 0.0, "")]
         return []
 
-    def _hold(self, pose: Hold, t_ms: int, state: str) -> None:
+    def _hold(self, pose: Hold, t_ms: int, state: RobotState) -> None:
         self.state = state
         self.running = None
         self.pending = None
