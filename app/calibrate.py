@@ -78,18 +78,35 @@ def recording(store: Store, session_id: int) -> Recording:
                      level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
 
 
-def start_params(store: Store, session_id: int, start: str | None, profiles: Profiles) -> tuple[FishParams, str]:
-    """The model the fit starts from: a variant, a profile, or (None) the model that predicted the session."""
+def start_params(store: Store, session_id: int, start: str | None, profiles: Profiles,
+                 rec: Recording | None = None) -> tuple[FishParams, str]:
+    """The model the fit starts from: a variant, a profile, or (None) the better of the two
+    variants for this session (:func:`better_variant`; the model that predicted the session
+    may be far off, and a fit from it can end in a valley of its own: issue 23)."""
     if start is None:
-        recorded = store.get(session_id)["model"]
-        try:
-            return FishParams.from_dict(recorded.get("params") or {}), recorded.get("profile") or \
-                recorded.get("variant") or "the session's model"
-        except Exception:               # an old or odd recording: its variant, as named
-            start = recorded.get("variant") if recorded.get("variant") in VARIANTS else "paper"
+        name = better_variant(rec if rec is not None else recording(store, session_id))
+        return FishParams.variant(name), name
     if start in VARIANTS:
         return FishParams.variant(start), start
     return profiles.get(start).params, start
+
+
+def better_variant(rec: Recording) -> str:
+    """``paper`` or ``extended``, whichever predicts the session better as it stands: the
+    smaller sum over the channels of the residual's variance (its mean, a bias, taken off) in
+    units of each channel's noise; ``extended`` when they tie or neither predicts."""
+    from model.calibrate import noise
+    from model.replay import predict
+
+    ok = np.all(np.isfinite(rec.meas), axis=1)
+    if ok.sum() < 20:
+        return "extended"
+    sigma = noise(rec.meas[ok])
+    scores = []
+    for pred in predict([FishParams.variant(v) for v in VARIANTS], rec.schedule, rec.t_s, rec.initial):
+        e = (rec.as_measured(pred[:, :3])[ok] - rec.meas[ok]) / sigma
+        scores.append(float(np.nansum(np.nanvar(e, axis=0))) if np.isfinite(e).any() else math.inf)
+    return VARIANTS[0] if scores[0] < 0.99 * scores[1] else VARIANTS[1]
 
 
 def parse_names(text: str | None) -> list[str]:
@@ -114,7 +131,7 @@ def fit_session(data_dir: Path, session_id: int, names: list[str] | None = None,
     report_progress = fit_progress(progress, len(names))
     report_progress({"evaluations": 0}, "reading the session")
     rec = recording(store, session_id)
-    params0, from_name = start_params(store, session_id, start, profiles)
+    params0, from_name = start_params(store, session_id, start, profiles, rec)
     report_progress({"evaluations": 0}, "the first model run (the first fit after an install compiles the model first)")
     result = fit(rec, params0, names, holdout, progress=report_progress)
     report = report_of(result, session_id, from_name, holdout)
@@ -259,9 +276,27 @@ def fit_live(t_s: np.ndarray, imu: np.ndarray, times: list[float], motions: list
     meas = cmp.measured(np.column_stack([t_s, imu]))
     rec = Recording(t_s=t_s, meas=meas, schedule=Schedule(tuple(times), tuple(motions)),
                     segments=tuple(segments), initial=State(*initial), level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
-    result = fit(rec, FishParams.from_dict(params), names, holdout=0.3, progress=progress, max_evaluations=30)
+    result = fit(rec, FishParams.from_dict(params), names, holdout=0.3, progress=progress, max_evaluations=30,
+                 profile=False)                 # the Jacobian's intervals: the refit shares a core
     out = result.report()
     out["params"] = _params(result.params)
+    return out
+
+
+def suggestion_caveats(report: dict[str, Any], names: list[str]) -> list[str]:
+    """What a suggestion must say before it is adopted: each value at (or within 1% of) a
+    bound of the fit, a sensor bias beyond a plausible one, and a lack of fit (the values are
+    then effective ones)."""
+    out = []
+    warnings = report.get("warnings") or []
+    for n in names:
+        if any(w.startswith(f"{n} = ") and "bound" in w for w in warnings):
+            out.append(f"CAUTION: {n.split('.')[-1].replace('_', ' ')} is at a bound of the fit: no measurement, "
+                       "the model's form is what is off")
+    if any("plausibly" in w for w in warnings):
+        out.append("CAUTION: a fitted sensor bias is larger than a sensor's can be: the model is off")
+    if any(w.startswith("lack of fit") for w in warnings):
+        out.append("the model cannot represent this robot: these are effective values")
     return out
 
 
@@ -362,8 +397,10 @@ class LiveCalibration:
             return
         text = ", ".join(f"{k.split('.')[-1].replace('_', ' ')} {v['value']:.3g} +- "
                          f"{(v['ci95'][1] - v['ci95'][0]) / 2:.2g}" for k, v in fitted.items())
+        caveats = suggestion_caveats(report, list(fitted))
         sid = f"sug-{secrets.token_hex(4)}"
-        msg = stream.Suggestion(suggestion_id=sid, text=f"{text} would cut the RMSE by {100 * gain:.0f}%",
+        msg = stream.Suggestion(suggestion_id=sid, text=f"{text} would cut the RMSE by {100 * gain:.0f}%"
+                                + "".join(f"; {c}" for c in caveats),
                                 values={k: v["value"] for k, v in fitted.items()},
                                 ci95={k: v["ci95"] for k, v in fitted.items()}, improvement=round(gain, 4),
                                 window_s=round(float(t_s[-1] - t_s[0]), 2), based_on=based_on)

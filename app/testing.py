@@ -168,3 +168,48 @@ def synthetic_sample(t: float, meas_x: float, pred_x: float, robot_t0: float = 1
                          speed_m_s=0.1 * t, u_m_s=0.1, v_m_s=0.0, r_rad_s=0.0, x_m=0.1 * t, y_m=0.0, heading_rad=0.0,
                          phase=ph, quasi_static_accel_m_s2=0.1, fins_deg=[0, 45, -90, 0, -45, -90],
                          fin_force_N=[[0.1, 0.01], [0.1, -0.01]]))
+
+
+def truth_session(url: str, gaits: list[dict[str, Any]] | tuple[dict[str, Any], ...], seconds_per_gait: float = 15.0,
+                  seed: int = 0, rest_s: float = 0.5, record_from_s: float = 0.0, imu_hz: float = 100.0,
+                  truth: Any = None):
+    """A calibration session on the simulated robot's truth (``sim://?truth=...`` options:
+    ``truth=model`` or ``parametric``, ``truth.*`` parameters, ``noise``, ``servo_response``,
+    ``imu_mount``) without a server: its body and sensors (``app.link.sim.truth``) swim ``gaits``
+    in turn, ``seconds_per_gait`` each, after ``rest_s`` at rest, sensed at ``imu_hz`` from robot
+    time ``record_from_s`` (later than the first gait: a session recorded mid-swim), levelled
+    as a stored session is (``app.calibrate.recording``); ``truth`` (FishParams) replaces the
+    URL's truth parameters (for what a URL cannot spell, a tuple). Returns the
+    :class:`model.calibrate.Recording` and the truth's parameters. The fast way to many
+    sessions of known truth; the server's own recording path is tested on top of it."""
+    import dataclasses
+
+    import numpy as np
+
+    from app.link.sim.options import SimOptions
+    from app.link.sim.truth import TruthFish
+    from app.session import compare as cmp
+    from model import Gait
+    from model.calibrate import Recording
+    from model.replay import Schedule
+
+    opts = SimOptions.from_url(url)
+    if truth is not None:
+        opts = dataclasses.replace(opts, truth_params=truth)
+    fish = TruthFish(opts.truth_params, seed, opts.noise, opts.servo, opts.misaligned)
+    times, motions = [], []
+    for k, g in enumerate(gaits):
+        motion = Gait.from_degrees(**g)
+        times.append(rest_s + k * seconds_per_gait)
+        motions.append(motion)
+        fish.schedule(motion, times[-1])
+    end = rest_s + seconds_per_gait * len(gaits)
+    t = np.arange(record_from_s, end, 1.0 / imu_hz)
+    if record_from_s > 0:
+        fish.catch_up(record_from_s)
+    rows = np.array([(ti, *fish.sense(ti)) for ti in t])
+    ends = [*times[1:], float(t[-1]) + 1e-6]
+    segments = tuple((max(a, float(t[0])), b) for a, b in zip(times, ends, strict=True) if b > max(a, float(t[0])))
+    rec = Recording(t_s=t, meas=cmp.measured(rows), schedule=Schedule(tuple(times), tuple(motions)),
+                    segments=segments, level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
+    return rec, opts.truth_params

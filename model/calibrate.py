@@ -26,16 +26,36 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import chi2
 
+from model.body import body_constants
 from model.errors import ParameterError
-from model.params import FishParams
+from model.estimator import ACCEL_LSB_M_S2, GYRO_LSB_RAD_S
+from model.params import FishParams, Gait
 from model.replay import Schedule, predict
 from model.simulate import State
 
 CHANNELS = ("accel_x", "accel_y", "yaw_rate")
 DEFAULT_PARAMS = ("fin.force_scale", "servos.lag_s", "body.drag_coefficient")
 BIASES = ("bias.accel_x_m_s2", "bias.accel_y_m_s2", "bias.yaw_rate_rad_s")
-NOISE_FLOOR = (2e-3, 2e-3, 2e-4)        # m/s^2, m/s^2, rad/s: the protocol's resolution, about
+LSB = (ACCEL_LSB_M_S2, ACCEL_LSB_M_S2, GYRO_LSB_RAD_S)      # m/s^2, m/s^2, rad/s: one count of each channel
+QUANTISATION_FLOOR = tuple(q / math.sqrt(12.0) for q in LSB)  # a quantiser's own noise, uniform over a count
+NOISE_FLOOR = QUANTISATION_FLOOR        # the name the fit's callers knew
+Z95 = 1.959964                          # the normal's two-sided 95% point
+CHI2_95 = 3.841459                      # chi-square, one degree of freedom, 95%: a profile interval's rise
+IRLS_PASSES = 3                         # reweighting rounds at most (each stops when the weights move < 10%)
+MULTI_STARTS = 6                        # seeded starts that check the optimum
+MULTI_START_STEPS = 5                   # evaluations a seeded start is followed for, at least
+OPTIMUM_SLACK = 10.0                    # a seeded start must beat the fit by this much (and 1%) to count
+PROFILE_ROUNDS = 1
+TRIMMED_5 = 0.7594                      # E[x^2 | |x| < 1.96 s] / s^2 for a normal x
+LB_LAGS = 20                            # Ljung-Box over 20 lags (0.2 s at 100 Hz)
+LACK_TAU = 8.0                          # a correlation time above 8 samples is a material one
+LACK_RATIO = 1.25                       # a residual RMS 25% above the sensor's own noise is a model's error
+DEGENERATE_EIGEN = 0.05                 # a correlation matrix's eigenvalue below this: a combination not told apart
+BIAS_PLAUSIBLE = (1.5, 1.5, 0.175)       # m/s^2, m/s^2, rad/s: ADXL335's 150 mg and L3G4200D's 10 dps zero offsets
+SCALE_FAMILY = {"fin.force_scale", "body.drag_coefficient", "body.lateral_drag_coefficient", "body.mass_kg",
+                "body.yaw_inertia_kg_m2"}
 # Where the common parameters may go during a fit (physical ranges); others: a factor 20 around the start
 BOUNDS = {"fin.force_scale": (0.02, 5.0), "servos.lag_s": (0.0, 0.5), "body.drag_coefficient": (0.0, 5.0),
           "body.lateral_drag_coefficient": (0.0, 10.0), "fin.chord_m": (0.005, 0.5), "fin.span_m": (0.01, 0.5),
@@ -137,17 +157,30 @@ class FitResult:
     elapsed_s: float
     iterations: int
     prediction: np.ndarray                             # (n, 3): the fitted model, biases included
+    ci95_methods: tuple[str, ...] = ()                 # per parameter: "profile", "profile (to the bound)", "jacobian"
+    ci95_jacobian: np.ndarray | None = None            # (k, 2): the Jacobian's intervals, for comparison
+    noise: dict[str, dict[str, Any]] = field(default_factory=dict)   # per channel: weights and whiteness
+    initial: dict[str, dict[str, Any]] | None = None   # the fitted initial state (a recording begun mid-swim)
+    cost: float = float("nan")                         # the weighted cost at the solution
 
     def report(self) -> dict[str, Any]:
-        """As ``fintwin sessions fit --json`` prints it."""
+        """As ``fintwin sessions fit --json`` prints it. Each fitted value has its 95% interval
+        and the method that gave it (``method``); the parameters' also the Jacobian's interval."""
         names = (*self.names, *BIASES)
         values = np.concatenate([self.values, self.biases])
         cis = np.concatenate([self.ci95, self.biases_ci95])
-        fitted = {n: {"value": _num(v), "ci95": [_num(lo), _num(hi)]}
-                  for n, v, (lo, hi) in zip(names, values, cis, strict=True)}
+        methods = (*(self.ci95_methods or ("jacobian",) * len(self.names)), *("jacobian (linear)",) * 3)
+        fitted: dict[str, dict[str, Any]] = {n: {"value": _num(v), "ci95": [_num(lo), _num(hi)], "method": how}
+                                             for n, v, (lo, hi), how in zip(names, values, cis, methods, strict=True)}
+        if self.ci95_jacobian is not None:
+            for n, (lo, hi) in zip(self.names, self.ci95_jacobian, strict=True):
+                fitted[n]["ci95_jacobian"] = [_num(lo), _num(hi)]
         corr = {a: {b: _num(self.correlation[i, j]) for j, b in enumerate(names) if j != i}
                 for i, a in enumerate(names)}
+        noise_report = {ch: {key: (_num(v) if isinstance(v, float) else v) for key, v in d.items()}
+                        for ch, d in self.noise.items()}
         return {"fitted": fitted, "before": self.before, "after": self.after, "correlation": corr,
+                "noise": noise_report, "initial_state": self.initial,
                 "warnings": list(self.warnings), "elapsed_s": round(self.elapsed_s, 3), "iterations": self.iterations}
 
 
@@ -156,14 +189,50 @@ def _num(x: float) -> float | None:
     return round(x, 9) if math.isfinite(x) else None
 
 
+
+
+# --- parameters: dotted names, an index into a tuple, a None that means "derived" ------------------
+_DERIVED = {"body.mass_kg": lambda p: body_constants(p).mass_kg,
+            "body.yaw_inertia_kg_m2": lambda p: body_constants(p).yaw_inertia_kg_m2,
+            "body.nose_x_m": lambda p: p.body.x1_m, "body.tail_x_m": lambda p: p.body.x2_m}
+
+
+def _split(name: str) -> tuple[str, int | None]:
+    """``body.imu_position_m[0]`` -> (``body.imu_position_m``, 0); ``fin.chord_m`` -> (it, None)."""
+    if name.endswith("]") and "[" in name:
+        base, index = name[:-1].split("[", 1)
+        if not index.isdigit():
+            raise ParameterError(f"FishParams.{name}", None, "an index is a whole number: imu_position_m[0]")
+        return base, int(index)
+    return name, None
+
+
+def param_value(params: FishParams, name: str) -> float:
+    """The value a fit starts ``name`` from: the field's own, one element of a tuple
+    (``body.imu_position_m[0]``), or for a field left None the value the model derives
+    (``body.mass_kg``: the neutrally buoyant ellipsoid's). ParameterError when it is no number."""
+    base, index = _split(name)
+    value = params.value(base)
+    if index is not None:
+        if not isinstance(value, tuple) or index >= len(value):
+            raise ParameterError(f"FishParams.{name}", value, "cannot be fitted: it is not an element of a tuple"
+                                 + (f" of {len(value)}" if isinstance(value, tuple) else ""))
+        value = value[index]
+    elif value is None and base in _DERIVED:
+        value = _DERIVED[base](params)
+    elif isinstance(value, tuple):
+        raise ParameterError(f"FishParams.{name}", value, f"cannot be fitted whole: name one element, {name}[0]")
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"FishParams.{name}", value, "cannot be fitted: it is not a number")
+    return float(value)
+
+
 def check_names(params: FishParams, names: Sequence[str]) -> list[str]:
     """The parameters to fit, refused with the reason if one does not exist or is no number."""
     out = []
     for name in names:
         name = name.strip()
-        value = params.value(name)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ParameterError(f"FishParams.{name}", value, "cannot be fitted: it is not a number")
+        value = param_value(params, name)
         if name in out:
             raise ParameterError(f"FishParams.{name}", value, "is named twice")
         out.append(name)
@@ -175,17 +244,66 @@ def check_names(params: FishParams, names: Sequence[str]) -> list[str]:
 def with_values(params: FishParams, names: Sequence[str], values: Sequence[float] | np.ndarray) -> FishParams:
     overrides: dict[str, dict[str, Any]] = {}
     for name, v in zip(names, values, strict=True):
-        section, key = name.split(".", 1)
-        overrides.setdefault(section, {})[key] = float(v)
+        base, index = _split(name)
+        section, key = base.split(".", 1)
+        if index is None:
+            overrides.setdefault(section, {})[key] = float(v)
+        else:
+            now = list(overrides.get(section, {}).get(key, params.value(base)))
+            now[index] = float(v)
+            overrides.setdefault(section, {})[key] = tuple(now)
     return params.with_overrides(overrides)
 
 
+# --- the noise: the sensors' own, and what the fit leaves --------------------------------------------
 def noise(meas: np.ndarray) -> np.ndarray:
-    """Each channel's noise: the robust spread of successive differences (white noise doubles
-    in variance across a difference), floored at the sensors' resolution."""
-    d = np.diff(meas, axis=0)
-    mad = np.nanmedian(np.abs(d - np.nanmedian(d, axis=0)), axis=0)
-    return np.maximum(1.4826 * mad / math.sqrt(2.0), NOISE_FLOOR)
+    """Each channel's white noise before any fit: the spread of second differences (white noise
+    of variance s^2 gives 6 s^2 there; a beat of a few hertz at 100 Hz adds almost nothing; the
+    largest 5% left out, which takes a normal's mean square to ``TRIMMED_5`` of itself),
+    floored at the quantisation's own noise, LSB / sqrt(12) (a 10-bit accelerometer's 0.0959
+    m/s^2 per count gives 0.028 m/s^2: a robust spread of differences would see zero there)."""
+    out = []
+    for c in range(meas.shape[1]):
+        x = meas[:, c]
+        d2 = np.sort(np.diff(x[np.isfinite(x)], n=2) ** 2)
+        keep = d2[:int(0.95 * len(d2))]           # the largest 5% off: a stroke's end is a step, not noise
+        s = math.sqrt(float(np.mean(keep)) / (6.0 * TRIMMED_5)) if len(keep) > 2 else 0.0
+        out.append(max(s, QUANTISATION_FLOOR[c]))
+    return np.array(out)
+
+
+def correlation_time(e: np.ndarray) -> float:
+    """The integrated autocorrelation time of a residual series, in samples (1: white):
+    tau = 1 + 2 sum_k rho_k, summed over lags k < 5 tau (Sokal's window), at most n / 20.
+    N samples hold N / tau independent ones' worth of information."""
+    x = e[np.isfinite(e)]
+    n = len(x)
+    if n < 40 or x.std() == 0:
+        return 1.0
+    x = x - x.mean()
+    f = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n]
+    rho = acf / acf[0]
+    tau = 1.0
+    for k in range(1, n // 20):
+        tau += 2.0 * rho[k]
+        if k >= 5.0 * tau:
+            break
+    return float(min(max(tau, 1.0), n / 20.0))
+
+
+def ljung_box(e: np.ndarray, lags: int = LB_LAGS) -> tuple[float, float]:
+    """Ljung-Box's Q = n (n + 2) sum_k rho_k^2 / (n - k) over ``lags`` lags and its p-value
+    (chi-square with ``lags`` degrees of freedom): small when the series is not white."""
+    x = e[np.isfinite(e)]
+    n = len(x)
+    if n <= lags + 2 or x.std() == 0:
+        return 0.0, 1.0
+    x = x - x.mean()
+    d = float(x @ x)
+    rho = np.array([float(x[:-k] @ x[k:]) / d for k in range(1, lags + 1)])
+    q = float(n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, lags + 1))))
+    return q, float(chi2.sf(q, lags))
 
 
 def holdout_mask(t_s: np.ndarray, segments: Sequence[tuple[float, float]], fraction: float) -> np.ndarray:
@@ -205,9 +323,126 @@ def rmse(pred: np.ndarray, meas: np.ndarray, mask: np.ndarray) -> dict[str, floa
     return out
 
 
+def swimming_at_start(rec: Recording) -> bool:
+    """Whether the recording begins while the fish swims (a gait commanded before its first
+    sample, or a moving initial state): its initial state is then unknown and is fitted."""
+    s = rec.schedule
+    before = [m for t, m in zip(s.times_s, s.motions, strict=True) if t < rec.t_s[0]]
+    return bool(before and isinstance(before[-1], Gait)) or bool(np.any(rec.initial.as_array()[:3] != 0.0))
+
+
+class _Problem:
+    """The fit's model runs and residuals. The vector z holds the fitted parameters (k), the
+    initial surge, sway and yaw rate when they are fitted (0 or 3), and the three biases.
+
+    The lag's derivative is taken in continuous time: the model is the same at every time
+    (its fish at rest, or its initial state fitted, before the first command), so moving every
+    command ``dL`` later moves the prediction ``dL`` later, and d pred / d lag = -d pred / dt,
+    the prediction's own time derivative (central differences between its samples). A finite
+    difference of the lag would instead see the stroke's ends (where the fins' acceleration
+    jumps) cross a sample, and the integrator's steps move, as steps of the cost: flat within a
+    fraction of a millisecond and jumping outside, a derivative that is zero or huge."""
+
+    def __init__(self, rec: Recording, start: FishParams, names: Sequence[str], fitted: np.ndarray,
+                 fit_initial: bool) -> None:
+        self.rec, self.start, self.names, self.fitted = rec, start, list(names), fitted
+        self.k = len(names)
+        self.m = 3 if fit_initial else 0
+        # levelled channels: the attitude filter starts level at the first sample and settles on
+        # the gyro's and accelerometer's biases with its own time constant, so each levelled
+        # channel's bias has a transient a e^(-gain (t - t0)) of its own (two more linear terms)
+        self.l = 2 if rec.level_gain_per_s else 0
+        gain = rec.level_gain_per_s or 0.0
+        self.settle = np.exp(-gain * (rec.t_s - rec.t_s[0])) if self.l else np.zeros(len(rec.t_s))
+        self.lag_index = self.names.index("servos.lag_s") if "servos.lag_s" in self.names else None
+        dt = np.diff(rec.t_s)
+        self.period = float(np.median(dt)) if len(dt) else 0.01
+        self.cache: dict[bytes, np.ndarray] = {}
+        self.evaluations = 0
+        self.scale = np.ones(3)              # each channel's sigma * sqrt(tau): the weights
+
+    def initial(self, z: np.ndarray) -> State:
+        if not self.m:
+            return self.rec.initial
+        a = self.rec.initial.as_array()
+        a[:3] = z[self.k:self.k + 3]
+        return State(*map(float, a))
+
+    def run(self, zs: list[np.ndarray]) -> list[np.ndarray]:
+        """The prediction (n, 3) as measured, biases not added, for each z (its model part)."""
+        keys = [z[:self.k + self.m].tobytes() for z in zs]
+        todo = {key: z for key, z in zip(keys, zs, strict=True) if key not in self.cache}
+        if todo:
+            params = [with_values(self.start, self.names, z[:self.k]) for z in todo.values()]
+            initials = [self.initial(z) for z in todo.values()]
+            out = predict(params, self.rec.schedule, self.rec.t_s, initials)
+            for key, p in zip(todo, out, strict=True):
+                self.cache[key] = self.rec.as_measured(p[:, :3])
+            self.evaluations += len(todo)
+        return [self.cache[key] for key in keys]
+
+    def errors(self, z: np.ndarray, pred: np.ndarray | None = None) -> np.ndarray:
+        """(fitted samples, 3): prediction + bias - measurement."""
+        p = self.run([z])[0] if pred is None else pred
+        return p[self.fitted] + self.offset(z, self.fitted) - self.rec.meas[self.fitted]
+
+    def offset(self, z: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """(rows, 3): the biases, with the levelled channels' transients."""
+        out = np.tile(z[-3:], (len(self.settle[rows]), 1))
+        if self.l:
+            a = z[self.k + self.m:self.k + self.m + 2]
+            out[:, :2] += np.outer(self.settle[rows], a)
+        return out
+
+    def residuals(self, z: np.ndarray) -> np.ndarray:
+        return np.nan_to_num(self.errors(z) / self.scale, nan=0.0).ravel()
+
+    def cost(self, z: np.ndarray) -> float:
+        r = self.residuals(z)
+        return float(r @ r)
+
+    def jacobian(self, z: np.ndarray, steps: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        km = self.k + self.m
+        probes, hs, cols = [z], [], []
+        for i in range(km):
+            if i == self.lag_index:
+                continue
+            zi = z.copy()
+            h = steps[i] if z[i] + steps[i] <= hi[i] else -steps[i]
+            zi[i] += h
+            probes.append(zi)
+            hs.append(h)
+            cols.append(i)
+        base, *moved = self.run(probes)
+        n = int(self.fitted.sum())
+        J = np.zeros((n * 3, km + self.l + 3))
+        for i, h, p in zip(cols, hs, moved, strict=True):
+            J[:, i] = np.nan_to_num(((p[self.fitted] - base[self.fitted]) / h / self.scale).ravel())
+        if self.lag_index is not None:           # in continuous time: -d pred / dt
+            rate = np.gradient(base, self.rec.t_s, axis=0)
+            J[:, self.lag_index] = np.nan_to_num((-rate[self.fitted] / self.scale).ravel())
+        for c in range(self.l):
+            col = np.zeros((n, 3))
+            col[:, c] = self.settle[self.fitted] / self.scale[c]
+            J[:, km + c] = col.ravel()
+        for c in range(3):
+            col = np.zeros((n, 3))
+            col[:, c] = 1.0 / self.scale[c]
+            J[:, km + self.l + c] = col.ravel()
+        return J
+
+
 def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_PARAMS, holdout: float = 0.3,
-        progress: Callable[[dict[str, Any]], None] | None = None, max_evaluations: int = 60) -> FitResult:
-    """Fit ``names`` (dotted parameters of ``start``) and the IMU's biases to ``recording``."""
+        progress: Callable[[dict[str, Any]], None] | None = None, max_evaluations: int = 60,
+        profile: bool = True, starts: int = MULTI_STARTS) -> FitResult:
+    """Fit ``names`` (dotted parameters of ``start``), the IMU's biases and (for a recording
+    that begins mid-swim) the initial state to ``recording``.
+
+    Iteratively reweighted: a first fit weighs each channel by the sensors' own noise
+    (:func:`noise`), the next by what the first left (each channel's residual RMS, floored at
+    LSB / sqrt(12), and its correlation time: weight 1 / (sigma^2 tau)). Then a few seeded
+    starts check the optimum, the Jacobian gives intervals and correlations, and a profile of
+    the cost gives each parameter's 95% interval (``profile=False``: the Jacobian's only)."""
     t0 = time.perf_counter()
     names = check_names(start, names)
     if not 0.0 <= holdout < 1.0:
@@ -221,93 +456,251 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
     fitted = ~held & np.all(np.isfinite(rec.meas), axis=1)
     if fitted.sum() < 20:
         raise FitError("after the holdout too few samples are left to fit: lower --holdout or record longer")
-    sigma = noise(rec.meas[fitted])
-    x0 = np.array([float(start.value(n)) for n in names])
+    fit_initial = swimming_at_start(rec)
+    prob = _Problem(rec, start, names, fitted, fit_initial)
+    k, m, lv = prob.k, prob.m, prob.l
+    sensor = noise(rec.meas[fitted])
+    prob.scale = sensor.copy()
+    x0 = np.array([param_value(start, n) for n in names])
     lo, hi = _bounds(names, x0)
     x0 = np.clip(x0, lo, hi)
-    steps = np.array([STEP.get(n, 1e-3 * max(abs(v), 1e-2)) for n, v in zip(names, x0, strict=True)])
-    k = len(names)
-    cache: dict[bytes, np.ndarray] = {}
-    evaluations = 0
+    steps = np.array([STEP.get(n, 1e-3 * max(abs(v), 1e-2)) for n, v in zip(names, x0, strict=True)]
+                     + [1e-3] * m)
+    lo_z = np.r_[lo, [-2.0, -1.0, -5.0][:m], [-np.inf] * (lv + 3)]
+    hi_z = np.r_[hi, [2.0, 1.0, 5.0][:m], [np.inf] * (lv + 3)]
 
-    def run(xs: list[np.ndarray]) -> list[np.ndarray]:
-        nonlocal evaluations
-        todo = [x for x in xs if x.tobytes() not in cache]
-        if todo:
-            out = predict([with_values(start, names, x) for x in todo], rec.schedule, rec.t_s, rec.initial)
-            for x, p in zip(todo, out, strict=True):
-                cache[x.tobytes()] = rec.as_measured(p[:, :3])
-            evaluations += len(todo)
-        return [cache[x.tobytes()] for x in xs]
-
-    def residuals(z: np.ndarray) -> np.ndarray:
-        (p,) = run([z[:k]])
-        r = (p[fitted] + z[k:] - rec.meas[fitted]) / sigma
-        return np.nan_to_num(r, nan=0.0).ravel()
-
-    def jacobian(z: np.ndarray) -> np.ndarray:
-        x = z[:k]
-        probes = []
-        for i in range(k):
-            xi = x.copy()
-            h = steps[i] if x[i] + steps[i] <= hi[i] else -steps[i]
-            xi[i] += h
-            probes.append((xi, h))
-        base, *moved = run([x] + [p for p, _ in probes])
-        J = np.zeros((int(fitted.sum()) * 3, k + 3))
-        for i, ((_, h), p) in enumerate(zip(probes, moved, strict=True)):
-            J[:, i] = np.nan_to_num(((p[fitted] - base[fitted]) / h / sigma).ravel())
-        for c in range(3):
-            col = np.zeros((int(fitted.sum()), 3))
-            col[:, c] = 1.0 / sigma[c]
-            J[:, k + c] = col.ravel()
+    def report(stage: str) -> None:
         if progress is not None:
-            progress({"evaluations": evaluations, "cost": float(0.5 * np.sum(residuals(z) ** 2))})
-        return J
+            progress({"evaluations": prob.evaluations, "stage": stage})
 
-    (p_start,) = run([x0])
-    z0 = np.concatenate([x0, np.nanmean(rec.meas[fitted] - p_start[fitted], axis=0)])
+    init0 = rec.initial.as_array()[:3][:m]
+    (p_start,) = prob.run([np.r_[x0, init0, np.zeros(lv + 3)]])
+    z0 = np.r_[x0, init0, np.zeros(lv), np.nanmean(rec.meas[fitted] - p_start[fitted], axis=0)]
     # a parameter that does not change the prediction (its extension off) stays where it is
-    J0 = jacobian(z0)
+    J0 = prob.jacobian(z0, steps, hi_z)
     norms = np.linalg.norm(J0[:, :k], axis=0)
     live = norms > 1e-9 * max(norms.max(initial=0.0), 1e-300)
-    free = np.r_[live, [True] * 3]
+    free = np.r_[live, [True] * (m + lv + 3)]
 
-    def residuals_free(zf: np.ndarray) -> np.ndarray:
-        z = z0.copy()
-        z[free] = zf
-        return residuals(z)
+    def solve(z_from: np.ndarray, budget: int) -> tuple[np.ndarray, int]:
+        def res(zf: np.ndarray) -> np.ndarray:
+            z = z_from.copy()
+            z[free] = zf
+            return prob.residuals(z)
 
-    def jacobian_free(zf: np.ndarray) -> np.ndarray:
-        z = z0.copy()
-        z[free] = zf
-        return jacobian(z)[:, free]
+        def jac(zf: np.ndarray) -> np.ndarray:
+            z = z_from.copy()
+            z[free] = zf
+            if progress is not None:
+                progress({"evaluations": prob.evaluations, "cost": 0.5 * prob.cost(z)})
+            return prob.jacobian(z, steps, hi_z)[:, free]
 
-    lo_z, hi_z = np.r_[lo, [-np.inf] * 3], np.r_[hi, [np.inf] * 3]
-    sol = least_squares(residuals_free, z0[free], jac=jacobian_free, bounds=(lo_z[free], hi_z[free]), method="trf",
-                        x_scale="jac", max_nfev=max_evaluations)
-    zs = z0.copy()
-    zs[free] = sol.x
-    x, b = zs[:k], zs[k:]
-    J = jacobian(zs)
-    r = residuals(zs)
-    cov = np.full((k + 3, k + 3), np.nan)
-    cov[np.ix_(free, free)] = _covariance(J[:, free], r)
+        a, b = lo_z[free], hi_z[free]
+        with np.errstate(invalid="ignore"):
+            inside = np.clip(z_from[free], np.where(np.isfinite(a), a + 1e-12 * (1 + np.abs(a)), a),
+                             np.where(np.isfinite(b), b - 1e-12 * (1 + np.abs(b)), b))
+        sol = least_squares(res, inside, jac=jac, bounds=(lo_z[free], hi_z[free]), method="trf",
+                            x_scale="jac", max_nfev=budget)
+        z = z_from.copy()
+        z[free] = sol.x
+        return z, int(sol.nfev)
+
+    # 1: iteratively reweighted (the sensors' noise, then what each fit leaves)
+    zs, nfev = solve(z0, max_evaluations)
+    taus = np.ones(3)
+    sigma = sensor
+    for _ in range(IRLS_PASSES):
+        e = prob.errors(zs)
+        sigma = np.maximum(np.sqrt(np.nanmean(e * e, axis=0)), QUANTISATION_FLOOR)
+        taus = np.array([correlation_time(e[:, c]) for c in range(3)])
+        new = sigma * np.sqrt(taus)
+        changed = float(np.max(np.abs(np.log(new / prob.scale))))
+        prob.scale = new
+        if changed < 0.1:
+            break
+        zs, n_more = solve(zs, max(2, max_evaluations // 3))
+        nfev += n_more
+    report("checking the optimum from other starts")
+    # 2: a few seeded starts in the bounds: one that begins better than the fit ended means the
+    # fit stopped far from its optimum; the fit goes on from there and says so
+    best = prob.cost(zs)
+    warnings: list[str] = []
+    if starts > 0:
+        seeds = _seeds(lo, hi, x0, live, starts)
+        trial = [np.r_[s, zs[k:]] for s in seeds]
+        preds = prob.run(trial)
+        costs = []
+        for z, p in zip(trial, preds, strict=True):
+            z[-3:] = 0.0
+            z[-3:] = np.nanmean(rec.meas[fitted] - p[fitted] - prob.offset(z, fitted), axis=0)
+            costs.append(prob.cost(z))
+        # a seed that begins better is followed at once; when the fit leaves more than the
+        # sensors' noise (a better optimum could exist), the best two seeds are followed for a
+        # few steps each
+        poor = bool(np.any(sigma > LACK_RATIO * sensor))
+        order = [int(j) for j in np.argsort(costs)]
+        follow = [j for j in order if costs[j] < best - max(OPTIMUM_SLACK, 0.01 * best)][:1]
+        follow += [j for j in order[:2] if poor and j not in follow]
+        first, found = best, None
+        for j in follow[:2]:
+            z_alt, n_more = solve(trial[j], max(MULTI_START_STEPS, max_evaluations // 3))
+            nfev += n_more
+            alt = prob.cost(z_alt)
+            if alt < best - max(OPTIMUM_SLACK, 0.01 * best):
+                zs, best, found = z_alt, alt, trial[j][:k]
+        if found is not None:
+            # reweighted once more from there, and followed to its end
+            e = prob.errors(zs)
+            sigma = np.maximum(np.sqrt(np.nanmean(e * e, axis=0)), QUANTISATION_FLOOR)
+            taus = np.array([correlation_time(e[:, c]) for c in range(3)])
+            prob.scale = sigma * np.sqrt(taus)
+            zs, n_more = solve(zs, max_evaluations)
+            nfev += n_more
+            ratio = float(np.sqrt(first / max(best, 1e-300)))
+            best = prob.cost(zs)
+            warnings.append(
+                f"the fit from the start stopped far from its optimum: from a seeded start ({_fmt(names, found)}) "
+                f"the fit found residuals {ratio:.3g} times smaller (in RMS, at the first fit's weights); the values "
+                "reported are from there. The cost has more than one valley in these bounds, or the fit ran out of "
+                "evaluations: fit fewer parameters, or start nearer")
+    # 3: the Jacobian's intervals and correlations at the solution, the weights as fitted
+    report("intervals")
+    J = prob.jacobian(zs, steps, hi_z)
+    nz = len(zs)
+    cov = np.full((nz, nz), np.nan)
+    cov[np.ix_(free, free)] = np.linalg.pinv(J[:, free].T @ J[:, free])
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     se[~free] = np.inf
-    ci = np.column_stack([zs - 1.96 * se, zs + 1.96 * se])
+    ci_jac = np.column_stack([zs - Z95 * se, zs + Z95 * se])
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
-    (p_after,) = run([x])
-    after_pred = p_after + b
-    report_before = {"fit": rmse(p_start, rec.meas, fitted), "holdout": rmse(p_start, rec.meas, held)}
+    ci = ci_jac.copy()
+    methods = ["jacobian" if live[i] else "not fitted" for i in range(k)]
+    if profile and live.any():
+        report("profile intervals")
+        ci[:k], methods = _profile(prob, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods)
+    x, b = zs[:k], zs[-3:]
+    (p_after,) = prob.run([zs])
+    after_pred = p_after + prob.offset(zs)
+    report_before = {"fit": rmse(p_start + z0[-3:], rec.meas, fitted),
+                     "holdout": rmse(p_start + z0[-3:], rec.meas, held)}
     report_after = {"fit": rmse(after_pred, rec.meas, fitted), "holdout": rmse(after_pred, rec.meas, held)}
-    warnings = _warnings(names, x, se[:k], corr[:k, :k], live, rec, lo, hi)
+    e = prob.errors(zs)
+    diagnostics = {}
+    for c, ch in enumerate(CHANNELS):
+        q, pval = ljung_box(e[:, c])
+        n_c = int(np.isfinite(e[:, c]).sum())
+        rms = float(np.sqrt(np.nanmean(e[:, c] ** 2)))
+        diagnostics[ch] = {"sigma": float(sigma[c]), "residual_rms": rms, "sensor_noise": float(sensor[c]),
+                           "quantisation_floor": float(QUANTISATION_FLOOR[c]),
+                           "correlation_time_s": float(taus[c] * prob.period),
+                           "effective_samples": float(n_c / taus[c]), "samples": n_c,
+                           "ljung_box_q": q, "ljung_box_lags": LB_LAGS, "ljung_box_p": pval,
+                           "noise_ratio": float(sigma[c] / sensor[c])}
+    warnings += _warnings(names, x, se[:k], corr, live, rec, lo, hi, k, m, ci[:k])
+    warnings += implausible_biases([float(v) for v in b])
+    warnings += _lack_of_fit(diagnostics)
     warnings += _left(after_pred, rec.meas, held, sigma)
-    return FitResult(names=tuple(names), values=x, ci95=ci[:k], biases=b, biases_ci95=ci[k:], correlation=corr,
-                     before=report_before, after=report_after, warnings=tuple(warnings),
-                     params=with_values(start, names, x), elapsed_s=time.perf_counter() - t0,
-                     iterations=int(sol.nfev), prediction=after_pred)
+    initial = None
+    if m:
+        initial = {n: {"value": float(v), "ci95": [float(a), float(c_)]}
+                   for n, v, (a, c_) in zip(("u_m_s", "v_m_s", "r_rad_s"), zs[k:k + 3], ci_jac[k:k + 3], strict=True)}
+    return FitResult(names=tuple(names), values=x, ci95=ci[:k], biases=b, biases_ci95=ci_jac[-3:],
+                     correlation=_without(corr, k), before=report_before, after=report_after,
+                     warnings=tuple(warnings), params=with_values(start, names, x),
+                     elapsed_s=time.perf_counter() - t0, iterations=nfev, prediction=after_pred,
+                     ci95_methods=tuple(methods), ci95_jacobian=ci_jac[:k], noise=diagnostics, initial=initial,
+                     cost=best)
+
+
+def _without(corr: np.ndarray, k: int) -> np.ndarray:
+    """The correlations of the parameters and the biases (the initial state's and the
+    levelling's transients left out)."""
+    keep = np.r_[np.arange(k), np.arange(len(corr) - 3, len(corr))]
+    return corr[np.ix_(keep, keep)]
+
+
+def _fmt(names: Sequence[str], x: np.ndarray) -> str:
+    return ", ".join(f"{n} {v:.4g}" for n, v in zip(names, x, strict=True))
+
+
+def _seeds(lo: np.ndarray, hi: np.ndarray, x0: np.ndarray, live: np.ndarray, n: int) -> list[np.ndarray]:
+    """``n`` seeded points in the bounds (log-uniform where both bounds are positive), the
+    parameters that do not change the prediction kept at the start."""
+    rng = np.random.default_rng(20261221)
+    out = []
+    for _ in range(n):
+        u = rng.random(len(lo))
+        pos = (lo > 0) & (hi > 0)
+        x = np.where(pos, np.exp(np.log(np.where(pos, lo, 1.0)) + u * (np.log(np.where(pos, hi, 1.0))
+                                                                       - np.log(np.where(pos, lo, 1.0)))),
+                     lo + u * (hi - lo))
+        out.append(np.where(live, x, x0))
+    return out
+
+
+def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods):
+    """Each live parameter's 95% interval from the profile of the (weighted) cost: the values
+    of it at which the cost, minimised over everything else, rises by 3.84 (chi-square, one
+    degree of freedom) above its minimum. Everything else follows by Gauss-Newton steps with
+    the Jacobian at the solution; the crossing is found by rescaling the step as a quadratic
+    profile would need (two rounds, every parameter and side in one batch of model runs). A
+    side whose bound comes first ends there."""
+    k = prob.k
+    ci = np.column_stack([zs[:k], zs[:k]]).astype(float)
+    todo = [(i, s) for i in range(k) if live[i] for s in (-1.0, 1.0)]
+    d = {}
+    for i, s in todo:
+        sd = math.sqrt(max(cov[i, i], 0.0)) if math.isfinite(cov[i, i]) else 0.0
+        d[(i, s)] = s * max(Z95 * sd, 1e-9 * (hi[i] - lo[i]))
+    capped: dict[tuple[int, float], bool] = {}
+    idx = np.flatnonzero(free)
+    Jf = J[:, free]
+    rise: dict[tuple[int, float], float] = {}
+    for _round in range(PROFILE_ROUNDS):
+        points = []
+        for i, s in todo:
+            target = min(max(zs[i] + d[(i, s)], lo[i]), hi[i])
+            capped[(i, s)] = target in (lo[i], hi[i])
+            delta = target - zs[i]
+            col = int(np.flatnonzero(idx == i)[0])
+            z = zs.copy()
+            z[i] = target
+            beta = cov[idx, i] / cov[i, i] if cov[i, i] > 0 else np.zeros(len(idx))
+            z[idx] = np.clip(z[idx] + beta * delta, lo_z[idx], hi_z[idx])  # the others as the linear fit moves
+            z[i] = target
+            points.append((z, col))
+        preds = prob.run([z for z, _ in points])
+        for (z, col), p in zip(points, preds, strict=True):    # one Gauss-Newton step for the others
+            r = np.nan_to_num(prob.errors(z, p) / prob.scale, nan=0.0).ravel()
+            others = [c for c in range(len(idx)) if c != col]
+            step = np.linalg.lstsq(Jf[:, others], -r, rcond=None)[0]
+            z[idx[others]] = np.clip(z[idx[others]] + step, lo_z[idx[others]], hi_z[idx[others]])
+        costs = [prob.cost(z) for z, _ in points]
+        for (i, s), c in zip(todo, costs, strict=True):
+            delta = min(max(zs[i] + d[(i, s)], lo[i]), hi[i]) - zs[i]
+            rise[(i, s)] = c - best
+            if c - best <= 0.0:
+                d[(i, s)] = delta * 3.0
+            else:
+                d[(i, s)] = delta * min(max(math.sqrt(CHI2_95 / (c - best)), 1 / 3), 3.0)
+    out_methods = list(methods)
+    for i in range(k):
+        if not live[i]:
+            continue
+        sd = math.sqrt(max(cov[i, i], 0.0)) if math.isfinite(cov[i, i]) else math.inf
+        jac = (max(zs[i] - Z95 * sd, lo[i]), min(zs[i] + Z95 * sd, hi[i]))
+        prof = [min(max(zs[i] + d[(i, s)], lo[i]), hi[i]) for s in (-1.0, 1.0)]
+        # each side the wider of the profile's and the Jacobian's: the profile's Gauss-Newton
+        # steps can only overstate the cost, so a profile side narrower than the Jacobian's is
+        # not trusted alone
+        from_profile = (prof[0] <= jac[0], prof[1] >= jac[1])
+        ci[i] = (min(prof[0], jac[0]), max(prof[1], jac[1]))
+        to_bound = any(capped.get((i, s)) and rise[(i, s)] < CHI2_95 for s in (-1.0, 1.0))
+        how = ("profile" if all(from_profile) else "jacobian" if not any(from_profile)
+               else "profile or jacobian, each side the wider")
+        out_methods[i] = how + (" (to the bound)" if to_bound else "")
+    return ci, out_methods
 
 
 def _bounds(names: Sequence[str], x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -315,6 +708,8 @@ def _bounds(names: Sequence[str], x0: np.ndarray) -> tuple[np.ndarray, np.ndarra
     for n, v in zip(names, x0, strict=True):
         if n in BOUNDS:
             a, b = BOUNDS[n]
+        elif n.startswith("body.imu_position_m["):
+            a, b = -0.2, 0.2
         elif v > 0:
             a, b = v / 20.0, v * 20.0
         elif v < 0:
@@ -326,16 +721,28 @@ def _bounds(names: Sequence[str], x0: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return np.array(lo), np.array(hi)
 
 
-def _covariance(J: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """The parameters' covariance from the Jacobian at the solution, scaled by the residuals'
-    variance and widened by their correlation in time (successive samples are not independent:
-    a model error lasts), through the effective number of samples N (1 - rho) / (1 + rho)."""
-    m, p = J.shape
-    s2 = float(r @ r) / max(1, m - p)
-    per = r.reshape(-1, 3)
-    rhos = [np.corrcoef(per[:-1, c], per[1:, c])[0, 1] for c in range(3) if per[:, c].std() > 0]
-    rho = float(np.clip(np.nan_to_num(np.mean(rhos)) if rhos else 0.0, 0.0, 0.99))
-    return np.linalg.pinv(J.T @ J) * s2 * (1 + rho) / (1 - rho)
+def _lack_of_fit(diagnostics: dict[str, dict[str, Any]]) -> list[str]:
+    """The residuals are not white at the fitted noise: per channel, Ljung-Box's test over
+    ``LB_LAGS`` lags (p below 0.001, and the correlation material: a correlation time above
+    ``LACK_TAU`` samples), or the residuals' RMS above the sensors' own white noise by more than
+    ``LACK_RATIO``; never for residuals below the quantisation's own noise (a noise-free
+    session fitted to its rounding errors). One warning names each such channel with its
+    figures."""
+    bad = []
+    for ch, d in diagnostics.items():
+        tau = d["samples"] / max(d["effective_samples"], 1e-9)
+        correlated = d["ljung_box_p"] < 1e-3 and tau > LACK_TAU
+        resolved = d["residual_rms"] > d["quantisation_floor"]     # below a count, no sensor tells it from zero
+        if resolved and (correlated or d["noise_ratio"] > LACK_RATIO):
+            bad.append(f"{ch} (Ljung-Box Q = {d['ljung_box_q']:.4g} over {d['ljung_box_lags']} lags, p = "
+                       f"{d['ljung_box_p']:.2g}; correlation time {1000 * d['correlation_time_s']:.0f} ms; "
+                       f"residual RMS {d['sigma']:.3g} against the sensor's noise {d['sensor_noise']:.3g})")
+    if not bad:
+        return []
+    return ["lack of fit: the residuals are not white at the sensors' noise in " + "; ".join(bad)
+            + ". The model cannot represent this robot; the fitted values are effective ones (the values that make "
+              "this model track this robot best, not measurements of its parts), and their intervals are widened "
+              "for the residuals' correlation time (docs/calibration.md, \"Lack of fit\")"]
 
 
 def _left(pred: np.ndarray, meas: np.ndarray, held: np.ndarray, sigma: np.ndarray) -> list[str]:
@@ -359,7 +766,19 @@ def _left(pred: np.ndarray, meas: np.ndarray, held: np.ndarray, sigma: np.ndarra
     return out
 
 
-def _warnings(names, x, se, corr, live, rec: Recording, lo, hi) -> list[str]:
+def near_bound(x: float, lo: float, hi: float) -> str | None:
+    """"lower" or "upper" when ``x`` is at or within 1% of that bound (1% of the bound's own
+    size, or of the range for a bound at zero), else None."""
+    def tol(b: float) -> float:
+        return 0.01 * (abs(b) if b != 0.0 else hi - lo)
+    if x <= lo + tol(lo):
+        return "lower"
+    if x >= hi - tol(hi):
+        return "upper"
+    return None
+
+
+def _warnings(names, x, se, corr, live, rec: Recording, lo, hi, k: int, m: int, ci) -> list[str]:
     out = []
     gaits = {dataclasses.astuple(g) for g in rec.schedule.gaits}
     if len(gaits) < 2:
@@ -369,19 +788,76 @@ def _warnings(names, x, se, corr, live, rec: Recording, lo, hi) -> list[str]:
         if not live[i]:
             out.append(f"{n} does not change the prediction in this session (is the extension it belongs to switched "
                        "off, as body drag is in the paper variant?): it was not fitted; leave it out of --params")
-        elif not math.isfinite(se[i]) or 1.96 * se[i] > abs(x[i]):
-            out.append(f"{n} = {x[i]:.4g} +- {1.96 * se[i]:.2g}: the interval is wider than the value, the session "
-                       "cannot tell it")
-        tol = 1e-5 * (hi[i] - lo[i])         # the trust region keeps a bounded value just inside its bound
-        at_lo, at_hi = x[i] <= lo[i] + tol, x[i] >= hi[i] - tol
-        if live[i] and (at_lo or at_hi):
-            edge = "lower" if at_lo else "upper"
-            out.append(f"{n} = {x[i]:.4g} is at its {edge} bound ({lo[i]:.4g}-{hi[i]:.4g}): the fit would take it "
-                       "further, so its interval is not its uncertainty; the model's form, not this parameter, is what "
-                       "is off")
-    for i in range(len(names)):
-        for j in range(i + 1, len(names)):
-            if live[i] and live[j] and math.isfinite(corr[i, j]) and abs(corr[i, j]) > 0.95:
-                out.append(f"{names[i]} and {names[j]} are correlated (r = {corr[i, j]:.2f}): the session cannot tell "
-                           "them apart; record other gaits, or fit one of them")
+            continue
+        half = max(x[i] - ci[i, 0], ci[i, 1] - x[i])
+        if not math.isfinite(se[i]) or not math.isfinite(half) or half > abs(x[i]):
+            out.append(f"{n} = {x[i]:.4g} +- {half:.2g}: the interval is wider than the value, the session "
+                       "cannot tell it (it is not identifiable from this session)")
+        edge = near_bound(float(x[i]), float(lo[i]), float(hi[i]))
+        if edge is not None:
+            out.append(f"{n} = {x[i]:.4g} is at or within 1% of its {edge} bound ({lo[i]:.4g}-{hi[i]:.4g}): either "
+                       "the truth is there or the fit would take it further (the model's form, not this parameter, "
+                       "is then what is off); its interval is cut by the bound, not its uncertainty: do not adopt "
+                       "it without checking")
+    steady = [n for i, n in enumerate(names) if live[i] and n in SCALE_FAMILY]
+    if steady and not _changes_speed(rec):
+        out.append(f"{', '.join(steady)}: the session holds no change of gait (one gait, recorded after it began): "
+                   "at a steady gait only the ratio of the fin's force to the drag shows, so these are not "
+                   "identifiable from it, whatever their intervals say; record a start from rest or a change of gait")
+    out += _degenerate(names, x, corr, live, k, m)
+    return out
+
+
+def _changes_speed(rec: Recording) -> bool:
+    """Whether a motion begins within the recording (a start, a change of gait, a stop)."""
+    t0, t1 = float(rec.t_s[0]), float(rec.t_s[-1])
+    return any(t0 <= t < t1 for t in rec.schedule.times_s)
+
+
+def implausible_biases(biases: Sequence[float]) -> list[str]:
+    """A fitted bias beyond what the parts can have (``BIAS_PLAUSIBLE``: the datasheets'
+    worst zero offsets) is the model's error taken for the sensor's: a warning each."""
+    out = []
+    for name, b, limit in zip(BIASES, biases, BIAS_PLAUSIBLE, strict=True):
+        if math.isfinite(b) and abs(b) > limit:
+            out.append(f"{name} = {b:.3g} is larger than a sensor's bias can plausibly be (at most "
+                       f"{limit:g}, the part's worst zero offset): the bias absorbs what the model gets wrong (a "
+                       "start that swims otherwise, a missing effect); do not read it as the sensor's, and try "
+                       "another start (extended)")
+    return out
+
+
+def _degenerate(names, x, corr, live, k: int, m: int) -> list[str]:
+    """Combinations the session cannot separate: each small eigenvalue (below 0.05, as a pair
+    with |r| > 0.95 has) of the live parameters' correlation matrix, naming the parameters that
+    make up its direction; the scale degeneracy (fin force, drag, mass and inertia scaled by
+    one factor leave the IMU unchanged) said as such."""
+    idx = [i for i in range(k) if live[i]]
+    if len(idx) < 2:
+        return []
+    c = corr[np.ix_(idx, idx)]
+    if not np.all(np.isfinite(c)):
+        return []
+    w, v = np.linalg.eigh(c)
+    out = []
+    for j in range(len(w)):
+        if w[j] >= DEGENERATE_EIGEN:
+            continue
+        load = v[:, j]
+        part = [idx[a] for a in range(len(idx)) if abs(load[a]) >= 0.25]
+        if len(part) < 2:
+            continue
+        if len(part) == 2:
+            a, b = part
+            out.append(f"{names[a]} and {names[b]} are correlated (r = {corr[a, b]:.2f}): the session cannot tell "
+                       "them apart, they are not identifiable separately from it; record other gaits (a start from "
+                       "rest, a turn), or fit one of them")
+            continue
+        listed = ", ".join(names[a] for a in part[:-1]) + " and " + names[part[-1]]
+        scale = set(names[a] for a in part) <= SCALE_FAMILY
+        why = (" (scaling them by one factor leaves the IMU's output almost unchanged: the fin's force, the drag and "
+               "the mass and inertia it moves)" if scale else "")
+        out.append(f"{listed} cannot be separated by this session{why}: only a combination of them is determined, "
+                   f"they are not identifiable separately (smallest eigenvalue of their correlations {w[j]:.3g}); fix "
+                   "one of them (the mass, weighed) and fit the others")
     return out

@@ -46,12 +46,18 @@ class Schedule:
 
 
 def predict(params: Sequence[FishParams], schedule: Schedule, times_s: np.ndarray,
-            initial: State | None = None, backend: Backend | None = None) -> np.ndarray:
+            initial: State | Sequence[State] | None = None, backend: Backend | None = None) -> np.ndarray:
     """(members, samples, 4): forward and lateral acceleration (m/s^2), yaw rate (rad/s) and
     speed (m/s) at each of ``times_s`` (robot time, increasing), for each parameter set. The
-    fish starts at ``initial`` (at rest) at the first sample, the fins held neutral until the
-    schedule says otherwise."""
+    fish starts at ``initial`` (at rest; or one state per member) at the first sample, the fins
+    held neutral until the schedule says otherwise."""
     members = list(params)
+    if initial is None or isinstance(initial, State):
+        initials = [initial or State()] * len(members)
+    else:
+        initials = list(initial)
+        if len(initials) != len(members):
+            raise ValueError("predict needs one initial state per member, or one for all")
     times = np.ascontiguousarray(times_s, dtype=np.float64)
     if len(times) == 0:
         return np.zeros((len(members), 0, 4))
@@ -60,14 +66,14 @@ def predict(params: Sequence[FishParams], schedule: Schedule, times_s: np.ndarra
         raise ParameterError("FishParams.numerics", None, "must be the same for every member of a batch")
     K = kernels(backend)
     if K.BACKEND != "numba":
-        return np.stack([_predict_stepping(p, schedule, times, initial) for p in members])
+        return np.stack([_predict_stepping(p, schedule, times, s0) for p, s0 in zip(members, initials, strict=True)])
     P = laned(np.array([pack_params(p) for p in members]), "numba", 1)      # one member to a block
     G = laned(np.array([pack_hold(Hold.neutral().joint_angles_rad)]
                        + [pack_gait(m) if isinstance(m, Gait) else pack_hold(m.joint_angles_rad)
                           for m in schedule.motions]), "numba", 1)
     t_switch = np.array([BEFORE_ANY, *schedule.times_s], dtype=np.float64)
     E = laned(np.array([pack_elements(p) for p in members]), "numba", 1)
-    state = np.tile((initial or State()).as_array(), (len(members), 1))
+    state = np.array([s0.as_array() for s0 in initials], dtype=np.float64).reshape(len(members), 6)
     out = np.zeros((len(members), len(times), 4))
     acc = laned(new_accumulator(len(members)), "numba", 1)
     K.run_schedule(P, G, E, L.METHODS[numerics.method], t_switch, times, state, numerics.dt_s, out, acc)

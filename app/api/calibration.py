@@ -28,7 +28,8 @@ class FitIn(Strict):
         default_factory=lambda: list(DEFAULT_PARAMS), max_length=12,
         description="dotted model parameters to fit (the IMU's biases are always estimated)")
     start: ProfileName | None = Field(None, alias="from",
-                                      description="the variant or profile to start from (default: the session's own)")
+                                      description="the variant or profile to start from (default: the better variant "
+                                                  "for the session, paper or extended)")
     holdout: float = Field(0.3, ge=0.0, le=0.9, description="the share at the end of every gait segment never fitted")
     save: ProfileName | None = Field(None, description="keep the result as a profile of this name (needs control)")
 

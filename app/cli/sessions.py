@@ -52,7 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     fi.add_argument("--params", default=None, metavar="A,B,...",
                     help="dotted model parameters to fit (default fin.force_scale,servos.lag_s,body.drag_coefficient)")
     fi.add_argument("--from", dest="start", default=None, metavar="VARIANT|PROFILE",
-                    help="the model to start from (default: the one that predicted the session)")
+                    help="the model to start from (default: the better variant for the session, paper or extended)")
     fi.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION",
                     help="the share at the end of every gait segment that is never fitted (default 0.3)")
     fi.add_argument("--save", default=None, metavar="NAME", help="keep the fitted model as a profile")
@@ -177,8 +177,13 @@ def _fit(store: Store, args: argparse.Namespace) -> int:
           f"({report['iterations']} evaluations)")
     for name, f in report["fitted"].items():
         lo, hi = f["ci95"]
-        ci = "not identifiable" if lo is None else f"95% {lo:.5g} .. {hi:.5g}"
+        ci = "not identifiable" if lo is None else f"95% {lo:.5g} .. {hi:.5g}, {f.get('method', 'jacobian')}"
         print(f"  {name:28s} {f['value']:.5g}   ({ci})")
+    noise = report.get("noise") or {}
+    if noise:
+        print("  noise (the weights):  " + "  ".join(
+            f"{ch} {d['sigma']:.3g} (sensor {d['sensor_noise']:.3g}, "
+            f"correlation {1000 * d['correlation_time_s']:.0f} ms)" for ch, d in noise.items()))
     for what in ("fit", "holdout"):
         b, a = report["before"][what], report["after"][what]
         cells = "  ".join(f"{ch} {b[ch] if b[ch] is not None else float('nan'):.4g} -> "

@@ -63,12 +63,12 @@ export class Calibrate {
   fillFrom() {
     const sel = $("fit-from");
     const was = sel.value;
-    options(sel, [["", "the session's own model"],
+    options(sel, [["", "the better variant for the session"],
       { group: "variants", options: [["paper", "paper"], ["extended", "extended"]] },
       { group: "profiles", options: state.profiles.length ? state.profiles.map(p => [p.name, p.name]) : [["-", "no profiles yet", true]] }]);
     const kept = [...sel.options].some(o => o.value === was);
     sel.value = kept ? was : "";
-    if (!kept && was && was !== "-") this.message(`profile ${was} is gone: a fit now starts from the session's own model`, "bad");
+    if (!kept && was && was !== "-") this.message(`profile ${was} is gone: a fit now starts from the better variant for the session`, "bad");
   }
 
   /** The saved profiles, to delete one. */
@@ -183,11 +183,17 @@ export class Calibrate {
 
   report(r) {
     const fitted = Object.entries(r.fitted || {});
+    // a value the warnings name (at a bound, a bias beyond a sensor's, not identifiable) is marked in its row
+    const flagged = name => (r.warnings || []).filter(w => w.startsWith(`${name} = `) || w.includes(`${name} and `) || w.includes(`${name}, `));
     const valueRows = fitted.map(([name, v]) => {
       const [lo, hi] = v.ci95 || [null, null];
       const half = lo !== null && hi !== null ? (hi - lo) / 2 : null;
-      return el("tr", {}, el("th", { text: name }), el("td", { text: sig(v.value, 4) }),
-        el("td", { text: half === null ? "-" : `± ${sig(half, 2)}` }), el("td", { text: `[${sig(lo, 3)}, ${sig(hi, 3)}]` }));
+      const flags = flagged(name);
+      const note = flags.some(w => w.includes("bound")) ? "⚠ at a bound" : flags.some(w => w.includes("plausibly")) ? "⚠ beyond a sensor's bias"
+        : flags.length ? "⚠ see the warnings" : "";
+      return el("tr", { class: note ? "warn" : "", title: flags.join("\n") }, el("th", { text: name }), el("td", { text: sig(v.value, 4) }),
+        el("td", { text: half === null ? "-" : `± ${sig(half, 2)}` }), el("td", { text: `[${sig(lo, 3)}, ${sig(hi, 3)}]` }),
+        el("td", { text: v.method || "jacobian" }), el("td", { class: "note", text: note }));
     });
     const rmse = (part, set, ch) => r[part] && r[part][set] ? r[part][set][ch] : null;
     const rmseRows = CHANNELS.map(([ch, label, unit]) => {
@@ -203,7 +209,8 @@ export class Calibrate {
     this.listedSince = false;
     fill($("fit-report"),
       el("table", { class: "table" }, el("caption", { text: `fitted (from ${r.from}, holdout ${pct(r.holdout)})` }),
-        el("thead", {}, el("tr", {}, el("th", { text: "parameter" }), el("th", { text: "value" }), el("th", { text: "95%" }), el("th", { text: "interval" }))),
+        el("thead", {}, el("tr", {}, el("th", { text: "parameter" }), el("th", { text: "value" }), el("th", { text: "95%" }), el("th", { text: "interval" }),
+          el("th", { text: "method" }), el("th", { text: "" }))),
         el("tbody", {}, ...valueRows)),
       el("table", { class: "table" }, el("caption", { text: "RMSE before → after" }),
         el("thead", {}, el("tr", {}, el("th", { text: "channel" }), el("th", { text: "fit: before" }), el("th", { text: "after" }), el("th", { text: "cut" }),

@@ -89,12 +89,15 @@ function card(s) {
   const box = $("suggestions");
   if (dismissed.has(s.suggestion_id) || box.querySelector(`[data-id="${CSS.escape(s.suggestion_id)}"]`)) return;
   for (const old of box.querySelectorAll(".card")) old.remove();      // the newest offer replaces the older
-  const adopt = el("button", { type: "button", class: "primary", text: "adopt as profile", dataset: { needs: "control" } });
+  // a value at a bound of the fit (or a bias beyond a sensor's) is said on the card and on its button
+  const caution = s.text.includes("CAUTION");
+  const adopt = el("button", { type: "button", class: caution ? "" : "primary", dataset: { needs: "control" },
+    text: caution ? "adopt anyway (see the caution)" : "adopt as profile" });
   const close = el("button", { type: "button", class: "icon", "aria-label": "dismiss the suggestion", text: "✕" });
   const msg = el("div", { class: "msg" });
   const node = el("div", { class: "card", dataset: { id: s.suggestion_id } },
     el("div", { class: "card-head" }, el("strong", { text: "the live refit suggests" }), close),
-    el("p", { text: s.text }),
+    el("p", { text: s.text, class: caution ? "bad" : "" }),
     el("p", { class: "note", text: `fitted to the last ${Math.round(s.window_s)} s, from ${s.based_on}` }),
     el("div", { class: "row" }, adopt), msg);
   close.addEventListener("click", () => { dismissed.add(s.suggestion_id); node.remove(); });
