@@ -8,6 +8,12 @@ Then fits each (``app.calibrate.fit_session``, what ``fintwin sessions fit`` and
 ``POST /api/sessions/{id}/fit`` run) for the default three parameters plus the IMU's biases:
 wall time of each fit, the median and range of several runs (target <= 10 s), the fitted
 values and the held-out RMSE of the forward acceleration before and after.
+
+``--truth-only``: no server; a 60 s session of three gaits on a random parametric truth
+(``app.testing.truth_session``: the simulated robot's body and sensors, noise on), fitted by
+``model.calibrate.fit`` with its profile intervals and without (what they cost), after one
+warm fit; then the coverage of each parameter's 95% interval over ``--truths`` truths drawn at
+random (``tests/test_calibration_fit.py``'s ranges and session).
 """
 
 from __future__ import annotations
@@ -41,10 +47,41 @@ def record(data: Path, url: str, seconds_per_gait: float = 20.0) -> int:
     return sid
 
 
+def truth_only(runs: int, truths: int, seed: int) -> dict[str, object]:
+    import numpy as np
+
+    from app.testing import truth_session
+    from model import FishParams
+    from model.calibrate import fit
+    from tests.test_calibration_fit import MIXED, PARAMS, covered, fit_truths, random_truth, url_of
+
+    rng = np.random.default_rng(seed)
+    truth = random_truth(rng)
+    rec, _ = truth_session(url_of(truth), MIXED, 20.0, seed=seed)
+    start = FishParams.variant("extended")
+    fit(rec, start, PARAMS)                                   # warm: compiled, caches touched
+    with_profile = times(lambda: fit(rec, start, PARAMS), runs)
+    jacobian_only = times(lambda: fit(rec, start, PARAMS, profile=False), runs)
+    out: dict[str, object] = {"session_s": round(float(rec.t_s[-1] - rec.t_s[0]), 2), "truth": truth,
+                              "fit_wall_s_with_profile": spread(with_profile, 2),
+                              "fit_wall_s_jacobian_only": spread(jacobian_only, 2)}
+    if truths:
+        ts, reports = fit_truths(truths, seed + 1)
+        out["coverage"] = {"truths": truths, "covered": covered(ts, reports), "seed": seed + 1,
+                           "params": list(PARAMS)}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--truth-only", action="store_true", help="no server: fit times and coverage on truth sessions")
+    ap.add_argument("--truths", type=int, default=20, help="with --truth-only: truths for the coverage (0: none)")
+    ap.add_argument("--seed", type=int, default=21)
     args = ap.parse_args()
+    if args.truth_only:
+        report("calibration_truth", truth_only(args.runs, args.truths, args.seed))
+        return
     figures: dict[str, object] = {}
     for name, (url, start) in ROBOTS.items():
         data = Path(tempfile.mkdtemp())

@@ -45,7 +45,7 @@ Z95 = 1.959964                          # the normal's two-sided 95% point
 CHI2_95 = 3.841459                      # chi-square, one degree of freedom, 95%: a profile interval's rise
 IRLS_PASSES = 3                         # reweighting rounds at most (each stops when the weights move < 10%)
 MULTI_STARTS = 6                        # seeded starts that check the optimum
-MULTI_START_STEPS = 5                   # evaluations a seeded start is followed for, at least
+MULTI_START_STEPS = 6                   # evaluations a seeded start is followed for
 OPTIMUM_SLACK = 10.0                    # a seeded start must beat the fit by this much (and 1%) to count
 PROFILE_ROUNDS = 1
 TRIMMED_5 = 0.7594                      # E[x^2 | |x| < 1.96 s] / s^2 for a normal x
@@ -534,16 +534,15 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
             z[-3:] = 0.0
             z[-3:] = np.nanmean(rec.meas[fitted] - p[fitted] - prob.offset(z, fitted), axis=0)
             costs.append(prob.cost(z))
-        # a seed that begins better is followed at once; when the fit leaves more than the
-        # sensors' noise (a better optimum could exist), the best two seeds are followed for a
-        # few steps each
+        # a seed that begins better is followed; when the fit leaves more than the sensors'
+        # noise (a better optimum could exist), the best seed is followed too, a few steps each
         poor = bool(np.any(sigma > LACK_RATIO * sensor))
         order = [int(j) for j in np.argsort(costs)]
         follow = [j for j in order if costs[j] < best - max(OPTIMUM_SLACK, 0.01 * best)][:1]
-        follow += [j for j in order[:2] if poor and j not in follow]
+        follow += [j for j in order[:1] if poor and j not in follow]
         first, found = best, None
         for j in follow[:2]:
-            z_alt, n_more = solve(trial[j], max(MULTI_START_STEPS, max_evaluations // 3))
+            z_alt, n_more = solve(trial[j], MULTI_START_STEPS)
             nfev += n_more
             alt = prob.cost(z_alt)
             if alt < best - max(OPTIMUM_SLACK, 0.01 * best):
@@ -578,7 +577,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
     methods = ["jacobian" if live[i] else "not fitted" for i in range(k)]
     if profile and live.any():
         report("profile intervals")
-        ci[:k], methods = _profile(prob, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods)
+        ci[:k], methods = _profile(prob, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods, ci_jac[:k])
     x, b = zs[:k], zs[-3:]
     (p_after,) = prob.run([zs])
     after_pred = p_after + prob.offset(zs)
@@ -639,7 +638,7 @@ def _seeds(lo: np.ndarray, hi: np.ndarray, x0: np.ndarray, live: np.ndarray, n: 
     return out
 
 
-def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods):
+def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods, ci_jac):
     """Each live parameter's 95% interval from the profile of the (weighted) cost: the values
     of it at which the cost, minimised over everything else, rises by 3.84 (chi-square, one
     degree of freedom) above its minimum. Everything else follows by Gauss-Newton steps with
@@ -647,7 +646,7 @@ def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, m
     profile would need (two rounds, every parameter and side in one batch of model runs). A
     side whose bound comes first ends there."""
     k = prob.k
-    ci = np.column_stack([zs[:k], zs[:k]]).astype(float)
+    ci = np.array(ci_jac, dtype=float)             # a parameter not fitted keeps its (infinite) interval
     todo = [(i, s) for i in range(k) if live[i] for s in (-1.0, 1.0)]
     d = {}
     for i, s in todo:

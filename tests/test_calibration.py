@@ -68,6 +68,16 @@ def test_what_the_session_cannot_tell_is_said(clean):
     assert r["fitted"]["body.drag_coefficient"]["ci95"] == [None, None]
 
 
+def test_the_default_start_is_the_better_variant_for_the_session(clean):
+    """Issue 23: the default "from" was the session's own model, which could be far off. Now it
+    is whichever variant predicts the session better: on this truth (the paper model with
+    another force scale and lag) that is paper, and the fit from it recovers the truth."""
+    _, _, sid, data = clean
+    r = fit_cli(data, sid, "--params", "fin.force_scale,servos.lag_s")
+    assert r["from"] == "paper", r["from"]
+    assert r["fitted"]["fin.force_scale"]["value"] == pytest.approx(0.6, rel=0.05)
+
+
 @pytest.mark.parametrize("args, says", [
     (["--params", "fin.colour"], "--params: fin.colour: is not a model parameter"),
     (["--params", "options.body_drag"], "not a number"),

@@ -12,6 +12,7 @@ import os
 import numpy as np
 import pytest
 
+from app.calibrate import suggestion_caveats
 from app.testing import truth_session
 from model import FishParams
 from model.calibrate import fit
@@ -156,6 +157,9 @@ def test_a_value_within_one_percent_of_its_bound_warns():
     r = fit(rec, FishParams.variant("extended"), PARAMS).report()
     assert any(w.startswith("servos.lag_s = ") and "within 1% of its lower bound" in w for w in r["warnings"]), \
         (truth, r["fitted"]["servos.lag_s"], r["warnings"])
+    # the live refit never offers such a value for adoption without saying so (issue 23, item 9)
+    caveats = suggestion_caveats(r, list(PARAMS))
+    assert any(c.startswith("CAUTION: lag s is at a bound of the fit") for c in caveats), caveats
 
 
 def test_a_robot_the_model_cannot_represent_is_said_to_give_effective_values():
