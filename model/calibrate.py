@@ -3,16 +3,24 @@
 The session's commands are replayed through the model at the robot's own sample times
 (:mod:`model.replay`) and chosen parameters are fitted by bounded least squares
 (``scipy.optimize.least_squares``, trust region) to the measured forward and lateral
-acceleration and yaw rate, each weighted by its noise, with the IMU's three biases always
-estimated too. The last ``holdout`` fraction of every gait segment is never fitted: the
-RMSE there says how well the fit predicts what it did not see.
+acceleration and yaw rate, with the IMU's three biases, the levelled channels' settling
+transients and (a session begun mid-swim) the initial surge, sway and yaw rate as nuisance
+parameters. The weights are iteratively re-estimated from what the fit leaves (each channel's
+residual RMS, floored at the quantisation's LSB / sqrt(12), and its correlation time: the
+effective number of samples). The lag's derivative is taken in continuous time (d pred / d
+lag = -d pred / dt), not by a finite difference that sees the samples as steps. The last
+``holdout`` fraction of every gait segment is never fitted: the RMSE there says how well the
+fit predicts what it did not see.
 
-The result says how sure it is: 95% intervals from the Jacobian at the solution (widened for
-residuals that are not independent), the parameters' correlations, and warnings when the
-session cannot tell a parameter (one gait only, a correlation above 0.95, an interval wider
-than the value, a parameter that does not change the prediction, a value at its bound), and
-what is left: a channel of which the fitted model explains less than half of the held-out
-variation (the rest is the model's form, which no value of these parameters changes).
+The result says how sure it is: 95% intervals from the profile of the cost (a rise of 3.84)
+and from the Jacobian, each side the wider, with the method that gave each; the parameters'
+correlations; and warnings: a value at or within 1% of its bound, a pair (|r| > 0.95) or a
+combination (the force, drag and mass scale) the session cannot separate, a lack of fit (the
+residuals not white at the sensors' noise: Ljung-Box per channel; the values are then
+effective ones), a fit that stopped far from its optimum (seeded starts found better), a bias
+beyond a sensor's, a steady session, an interval wider than the value, a parameter that does
+not change the prediction, and what is left (a channel of which the fitted model explains
+less than half of the held-out variation). docs/calibration.md says what each means.
 """
 
 from __future__ import annotations
@@ -599,7 +607,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
     warnings += _warnings(names, x, se[:k], corr, live, rec, lo, hi, k, m, ci[:k])
     warnings += implausible_biases([float(v) for v in b])
     warnings += _lack_of_fit(diagnostics)
-    warnings += _left(after_pred, rec.meas, held, sigma)
+    warnings += _left(after_pred, rec.meas, held, sensor)       # against the sensors' noise, not the fit's
     initial = None
     if m:
         initial = {n: {"value": float(v), "ci95": [float(a), float(c_)]}
@@ -741,7 +749,7 @@ def _lack_of_fit(diagnostics: dict[str, dict[str, Any]]) -> list[str]:
     return ["lack of fit: the residuals are not white at the sensors' noise in " + "; ".join(bad)
             + ". The model cannot represent this robot; the fitted values are effective ones (the values that make "
               "this model track this robot best, not measurements of its parts), and their intervals are widened "
-              "for the residuals' correlation time (docs/calibration.md, \"Lack of fit\")"]
+              "for the residuals' correlation time (docs/calibration.md, \"Warnings, and what to do about each\")"]
 
 
 def _left(pred: np.ndarray, meas: np.ndarray, held: np.ndarray, sigma: np.ndarray) -> list[str]:
