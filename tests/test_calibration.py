@@ -111,6 +111,10 @@ def test_a_session_without_a_gait_or_samples_cannot_be_fitted(clean):
     assert r.status_code == 409 and "no gait" in r.json()["detail"]["msg"]
     r = api.post("/api/sessions/1/fit", json={"params": ["fin.force_scale", "fin.nope"]})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "params", 1]
+    r = api.post("/api/sessions/1/fit", json={"params": ["body.imu_position_m[7]"]})      # a tuple has three
+    assert r.status_code == 422 and "not an element of a tuple of 3" in r.json()["detail"][0]["msg"], r.text
+    r = api.post("/api/sessions/1/fit", json={"params": ["body.imu_position_m"]})
+    assert r.status_code == 422 and "name one element" in r.json()["detail"][0]["msg"], r.text
 
 
 def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
