@@ -33,7 +33,15 @@ from app.link.messages import Imu
 from app.stream import Est, FaultEvent, Pred
 from model import FishParams, Gait
 from model.attitude import AttitudeFilter
-from model.estimator import DISTURBANCE_NAMES, ChangeDetector, Estimate, Estimator, FaultDetector, Innovation
+from model.estimator import (
+    DISTURBANCE_NAMES,
+    ChangeDetector,
+    Estimate,
+    Estimator,
+    EstimatorNoise,
+    FaultDetector,
+    Innovation,
+)
 from model.estimator import FaultEvent as ModelFault
 from model.params import DEG
 from model.stepper import Hold, Prediction, Stepper
@@ -65,8 +73,10 @@ def warm_estimator(params: FishParams) -> None:
 
 
 class Predictor:
-    def __init__(self, params: FishParams, biases: Biases | None = None, *, estimate: bool = True) -> None:
+    def __init__(self, params: FishParams, biases: Biases | None = None, *, estimate: bool = True,
+                 noise: EstimatorNoise | None = None) -> None:
         self.stepper = Stepper(params)
+        self.noise = noise or EstimatorNoise()     # the estimator's (a profile's fit measured its sensors')
         self.known = True          # the model knows what the fins do
         self.gait: Gait | None = None
         self.biases: Biases = biases or (0.0, 0.0, 0.0)
@@ -89,7 +99,7 @@ class Predictor:
 
     def _start_estimator(self) -> None:
         """The estimator, on the stepper's schedule so far (its kernels are compiled)."""
-        est = Estimator(self.params)
+        est = Estimator(self.params, self.noise)
         for t, motion in [(self.stepper.t_s, self.stepper.motion), *self.stepper.upcoming]:
             est.schedule(motion, t)
         if self.biases != (0.0, 0.0, 0.0):
@@ -97,13 +107,16 @@ class Predictor:
         self.estimator = est
         self._fed = False
 
-    def set_params(self, params: FishParams, biases: Biases | None = None) -> None:
+    def set_params(self, params: FishParams, biases: Biases | None = None, noise: EstimatorNoise | None = None) -> None:
         """A profile switch: the open loop keeps its state; so does the estimator's body state,
-        with the new profile's biases (none: zero for the open loop, the estimator keeps its own)."""
+        with the new profile's biases (none: zero for the open loop, the estimator keeps its own)
+        and its sensors' noise (none: the defaults)."""
         self.stepper.set_params(params)
+        self.noise = noise or EstimatorNoise()
         self.changes.restart()
         self.biases = biases or (0.0, 0.0, 0.0)
         if self.estimator is not None:
+            self.estimator.set_noise(self.noise)
             self.estimator.set_params(params, biases=biases)
 
     def warm_up(self) -> None:

@@ -9,6 +9,7 @@ the field at fault named, and nothing changes.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -22,6 +23,7 @@ from typing import Any
 from app.jsoncheck import problem
 from model import FishParams, ParameterError
 from model.calibrate import BIASES
+from model.estimator import EstimatorNoise
 from model.params import to_dict
 
 FORMAT = 1
@@ -79,6 +81,27 @@ class Profile:
         except (KeyError, TypeError, ValueError):
             return None
         return (values[0], values[1], values[2]) if all(math.isfinite(v) for v in values) else None
+
+    @property
+    def noise(self) -> EstimatorNoise | None:
+        """The sensors' white noise its fit measured (``fit.noise``: each channel's noise from the
+        residuals' successive differences, the quantisation step as a floor), as the estimator's
+        measurement noise (the quantiser's own lsb^2 / 12 taken out: the estimator adds it back);
+        None without a fit that has it. The unmodelled accelerations keep their defaults."""
+        noise = (self.fit or {}).get("noise") or {}
+        try:
+            sensor = [float(noise[ch]["sensor_noise"]) for ch in ("accel_x", "accel_y", "yaw_rate")]
+        except (KeyError, TypeError, ValueError):
+            return None
+        if not all(math.isfinite(v) and v > 0 for v in sensor):
+            return None
+        d = EstimatorNoise()
+
+        def white(total: float, lsb: float) -> float:
+            return math.sqrt(max(total**2 - lsb**2 / 12.0, (0.1 * total) ** 2))
+
+        return dataclasses.replace(d, accel_noise_m_s2=white(0.5 * (sensor[0] + sensor[1]), d.accel_lsb_m_s2),
+                                   gyro_noise_rad_s=white(sensor[2], d.gyro_lsb_rad_s))
 
     def summary(self) -> dict[str, Any]:
         fitted = (self.fit or {}).get("fitted") or {}       # its shape is checked by parse()

@@ -32,6 +32,7 @@ from app.session.store import Store, StoreOpenError
 from app.twin import Twin
 from app.views import Views
 from model import FishParams
+from model.estimator import EstimatorNoise
 
 log = logging.getLogger("fintwin")
 
@@ -44,13 +45,13 @@ another client (or busy, or damaged), 413 too large, 422 a bad field (named in `
 
 
 def initial_model(settings: Settings, profiles: Profiles
-                  ) -> tuple[FishParams, str | None, tuple[float, float, float] | None]:
+                  ) -> tuple[FishParams, str | None, tuple[float, float, float] | None, EstimatorNoise | None]:
     """The prediction's model at start: the profile named in the settings (and the IMU biases
-    its fit measured), or the variant."""
+    and sensor noise its fit measured), or the variant."""
     if settings.profile:
         prof = profiles.get(settings.profile)
-        return prof.params, settings.profile, prof.biases
-    return FishParams.variant(settings.variant), None, None
+        return prof.params, settings.profile, prof.biases, prof.noise
+    return FishParams.variant(settings.variant), None, None, None
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -62,11 +63,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             store = await asyncio.to_thread(Store.open, settings.data_dir)
             profiles = Profiles(settings.data_dir)
-            params, profile, biases = await asyncio.to_thread(initial_model, settings, profiles)
+            params, profile, biases, noise = await asyncio.to_thread(initial_model, settings, profiles)
         except (StoreOpenError, ProfileError) as exc:
             app.state.startup_error = f"fintwin cannot start: {exc}"     # one line: OneLineStartup
             raise
-        twin = Twin(settings, hub, params, profile, biases)
+        twin = Twin(settings, hub, params, profile, biases, noise)
         await asyncio.to_thread(twin.predictor.warm_up)
         recorder = Recorder(store, hub)
         twin.recorder = recorder

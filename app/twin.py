@@ -29,6 +29,7 @@ from app.link.messages import FAULTS, Ack, Fin, Hello, Imu, Status
 from app.link.url import LinkUrl, parse
 from app.predictor import Biases, Predictor
 from model import FishParams, Gait
+from model.estimator import EstimatorNoise
 from model.params import DEG, to_dict
 from model.servos import widened_limits
 from model.stepper import Hold
@@ -39,7 +40,8 @@ if TYPE_CHECKING:
 
 class Twin:
     def __init__(self, settings: Settings, hub: Hub, params: FishParams | None = None,
-                 profile: str | None = None, biases: Biases | None = None) -> None:
+                 profile: str | None = None, biases: Biases | None = None,
+                 noise: EstimatorNoise | None = None) -> None:
         self.settings = settings
         self.hub = hub
         self.control = Control()
@@ -49,7 +51,8 @@ class Twin:
         self.safety_servos = self.params.servos
         self.profile = profile
         self.biases = biases                        # the profile's fitted IMU biases, applied live
-        self.predictor = Predictor(self.params, biases)
+        self.noise = noise                          # ... and its sensors' noise, for the estimator
+        self.predictor = Predictor(self.params, biases, noise=noise)
         self.fidelity = FidelityWindow()
         self.link: Link | None = None
         self.gait: Gait | None = None
@@ -81,7 +84,7 @@ class Twin:
             if self.link is not None:
                 await self.link.stop()
                 self.link = None
-            self.predictor = Predictor(self.params, self.biases)      # the estimator starts afresh
+            self.predictor = Predictor(self.params, self.biases, noise=self.noise)   # the estimator starts afresh
             self.fidelity.clear()
             self.gait = None
             self.gait_state = stream.GaitState()
@@ -223,7 +226,7 @@ class Twin:
         return result
 
     def set_params(self, params: FishParams, client: str | None = None, profile: str | None = None,
-                   biases: Biases | None = None) -> None:
+                   biases: Biases | None = None, noise: EstimatorNoise | None = None) -> None:
         """Switch the prediction's model (variant, parameters, or a profile) while it runs.
         LimitsWidened (and nothing changes) if its servos would go beyond ``safety_servos``."""
         self.control.check(client)
@@ -233,7 +236,8 @@ class Twin:
         self.params = params
         self.profile = profile
         self.biases = biases
-        self.predictor.set_params(params, biases)      # the estimator keeps the body's state
+        self.noise = noise
+        self.predictor.set_params(params, biases, noise)      # the estimator keeps the body's state
         self.fidelity.clear()
         if self.link is not None:
             self.link.servos = params.servos

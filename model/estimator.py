@@ -115,7 +115,7 @@ class EstimatorNoise:
     yaw_accel_rad2_s3: float = 1e-7
     pose_m2_s: float = 1e-8                   # X and Y
     heading_rad2_s: float = 1e-8
-    accel_bias_walk_m2_s5: float = 1e-4       # (m/s^2)^2 / s: 0.01 m/s^2 per sqrt(s) (the levelled offset moves with the gait)
+    accel_bias_walk_m2_s5: float = 1e-4       # (m/s^2)^2 / s: 0.01 m/s^2 per sqrt(s) (the levelled offset moves)
     gyro_bias_walk_rad2_s3: float = 1e-8      # (rad/s)^2 / s: 1e-4 rad/s per sqrt(s)
     force_scale_walk_per_s: float = 1e-4      # (1)^2 / s: 0.01 per sqrt(s), when estimated
     surge_force_m_s2: float = 0.12            # fast unmodelled accelerations: stationary std

@@ -121,3 +121,26 @@ def test_a_profiles_fitted_biases_reach_the_live_prediction(client):
 
     assert offset(biased, 0) - offset(plain, 0) == pytest.approx(0.25, abs=0.03)
     assert offset(biased, 1) - offset(plain, 1) == pytest.approx(-0.1, abs=0.03)
+    # a fit without a noise report leaves the estimator's measurement noise at the default
+    assert client.app.state.twin.predictor.estimator.noise.accel_noise_m_s2 == 0.03
+
+
+def test_a_profiles_measured_sensor_noise_reaches_the_estimator(client):
+    """A fit's report carries each channel's sensor noise (``fit.noise``); a profile with it gives
+    the live estimator that measurement noise (the quantiser's share taken out), and a switch
+    away from it gives the defaults back."""
+    noise = {ch: {"sigma": s, "sensor_noise": s, "residual_rms": 2 * s}
+             for ch, s in (("accel_x", 0.06), ("accel_y", 0.06), ("yaw_rate", 0.004))}
+    r = client.post("/api/profiles", json={"fintwin_profile": 1, "name": "noisy", "variant": "paper", "params": {},
+                                           "fit": {"fitted": {}, "noise": noise}})
+    assert r.status_code == 201, r.text
+    assert client.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
+    assert client.put("/api/model", json={"profile": "noisy"}).status_code == 200
+    est = client.app.state.twin.predictor.estimator
+    lsb = est.noise.accel_lsb_m_s2
+    assert est.noise.accel_noise_m_s2 == pytest.approx(np.sqrt(0.06**2 - lsb**2 / 12), rel=1e-6)
+    assert est.noise.gyro_noise_rad_s == pytest.approx(np.sqrt(0.004**2 - est.noise.gyro_lsb_rad_s**2 / 12), rel=1e-6)
+    got, _ = samples(client, 2.0)
+    assert any(m.get("est") for m in got)                    # it runs on with it
+    assert client.put("/api/model", json={"variant": "paper"}).status_code == 200
+    assert client.app.state.twin.predictor.estimator.noise.accel_noise_m_s2 == 0.03

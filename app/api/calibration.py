@@ -116,5 +116,5 @@ async def adopt(suggestion_id: Annotated[str, Path(max_length=64)], body: AdoptI
             raise NotFound(str(exc)) from None
         raise profile_error(exc, ["name"]) from None
     tell_profiles(twin, "saved", prof.name, client)
-    twin.set_params(prof.params, client, profile=prof.name, biases=prof.biases)
+    twin.set_params(prof.params, client, profile=prof.name, biases=prof.biases, noise=prof.noise)
     return twin.model_info()

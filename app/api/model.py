@@ -51,7 +51,7 @@ async def put_model(body: ModelIn, request: Request, twin: TwinDep, client: Clie
             prof = await asyncio.to_thread(profiles(request).get, body.profile)
         except ProfileError as exc:
             raise profile_error(exc, ["profile"]) from None
-        twin.set_params(prof.params, client, profile=prof.name, biases=prof.biases)
+        twin.set_params(prof.params, client, profile=prof.name, biases=prof.biases, noise=prof.noise)
     else:
         twin.set_params(FishParams.variant_with(body.variant, body.params), client)
     return twin.model_info()
