@@ -451,6 +451,20 @@ class SessionEvent(Event):
 
 
 @event
+class AnnotationEvent(Event):
+    """A note was added to a session, or deleted (``GET /api/sessions/{id}/annotations``)."""
+
+    EVENT_KIND = "annotation"
+    action: Literal["added", "deleted"] = doc("what happened to it")
+    session_id: int = doc("the session it belongs to")
+    annotation_id: int = doc("its id")
+    sess_s: float = doc("the session time it points at", "s")
+    t_s: float | None = doc("the robot time it points at (the charts' x axis)", "s")
+    author: str = doc("who wrote it (their name, or client id)")
+    text: str = doc("the note")
+
+
+@event
 class ProfilesEvent(Event):
     EVENT_KIND = "profiles"
     action: Literal["saved", "deleted"] = doc("what happened to it")

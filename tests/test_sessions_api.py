@@ -240,3 +240,73 @@ def test_replay_seek_pause_resume_and_refusals_that_change_nothing(app_and_sessi
         nothing = c.post("/api/replay/pause", json={"client_id": me}, headers=who(me))
         assert nothing.status_code == 409                                # nothing to pause
     assert c.app.state.views.replaying(sid) == []
+
+
+def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_and_session):
+    """A note made live (by robot time) and one on a finished session (by session time): stored,
+    listed in time order, in the session's marks, in the CSV and the MCAP (foxglove.Log); the
+    refusals name what is wrong and change nothing."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    c, _ = app_and_session
+    with viewer(c, "ana") as (ws, ana), viewer(c, "bob") as (_, bob):
+        assert c.post("/api/control", json={"client_id": ana, "label": "Ana"}, headers=who(ana)).status_code == 200
+        sid = c.post("/api/sessions", json={"name": "noted"}, headers=who(ana)).json()["id"]
+        wait_for(lambda: recorded_s(c, sid) >= 1.0, 30.0, what="1 s recorded")
+        path = f"/api/sessions/{sid}/annotations"
+        # no control: refused, with the holder named
+        for headers in ({}, who(bob)):
+            r = c.post(path, json={"text": "not mine"}, headers=headers)
+            assert r.status_code == 409 and "Ana" in r.json()["detail"]["msg"]
+        now = c.post(path, json={"text": "  fin L2 touched the wall  "}, headers=who(ana))
+        assert now.status_code == 201, now.text
+        a = now.json()
+        assert a["text"] == "fin L2 touched the wall" and a["author"] == "Ana" and a["sess_s"] > 0.5
+        assert a["t_s"] is not None
+        back = c.post(path, json={"text": "half a second before", "t_s": a["t_s"] - 0.5}, headers=who(ana))
+        assert back.status_code == 201 and back.json()["sess_s"] == pytest.approx(a["sess_s"] - 0.5, abs=1e-6)
+        bad = [({"text": ""}, "text"), ({"text": "   "}, "text"), ({"text": "x" * 501}, "text"),
+               ({"text": "bell\x07"}, "text"), ({"text": "rtl\u202eevil"}, "text"), ('{"text": "\\ud800"}', "text"),
+               ({"text": 5}, "text"), ({"text": "x", "session_s": -1}, "session_s"),
+               ({"text": "x", "session_s": 1e6}, "session_s"), ({"text": "x", "t_s": a["t_s"] - 3600}, "t_s"),
+               ({"text": "x", "t_s": a["t_s"], "session_s": 1.0}, "t_s"), ({"text": "x", "extra": 1}, "extra"),
+               ({"text": "x", "session_s": "1"}, "session_s")]
+        for body, field in bad:
+            r = (c.post(path, content=body, headers={**who(ana), "Content-Type": "application/json"})
+                 if isinstance(body, str) else c.post(path, json=body, headers=who(ana)))
+            assert r.status_code == 422, (body, r.text)
+            detail = r.json()["detail"]
+            assert detail[0]["loc"][-1] == field and detail[0]["msg"], (body, detail)
+        missing = c.post("/api/sessions/999/annotations", json={"text": "x", "session_s": 0}, headers=who(ana))
+        assert missing.status_code == 404
+        # the other viewers are told, by an annotation event
+        seen = messages(ws, lambda m: m["type"] == "event" and m.get("kind") == "annotation")
+        assert seen[-1][1]["action"] == "added" and seen[-1][1]["session_id"] == sid
+        c.post(f"/api/sessions/{sid}/stop", headers=who(ana))
+        # on the finished session (a replay's position): by session time
+        late = c.post(path, json={"text": "in replay", "session_s": 0.25}, headers=who(ana))
+        assert late.status_code == 201 and late.json()["t_s"] is not None
+        assert c.post(path, json={"text": "no time"}, headers=who(ana)).status_code == 422    # not recording
+        listed = c.get(path).json()["annotations"]
+        assert [x["text"] for x in listed] == ["in replay", "half a second before", "fin L2 touched the wall"]
+        marks = [m for m in c.get(f"/api/sessions/{sid}").json()["marks"] if m["kind"] == "annotation"]
+        assert [m["label"] for m in marks][-1] == "Ana: fin L2 touched the wall"
+        # a delete needs control too, and says which note is unknown
+        assert c.delete(f"{path}/{late.json()['id']}", headers=who(bob)).status_code == 409
+        assert c.delete(f"{path}/{late.json()['id']}", headers=who(ana)).status_code == 200
+        assert c.delete(f"{path}/{late.json()['id']}", headers=who(ana)).status_code == 404
+        assert c.delete(f"{path}/{1 << 70}", headers=who(ana)).status_code == 422
+        c.delete("/api/control", headers=who(ana))
+    # in the CSV: the note on the first row at or after its time
+    rows = list(csv.DictReader(io.StringIO(c.get(f"/api/sessions/{sid}/export?format=csv").text)))
+    noted = [(float(r["session_s"]), r["annotation"]) for r in rows if r["annotation"]]
+    assert [t for _, t in noted] == ["Ana: half a second before", "Ana: fin L2 touched the wall"]
+    assert noted[1][0] == pytest.approx(a["sess_s"], abs=0.011)
+    # in the MCAP: foxglove.Log on /annotations
+    reader = make_reader(io.BytesIO(c.get(f"/api/sessions/{sid}/export?format=mcap").content),
+                         decoder_factories=[DecoderFactory()])
+    logs = [(s.name, m) for s, _, _, m in reader.iter_decoded_messages(topics=["/annotations"])]
+    assert [n for n, _ in logs] == ["foxglove.Log"] * 2
+    assert [m.message for _, m in logs] == ["half a second before", "fin L2 touched the wall"]
+    assert logs[0][1].name == "Ana"

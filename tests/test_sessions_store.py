@@ -91,21 +91,64 @@ def test_csv_export_reads_back_with_a_csv_reader(store):
     assert float(rows[25]["meas_ax_m_s2"]) == pytest.approx(meas_ax(0.25), abs=1e-9)
     assert float(rows[25]["session_s"]) == pytest.approx(0.25)
     assert float(rows[25]["fin_l2_deg"]) == pytest.approx(45 * np.sin(0.2), abs=1e-6)   # the last FIN before it
+    # the gait in effect, in the API's names and units, on every row after it took effect
+    assert {float(r["gait_freq_hz"]) for r in rows} == {1.0} and float(rows[5]["gait_gamma1_deg"]) == 90.0
+    assert {r["annotation"] for r in rows} == {""}
+
+
+def test_csv_carries_annotations_as_text_cells_a_spreadsheet_does_not_run(store):
+    sid = record(store, 3.0)
+    for at, text in ((0.5, '=HYPERLINK("http://x")'), (0.5, "banana, nan"), (2.985, "the end")):
+        store.add_annotation(sid, at, "Ana", text)
+    text = b"".join(export.csv_chunks(store, sid)).decode()
+    rows = list(csv.DictReader(io.StringIO(text)))
+    noted = {float(r["session_s"]): r["annotation"] for r in rows if r["annotation"]}
+    assert noted == {0.5: "Ana: =HYPERLINK(\"http://x\") | Ana: banana, nan", 2.99: "Ana: the end"}
+    assert all(r["meas_ax_m_s2"] not in ("nan", "") for r in rows)
+    with pytest.raises(BadInput, match="outside the session"):
+        store.add_annotation(sid, 5.0, "Ana", "after the end")
+    with pytest.raises(BadInput):
+        store.add_annotation(sid, float("nan"), "Ana", "x")
+    assert csv_cell_of("=1+1") == "\"'=1+1\"" and csv_cell_of('say "hi"') == '"say ""hi"""'
+
+
+def csv_cell_of(text):
+    return export.csv_cell(text)
+
+
+class JsonDecoders:
+    """The JSON channels' messages as they are (the mcap reader's decoder factory protocol)."""
+
+    def decoder_for(self, message_encoding, schema):
+        return (lambda data: data) if message_encoding == "json" else None
 
 
 def test_mcap_export_reads_back_with_the_mcap_reader(store):
-    """Each channel carries the stream's own messages, valid against the schema it declares."""
+    """Each JSON channel carries the stream's own messages, valid against the schema it declares;
+    the fish's pose, scene and the annotations are in Foxglove's own schemas (protobuf), so its
+    3D panel shows the fish moving."""
     import jsonschema
     from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from model.servos import orientation
 
     sid = record(store, 2.0)
+    store.add_annotation(sid, 1.5, "Ana", "a note")
     data = export.mcap_bytes(store, sid, {"overall": {"rmse": 0.1}, "segments": []})
-    reader = make_reader(io.BytesIO(data))
-    topics, schemas = {}, {}
-    for schema, channel, message in reader.iter_messages():
-        topics.setdefault(channel.topic, []).append(json.loads(message.data))
-        schemas[channel.topic] = json.loads(schema.data)
-        assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+    reader = make_reader(io.BytesIO(data), decoder_factories=[DecoderFactory(), JsonDecoders()])
+    topics, schemas, names, decoded = {}, {}, {}, {}
+    for schema, channel, message, proto in reader.iter_decoded_messages():
+        names[channel.topic] = (schema.name, schema.encoding, channel.message_encoding)
+        if channel.message_encoding == "json":
+            topics.setdefault(channel.topic, []).append(json.loads(message.data))
+            schemas[channel.topic] = json.loads(schema.data)
+            assert schema.encoding == "jsonschema"
+        else:
+            decoded.setdefault(channel.topic, []).append((message.log_time, proto))
+    assert names["/tf"] == ("foxglove.FrameTransform", "protobuf", "protobuf")
+    assert names["/pose"][0] == "foxglove.PoseInFrame" and names["/scene"][0] == "foxglove.SceneUpdate"
+    assert names["/annotations"][0] == "foxglove.Log"
     assert len(topics["/sample"]) == 200 and len(topics["/fins"]) == 20
     assert topics["/event"][0]["kind"] == "ack" and topics["/event"][0]["gait"]["freq_hz"] == 1.0
     assert topics["/comparison"][0]["overall"]["rmse"] == 0.1
@@ -115,6 +158,25 @@ def test_mcap_export_reads_back_with_the_mcap_reader(store):
     for topic in ("/sample", "/fins", "/event"):
         for msg in topics[topic][:30]:
             jsonschema.validate(msg, schemas[topic])
+    # the body moves as predicted (x = 0.1 t, heading 0), at 50 Hz of session time
+    tf = decoded["/tf"]
+    assert len(tf) == 100 and tf[0][1].parent_frame_id == "world" and tf[0][1].child_frame_id == "fish"
+    t_first = tf[0][0]
+    for ns, m in tf[::10]:
+        t = (ns - t_first) / 1e9
+        assert m.translation.x == pytest.approx(0.1 * t, abs=1e-6) and m.rotation.w == pytest.approx(1.0)
+        assert m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos == ns
+    pose = decoded["/pose"][50][1]
+    assert pose.frame_id == "world" and pose.pose.position.x == pytest.approx(0.1, abs=1e-6)
+    # the scene: an ellipsoid body and a nose, and each fin's plate turned by its joint angles
+    scene = decoded["/scene"][0][1]
+    (fish,) = scene.entities
+    assert fish.frame_id == "fish" and fish.frame_locked and len(fish.spheres) == 2 and len(fish.cubes) == 2
+    R = orientation(0.0, np.radians(45.0), np.radians(-90.0))
+    q = fish.cubes[0].pose.orientation
+    assert abs(abs(np.dot([q.x, q.y, q.z, q.w], R.as_quat())) - 1) < 1e-6
+    (note,) = decoded["/annotations"]
+    assert note[1].message == "a note" and note[1].name == "Ana" and note[0] == t_first + 1_500_000_000
 
 
 def test_phase_folding_of_a_synthetic_signal():

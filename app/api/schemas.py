@@ -180,6 +180,29 @@ class SessionPatch(Strict):
     notes: Text | None = Field(None, max_length=10_000)
 
 
+def _note_text(text: str) -> str:
+    text = text.strip()
+    if not text:
+        raise ValueError("must hold some text (not only spaces)")
+    bad = next((c for c in text if (ord(c) < 32 and c not in "\n\t") or 0x7F <= ord(c) < 0xA0
+                or c in "\u2028\u2029\u202e\u2066\u2067\u2068\u2069\u202a\u202b\u202c\u202d"), None)
+    if bad is not None:
+        raise ValueError(f"must not hold control characters (it holds U+{ord(bad):04X})")
+    return text
+
+
+NoteText = Annotated[Text, Field(min_length=1, max_length=500), AfterValidator(_note_text)]
+
+
+class AnnotationIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {"text": "fin L2 touched the wall", "session_s": 12.5}})
+    text: NoteText = Field(description="the note: 1-500 characters, no control characters but newline and tab")
+    session_s: float | None = Field(None, ge=0, le=1e9, description="session time it points at (a replay's "
+                                    "sample.session_s); leave out for the recording's time now")
+    t_s: float | None = Field(None, ge=-1e9, le=1e12, description="or the robot time it points at (a live "
+                              "sample.t_s; within the last minute of the recording)")
+
+
 class ReplayIn(Strict):
     model_config = ConfigDict(json_schema_extra={"example": {"client_id": "viewer-1a2b3c", "session_id": 1,
                                                              "speed": 2.0, "start_s": 0}})

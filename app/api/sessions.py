@@ -11,20 +11,21 @@ import asyncio
 import re
 import time
 import urllib.parse
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, File, Form, HTTPException, Query, Request, UploadFile
+from fastapi import APIRouter, File, Form, HTTPException, Path, Query, Request, UploadFile
 from fastapi.responses import Response, StreamingResponse
 
 from app import stream
 from app.api.deps import ClientDep, OwnerDep, TwinDep, too_busy
+from app.api.errors import unprocessable
 from app.api.model import profile_error
-from app.api.schemas import COMMON, SessionIn, SessionPatch, Text, WhatIfIn, responses
+from app.api.schemas import COMMON, AnnotationIn, SessionIn, SessionPatch, Text, WhatIfIn, responses
 from app.jobs import JobError, JobsBusy, JobTimeout
 from app.profiles import ProfileError
 from app.session import compare as cmp
 from app.session import export, tracker
-from app.session.store import Conflict, NotFound, Store
+from app.session.store import BadInput, Conflict, NotFound, Store
 from model import FishParams
 
 router = APIRouter(prefix="/api", tags=["sessions"])
@@ -175,6 +176,71 @@ async def what_if(session_id: int, body: WhatIfIn, request: Request,
     out["model"]["profile"] = body.profile
     out["what_if"] = await asyncio.to_thread(cmp.decimated, store, session_id, result["prediction"], max_points)
     return out
+
+
+# --- annotations -------------------------------------------------------------------------------
+LIVE_NOTE_S = 60.0           # a live note may point this far back in robot time
+
+
+def _annotation_event(twin, action: Literal["added", "deleted"], a: dict[str, Any]) -> None:
+    twin.emit(stream.AnnotationEvent(source="live", wall_s=time.time(), action=action, session_id=a["session_id"],
+                                     annotation_id=a["id"], sess_s=a["sess_s"], t_s=a["t_s"], author=a["author"],
+                                     text=a["text"]))
+
+
+@router.get("/sessions/{session_id}/annotations", responses=READ)
+async def list_annotations(session_id: int, request: Request) -> dict:
+    """A session's annotations in time order: id, sess_s (session time), t_s (robot time), wall_s, author, text."""
+    return {"annotations": await asyncio.to_thread(_store(request).annotations, session_id)}
+
+
+@router.post("/sessions/{session_id}/annotations", status_code=201, responses=CHANGE)
+async def add_annotation(session_id: int, body: AnnotationIn, request: Request, twin: TwinDep,
+                         client: ClientDep) -> dict:
+    """Drop a time-stamped note on a session (needs control). Give ``session_s`` (a replay's
+    position), or ``t_s`` (the live robot time the note was begun at; the session must be the one
+    recording, and the time within its last minute), or neither for the recording's time now.
+    422 names what is wrong: empty or over 500 characters, control characters, a time outside
+    the session; 409 past 1000 notes in a session."""
+    twin.control.check(client)
+    if body.session_s is not None and body.t_s is not None:
+        raise unprocessable(["t_s"], "give session_s or t_s, not both")
+    recorder = request.app.state.recorder
+    recording = recorder.session_id == session_id
+    sess_s, t_s, until_s = body.session_s, None, (recorder.now_s if recording else None)
+    if sess_s is None:
+        if not recording:
+            await asyncio.to_thread(_store(request).get, session_id)      # 404 for no such session
+            raise unprocessable(["session_s"], f"session {session_id} is not recording: give session_s, the "
+                                "session time to annotate")
+        last = recorder.last_robot_t
+        if body.t_s is None:
+            sess_s, t_s = recorder.now_s, last
+        else:
+            if last is None or not 0 <= last - body.t_s <= LIVE_NOTE_S:
+                raise unprocessable(["t_s"], f"robot time {body.t_s:g} s is not within the recording's last "
+                                    f"{LIVE_NOTE_S:g} s" + ("" if last is None else f" (its robot time is {last:g} s)"),
+                                    body.t_s)
+            sess_s, t_s = recorder.session_time(body.t_s), body.t_s
+    holder = twin.control.holder
+    author = holder.label if holder is not None and holder.client_id == client else (client or "anonymous")
+    try:
+        a = await asyncio.to_thread(_store(request).add_annotation, session_id, sess_s, author, body.text, t_s,
+                                    until_s)
+    except BadInput as exc:
+        raise unprocessable(["session_s" if body.t_s is None else "t_s"], str(exc), sess_s) from None
+    _annotation_event(twin, "added", a)
+    return a
+
+
+@router.delete("/sessions/{session_id}/annotations/{annotation_id}", responses=CHANGE)
+async def delete_annotation(session_id: int, request: Request, twin: TwinDep, client: ClientDep,
+                            annotation_id: int = Path(ge=1, le=(1 << 63) - 1)) -> dict:
+    """Delete an annotation (needs control); answers with the one deleted."""
+    twin.control.check(client)
+    a = await asyncio.to_thread(_store(request).delete_annotation, session_id, annotation_id)
+    _annotation_event(twin, "deleted", a)
+    return a
 
 
 # --- video tracks ------------------------------------------------------------------------------

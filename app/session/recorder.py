@@ -78,6 +78,22 @@ class Recorder:
                                      fins=self.written["fins"], events=self.written["events"], error=self.error,
                                      drops=self._sub.drops if self._sub is not None else 0)
 
+    def session_time(self, t_s: float) -> float | None:
+        """The session time of robot time ``t_s`` in the recording (None before its first
+        sample). A time ahead of the last sample is that sample's (a clock read a moment ago)."""
+        if self._last_t is None:
+            return None
+        return self._sess_s - (self._last_robot_t - t_s)
+
+    @property
+    def now_s(self) -> float:
+        """Session time of the last sample recorded (0 before the first)."""
+        return self._sess_s
+
+    @property
+    def last_robot_t(self) -> float | None:
+        return self._last_t
+
     # --- life cycle --------------------------------------------------------------------------
     async def start(self, name: str, notes: str, link_url: str, hello: dict | None, model: dict) -> int:
         if self.recording:

@@ -91,6 +91,20 @@ ALTER TABLE session ADD COLUMN cut_reason TEXT;     -- why the recording stopped
 ALTER TABLE session ADD COLUMN profile TEXT;        -- the calibrated profile that predicted, if any
 """
 
+# Annotations: time-stamped notes a user drops on a session (live or in a replay).
+V3 = """
+CREATE TABLE annotation (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES session(id) ON DELETE CASCADE,
+    sess_s REAL NOT NULL,       -- session time it points at
+    t_s REAL,                   -- the robot's clock at that time (what the charts' x axis shows)
+    wall_s REAL NOT NULL,       -- when it was written (Unix time)
+    author TEXT NOT NULL,       -- the name of the client that wrote it
+    text TEXT NOT NULL
+);
+CREATE INDEX annotation_time ON annotation (session_id, sess_s);
+"""
+
 APPLICATION_ID = 0x46545731         # "FTW1": PRAGMA application_id of a fintwin session store
-MIGRATIONS: tuple[str, ...] = (V1, V2)
+MIGRATIONS: tuple[str, ...] = (V1, V2, V3)
 VERSION = len(MIGRATIONS)

@@ -40,6 +40,8 @@ RESERVE_BYTES = 1 << 20
 SUMMARY_LEVELS_S = (0.1, 1.0, 10.0)
 EXTRA = struct.Struct("<10f")
 MAX_ID = (1 << 63) - 1             # SQLite's integers
+MAX_ANNOTATIONS = 1000             # per session
+ANNOTATION_CHARS = 500
 
 
 class StoreError(Exception):
@@ -386,6 +388,7 @@ class Store:
             out["hello"] = None if row["hello"] is None else json.loads(row["hello"])
             out["model"] = json.loads(row["model"])
             out["marks"] = self.marks(db, session_id)
+            out["annotations"] = self._annotations(db, session_id)
             out["tracks"] = [{"id": t[0], "name": t[1], "source": t[2], "offset_s": t[3], "aligned_by": t[4],
                               "score": t[5]} for t in db.execute(
                 "SELECT id, name, source, offset_s, aligned_by, score FROM track WHERE session_id = ? ORDER BY id",
@@ -460,7 +463,71 @@ class Store:
                 out.append({"sess_s": sess_s, "kind": f"link_{e['state']}", "label": f"link {e['state']}"})
             elif kind == "robot" and e.get("state") == "FAILSAFE":
                 out.append({"sess_s": sess_s, "kind": "failsafe", "label": "FAILSAFE"})
+        for a in self._annotations(db, session_id):
+            out.append({"sess_s": a["sess_s"], "kind": "annotation", "label": f"{a['author']}: {a['text']}",
+                        "id": a["id"]})
+        out.sort(key=lambda m: m["sess_s"])
         return out
+
+    # --- annotations ---------------------------------------------------------------------------
+    @staticmethod
+    def _annotations(db: sqlite3.Connection, session_id: int) -> list[dict[str, Any]]:
+        return [{"id": i, "session_id": session_id, "sess_s": s, "t_s": t, "wall_s": w, "author": a, "text": x}
+                for i, s, t, w, a, x in db.execute(
+                    "SELECT id, sess_s, t_s, wall_s, author, text FROM annotation WHERE session_id = ? "
+                    "ORDER BY sess_s, id", (session_id,))]
+
+    @guarded()
+    def annotations(self, session_id: int) -> list[dict[str, Any]]:
+        """A session's annotations in time order: id, sess_s, t_s (robot time), wall_s, author, text."""
+        with self.connect() as db:
+            self._row(db, session_id)
+            return self._annotations(db, session_id)
+
+    @guarded()
+    def add_annotation(self, session_id: int, sess_s: float, author: str, text: str, t_s: float | None = None,
+                       until_s: float | None = None) -> dict[str, Any]:
+        """Keep a note at session time ``sess_s`` (within the session's samples, or up to
+        ``until_s`` for a recording, whose last rows may not be written yet). ``t_s``: the robot
+        time there, if the caller knows it; else that of the nearest sample before it."""
+        if not isinstance(sess_s, int | float) or isinstance(sess_s, bool) or not math.isfinite(sess_s):
+            raise BadInput("the annotation's session time must be a finite number of seconds")
+        if not text or len(text) > ANNOTATION_CHARS:
+            raise BadInput(f"an annotation holds 1-{ANNOTATION_CHARS} characters")
+        with self.connect() as db:
+            row = self._row(db, session_id)
+            info = self.summary(db, row)
+            first = info["first_s"] if info["first_s"] is not None else 0.0
+            last = info["last_s"] if info["last_s"] is not None else 0.0
+            if until_s is not None:
+                last = max(last, until_s)
+            if not first - 1e-6 <= sess_s <= last + 1e-6:
+                raise BadInput(f"session time {sess_s:g} s is outside the session ({first:g}-{last:g} s)")
+            (n,) = db.execute("SELECT count(*) FROM annotation WHERE session_id = ?", (session_id,)).fetchone()
+            if n >= MAX_ANNOTATIONS:
+                raise Conflict(f"session {session_id} holds {MAX_ANNOTATIONS} annotations already: delete some first")
+            if t_s is None:
+                near = db.execute("SELECT t_s, sess_s FROM sample WHERE session_id = ? AND sess_s <= ? "
+                                  "ORDER BY sess_s DESC LIMIT 1", (session_id, sess_s)).fetchone()
+                t_s = None if near is None else near[0] + (sess_s - near[1])
+            cur = db.execute("INSERT INTO annotation (session_id, sess_s, t_s, wall_s, author, text) "
+                             "VALUES (?, ?, ?, ?, ?, ?)",
+                             (session_id, round(float(sess_s), 6), None if t_s is None else round(float(t_s), 6),
+                              round(time.time(), 3), author, text))
+            aid = cur.lastrowid
+        return next(a for a in self.annotations(session_id) if a["id"] == aid)
+
+    @guarded()
+    def delete_annotation(self, session_id: int, annotation_id: int) -> dict[str, Any]:
+        if isinstance(annotation_id, bool) or not isinstance(annotation_id, int) or not 0 < annotation_id <= MAX_ID:
+            raise NotFound(f"session {session_id} has no annotation {annotation_id}")
+        with self.connect() as db:
+            self._row(db, session_id)
+            found = [a for a in self._annotations(db, session_id) if a["id"] == annotation_id]
+            if not found:
+                raise NotFound(f"session {session_id} has no annotation {annotation_id}")
+            db.execute("DELETE FROM annotation WHERE session_id = ? AND id = ?", (session_id, annotation_id))
+            return found[0]
 
     def samples(self, session_id: int, columns: tuple[str, ...], t0: float | None = None, t1: float | None = None,
                 chunk: int = 5000) -> Iterator[list[tuple]]:
@@ -510,6 +577,8 @@ class Store:
                        "+ total(length(quote(r3))) FROM fin WHERE session_id = ?", (session_id,)).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM event WHERE session_id = ?", (session_id,)).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM track WHERE session_id = ?", (session_id,)).fetchone()
+            db.execute("SELECT count(*), sum(length(text)) FROM annotation WHERE session_id = ?",
+                       (session_id,)).fetchone()
 
     def array(self, session_id: int, columns: tuple[str, ...], t0: float | None = None,
               t1: float | None = None) -> np.ndarray:

@@ -359,6 +359,23 @@ export const STREAM_VERSION = 2;
  */
 
 /**
+ * A note was added to a session, or deleted (``GET /api/sessions/{id}/annotations``).
+ * @typedef {Object} AnnotationEvent
+ * @property {"event"} type
+ * @property {"annotation"} kind
+ * @property {("live"|"replay")} source - live or replay
+ * @property {number} wall_s - when (Unix time) [s]
+ * @property {(number|null)} session_s - session time, in a recorded session's export; null live [s]
+ * @property {("added"|"deleted")} action - what happened to it
+ * @property {number} session_id - the session it belongs to
+ * @property {number} annotation_id - its id
+ * @property {number} sess_s - the session time it points at [s]
+ * @property {(number|null)} t_s - the robot time it points at (the charts' x axis) [s]
+ * @property {string} author - who wrote it (their name, or client id)
+ * @property {string} text - the note
+ */
+
+/**
  * ProfilesEvent(*, source: 'Source', wall_s: 'float', session_s: 'float | None' = None, action: "Literal['saved', 'deleted']", name: 'str', client: 'str | None' = None)
  * @typedef {Object} ProfilesEvent
  * @property {"event"} type
