@@ -31,8 +31,10 @@ def sample(t, robot_t0=100.0, meas_x=None, source="live"):
     return synthetic_sample(t, ax, float(pred_ax(t)), robot_t0, source)
 
 
-def record(store: Store, seconds: float = 10.0, peak_at: float | None = None, name: str = "synthetic") -> int:
-    """Record ``seconds`` of samples (100 Hz), fins (10 Hz) and a gait's command and ack."""
+def record(store: Store, seconds: float = 10.0, peak_at: float | None = None, name: str = "synthetic",
+           change_at: float | None = None) -> int:
+    """Record ``seconds`` of samples (100 Hz), fins (10 Hz) and a gait's command and ack; with
+    ``change_at``, a second gait (0.5 Hz) acked then, after which the measured ax is 1 higher."""
 
     async def run() -> int:
         hub = Hub()
@@ -45,7 +47,11 @@ def record(store: Store, seconds: float = 10.0, peak_at: float | None = None, na
         for k in range(n):
             t = k / RATE
             spike = peak_at is not None and abs(t - peak_at) < 1e-9      # one spike: decimation must keep it
-            hub.publish(sample(t, meas_x=7.5 if spike else None))
+            if change_at is not None and k == round(change_at * RATE):
+                hub.publish(stream.AckEvent(source="live", wall_s=2.0, command="GAIT", seq=2, t_effective_s=100.0 + t,
+                                            gait={**GAIT, "freq_hz": 0.5}))
+            after = change_at is not None and k >= round(change_at * RATE)
+            hub.publish(sample(t, meas_x=7.5 if spike else (1.0 + float(meas_ax(t)) if after else None)))
             if k % 10 == 0:
                 hub.publish(stream.Fins(t_s=100.0 + t, source="live", cycle=int(t),
                                         left_deg=[0.0, 45.0 * math.sin(t), -90.0], right_deg=[0.0, -45.0, -90.0]))

@@ -310,3 +310,30 @@ def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_an
     assert [n for n, _ in logs] == ["foxglove.Log"] * 2
     assert [m.message for _, m in logs] == ["half a second before", "fin L2 touched the wall"]
     assert logs[0][1].name == "Ana"
+
+
+def test_runs_compared_side_by_side_with_a_what_if(app_and_session):
+    c, sid = app_and_session
+    runs = [{"session_id": sid, "event": "gait:0"}, {"session_id": sid, "event": "gait:0",
+                                                     "what_if": {"variant": "extended"}}]
+    body = {"runs": runs, "align": "event", "channels": ["ax", "p_ax"], "t0": -1.5, "t1": 1.5, "max_points": 300}
+    r = c.post("/api/compare/runs", json=body)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    rec, wi = out["runs"]
+    assert rec["model"]["what_if"] is False and wi["model"]["what_if"] and "what-if: extended" in wi["label"]
+    assert 2.0 < rec["event"]["sess_s"] < 3.5 and len(rec["series"]["x"]) <= 300
+    assert rec["range"]["from"] >= -1.5 and rec["range"]["to"] <= 1.5 and rec["stats"]["ax"]["n"] > 250
+    # the same measurement; another prediction
+    assert wi["stats"]["ax"] == rec["stats"]["ax"] and wi["stats"]["p_ax"]["rms"] != rec["stats"]["p_ax"]["rms"]
+    csv_rows = list(csv.DictReader(io.StringIO(c.post("/api/compare/runs?format=csv", json=body).text)))
+    assert len(csv_rows) == 4 and float(csv_rows[0]["rms"]) == pytest.approx(rec["stats"]["ax"]["rms"])
+    for bad, loc in (({**body, "runs": runs * 4}, ["body", "runs"]),
+                     ({**body, "runs": [{"session_id": sid, "event": "gait:x"}]}, ["body", "runs", 0, "event"]),
+                     ({**body, "runs": [{"session_id": sid}]}, ["body", "runs", 0, "event"]),
+                     ({**body, "runs": [{"session_id": sid, "event": "gait:5"}]}, ["body", "runs", 0, "event"]),
+                     ({**body, "channels": ["p_extra"]}, ["body", "channels", 0]),
+                     ({**body, "t0": 2.0, "t1": 1.0}, ["body", "t1"])):
+        r = c.post("/api/compare/runs", json=bad)
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == loc, (bad, r.text)
+    assert c.post("/api/compare/runs", json={"runs": [{"session_id": 999}]}).status_code == 404

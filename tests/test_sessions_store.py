@@ -285,3 +285,36 @@ def test_stop_pressed_as_a_sample_arrives_ends_the_recording_with_every_sample(s
             assert store.get(sid)["state"] == "done"
 
     asyncio.run(run())
+
+
+def test_runs_overlaid_and_aligned_on_a_gait_change(store):
+    """Two runs whose gait changed at different times: aligned on that change, the step is at 0
+    in both and the statistics over a range of the shared axis agree; by session time they do not."""
+    a = record(store, 6.0, change_at=2.0, name="early")
+    b = record(store, 6.0, change_at=3.5, name="late")
+    runs = [{"session_id": a, "event": "gait:1"}, {"session_id": b, "event": "gait:1"}]
+    out = [cmp.run_series(store, r, "event", ["ax", "p_ax"], 0.0, 0.99, 500) for r in runs]
+    for r, at in zip(out, (2.0, 3.5), strict=True):
+        assert r["event"]["sess_s"] == pytest.approx(at) and "0.5 Hz" in r["event"]["label"]
+        gait_marks = [m["x"] for m in r["marks"] if m["kind"] == "gait"]
+        assert gait_marks == pytest.approx([-at, 0.0])
+        st = r["stats"]["ax"]
+        assert st["n"] == 100 and st["mean"] == pytest.approx(1.0, abs=0.01)        # a whole 1 Hz period
+        assert st["rms"] == pytest.approx(np.sqrt(1 + 0.125), abs=0.01) and st["peak"] == pytest.approx(1.5, abs=0.01)
+        assert r["stats"]["p_ax"]["mean"] == pytest.approx(0.0, abs=0.01)
+        assert max(r["series"]["x"]) < 6.0 - at + 1e-6 and min(r["series"]["x"]) == pytest.approx(-at, abs=0.02)
+        # the folded cycle over the range: the measured ax is 1 + 0.5 sin(2 pi phase)
+        f = r["fold"]["channels"]["ax"]["mean"]
+        assert np.nanmax(f) == pytest.approx(1.5, abs=0.05) and np.nanmin(f) == pytest.approx(0.5, abs=0.05)
+    by_start = [cmp.run_series(store, {"session_id": s}, "session", ["ax"], 2.5, 3.49, 500) for s in (a, b)]
+    assert by_start[0]["stats"]["ax"]["mean"] == pytest.approx(1.0, abs=0.05)
+    assert by_start[1]["stats"]["ax"]["mean"] == pytest.approx(0.0, abs=0.05)
+    # a manual offset moves a run on the shared axis; an unknown event is named
+    moved = cmp.run_series(store, {"session_id": b, "offset_s": -1.5}, "session", ["ax"], 2.5, 3.49, 500)
+    assert moved["stats"]["ax"]["mean"] == pytest.approx(1.0, abs=0.05)
+    with pytest.raises(cmp.RunError, match="2 gait changes"):
+        cmp.run_series(store, {"session_id": a, "event": "gait:2"}, "event", ["ax"], None, None, 500)
+    text = cmp.runs_csv({"align": "event", "runs": out}).decode()
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert len(rows) == 4 and {r["channel"] for r in rows} == {"ax", "p_ax"}
+    assert float(rows[0]["mean"]) == pytest.approx(1.0, abs=0.01) and rows[0]["aligned_by"] == "event gait:1"

@@ -8,7 +8,7 @@ checked by the model, whose error becomes a 422 in the API's own names and units
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, create_model
 from pydantic_core import InitErrorDetails, PydanticCustomError
@@ -227,3 +227,31 @@ class WhatIfIn(Strict):
     variant: str = Field("paper", pattern="^(paper|extended)$")
     params: Params = Field(default_factory=dict, description="overrides of FishParams, nested as GET /api/model shows")
     profile: ProfileName | None = Field(None, description="re-run with this profile instead")
+
+
+RunChannel = Literal["ax", "ay", "az", "gx", "gy", "gz", "p_ax", "p_ay", "p_gz", "p_thrust", "p_speed", "p_x", "p_y",
+                     "p_heading", "phase"]
+
+
+class RunIn(Strict):
+    session_id: SessionId
+    what_if: WhatIfIn | None = Field(None, description="re-run the prediction with another model: the run's p_ax, "
+                                     "p_ay, p_gz and p_speed are then the what-if's")
+    event: str | None = Field(None, pattern=r"^(gait|mark|annotation):[0-9]{1,9}$",
+                              description="align='event': gait:N (its N-th gait change, from 0), mark:N (its N-th "
+                                          "timeline mark) or annotation:ID")
+    offset_s: float = Field(0.0, ge=-1e6, le=1e6, description="added to the run's time on the shared axis, s")
+    label: Text | None = Field(None, max_length=100)
+
+
+class RunsIn(Strict):
+    model_config = ConfigDict(json_schema_extra={"example": {
+        "runs": [{"session_id": 1}, {"session_id": 2, "offset_s": 0.5}], "align": "event", "channels": ["ax", "p_ax"]}})
+    runs: list[RunIn] = Field(min_length=1, max_length=6)
+    align: Literal["session", "robot", "event"] = Field("session", description="session: each from its own start; "
+                                                        "robot: the robot's clock; event: each run's event at 0")
+    channels: list[RunChannel] = Field(["ax", "p_ax"], min_length=1, max_length=8)
+    t0: float | None = Field(None, ge=-1e7, le=1e7, description="the statistics' and the cycle's range on the shared "
+                             "axis, s (the whole run without)")
+    t1: float | None = Field(None, ge=-1e7, le=1e7)
+    max_points: int = Field(1500, ge=10, le=20_000, description="points per run and channel at most")

@@ -20,7 +20,7 @@ from app import stream
 from app.api.deps import ClientDep, OwnerDep, TwinDep, too_busy
 from app.api.errors import unprocessable
 from app.api.model import profile_error
-from app.api.schemas import COMMON, AnnotationIn, SessionIn, SessionPatch, Text, WhatIfIn, responses
+from app.api.schemas import COMMON, AnnotationIn, RunsIn, SessionIn, SessionPatch, Text, WhatIfIn, responses
 from app.jobs import JobError, JobsBusy, JobTimeout
 from app.profiles import ProfileError
 from app.session import compare as cmp
@@ -144,6 +144,15 @@ async def export_session(session_id: int, request: Request,
                              headers=_filename(info, ".csv"))
 
 
+async def _what_if_params(request: Request, body: WhatIfIn, loc: list[Any]) -> FishParams:
+    if body.profile is not None:
+        try:
+            return (await asyncio.to_thread(request.app.state.profiles.get, body.profile)).params
+        except ProfileError as exc:
+            raise profile_error(exc, loc + ["profile"]) from None
+    return FishParams.variant_with(body.variant, body.params)
+
+
 # --- comparison --------------------------------------------------------------------------------
 @router.get("/sessions/{session_id}/compare", responses=READ)
 async def compare_session(session_id: int, request: Request) -> dict:
@@ -161,13 +170,7 @@ async def what_if(session_id: int, body: WhatIfIn, request: Request,
     profile: its comparison, and its forward acceleration decimated like /data (``what_if``).
     409 for a session without samples."""
     store = _store(request)
-    if body.profile is not None:
-        try:
-            params = (await asyncio.to_thread(request.app.state.profiles.get, body.profile)).params
-        except ProfileError as exc:
-            raise profile_error(exc, ["profile"]) from None
-    else:
-        params = FishParams.variant_with(body.variant, body.params)
+    params = await _what_if_params(request, body, [])
     info = await asyncio.to_thread(store.get, session_id)
     if not info["samples"]:
         raise Conflict(f"session {session_id} has no samples to re-run the prediction over")
@@ -176,6 +179,42 @@ async def what_if(session_id: int, body: WhatIfIn, request: Request,
     out["model"]["profile"] = body.profile
     out["what_if"] = await asyncio.to_thread(cmp.decimated, store, session_id, result["prediction"], max_points)
     return out
+
+
+# --- runs side by side -----------------------------------------------------------------------------
+@router.post("/compare/runs", responses=READ)
+async def compare_runs(body: RunsIn, request: Request,
+                       format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
+    """Two or more runs overlaid on one time axis (a session, or a what-if of one): aligned by
+    session time, the robot's clock, or an event of each run (``event``: a gait change, an
+    annotation, a mark) at 0, each shifted by its ``offset_s``. Per run: its channels decimated
+    to ``max_points``, its phase-folded cycle (mean and spread per phase bin) and the mean, RMS,
+    peak, min and max of each channel over [t0, t1] of the shared axis. ``format=csv``: those
+    statistics as CSV. 404 for an unknown session, 422 naming the run and field at fault."""
+    if body.t0 is not None and body.t1 is not None and body.t1 <= body.t0:
+        raise unprocessable(["t1"], "t1 must be after t0", body.t1)
+    store = _store(request)
+    channels = list(dict.fromkeys(body.channels))
+    runs = []
+    for i, run in enumerate(body.runs):
+        params = None if run.what_if is None else await _what_if_params(request, run.what_if,
+                                                                          ["runs", i, "what_if"])
+        label = run.label
+        if params is not None and label is None:
+            label = f"#{run.session_id} what-if: {run.what_if.profile or run.what_if.variant}"  # type: ignore[union-attr]
+        if body.align == "event" and run.event is None:
+            raise unprocessable(["runs", i, "event"], "align 'event' needs each run's event (e.g. gait:0)")
+        try:
+            runs.append(await asyncio.to_thread(cmp.run_series, store, run.model_dump(), body.align, channels,
+                                                body.t0, body.t1, body.max_points, params, label))
+        except cmp.RunError as exc:
+            raise unprocessable(["runs", i, *exc.loc], str(exc)) from None
+    result = {"align": body.align, "channels": {c: cmp.RUN_CHANNELS[c] for c in channels},
+              "t0": body.t0, "t1": body.t1, "runs": runs}
+    if format == "csv":
+        return Response(cmp.runs_csv(result), media_type="text/csv",
+                        headers={"Content-Disposition": 'attachment; filename="fintwin-runs.csv"'})
+    return result
 
 
 # --- annotations -------------------------------------------------------------------------------

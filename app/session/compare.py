@@ -25,6 +25,7 @@ the same residual.
 
 from __future__ import annotations
 
+import io
 import math
 from typing import Any
 
@@ -239,3 +240,164 @@ def decimated(store: Store, session_id: int, pred: np.ndarray, max_points: int =
         b = np.column_stack([t, t, pred, pred])
     return {"t_s": clean_floats((b[:, 0] + b[:, 1]) / 2),
             "pred_ax": {"min": clean_floats(b[:, 2]), "max": clean_floats(b[:, 3])}}
+
+
+# --- runs side by side -----------------------------------------------------------------------------
+# Several sessions (or a session and a what-if of it) overlaid on one time axis: aligned by
+# session time (each from its own start), by the robot's clock, or by an event of each run (a
+# gait change, an annotation, any timeline mark), plus a manual offset per run; each run's
+# phase-folded cycle (mean and spread per phase bin); statistics over a range of that axis.
+RUN_CHANNELS = {"ax": "forward acceleration (IMU), m/s^2", "ay": "lateral acceleration (IMU), m/s^2",
+                "az": "vertical acceleration (IMU), m/s^2", "gx": "roll rate (IMU), rad/s",
+                "gy": "pitch rate (IMU), rad/s", "gz": "yaw rate (IMU), rad/s",
+                "p_ax": "forward acceleration (model), m/s^2", "p_ay": "lateral acceleration (model), m/s^2",
+                "p_gz": "yaw rate (model), rad/s", "p_thrust": "thrust (model), N", "p_speed": "speed (model), m/s",
+                "p_x": "x (model), m", "p_y": "y (model), m", "p_heading": "heading (model), rad",
+                "phase": "gait phase (robot), cycles"}
+RERUN_OF = {"p_ax": "accel_x", "p_ay": "accel_y", "p_gz": "yaw_rate"}   # what a what-if replaces (and p_speed)
+MAX_RUNS = 6
+
+
+class RunError(ValueError):
+    """A run that cannot be aligned or read as asked: ``loc`` names the field at fault."""
+
+    def __init__(self, loc: list[str | int], msg: str) -> None:
+        super().__init__(msg)
+        self.loc = loc
+
+
+def event_time(info: dict[str, Any], event: str) -> tuple[float, str]:
+    """The session time of a run's event ``gait:N`` (its N-th gait change, from 0), ``annotation:ID``
+    or ``mark:N`` (its N-th timeline mark of any kind), and the mark's label."""
+    kind, _, arg = event.partition(":")
+    n = int(arg)
+    marks = info["marks"]
+    if kind == "annotation":
+        found = [a for a in info["annotations"] if a["id"] == n]
+        if not found:
+            raise RunError(["event"], f"session {info['id']} has no annotation {n}")
+        return found[0]["sess_s"], f"{found[0]['author']}: {found[0]['text']}"
+    pool = [m for m in marks if m["kind"] == "gait"] if kind == "gait" else marks
+    if n >= len(pool):
+        raise RunError(["event"], f"session {info['id']} has {len(pool)} {'gait change' if kind == 'gait' else 'mark'}"
+                                  f"{'' if len(pool) == 1 else 's'}: {event} is not one of them")
+    return pool[n]["sess_s"], pool[n]["label"]
+
+
+def _bucket_means(x: np.ndarray, v: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Means per time bucket (at most ``max_points``), a gap kept as a NaN."""
+    if len(x) <= max_points:
+        return x, v
+    edges = np.linspace(x[0], x[-1], max_points + 1)
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max_points - 1)
+    counts = np.bincount(idx, minlength=max_points).astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        xs = np.bincount(idx, weights=x, minlength=max_points) / counts
+        out = np.column_stack([np.bincount(idx, weights=np.nan_to_num(v[:, k]), minlength=max_points)
+                               / np.bincount(idx, weights=np.isfinite(v[:, k]).astype(float), minlength=max_points)
+                               for k in range(v.shape[1])])
+    keep = counts > 0
+    return xs[keep], out[keep]
+
+
+def range_stats(v: np.ndarray) -> dict[str, float | int | None]:
+    """Mean, RMS, peak (largest magnitude), min and max of the finite values."""
+    f = v[np.isfinite(v)]
+    if len(f) == 0:
+        return {"n": 0, "mean": None, "rms": None, "peak": None, "min": None, "max": None}
+    return {"n": int(len(f)), "mean": float(f.mean()), "rms": float(np.sqrt(np.mean(f * f))),
+            "peak": float(f[np.argmax(np.abs(f))]), "min": float(f.min()), "max": float(f.max())}
+
+
+def run_series(store: Store, run: dict[str, Any], align: str, channels: list[str],
+               t0: float | None, t1: float | None, max_points: int,
+               params: FishParams | None = None, label: str | None = None) -> dict[str, Any]:
+    """One run on the shared axis: its decimated channels, folded cycle and statistics over
+    [t0, t1] (the shared axis' seconds; the whole run without them)."""
+    sid = run["session_id"]
+    info = store.get(sid)
+    cols = ("sess_s", "t_s", "phase", *[c for c in channels if c != "phase"])
+    a = store.array(sid, tuple(dict.fromkeys(cols)))
+    names = list(dict.fromkeys(cols))
+    if len(a) == 0:
+        raise RunError(["session_id"], f"session {sid} has no samples")
+    sess, robot, phase = a[:, 0], a[:, 1], a[:, 2]
+    values = {c: a[:, names.index(c)] for c in channels}
+    if params is not None:
+        rerun_pred, speed = rerun(store.array(sid, COLUMNS), store.events(sid), params)
+        for c in channels:
+            if c in RERUN_OF:
+                values[c] = rerun_pred[RERUN_OF[c]]
+            elif c == "p_speed":
+                values[c] = speed
+    offset = float(run.get("offset_s") or 0.0)
+    event = None
+    if align == "robot":
+        zero = 0.0
+        x = robot + offset
+        shift = robot[0] - sess[0]                  # robot time = session time + shift (until a reboot)
+    elif align == "event":
+        zero, what = event_time(info, run.get("event") or "gait:0")
+        event = {"name": run.get("event") or "gait:0", "sess_s": zero, "label": what}
+        x = sess - zero + offset
+        shift = -zero
+    else:
+        zero = sess[0]
+        x = sess - zero + offset
+        shift = -zero
+    marks = [{"x": round(m["sess_s"] + shift + offset, 6), "kind": m["kind"], "label": m["label"]}
+             for m in info["marks"]]
+    lo = -math.inf if t0 is None else t0
+    hi = math.inf if t1 is None else t1
+    inside = (x >= lo) & (x <= hi)
+    v = np.column_stack([values[c] for c in channels])
+    xs, vs = _bucket_means(x, v, max_points)
+    folded = fold(phase[inside], *[values[c][inside] for c in channels])
+    return {
+        "session_id": sid, "name": info["name"], "label": label or f"#{sid} {info['name']}",
+        "model": ({"variant": params.variant_name, "what_if": True} if params is not None
+                  else {"variant": info["model"].get("variant"), "what_if": False}),
+        "offset_s": offset, "event": event, "marks": marks,
+        "range": {"from": None if not inside.any() else round(float(x[inside][0]), 6),
+                  "to": None if not inside.any() else round(float(x[inside][-1]), 6)},
+        "series": {"x": clean_floats(xs), "channels": {c: clean_floats(vs[:, k]) for k, c in enumerate(channels)}},
+        "fold": {"phase": folded["phase"], "count": folded["count"],
+                 "channels": {c: {"mean": folded[f"mean_{k}"], "std": folded[f"std_{k}"]}
+                              for k, c in enumerate(channels)}},
+        "stats": {c: range_stats(values[c][inside]) for c in channels},
+    }
+
+
+def runs_csv(result: dict[str, Any]) -> bytes:
+    """The statistics of every run and channel over the range, as CSV."""
+    buf = io.StringIO()
+    buf.write("run,session_id,name,model,what_if,aligned_by,offset_s,channel,what,from_s,to_s,n,mean,rms,peak,min,max\n")
+    for i, r in enumerate(result["runs"]):
+        for c, s in r["stats"].items():
+            vals = [i, r["session_id"], r["label"], r["model"]["variant"], int(r["model"]["what_if"]),
+                    result["align"] if r["event"] is None else f"event {r['event']['name']}", r["offset_s"], c,
+                    RUN_CHANNELS[c], r["range"]["from"], r["range"]["to"], s["n"], s["mean"], s["rms"], s["peak"],
+                    s["min"], s["max"]]
+            buf.write(",".join(_cell(v) for v in vals) + "\n")
+    return buf.getvalue().encode()
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return "NaN"
+    if isinstance(v, float):
+        return f"{v:.9g}"
+    text = str(v)
+    if any(ch in text for ch in ',"\n') or text[:1] in ("=", "+", "-", "@"):
+        if text[:1] in ("=", "+", "-", "@") and not _number(text):
+            text = "'" + text
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def _number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
