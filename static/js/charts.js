@@ -1,6 +1,7 @@
 // Rolling charts on plotly.js: SVG "scatter" only (WebGL is software-rendered here and 15x
 // slower). Every chart shares ONE robot-time x range (the fins chart too, so an empty stretch
 // shows as time moves on); a gap in the data is a null, never a line across it.
+import { chartNotes, noteShapes } from "./notes.js";
 import { palette, PLOT_CONFIG, themed } from "./theme.js";
 
 /**
@@ -73,6 +74,7 @@ export class Chart {
                zeroline: true, automargin: false, fixedrange: false,
                ...(this.yRange ? { range: this.yRange, autorange: false } : { autorange: true }) },
       hovermode: this.hover ? "x" : false, dragmode: "zoom",
+      ...noteShapes(range, p.note || "#a03cc8"),         // the session's annotations (notes.js)
     };
     if (this.y2Title) {
       layout.yaxis2 = { title: { text: this.y2Title, font: AXIS_FONT, standoff: 4 }, overlaying: "y", side: "right", tickmode: "auto",
@@ -85,7 +87,7 @@ export class Chart {
   draw(range, bucketS, stamp) {
     if (!this.ready || !this.visible || this.width < 20 || this.height < 20) return false;
     const key = `${this.ring.version}|${range[0]}|${range[1]}|${this.width}x${this.height}|${this.showResidual}|` +
-      `${this.hover}|${stamp}|${this.yRange}`;
+      `${this.hover}|${stamp}|${this.yRange}|${chartNotes.version}`;
     if (key === this.drawn) return false;
     this.drawn = key;
     const specs = this.specs.filter(s => !s.residual || this.showResidual);

@@ -1,6 +1,6 @@
 // Keyboard: Esc is STOP everywhere (when a dialog is open, Esc closes the dialog first: then
 // STOP is the header's button or a second Esc); Space pauses or resumes the charts (not while
-// typing); Left and Right seek 5 s in a replay.
+// typing); Left and Right seek 5 s in a replay; n drops a note (an annotation) at the time shown.
 import { replaying } from "./bus.js";
 import { dialog, dialogOpen } from "./dialog.js";
 import { $, el } from "./dom.js";
@@ -14,7 +14,8 @@ function typing(target) {
 }
 
 /**
- * @param {{stop: function(): void, togglePause: function(): void, seekBy: function(number): void}} actions
+ * @param {{stop: function(): void, togglePause: function(): void, seekBy: function(number): void,
+ *          note?: function(): void}} actions
  */
 export function setupKeys(actions) {
   document.addEventListener("keydown", e => {
@@ -31,6 +32,9 @@ export function setupKeys(actions) {
     if (e.key === " " && !onControl) {
       e.preventDefault();
       actions.togglePause();
+    } else if ((e.key === "n" || e.key === "N") && actions.note) {
+      e.preventDefault();
+      actions.note();
     } else if ((e.key === "ArrowLeft" || e.key === "ArrowRight") && replaying() && !onControl) {
       e.preventDefault();
       actions.seekBy(e.key === "ArrowLeft" ? -5 : 5);
@@ -44,7 +48,8 @@ export function showKeys() {
   return dialog({ title: "Keyboard", body: [el("ul", { class: "keys-list" },
     item("Esc", "STOP, everywhere. When a dialog is open, Esc closes the dialog first: press Esc again (or the STOP button) to stop."),
     item("Space", "pause or resume the charts (not while typing in a field); the robot carries on"),
-    item("← →", "seek 5 s back or forward in a replay"))],
+    item("← →", "seek 5 s back or forward in a replay"),
+    item("n", "a note at the time shown, on the session recording (live) or replayed (needs control)"))],
     buttons: [{ label: "OK", value: true, submit: true, kind: "primary" }] });
 }
 

@@ -14,9 +14,11 @@ import { setupKeys, setupKeysHelp } from "./keys.js";
 import { Lab } from "./lab.js";
 import { loadPorts, setupLink } from "./link.js";
 import { loadProfiles, setupModel } from "./model.js";
+import { Notes } from "./notes.js";
 import { applyPerms, watchPerms } from "./perms.js";
 import { setupPose } from "./pose.js";
 import { ReplayView } from "./replay.js";
+import { Runs } from "./runs.js";
 import { Sessions } from "./sessions.js";
 import { sendStop, setupStop } from "./stop.js";
 import { connect } from "./stream.js";
@@ -26,6 +28,8 @@ const board = new Board();
 const gait = new GaitPanel();
 const replay = new ReplayView(board);
 const compare = new Compare();
+const notes = new Notes({ seek: s => replay.seekTo(s) });
+new Runs();
 const calibrate = new Calibrate();
 const lab = new Lab(gait);
 new Sessions({
@@ -42,7 +46,8 @@ setupEvents();
 setupDrawer();
 setupView3d();
 setupPose();
-setupKeys({ stop: sendStop, togglePause: () => board.setPaused(!board.paused), seekBy: ds => replay.seekBy(ds) });
+setupKeys({ stop: sendStop, togglePause: () => board.setPaused(!board.paused), seekBy: ds => replay.seekBy(ds),
+            note: () => notes.begin() });
 setupKeysHelp();
 watchPerms();
 
