@@ -69,8 +69,7 @@ def test_a_note_made_live_is_listed_on_every_chart_in_replay_and_in_the_exports(
     tab.page.fill("#session-name", "noted live")
     tab.page.click("#record")
     tab.wait("() => document.getElementById('notes-title').textContent.includes('(recording)')")
-    tab.wait("() => { const s = document.getElementById('recording').textContent; return /, [0-9]{3,} samples/.test(s); }",
-             30)
+    tab.wait("() => /, [0-9]{3,} samples/.test(document.getElementById('recording').textContent)", 30)
     robot_t = tab.js("() => fintwinStats.lastSample.t_s")
     tab.page.locator("body").press("n")
     tab.page.wait_for_selector("#note-text")
