@@ -131,3 +131,27 @@ def test_two_sessions_overlaid_and_aligned_on_a_gait_change(tab, server):
     assert traces[0][1] == pytest.approx(-at[0], abs=0.05) and traces[1][1] == pytest.approx(-at[1], abs=0.05)
     assert tab.js("() => document.querySelectorAll('#runs-stats tbody tr').length") == 2
     assert tab.js("() => document.getElementById('runs-fold').data.length") >= 2
+    # and each run's predicted path in the range, top down
+    paths = tab.js("() => document.getElementById('runs-path').data.map(t => t.x.length)")
+    assert len(paths) == 2 and min(paths) > 10
+
+
+def test_an_exact_value_typed_into_a_slider_and_a_chart_as_png(tab, server):
+    tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
+    tab.wait("() => !!document.querySelector('output[for=g-freq_hz]')")
+    step = float(tab.js("() => document.getElementById('g-freq_hz').step"))
+    tab.page.dblclick("output[for=g-freq_hz]")
+    tab.page.fill("#exact-value", "9")
+    tab.page.click("dialog button[type=submit]")
+    tab.shows(".dialog-error", "outside")                               # refused, with the reason
+    value = round(round(0.85 / step) * step, 6)
+    tab.page.fill("#exact-value", str(value))
+    tab.page.click("dialog button[type=submit]")
+    tab.wait("(v) => Math.abs(+document.getElementById('g-freq_hz').value - v) < 1e-9", arg=value)
+    tab.wait("() => !document.getElementById('gait-pending').hidden || "
+             "document.getElementById('gait-msg').textContent.startsWith('acked')")
+    # any chart as a PNG (the modebar's camera), under the page's CSP
+    png = tab.js("() => Plotly.toImage(document.getElementById('chart-ax'), {format: 'png', width: 400, height: 300})")
+    assert png.startswith("data:image/png;base64,") and len(png) > 2000
+    titles = tab.js("() => [...document.querySelectorAll('#chart-ax .modebar-btn')].map(b => b.dataset.title || '')")
+    assert any("png" in t.lower() for t in titles), titles

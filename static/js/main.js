@@ -9,6 +9,7 @@ import { setupControl } from "./control.js";
 import { $, setClass, setText } from "./dom.js";
 import { openTab, setupDrawer } from "./drawer.js";
 import { setupEvents } from "./events.js";
+import { setupExact } from "./exact.js";
 import { GaitPanel, gaitState } from "./gait.js";
 import { setupKeys, setupKeysHelp } from "./keys.js";
 import { Lab } from "./lab.js";
@@ -49,6 +50,7 @@ setupPose();
 setupKeys({ stop: sendStop, togglePause: () => board.setPaused(!board.paused), seekBy: ds => replay.seekBy(ds),
             note: () => notes.begin() });
 setupKeysHelp();
+setupExact();
 watchPerms();
 
 // --- the stream into the charts ------------------------------------------------------------

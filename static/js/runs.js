@@ -2,7 +2,8 @@
 // the first, overlaid on one time axis: aligned by each run's start, by the robot's clock, or
 // by an event of each run (a gait change, its first note, a mark) at 0, each shifted by an exact
 // offset typed in; the cycle of each run folded by phase (mean ± sd); mean, RMS and peak over
-// a range of the shared axis (typed in, or zoomed on the plot), per run, as a table or a CSV.
+// a range of the shared axis (typed in, or zoomed on the plot), per run, as a table or a CSV;
+// and each run's predicted path (x-y, top down) within that range.
 // The server computes (POST /api/compare/runs); this draws, once per answer.
 import { api, errorText, token } from "./api.js";
 import { on, state } from "./bus.js";
@@ -94,7 +95,8 @@ export class Runs {
     }
     if (whatIf) runs.push({ ...runs[0], what_if: choiceBody(whatIf) });
     const num = id => { const v = $(id).value.trim(); return v === "" ? null : +v; };
-    return { runs, align, channels: [$("runs-channel").value], t0: num("runs-t0"), t1: num("runs-t1"), max_points: 1500 };
+    const channels = [...new Set([$("runs-channel").value, "p_x", "p_y"])];    // and the path, for the x-y plot
+    return { runs, align, channels, t0: num("runs-t0"), t1: num("runs-t1"), max_points: 1500 };
   }
 
   async run() {
@@ -110,6 +112,7 @@ export class Runs {
     this.table(res.data);
     this.timePlot(res.data);
     this.foldPlot(res.data);
+    this.pathPlot(res.data);
   }
 
   async csv() {
@@ -169,6 +172,22 @@ export class Runs {
         }
       });
     }
+  }
+
+  /** The predicted path of each run (x-y, top down, equal axes) within the range. */
+  pathPlot(r) {
+    const p = palette();
+    const colors = [p.meas, p.pred, ...p.other];
+    const lo = r.t0 === null ? -Infinity : r.t0, hi = r.t1 === null ? Infinity : r.t1;
+    const traces = r.runs.map((run, i) => {
+      const keep = run.series.x.map(x => x !== null && x >= lo && x <= hi);
+      return { type: "scatter", mode: "lines", name: run.label, x: run.series.channels.p_x.filter((_, k) => keep[k]),
+               y: run.series.channels.p_y.filter((_, k) => keep[k]),
+               line: { color: colors[i % colors.length], width: 1.5, dash: run.model.what_if ? "dot" : "solid" } };
+    });
+    const layout = baseLayout("the path of each run in the range (model, top down)", "x (m)", "y (m)");
+    layout.yaxis = { ...layout.yaxis, scaleanchor: "x", scaleratio: 1 };
+    draw($("runs-path"), traces, layout);
   }
 
   foldPlot(r) {

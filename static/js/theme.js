@@ -55,4 +55,5 @@ query.addEventListener("change", () => { for (const fn of subscribers) fn(palett
 
 /** The plotly config every plot of the page uses. */
 export const PLOT_CONFIG = { displaylogo: false, responsive: false, scrollZoom: false,
-  modeBarButtonsToRemove: ["lasso2d", "select2d", "autoScale2d", "toImage"] };
+  modeBarButtonsToRemove: ["lasso2d", "select2d", "autoScale2d"],
+  toImageButtonOptions: { format: "png", filename: "fintwin-chart", scale: 2 } };   // the camera: a PNG of the plot
