@@ -158,15 +158,15 @@ def test_mcap_export_reads_back_with_the_mcap_reader(store):
     for topic in ("/sample", "/fins", "/event"):
         for msg in topics[topic][:30]:
             jsonschema.validate(msg, schemas[topic])
-    # the body moves as predicted (x = 0.1 t, heading 0), at 50 Hz of session time
+    # the body moves as predicted (x = 0.1 t, heading 0), at 25 Hz of session time
     tf = decoded["/tf"]
-    assert len(tf) == 100 and tf[0][1].parent_frame_id == "world" and tf[0][1].child_frame_id == "fish"
+    assert len(tf) == 50 and tf[0][1].parent_frame_id == "world" and tf[0][1].child_frame_id == "fish"
     t_first = tf[0][0]
     for ns, m in tf[::10]:
         t = (ns - t_first) / 1e9
         assert m.translation.x == pytest.approx(0.1 * t, abs=1e-6) and m.rotation.w == pytest.approx(1.0)
         assert m.timestamp.seconds * 1_000_000_000 + m.timestamp.nanos == ns
-    pose = decoded["/pose"][50][1]
+    pose = decoded["/pose"][25][1]
     assert pose.frame_id == "world" and pose.pose.position.x == pytest.approx(0.1, abs=1e-6)
     # the scene: an ellipsoid body and a nose, and each fin's plate turned by its joint angles
     scene = decoded["/scene"][0][1]

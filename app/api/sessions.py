@@ -194,7 +194,7 @@ async def compare_runs(body: RunsIn, request: Request,
     if body.t0 is not None and body.t1 is not None and body.t1 <= body.t0:
         raise unprocessable(["t1"], "t1 must be after t0", body.t1)
     store = _store(request)
-    channels = list(dict.fromkeys(body.channels))
+    channels: list[str] = list(dict.fromkeys(body.channels))
     runs = []
     for i, run in enumerate(body.runs):
         params = None if run.what_if is None else await _what_if_params(request, run.what_if,

@@ -144,7 +144,7 @@ COMPARISON_SCHEMA = {"title": "Comparison", "type": "object",
                                                                    "segments": {"type": "array"}}}
 
 
-TF_PERIOD_S = 0.02              # /tf, /pose and /scene at most 50 Hz of session time (the samples come at 100)
+TF_PERIOD_S = 0.04              # /tf, /pose and /scene at most 25 Hz of session time (the samples come at 100)
 BODY_RGBA = (0.27, 0.55, 0.86, 0.85)
 FIN_RGBA = {"left": (0.9, 0.75, 0.24, 1.0), "right": (0.9, 0.47, 0.24, 1.0)}
 
@@ -200,11 +200,26 @@ class Foxglove:
         m.pose.orientation.z, m.pose.orientation.w = math.sin(heading / 2), math.cos(heading / 2)
         return m
 
-    def scene(self, ns: int, fins_deg: list[float] | None):
-        """The body (an ellipsoid), its nose, and each fin's plate at the joint angles given."""
-        from model.params import DEG
-        from model.servos import orientation
+    def fin_poses(self, fins_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each fin plate's centre (n, 2, 3) and orientation (n, 2, 4: x y z w) in the fish's
+        frame for rows of the six joint angles (deg, L1 L2 L3 R1 R2 R3): the plate turns about
+        the fin's pivot by R = Ry Rz Ry (``model.servos.orientation``), all rows at once."""
+        from scipy.spatial.transform import Rotation
 
+        from model.params import DEG
+
+        fin = self.p.fin
+        n = len(fins_deg)
+        centres, quats = np.empty((n, 2, 3)), np.empty((n, 2, 4))
+        for j, (sigma, k) in enumerate(((1.0, 0), (-1.0, 3))):
+            R = Rotation.from_euler("YZY", fins_deg[:, k:k + 3] * DEG)
+            centres[:, j] = np.array([fin.pivot_x_m, sigma * fin.pivot_lateral_m, 0.0]) + R.apply(
+                [0.0, sigma * (fin.pivot_to_tip_m - fin.span_m / 2), 0.0])
+            quats[:, j] = R.as_quat()
+        return centres, quats
+
+    def scene(self, ns: int, centres: np.ndarray, quats: np.ndarray):
+        """The body (an ellipsoid), its nose, and each fin's plate (``fin_poses``' one row)."""
         body, fin = self.p.body, self.p.fin
         e = self.pb["SceneEntity"](frame_id="fish", id="fish", frame_locked=True)
         self._stamp(e, ns)
@@ -216,15 +231,11 @@ class Foxglove:
         nose.pose.position.x, nose.pose.orientation.w = body.length_m / 2, 1.0
         nose.size.x = nose.size.y = nose.size.z = 0.016
         nose.color.r = nose.color.g = nose.color.b = nose.color.a = 1.0
-        angles = fins_deg if fins_deg is not None else [0.0] * 6
-        for (side, sigma), k in zip((("left", 1.0), ("right", -1.0)), (0, 3), strict=True):
-            R = orientation(*(a * DEG for a in angles[k:k + 3]))
-            centre = np.array([fin.pivot_x_m, sigma * fin.pivot_lateral_m, 0.0]) + R.apply(
-                [0.0, sigma * (fin.pivot_to_tip_m - fin.span_m / 2), 0.0])
-            q = R.as_quat()                    # x, y, z, w
+        for j, side in enumerate(("left", "right")):
             c = e.cubes.add()
-            c.pose.position.x, c.pose.position.y, c.pose.position.z = map(float, centre)
-            c.pose.orientation.x, c.pose.orientation.y, c.pose.orientation.z, c.pose.orientation.w = map(float, q)
+            c.pose.position.x, c.pose.position.y, c.pose.position.z = map(float, centres[j])
+            c.pose.orientation.x, c.pose.orientation.y, c.pose.orientation.z, c.pose.orientation.w = map(
+                float, quats[j])
             c.size.x, c.size.y, c.size.z = fin.chord_m, fin.span_m, 0.003
             c.color.r, c.color.g, c.color.b, c.color.a = FIN_RGBA[side]
         return self.pb["SceneUpdate"](entities=[e])
@@ -272,16 +283,24 @@ def mcap_bytes(store: Store, session_id: int, comparison: dict[str, Any] | None 
     col = {c: i for i, c in enumerate(replay.COLUMNS)}
     next_tf = -math.inf
     for rows in store.samples(session_id, replay.COLUMNS):
+        picked = []                         # the rows of /tf, /pose and /scene: at most 25 Hz
         for r in rows:
             put("/sample", r[0], replay.sample_message(r).to_json())
-            x, y, psi = r[col["p_x"]], r[col["p_y"]], r[col["p_heading"]]
-            if r[0] >= next_tf - 1e-6 and x is not None and y is not None and psi is not None:
+            if (r[0] >= next_tf - 1e-6 and r[col["p_x"]] is not None and r[col["p_y"]] is not None
+                    and r[col["p_heading"]] is not None):
                 next_tf = r[0] + TF_PERIOD_S
-                ns = at(r[0])
-                extra = unpack_extra(r[col["p_extra"]])
-                put_pb("/tf", ns, fox.transform(ns, x, y, psi))
-                put_pb("/pose", ns, fox.pose(ns, x, y, psi))
-                put_pb("/scene", ns, fox.scene(ns, None if extra is None else extra[0]))
+                picked.append(r)
+        if not picked:
+            continue
+        angles = np.array([(extra[0] if (extra := unpack_extra(r[col["p_extra"]])) else [0.0] * 6) for r in picked],
+                          dtype=np.float64)
+        centres, quats = fox.fin_poses(angles)
+        for i, r in enumerate(picked):
+            ns = at(r[0])
+            x, y, psi = r[col["p_x"]], r[col["p_y"]], r[col["p_heading"]]
+            put_pb("/tf", ns, fox.transform(ns, x, y, psi))
+            put_pb("/pose", ns, fox.pose(ns, x, y, psi))
+            put_pb("/scene", ns, fox.scene(ns, centres[i], quats[i]))
     for f in store.fins(session_id):
         put("/fins", f[0], replay.fins_message(f).to_json())
     for e in store.events(session_id):

@@ -25,6 +25,7 @@ export function describe(e) {
     case "model": return `model: ${e.profile ? `profile ${e.profile} (${e.variant})` : e.variant}`;
     case "profiles": return `profile “${e.name}” ${e.action}${e.client ? ` by ${e.client}` : ""}`;
     case "fault": return faultText(e);
+    case "annotation": return `note ${e.action} on session #${e.session_id} by ${e.author}: ${e.text}`;
     case "session": return `session #${e.session_id} ${e.state}${e.name ? ` “${e.name}”` : ""}${e.detail ? `: ${e.detail}` : ""}`;
     default: return `${e.kind}`;
   }

@@ -10,7 +10,7 @@ import { notify } from "./notices.js";
 /** @typedef {import('./stream-types.js').Replay} Replay */
 
 export const SPEEDS = [0.1, 0.25, 0.5, 1, 2, 5, 10, 20];
-const MARK_TITLES = { gait: "gait change", stop: "STOP", link_down: "link down", link_up: "link up", failsafe: "FAILSAFE" };
+const MARK_TITLES = { gait: "gait change", stop: "STOP", link_down: "link down", link_up: "link up", failsafe: "FAILSAFE", annotation: "note" };
 
 export class ReplayView {
   /** @param {import('./board.js').Board} board */
