@@ -312,6 +312,15 @@ def test_runs_overlaid_and_aligned_on_a_gait_change(store):
     # a manual offset moves a run on the shared axis; an unknown event is named
     moved = cmp.run_series(store, {"session_id": b, "offset_s": -1.5}, "session", ["ax"], 2.5, 3.49, 500)
     assert moved["stats"]["ax"]["mean"] == pytest.approx(1.0, abs=0.05)
+    # aligned on a note of each run instead: its time is 0
+    na, nb = store.add_annotation(a, 2.5, "Ana", "here"), store.add_annotation(b, 4.0, "Ana", "here")
+    on_notes = [cmp.run_series(store, {"session_id": s, "event": f"annotation:{n['id']}"}, "event", ["ax"], -0.49, 0.5,
+                               500) for s, n in ((a, na), (b, nb))]
+    assert [r["event"]["sess_s"] for r in on_notes] == [2.5, 4.0]
+    assert all(r["stats"]["ax"]["mean"] == pytest.approx(1.0, abs=0.02) for r in on_notes)
+    assert [m["x"] for m in on_notes[1]["marks"] if m["kind"] == "annotation"] == [0.0]
+    with pytest.raises(cmp.RunError, match="no annotation"):
+        cmp.run_series(store, {"session_id": a, "event": f"annotation:{nb['id']}"}, "event", ["ax"], None, None, 500)
     with pytest.raises(cmp.RunError, match="2 gait changes"):
         cmp.run_series(store, {"session_id": a, "event": "gait:2"}, "event", ["ax"], None, None, 500)
     text = cmp.runs_csv({"align": "event", "runs": out}).decode()
