@@ -10,6 +10,7 @@ import io
 
 import httpx
 import pytest
+import test_browser
 from browser import needs_chromium
 from test_browser import Tab, serve
 
@@ -17,6 +18,7 @@ from app.testing import wait_for
 
 pytestmark = [pytest.mark.browser, needs_chromium]
 playwright_api = pytest.importorskip("playwright.sync_api")
+browser = test_browser.browser          # that module's Chromium: a module-scoped fixture
 
 
 def recorded_s(c: httpx.Client, sid: int) -> float:
@@ -41,15 +43,6 @@ def server(tmp_path_factory):
         s.sessions = {"early": record_with_change(s.url, "early change", 1.5, 4.5),
                       "late": record_with_change(s.url, "late change", 3.5, 6.0)}
         yield s
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from browser import launch
-    with playwright_api.sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
 
 
 @pytest.fixture
