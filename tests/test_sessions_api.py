@@ -264,12 +264,16 @@ def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_an
         a = now.json()
         assert a["text"] == "fin L2 touched the wall" and a["author"] == "Ana" and a["sess_s"] > 0.5
         assert a["t_s"] is not None
+        # a page's newest sample may be ahead of what the recorder has taken (it batches every 0.2 s)
+        ahead = c.post(path, json={"text": "ahead", "t_s": a["t_s"] + 0.3}, headers=who(ana))
+        assert ahead.status_code == 201 and ahead.json()["sess_s"] == pytest.approx(a["sess_s"] + 0.3, abs=0.25)
+        assert c.delete(f"{path}/{ahead.json()['id']}", headers=who(ana)).status_code == 200
         back = c.post(path, json={"text": "half a second before", "t_s": a["t_s"] - 0.5}, headers=who(ana))
         assert back.status_code == 201 and back.json()["sess_s"] == pytest.approx(a["sess_s"] - 0.5, abs=1e-6)
         bad = [({"text": ""}, "text"), ({"text": "   "}, "text"), ({"text": "x" * 501}, "text"),
                ({"text": "bell\x07"}, "text"), ({"text": "rtl\u202eevil"}, "text"), ('{"text": "\\ud800"}', "text"),
                ({"text": 5}, "text"), ({"text": "x", "session_s": -1}, "session_s"),
-               ({"text": "x", "session_s": 1e6}, "session_s"), ({"text": "x", "t_s": a["t_s"] - 3600}, "t_s"),
+               ({"text": "x", "session_s": 1e6}, "session_s"), ({"text": "x", "t_s": a["t_s"] - 3600}, "t_s"), ({"text": "x", "t_s": a["t_s"] + 3600}, "t_s"),
                ({"text": "x", "t_s": a["t_s"], "session_s": 1.0}, "t_s"), ({"text": "x", "extra": 1}, "extra"),
                ({"text": "x", "session_s": "1"}, "session_s")]
         for body, field in bad:

@@ -219,6 +219,7 @@ async def compare_runs(body: RunsIn, request: Request,
 
 # --- annotations -------------------------------------------------------------------------------
 LIVE_NOTE_S = 60.0           # a live note may point this far back in robot time
+LIVE_LEAD_S = 2.0            # ... and this far ahead of the last sample the recorder has taken
 
 
 def _annotation_event(twin, action: Literal["added", "deleted"], a: dict[str, Any]) -> None:
@@ -256,11 +257,13 @@ async def add_annotation(session_id: int, body: AnnotationIn, request: Request, 
         if body.t_s is None:
             sess_s, t_s = recorder.now_s, last
         else:
-            if last is None or not 0 <= last - body.t_s <= LIVE_NOTE_S:
+            # a page may hold a sample the recorder has not taken yet (it batches): LIVE_LEAD_S ahead is now
+            if last is None or not -LIVE_LEAD_S <= last - body.t_s <= LIVE_NOTE_S:
                 raise unprocessable(["t_s"], f"robot time {body.t_s:g} s is not within the recording's last "
                                     f"{LIVE_NOTE_S:g} s" + ("" if last is None else f" (its robot time is {last:g} s)"),
                                     body.t_s)
             sess_s, t_s = recorder.session_time(body.t_s), body.t_s
+            until_s = max(recorder.now_s, sess_s)
     holder = twin.control.holder
     author = holder.label if holder is not None and holder.client_id == client else (client or "anonymous")
     try:
