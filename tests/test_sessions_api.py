@@ -273,7 +273,8 @@ def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_an
         bad = [({"text": ""}, "text"), ({"text": "   "}, "text"), ({"text": "x" * 501}, "text"),
                ({"text": "bell\x07"}, "text"), ({"text": "rtl\u202eevil"}, "text"), ('{"text": "\\ud800"}', "text"),
                ({"text": 5}, "text"), ({"text": "x", "session_s": -1}, "session_s"),
-               ({"text": "x", "session_s": 1e6}, "session_s"), ({"text": "x", "t_s": a["t_s"] - 3600}, "t_s"), ({"text": "x", "t_s": a["t_s"] + 3600}, "t_s"),
+               ({"text": "x", "session_s": 1e6}, "session_s"), ({"text": "x", "t_s": a["t_s"] - 3600}, "t_s"),
+               ({"text": "x", "t_s": a["t_s"] + 3600}, "t_s"),
                ({"text": "x", "t_s": a["t_s"], "session_s": 1.0}, "t_s"), ({"text": "x", "extra": 1}, "extra"),
                ({"text": "x", "session_s": "1"}, "session_s")]
         for body, field in bad:
