@@ -11,21 +11,22 @@ import asyncio
 import re
 import time
 import urllib.parse
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, File, Form, HTTPException, Query, Request, UploadFile
+from fastapi import APIRouter, File, Form, HTTPException, Path, Query, Request, UploadFile
 from fastapi.responses import Response, StreamingResponse
 
 from app import stream
 from app.api.deps import ClientDep, OwnerDep, TwinDep, too_busy
+from app.api.errors import unprocessable
 from app.api.model import profile_error
-from app.api.schemas import COMMON, SessionIn, SessionPatch, Text, WhatIfIn, responses
+from app.api.schemas import COMMON, AnnotationIn, RunsIn, SessionIn, SessionPatch, Text, WhatIfIn, responses
 from app.jobs import JobError, JobsBusy, JobTimeout
 from app.profiles import ProfileError
 from app.session import compare as cmp
 from app.session import export, tracker
 from app.session import smooth as smoothing
-from app.session.store import Conflict, NotFound, Store
+from app.session.store import BadInput, Conflict, NotFound, Store
 from model import FishParams
 
 router = APIRouter(prefix="/api", tags=["sessions"])
@@ -144,6 +145,15 @@ async def export_session(session_id: int, request: Request,
                              headers=_filename(info, ".csv"))
 
 
+async def _what_if_params(request: Request, body: WhatIfIn, loc: list[Any]) -> FishParams:
+    if body.profile is not None:
+        try:
+            return (await asyncio.to_thread(request.app.state.profiles.get, body.profile)).params
+        except ProfileError as exc:
+            raise profile_error(exc, loc + ["profile"]) from None
+    return FishParams.variant_with(body.variant, body.params)
+
+
 # --- comparison --------------------------------------------------------------------------------
 @router.get("/sessions/{session_id}/compare", responses=READ)
 async def compare_session(session_id: int, request: Request) -> dict:
@@ -161,13 +171,7 @@ async def what_if(session_id: int, body: WhatIfIn, request: Request,
     profile: its comparison, and its forward acceleration decimated like /data (``what_if``).
     409 for a session without samples."""
     store = _store(request)
-    if body.profile is not None:
-        try:
-            params = (await asyncio.to_thread(request.app.state.profiles.get, body.profile)).params
-        except ProfileError as exc:
-            raise profile_error(exc, ["profile"]) from None
-    else:
-        params = FishParams.variant_with(body.variant, body.params)
+    params = await _what_if_params(request, body, [])
     info = await asyncio.to_thread(store.get, session_id)
     if not info["samples"]:
         raise Conflict(f"session {session_id} has no samples to re-run the prediction over")
@@ -176,6 +180,110 @@ async def what_if(session_id: int, body: WhatIfIn, request: Request,
     out["model"]["profile"] = body.profile
     out["what_if"] = await asyncio.to_thread(cmp.decimated, store, session_id, result["prediction"], max_points)
     return out
+
+
+# --- runs side by side -----------------------------------------------------------------------------
+@router.post("/compare/runs", responses=READ)
+async def compare_runs(body: RunsIn, request: Request,
+                       format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
+    """Two or more runs overlaid on one time axis (a session, or a what-if of one): aligned by
+    session time, the robot's clock, or an event of each run (``event``: a gait change, an
+    annotation, a mark) at 0, each shifted by its ``offset_s``. Per run: its channels decimated
+    to ``max_points``, its phase-folded cycle (mean and spread per phase bin) and the mean, RMS,
+    peak, min and max of each channel over [t0, t1] of the shared axis. ``format=csv``: those
+    statistics as CSV. 404 for an unknown session, 422 naming the run and field at fault."""
+    if body.t0 is not None and body.t1 is not None and body.t1 <= body.t0:
+        raise unprocessable(["t1"], "t1 must be after t0", body.t1)
+    store = _store(request)
+    channels: list[str] = list(dict.fromkeys(body.channels))
+    runs = []
+    for i, run in enumerate(body.runs):
+        params = None if run.what_if is None else await _what_if_params(request, run.what_if,
+                                                                          ["runs", i, "what_if"])
+        label = run.label
+        if params is not None and label is None:
+            label = f"#{run.session_id} what-if: {run.what_if.profile or run.what_if.variant}"  # type: ignore[union-attr]
+        if body.align == "event" and run.event is None:
+            raise unprocessable(["runs", i, "event"], "align 'event' needs each run's event (e.g. gait:0)")
+        try:
+            runs.append(await asyncio.to_thread(cmp.run_series, store, run.model_dump(), body.align, channels,
+                                                body.t0, body.t1, body.max_points, params, label))
+        except cmp.RunError as exc:
+            raise unprocessable(["runs", i, *exc.loc], str(exc)) from None
+    result = {"align": body.align, "channels": {c: cmp.RUN_CHANNELS[c] for c in channels},
+              "t0": body.t0, "t1": body.t1, "runs": runs}
+    if format == "csv":
+        return Response(cmp.runs_csv(result), media_type="text/csv",
+                        headers={"Content-Disposition": 'attachment; filename="fintwin-runs.csv"'})
+    return result
+
+
+# --- annotations -------------------------------------------------------------------------------
+LIVE_NOTE_S = 60.0           # a live note may point this far back in robot time
+LIVE_LEAD_S = 2.0            # ... and this far ahead of the last sample the recorder has taken
+
+
+def _annotation_event(twin, action: Literal["added", "deleted"], a: dict[str, Any]) -> None:
+    twin.emit(stream.AnnotationEvent(source="live", wall_s=time.time(), action=action, session_id=a["session_id"],
+                                     annotation_id=a["id"], sess_s=a["sess_s"], t_s=a["t_s"], author=a["author"],
+                                     text=a["text"]))
+
+
+@router.get("/sessions/{session_id}/annotations", responses=READ)
+async def list_annotations(session_id: int, request: Request) -> dict:
+    """A session's annotations in time order: id, sess_s (session time), t_s (robot time), wall_s, author, text."""
+    return {"annotations": await asyncio.to_thread(_store(request).annotations, session_id)}
+
+
+@router.post("/sessions/{session_id}/annotations", status_code=201, responses=CHANGE)
+async def add_annotation(session_id: int, body: AnnotationIn, request: Request, twin: TwinDep,
+                         client: ClientDep) -> dict:
+    """Drop a time-stamped note on a session (needs control). Give ``session_s`` (a replay's
+    position), or ``t_s`` (the live robot time the note was begun at; the session must be the one
+    recording, and the time within its last minute), or neither for the recording's time now.
+    422 names what is wrong: empty or over 500 characters, control characters, a time outside
+    the session; 409 past 1000 notes in a session."""
+    twin.control.check(client)
+    if body.session_s is not None and body.t_s is not None:
+        raise unprocessable(["t_s"], "give session_s or t_s, not both")
+    recorder = request.app.state.recorder
+    recording = recorder.session_id == session_id
+    sess_s, t_s, until_s = body.session_s, None, (recorder.now_s if recording else None)
+    if sess_s is None:
+        if not recording:
+            await asyncio.to_thread(_store(request).get, session_id)      # 404 for no such session
+            raise unprocessable(["session_s"], f"session {session_id} is not recording: give session_s, the "
+                                "session time to annotate")
+        last = recorder.last_robot_t
+        if body.t_s is None:
+            sess_s, t_s = recorder.now_s, last
+        else:
+            # a page may hold a sample the recorder has not taken yet (it batches): LIVE_LEAD_S ahead is now
+            if last is None or not -LIVE_LEAD_S <= last - body.t_s <= LIVE_NOTE_S:
+                raise unprocessable(["t_s"], f"robot time {body.t_s:g} s is not within the recording's last "
+                                    f"{LIVE_NOTE_S:g} s" + ("" if last is None else f" (its robot time is {last:g} s)"),
+                                    body.t_s)
+            sess_s, t_s = recorder.session_time(body.t_s), body.t_s
+            until_s = max(recorder.now_s, sess_s)
+    holder = twin.control.holder
+    author = holder.label if holder is not None and holder.client_id == client else (client or "anonymous")
+    try:
+        a = await asyncio.to_thread(_store(request).add_annotation, session_id, sess_s, author, body.text, t_s,
+                                    until_s)
+    except BadInput as exc:
+        raise unprocessable(["session_s" if body.t_s is None else "t_s"], str(exc), sess_s) from None
+    _annotation_event(twin, "added", a)
+    return a
+
+
+@router.delete("/sessions/{session_id}/annotations/{annotation_id}", responses=CHANGE)
+async def delete_annotation(session_id: int, request: Request, twin: TwinDep, client: ClientDep,
+                            annotation_id: int = Path(ge=1, le=(1 << 63) - 1)) -> dict:
+    """Delete an annotation (needs control); answers with the one deleted."""
+    twin.control.check(client)
+    a = await asyncio.to_thread(_store(request).delete_annotation, session_id, annotation_id)
+    _annotation_event(twin, "deleted", a)
+    return a
 
 
 # --- video tracks ------------------------------------------------------------------------------

@@ -9,14 +9,17 @@ import { setupControl } from "./control.js";
 import { $, setClass, setText } from "./dom.js";
 import { openTab, setupDrawer } from "./drawer.js";
 import { setupEvents } from "./events.js";
+import { setupExact } from "./exact.js";
 import { GaitPanel, gaitState } from "./gait.js";
 import { setupKeys, setupKeysHelp } from "./keys.js";
 import { Lab } from "./lab.js";
 import { loadPorts, setupLink } from "./link.js";
 import { loadProfiles, setupModel } from "./model.js";
+import { Notes } from "./notes.js";
 import { applyPerms, watchPerms } from "./perms.js";
 import { setupPose } from "./pose.js";
 import { ReplayView } from "./replay.js";
+import { Runs } from "./runs.js";
 import { Sessions } from "./sessions.js";
 import { sendStop, setupStop } from "./stop.js";
 import { connect } from "./stream.js";
@@ -26,6 +29,8 @@ const board = new Board();
 const gait = new GaitPanel();
 const replay = new ReplayView(board);
 const compare = new Compare();
+const notes = new Notes({ seek: s => replay.seekTo(s) });
+new Runs();
 const calibrate = new Calibrate();
 const lab = new Lab(gait);
 new Sessions({
@@ -42,8 +47,10 @@ setupEvents();
 setupDrawer();
 setupView3d();
 setupPose();
-setupKeys({ stop: sendStop, togglePause: () => board.setPaused(!board.paused), seekBy: ds => replay.seekBy(ds) });
+setupKeys({ stop: sendStop, togglePause: () => board.setPaused(!board.paused), seekBy: ds => replay.seekBy(ds),
+            note: () => notes.begin() });
 setupKeysHelp();
+setupExact();
 watchPerms();
 
 // --- the stream into the charts ------------------------------------------------------------
