@@ -94,8 +94,8 @@ def test_the_estimate_follows_the_mujoco_fish_through_a_switch_a_stop_a_push_and
         truth_mean, est_mean, open_mean = true_u[cycle].mean(), u[cycle].mean(), ol[cycle].mean()
         print(f"{name} at {t_event:.2f} s; over the stroke 1-2 s later: truth {truth_mean:.4f}, estimate "
               f"{est_mean:.4f} (+- {sd[cycle].mean():.4f}), open loop {open_mean:.4f} m/s; from then to the next "
-              f"event: error RMS {np.sqrt(np.mean(err[win]**2)):.4f} (open loop {np.sqrt(np.mean(err_open[win]**2)):.4f}),"
-              f" max {err[win].max():.4f} m/s")
+              f"event: error RMS {np.sqrt(np.mean(err[win]**2)):.4f} "
+              f"(open loop {np.sqrt(np.mean(err_open[win]**2)):.4f}), max {err[win].max():.4f} m/s")
         # issue 20: within 10% (or 0.01 m/s) within 1 s, judged on the stroke's mean surge (within a
         # stroke this fish's surge swings 0.02-0.06 m/s in ways the model's does not); and closer
         # than the open loop over the whole stretch to the next event
