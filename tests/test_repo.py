@@ -79,3 +79,20 @@ def test_nothing_in_the_repo_points_outside_it():
     bad = [f for f in files if not f.endswith(".png") and (ROOT / f).is_file()
            and outside.search((ROOT / f).read_text(encoding="utf-8", errors="replace"))]
     assert not bad, f"these files point outside the repo: {bad}"
+
+
+def test_ci_checks_the_container_the_readme_documents():
+    """.ci/container builds this Dockerfile on a base given as a build argument (its default
+    the official Python image), and checks the image with the token the README's docker
+    command uses; .ci/run starts it before anything else that takes time."""
+    dockerfile = (ROOT / "Dockerfile").read_text()
+    assert re.search(r"^ARG BASE_IMAGE=python:3\.\d+-slim$", dockerfile, re.M)
+    assert re.search(r"^FROM \$\{BASE_IMAGE\}$", dockerfile, re.M)
+    readme = (ROOT / "README.md").read_text()
+    tokens = set(re.findall(r"docker run .*-e FINTWIN_TOKEN=(\S+)", readme))
+    container = (ROOT / ".ci" / "container").read_text()
+    assert tokens == set(re.findall(r"^TOKEN=(\S+)", container, re.M)) and len(tokens) == 1
+    assert "buildah bud --quiet --isolation chroot --build-arg BASE_IMAGE=" in container
+    assert "buildah run --isolation chroot" in container
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert ci.index("$sudo .ci/container >") < ci.index("chromium gcc-avr") < ci.index("-m pytest")
