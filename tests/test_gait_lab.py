@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pandas as pd
@@ -73,18 +72,16 @@ def test_a_4x4_sweep_rises_with_frequency_and_agrees_with_simulate(tmp_path):
     assert df["steady"].all() and df["feasible"].all()
     for _, group in df.groupby("gamma1_deg"):
         assert group.sort_values("freq_hz")["speed_m_s"].is_monotonic_increasing
-    rows = list(df.itertuples())
-
-    def reference(row):
-        s = fintwin("simulate", "--freq-hz", str(row.freq_hz), "--gamma1-deg", str(row.gamma1_deg),
-                    "--duration-s", "300", "--json", check=True)
-        return json.loads(s.stdout)["mean_speed_m_s"]
-
-    # each row's reference is a `fintwin simulate` of its own (16 processes, about 3 s each, two
-    # thirds of it the start): one at a time per core
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        refs = list(pool.map(reference, rows))
-    for row, ref in zip(rows, refs, strict=True):
+    # every row against a 300 s simulation of its gait, the one `fintwin simulate` runs, in this
+    # process (0.3 s of CPU a row here; the command took 3.9 s a row, nearly all of it its start),
+    # and the command itself on one row, which must give that simulation's very number
+    refs = [simulate(Gait(freq_hz=row.freq_hz, gamma1_rad=row.gamma1_deg * DEG), FishParams.variant("paper"),
+                     300.0).summary.mean_speed_m_s for row in df.itertuples()]
+    row = df.iloc[5]
+    s = fintwin("simulate", "--freq-hz", str(row.freq_hz), "--gamma1-deg", str(row.gamma1_deg),
+                "--duration-s", "300", "--json", check=True)
+    assert json.loads(s.stdout)["mean_speed_m_s"] == pytest.approx(refs[5], rel=1e-9)
+    for row, ref in zip(df.itertuples(), refs, strict=True):
         assert row.speed_m_s == pytest.approx(ref, rel=0.03), (row.freq_hz, row.gamma1_deg)
 
 
