@@ -7,15 +7,14 @@ import json
 import time
 from pathlib import Path
 
-from app.calibrate import fit_session, parse_names
 from app.cli.common import CliError, Progress, add_model_options, explain, params_from_args
 from app.config import default_data_dir
-from app.profiles import ProfileError
-from app.session import compare as cmp
-from app.session import export, tracker
 from app.session.store import Store, StoreError
 from model import ParameterError
-from model.calibrate import FitError
+
+# The comparison, export, tracker and fit modules are imported by the subcommands that use them:
+# they bring the estimator (and its compiled kernels) and scipy's fitting, which every other
+# `fintwin` command would otherwise load at its start (about half of `fintwin simulate`'s).
 
 HELP = "list, export, import video tracks into and compare recorded sessions"
 
@@ -93,6 +92,9 @@ def _list(store: Store, args: argparse.Namespace) -> int:
 
 
 def _export(store: Store, args: argparse.Namespace) -> int:
+    from app.session import compare as cmp
+    from app.session import export
+
     store.get(args.id)
     try:
         with args.out.open("wb") as fh:
@@ -110,6 +112,8 @@ def _export(store: Store, args: argparse.Namespace) -> int:
 
 
 def _import(store: Store, args: argparse.Namespace) -> int:
+    from app.session import tracker
+
     try:
         data = args.file.read_bytes()
     except OSError as exc:
@@ -129,6 +133,8 @@ def _plain(result: dict) -> dict:
 
 
 def _compare(store: Store, args: argparse.Namespace) -> int:
+    from app.session import compare as cmp
+
     params = None
     if args.variant is not None or args.set:
         if args.variant is None:
@@ -158,6 +164,10 @@ def _compare(store: Store, args: argparse.Namespace) -> int:
 
 
 def _fit(store: Store, args: argparse.Namespace) -> int:
+    from app.calibrate import fit_session, parse_names
+    from app.profiles import ProfileError
+    from model.calibrate import FitError
+
     progress = Progress("fitting") if not args.json else None
     try:
         report = fit_session(store.data_dir, args.id, parse_names(args.params), args.start, args.holdout, args.save,
