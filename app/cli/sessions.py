@@ -7,16 +7,14 @@ import json
 import time
 from pathlib import Path
 
-from app.calibrate import fit_session, parse_names
 from app.cli.common import CliError, Progress, add_model_options, explain, params_from_args
 from app.config import default_data_dir
-from app.profiles import ProfileError
-from app.session import compare as cmp
-from app.session import export, tracker
-from app.session import smooth as smoothing
 from app.session.store import Store, StoreError
 from model import ParameterError
-from model.calibrate import FitError
+
+# The comparison, export, tracker and fit modules are imported by the subcommands that use them:
+# they bring the estimator (and its compiled kernels) and scipy's fitting, which every other
+# `fintwin` command would otherwise load at its start (about half of `fintwin simulate`'s).
 
 HELP = "list, export, import video tracks into and compare recorded sessions"
 
@@ -63,8 +61,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                   "fixes, then the RTS smoother backwards (docs/sessions.md, Smoothed).")
     sm.add_argument("id", type=int)
     sm.add_argument("--track", type=int, default=None, help="a track's id (default: the last imported)")
-    sm.add_argument("--sigma-m", type=float, default=smoothing.DEFAULT_SIGMA_M,
-                    help=f"the track's position error, m (default {smoothing.DEFAULT_SIGMA_M})")
+    sm.add_argument("--sigma-m", type=float, default=None,
+                    help="the track's position error, m (default: app.session.smooth.DEFAULT_SIGMA_M, 5 mm)")
     sm.add_argument("--from", dest="start", default=None, metavar="VARIANT|PROFILE",
                     help="the model (default: the one that predicted the session)")
     sm.add_argument("--out", type=Path, default=None, metavar="FILE", help="write the points as CSV")
@@ -105,6 +103,9 @@ def _list(store: Store, args: argparse.Namespace) -> int:
 
 
 def _export(store: Store, args: argparse.Namespace) -> int:
+    from app.session import compare as cmp
+    from app.session import export
+
     store.get(args.id)
     try:
         with args.out.open("wb") as fh:
@@ -122,6 +123,8 @@ def _export(store: Store, args: argparse.Namespace) -> int:
 
 
 def _import(store: Store, args: argparse.Namespace) -> int:
+    from app.session import tracker
+
     try:
         data = args.file.read_bytes()
     except OSError as exc:
@@ -141,6 +144,8 @@ def _plain(result: dict) -> dict:
 
 
 def _compare(store: Store, args: argparse.Namespace) -> int:
+    from app.session import compare as cmp
+
     params = None
     if args.variant is not None or args.set:
         if args.variant is None:
@@ -170,6 +175,10 @@ def _compare(store: Store, args: argparse.Namespace) -> int:
 
 
 def _fit(store: Store, args: argparse.Namespace) -> int:
+    from app.calibrate import fit_session, parse_names
+    from app.profiles import ProfileError
+    from model.calibrate import FitError
+
     progress = Progress("fitting") if not args.json else None
     try:
         report = fit_session(store.data_dir, args.id, parse_names(args.params), args.start, args.holdout, args.save,
@@ -209,8 +218,12 @@ def _fit(store: Store, args: argparse.Namespace) -> int:
 
 
 def _smooth(store: Store, args: argparse.Namespace) -> int:
+    from app.session import smooth as smoothing
+    from model.calibrate import FitError
+
+    sigma_m = smoothing.DEFAULT_SIGMA_M if args.sigma_m is None else args.sigma_m
     try:
-        out = smoothing.smooth(store, args.id, start=args.start, track_id=args.track, sigma_m=args.sigma_m)
+        out = smoothing.smooth(store, args.id, start=args.start, track_id=args.track, sigma_m=sigma_m)
     except (smoothing.SmoothError, FitError) as exc:
         raise CliError(str(exc), 1) from None
     points = out.pop("points")
