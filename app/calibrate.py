@@ -23,7 +23,7 @@ from app.profiles import Profile, ProfileError, Profiles
 from app.session import compare as cmp
 from app.session.store import Store
 from model import DEG, FishParams, Gait
-from model.calibrate import DEFAULT_PARAMS, FitError, FitResult, Recording, fit
+from model.calibrate import DEFAULT_PARAMS, FitError, FitResult, Recording, fit, max_model_runs
 from model.replay import Schedule
 from model.simulate import State
 from model.stepper import Hold
@@ -150,9 +150,9 @@ FIT_EVALUATIONS = 60           # model.calibrate.fit's max_evaluations: least_sq
 def fit_progress(progress, k: int, max_evaluations: int = FIT_EVALUATIONS):
     """The fit's progress as n of N: ``done`` model evaluations so far. The fit stops when it
     has converged, which it cannot know ahead, so ``of`` is None; ``at_most`` is the bound its
-    budget sets (``max_evaluations`` residuals, each with a Jacobian of ``k`` more runs, and the
-    start's and the end's Jacobians)."""
-    at_most = 1 + 2 * k + max_evaluations * (1 + k)
+    budget sets (``model.calibrate.max_model_runs``: the fit, its reweighting, the seeded
+    starts and the profile)."""
+    at_most = max_model_runs(k, max_evaluations)
 
     def report(info: dict[str, Any], stage: str = "fitting") -> None:
         if progress is not None:

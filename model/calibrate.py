@@ -620,6 +620,16 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
                      cost=best)
 
 
+def max_model_runs(k: int, max_evaluations: int = 60) -> int:
+    """An upper bound of the model runs a fit of ``k`` parameters makes (its progress's "at
+    most"): every least-squares evaluation costs a run and a Jacobian (at most k + 3 more runs:
+    the parameters and the initial state); the first fit, the reweighting rounds, two seeded
+    starts followed and one followed to its end; the seeds, the profile, the start's runs."""
+    per = 1 + k + 3
+    solves = 2 * max_evaluations + IRLS_PASSES * max(2, max_evaluations // 3) + 2 * MULTI_START_STEPS + 3
+    return per * solves + MULTI_STARTS + 2 * PROFILE_ROUNDS * 2 * k + 1
+
+
 def _without(corr: np.ndarray, k: int) -> np.ndarray:
     """The correlations of the parameters and the biases (the initial state's and the
     levelling's transients left out)."""

@@ -294,6 +294,15 @@ def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_
                         r"\(at most \d+\))", t) for t in texts), texts
     a.shows("#fit-report caption", "fitted (from")
     assert "fin.force_scale" in a.page.inner_text("#fit-report table")
+    # issue 23: the default start is the better variant for the session, never the session's own model
+    assert a.js("() => document.querySelector('#fit-from option[value=\"\"]').textContent") == \
+        "the better variant for the session"
+    caption = a.page.inner_text("#fit-report caption")
+    assert caption.startswith(("fitted (from paper", "fitted (from extended")), caption
+    # every interval says which method gave it (issue 21)
+    methods = a.js("() => [...document.querySelectorAll('#fit-report table:first-of-type tbody tr')]"
+                   ".map(r => r.cells[4].textContent)")
+    assert methods and all(m.startswith(("profile", "jacobian")) for m in methods), methods
     for plot in ("fit-residual", "fit-fold"):             # before and after, over the session and one beat
         a.wait(f"() => (document.getElementById('{plot}').data || []).length >= 2", 60)
     a.page.click("#fit-report-action button")
