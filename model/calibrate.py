@@ -661,7 +661,8 @@ def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, m
     of it at which the cost, minimised over everything else, rises by 3.84 (chi-square, one
     degree of freedom) above its minimum. Everything else follows by Gauss-Newton steps with
     the Jacobian at the solution; the crossing is found by rescaling the step as a quadratic
-    profile would need (two rounds, every parameter and side in one batch of model runs). A
+    profile would need (``PROFILE_ROUNDS`` rounds, every parameter and side in one batch of
+    model runs). A
     side whose bound comes first ends there."""
     k = prob.k
     ci = np.array(ci_jac, dtype=float)             # a parameter not fitted keeps its (infinite) interval
