@@ -238,21 +238,30 @@ MIXED = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
 
 @pytest.mark.slow
 def test_on_the_mujoco_truth_a_fit_halves_the_error_and_says_what_is_left(tmp_path):
-    """Issue 19's bar on the default robot (the MuJoCo truth, which rolls and pitches): two
-    minutes of eight gaits, a fit of force scale, lag and drag from ``extended`` on the levelled
-    accelerometer halves the held-out forward and yaw-rate RMSE; and the report says what is
-    left: the fitted model explains little of either channel (its force scale and drag end at
-    their bounds: the halving comes from predicting much less of what the model over-predicts,
-    not from the model's form fitting; docs/calibration.md)."""
+    """Issue 19's bar on the default robot (the MuJoCo truth, which rolls and pitches), with
+    issue 21's honesty: two minutes of eight gaits, a fit of force scale, lag and drag from
+    ``extended`` on the levelled accelerometer halves the held-out forward RMSE and cuts the
+    yaw rate's by at least a third; and the report says what it is worth: a lack of fit on
+    both channels (the values are effective ones), what is left of each, and the force scale
+    or the drag at its bound (the gain comes from predicting much less of what the model over-predicts,
+    not from the model's form fitting; docs/calibration.md). The yaw rate's halving of issue
+    19 came from weighing that channel by the gyro's noise, 40 times below what the model
+    leaves there: weighed by its residual (issue 21), the fit shares its error between the
+    channels."""
     with Serve("--link", "sim://?realtime=0&seed=41", "--no-viser", "--refit-s", "0", data_dir=tmp_path) as s:
         api = httpx.Client(base_url=s.url, timeout=60)
         sid = record(api, 15.0, MIXED, "mixed gaits")
     r = fit_cli(tmp_path, sid, "--from", "extended")
     b, a = r["before"]["holdout"], r["after"]["holdout"]
-    assert a["accel_x"] <= b["accel_x"] / 2 and a["yaw_rate"] <= b["yaw_rate"] / 2, (b, a)
+    assert a["accel_x"] <= b["accel_x"] / 2 and a["yaw_rate"] <= b["yaw_rate"] * 2 / 3, (b, a)
+    lack = [w for w in r["warnings"] if w.startswith("lack of fit")]
+    assert lack and "accel_x (Ljung-Box" in lack[0] and "yaw_rate (Ljung-Box" in lack[0], r["warnings"]
+    assert "the fitted values are effective ones" in lack[0]
     left = [w for w in r["warnings"] if w.startswith("what is left: ")]
     assert any("accel_x" in w for w in left) and any("yaw_rate" in w for w in left), r["warnings"]
-    assert any("fin.force_scale" in w and "bound" in w for w in r["warnings"]), r["warnings"]
+    at_bound = [w for w in r["warnings"] if w.startswith(("fin.force_scale = ", "body.drag_coefficient = "))
+                and "bound" in w]
+    assert at_bound, r["warnings"]
 
 
 def test_the_live_refit_offers_a_better_model_and_one_click_adopts_it(tmp_path):

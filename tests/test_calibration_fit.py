@@ -213,4 +213,5 @@ def test_a_bias_larger_than_a_sensor_can_have_warns():
     import dataclasses
 
     r = fit(dataclasses.replace(rec, meas=meas), FishParams.variant("extended"), PARAMS, profile=False)
-    assert any(w.startswith("bias.yaw_rate_rad_s = 0.3") and "plausibly" in w for w in r.warnings), r.warnings
+    assert r.biases[2] == pytest.approx(0.3, abs=0.02)        # the offset added, and the sensor's own few mrad/s
+    assert any(w.startswith("bias.yaw_rate_rad_s = 0.") and "plausibly" in w for w in r.warnings), r.warnings
