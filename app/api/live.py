@@ -3,13 +3,17 @@ the server catches up with a backlog. ``app.stream`` defines every message; docs
 
 Every connection is a view (``app.views``): its own hub subscription, its own sender, its own
 id (the first message, ``hello``, gives it) and, when it asks, its own replay. A client that
-stops reading only fills (and drops from) its own queue. Each message is encoded once for
+stops reading only fills (and drops from) its own queue. A client that reconnects with
+``?resume=ID&secret=SECRET`` (its hello's) within ``app.views.GRACE_S`` is the same viewer again:
+its id, its control and its replay were kept meanwhile (a replay's state is sent again after the
+hello). The server's protocol pings (uvicorn's, every 20 s) close a socket whose client is gone. Each message is encoded once for
 every client; a ``status`` gets that client's own counters appended to the shared encoding.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
@@ -28,7 +32,12 @@ async def live(ws: WebSocket) -> None:
     await ws.accept()
     app = ws.app
     twin, views = app.state.twin, app.state.views
-    view = views.open(ws.query_params.get("client") or "")
+    q = ws.query_params
+    resume = (q.get("resume") or "", q.get("secret") or "") if q.get("resume") else None
+    view, resumed = views.open(q.get("client") or "", resume)
+    connection = view.connection
+    kicked = asyncio.Event()
+    view.kick = kicked.set
     sub = view.sub
     scene = app.state.scene
     hello = stream.Hello(client_id=view.id, client_secret=view.secret, version=__version__,
@@ -36,6 +45,8 @@ async def live(ws: WebSocket) -> None:
                          viser_port=None if scene is None else scene.port, model=twin.model_info(),
                          status=twin.status())
     await ws.send_text(hello.to_json())
+    if resumed and view.player is not None and view.player.active:
+        view.deliver(view.player.state(gap=True))        # where its replay is now
     twin.publish_status()
 
     async def sender() -> None:
@@ -66,17 +77,20 @@ async def live(ws: WebSocket) -> None:
                 await ws.close(code=1009, reason="frames from clients are at most 1 KB")
                 return
 
-    tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver())]
+    tasks = [asyncio.create_task(sender()), asyncio.create_task(receiver()), asyncio.create_task(kicked.wait())]
     try:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
     finally:
         # Synchronous clean-up first: the server may be cancelling this handler right now.
-        sub.close()
-        twin.release_control(view.id, "disconnected")
         for t in tasks:
             t.cancel()
             t.add_done_callback(_quiet)
-        await views.close(view)
+        # the viewer is away (its id, control and replay kept for its return), unless a newer
+        # websocket of the same client serves it already
+        views.leave(view, connection, gone=lambda: twin.release_control(view.id, "disconnected"))
+        if kicked.is_set():
+            with contextlib.suppress(RuntimeError, OSError):
+                await ws.close(code=4001, reason="this viewer was resumed by another connection")
         twin.publish_status()
 
 
