@@ -6,8 +6,9 @@ id (the first message, ``hello``, gives it) and, when it asks, its own replay. A
 stops reading only fills (and drops from) its own queue. A client that reconnects with
 ``?resume=ID&secret=SECRET`` (its hello's) within ``app.views.GRACE_S`` is the same viewer again:
 its id, its control and its replay were kept meanwhile (a replay's state is sent again after the
-hello). The server's protocol pings (uvicorn's, every 20 s) close a socket whose client is gone. Each message is encoded once for
-every client; a ``status`` gets that client's own counters appended to the shared encoding.
+hello). The server's protocol pings (uvicorn's, every 20 s) close a socket whose client is gone.
+Each message is encoded once for every client; a ``status`` gets that client's own counters
+appended to the shared encoding.
 """
 
 from __future__ import annotations
