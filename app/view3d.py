@@ -15,7 +15,10 @@ Every viewer sees the live fish in the shared scene. A dashboard that replays a 
 embeds the 3D view with its own viewer id (``?websocket=ws://HOST:PORT/view/ID``): that
 viewer's viser client then gets its own copy of the fish, which shadows the shared one and
 shows the replay, while everyone else stays live. "Follow the fish" is each viewer's own
-option (it moves that viewer's camera). It updates at up to 20 frames a second from its own
+option (on by default): that viewer's camera looks at the fish wherever it swims, from the angle
+and distance the viewer chose (kept between ``CAMERA_MIN_M`` and ``CAMERA_MAX_M``), set whole at
+every frame so that nothing accumulates however long it swims. The control panel starts folded
+for every viewer (the dashboard embeds the view in a small cell: the fish first). It updates at up to 20 frames a second from its own
 hub subscription, so it never slows the live stream. viser runs its own thread: its
 callbacks hand over to the event loop, which owns every bit of state here.
 """
@@ -51,6 +54,8 @@ FLOOR_M = 10.0            # the floor grid's side
 FLOOR_SECTION_M = 1.0     # its thick lines; it moves with the fish in whole sections
 FLOOR_Z_M = -0.3
 VIEW_PATH = re.compile(r"^/view/([A-Za-z0-9_.:-]{1,64})$")
+CAMERA_OFFSET_M = (-0.32, -0.38, 0.26)     # where a following camera starts, from the fish
+CAMERA_MIN_M, CAMERA_MAX_M = 0.15, 3.0     # how near and far a following camera may be
 
 
 def floor_centre(x_m: float, y_m: float) -> tuple[float, float]:
@@ -333,7 +338,7 @@ class Scene3D:
         # shadow-casting light renders the scene once more per frame (docs/benchmarks.md)
         s.configure_default_lights(enabled=True, cast_shadow=False)
         self.shared = FishNodes(s, self.params)
-        self.server.initial_camera.position = (-0.32, -0.38, 0.26)
+        self.server.initial_camera.position = CAMERA_OFFSET_M
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
         self.server.on_client_connect(lambda client: self._handover(self._connected, client))
         self.server.on_client_disconnect(lambda client: self._handover(self._disconnected, client.client_id))
@@ -352,6 +357,8 @@ class Scene3D:
         follow.on_update(lambda _: self._handover(self._set_follow, client.client_id, bool(follow.value)))
         clear = client.gui.add_button("clear the trail")
         clear.on_click(lambda _: self._handover(self._clear_trail, view_id))
+        with contextlib.suppress(Exception):      # folded for this client too (its own controls were just added)
+            client.gui.main_panel.minimize()
         if view_id is not None and view_id in self._replays:
             self._nodes[client.client_id] = FishNodes(client.scene, self.params)
 
@@ -466,16 +473,26 @@ class Scene3D:
         return True
 
     def _follow(self, st: dict[str, Any], track: Track) -> None:
-        """Move this viewer's camera with the fish (its own offset and angle kept); a camera
-        that has not followed yet (a viewer that just came, or came back to live) is put on the
-        fish, wherever it is."""
+        """Keep this viewer's camera on the fish: it looks at the fish, from where the viewer put
+        it relative to the fish (its orbit: direction and distance, the distance kept within
+        ``CAMERA_MIN_M``..``CAMERA_MAX_M``). Both are set whole each time, from the fish's pose,
+        never moved by increments, so nothing drifts over a long swim."""
         x, y, _ = track.pose()
-        last = st["last"]
         st["last"] = (x, y)
         cam = st["client"].camera
         with contextlib.suppress(Exception), st["client"].atomic():    # the client may be going away
-            # the fish's move since the last frame, or, the first time, from where the camera looks
-            fx, fy = last if last is not None else cam.look_at[:2]
-            move = np.array([x - fx, y - fy, 0.0])
-            cam.position = tuple(np.asarray(cam.position, dtype=float) + move)
-            cam.look_at = tuple(np.asarray(cam.look_at, dtype=float) + move)
+            target = np.array([x, y, 0.0])
+            offset = np.asarray(cam.position, dtype=float) - np.asarray(cam.look_at, dtype=float)
+            offset = camera_offset(offset)
+            cam.position = tuple(target + offset)       # (viser moves look_at by as much)
+            cam.look_at = tuple(target)
+
+
+def camera_offset(offset: np.ndarray) -> np.ndarray:
+    """A following camera's place relative to the fish: the viewer's own, its distance kept within
+    ``CAMERA_MIN_M``..``CAMERA_MAX_M``; the default when it is not a usable one (not finite, or
+    nothing)."""
+    d = float(np.linalg.norm(offset)) if np.all(np.isfinite(offset)) else 0.0
+    if d < 1e-6:
+        return np.array(CAMERA_OFFSET_M, dtype=float)
+    return offset * (min(max(d, CAMERA_MIN_M), CAMERA_MAX_M) / d)

@@ -65,8 +65,9 @@ def browser():
 class Tab:
     """One dashboard in its own browser context (its own sessionStorage and localStorage)."""
 
-    def __init__(self, browser, server, viewport=None, with_3d: bool = False, name: str | None = None):
-        self.context = browser.new_context(viewport=viewport or VIEWPORT)
+    def __init__(self, browser, server, viewport=None, with_3d: bool = False, name: str | None = None,
+                 color_scheme: str | None = None):
+        self.context = browser.new_context(viewport=viewport or VIEWPORT, color_scheme=color_scheme)
         self.logs: list[str] = []
         self.errors: list[str] = []
         if not with_3d and server.view3d_url:

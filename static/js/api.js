@@ -87,9 +87,13 @@ export function errorText(res) {
   return res.status ? `HTTP ${res.status}` : "the server is unreachable";
 }
 
-/** The websocket's URL (a readable prefix for the id the server assigns). */
-export function liveUrl() {
+/** The websocket's URL (a readable prefix for the id the server assigns). With `resume`, this
+ * page's own id and secret (held in this module, never read back from sessionStorage, which a
+ * duplicated tab copies): the server gives this viewer back its id, control and replay if it
+ * comes back within its grace period (app/views.py). */
+export function liveUrl(resume = false) {
   const q = new URLSearchParams({ client: "dash" });
+  if (resume && clientId && clientSecret) { q.set("resume", clientId); q.set("secret", clientSecret); }
   if (token) q.set("token", token);
   return `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws/live?${q}`;
 }

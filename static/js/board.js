@@ -1,7 +1,9 @@
 // The live (or replayed) charts: the rings they read, the one shared robot-time range, the
-// charts' own pause and zoom, gaps, staleness, and the drawing budget (one chart per
-// animation frame, each at most ~8 times a second, only when what it shows changed). Also the
-// header's consistency indicator (the estimator's innovations against their band).
+// charts' own pause and zoom, gaps, staleness, and the drawing budget. One clock: every chart
+// that shows something new is drawn in the same animation frame with the same range (a round,
+// at most ~8 a second, only when the budget allows), so at every frame every chart shows the
+// same time; a slow page draws rounds less often and with fewer points, never another range.
+// Also the header's consistency indicator (the estimator's innovations against their band).
 import { emit, on, state } from "./bus.js";
 import { bucketFor, Chart } from "./charts.js";
 import { $, setClass, setText } from "./dom.js";
@@ -19,7 +21,8 @@ const SAMPLE_COLUMNS = ["ax", "ay", "gz", "p_ax", "p_ay", "p_gz", "thrust", "spe
 const FIN_COLUMNS = ["l1", "l2", "l3", "r1", "r2", "r3"];
 const SAMPLE_GAP_S = 0.1;      // consecutive samples further apart than this (robot time): a gap
 const FIN_GAP_S = 0.35;        // $FIN comes at 10 Hz
-const CHART_PERIOD_MS = 125;     // each chart at most 8 times a second
+const ROUND_MS = 125;            // the charts at most 8 times a second (all of them in one frame)
+const MIN_DETAIL = 0.3;          // a slow page's decimation: down to 30% of the points of a smooth one
 const DRAW_SHARE = 0.25;         // of the page's time for drawing charts, when frames run late
 const DRAW_COST = 2.5;           // a draw's style, layout and paint cost more than its script time again
 const SMOOTH_MS = 40;            // frames this short (25 fps and more): draw freely
@@ -43,6 +46,8 @@ export class Unwrap {
 
 export const stats = window.fintwinStats = {
   fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, drawMs: 0, messages: 0, gaps: 0, lastSample: null, hello: null,
+  rounds: 0,        // frames in which the charts were drawn (every chart with something new, one range)
+  detail: 1,        // the last round's share of a smooth page's points (MIN_DETAIL..1)
   /** @type {Object<string, {draws: number, ms: number}>} per chart (its element's id) */ byChart: {},
 };
 
@@ -57,7 +62,7 @@ export class Board {
     this.stale = false;
     this.staleText = "";
     this.themeStamp = 0;
-    this.turn = 0;
+    this.lastRound = -Infinity;
     this.budget = 0;             // ms of drawing this page can afford now (see frame())
     this.lastFrame = performance.now();
     this.frameMs = 16;           // frame interval, smoothed
@@ -231,24 +236,28 @@ export class Board {
     this.frameMs += (dt - this.frameMs) * 0.1;
     this.budget = Math.min(60, this.budget + dt * (this.frameMs < SMOOTH_MS ? 1 : DRAW_SHARE));
     if (document.hidden || document.fullscreenElement || this.budget <= 0) return;   // nothing of this is seen
+    if (now - this.lastRound < ROUND_MS) return;
+    // one range for every chart in this frame; a page whose frames run late draws fewer points
     const range = this.range();
-    for (let k = 0; k < this.charts.length; k++) {
-      const i = (this.turn + k) % this.charts.length;
-      const c = this.charts[i];
-      if (now - c.lastDraw < CHART_PERIOD_MS) continue;
+    const detail = this.frameMs < SMOOTH_MS ? 1 : Math.max(MIN_DETAIL, SMOOTH_MS / this.frameMs);
+    let drew = 0;
+    for (const c of this.charts) {
       const t0 = performance.now();
-      if (c.draw(range, bucketFor(range, c.width - 62), this.themeStamp)) {
-        const spent = performance.now() - t0;
-        stats.drawMs += spent;
-        const by = stats.byChart[c.el.id] || (stats.byChart[c.el.id] = { draws: 0, ms: 0 });
-        by.draws++;
-        by.ms += spent;
-        this.budget -= spent * DRAW_COST;
-        c.lastDraw = now;
-        this.turn = i + 1;
-        stats.draws++;
-        break;                       // one chart per frame
-      }
+      if (!c.draw(range, bucketFor(range, (c.width - 62) * detail), this.themeStamp)) continue;
+      const spent = performance.now() - t0;
+      stats.drawMs += spent;
+      const by = stats.byChart[c.el.id] || (stats.byChart[c.el.id] = { draws: 0, ms: 0 });
+      by.draws++;
+      by.ms += spent;
+      this.budget -= spent * DRAW_COST;
+      c.lastDraw = now;
+      stats.draws++;
+      drew++;
+    }
+    if (drew) {
+      this.lastRound = now;
+      stats.rounds++;
+      stats.detail = detail;
     }
   }
 

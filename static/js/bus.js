@@ -1,7 +1,9 @@
 // The page's shared state and a tiny publish/subscribe between the modules.
-// Topics: "hello", "status", "sample", "fins", "event", "replay", "fit", "suggestion",
-// "online" (the websocket is open or not), "perm" (what this viewer may do changed),
-// "profiles", "sessions", "gait-fields", "chart-gap".
+// Topics: "hello" (also after a reconnect: `state.resumed` says whether it kept this viewer's id),
+// "status", "sample", "fins", "event", "replay", "fit", "suggestion",
+// "online" (the websocket is open or not), "reconnecting", "perm" (what this viewer may do changed),
+// "profiles", "sessions", "gait-fields", "chart-gap", "stale" (no sample for a second, or back),
+// "tab" (a drawer tab opened), "replay-state" (this tab starts or stops replaying).
 
 /** @typedef {import('./stream-types.js').Status} Status */
 /** @typedef {import('./stream-types.js').Hello} Hello */
@@ -13,6 +15,10 @@ export const state = {
   /** @type {Replay|null} this viewer's replay while one plays (null: live) */ replay: null,
   online: false,
   clientId: "",
+  /** whether the latest hello kept this viewer's id (a reconnect within the server's grace period:
+   * its control and replay were kept); false on the page's first hello and for a new identity */
+  resumed: false,
+  /** whether this viewer held control when its socket last closed */ heldWhenLost: false,
   /** @type {Array<Object>} GET /api/gait/fields */ fields: [],
   /** @type {Array<Object>} GET /api/profiles */ profiles: [],
   /** whether `profiles` has been fetched once (until then an unlisted profile is not "deleted") */ profilesLoaded: false,

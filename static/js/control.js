@@ -88,11 +88,32 @@ export function setupControl() {
   $("take-control").addEventListener("click", () => takeControl());
   $("release-control").addEventListener("click", () => releaseControl());
   on("status", show);
-  on("online", show);
+  on("online", up => {
+    if (!up) state.heldWhenLost = iHold();      // the status still says who held it
+    show();
+  });
   on("event", e => { if (e.kind === "control") onControlEvent(e); });
+  let first = true;
   on("hello", m => {
-    // take control when it is free (as a freshly opened dashboard always did), unless this tab gave it up
-    const free = !(m.status && m.status.control && m.status.control.holder);
-    if (free && sessionStorage.getItem(AUTO_KEY) !== "0") takeControl({ quiet: true });
+    const h = m.status && m.status.control ? m.status.control.holder : null;
+    const wasFirst = first;
+    first = false;
+    if (state.resumed) return;                   // the same viewer: the server kept its control
+    if (wasFirst) {
+      // a freshly opened dashboard takes control when it is free, unless this tab gave it up
+      if (!h && sessionStorage.getItem(AUTO_KEY) !== "0") takeControl({ quiet: true });
+      return;
+    }
+    // a new identity after a reconnect (the server restarted, or this tab was away past its grace
+    // period): control is taken back only by the tab that held it, and never moves silently
+    if (!state.heldWhenLost) return;
+    if (!h) {
+      takeControl({ quiet: true }).then(ok => notify(ok
+        ? "the connection was lost and came back as a new viewer: you have control again"
+        : "the connection was lost: you no longer hold control", { kind: "warn", id: "control-lost" }));
+    } else {
+      notify(`the connection was lost for too long: ${h.label} holds control now`,
+             { kind: "warn", id: "control-lost", sticky: true });
+    }
   });
 }

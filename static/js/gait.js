@@ -1,10 +1,12 @@
 // The gait panel follows the robot: its sliders show the gait the robot acked (whoever sent
 // it). An edit is "pending" (marked, with the acked value's tick on the track) until the
-// robot acks it or the server refuses it; a refusal highlights the field it names, in the
-// API's units. Edits go out at most 5 times a second, one request at a time, only the fields
-// that changed. A gait loaded from the gait lab waits for "apply".
+// robot acks it or the server refuses it; a refusal names the slider that moved and the value
+// refused ("refused frequency 3 Hz: ..."), highlights the field the server names, in the API's
+// units, and goes when its cause does (the link back up, control back, another edit or ack).
+// Edits go out at most 5 times a second, one request at a time, only the fields that changed.
+// A gait loaded from the gait lab waits for "apply".
 import { api, errorText, fieldErrors } from "./api.js";
-import { on, state } from "./bus.js";
+import { mayChange, on, state } from "./bus.js";
 import { $, el, say, setClass, setText } from "./dom.js";
 import { num, stepDigits, withUnit } from "./format.js";
 import { allowed } from "./perms.js";
@@ -30,6 +32,11 @@ export class GaitPanel {
     this.lastSent = 0;
     this.timer = null;
     this.bad = null;             // {field, msg}: the field the last refusal named
+    /** @type {{moved: Object<string, number>, cause: string, linkWasUp: boolean, at: number}|null} the last refusal: the edits refused, and
+     * what would clear it ("link": the link is up again, "control": this viewer may change again, "value":
+     * another edit or a gait acked) */
+    this.refusal = null;
+    this.edited = new Set();     // the fields the user moved since the last answer (not the whole gait sent)
     this.sent = 0;
     $("gait-apply").addEventListener("click", () => this.apply());
     $("gait-discard").addEventListener("click", () => this.discard());
@@ -77,7 +84,8 @@ export class GaitPanel {
 
   edit(name, value) {
     this.pending.set(name, value);
-    if (this.bad && this.bad.field === name) this.bad = null;
+    this.edited.add(name);
+    if (this.refusal) this.clearRefusal();
     this.render();
     if (!this.held) this.pump();
   }
@@ -132,23 +140,36 @@ export class GaitPanel {
     const sentKeys = Object.keys(body);
     for (const k of sentKeys) if (this.rows[k]) this.rows[k].row.classList.add("sending");
     this.message(`sending ${sentKeys.length === this.fields.length ? "the gait" : sentKeys.join(", ")}…`, "");
+    // the sliders the user moved (of what is sent: the whole gait when none runs)
+    const moved = sentKeys.filter(k => this.edited.has(k));
+    this.edited.clear();
     const res = await api("PUT", "/api/gait", body);
     this.inFlight = false;
     for (const k of sentKeys) if (this.rows[k]) this.rows[k].row.classList.remove("sending");
     if (res.ok) {
       this.setAcked(res.data.gait);
-      this.bad = null;
+      this.clearRefusal(false);
       this.message(`acked: seq ${res.data.seq}, takes effect at robot t ${num(res.data.t_effective_s, 3)} s ` +
                    `(round trip ${num(res.data.rtt_ms, 0)} ms)`, "ok");
     } else {
       const errs = fieldErrors(res);
       const hit = errs.find(e => e.field in this.rows);
       this.bad = hit ? { field: hit.field, msg: hit.msg } : null;
+      const refused = Object.fromEntries((moved.length ? moved : sentKeys).map(k => [k, body[k]]));
+      const link = state.status && state.status.link;
+      this.refusal = { moved: refused, cause: res.status === 503 || res.status === 504 ? "link"
+        : res.status === 409 || res.status === 403 ? "control" : "value",
+                       linkWasUp: !!link && link.state === "up", at: performance.now() };
       // the robot runs what it ran: the sliders go back to it
       this.pending.clear();
       this.held = false;
-      const why = hit ? `${this.rows[hit.field].f.label} (${hit.field}): ${hit.msg}` : errorText(res);
-      this.message(`refused: ${why}`, "bad");
+      const what = Object.entries(refused).filter(([k]) => this.rows[k])
+        .map(([k, v]) => `${this.rows[k].f.label} ${withUnit(+v, this.rows[k].f.unit, this.rows[k].digits)}`).join(", ");
+      const why = hit ? `${hit.field in refused && Object.keys(refused).length === 1 ? "" : `${this.rows[hit.field].f.label} (${hit.field}): `}${hit.msg}`
+        : errorText(res);
+      const back = Object.keys(refused).filter(k => this.rows[k]).map(k =>
+        withUnit(this.base()[k], this.rows[k].f.unit, this.rows[k].digits)).join(", ");
+      this.message(`refused ${what || "the gait"}: ${why}${back && this.acked ? ` (the robot runs ${back})` : ""}`, "bad");
     }
     this.render();
     if (this.pending.size) this.pump();
@@ -176,7 +197,10 @@ export class GaitPanel {
 
   /** @param {AckEvent} e */
   onAck(e) {
-    if (e.command === "GAIT" && e.gait) this.setAcked(e.gait);
+    if (e.command === "GAIT" && e.gait) {
+      this.setAcked(e.gait);
+      if (this.refusal && this.refusal.cause !== "control" && !this.inFlight) this.clearRefusal();   // the robot runs another gait
+    }
     else if (e.command === "STOP" || e.command === "POSE") { this.acked = null; this.render(); }
   }
 
@@ -184,7 +208,26 @@ export class GaitPanel {
   onStatus(s) {
     const g = s.gait;
     const acked = g ? g.acked : null;
-    if (JSON.stringify(acked) !== JSON.stringify(this.acked) && !this.inFlight) this.setAcked(acked);
+    const changed = JSON.stringify(acked) !== JSON.stringify(this.acked);
+    if (changed && !this.inFlight) this.setAcked(acked);
+    // a refusal goes with its cause: the link is up again, this viewer may change things again,
+    // or the robot runs another gait (someone sent one)
+    const r = this.refusal;
+    const up = s.link && s.link.state === "up";
+    if (r && r.cause === "link" && !up) r.linkWasUp = false;
+    // (a link that was up when it answered 503 or 504, busy or slow, counts as back after 3 s)
+    const linkBack = up && (!r || !r.linkWasUp || performance.now() - r.at > 3000);
+    if (r && !this.inFlight && (r.cause === "link" && linkBack
+        || r.cause === "control" && mayChange() || r.cause === "value" && changed && acked)) this.clearRefusal();
+  }
+
+  /** Forget the last refusal: its slider marks, and its message (unless `message` is false). */
+  clearRefusal(message = true) {
+    const had = this.refusal !== null || this.bad !== null;
+    this.refusal = null;
+    this.bad = null;
+    if (had && message && $("gait-msg").classList.contains("bad")) this.message("", "");
+    this.render();
   }
 
   message(text, kind = "") {
@@ -205,6 +248,9 @@ export class GaitPanel {
       r.tick.style.left = `${(100 * (base[name] - r.lo)) / ((r.hi - r.lo) || 1)}%`;
       r.row.querySelector(".pending-mark").title = pending ? `pending: the robot runs ${withUnit(base[name], r.f.unit, r.digits)}` : "";
       if (this.bad && this.bad.field === name) r.row.dataset.error = this.bad.msg; else delete r.row.dataset.error;
+      const refused = this.refusal && name in this.refusal.moved;     // the slider that moved, and what it asked
+      setClass(r.row, "refused", !!refused);
+      if (refused) r.row.dataset.refused = String(this.refusal.moved[name]); else delete r.row.dataset.refused;
     }
     const box = $("gait-pending");
     box.hidden = !this.held;

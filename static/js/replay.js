@@ -28,7 +28,9 @@ export class ReplayView {
     scrub.addEventListener("change", () => { this.scrubbing = false; this.seekTo(this.fromScrub()); });
     on("replay", m => this.onReplay(m));
     on("sample", m => { if (m.source === "replay" && m.session_s !== null) { this.position = m.session_s; this.showPosition(); } });
-    on("online", up => { if (!up && state.replay) this.ended(); });
+    // a lost connection keeps the replay: the server keeps it for this viewer's return (and
+    // sends its state again then); a hello under a new id means it is gone
+    on("hello", () => { if (!state.resumed && state.replay) this.ended(); });
   }
 
   async call(path, body = {}) {

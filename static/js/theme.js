@@ -9,6 +9,11 @@ const DARK = { bg: "#1b2430", ink: "#dbe3ec", muted: "#93a1b0", grid: "#2c3848",
                legend: "rgba(27,36,48,0.75)", meas: "#5aa9e6", pred: "#ff9f43", resid: "#b39ddb",
                other: ["#6fcf6f", "#c3a6ff", "#d9a67e", "#4dd6e8", "#e3e36b", "#ff6b6b"], hatch: "#e6e6e6" };
 
+/** Whether the page is dark now. */
+export function isDark() {
+  return query.matches;
+}
+
 /** The current palette. */
 export function palette() {
   return query.matches ? DARK : LIGHT;
