@@ -18,9 +18,9 @@ shows the replay, while everyone else stays live. "Follow the fish" is each view
 option (on by default): that viewer's camera looks at the fish wherever it swims, from the angle
 and distance the viewer chose (kept between ``CAMERA_MIN_M`` and ``CAMERA_MAX_M``), set whole at
 every frame so that nothing accumulates however long it swims. The control panel starts folded
-for every viewer (the dashboard embeds the view in a small cell: the fish first). It updates at up to 20 frames a second from its own
-hub subscription, so it never slows the live stream. viser runs its own thread: its
-callbacks hand over to the event loop, which owns every bit of state here.
+for every viewer (the dashboard embeds the view in a small cell: the fish first). It updates at
+up to 20 frames a second from its own hub subscription, so it never slows the live stream. viser
+runs its own thread: its callbacks hand over to the event loop, which owns every bit of state here.
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ A viewer whose websocket closes is *away*, not gone, for ``GRACE_S``: its id, it
 control, its replay and its queue are kept, and a websocket that opens with
 ``?resume=ID&secret=SECRET`` (the client's own id and secret, from its hello) is that viewer
 again, with everything it had (the events it missed wait in its queue; the samples that waited
-are dropped as old). A viewer away longer is closed: its control is released, its replay ends.
+are dropped as old). A viewer away longer is closed: its control is released, its replay ends. A page that closes says
+``bye`` on its websocket first, and its viewer is closed at once.
 A resume while another websocket still serves the viewer (a half-open socket the server has
 not noticed) closes that older one; a resume that does not prove the id gets a new viewer.
 """
@@ -43,6 +44,7 @@ class View:
         self.connection = 0            # which of its websockets serves it now (a resume counts one up)
         self.kick: Callable[[], None] | None = None     # closes the websocket serving it now
         self.away: asyncio.TimerHandle | None = None    # while away: the viewer's end, at GRACE_S
+        self.expire: Callable[[], None] | None = None   # ... and that end, to run it sooner
 
     @property
     def replaying(self) -> bool:
@@ -109,12 +111,19 @@ class Views:
             if view.away is None:
                 return
             view.away = None
+            view.expire = None
             if gone is not None:
                 gone()
             asyncio.get_running_loop().create_task(self.close(view))
 
         view.away = asyncio.get_running_loop().call_later(self.grace_s, expire)
+        view.expire = expire
         return True
+
+    def expire_now(self, view: View) -> None:
+        """End an away viewer's grace period now (its page said it is closing)."""
+        if view.away is not None and view.expire is not None:
+            view.expire()
 
     def is_away(self, client_id: str) -> bool:
         view = self._views.get(client_id)
@@ -124,6 +133,7 @@ class Views:
         if view.away is not None:
             view.away.cancel()
             view.away = None
+            view.expire = None
         self._views.pop(view.id, None)
         self.identities.forget(view.id)
         view.sub.close()

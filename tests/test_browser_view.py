@@ -103,7 +103,8 @@ SAMPLE_RANGES = """([ids, rounds, least, most]) => new Promise(done => {
       const l = document.getElementById(id).layout;
       return l && l.xaxis && l.xaxis.range ? l.xaxis.range.map(Number) : null;
     }));
-    if (performance.now() - t0 < most && (log.length < least || fintwinStats.rounds < r0 + rounds)) requestAnimationFrame(tick);
+    const more = log.length < least || fintwinStats.rounds < r0 + rounds;
+    if (performance.now() - t0 < most && more) requestAnimationFrame(tick);
     else done({log, detail: fintwinStats.detail, rounds: fintwinStats.rounds - r0,
                fps: 1000 * (fintwinStats.frames - f0) / (performance.now() - t0)});
   };

@@ -116,3 +116,17 @@ def test_a_viewer_away_longer_than_the_grace_period_is_gone_and_its_control_rele
     with client.websocket_connect(f"/ws/live?resume={ana['client_id']}&secret={ana['client_secret']}") as ws:
         assert hello(ws)["client_id"] != ana["client_id"]           # a new viewer: the old one is gone
     assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=proof(ana)).status_code == 403
+
+
+def test_a_page_that_says_bye_is_gone_at_once_and_its_control_free(client):
+    with client.websocket_connect("/ws/live?client=ana") as ws:
+        ana = hello(ws)
+        assert client.post("/api/control", json={"client_id": ana["client_id"], "label": "Ana"},
+                           headers=proof(ana)).status_code == 200
+        ws.send_text("bye")                  # what the dashboard sends when its tab closes (pagehide)
+    deadline = time.monotonic() + 5          # well inside the 30 s a lost connection would keep it
+    while client.get("/api/control").json()["holder"] is not None:
+        assert time.monotonic() < deadline, "control was kept for a page that said bye"
+        time.sleep(0.05)
+    with client.websocket_connect(f"/ws/live?resume={ana['client_id']}&secret={ana['client_secret']}") as ws:
+        assert hello(ws)["client_id"] != ana["client_id"]

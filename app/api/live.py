@@ -6,7 +6,9 @@ id (the first message, ``hello``, gives it) and, when it asks, its own replay. A
 stops reading only fills (and drops from) its own queue. A client that reconnects with
 ``?resume=ID&secret=SECRET`` (its hello's) within ``app.views.GRACE_S`` is the same viewer again:
 its id, its control and its replay were kept meanwhile (a replay's state is sent again after the
-hello). The server's protocol pings (uvicorn's, every 20 s) close a socket whose client is gone.
+hello). A page that closes says ``bye`` first: its viewer is closed at once (control released),
+without a grace period. The server's protocol pings (uvicorn's, every 20 s) close a socket whose
+client is gone.
 Each message is encoded once for every client; a ``status`` gets that client's own counters
 appended to the shared encoding.
 """
@@ -38,6 +40,7 @@ async def live(ws: WebSocket) -> None:
     view, resumed = views.open(q.get("client") or "", resume)
     connection = view.connection
     kicked = asyncio.Event()
+    said_bye = asyncio.Event()
     view.kick = kicked.set
     sub = view.sub
     scene = app.state.scene
@@ -74,6 +77,9 @@ async def live(ws: WebSocket) -> None:
                 return
             if text == "ping":
                 await ws.send_text(pong)
+            elif text == "bye":                   # the page is closing: no grace period to wait out
+                said_bye.set()
+                return
             elif len(text) > MAX_CLIENT_FRAME:
                 await ws.close(code=1009, reason="frames from clients are at most 1 KB")
                 return
@@ -88,7 +94,9 @@ async def live(ws: WebSocket) -> None:
             t.add_done_callback(_quiet)
         # the viewer is away (its id, control and replay kept for its return), unless a newer
         # websocket of the same client serves it already
-        views.leave(view, connection, gone=lambda: twin.release_control(view.id, "disconnected"))
+        if views.leave(view, connection, gone=lambda: twin.release_control(view.id, "disconnected")) \
+                and said_bye.is_set():
+            views.expire_now(view)
         if kicked.is_set():
             with contextlib.suppress(RuntimeError, OSError):
                 await ws.close(code=4001, reason="this viewer was resumed by another connection")

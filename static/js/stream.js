@@ -114,6 +114,12 @@ setInterval(() => {
   if (quiet > PING_MS / 2) ws.send("ping");
 }, PING_MS);
 
+// a page that closes (or goes into the back-forward cache) says so: the server releases its
+// control at once instead of keeping it for the grace period of a connection that was lost
+addEventListener("pagehide", () => {
+  if (ws && ws.readyState === WebSocket.OPEN) { resume = false; ws.send("bye"); }
+});
+
 /** Reconnect now (the banner's "retry"). */
 export function retryNow() {
   if (state.online || !reconnect.stats) return;
