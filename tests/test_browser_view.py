@@ -189,6 +189,13 @@ def fish_pixels(png: bytes) -> int:
     return sum(1 for r, g, b in im.getdata() if b > 140 and b - r > 70 and b - g > 25)
 
 
+def shot_3d(tab: Tab) -> bytes:
+    """The 3D view's part of the cell, as the page draws it (a busy page with software WebGL may
+    take tens of seconds to give a frame)."""
+    x0, y0, x1, y1 = tab.box("#viser")
+    return tab.page.screenshot(clip={"x": x0, "y": y0, "width": x1 - x0, "height": y1 - y0}, timeout=180000)
+
+
 def wait_3d(tab: Tab, timeout_s: float = 60) -> None:
     deadline = time.monotonic() + timeout_s
     while not any("Connected!" in line for line in tab.logs):
@@ -233,7 +240,7 @@ def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_fold
             # the fish is drawn: poll a few screenshots (the view updates 20 times a second)
             deadline = time.monotonic() + 30
             while True:
-                n = fish_pixels(tab.page.locator("#viser").screenshot())
+                n = fish_pixels(shot_3d(tab))
                 if n >= 40:
                     break
                 assert time.monotonic() < deadline, f"the fish is not in the 3D view ({n} fish-blue pixels)"
@@ -250,7 +257,7 @@ def test_the_dark_theme_reaches_the_3d_view(tabs, server):
     tab.wait("() => document.getElementById('view3d').dataset.panel === 'folded'", 30)
     from PIL import Image
 
-    im = Image.open(io.BytesIO(tab.page.locator("#viser").screenshot())).convert("L")
+    im = Image.open(io.BytesIO(shot_3d(tab))).convert("L")
     w, h = im.size
     top = im.crop((0, 0, w, h // 3))                      # sky, above the floor
     mean = sum(top.getdata()) / (top.size[0] * top.size[1])

@@ -271,3 +271,19 @@ def test_the_fish_swims_at_the_estimate_and_the_open_loop_ghost_at_the_predictio
     assert seen["ghost visible"] and seen["pose"] == pytest.approx((0.45, -0.1, 0.4))
     assert seen["ghost without an estimate"] is False
     assert seen["trail lines"] == 2              # the estimate's path and the prediction's, never joined
+
+
+def test_a_following_camera_keeps_the_viewers_angle_within_its_distances_and_never_drifts():
+    """Issue 23 item 1: the camera is set whole from the fish's pose and the viewer's orbit, so a
+    fish that swims for minutes stays in view (it used to move by increments, and its look-at
+    point moved twice as far as the fish: after a few minutes the view was empty)."""
+    from app.view3d import CAMERA_MAX_M, CAMERA_MIN_M, CAMERA_OFFSET_M, camera_offset
+
+    mine = np.array([0.3, -0.4, 0.5])
+    assert np.allclose(camera_offset(mine), mine)                           # the viewer's own orbit
+    far = camera_offset(np.array([30.0, 0.0, 40.0]))
+    assert np.linalg.norm(far) == pytest.approx(CAMERA_MAX_M) and far[0] / far[2] == pytest.approx(0.75)
+    near = camera_offset(np.array([0.0, 0.01, 0.0]))
+    assert np.linalg.norm(near) == pytest.approx(CAMERA_MIN_M)
+    for bad in (np.zeros(3), np.array([np.nan, 0.0, 1.0])):
+        assert np.allclose(camera_offset(bad), CAMERA_OFFSET_M)
