@@ -214,10 +214,14 @@ def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_fold
             wait_3d(tab)
             tab.wait("() => document.getElementById('view3d').dataset.panel === 'folded'", 30)
             frame = tab.page.frame_locator("#viser")
-            sheet_h = tab.js("() => { const d = document.getElementById('viser').contentDocument; "
-                             "const s = [...d.querySelectorAll('.mantine-Paper-root')].find(n => n.style.position === "
-                             "'fixed'); return s ? s.getBoundingClientRect().height : 0; }")
-            assert sheet_h < 80, f"viser's panel is open in the cell ({sheet_h:.0f} px)"
+            sheet = ("() => { const d = document.getElementById('viser').contentDocument; "
+                     "const s = [...d.querySelectorAll('.mantine-Paper-root')]"
+                     ".find(n => n.style.position === 'fixed'); "
+                     "return s ? s.getBoundingClientRect().height : 0; }")
+            try:
+                tab.wait(f"() => ({sheet})() < 80", 30)           # folded (it slides shut in 0.3 s)
+            except AssertionError:
+                raise AssertionError(f"viser's panel is open in the cell ({tab.js(sheet):.0f} px high)") from None
             assert frame.get_by_text("Software WebGL rendering detected").count() == 0 or \
                 not frame.get_by_text("Software WebGL rendering detected").first.is_visible()
             # turning gaits, one side then the other, for 10 minutes of the robot's time
