@@ -31,6 +31,7 @@ import logging
 import math
 import re
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -475,17 +476,31 @@ class Scene3D:
     def _follow(self, st: dict[str, Any], track: Track) -> None:
         """Keep this viewer's camera on the fish: it looks at the fish, from where the viewer put
         it relative to the fish (its orbit: direction and distance, the distance kept within
-        ``CAMERA_MIN_M``..``CAMERA_MAX_M``). Both are set whole each time, from the fish's pose,
-        never moved by increments, so nothing drifts over a long swim."""
+        ``CAMERA_MIN_M``..``CAMERA_MAX_M``). Both are set whole each time from the fish's pose and
+        the orbit kept here, never moved by increments, so nothing drifts over a long swim. The
+        orbit is the viewer's when the camera its client reports is one this did not set but looks
+        where this did (the viewer orbited or zoomed about the fish); a report that mixes two of
+        this one's own settings (the client applied one message of a pair) is not the viewer's."""
         x, y, _ = track.pose()
         st["last"] = (x, y)
         cam = st["client"].camera
         with contextlib.suppress(Exception), st["client"].atomic():    # the client may be going away
+            sets: deque[tuple[np.ndarray, np.ndarray]] = st.setdefault("sets", deque(maxlen=40))
+            pos, look = np.asarray(cam.position, dtype=float), np.asarray(cam.look_at, dtype=float)
+            offset = st.get("offset")
+            if offset is None:                  # a camera that starts following: the usual view of the fish
+                offset = np.array(CAMERA_OFFSET_M, dtype=float)
+            elif any(_near(look, lk) for _, lk in sets) and not any(_near(pos, ps) for ps, _ in sets):
+                offset = camera_offset(pos - look)
+            st["offset"] = offset
             target = np.array([x, y, 0.0])
-            offset = np.asarray(cam.position, dtype=float) - np.asarray(cam.look_at, dtype=float)
-            offset = camera_offset(offset)
             cam.position = tuple(target + offset)       # (viser moves look_at by as much)
             cam.look_at = tuple(target)
+            sets.append((target + offset, target))
+
+
+def _near(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.all(np.abs(a - b) < 1e-4))
 
 
 def camera_offset(offset: np.ndarray) -> np.ndarray:

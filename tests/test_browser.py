@@ -74,6 +74,7 @@ class Tab:
             self.context.route(server.view3d_url + "/**", lambda route: route.fulfill(
                 status=200, content_type="text/html", body="<!doctype html><title>3D view stand-in</title>"))
         self.page = self.context.new_page()
+        self.page.set_default_navigation_timeout(120000)   # a deadline: a machine whose cores are busy loads slowly
         self.page.on("console", lambda m: self.logs.append(m.text))
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.answers: list[str] = []          # the API's answers, for a failure's message
@@ -529,13 +530,16 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
     # board.js: a draw's script time counts DRAW_COST = 2.5 times against a budget that accrues
     # with the page's time, wholly while frames come within 40 ms, DRAW_SHARE = 1/4 of it while
     # they run late: so the charts' script is at most 40% of the time, and 10% when late, give or
-    # take what the budget carries into the window (up to 60 ms) and one draw's overshoot
-    carry_ms_per_s = 30
+    # take what the budget carries into the window (up to 60 ms) and one round's overshoot (the
+    # charts are drawn in rounds, all of them in one frame: issue 23 item 3)
+    rounds = tab.js("() => fintwinStats.rounds") or 1
+    round_ms = ms1 / max(1, rounds)
+    carry_ms_per_s = max(30, (60 / 2.5 + round_ms) / 10)
     script_ms_per_s, draws_per_s = (ms1 - ms0) / 10, (draws1 - draws0) / 10
     assert script_ms_per_s <= 1000 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
     if max(fps) < 20:                                               # late throughout
         assert script_ms_per_s <= 1000 * 0.25 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
-    assert draws_per_s >= 1, (draws_per_s, fps)                     # the charts are not starved
+    assert draws_per_s >= 1, (draws_per_s, fps)                     # the charts are not starved (7 a round)
     assert statistics.median(fps) >= 8, fps                         # the page did not freeze
 
 

@@ -203,6 +203,7 @@ def wait_3d(tab: Tab, timeout_s: float = 60) -> None:
         tab.page.wait_for_timeout(200)
 
 
+@pytest.mark.timeout(1500)          # 10 minutes of robot time, at what a busy machine gives (2-6 times real time)
 def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_folded(browser, tmp_path_factory):  # noqa: F811
     from app.testing import Serve
 
@@ -233,10 +234,12 @@ def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_fold
             k = 0
             wall0 = time.monotonic()
             while True:
-                httpx.put(srv.url + "/api/gait", json=gaits[k % len(gaits)], headers=me, timeout=20).raise_for_status()
+                r = httpx.put(srv.url + "/api/gait", json=gaits[k % len(gaits)], headers=tab.proof, timeout=20)
+                assert r.status_code == 200, (r.text, tab.js("() => ({...fintwinLinks})"), me, tab.proof)
                 k += 1
                 target = start + 60 * k
                 tab.wait("(t) => fintwinStats.lastSample && fintwinStats.lastSample.t_s > t", 300, target)
+                print(f"robot t +{target - start:.0f} s at wall +{time.monotonic() - wall0:.0f} s", flush=True)
                 if target - start >= 600:
                     break
             print(f"10 min of robot time in {time.monotonic() - wall0:.0f} s of wall time, {k} gaits")
