@@ -335,8 +335,8 @@ def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_
             charts = ["chart-fins", "chart-ax", "chart-ay", "chart-gz", "chart-thrust"]
             tab.wait("""(ids) => ids.every(id => { const d = document.getElementById(id).data;
                           return d && d.length && d.every(t => t.y.some(v => v === null)); })""", arg=charts)
-            # one robot-time range for every chart, the fins chart included (each is redrawn in its
-            # own animation frame, so they agree once every chart has drawn since the link came back)
+            # one robot-time range for every chart, the fins chart included (every frame, since
+            # issue 23: tests/test_browser_view.py samples it; here, once the link is back)
             tab.wait("""(ids) => { const ends = ids.map(id => +document.getElementById(id).layout.xaxis.range[1]);
                                    return Math.max(...ends) - Math.min(...ends) < 0.5 && Math.min(...ends) > 5.5; }""",
                      arg=charts)
