@@ -125,6 +125,22 @@ class Tab:
         return [m for m in self.logs if "Refused to" in m or "Content Security Policy" in m]
 
     def close(self):
+        """Close the tab as a user does: the page says ``bye`` (its pagehide handler) and its control
+        is free at once, not after the 30 s a lost connection keeps it (issue 23). Playwright's
+        context.close() on a page busy with the 3D view does not always run pagehide before the
+        renderer goes, so the handler is run here and the server's answer awaited."""
+        try:
+            me = self.js("() => fintwinStats.hello && fintwinStats.hello.client_id")
+            self.js("() => dispatchEvent(new PageTransitionEvent('pagehide'))")
+            url = self.page.url.split("/dashboard/")[0]
+            deadline = time.monotonic() + 10
+            while me and time.monotonic() < deadline:
+                holder = httpx.get(url + "/api/control", timeout=10).json()["holder"]
+                if not holder or holder["client_id"] != me:
+                    break
+                time.sleep(0.05)
+        except (playwright_api.Error, httpx.HTTPError):
+            pass                                  # the page or the server is gone already
         self.context.close()
 
 
@@ -532,8 +548,7 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
     # they run late: so the charts' script is at most 40% of the time, and 10% when late, give or
     # take what the budget carries into the window (up to 60 ms) and one round's overshoot (the
     # charts are drawn in rounds, all of them in one frame: issue 23 item 3)
-    rounds = tab.js("() => fintwinStats.rounds") or 1
-    round_ms = ms1 / max(1, rounds)
+    round_ms = tab.js("() => fintwinStats.maxRoundMs")
     carry_ms_per_s = max(30, (60 / 2.5 + round_ms) / 10)
     script_ms_per_s, draws_per_s = (ms1 - ms0) / 10, (draws1 - draws0) / 10
     assert script_ms_per_s <= 1000 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)

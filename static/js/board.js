@@ -48,6 +48,7 @@ export const stats = window.fintwinStats = {
   fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, drawMs: 0, messages: 0, gaps: 0, lastSample: null, hello: null,
   rounds: 0,        // frames in which the charts were drawn (every chart with something new, one range)
   detail: 1,        // the last round's share of a smooth page's points (MIN_DETAIL..1)
+  maxRoundMs: 0,    // the costliest round's script time (ms): the budget's largest overshoot
   /** @type {Object<string, {draws: number, ms: number}>} per chart (its element's id) */ byChart: {},
 };
 
@@ -241,6 +242,7 @@ export class Board {
     const range = this.range();
     const detail = this.frameMs < SMOOTH_MS ? 1 : Math.max(MIN_DETAIL, SMOOTH_MS / this.frameMs);
     let drew = 0;
+    const round0 = performance.now();
     for (const c of this.charts) {
       const t0 = performance.now();
       if (!c.draw(range, bucketFor(range, (c.width - 62) * detail), this.themeStamp)) continue;
@@ -258,6 +260,7 @@ export class Board {
       this.lastRound = now;
       stats.rounds++;
       stats.detail = detail;
+      stats.maxRoundMs = Math.max(stats.maxRoundMs, performance.now() - round0);
     }
   }
 
