@@ -65,14 +65,16 @@ def browser():
 class Tab:
     """One dashboard in its own browser context (its own sessionStorage and localStorage)."""
 
-    def __init__(self, browser, server, viewport=None, with_3d: bool = False, name: str | None = None):
-        self.context = browser.new_context(viewport=viewport or VIEWPORT)
+    def __init__(self, browser, server, viewport=None, with_3d: bool = False, name: str | None = None,
+                 color_scheme: str | None = None):
+        self.context = browser.new_context(viewport=viewport or VIEWPORT, color_scheme=color_scheme)
         self.logs: list[str] = []
         self.errors: list[str] = []
         if not with_3d and server.view3d_url:
             self.context.route(server.view3d_url + "/**", lambda route: route.fulfill(
                 status=200, content_type="text/html", body="<!doctype html><title>3D view stand-in</title>"))
         self.page = self.context.new_page()
+        self.page.set_default_navigation_timeout(120000)   # a deadline: a machine whose cores are busy loads slowly
         self.page.on("console", lambda m: self.logs.append(m.text))
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.answers: list[str] = []          # the API's answers, for a failure's message
@@ -123,6 +125,22 @@ class Tab:
         return [m for m in self.logs if "Refused to" in m or "Content Security Policy" in m]
 
     def close(self):
+        """Close the tab as a user does: the page says ``bye`` (its pagehide handler) and its control
+        is free at once, not after the 30 s a lost connection keeps it (issue 23). Playwright's
+        context.close() on a page busy with the 3D view does not always run pagehide before the
+        renderer goes, so the handler is run here and the server's answer awaited."""
+        try:
+            me = self.js("() => fintwinStats.hello && fintwinStats.hello.client_id")
+            self.js("() => dispatchEvent(new PageTransitionEvent('pagehide'))")
+            url = self.page.url.split("/dashboard/")[0]
+            deadline = time.monotonic() + 10
+            while me and time.monotonic() < deadline:
+                holder = httpx.get(url + "/api/control", timeout=10).json()["holder"]
+                if not holder or holder["client_id"] != me:
+                    break
+                time.sleep(0.05)
+        except (playwright_api.Error, httpx.HTTPError):
+            pass                                  # the page or the server is gone already
         self.context.close()
 
 
@@ -342,8 +360,8 @@ def test_a_dropout_shows_in_the_banner_and_as_a_gap_in_every_chart(browser, tmp_
             charts = ["chart-fins", "chart-ax", "chart-ay", "chart-gz", "chart-thrust"]
             tab.wait("""(ids) => ids.every(id => { const d = document.getElementById(id).data;
                           return d && d.length && d.every(t => t.y.some(v => v === null)); })""", arg=charts)
-            # one robot-time range for every chart, the fins chart included (each is redrawn in its
-            # own animation frame, so they agree once every chart has drawn since the link came back)
+            # one robot-time range for every chart, the fins chart included (every frame, since
+            # issue 23: tests/test_browser_view.py samples it; here, once the link is back)
             tab.wait("""(ids) => { const ends = ids.map(id => +document.getElementById(id).layout.xaxis.range[1]);
                                    return Math.max(...ends) - Math.min(...ends) < 0.5 && Math.min(...ends) > 5.5; }""",
                      arg=charts)
@@ -537,13 +555,15 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
     # board.js: a draw's script time counts DRAW_COST = 2.5 times against a budget that accrues
     # with the page's time, wholly while frames come within 40 ms, DRAW_SHARE = 1/4 of it while
     # they run late: so the charts' script is at most 40% of the time, and 10% when late, give or
-    # take what the budget carries into the window (up to 60 ms) and one draw's overshoot
-    carry_ms_per_s = 30
+    # take what the budget carries into the window (up to 60 ms) and one round's overshoot (the
+    # charts are drawn in rounds, all of them in one frame: issue 23 item 3)
+    round_ms = tab.js("() => fintwinStats.maxRoundMs")
+    carry_ms_per_s = max(30, (60 / 2.5 + round_ms) / 10)
     script_ms_per_s, draws_per_s = (ms1 - ms0) / 10, (draws1 - draws0) / 10
     assert script_ms_per_s <= 1000 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
     if max(fps) < 20:                                               # late throughout
         assert script_ms_per_s <= 1000 * 0.25 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
-    assert draws_per_s >= 1, (draws_per_s, fps)                     # the charts are not starved
+    assert draws_per_s >= 1, (draws_per_s, fps)                     # the charts are not starved (7 a round)
     assert statistics.median(fps) >= 8, fps                         # the page did not freeze
 
 
