@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from app import stream
-from app.jobs import with_eta
+from app.jobs import compile_first, with_eta
 from app.profiles import Profile, ProfileError, Profiles
 from app.session import compare as cmp
 from app.session.store import Store
@@ -177,7 +177,9 @@ def _params(params: FishParams) -> dict[str, Any]:
 
 def fit_job(data_dir: str, session_id: int, names: list[str] | None, start: str | None, holdout: float,
             save: str | None, progress=None) -> dict[str, Any]:
-    """The server's fit, in a worker process."""
+    """The server's fit, in a worker process: the fit's kernels compiled first (its time limit
+    counts from there)."""
+    compile_first(("fit",), progress, done=0, of=None, unit="model evaluations")
     return fit_session(Path(data_dir), session_id, names, start, holdout, save, progress)
 
 
@@ -273,6 +275,7 @@ def fit_live(t_s: np.ndarray, imu: np.ndarray, times: list[float], motions: list
         numba.set_num_threads(1)           # leave the other core to the server
     except (ImportError, ValueError):
         pass
+    compile_first(("fit",), progress, done=0, of=None, unit="model evaluations")
     meas = cmp.measured(np.column_stack([t_s, imu]))
     rec = Recording(t_s=t_s, meas=meas, schedule=Schedule(tuple(times), tuple(motions)),
                     segments=tuple(segments), initial=State(*initial), level_gain_per_s=cmp.LEVEL_GAIN_PER_S)

@@ -81,6 +81,28 @@ class JobsBusy(Exception):
 
 RETRY_S = 5.0         # when nothing running knows how long it will take
 
+# A job that compiles the model first (model.warmup) says so in its progress ("clock"): while it
+# compiles its limit is COMPILE_LIMIT_S, and its own time limit counts from when it is done (a
+# first map after an install was killed by its 10-minute limit while it compiled, then told to
+# "ask for less")
+CLOCK_COMPILING = "compiling"
+CLOCK_RESTART = "restart"
+COMPILE_LIMIT_S = 3600.0
+
+
+
+
+def compile_first(parts: tuple[str, ...], progress: Callable[[Any], None] | None, **terms: Any) -> None:
+    """In a job, before its work: ``model.warmup``'s ``parts`` compiled (a second once cached),
+    each step said in the job's own terms (``terms``: its done, of, unit) with the stage and the
+    clock (``CLOCK_COMPILING``, then ``CLOCK_RESTART``: its time limit counts from there)."""
+    from model.warmup import warm_up
+
+    def say(p: dict[str, Any]) -> None:
+        if progress is not None:
+            progress({**terms, "stage": p["stage"], "clock": p["clock"]})
+
+    warm_up(parts, say)
 
 def with_eta(info: Any, elapsed_s: float) -> dict[str, Any]:
     """A job's progress message with the time so far and, where it says n of N, the time left
@@ -193,12 +215,31 @@ class Jobs:
         self._disown(slot.owner)
         self._slots.release()
 
-    async def warm_up(self) -> None:
-        """Start the forkserver now (it imports the model once), not on the first upload."""
+    async def warm_up(self, ready: Callable[[], bool] | None = None, wait_s: float = 300.0) -> None:
+        """Start the forkserver now (it imports the model once), not on the first upload; then,
+        once ``ready()`` (the live twin's own compile is done: it must not slow the robot's
+        HELLO) or after ``wait_s``, compile the gait lab's and the fit's kernels in a worker
+        (``model.warmup``: a second once cached, minutes on a fresh install), so that the first
+        map or fit finds them made."""
         try:
             await self.run("app.jobs:nothing", timeout_s=60.0)
         except Exception as exc:            # a machine where it cannot: jobs still start, slower
             log.warning("worker processes could not be warmed up: %s", exc)
+            return
+        deadline = time.monotonic() + wait_s
+        # ready() is a thread's event (the estimator's compile thread): polled, so that a server
+        # stopping meanwhile cancels this at once (a thread waiting on it would hold the exit)
+        while ready is not None and not ready() and time.monotonic() < deadline:  # noqa: ASYNC110
+            await asyncio.sleep(0.5)
+        t0 = time.monotonic()
+        try:
+            took = await self.run("model.warmup:warm_up_job", timeout_s=COMPILE_LIMIT_S, owner="server")
+        except Exception as exc:
+            log.warning("the model's kernels could not be compiled ahead of need: %s", exc)
+            return
+        if took > 10.0:
+            log.info("compiled the gait lab's and the fit's kernels in %.0f s (once after an install)",
+                     time.monotonic() - t0)
 
     async def run(self, target: str, *args: Any, timeout_s: float = 60.0,
                   on_progress: Callable[[Any], None] | None = None, owner: str | None = None,
@@ -235,10 +276,12 @@ class Jobs:
         self.started += 1
         self._running.add(proc)
         deadline = time.monotonic() + timeout_s
+        restarted = False
         stop = threading.Event()
 
         def wait() -> tuple[str, Any]:
             """On a thread: read the worker's messages until its answer (or the deadline)."""
+            nonlocal deadline, restarted
             while not stop.is_set():
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -256,6 +299,13 @@ class Jobs:
                 except (EOFError, OSError):
                     return "died", None
                 if kind == "progress":
+                    clock = value.get("clock") if isinstance(value, dict) else None
+                    if clock == CLOCK_COMPILING and not restarted:
+                        deadline = max(deadline, time.monotonic() + COMPILE_LIMIT_S)
+                    elif clock == CLOCK_RESTART and not restarted:
+                        restarted = True         # its compile is done: the limit counts from here, once
+                        deadline = time.monotonic() + timeout_s
+                        slot.started = time.monotonic()
                     loop.call_soon_threadsafe(progressed, value)
                     continue
                 return kind, value

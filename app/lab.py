@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from app.jobs import compile_first
 from model import FishParams, Gait, ParameterError
 from model import lab as mlab
 from model.lab import METRICS, Axis, Point, Steady, Table, evaluate, evaluate_points, points
@@ -65,6 +66,7 @@ def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], param
             raise ParameterError(f"axis.{a.name}", a.name, "must be a gait field")
     base_gait = Gait.from_degrees(**base)
     pts = points([ay, ax], base_gait, params)
+    compile_first(("lab",), progress, done=0, of=len(pts), unit="gaits")     # its time limit starts after
     table = map_table(pts, (ay.n, ax.n), progress)
     return {
         "x": {"field": ax.name, "values": [float(v) for v in ax.values()]},
@@ -111,7 +113,7 @@ def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[
             return
         unbuilt = size - seeds - rest                     # the points that could not be built need no swim
         if seeds_done == 0 and rest_done == 0:
-            stage = "starting (the first map after an install compiles the model first)"
+            stage = "starting"
         elif rest_done == 0:
             stage = "from rest: every fourth gait along each axis"
         else:
@@ -253,6 +255,7 @@ def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float
     """The best gait for ``objective`` (a worker-process job; see the module's text)."""
     from scipy.optimize import differential_evolution
 
+    compile_first(("lab",), progress, done=0, of=max_generations, unit="generations")   # the limit starts after
     t0 = time.perf_counter()
     obj = Objective.parse(objective)
     base_gait = Gait.from_degrees(**base)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import threading
+from typing import Literal
 
 from app.link.messages import Imu
 from app.stream import Est, FaultEvent, Pred
@@ -211,9 +212,10 @@ class Predictor:
         inn = est.update_imu(imu.t_s, lx, ly, imu.gz, phase=imu.phase)
         self.innovation = inn
         self.est = estimate(est.state, inn)
-        self.fault_events = [FaultEvent(source="live", wall_s=0.0, channel=e.channel, state="fault"
+        self.fault_events = [FaultEvent(source="live", wall_s=0.0, channel=channel(e.channel), state="fault"
                                         if e.kind == "fault" else "clear", t_s=e.t_s, level=round(e.level, 2),
-                                        causes=e.causes) for e in self._fault_events(est, inn)]
+                                        causes=e.causes, test="change" if e.test == "change" else "innovation")
+                             for e in self._fault_events(est, inn)]
 
     def _fault_events(self, est: Estimator, inn: Innovation) -> list[ModelFault]:
         events = self.faults.consume(inn)
@@ -222,6 +224,14 @@ class Predictor:
             events += self.changes.consume(inn.t_s, est.x[i:i + 3].tolist())
         return events
 
+
+
+def channel(name: str) -> Literal["accel_x", "accel_y", "gyro_z"]:
+    """A fault's channel as the stream spells it (``model.estimator.CHANNELS``)."""
+    for c in ("accel_x", "accel_y", "gyro_z"):
+        if name == c:
+            return c
+    raise ValueError(f"no channel {name!r}")
 
 def estimate(e: Estimate, inn: Innovation) -> Est:
     """The ``est`` part of a ``sample`` message (``app.stream.Est``), to a micro-unit (1 um/s,

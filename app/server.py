@@ -26,6 +26,7 @@ from app.calibrate import FitJobs, LiveCalibration
 from app.config import Settings
 from app.hub import Hub
 from app.jobs import Jobs
+from app.predictor import ESTIMATOR_READY
 from app.profiles import ProfileError, Profiles
 from app.session.recorder import Recorder, record_on_connect
 from app.session.store import Store, StoreOpenError
@@ -90,7 +91,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.hub, app.state.twin, app.state.scene, app.state.views = hub, twin, None, views
         app.state.store, app.state.recorder, app.state.profiles, app.state.jobs = store, recorder, profiles, jobs
         app.state.fits, app.state.live_fit = fits, live_fit
-        warm = asyncio.create_task(jobs.warm_up(), name="jobs-warm-up")
+        warm = asyncio.create_task(jobs.warm_up(ESTIMATOR_READY.is_set), name="jobs-warm-up")
         auto = asyncio.create_task(record_on_connect(recorder, hub, twin)) if settings.record else None
         await twin.start()
         if settings.refit_s > 0:

@@ -476,15 +476,19 @@ class ProfilesEvent(Event):
 
 @event
 class FaultEvent(Event):
-    """A channel's innovation stayed beyond 4 sigma for 2 s of robot time (``state`` fault), or
-    came back inside (clear): the robot is not doing what the model says."""
+    """The robot is not doing what the model says (``state`` fault), or is again (clear): a
+    channel's innovation stayed beyond 4 sigma for 2 s of robot time (``test`` innovation), or
+    the unmodelled force the channel sees stayed at 3x or more of its usual on this motion for
+    2 s (change; docs/model.md, "Faults as a change")."""
 
     EVENT_KIND = "fault"
-    channel: str = doc("accel_x, accel_y or gyro_z")
+    channel: Literal["accel_x", "accel_y", "gyro_z"] = doc("the channel that sees it")
     state: Literal["fault", "clear"] = doc("raised or cleared")
     t_s: float = doc("robot time", "s")
-    level: float = doc("the channel's RMS normalised innovation over the last second (sigmas)")
+    level: float = doc("innovation: the channel's RMS normalised innovation over the last second (sigmas); "
+                       "change: the force's RMS over the last second over its usual (a ratio)")
     causes: str = doc("what usually makes it", default="")
+    test: Literal["innovation", "change"] = doc("which detector raised it", default="innovation")
 
 
 @event

@@ -779,6 +779,7 @@ class FaultEvent:
     kind: str
     level: float
     causes: str = ""
+    test: str = "innovation"       # or "change": ChangeDetector's (level: the force's RMS over its baseline)
 
 
 LIKELY_CAUSES = {
@@ -1003,5 +1004,5 @@ class ChangeDetector:
                 channel = self.channels[c]
                 events.append(FaultEvent(t_s, channel, "fault" if beyond else "clear", round(now / base, 2)
                                          if math.isfinite(base) and base > 0 else 0.0,
-                                         LIKELY_CAUSES.get(channel, "") if beyond else ""))
+                                         LIKELY_CAUSES.get(channel, "") if beyond else "", test="change"))
         return events

@@ -574,7 +574,7 @@ def test_the_estimate_shows_its_band_its_consistency_and_a_fault_as_an_event_row
     the estimate's ±2σ band (their ``data-band-points``); and the fault the server raises
     (a channel beyond 4σ for 2 s of robot time) is a row in the events log that names the channel,
     its level and the likely causes."""
-    with Serve("--link", "sim://?seed=43&fault=4:left:0", "--no-viser", "--refit-s", "0",
+    with Serve("--link", "sim://?seed=43&fault=25:left:0", "--no-viser", "--refit-s", "0",
                data_dir=tmp_path_factory.mktemp("data")) as srv:
         tab = Tab(browser, srv)
         try:
@@ -590,11 +590,13 @@ def test_the_estimate_shows_its_band_its_consistency_and_a_fault_as_an_event_row
             tab.wait("() => ['chart-speed', 'chart-heading'].every(id => "
                      "+(document.getElementById(id).dataset.bandPoints || 0) > 10)", 30)
             tab.page.click(".drawer-open[data-tab=events]")
+            # the fin fails at 25 s of robot time, a gait's usual unmodelled force learnt by then
             tab.wait("() => [...document.querySelectorAll('#event-log li[data-kind=fault]')]"
-                     ".some(li => li.classList.contains('bad'))", 30)
+                     ".some(li => li.classList.contains('bad'))", 90)
             row = tab.js("() => [...document.querySelectorAll('#event-log li[data-kind=fault]')]"
                          ".find(li => li.classList.contains('bad')).textContent")
-            assert "fault: " in row and "σ RMS, beyond 4σ for 2 s" in row and "Likely: " in row, row
+            assert "fault: " in row and "Likely: " in row, row
+            assert "σ RMS, beyond 4σ for 2 s" in row or "x its usual on this gait for 2 s" in row, row
             assert any(f"({ch})" in row for ch in ("accel_x", "accel_y", "gyro_z")), row
             assert tab.errors == [] and tab.csp_violations() == [], tab.errors + tab.csp_violations()
         finally:

@@ -52,8 +52,11 @@ def test_samples_arrive_at_the_robots_rate(server):
     samples = [(w, m) for w, m in got if m["type"] == "sample"]
     assert got[0][1]["type"] == "hello"
     assert no_gap([m for _, m in samples], 100) and len(samples) > 100
-    lag = [w - m["t_s"] for w, m in samples]          # robot clock against the wall: it never falls behind
-    assert max(lag) - min(lag) < 0.5
+    # robot clock against the wall: it never falls behind. Judged so that only a stuck server fails
+    # (one that stops forwarding falls the whole 3 s behind); a loaded machine's scheduler moved
+    # it by 0.65 s once, with another test process beside it
+    lag = [w - m["t_s"] for w, m in samples]
+    assert max(lag) - min(lag) < 2.0
 
 
 def test_a_gait_is_acked_and_the_predicted_thrust_follows_it(server):

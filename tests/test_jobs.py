@@ -160,3 +160,66 @@ def test_ended_jobs_are_kept_a_while_and_only_so_many():
             jobs.close()
 
     asyncio.run(main())
+
+
+# --- a compile first: the job's own time limit counts from when it is done -----------------------
+def compiling_then(path: str, compiled: bool, progress) -> str:
+    """A job that "compiles" until the file at ``path`` exists (saying so when ``compiled``:
+    model.warmup's progress), then works for 0.3 s: past a 1 s limit only by its compile."""
+    import time
+
+    if compiled:
+        progress({"done": 0, "of": 1, "stage": "compiling", "clock": "compiling"})
+    while not os.path.exists(path):
+        time.sleep(0.02)
+    if compiled:
+        progress({"done": 1, "of": 1, "stage": "compiled", "clock": "restart"})
+    time.sleep(0.3)
+    return "done"
+
+
+def test_a_compile_the_job_announces_does_not_count_against_its_time_limit(tmp_path):
+    """A first map after an install spent its whole 10-minute limit compiling and was stopped
+    ("ask for less"): a job that says it compiles gets its limit counted from when it is done;
+    the same job saying nothing is stopped at its limit, and so is one whose work after the
+    compile overruns (the limit restarts once)."""
+    from app.jobs import JobTimeout
+
+    async def main() -> None:
+        jobs = Jobs()
+        try:
+            for compiled in (True, False):
+                release = tmp_path / f"compiled-{compiled}"
+                task = asyncio.create_task(jobs.run("test_jobs:compiling_then", str(release), compiled,
+                                                    timeout_s=1.0, owner=f"client:{compiled}"))
+                await asyncio.sleep(1.5)                  # the compile outlasts the job's own limit
+                release.touch()
+                if compiled:
+                    assert await task == "done"
+                else:
+                    with pytest.raises(JobTimeout):
+                        await task
+            with pytest.raises(JobTimeout):               # after the compile, the limit holds
+                (tmp_path / "late").touch()
+                await jobs.run("test_jobs:counting", 3, 0.5, timeout_s=1.0, owner="client:late")
+        finally:
+            jobs.close()
+
+    asyncio.run(main())
+
+
+def test_the_warm_up_job_compiles_every_part_and_says_so():
+    seen: list = []
+
+    async def main():
+        jobs = Jobs()
+        try:
+            return await jobs.run("model.warmup:warm_up_job", timeout_s=600.0, on_progress=seen.append)
+        finally:
+            jobs.close()
+
+    took = asyncio.run(main())
+    assert took >= 0.0
+    stages = [p["stage"] for p in seen]
+    assert stages[-1] == "compiled" and seen[-1]["clock"] == "restart"
+    assert sum("compiling" in s for s in stages) == 4 and all(p["of"] == 4 for p in seen)

@@ -148,15 +148,20 @@ def test_the_knobs_are_read():
 
 
 def test_a_push_changes_the_surge_velocity_by_what_it_says():
-    r = Robot("sim://?seed=4&noise=0&push=2:0.1")
+    """``push=2:0.1`` is a hand's 50 ms shove: the surge rises by about 0.1 m/s over it (the
+    water's drag takes a little), and the accelerometer feels it, as it feels a real push (a
+    velocity set directly would be invisible to it); then the water slows the fish."""
+    r = Robot("sim://?seed=4&noise=0&imu_mount=0&imu=1000&baud=921600&push=2:0.1")
     r.run_to(1.99)
     before = r.state()
-    r.run_to(2.0)
+    r.run_to(2.06)
     after = r.state()
     assert abs(before["u_m_s"]) < 1e-9
-    assert after["u_m_s"] - before["u_m_s"] == pytest.approx(0.1, abs=1e-3)
+    assert 0.085 < after["u_m_s"] - before["u_m_s"] < 0.101
+    shove = [m.ax for m in r.imu if 2.0 < m.t_s <= 2.05]
+    assert len(shove) >= 40 and min(shove) > 1.0            # about 0.1 m/s over 50 ms: 2 m/s^2
     r.run_to(4.0)
-    assert 0 < r.state()["u_m_s"] < 0.1 and r.state()["x_m"] > 0.1   # the water slows it
+    assert 0 < r.state()["u_m_s"] < 0.1 and r.state()["x_m"] > 0.05   # the water slows it
 
 
 def test_a_fin_that_loses_force_turns_the_fish_toward_its_side():

@@ -37,6 +37,11 @@ export function describe(e) {
  * @param {import('./stream-types.js').FaultEvent} e */
 export function faultText(e) {
   const name = `${CHANNEL_NAMES[e.channel] || e.channel} (${e.channel})`;
+  if (e.test === "change") {       // the unmodelled force this channel sees, against its usual on this gait
+    if (e.state === "clear") return `fault cleared: ${name}, its unmodelled force back to ${num(e.level, 1)}x its usual (robot t ${num(e.t_s, 2)} s)`;
+    return `fault: ${name}, its unmodelled force at ${num(e.level, 1)}x its usual on this gait for 2 s ` +
+      `(robot t ${num(e.t_s, 2)} s)` + (e.causes ? `. Likely: ${e.causes}` : "");
+  }
   if (e.state === "clear") return `fault cleared: ${name} back to ${num(e.level, 1)}σ (robot t ${num(e.t_s, 2)} s)`;
   return `fault: ${name} at ${num(e.level, 1)}σ RMS, beyond 4σ for 2 s (robot t ${num(e.t_s, 2)} s)` +
     (e.causes ? `. Likely: ${e.causes}` : "");

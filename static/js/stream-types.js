@@ -389,18 +389,19 @@ export const STREAM_VERSION = 2;
  */
 
 /**
- * A channel's innovation stayed beyond 4 sigma for 2 s of robot time (``state`` fault), or came back inside (clear): the robot is not doing what the model says.
+ * The robot is not doing what the model says (``state`` fault), or is again (clear): a channel's innovation stayed beyond 4 sigma for 2 s of robot time (``test`` innovation), or the unmodelled force the channel sees stayed at 3x or more of its usual on this motion for 2 s (change; docs/model.md, "Faults as a change").
  * @typedef {Object} FaultEvent
  * @property {"event"} type
  * @property {"fault"} kind
  * @property {("live"|"replay")} source - live or replay
  * @property {number} wall_s - when (Unix time) [s]
  * @property {(number|null)} session_s - session time, in a recorded session's export; null live [s]
- * @property {string} channel - accel_x, accel_y or gyro_z
+ * @property {("accel_x"|"accel_y"|"gyro_z")} channel - the channel that sees it
  * @property {("fault"|"clear")} state - raised or cleared
  * @property {number} t_s - robot time [s]
- * @property {number} level - the channel's RMS normalised innovation over the last second (sigmas)
+ * @property {number} level - innovation: the channel's RMS normalised innovation over the last second (sigmas); change: the force's RMS over the last second over its usual (a ratio)
  * @property {string} causes - what usually makes it
+ * @property {("innovation"|"change")} test - which detector raised it
  */
 
 /**
