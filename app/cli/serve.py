@@ -132,6 +132,8 @@ async def serve(settings: Settings, sock: socket.socket, open_browser: bool) -> 
     config = uvicorn.Config(app, log_level="warning", ws_per_message_deflate=False, lifespan="on",
                             timeout_graceful_shutdown=5, ws_max_size=MAX_CLIENT_FRAME)
     server = uvicorn.Server(config)
+    print("fintwin: starting (the first start after an install compiles the model's kernels: a minute or more, "
+          "minutes on a busy machine)", flush=True)
     task = asyncio.create_task(server.serve(sockets=[sock]))
     while not server.started:
         if task.done():
