@@ -791,6 +791,27 @@ LIKELY_CAUSES = {
 
 
 @dataclass
+class _Held:
+    """A verdict that changes only once its new value has held for ``hold_s`` of robot time
+    (so that it does not chatter): :meth:`update` says whether it changed."""
+
+    hold_s: float
+    active: bool = False
+    since: float | None = None
+
+    def update(self, t_s: float, beyond: bool) -> bool:
+        if beyond == self.active:
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = t_s
+        if t_s - self.since >= self.hold_s - 1e-9:
+            self.active, self.since = beyond, None
+            return True
+        return False
+
+
+@dataclass
 class FaultDetector:
     """Consumes innovations (in robot time), returns events: one when a channel's innovation
     has stayed beyond ``sigma`` (4) standard deviations for ``hold_s`` (2 s) of robot time,
@@ -815,8 +836,7 @@ class FaultDetector:
     test: str = "rms"
     _windows: dict[str, collections.deque] = field(default_factory=dict, repr=False)
     _sums: dict[str, float] = field(default_factory=dict, repr=False)
-    _since: dict[str, float | None] = field(default_factory=dict, repr=False)
-    _active: dict[str, bool] = field(default_factory=dict, repr=False)
+    _held: dict[str, _Held] = field(default_factory=dict, repr=False)
     _thresholds: dict[int, float] = field(default_factory=dict, repr=False)
     _last_t: float | None = field(default=None, repr=False)
 
@@ -830,14 +850,13 @@ class FaultDetector:
         for c in self.channels:
             self._windows[c] = collections.deque()
             self._sums[c] = 0.0
-            self._since[c] = None
-            self._active[c] = False
+            self._held[c] = _Held(self.hold_s)
         self._last_t = None
 
     @property
     def active(self) -> tuple[str, ...]:
         """The channels in fault now."""
-        return tuple(c for c in self.channels if self._active[c])
+        return tuple(c for c in self.channels if self._held[c].active)
 
     def _threshold(self, k: int) -> float:
         """The mean square of ``k`` normalised innovations beyond which the channel is off."""
@@ -878,17 +897,7 @@ class FaultDetector:
                 continue
             mean = max(self._sums[c], 0.0) / k
             beyond = mean > self._threshold(k)
-            changing = beyond != self._active[c]
-            if not changing:
-                self._since[c] = None
-                continue
-            if self._since[c] is None:
-                self._since[c] = t_s
-            since = self._since[c]
-            assert since is not None
-            if t_s - since >= self.hold_s - 1e-9:
-                self._active[c] = beyond
-                self._since[c] = None
+            if self._held[c].update(t_s, beyond):
                 events.append(FaultEvent(t_s, c, "fault" if beyond else "clear", math.sqrt(mean),
                                          LIKELY_CAUSES.get(c, "") if beyond else ""))
         return events
@@ -934,15 +943,13 @@ class ChangeDetector:
     _base_n: int = field(default=0, repr=False)
     _delay: collections.deque = field(default_factory=collections.deque, repr=False)
     _t0: float | None = field(default=None, repr=False)
-    _since: list[float | None] = field(default_factory=list, repr=False)
-    _active: list[bool] = field(default_factory=list, repr=False)
+    _held: list[_Held] = field(default_factory=list, repr=False)
     _last_t: float | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.channels = tuple(DISTURBANCE_CHANNELS.values())
         self.restart()
-        self._active = [False] * 3
-        self._since = [None] * 3
+        self._held = [_Held(self.hold_s) for _ in range(3)]
 
     def restart(self, t_s: float | None = None) -> None:
         """A new motion: a new baseline from ``t_s`` (default: the next sample). Active faults
@@ -956,13 +963,12 @@ class ChangeDetector:
 
     def reset(self) -> None:
         self.restart()
-        self._active = [False] * 3
-        self._since = [None] * 3
+        self._held = [_Held(self.hold_s) for _ in range(3)]
         self._last_t = None
 
     @property
     def active(self) -> tuple[str, ...]:
-        return tuple(c for c, a in zip(self.channels, self._active, strict=True) if a)
+        return tuple(c for c, h in zip(self.channels, self._held, strict=True) if h.active)
 
     def consume(self, t_s: float, values: Sequence[float]) -> list[FaultEvent]:
         if self._last_t is not None and t_s < self._last_t - 1e-9:
@@ -975,7 +981,7 @@ class ChangeDetector:
         self._delay.append((t_s, [float(v) ** 2 for v in values[:3]]))
         while self._delay and self._delay[0][0] <= t_s - self.window_s - self.hold_s:
             t_old, old = self._delay.popleft()
-            if t_old - self._t0 >= self.settle_s and not any(self._active):
+            if t_old - self._t0 >= self.settle_s and not any(h.active for h in self._held):
                 for c in range(3):
                     self._base[c] += old[c]
                 self._base_n += 1
@@ -991,16 +997,7 @@ class ChangeDetector:
             judging = t_s - self._t0 >= self.settle_s + self.baseline_s
             base = math.sqrt(self._base[c] / self._base_n) if self._base_n and judging else math.inf
             beyond = now > self.ratio * base and now > self.floor * self.spread[c]
-            if beyond == self._active[c]:
-                self._since[c] = None
-                continue
-            if self._since[c] is None:
-                self._since[c] = t_s
-            since = self._since[c]
-            assert since is not None
-            if t_s - since >= self.hold_s - 1e-9:
-                self._active[c] = beyond
-                self._since[c] = None
+            if self._held[c].update(t_s, beyond):
                 channel = self.channels[c]
                 events.append(FaultEvent(t_s, channel, "fault" if beyond else "clear", round(now / base, 2)
                                          if math.isfinite(base) and base > 0 else 0.0,
