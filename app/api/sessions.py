@@ -38,6 +38,19 @@ def _store(request: Request) -> Store:
     return request.app.state.store
 
 
+async def _job(request: Request, target: str, *args: Any, timeout_s: float, owner: str, too_long: str) -> Any:
+    """A worker job's result; its failure as the HTTP answer: the job's own error with its
+    status (422 by default), ``too_long`` past its limit (422), 429 when no slot is free."""
+    try:
+        return await request.app.state.jobs.run(target, *args, timeout_s=timeout_s, owner=owner)
+    except JobError as exc:
+        raise HTTPException(exc.status or 422, detail={"msg": str(exc)}) from None
+    except JobTimeout:
+        raise HTTPException(422, detail={"msg": too_long}) from None
+    except JobsBusy as exc:
+        raise too_busy(exc) from None
+
+
 def _event(twin, state: str, session_id: int, **fields: Any) -> None:
     twin.emit(stream.SessionEvent(source="live", wall_s=time.time(), state=state, session_id=session_id, **fields))
 
@@ -303,16 +316,9 @@ async def import_track(session_id: int, request: Request, twin: TwinDep, client:
         raise HTTPException(413, detail={"msg": f"the file is over {tracker.MAX_BYTES // (1 << 20)} MB"})
     a = await asyncio.to_thread(lambda: (store.get(session_id), store.array(session_id, ("sess_s", "ax")))[1])
     filename = (file.filename or "track.csv")[:200]
-    try:
-        result = await request.app.state.jobs.run("app.session.tracker:compute", data, filename, a[:, 0], a[:, 1],
-                                                  offset_s, timeout_s=20.0, owner=owner)
-    except JobError as exc:
-        raise HTTPException(exc.status or 422, detail={"msg": str(exc)}) from None
-    except JobTimeout:
-        raise HTTPException(422, detail={"msg": "the track took too long to compute: is it a Tracker export?"}) \
-            from None
-    except JobsBusy as exc:
-        raise too_busy(exc) from None
+    result = await _job(request, "app.session.tracker:compute", data, filename, a[:, 0], a[:, 1], offset_s,
+                        timeout_s=20.0, owner=owner,
+                        too_long="the track took too long to compute: is it a Tracker export?")
     out = await asyncio.to_thread(tracker.store_track, store, session_id, result, filename, name)
     _event(twin, "track", session_id, name=out["name"])
     return out
@@ -347,14 +353,6 @@ async def smoothed(session_id: int, request: Request, owner: OwnerDep,
     deviation, and the smoothed path's RMS distance from the track. At most
     300 s of robot time at once (the track's span by default). Work in a worker process with a
     time limit (429 with Retry-After while your own job runs or every worker is busy)."""
-    data_dir = str(_store(request).data_dir)
-    try:
-        return await request.app.state.jobs.run("app.session.smooth:smooth_job", data_dir, session_id, start, track,
-                                                sigma_m, from_s, to_s, timeout_s=180.0, owner=owner)
-    except JobError as exc:
-        raise HTTPException(exc.status or 422, detail={"msg": str(exc)}) from None
-    except JobTimeout:
-        raise HTTPException(422, detail={"msg": "smoothing took too long: ask for a shorter window (from_s, to_s)"}) \
-            from None
-    except JobsBusy as exc:
-        raise too_busy(exc) from None
+    return await _job(request, "app.session.smooth:smooth_job", str(_store(request).data_dir), session_id, start,
+                      track, sigma_m, from_s, to_s, timeout_s=180.0, owner=owner,
+                      too_long="smoothing took too long: ask for a shorter window (from_s, to_s)")
