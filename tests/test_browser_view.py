@@ -21,7 +21,7 @@ import time
 import httpx
 import pytest
 from browser import needs_chromium
-from test_browser import Tab, browser, record, serve, set_slider, tabs  # noqa: F401  (browser, tabs: fixtures)
+from test_browser import Tab, browser, record, serve, set_slider  # noqa: F401  (browser: a fixture)
 
 from app.testing import free_port
 
@@ -36,6 +36,24 @@ def server(tmp_path_factory):
     with serve(tmp_path_factory, "sim://?seed=23") as s:
         s.sessions = {"plain": record(s.url, "a plain run", 6.0)}
         yield s
+
+
+@pytest.fixture
+def tabs(browser, server):  # noqa: F811
+    opened: list[Tab] = []
+
+    def open_tab(**kw) -> Tab:
+        tab = Tab(browser, server, **kw)
+        opened.append(tab)
+        return tab
+
+    yield open_tab
+    problems = {}
+    for tab in opened:
+        if tab.errors or tab.csp_violations():
+            problems[tab.client_id] = tab.errors + tab.csp_violations()
+        tab.close()
+    assert not problems, f"page errors or CSP violations: {problems}"
 
 
 def has_control(tab: Tab, name: str) -> None:
