@@ -96,3 +96,25 @@ def test_ci_checks_the_container_the_readme_documents():
     assert "buildah run --isolation chroot" in container
     ci = (ROOT / ".ci" / "run").read_text()
     assert ci.index("$sudo .ci/container >") < ci.index("chromium gcc-avr") < ci.index("-m pytest")
+
+
+def test_architecture_names_every_module():
+    """docs/architecture.md's "Modules" lists every module of model/, app/ and its folders, and
+    static/js/, under its folder, and nothing that is not there (a module added, moved or
+    deleted must be said there)."""
+    text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    section = text.split("\n## Modules", 1)[1].split("\n## ", 1)[0]
+    listed: set[str] = set()
+    folder = None
+    for line in section.splitlines():
+        m = re.fullmatch(r"`([a-z/_]+)/`", line.strip())
+        if m:
+            folder = m.group(1)
+            continue
+        m = re.match(r"- `([A-Za-z0-9_.-]+\.(?:py|js))`:", line)
+        if m and folder:
+            listed.add(f"{folder}/{m.group(1)}")
+    folders = ("model", "app", "app/api", "app/cli", "app/link", "app/link/sim", "app/session", "static/js")
+    present = {f"{d}/{p.name}" for d in folders for p in (ROOT / d).iterdir()
+               if p.suffix in (".py", ".js") and p.name != "__init__.py"}
+    assert listed == present, (sorted(present - listed), sorted(listed - present))
