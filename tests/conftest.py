@@ -15,10 +15,19 @@ if str(ROOT) not in sys.path:
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Compile the model once, before any test measures a time (servers and CLI runs started by
     the tests then load it from numba's cache)."""
+    import subprocess
+
     from app.link.sim.truth import ServoResponse, TruthFish, base_params
     from model import Gait
     from model.warmup import warm_up
 
+    # on a fresh clone each part compiles for a minute or more: two at a time, one a core, then
+    # this process loads them all from numba's cache
+    groups = (("stepper", "lab"), ("estimator", "fit"))
+    procs = [subprocess.Popen([sys.executable, "-c", f"from model.warmup import warm_up; warm_up({list(g)!r})"],
+                              cwd=ROOT) for g in groups]
+    for p in procs:
+        p.wait()
     warm_up()
     fish = TruthFish(base_params("parametric"), seed=0, noise=False, servo=ServoResponse())   # truth=parametric
     fish.schedule(Gait(), 0.0)

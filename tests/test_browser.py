@@ -308,8 +308,8 @@ def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_
     # its progress in words: the stage, then "12 model evaluations (at most 247), 3 s so far", never a raw cost
     texts = [t for t in a.js("() => fitTexts") if t.startswith("fitting: ")]
     assert texts and not any("cost" in t for t in texts), texts
-    assert all(re.match(r"fitting: (starting|reading the session|the first model run|\d+ model evaluations "
-                        r"\(at most \d+\))", t) for t in texts), texts
+    assert all(re.match(r"fitting: (starting|reading the session|the first model run|compiling |compiled|"
+                        r"\d+ model evaluations \(at most \d+\))", t) for t in texts), texts
     a.shows("#fit-report caption", "fitted (from")
     assert "fin.force_scale" in a.page.inner_text("#fit-report table")
     # issue 23: the default start is the better variant for the session, never the session's own model
@@ -574,13 +574,14 @@ def test_the_estimate_shows_its_band_its_consistency_and_a_fault_as_an_event_row
     the estimate's ±2σ band (their ``data-band-points``); and the fault the server raises
     (a channel beyond 4σ for 2 s of robot time) is a row in the events log that names the channel,
     its level and the likely causes."""
-    with Serve("--link", "sim://?seed=43&fault=25:left:0", "--no-viser", "--refit-s", "0",
+    with Serve("--link", "sim://?seed=43&fault=40:left:0", "--no-viser", "--refit-s", "0",
                data_dir=tmp_path_factory.mktemp("data")) as srv:
         tab = Tab(browser, srv)
         try:
             tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
-            httpx.put(srv.url + "/api/gait", json={"freq_hz": 1.0}, headers=tab.proof,
-                      timeout=10).raise_for_status()
+            acked = httpx.put(srv.url + "/api/gait", json={"freq_hz": 1.0}, headers=tab.proof, timeout=10)
+            acked.raise_for_status()
+            assert acked.json()["t_effective_s"] < 28.0, "the gait began too late for the fault at 40 s"
             tab.wait("() => /^(consistent|model mismatch|overconfident noise) · NIS [\\d.e+]+ \\[[\\d.]+-[\\d.]+\\]/"
                      ".test(document.getElementById('consistency').textContent)", 30)
             box = tab.js("() => { const n = document.getElementById('consistency'); "
@@ -590,7 +591,8 @@ def test_the_estimate_shows_its_band_its_consistency_and_a_fault_as_an_event_row
             tab.wait("() => ['chart-speed', 'chart-heading'].every(id => "
                      "+(document.getElementById(id).dataset.bandPoints || 0) > 10)", 30)
             tab.page.click(".drawer-open[data-tab=events]")
-            # the fin fails at 25 s of robot time, a gait's usual unmodelled force learnt by then
+            # the fin fails at 40 s of robot time: a gait's usual unmodelled force is learnt from 10 s
+            # after the gait began (it began within the page's first seconds: checked below)
             tab.wait("() => [...document.querySelectorAll('#event-log li[data-kind=fault]')]"
                      ".some(li => li.classList.contains('bad'))", 90)
             row = tab.js("() => [...document.querySelectorAll('#event-log li[data-kind=fault]')]"

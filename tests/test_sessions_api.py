@@ -135,6 +135,7 @@ def viewer(c, name="viewer"):
         assert hello["type"] == "hello"
         SECRETS[hello["client_id"]] = hello["client_secret"]
         yield ws, hello["client_id"]
+        ws.send_text("bye")                      # a page that closes says so: no grace period to wait out
 
 
 SECRETS: dict[str, str] = {}
@@ -239,7 +240,7 @@ def test_replay_seek_pause_resume_and_refusals_that_change_nothing(app_and_sessi
         c.post("/api/replay/stop", json={"client_id": me}, headers=who(me))
         nothing = c.post("/api/replay/pause", json={"client_id": me}, headers=who(me))
         assert nothing.status_code == 409                                # nothing to pause
-    assert c.app.state.views.replaying(sid) == []
+    wait_for(lambda: c.app.state.views.replaying(sid) == [], 10.0, what="the viewers that said bye gone")
 
 
 def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_and_session):

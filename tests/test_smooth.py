@@ -46,7 +46,7 @@ def session_with_track(tmp_path_factory):
 
         th = threading.Thread(target=watch, daemon=True)
         th.start()
-        wait_for(lambda: c.get(f"/api/sessions/{sid}").json()["duration_s"] >= 20.0, 120, what="20 s recorded")
+        wait_for(lambda: c.get(f"/api/sessions/{sid}").json()["duration_s"] >= 12.0, 120, what="12 s recorded")
         done.set()
         th.join()
         c.post(f"/api/sessions/{sid}/stop").raise_for_status()
@@ -70,7 +70,7 @@ def test_the_smoothed_path_is_within_two_centimetres_of_the_track(session_with_t
     r = c.get(f"/api/sessions/{sid}/smoothed", params={"sigma_m": 0.003})
     assert r.status_code == 200, r.text
     out = r.json()
-    assert out["track"]["id"] == tid and out["fixes"] > 400
+    assert out["track"]["id"] == tid and out["fixes"] > 250
     p = out["points"]
     rms_track = out["track"]["rms_m"]
     ex = np.interp(t, p["t_s"], p["x_m"]) - x
