@@ -10,7 +10,6 @@ the fish (body drag 4, lateral drag 8, fins at 0.3: tests/test_estimator_mujoco.
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -42,10 +41,9 @@ def test_the_estimate_follows_the_mujoco_fish_through_a_switch_a_stop_a_push_and
         done = threading.Event()
 
         def watch() -> None:
-            while not done.is_set():
+            while not done.wait(0.003):           # a sample every 3 ms until the run ends
                 s = truth_state(target)
                 truth[round(s["t_s"], 3)] = s["u_m_s"]
-                time.sleep(0.003)
 
         def now() -> float:
             return truth_state(target)["t_s"]

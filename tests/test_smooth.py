@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import io
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -39,10 +38,9 @@ def session_with_track(tmp_path_factory):
         done = threading.Event()
 
         def watch() -> None:                     # the truth's position at each instant it reaches
-            while not done.is_set():
+            while not done.wait(0.005):           # a sample every 5 ms until the recording ends
                 s = truth_state(target)
                 seen[round(s["t_s"], 3)] = (s["x_m"], s["y_m"])
-                time.sleep(0.005)
 
         th = threading.Thread(target=watch, daemon=True)
         th.start()

@@ -5,7 +5,6 @@ else took control meanwhile. Without the secret, or after the grace period, it i
 and its control was released (the others told by a control event)."""
 
 import json
-import time
 
 import pytest
 from fastapi.testclient import TestClient
@@ -109,10 +108,7 @@ def test_a_viewer_away_longer_than_the_grace_period_is_gone_and_its_control_rele
         event = until_message(other, lambda m: m["type"] == "event" and m["kind"] == "control", "control event")
         assert event["holder"] is None and event["previous"]["client_id"] == ana["client_id"], event
         assert event["detail"] == "disconnected"
-        deadline = time.monotonic() + 10
-        while client.get("/api/control").json()["holder"] is not None:
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+        wait_for(lambda: client.get("/api/control").json()["holder"] is None, 10.0, what="control released")
     with client.websocket_connect(f"/ws/live?resume={ana['client_id']}&secret={ana['client_secret']}") as ws:
         assert hello(ws)["client_id"] != ana["client_id"]           # a new viewer: the old one is gone
     assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=proof(ana)).status_code == 403
@@ -124,9 +120,7 @@ def test_a_page_that_says_bye_is_gone_at_once_and_its_control_free(client):
         assert client.post("/api/control", json={"client_id": ana["client_id"], "label": "Ana"},
                            headers=proof(ana)).status_code == 200
         ws.send_text("bye")                  # what the dashboard sends when its tab closes (pagehide)
-    deadline = time.monotonic() + 5          # well inside the 30 s a lost connection would keep it
-    while client.get("/api/control").json()["holder"] is not None:
-        assert time.monotonic() < deadline, "control was kept for a page that said bye"
-        time.sleep(0.05)
+    # well inside the 30 s a lost connection would keep it
+    wait_for(lambda: client.get("/api/control").json()["holder"] is None, 5.0, what="control freed after bye")
     with client.websocket_connect(f"/ws/live?resume={ana['client_id']}&secret={ana['client_secret']}") as ws:
         assert hello(ws)["client_id"] != ana["client_id"]
