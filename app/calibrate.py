@@ -24,12 +24,13 @@ from app.session import compare as cmp
 from app.session.store import Store
 from model import DEG, FishParams, Gait
 from model.calibrate import DEFAULT_PARAMS, FitError, FitResult, Recording, fit, max_model_runs
+from model.params import BUILT_IN_VARIANTS
 from model.replay import Schedule
 from model.simulate import State
 from model.stepper import Hold
 
 log = logging.getLogger("fintwin.calibrate")
-VARIANTS = ("paper", "extended")
+VARIANTS = BUILT_IN_VARIANTS           # the paper's model, then every extension
 
 
 def recording(store: Store, session_id: int) -> Recording:
@@ -100,7 +101,7 @@ def better_variant(rec: Recording) -> str:
 
     ok = np.all(np.isfinite(rec.meas), axis=1)
     if ok.sum() < 20:
-        return "extended"
+        return VARIANTS[-1]
     sigma = noise(rec.meas[ok])
     scores = []
     for pred in predict([FishParams.variant(v) for v in VARIANTS], rec.schedule, rec.t_s, rec.initial):

@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import platformdirs
 from pydantic import AliasChoices, BeforeValidator, Field, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+from model.params import DEFAULT_VARIANT, BuiltInVariant
 
 LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1", "[::1]"})
 WILDCARD_HOSTS = frozenset({"0.0.0.0", "::", "[::]", ""})    # noqa: S104 - names to recognise, not to bind
@@ -62,7 +64,7 @@ class Settings(BaseSettings):
                            description="where sessions and profiles are kept")
     token: str | None = Field(None, min_length=8, max_length=256,
                               description="required on every API call and websocket when set")
-    variant: Literal["paper", "extended"] = Field("paper", description="the prediction's model")
+    variant: BuiltInVariant = Field(DEFAULT_VARIANT, description="the prediction's model")
     profile: str | None = Field(None, description="a calibrated profile to predict with (overrides variant)")
     record: bool = Field(False, description="record a session every time the robot connects")
     status_hz: float = Field(2.0, gt=0, le=50, description="status messages per second")

@@ -347,7 +347,13 @@ def gait_error_in_user_terms(exc: ParameterError) -> tuple[str, object]:
     return f.user_name, value
 
 
-VariantName = Literal["paper", "extended", "custom"]
+# The built-in variants: the one home of their names (the paper's model first). Everything that
+# lets a user choose one (the CLI, the API's schemas, the settings, the dashboard through
+# GET /api/profiles) takes them from here; ``custom`` is any other set of flags.
+BuiltInVariant = Literal["paper", "extended"]
+BUILT_IN_VARIANTS: tuple[BuiltInVariant, ...] = typing.get_args(BuiltInVariant)
+DEFAULT_VARIANT: BuiltInVariant = "paper"
+VariantName = Literal[BuiltInVariant, "custom"]
 
 
 @dataclass(frozen=True)
@@ -389,7 +395,7 @@ class Options:
             return cls.paper()
         if name == "extended":
             return cls.extended()
-        raise ParameterError("Options.variant", name, "must be 'paper' or 'extended'")
+        raise ParameterError("Options.variant", name, f"must be {' or '.join(map(repr, BUILT_IN_VARIANTS))}")
 
     @property
     def name(self) -> VariantName:

@@ -26,9 +26,10 @@ PARTS = {"stepper": "the live stepper and simulate", "estimator": "the estimator
 
 def _stepper() -> None:
     from model import FishParams, Gait, simulate, simulate_batch
+    from model.params import BUILT_IN_VARIANTS
     from model.stepper import Stepper
 
-    for variant in ("paper", "extended"):
+    for variant in BUILT_IN_VARIANTS:
         p = FishParams.variant(variant)
         simulate(Gait(), p, 0.01)
         simulate_batch([Gait(), Gait(freq_hz=1.5)], p, 0.01, sample_dt_s=0.005)
@@ -40,9 +41,10 @@ def _stepper() -> None:
 def _estimator() -> None:
     from model import FishParams, Gait
     from model.estimator import Estimator
+    from model.params import Options
 
     for disturbances in (True, False):
-        e = Estimator(FishParams.variant("extended"), disturbances=disturbances)
+        e = Estimator(FishParams(options=Options.extended()), disturbances=disturbances)
         e.schedule(Gait(), 0.0)
         e.update_imu(0.01, 0.0, 0.0, 0.0, phase=0.01)
         e.update_imu(0.02, 0.0, 0.0, 0.0, phase=0.02)
@@ -52,16 +54,19 @@ def _estimator() -> None:
 def _lab() -> None:
     from model import FishParams, Gait
     from model.lab import Axis, evaluate, evaluate_points, points
+    from model.params import Options
 
     evaluate([Gait(freq_hz=4.0)], FishParams(), None)
-    evaluate_points(points([Axis("freq_hz", 1.0, 1.2, 2)], Gait(), FishParams.variant("extended")), shape=(2,))
+    evaluate_points(points([Axis("freq_hz", 1.0, 1.2, 2)], Gait(), FishParams(options=Options.extended())),
+                    shape=(2,))
 
 
 def _fit() -> None:
     from model import FishParams, Gait
+    from model.params import BUILT_IN_VARIANTS
     from model.replay import Schedule, predict
 
-    for variant in ("paper", "extended"):
+    for variant in BUILT_IN_VARIANTS:
         p = FishParams.variant(variant)
         predict([p, p], Schedule(times_s=(0.0,), motions=(Gait(),)), np.array([0.0, 0.01]))
 

@@ -19,6 +19,7 @@ from app.profiles import ProfileError
 from app.session.store import Conflict, NotFound
 from model import FishParams, ParameterError
 from model.calibrate import DEFAULT_PARAMS, FitError, check_names
+from model.params import BUILT_IN_VARIANTS
 
 router = APIRouter(prefix="/api", tags=["calibration"])
 
@@ -29,7 +30,7 @@ class FitIn(Strict):
         description="dotted model parameters to fit (the IMU's biases are always estimated)")
     start: ProfileName | None = Field(None, alias="from",
                                       description="the variant or profile to start from (default: the better variant "
-                                                  "for the session, paper or extended)")
+                                                  f"for the session, {' or '.join(BUILT_IN_VARIANTS)})")
     holdout: float = Field(0.3, ge=0.0, le=0.9, description="the share at the end of every gait segment never fitted")
     save: ProfileName | None = Field(None, description="keep the result as a profile of this name (needs control)")
 
@@ -58,7 +59,7 @@ async def start_fit(session_id: int, body: FitIn, request: Request, twin: TwinDe
         await asyncio.to_thread(recording, store, session_id)
     except FitError as exc:
         raise Conflict(str(exc)) from None
-    if body.start is not None and body.start not in ("paper", "extended"):
+    if body.start is not None and body.start not in BUILT_IN_VARIANTS:
         try:
             await asyncio.to_thread(request.app.state.profiles.get, body.start)
         except ProfileError as exc:

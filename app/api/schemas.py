@@ -14,7 +14,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from app.jsoncheck import problem
-from model.params import GAIT_FIELDS
+from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, GAIT_FIELDS
 
 
 def _no_surrogates(text: str) -> str:
@@ -159,10 +159,13 @@ class ClientLabelIn(Strict):
 
 
 # --- the model ---------------------------------------------------------------------------------
+VARIANT_PATTERN = f"^({'|'.join(BUILT_IN_VARIANTS)})$"      # a str and a pattern: the answers stay as before
+
+
 class ModelIn(Strict):
-    model_config = ConfigDict(json_schema_extra={"example": {"variant": "extended",
+    model_config = ConfigDict(json_schema_extra={"example": {"variant": BUILT_IN_VARIANTS[-1],
                                                              "params": {"fin": {"force_scale": 0.8}}}})
-    variant: str = Field("paper", pattern="^(paper|extended)$")
+    variant: str = Field(DEFAULT_VARIANT, pattern=VARIANT_PATTERN)
     params: Params = Field(default_factory=dict,
                            description="overrides of FishParams, nested as GET /api/model shows")
     profile: ProfileName | None = Field(None, description="switch to this profile (variant and params ignored)")
@@ -223,8 +226,8 @@ class SpeedIn(Strict):
 
 
 class WhatIfIn(Strict):
-    model_config = ConfigDict(json_schema_extra={"example": {"variant": "extended", "params": {}}})
-    variant: str = Field("paper", pattern="^(paper|extended)$")
+    model_config = ConfigDict(json_schema_extra={"example": {"variant": BUILT_IN_VARIANTS[-1], "params": {}}})
+    variant: str = Field(DEFAULT_VARIANT, pattern=VARIANT_PATTERN)
     params: Params = Field(default_factory=dict, description="overrides of FishParams, nested as GET /api/model shows")
     profile: ProfileName | None = Field(None, description="re-run with this profile instead")
 

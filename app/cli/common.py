@@ -7,7 +7,7 @@ import sys
 from typing import Any, NoReturn
 
 from model import DEG, FishParams, Gait, ParameterError
-from model.params import parse_assignments
+from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, parse_assignments
 
 
 class CliError(Exception):
@@ -51,8 +51,8 @@ def add_gait_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--variant", choices=("paper", "extended"), default="paper",
-                        help="the paper's model, or every extension of docs/model.md (default paper)")
+    parser.add_argument("--variant", choices=BUILT_IN_VARIANTS, default=DEFAULT_VARIANT,
+                        help=f"the paper's model, or every extension of docs/model.md (default {DEFAULT_VARIANT})")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                         help="change one model parameter, e.g. fin.pivot_to_tip_m=0.12 or "
                              "options.body_drag=true (repeatable)")

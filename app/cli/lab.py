@@ -12,6 +12,7 @@ from app.config import default_data_dir
 from app.profiles import ProfileError, Profiles
 from model import FishParams, ParameterError
 from model.lab import METRIC_NAMES
+from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT
 
 SWEEP_HELP = ("the gait lab's metrics (docs/gait-lab.md) over gait fields and model parameters, at periodic "
               "steady state, as a CSV or Parquet table; on this machine or a Dask cluster")
@@ -55,8 +56,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _model_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variant", choices=("paper", "extended"), default=None,
-                   help="the paper's model, or every extension (default paper)")
+    p.add_argument("--variant", choices=BUILT_IN_VARIANTS, default=None,
+                   help=f"the paper's model, or every extension (default {DEFAULT_VARIANT})")
     p.add_argument("--profile", default=None, metavar="NAME", help="a calibrated profile (fintwin profiles list)")
     p.add_argument("--data", type=Path, default=None, metavar="DIR",
                    help=f"the profiles' folder (default {default_data_dir()})")
@@ -68,13 +69,13 @@ def model_from_args(args: argparse.Namespace) -> tuple[FishParams, str]:
     if args.profile is not None and args.variant is not None:
         raise CliError("--profile and --variant: give one")
     if args.profile is None:
-        args.variant = args.variant or "paper"
+        args.variant = args.variant or DEFAULT_VARIANT
         return params_from_args(args), args.variant
     try:
         base = Profiles(args.data or default_data_dir()).get(args.profile).params
     except ProfileError as exc:
         raise CliError(f"--profile {args.profile}: {exc}") from None
-    args.variant = base.variant_name if base.variant_name in ("paper", "extended") else "paper"
+    args.variant = base.variant_name if base.variant_name in BUILT_IN_VARIANTS else DEFAULT_VARIANT
     if args.set:
         try:
             base = base.with_overrides(overrides_from_args(args))

@@ -24,6 +24,7 @@ from app.config import Settings, default_data_dir
 from app.link.url import LinkUrlError, parse
 from app.profiles import ProfileError, Profiles
 from app.session.store import Store, StoreOpenError
+from model.params import BUILT_IN_VARIANTS
 
 HELP = "start the live twin: dashboard, API and 3D view"
 OPTION = {"link_url": "--link", "host": "--host", "port": "--port", "viser_port": "--viser-port",
@@ -45,7 +46,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--token", default=None,
                    help="required on every API call and websocket; needed with a non-loopback --host "
                         "(default: $FINTWIN_TOKEN)")
-    p.add_argument("--variant", choices=("paper", "extended"), default=None, help="the prediction's model")
+    p.add_argument("--variant", choices=BUILT_IN_VARIANTS, default=None, help="the prediction's model")
     p.add_argument("--profile", default=None, metavar="NAME", help="predict with a calibrated profile")
     p.add_argument("--record", action="store_true", default=None,
                    help="record a session every time the robot connects")

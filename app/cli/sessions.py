@@ -11,6 +11,7 @@ from app.cli.common import CliError, Progress, add_model_options, explain, param
 from app.config import default_data_dir
 from app.session.store import Store, StoreError
 from model import ParameterError
+from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT
 
 # The comparison, export, tracker and fit modules are imported by the subcommands that use them:
 # they bring the estimator (and its compiled kernels) and scipy's fitting, which every other
@@ -51,7 +52,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     fi.add_argument("--params", default=None, metavar="A,B,...",
                     help="dotted model parameters to fit (default fin.force_scale,servos.lag_s,body.drag_coefficient)")
     fi.add_argument("--from", dest="start", default=None, metavar="VARIANT|PROFILE",
-                    help="the model to start from (default: the better variant for the session, paper or extended)")
+                    help="the model to start from (default: the better variant for the session, "
+                         f"{' or '.join(BUILT_IN_VARIANTS)})")
     fi.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION",
                     help="the share at the end of every gait segment that is never fitted (default 0.3)")
     fi.add_argument("--save", default=None, metavar="NAME", help="keep the fitted model as a profile")
@@ -149,7 +151,7 @@ def _compare(store: Store, args: argparse.Namespace) -> int:
     params = None
     if args.variant is not None or args.set:
         if args.variant is None:
-            args.variant = "paper"
+            args.variant = DEFAULT_VARIANT
         try:
             params = params_from_args(args)
         except ParameterError as exc:
