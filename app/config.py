@@ -48,14 +48,21 @@ Names = Annotated[list[str], NoDecode, BeforeValidator(_names)]
 
 
 class Settings(BaseSettings):
-    """Every setting of ``fintwin serve``; ``FINTWIN_<NAME>`` in the environment sets each."""
+    """Every setting of ``fintwin serve``; ``FINTWIN_<NAME>`` in the environment sets each.
+
+    Each field is the whole rule of its setting: ``fintwin serve`` makes its option from the
+    field's name, type, description and default (``app/cli/serve.py``), so a new setting is one
+    field here."""
 
     model_config = SettingsConfigDict(env_prefix="FINTWIN_", frozen=True, extra="forbid",
                                       populate_by_name=True)
 
     link_url: str = Field("sim://", validation_alias=AliasChoices("link_url", "FINTWIN_LINK"),
-                          description="the robot link URL (any scheme: the operator is trusted)")
-    host: str = Field("127.0.0.1", description="address to bind; beyond loopback a token is required")
+                          description="the robot link URL: sim:// (the simulated robot), serial:///dev/rfcomm0?"
+                                      "baud=57600, COM5 (Windows), socket://host:port (any scheme: the operator "
+                                      "is trusted)")
+    host: str = Field("127.0.0.1", description="address to bind (127.0.0.1: this machine only); beyond loopback "
+                                               "a token is required")
     port: int = Field(8000, ge=0, le=65535, description="dashboard and API port (0: any free port)")
     viser_port: int = Field(8080, ge=0, le=65535, description="3D view port (the next free one if taken)")
     viser: bool = Field(True, description="serve the 3D view")
@@ -63,17 +70,20 @@ class Settings(BaseSettings):
                            validation_alias=AliasChoices("data_dir", "FINTWIN_DATA"),
                            description="where sessions and profiles are kept")
     token: str | None = Field(None, min_length=8, max_length=256,
-                              description="required on every API call and websocket when set")
+                              description="required on every API call and websocket when set; needed with a "
+                                          "non-loopback host")
     variant: BuiltInVariant = Field(DEFAULT_VARIANT, description="the prediction's model")
     profile: str | None = Field(None, description="a calibrated profile to predict with (overrides variant)")
     record: bool = Field(False, description="record a session every time the robot connects")
     status_hz: float = Field(2.0, gt=0, le=50, description="status messages per second")
-    refit_s: float = Field(10.0, ge=0, le=3600, description="the live refit runs at most this often (0: never)")
+    refit_s: float = Field(10.0, ge=0, le=3600, description="refit the model to the last minute at most this often "
+                                                           "while the robot swims, and offer the result (0: never)")
     allowed_hosts: Names = Field(default_factory=list,
-                                 description="more names the server answers to (Host header), e.g. fish.lab.example")
+                                 description="another name the server answers to (its Host header), e.g. "
+                                             "fish.lab.example")
     link_hosts: Names = Field(default_factory=list,
-                              description="hosts that socket:// and rfc2217:// links from the API may reach "
-                                          "(loopback always)")
+                              description="a host that socket:// and rfc2217:// links set from the dashboard may "
+                                          "reach (loopback always)")
     max_body_bytes: int = Field(1 << 20, ge=1024, le=1 << 30, description="largest JSON request body")
     max_upload_bytes: int = Field(20 << 20, ge=1024, le=1 << 31, description="largest uploaded file")
 

@@ -6,8 +6,8 @@ import argparse
 import sys
 from typing import Any, NoReturn
 
-from model import DEG, FishParams, Gait, ParameterError
-from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, parse_assignments
+from model import FishParams, Gait, ParameterError
+from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, GAIT_FIELDS, GaitField, parse_assignments
 
 
 class CliError(Exception):
@@ -25,29 +25,24 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-# Gait options: (option, Gait field, to_field) -- degrees on the command line, radians inside.
-GAIT_OPTIONS = (
-    ("--freq-hz", "freq_hz", 1.0),
-    ("--tr-pwr", "tr_pwr", 1.0),
-    ("--tr-rec", "tr_rec", 1.0),
-    ("--gamma0-deg", "gamma0_rad", DEG),
-    ("--gamma1-deg", "gamma1_rad", DEG),
-    ("--beta-pwr-deg", "beta_pwr_rad", DEG),
-    ("--beta-rec-deg", "beta_rec_rad", DEG),
-    ("--scale-left", "scale_left", 1.0),
-    ("--scale-right", "scale_right", 1.0),
-    ("--stroke-plane-deg", "stroke_plane_rad", DEG),
-)
+def gait_option(field: GaitField) -> str:
+    """The command line's option for a gait field: its user name with dashes (``--gamma1-deg``)."""
+    return "--" + field.user_name.replace("_", "-")
+
+
+# Gait options, made from the gait's fields (model.params.GAIT_FIELDS): (option, Gait field,
+# to_field), degrees on the command line, radians inside.
+GAIT_OPTIONS = tuple((gait_option(f), f.name, f.factor) for f in GAIT_FIELDS)
 _OPTION_OF_FIELD = {f"Gait.{field}": (opt, factor) for opt, field, factor in GAIT_OPTIONS}
 
 
 def add_gait_options(parser: argparse.ArgumentParser) -> None:
     defaults = Gait()
     group = parser.add_argument_group("gait (eq 27)")
-    for opt, field, factor in GAIT_OPTIONS:
-        default = getattr(defaults, field) / factor
-        group.add_argument(opt, type=float, default=default, metavar="X",
-                           help=f"default {default:g}")
+    for f in GAIT_FIELDS:
+        default = f.to_user(getattr(defaults, f.name))
+        group.add_argument(gait_option(f), type=float, default=default, metavar="X",
+                           help=f"{f.doc}: {f.allowed()} (default {default:g})".replace("%", "%%"))
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:

@@ -13,74 +13,106 @@ import asyncio
 import errno
 import socket
 import sys
+import types
+import typing
 import webbrowser
 from pathlib import Path
 from typing import Any
 
-from pydantic import ValidationError
+from pydantic import AliasChoices, ValidationError
+from pydantic.fields import FieldInfo
 
 from app.cli.common import CliError
-from app.config import Settings, default_data_dir
+from app.config import Settings
 from app.link.url import LinkUrlError, parse
 from app.profiles import ProfileError, Profiles
 from app.session.store import Store, StoreOpenError
-from model.params import BUILT_IN_VARIANTS
 
 HELP = "start the live twin: dashboard, API and 3D view"
-OPTION = {"link_url": "--link", "host": "--host", "port": "--port", "viser_port": "--viser-port",
-          "data_dir": "--data", "token": "--token", "variant": "--variant", "profile": "--profile",
-          "allowed_hosts": "--allow-host", "link_hosts": "--link-host", "refit_s": "--refit-s"}
+# The command line's own spellings where they are not the setting's name (``--name-with-dashes``;
+# a true-by-default flag is ``--no-name``), and metavars: every other word of an option
+# (its type, help, default, choices) comes from the setting itself (``app.config.Settings``).
+SPELLING = {"link_url": "--link", "data_dir": "--data", "allowed_hosts": "--allow-host",
+            "link_hosts": "--link-host"}
+METAVAR = {"link_url": "URL", "data_dir": "DIR", "profile": "NAME", "refit_s": "S", "allowed_hosts": "NAME",
+           "link_hosts": "HOST", "status_hz": "HZ", "max_body_bytes": "BYTES", "max_upload_bytes": "BYTES"}
+
+
+def _is_bool(field: FieldInfo) -> bool:
+    return field.annotation is bool
+
+
+def _is_list(field: FieldInfo) -> bool:
+    return typing.get_origin(field.annotation) is list
+
+
+def option_of(name: str) -> str:
+    """The command line's option for the setting ``name``."""
+    field = Settings.model_fields[name]
+    if _is_bool(field) and field.default is True:
+        return f"--no-{name.replace('_', '-')}"
+    return SPELLING.get(name, f"--{name.replace('_', '-')}")
+
+
+def environment_of(name: str) -> str:
+    """The environment variable that sets ``name`` (its alias if it has one)."""
+    alias = Settings.model_fields[name].validation_alias
+    names = alias.choices if isinstance(alias, AliasChoices) else []
+    env = [str(n) for n in names if str(n).startswith("FINTWIN_")]
+    return env[0] if env else f"FINTWIN_{name.upper()}"
+
+
+def _default_text(field: FieldInfo) -> str:
+    default = field.get_default(call_default_factory=True)
+    if default is None or default == [] or _is_bool(field):
+        return ""
+    return f"default {default:g}; " if isinstance(default, float) else f"default {default}; "
+
+
+def _add_setting(p: argparse.ArgumentParser, name: str, field: FieldInfo) -> None:
+    kw: dict[str, Any] = {"dest": name, "default": None}
+    help_ = f"{field.description} ({_default_text(field)}{environment_of(name)})"
+    if _is_bool(field):
+        kw.update(action="store_const", const=not field.default)
+        if field.default is True:
+            help_ = f"turn off: {field.description} ({environment_of(name)}=false)"
+    elif _is_list(field):
+        kw.update(action="append", help=f"{field.description} (repeatable; {environment_of(name)}, comma-separated)")
+    else:
+        kind = field.annotation
+        if isinstance(kind, types.UnionType):               # str | None: the option takes a str
+            kind = next(a for a in typing.get_args(kind) if a is not type(None))
+        if typing.get_origin(kind) is typing.Literal:
+            kw["choices"] = typing.get_args(kind)
+        elif kind in (int, float, Path):
+            kw["type"] = kind
+    if name in METAVAR:
+        kw["metavar"] = METAVAR[name]
+    p.add_argument(option_of(name), help=kw.pop("help", help_).replace("%", "%%"), **kw)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help=HELP, description=HELP)
-    p.add_argument("--link", default=None, metavar="URL",
-                   help="robot link: sim:// (default), serial:///dev/rfcomm0?baud=57600, COM5 (Windows), "
-                        "socket://host:port (any URL: the command line is trusted)")
-    p.add_argument("--host", default=None, help="address to bind (default 127.0.0.1: this machine only)")
-    p.add_argument("--port", type=int, default=None, help="dashboard and API port (default 8000; 0: any free port)")
-    p.add_argument("--viser-port", type=int, default=None,
-                   help="3D view port (default 8080; the next free one if taken)")
-    p.add_argument("--data", type=Path, default=None, metavar="DIR",
-                   help=f"where sessions and profiles are kept (default {default_data_dir()})")
-    p.add_argument("--token", default=None,
-                   help="required on every API call and websocket; needed with a non-loopback --host "
-                        "(default: $FINTWIN_TOKEN)")
-    p.add_argument("--variant", choices=BUILT_IN_VARIANTS, default=None, help="the prediction's model")
-    p.add_argument("--profile", default=None, metavar="NAME", help="predict with a calibrated profile")
-    p.add_argument("--record", action="store_true", default=None,
-                   help="record a session every time the robot connects")
-    p.add_argument("--no-viser", action="store_true", help="no 3D view")
-    p.add_argument("--refit-s", type=float, default=None, metavar="S",
-                   help="refit the model to the last minute at most every S seconds while the robot swims, and offer "
-                        "the result (default 10; 0: never)")
-    p.add_argument("--allow-host", action="append", default=None, metavar="NAME",
-                   help="another name this server answers to (its Host header), e.g. fish.lab.example (repeatable)")
-    p.add_argument("--link-host", action="append", default=None, metavar="HOST",
-                   help="a host that socket:// and rfc2217:// links set from the dashboard may reach (repeatable; "
-                        "loopback always)")
+    for name, field in Settings.model_fields.items():
+        _add_setting(p, name, field)
     p.add_argument("--open", action="store_true", help="open the dashboard in a browser")
     p.set_defaults(run=run)
 
 
 def settings_from(args: argparse.Namespace) -> Settings:
     """The settings: these options over the environment over the defaults; one line if wrong."""
-    given: dict[str, Any] = {"link_url": args.link, "host": args.host, "port": args.port,
-                             "viser_port": args.viser_port, "data_dir": args.data, "token": args.token,
-                             "variant": args.variant, "profile": args.profile, "record": args.record,
-                             "allowed_hosts": args.allow_host, "link_hosts": args.link_host, "refit_s": args.refit_s}
-    if args.no_viser:
-        given["viser"] = False
+    given: dict[str, Any] = {name: getattr(args, name) for name in Settings.model_fields}
     try:
         settings = Settings(**{k: v for k, v in given.items() if v is not None})
     except ValidationError as exc:
         e = exc.errors()[0]
-        where = OPTION.get(str(e["loc"][0]), "") if e.get("loc") else ""
+        loc = str(e["loc"][0]) if e.get("loc") else ""
+        where = option_of(loc) if loc in Settings.model_fields else ""
         raise CliError(f"{where + ': ' if where else ''}{e['msg'].removeprefix('Value error, ')}") from None
     try:
         parse(settings.link_url)
     except LinkUrlError as exc:
-        raise CliError(f"--link: {exc}") from None
+        raise CliError(f"{option_of('link_url')}: {exc}") from None
     return settings
 
 
