@@ -51,7 +51,7 @@ PRELOAD = ["app.worker_priority", "numpy", "scipy.signal", "scipy.optimize", "mo
 
 class JobError(Exception):
     """The job's own error, named and explained (raised again in the server); ``status`` is the
-    HTTP status the error carried (a TrackError's 422), if any."""
+    HTTP status the error answers with (``app.statuses.status_of``: a TrackError's 422), if any."""
 
     def __init__(self, kind: str, message: str, status: int | None = None) -> None:
         super().__init__(message)
@@ -153,7 +153,9 @@ def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
         conn.send(("ok", result))
     except BaseException as exc:            # report every failure; the parent decides
         with contextlib.suppress(Exception):     # the parent went away: nobody to tell
-            conn.send(("error", (type(exc).__name__, str(exc), getattr(exc, "status", None))))
+            from app.statuses import status_of
+
+            conn.send(("error", (type(exc).__name__, str(exc), status_of(exc))))
     finally:
         conn.close()
 

@@ -32,9 +32,8 @@ MAX_BYTES = 1 << 20
 
 
 class ProfileError(ValueError):
-    """A profile that cannot be used; ``field`` names the part at fault."""
-
-    status = 422
+    """A profile that cannot be used; ``field`` names the part at fault (its HTTP status:
+    ``app/statuses.py``)."""
 
     def __init__(self, field: str, message: str, loc: tuple[str | int, ...] | None = None) -> None:
         super().__init__(f"{field}: {message}")
@@ -43,11 +42,11 @@ class ProfileError(ValueError):
 
 
 class ProfileNotFound(ProfileError):
-    status = 404
+    pass
 
 
 class ProfileExists(ProfileError):
-    status = 409
+    pass
 
 
 def check_name(name: object) -> str:

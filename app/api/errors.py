@@ -16,10 +16,12 @@ from app.control import ControlHeld, LimitsWidened
 from app.link.link import CommandInvalid, CommandRejected, CommandTimeout, LinkDown, LinkError, LinkReadOnly
 from app.link.url import LinkUrlError
 from app.session.store import StoreError
+from app.statuses import status_of
 from model import ParameterError
 from model.params import GAIT_FIELD, gait_error_in_user_terms
+from model.servos import SERVO_NAMES
 
-_POSE_INDEX = {"L1": 0, "L2": 1, "L3": 2, "R1": 3, "R2": 4, "R3": 5}
+_POSE_INDEX = {name: i for i, name in enumerate(SERVO_NAMES)}      # pose.L2 -> angles_deg[1]
 EXCERPT = 60
 
 
@@ -92,7 +94,7 @@ def http_error(exc: Exception) -> HTTPException:
     if isinstance(exc, LinkDown | LinkError):
         return HTTPException(503, detail={"msg": str(exc)})
     if isinstance(exc, StoreError):
-        return HTTPException(exc.status, detail={"msg": str(exc)})
+        return HTTPException(status_of(exc) or 400, detail={"msg": str(exc)})
     raise exc
 
 

@@ -14,8 +14,10 @@ from app.api.deps import ClientDep, TwinDep
 from app.api.errors import unprocessable
 from app.api.schemas import COMMON, ModelIn, PlainObject, ProfileName, responses
 from app.profiles import ProfileError, Profiles, parse
+from app.statuses import status_of
 from app.twin import Twin
 from model import FishParams
+from model.params import BUILT_IN_VARIANTS
 
 router = APIRouter(prefix="/api", tags=["model"])
 
@@ -30,9 +32,10 @@ def tell_profiles(twin: Twin, action: Literal["saved", "deleted"], name: str, cl
 
 
 def profile_error(exc: ProfileError, loc: list[str]) -> HTTPException:
-    if exc.status == 422:
+    status = status_of(exc) or 422
+    if status == 422:
         return unprocessable([*loc, *exc.loc] if exc.field not in ("name", "file") else loc, str(exc))
-    return HTTPException(exc.status, detail={"msg": str(exc)})
+    return HTTPException(status, detail={"msg": str(exc)})
 
 
 @router.get("/model", responses=responses(*COMMON))
@@ -59,8 +62,9 @@ async def put_model(body: ModelIn, request: Request, twin: TwinDep, client: Clie
 
 @router.get("/profiles", responses=responses(*COMMON))
 async def list_profiles(request: Request) -> dict:
-    """Every profile: name, when, from which session, the values fitted."""
-    return {"profiles": await asyncio.to_thread(profiles(request).list)}
+    """Every profile: name, when, from which session, the values fitted; and ``variants``, the
+    built-in models one may choose instead (``PUT /api/model``'s ``variant``)."""
+    return {"profiles": await asyncio.to_thread(profiles(request).list), "variants": list(BUILT_IN_VARIANTS)}
 
 
 @router.get("/profiles/{name}", responses=responses(*COMMON, 404))

@@ -38,10 +38,7 @@ DEFAULT_SIGMA_M = 0.005           # a track's position error, one standard devia
 
 
 class SmoothError(ValueError):
-    """A session that cannot be smoothed (no samples, no gait, a window that holds nothing);
-    ``status`` the HTTP status to answer with."""
-
-    status = 422
+    """A session that cannot be smoothed (no samples, no gait, a window that holds nothing)."""
 
 
 def _heading_of(points: np.ndarray, moved_m: float = 0.01) -> float | None:

@@ -45,15 +45,15 @@ ANNOTATION_CHARS = 500
 
 
 class StoreError(Exception):
-    status = 400
+    """A store operation that cannot be done (its HTTP status: ``app/statuses.py``)."""
 
 
 class NotFound(StoreError):
-    status = 404
+    pass
 
 
 class Conflict(StoreError):
-    status = 409
+    pass
 
 
 class Damaged(Conflict):
@@ -61,15 +61,15 @@ class Damaged(Conflict):
 
 
 class BadInput(StoreError):
-    status = 422
+    pass
 
 
 class Busy(StoreError):
-    status = 503
+    pass
 
 
 class DiskFull(StoreError):
-    status = 507
+    pass
 
 
 class StoreOpenError(Exception):

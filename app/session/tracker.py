@@ -35,11 +35,22 @@ ALIGN_RATE_HZ = 50.0
 
 
 class TrackError(ValueError):
-    """A file that cannot be read as a track; ``status`` is the HTTP code to answer with."""
+    """A file that cannot be read as a track (its HTTP status: ``app/statuses.py``)."""
 
-    def __init__(self, message: str, status: int = 422) -> None:
-        super().__init__(message)
-        self.status = status
+    @property
+    def status(self) -> int | None:
+        """The HTTP status it answers with (``app.statuses.status_of``)."""
+        from app.statuses import status_of
+
+        return status_of(self)
+
+
+class TrackTooLarge(TrackError):
+    """A file over the bounds read (size, frames, duration)."""
+
+
+class TrackNotText(TrackError):
+    """A file that is not text."""
 
 
 @dataclass(frozen=True)
@@ -61,9 +72,9 @@ _Y = re.compile(r"^\s*y\b", re.I)
 
 def parse(data: bytes, filename: str = "track.csv") -> Track:
     if len(data) > MAX_BYTES:
-        raise TrackError(f"{filename} is over 20 MB", 413)
+        raise TrackTooLarge(f"{filename} is over 20 MB")
     if b"\x00" in data[:4096]:
-        raise TrackError(f"{filename} is not a text file (a CSV exported by Tracker)", 415)
+        raise TrackNotText(f"{filename} is not a text file (a CSV exported by Tracker)")
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -78,7 +89,7 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
     except csv.Error:
         delim = ","
     if len(lines) > MAX_ROWS + 50:
-        raise TrackError(f"{filename} has {len(lines)} lines: at most {MAX_ROWS} frames are read", 413)
+        raise TrackTooLarge(f"{filename} has {len(lines)} lines: at most {MAX_ROWS} frames are read")
     rows = list(csv.reader(lines, delimiter=delim))
     header_at = next((i for i, r in enumerate(rows[:20])
                       if any(_T.match(c) for c in r) and any(_X.match(c) for c in r)), None)
