@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 import time
+import typing
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -37,6 +38,12 @@ LABELS = {"speed_m_s": "speed", "speed_bl_s": "speed", "yaw_rate_rad_s": "yaw ra
 def metric_list() -> list[dict[str, str]]:
     """GET /api/lab/metrics: every metric a map carries, with its unit and meaning."""
     return [{"name": m.name, "label": LABELS.get(m.name, m.name), "unit": m.unit, "text": m.text} for m in METRICS]
+
+
+def objective_list() -> list[dict[str, str | None]]:
+    """GET /api/lab/metrics: every objective the optimiser takes, its label and its target's unit
+    (None: it takes none)."""
+    return [{"name": o, "label": OBJECTIVE_LABELS[o], "target": TARGET_UNITS.get(o)} for o in OBJECTIVES]
 
 
 def _grid(values: np.ndarray, ny: int, nx: int) -> list[list[Any]]:
@@ -128,7 +135,15 @@ def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[
 # ------------------------------------------------------------------------------------------
 # The optimiser
 # ------------------------------------------------------------------------------------------
-OBJECTIVES = ("max-speed", "min-cost-of-transport", "yaw-rate")
+# The optimiser's objectives: the one home of their names, labels and targets (the API's
+# schema, GET /api/lab/metrics, the dashboard's select and the CLI's help are made from these).
+ObjectiveName = Literal["max-speed", "min-cost-of-transport", "yaw-rate"]
+OBJECTIVES: tuple[ObjectiveName, ...] = typing.get_args(ObjectiveName)
+OBJECTIVE_LABELS: dict[ObjectiveName, str] = {"max-speed": "fastest",
+                                              "min-cost-of-transport": "least cost of transport",
+                                              "yaw-rate": "a yaw rate"}
+TARGET_UNITS: dict[ObjectiveName, str] = {"yaw-rate": "rad/s"}       # objectives that take a target, its unit
+MAX_YAW_RATE = 5.0                                                    # a yaw-rate target's bound, rad/s
 PENALTY = 1e6
 
 
@@ -150,8 +165,8 @@ class Objective:
             except ValueError:
                 raise ParameterError("objective", text,
                                      "must give the yaw rate to reach: yaw-rate=0.3 (rad/s)") from None
-            if not math.isfinite(target) or abs(target) > 5.0:
-                raise ParameterError("objective", text, "must give a yaw rate within +/- 5 rad/s")
+            if not math.isfinite(target) or abs(target) > MAX_YAW_RATE:
+                raise ParameterError("objective", text, f"must give a yaw rate within +/- {MAX_YAW_RATE:g} rad/s")
             return cls(name, target)
         if sep:
             raise ParameterError("objective", text, f"{name} takes no value")

@@ -12,7 +12,7 @@ one when every worker is busy, is 429 with Retry-After.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Request, Response
 from pydantic import Field
@@ -45,8 +45,9 @@ class MapIn(Strict):
 
 
 class OptimizeIn(Strict):
-    objective: Literal["max-speed", "min-cost-of-transport", "yaw-rate"]
-    target: float | None = Field(None, ge=-5.0, le=5.0, description="yaw-rate: the yaw rate to reach, rad/s")
+    objective: lab.ObjectiveName
+    target: float | None = Field(None, ge=-lab.MAX_YAW_RATE, le=lab.MAX_YAW_RATE,
+                                 description="yaw-rate: the yaw rate to reach, rad/s")
     fix: dict[GaitName, Finite] = Field(default_factory=dict, max_length=10, description="fields pinned, user units")
     within: dict[GaitName, Annotated[list[Finite], Field(min_length=2, max_length=2)]] = Field(
         default_factory=dict, max_length=10, description="fields searched, [lo, hi] in user units")
@@ -107,8 +108,10 @@ def _job(request: Request, job_id: str, owner: str) -> Job:
 
 @router.get("/metrics", responses=responses(*COMMON))
 async def metrics() -> dict:
-    """Every metric a map or an optimisation reports: name, label, unit, meaning."""
-    return {"metrics": lab.metric_list(), "objectives": list(lab.OBJECTIVES), "max_side": lab.MAX_MAP_SIDE}
+    """Every metric a map or an optimisation reports: name, label, unit, meaning; the
+    optimiser's objectives (``objective_choices``: name, label, and its target's unit or null)."""
+    return {"metrics": lab.metric_list(), "objectives": list(lab.OBJECTIVES), "objective_choices": lab.objective_list(),
+            "max_side": lab.MAX_MAP_SIDE}
 
 
 @router.post("/map", status_code=202, responses=responses(*COMMON, 429))
@@ -141,10 +144,11 @@ async def optimize(body: OptimizeIn, request: Request, response: Response, twin:
     best point of a coarse grid over the same space. The gait is only proposed: send it with
     PUT /api/gait. Progress: generations of at most 40."""
     objective: str = body.objective
-    if objective == "yaw-rate":
+    if body.objective in lab.TARGET_UNITS:
         if body.target is None:
-            raise unprocessable(["target"], "yaw-rate needs the target yaw rate (rad/s)")
-        objective = f"yaw-rate={body.target}"
+            raise unprocessable(["target"], f"{objective} needs the target yaw rate "
+                                            f"({lab.TARGET_UNITS[body.objective]})")
+        objective = f"{objective}={body.target}"
     elif body.target is not None:
         raise unprocessable(["target"], f"{objective} takes no target", body.target)
     base = _base(twin, body.base)

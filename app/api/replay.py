@@ -12,6 +12,7 @@ from fastapi import APIRouter, Query, Request
 
 from app.api.deps import ClientDep, same_client
 from app.api.schemas import COMMON, ClientId, ClientIn, ReplayIn, SeekIn, SpeedIn, responses
+from app.session import replay as player_rules
 from app.stream import Replay
 from app.views import Views
 
@@ -29,6 +30,14 @@ async def replay_status(request: Request, client_id: Annotated[ClientId, Query()
     view = views(request).get(same_client(client_id, client))
     state = view.player.state() if view.player is not None else Replay(state="stopped", session_id=None)
     return {"replay": state.to_dict()}
+
+
+@router.get("/speeds", responses=responses(*COMMON))
+async def replay_speeds() -> dict:
+    """A replay's speeds: the bounds any speed must be within, the default, and the choices
+    the dashboard offers (multiples of real time)."""
+    return {"min": player_rules.MIN_SPEED, "max": player_rules.MAX_SPEED, "default": player_rules.DEFAULT_SPEED,
+            "choices": list(player_rules.SPEED_CHOICES)}
 
 
 @router.post("", responses=ERRORS)

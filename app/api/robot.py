@@ -15,6 +15,7 @@ from app.link.transport import list_serial_ports
 from app.link.url import check_from_network, parse
 from model import DEG, Gait
 from model.params import GAIT_FIELDS
+from model.servos import SERVO_NAMES
 
 router = APIRouter(prefix="/api")
 COMMAND_ERRORS = responses(*COMMON, 409, 502, 503, 504)
@@ -56,13 +57,16 @@ async def ports() -> dict:
 
 
 @router.get("/gait/fields", tags=["gait"], responses=responses(*COMMON))
-async def gait_fields() -> dict:
+async def gait_fields(twin: TwinDep) -> dict:
     """Every gait field: its name, label, unit, range, step and default (the model's own rules;
-    the dashboard draws its sliders from this)."""
+    the dashboard draws its sliders from this); and ``joints``, the servos a pose sets, in
+    the order of its ``angles_deg``, with the limits the host holds them to (degrees)."""
     defaults = Gait().to_degrees()
     return {"fields": [{"name": f.user_name, "label": f.label, "doc": f.doc, "unit": f.unit, "min": f.lo, "max": f.hi,
                         "min_open": f.lo_open, "max_open": f.hi_open, "step": f.step, "default": defaults[f.user_name]}
-                       for f in GAIT_FIELDS]}
+                       for f in GAIT_FIELDS],
+            "joints": [{"name": name, "min": s.min_deg, "max": s.max_deg}
+                       for name, s in zip(SERVO_NAMES, twin.params.servos.all(), strict=True)]}
 
 
 @router.get("/gait", tags=["gait"], responses=responses(*COMMON))

@@ -14,7 +14,9 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from app.jsoncheck import problem
+from app.session.replay import DEFAULT_SPEED, MAX_SPEED, MIN_SPEED
 from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, GAIT_FIELDS
+from model.servos import SERVO_NAMES
 
 
 def _no_surrogates(text: str) -> str:
@@ -129,8 +131,9 @@ class GaitAck(BaseModel):
 
 class PoseIn(Strict):
     model_config = ConfigDict(json_schema_extra={"example": {"angles_deg": [0, 30, -45, 0, -30, -45]}})
-    angles_deg: list[float] = Field(min_length=6, max_length=6,
-                                    description="servo angles L1 L2 L3 R1 R2 R3 ([Ry Rz Ry] joint angles), degrees")
+    angles_deg: list[float] = Field(min_length=len(SERVO_NAMES), max_length=len(SERVO_NAMES),
+                                    description=f"servo angles {' '.join(SERVO_NAMES)} ([Ry Rz Ry] joint angles), "
+                                                "degrees (GET /api/gait/fields: joints, their limits)")
 
 
 class CommandAck(BaseModel):
@@ -211,7 +214,7 @@ class ReplayIn(Strict):
                                                              "speed": 2.0, "start_s": 0}})
     client_id: ClientId
     session_id: SessionId
-    speed: float = Field(1.0, ge=0.1, le=20)
+    speed: float = Field(DEFAULT_SPEED, ge=MIN_SPEED, le=MAX_SPEED)
     start_s: float = Field(0.0, ge=0, le=1e7, description="session time to start at, s")
 
 
@@ -222,7 +225,7 @@ class SeekIn(Strict):
 
 class SpeedIn(Strict):
     client_id: ClientId
-    speed: float = Field(ge=0.1, le=20)
+    speed: float = Field(ge=MIN_SPEED, le=MAX_SPEED)
 
 
 class WhatIfIn(Strict):

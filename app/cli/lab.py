@@ -9,6 +9,8 @@ from pathlib import Path
 
 from app.cli.common import CliError, add_gait_options, explain, gait_from_args, overrides_from_args, params_from_args
 from app.config import default_data_dir
+from app.lab import OBJECTIVES
+from app.lab import TARGET_UNITS as OBJECTIVE_UNITS
 from app.profiles import ProfileError, Profiles
 from model import FishParams, ParameterError
 from model.lab import METRIC_NAMES
@@ -44,7 +46,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     o = sub.add_parser("optimize", help=OPTIMIZE_HELP, description=OPTIMIZE_HELP)
     o.add_argument("--objective", required=True, metavar="KIND",
-                   help="max-speed, min-cost-of-transport or yaw-rate=VALUE (rad/s)")
+                   help=", ".join(o + (f"=VALUE ({OBJECTIVE_UNITS[o]})" if o in OBJECTIVE_UNITS else "")
+                                  for o in OBJECTIVES))
     o.add_argument("--fix", action="append", default=[], metavar="FIELD=VALUE", help="pin a gait field (repeatable)")
     o.add_argument("--within", action="append", default=[], metavar="FIELD=LO:HI",
                    help="search a gait field in a range (repeatable; default: freq_hz, gamma1_deg, tr_pwr, tr_rec)")

@@ -25,7 +25,11 @@ from app.session.store import BadInput, Conflict, Store, unpack_extra
 
 COLUMNS = ("sess_s", "t_s", "phase", *MEAS, *PRED, "p_extra", "seq")
 CHUNK = 2000
+# A replay's speed: the one home of its bounds, its default and the choices the dashboard offers
+# (the API's schemas take the bounds from here; GET /api/replay/speeds serves all of it).
 MIN_SPEED, MAX_SPEED = 0.1, 20.0
+DEFAULT_SPEED = 1.0
+SPEED_CHOICES = (MIN_SPEED, 0.25, 0.5, DEFAULT_SPEED, 2.0, 5.0, 10.0, MAX_SPEED)
 Sink = Callable[[stream.Wire], None]
 
 
@@ -72,7 +76,7 @@ class Player:
         self.store = store
         self.sinks = sinks
         self.session: dict[str, Any] | None = None
-        self.speed = 1.0
+        self.speed = DEFAULT_SPEED
         self.playing = False
         self.position_s = 0.0          # session time shown last
         self._anchor: tuple[float, float] = (0.0, 0.0)    # (monotonic, session time) when playing began
@@ -110,7 +114,7 @@ class Player:
             sink(message)
 
     # --- control (each: check, then change) ---------------------------------------------------
-    async def start(self, session_id: int, speed: float = 1.0, start_s: float = 0.0) -> stream.Replay:
+    async def start(self, session_id: int, speed: float = DEFAULT_SPEED, start_s: float = 0.0) -> stream.Replay:
         speed = check_speed(speed)
         start_s = check_time(start_s, "start_s")
         info = await asyncio.to_thread(self.store.get, session_id)

@@ -21,6 +21,8 @@ export const state = {
   /** whether this viewer held control when its socket last closed */ heldWhenLost: false,
   /** @type {Array<Object>} GET /api/gait/fields */ fields: [],
   /** @type {Array<Object>} GET /api/profiles */ profiles: [],
+  /** @type {Array<string>} GET /api/profiles: the built-in variants (the paper's model first) */ variants: [],
+  /** @type {Array<Object>} GET /api/gait/fields: the joints a pose sets, with their limits */ joints: [],
   /** whether `profiles` has been fetched once (until then an unlisted profile is not "deleted") */ profilesLoaded: false,
   /** @type {Array<Object>} GET /api/sessions */ sessions: [],
 };

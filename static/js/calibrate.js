@@ -64,7 +64,7 @@ export class Calibrate {
     const sel = $("fit-from");
     const was = sel.value;
     options(sel, [["", "the better variant for the session"],
-      { group: "variants", options: [["paper", "paper"], ["extended", "extended"]] },
+      { group: "variants", options: state.variants.map(v => [v, v]) },
       { group: "profiles", options: state.profiles.length ? state.profiles.map(p => [p.name, p.name]) : [["-", "no profiles yet", true]] }]);
     const kept = [...sel.options].some(o => o.value === was);
     sel.value = kept ? was : "";
@@ -271,9 +271,10 @@ export class Calibrate {
   async plots(r) {
     const id = r.session_id;
     const from = r.from;
-    const before = from === "paper" || from === "extended" ? { variant: from } : { profile: from };
-    const anyFlag = Object.values((r.params && r.params.options) || {}).some(Boolean);
-    const after = { variant: from === "paper" || from === "extended" ? from : anyFlag ? "extended" : "paper", params: r.params };
+    const isVariant = state.variants.includes(from);
+    const before = isVariant ? { variant: from } : { profile: from };
+    // the fitted parameters are whole (every option flag too): the base variant adds nothing to them
+    const after = { ...(isVariant ? { variant: from } : {}), params: r.params };
     const [data, cmp, wb, wa] = await Promise.all([
       api("GET", `/api/sessions/${id}/data?max_points=1500`), api("GET", `/api/sessions/${id}/compare`),
       api("POST", `/api/sessions/${id}/whatif?max_points=1500`, before),

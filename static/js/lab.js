@@ -19,6 +19,7 @@ export class Lab {
   constructor(gait) {
     this.gait = gait;
     this.metrics = [];
+    this.objectives = [];        // GET /api/lab/metrics: objective_choices
     this.map = null;
     this.stale = false;
     this.available = null;      // null: not asked yet
@@ -31,7 +32,7 @@ export class Lab {
     $("lab-x").addEventListener("change", () => this.rangeFor("x"));
     $("lab-y").addEventListener("change", () => this.rangeFor("y"));
     $("lab-metric").addEventListener("change", () => { if (this.map) this.drawMap(); });
-    $("opt-objective").addEventListener("change", e => { $("opt-target-box").hidden = e.target.value !== "yaw-rate"; });
+    $("opt-objective").addEventListener("change", () => this.showTarget());
     $("opt-run").addEventListener("click", () => this.optimize());
     on("gait-fields", fields => this.fillFields(fields));
     on("event", e => {
@@ -55,7 +56,22 @@ export class Lab {
       return;
     }
     this.metrics = res.data.metrics;
+    this.objectives = res.data.objective_choices;       // the optimiser's: name, label, its target's unit or null
+    options($("opt-objective"), this.objectives.map(o => [o.name, o.label]));
+    this.showTarget();
     options($("lab-metric"), this.metrics.map(m => [m.name, m.unit ? `${m.label} (${m.unit})` : m.label]), "speed_m_s");
+  }
+
+  /** The chosen objective, as the server describes it. */
+  objective() {
+    return (this.objectives || []).find(o => o.name === $("opt-objective").value) || null;
+  }
+
+  /** The target's box, for an objective that takes one (its unit the server's). */
+  showTarget() {
+    const o = this.objective();
+    $("opt-target-box").hidden = !(o && o.target);
+    setText($("opt-target-unit"), o && o.target ? o.target : "");
   }
 
   fillFields(fields) {
@@ -208,9 +224,10 @@ export class Lab {
   async optimize() {
     await this.load();
     if (!this.available) return;
-    const objective = $("opt-objective").value;
-    const body = { objective, seed: Math.round(+$("opt-seed").value || 0) };
-    if (objective === "yaw-rate") body.target = +$("opt-target").value;
+    const chosen = this.objective();
+    if (!chosen) return;
+    const body = { objective: chosen.name, seed: Math.round(+$("opt-seed").value || 0) };
+    if (chosen.target) body.target = +$("opt-target").value;
     const x = this.axis("x"), y = this.axis("y");
     if ($("opt-within").checked) body.within = { [x.field]: [x.lo, x.hi], [y.field]: [y.lo, y.hi] };
     if ($("opt-fix").checked) {

@@ -103,6 +103,7 @@ async function loadFields() {
   const fields = await api("GET", "/api/gait/fields");
   if (!fields.ok) { setText($("gait-msg"), `the gait's fields did not load: ${errorText(fields)}`); return; }
   state.fields = fields.data.fields;
+  state.joints = fields.data.joints || [];
   gait.build(state.fields);
   emit("gait-fields", state.fields);
   applyPerms();

@@ -26,6 +26,7 @@ export async function loadProfiles() {
   const res = await api("GET", "/api/profiles");
   if (!res.ok) return;
   state.profiles = res.data.profiles || [];
+  state.variants = res.data.variants || [];
   state.profilesLoaded = true;
   emit("profiles", state.profiles);
 }
@@ -33,7 +34,7 @@ export async function loadProfiles() {
 /** Options of "a variant or a profile" selects. */
 export function modelChoices({ extra = [] } = {}) {
   return [...extra,
-    { group: "variants", options: [["variant:paper", "paper (the paper's model)"], ["variant:extended", "extended"]] },
+    { group: "variants", options: state.variants.map((v, i) => [`variant:${v}`, i === 0 ? `${v} (the paper's model)` : v]) },
     { group: "profiles", options: state.profiles.length
       ? state.profiles.map(p => [`profile:${p.name}`, p.broken ? `${p.name} (unreadable)` : p.name, !!p.broken])
       : [["", "no profiles yet", true]] }];
@@ -49,11 +50,11 @@ function show() {
   const m = state.status && state.status.model;
   const sel = $("model-select");
   const value = valueOf(m);
-  const extra = m && !m.profile && m.variant !== "paper" && m.variant !== "extended"
+  const extra = m && !m.profile && state.profilesLoaded && !state.variants.includes(m.variant)
     ? [[`variant:${m.variant}`, `${m.variant} (set by a script)`, true]]
     : m && m.profile && state.profilesLoaded && !state.profiles.some(p => p.name === m.profile)
       ? [[`profile:${m.profile}`, `${m.profile} (deleted; still predicts)`, true]] : [];
-  const key = JSON.stringify([state.profiles.map(p => p.name), extra]);
+  const key = JSON.stringify([state.variants, state.profiles.map(p => p.name), extra]);
   if (sel.dataset.key !== key) {
     options(sel, modelChoices({ extra: extra.length ? [{ group: "now", options: extra }] : [] }));
     sel.dataset.key = key;

@@ -9,7 +9,6 @@ import { notify } from "./notices.js";
 
 /** @typedef {import('./stream-types.js').Replay} Replay */
 
-export const SPEEDS = [0.1, 0.25, 0.5, 1, 2, 5, 10, 20];
 const MARK_TITLES = { gait: "gait change", stop: "STOP", link_down: "link down", link_up: "link up", failsafe: "FAILSAFE", annotation: "note" };
 
 export class ReplayView {
@@ -19,7 +18,8 @@ export class ReplayView {
     this.info = null;              // GET /api/sessions/{id} of the session replayed
     this.scrubbing = false;
     this.position = 0;             // session time shown (from the samples)
-    options($("replay-speed"), SPEEDS.map(s => [String(s), `${s}×`]), "1");
+    this.speeds = null;            // GET /api/replay/speeds: the server's bounds, default and choices
+    this.loadSpeeds();
     $("live-back").addEventListener("click", () => this.stop());
     $("replay-play").addEventListener("click", () => this.togglePlay());
     $("replay-speed").addEventListener("change", e => this.call("/api/replay/speed", { speed: +e.target.value }));
@@ -30,7 +30,18 @@ export class ReplayView {
     on("sample", m => { if (m.source === "replay" && m.session_s !== null) { this.position = m.session_s; this.showPosition(); } });
     // a lost connection keeps the replay: the server keeps it for this viewer's return (and
     // sends its state again then); a hello under a new id means it is gone
-    on("hello", () => { if (!state.resumed && state.replay) this.ended(); });
+    on("hello", () => { if (!this.speeds) this.loadSpeeds(); if (!state.resumed && state.replay) this.ended(); });
+  }
+
+  /** The speed choices: the server's (its bounds are the rule; this select only offers them). */
+  async loadSpeeds() {
+    const res = await api("GET", "/api/replay/speeds");
+    if (!res.ok || this.speeds) return;
+    this.speeds = res.data;
+    const sel = $("replay-speed");
+    const was = sel.value;
+    options(sel, this.speeds.choices.map(s => [String(s), `${s}×`]), was || String(this.speeds.default));
+    if (state.replay) sel.value = String(state.replay.speed);
   }
 
   async call(path, body = {}) {
@@ -41,7 +52,8 @@ export class ReplayView {
 
   /** Start replaying a session in this tab. */
   async play(id) {
-    const res = await this.call("/api/replay", { session_id: id, speed: +$("replay-speed").value, start_s: 0 });
+    const speed = +$("replay-speed").value;       // none before the choices load: the server's default
+    const res = await this.call("/api/replay", { session_id: id, ...(speed ? { speed } : {}), start_s: 0 });
     if (!res.ok) return;
     const info = await api("GET", `/api/sessions/${id}`);
     this.info = info.ok ? info.data : null;
