@@ -10,15 +10,13 @@ import io
 
 import httpx
 import pytest
-import test_browser
-from browser import needs_chromium
-from test_browser import Tab, serve
+from browser import Tab, needs_chromium
+from test_browser import serve
 
 from app.testing import wait_for
 
 pytestmark = [pytest.mark.browser, needs_chromium]
 playwright_api = pytest.importorskip("playwright.sync_api")
-browser = test_browser.browser          # that module's Chromium: a module-scoped fixture
 
 
 def recorded_s(c: httpx.Client, sid: int) -> float:

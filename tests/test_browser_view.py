@@ -20,8 +20,8 @@ import time
 
 import httpx
 import pytest
-from browser import needs_chromium
-from test_browser import Tab, browser, record, serve, set_slider  # noqa: F401  (browser: a fixture)
+from browser import Tab, needs_chromium
+from test_browser import record, serve, set_slider
 
 from app.testing import free_port
 
@@ -36,24 +36,6 @@ def server(tmp_path_factory):
     with serve(tmp_path_factory, "sim://?seed=23") as s:
         s.sessions = {"plain": record(s.url, "a plain run", 6.0)}
         yield s
-
-
-@pytest.fixture
-def tabs(browser, server):  # noqa: F811
-    opened: list[Tab] = []
-
-    def open_tab(**kw) -> Tab:
-        tab = Tab(browser, server, **kw)
-        opened.append(tab)
-        return tab
-
-    yield open_tab
-    problems = {}
-    for tab in opened:
-        if tab.errors or tab.csp_violations():
-            problems[tab.client_id] = tab.errors + tab.csp_violations()
-        tab.close()
-    assert not problems, f"page errors or CSP violations: {problems}"
 
 
 def has_control(tab: Tab, name: str) -> None:
@@ -206,10 +188,12 @@ def wait_3d(tab: Tab, timeout_s: float = 60) -> None:
 
 
 @pytest.mark.timeout(1500)          # 10 minutes of robot time, at what a busy machine gives (2-6 times real time)
-def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_folded(browser, tmp_path_factory):  # noqa: F811
+def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_folded(browser, tmp_path_factory):
     from app.testing import Serve
 
-    with Serve("--link", "sim://?seed=29&realtime=0", "--viser-port", str(free_port()), "--refit-s", "0",
+    # the IMU at 25 Hz: the robot's time runs 14x the wall's on a quiet machine (8x at 100 Hz),
+    # and the fish and its camera do not depend on how often the IMU reports
+    with Serve("--link", "sim://?seed=29&realtime=0&imu=25", "--viser-port", str(free_port()), "--refit-s", "0",
                data_dir=tmp_path_factory.mktemp("data")) as srv:
         tab = Tab(browser, srv, with_3d=True)
         try:

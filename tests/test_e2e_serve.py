@@ -3,6 +3,7 @@
 import asyncio
 import json
 import socket
+import threading
 import time
 
 import httpx
@@ -101,35 +102,58 @@ def test_control_is_exclusive_and_stop_needs_none(server):
 
 
 def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_path):
-    # At 1 kHz the kernel's socket buffers (about 6 MB on loopback) fill in ~9 s; then the
-    # stalled client's own queue fills and drops, while the healthy one must not notice.
-    # Judged so that only a server really held up fails: over 25 s, one that stops sending once
-    # the stalled socket is full (~9 s in) puts the healthy client 16 s behind; a busy machine
-    # that cannot quite keep up with 1 kHz moves it by a few seconds (4.4 s once).
+    """Judged against a control in the same run: the robot time a healthy client receives per
+    second, first alone (the control), then while a client that never reads has filled its
+    socket's buffers and its own queue (its drops counted by the server). A server held up by
+    the stalled client would give the healthy one almost nothing in the second window; a busy
+    machine slows both windows alike. At 1 kHz the kernel's buffers (about 6 MB on loopback)
+    fill in about 9 s."""
     with Serve("--link", "sim://?seed=32&imu=1000&baud=921600", "--no-viser", data_dir=tmp_path) as s:
+        api = httpx.Client(base_url=s.url, timeout=30)
+        got: list[tuple[float, dict]] = []
+        done = threading.Event()
+
+        def healthy():
+            with websockets.sync.client.connect(s.ws_url + "?client=healthy", max_size=None, open_timeout=60) as ws:
+                while not done.is_set():
+                    raw = ws.recv(timeout=30)
+                    now = time.monotonic()
+                    got.extend((now, m) for m in frames(raw) if m["type"] == "sample")
+
+        def subscribers():
+            return {x["name"].split(":")[1].rsplit("-", 1)[0]: x
+                    for x in api.get("/api/clients").json()["subscribers"] if x["name"].startswith("ws:")}
+
+        def received(t0: float, t1: float) -> float:
+            """Robot seconds the healthy client received per second of wall time within [t0, t1]."""
+            t = [m["t_s"] for w, m in got if t0 <= w <= t1]
+            return (t[-1] - t[0]) / (t1 - t0)
+
+        reader = threading.Thread(target=healthy, daemon=True)
+        reader.start()
+        wait_for(lambda: len(got) > 1000, 120, what="the healthy client's first second")
+        a0 = got[0][0]
+        wait_for(lambda: time.monotonic() - a0 >= 8.0, 30, what="the control window")
+        a1 = time.monotonic()
         sock = socket.create_connection(("127.0.0.1", s.port))
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        stalled = websockets.sync.client.connect(s.ws_url + "?client=stalled", sock=sock, max_size=None)
-        api = httpx.Client(base_url=s.url, timeout=10)
-
-        seen = {}
-
-        def look():
-            seen.update({x["name"]: x for x in api.get("/api/clients").json()["subscribers"]})
-
-        got = asyncio.run(collect(s.ws_url, 25.0, client="healthy", before_closing=look))
-        samples = [(t, m) for t, m in got if m["type"] == "sample"]
-        lag = [t - m["t_s"] for t, m in samples]
+        stalled = websockets.sync.client.connect(s.ws_url + "?client=stalled", sock=sock, max_size=None,
+                                                 open_timeout=60)
+        wait_for(lambda: subscribers()["stalled"]["drops"] > 0, 180, what="the stalled client's queue to overflow")
+        b0 = time.monotonic()
+        wait_for(lambda: time.monotonic() - b0 >= 8.0, 30, what="the judged window")
+        b1 = time.monotonic()
+        subs = subscribers()
+        done.set()
+        reader.join(60)
         sock.close()
-    subs = {name.split(":")[1].rsplit("-", 1)[0]: x for name, x in seen.items() if name.startswith("ws:")}
-    assert no_gap([m for _, m in samples], 1000)       # the healthy client lost nothing ...
-    # ... and kept up all along (0.64 s on CI once; a held-up server: 16 s), receiving most of
-    # the window's robot time (a server held up at ~9 s would have given it 9 of 25 s)
-    assert max(lag) - min(lag) < 8.0
-    assert samples[-1][1]["t_s"] - samples[0][1]["t_s"] > 15.0
+        _ = stalled
+    control, judged = received(a0, a1), received(b0, b1)
+    print(f"robot s per wall s: {control:.2f} alone, {judged:.2f} beside a stalled client")
+    assert no_gap([m for _, m in got], 1000)           # the healthy client lost nothing ...
+    assert judged >= 0.5 * control, (judged, control)  # ... and kept its pace
     assert subs["healthy"]["drops"] == 0
-    assert subs["stalled"]["drops"] > 0               # the stalled one only filled its own queue
-    _ = stalled
+    assert subs["stalled"]["drops"] > 0                # the stalled one only filled its own queue
 
 
 def test_a_taken_port_is_a_clear_error(tmp_path):

@@ -42,9 +42,10 @@ class Recording:
 
 
 @functools.cache
-def record(knobs: str, plan: tuple[tuple[float, Gait], ...], t_end: float) -> Recording:
+def record(knobs: str, plan: tuple[tuple[float, Gait], ...], t_end: float, truth_u: bool = True) -> Recording:
     """The fish at ``sim://?realtime=0&seed=41&knobs`` swimming ``plan`` (a gait command at each
-    time), a host pinging every 0.4 s; every IMU line with the truth's surge at its time."""
+    time), a host pinging every 0.4 s; every IMU line with the truth's surge at its time (NaN
+    with ``truth_u=False``: reading the truth's whole state costs a quarter of the recording)."""
     robot = SimRobot(SimOptions.from_url(f"sim://?realtime=0&seed=41{knobs}"))
     dec, seq, t, ping = Decoder(), 0, 0.0, 0.4
     todo = list(plan)
@@ -59,7 +60,7 @@ def record(knobs: str, plan: tuple[tuple[float, Gait], ...], t_end: float) -> Re
         for m in dec.feed(robot.uart.pop(t + 1.0, 1 << 30)):
             if isinstance(m, Imu):
                 imu.append(m)
-                truth.append(robot.truth_state()["u_m_s"])
+                truth.append(robot.truth_state()["u_m_s"] if truth_u else math.nan)
         if t >= ping:
             seq += 1
             robot.receive(encode(PingCommand(seq)), robot.t)
@@ -178,6 +179,6 @@ def test_ten_minutes_of_healthy_swimming_raise_no_fault():
     broken: no fault event, from either detector."""
     gaits = [g for _, g in MIXED]
     plan = tuple((30.0 * k, gaits[k % len(gaits)]) for k in range(20))
-    f = filtered(record("", plan, 600.0), NEAR)
+    f = filtered(record("", plan, 600.0, truth_u=False), NEAR)
     print("events in 10 minutes:", f.events)
     assert not f.events

@@ -4,8 +4,10 @@ live stream on a machine with few cores."""
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import sys
+import time
 
 import pytest
 
@@ -188,11 +190,16 @@ def test_a_compile_the_job_announces_does_not_count_against_its_time_limit(tmp_p
     async def main() -> None:
         jobs = Jobs()
         try:
+            # the limit is judged against a control: a job that does nothing, start to answer (a
+            # worker process starts and imports; seconds on a machine whose cores are busy)
+            t0 = time.monotonic()
+            await jobs.run("test_jobs:counting", 0, 0.0, timeout_s=120.0, owner="client:control")
+            limit = 1.0 + 4 * (time.monotonic() - t0)
             for compiled in (True, False):
                 release = tmp_path / f"compiled-{compiled}"
                 task = asyncio.create_task(jobs.run("test_jobs:compiling_then", str(release), compiled,
-                                                    timeout_s=1.0, owner=f"client:{compiled}"))
-                await asyncio.sleep(1.5)                  # the compile outlasts the job's own limit
+                                                    timeout_s=limit, owner=f"client:{compiled}"))
+                await asyncio.sleep(limit + 0.5)          # the compile outlasts the job's own limit
                 release.touch()
                 if compiled:
                     assert await task == "done"
@@ -201,7 +208,8 @@ def test_a_compile_the_job_announces_does_not_count_against_its_time_limit(tmp_p
                         await task
             with pytest.raises(JobTimeout):               # after the compile, the limit holds
                 (tmp_path / "late").touch()
-                await jobs.run("test_jobs:counting", 3, 0.5, timeout_s=1.0, owner="client:late")
+                await jobs.run("test_jobs:counting", math.ceil((limit + 1.0) / 0.25), 0.25, timeout_s=limit,
+                               owner="client:late")
         finally:
             jobs.close()
 
