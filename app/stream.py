@@ -2,9 +2,9 @@
 
 Each message is a frozen dataclass; ``to_dict()`` (generated from the fields, so a new field
 is one line here) builds its JSON object, and the hub encodes that once for every client.
-The same classes are the channels of the MCAP export, and ``python -m app.stream`` writes
-their JSON Schemas (``docs/stream.schema.json``) and JSDoc typedefs for the dashboard
-(``static/js/stream-types.js``); a test fails when those files are stale.
+The same classes are the channels of the MCAP export; ``app.stream_schema`` makes their JSON
+Schemas (``docs/stream.schema.json``) and JSDoc typedefs for the dashboard
+(``static/js/stream-types.js``) from them, and a test fails when those files are stale.
 
 Times: ``t_s`` is always the robot's own clock (unwrapped); ``session_s`` is session time
 (seconds from a recorded session's first sample) on replayed messages and ``null`` live.
@@ -16,11 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import types
 import typing
 from dataclasses import MISSING, dataclass, field
-from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar, dataclass_transform
 
 from app.link.messages import LinkState, RobotState
@@ -46,6 +44,7 @@ class Wire:
     TYPE: ClassVar[str | None] = None        # the ``type`` of a top-level message
     KIND: ClassVar[str] = "telemetry"        # how the hub queues it: telemetry, event or state
     EVENT_KIND: ClassVar[str | None] = None  # an event's ``kind``
+    DOC: ClassVar[str] = ""                  # the class's own docstring, on one line (``wire``)
 
     def to_dict(self) -> dict[str, Any]:     # replaced by _builder
         raise NotImplementedError
@@ -83,8 +82,14 @@ W = TypeVar("W", bound="type[Wire]")
 
 @dataclass_transform(frozen_default=True, kw_only_default=True, field_specifiers=(field, doc))
 def wire(cls: W) -> W:
-    """Make a frozen, slotted dataclass with a generated builder; register it."""
+    """Make a frozen, slotted dataclass with a generated builder; register it. Every message
+    and part says what it is in its own docstring (its description in the schema and the
+    typedefs, ``app.stream_schema``): a class without one is refused here, at import."""
+    own = cls.__dict__.get("__doc__")
+    if not isinstance(own, str) or not own.strip():
+        raise TypeError(f"stream message {cls.__name__} has no docstring: say what it is (the schema's description)")
     made: W = dataclass(frozen=True, slots=True, kw_only=True)(cls)  # type: ignore[assignment]
+    made.DOC = " ".join(own.split())
     _builder(made)
     REGISTRY.append(made)
     return made
@@ -170,6 +175,8 @@ class Consistency(Wire):
 
 @wire
 class Holder(Wire):
+    """Who holds control: the one viewer whose changes to shared state are taken."""
+
     client_id: str = doc("the holder's client id")
     label: str = doc("the name the holder chose")
     since_wall_s: float = doc("when control was taken (Unix time)", "s")
@@ -177,11 +184,15 @@ class Holder(Wire):
 
 @wire
 class ControlState(Wire):
+    """The control part of ``status``: its holder, or nobody."""
+
     holder: Holder | None = doc("who may change shared state (null: nobody holds it; anyone may)")
 
 
 @wire
 class ModelState(Wire):
+    """The model that predicts: its variant, its extensions, and the profile if one is used."""
+
     variant: str = doc("paper, extended or custom")
     flags: dict[str, bool] = doc("every extension of the paper's model, on or off")
     profile: str | None = doc("the calibrated profile predicting, if any", default=None)
@@ -189,6 +200,8 @@ class ModelState(Wire):
 
 @wire
 class GaitState(Wire):
+    """The robot's side of ``status``: its state, battery, faults, and the last command it acked."""
+
     robot_state: RobotState | None = doc("as the robot reports", default=None)
     battery_v: float | None = doc("battery voltage (null: unknown)", "V", default=None)
     faults: list[str] = doc("sensor faults the robot reports", default=[])
@@ -202,6 +215,8 @@ class GaitState(Wire):
 
 @wire
 class ChannelFidelity(Wire):
+    """One IMU channel's agreement of measurement and prediction over the fidelity window."""
+
     n: int = doc("samples with both a measurement and a prediction")
     rmse: float | None = doc("root mean square of measured minus predicted (SI units of the channel)")
     correlation: float | None = doc("Pearson correlation of measured and predicted")
@@ -221,6 +236,8 @@ class Fidelity(Wire):
 
 @wire
 class RecordingState(Wire):
+    """The session being recorded, while one is."""
+
     session_id: int = doc("the session being recorded")
     name: str = doc("its name")
     since_wall_s: float = doc("when it started (Unix time)", "s")
@@ -379,6 +396,8 @@ EVENT_KINDS: dict[str, type[Event]] = {}
 
 @event
 class CommandEvent(Event):
+    """A command sent to the robot (before its ACK)."""
+
     EVENT_KIND = "command"
     command: str = doc("GAIT, POSE or STOP")
     client: str | None = doc("who sent it (null: a script without a client id)")
@@ -388,6 +407,8 @@ class CommandEvent(Event):
 
 @event
 class AckEvent(Event):
+    """The robot acked a command: when it takes effect, and the round trip."""
+
     EVENT_KIND = "ack"
     command: str = doc("GAIT, POSE or STOP")
     seq: int = doc("its sequence number")
@@ -400,6 +421,8 @@ class AckEvent(Event):
 
 @event
 class CommandFailedEvent(Event):
+    """A command that did not reach an OK ACK (refused, timed out, or the link went down)."""
+
     EVENT_KIND = "command_failed"
     command: str = doc("GAIT, POSE or STOP")
     error: str = doc("why it did not reach an OK ACK")
@@ -408,6 +431,8 @@ class CommandFailedEvent(Event):
 
 @event
 class LinkEvent(Event):
+    """The link to the robot changed state (up, down, stale) or was switched to another URL."""
+
     EVENT_KIND = "link"
     state: LinkState = doc("the link's state")
     detail: str = doc("the reason, for down and stale", default="")
@@ -416,6 +441,8 @@ class LinkEvent(Event):
 
 @event
 class RobotEvent(Event):
+    """The robot said something about itself: FAILSAFE, its sensor faults, or its HELLO."""
+
     EVENT_KIND = "robot"
     state: RobotState | None = doc("FAILSAFE when the robot entered it", default=None)
     detail: str = doc("why", default="")
@@ -425,6 +452,8 @@ class RobotEvent(Event):
 
 @event
 class ControlEvent(Event):
+    """Control changed hands: taken, taken over, released, or its holder disconnected."""
+
     EVENT_KIND = "control"
     holder: Holder | None = doc("the new holder (null: released)")
     previous: Holder | None = doc("who held it before", default=None)
@@ -433,6 +462,8 @@ class ControlEvent(Event):
 
 @event
 class ModelEvent(Event):
+    """The predicting model changed (a variant, a profile, or parameters)."""
+
     EVENT_KIND = "model"
     variant: str = doc("paper, extended or custom")
     flags: dict[str, bool] = doc("the extensions on")
@@ -443,6 +474,8 @@ class ModelEvent(Event):
 
 @event
 class SessionEvent(Event):
+    """A recorded session changed: started, done, cut, renamed, given a track, or deleted."""
+
     EVENT_KIND = "session"
     state: str = doc("recording, done, cut (a storage fault stopped it), renamed, track (one was added) or deleted")
     session_id: int = doc("the session")
@@ -468,6 +501,8 @@ class AnnotationEvent(Event):
 
 @event
 class ProfilesEvent(Event):
+    """A calibrated profile was saved or deleted."""
+
     EVENT_KIND = "profiles"
     action: Literal["saved", "deleted"] = doc("what happened to it")
     name: str = doc("the profile")
@@ -493,6 +528,8 @@ class FaultEvent(Event):
 
 @event
 class ModeEvent(Event):
+    """The stream's mode for this viewer (live)."""
+
     EVENT_KIND = "mode"
     mode: str = doc("live")
 
@@ -510,152 +547,7 @@ def event_from_record(kind: str, wall_s: float, session_s: float | None, fields:
         return None
 
 
-def events_schema() -> dict[str, Any]:
-    """The JSON Schema of any event (one of the kinds)."""
-    defs: dict[str, Any] = {}
-    kinds = [_schema_of(cls, defs) for cls in EVENT_KINDS.values()]
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "Event", "anyOf": kinds,
-            "$defs": dict(sorted(defs.items()))}
-
-
 def status_for_client(text: str, drops: int, event_drops: int, client_id: str) -> str:
     """One connection's status: the shared encoding with its own counters appended (no
     second JSON encoding per client)."""
     return f'{text[:-1]},"drops":{drops},"event_drops":{event_drops},"client_id":{json.dumps(client_id)}}}'
-
-
-# --- schema and typedefs --------------------------------------------------------------------
-_PRIMITIVE = {float: "number", int: "integer", str: "string", bool: "boolean", type(None): "null"}
-_JS = {float: "number", int: "number", str: "string", bool: "boolean", type(None): "null"}
-
-
-def _schema_of(hint: Any, defs: dict[str, Any]) -> dict[str, Any]:
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if hint in _PRIMITIVE:
-        return {"type": _PRIMITIVE[hint]}
-    if hint is Any:
-        return {}
-    if origin in (typing.Union, types.UnionType):
-        return {"anyOf": [_schema_of(a, defs) for a in args]}
-    if origin is Literal:
-        return {"enum": list(args)}
-    if origin is tuple:
-        return {"type": "array", "items": _schema_of(args[0], defs), "minItems": len(args), "maxItems": len(args)}
-    if origin is list:
-        return {"type": "array", "items": _schema_of(args[0], defs)}
-    if origin is dict:
-        return {"type": "object", "additionalProperties": _schema_of(args[1], defs)}
-    if isinstance(hint, type) and issubclass(hint, Wire):
-        defs.setdefault(hint.__name__, None)
-        if defs[hint.__name__] is None:
-            defs[hint.__name__] = _object_schema(hint, defs)
-        return {"$ref": f"#/$defs/{hint.__name__}"}
-    raise TypeError(f"no schema for {hint!r}")
-
-
-def _object_schema(cls: type[Wire], defs: dict[str, Any]) -> dict[str, Any]:
-    hints = typing.get_type_hints(cls)
-    props: dict[str, Any] = {}
-    if cls.TYPE:
-        props["type"] = {"const": cls.TYPE}
-    if getattr(cls, "EVENT_KIND", None):
-        props["kind"] = {"const": cls.EVENT_KIND}
-    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-        s = _schema_of(hints[f.name], defs)
-        text = f.metadata.get("doc", "")
-        if f.metadata.get("unit"):
-            text += f" [{f.metadata['unit']}]"
-        props[f.name] = {**s, "description": text} if text else s
-    out: dict[str, Any] = {"title": cls.__name__, "type": "object", "properties": props,
-                           "required": list(props), "additionalProperties": cls is Status}
-    if cls.__doc__:
-        out["description"] = " ".join(cls.__doc__.split())
-    return out
-
-
-def message_schema(cls: type[Wire]) -> dict[str, Any]:
-    """The JSON Schema (2020-12) of one message, self-contained (its parts in ``$defs``)."""
-    defs: dict[str, Any] = {}
-    top = _object_schema(cls, defs)
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", **top,
-            **({"$defs": {k: v for k, v in sorted(defs.items())}} if defs else {})}
-
-
-def stream_schema() -> dict[str, Any]:
-    """Every message of the stream, as one JSON Schema document."""
-    defs: dict[str, Any] = {}
-    for cls in REGISTRY:
-        defs.setdefault(cls.__name__, None)
-        defs[cls.__name__] = _object_schema(cls, defs)
-    tops = [c for c in REGISTRY if c.TYPE and c is not Event]
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": "fintwin-stream",
-            "title": f"fintwin live stream, version {STREAM_VERSION}",
-            "description": "A message of /ws/live (a frame holds one, or an array of them).",
-            "anyOf": [{"$ref": f"#/$defs/{c.__name__}"} for c in tops], "$defs": dict(sorted(defs.items()))}
-
-
-def _js_type(hint: Any) -> str:
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if hint in _JS:
-        return _JS[hint]
-    if hint is Any:
-        return "*"
-    if origin in (typing.Union, types.UnionType):
-        return "(" + "|".join(_js_type(a) for a in args) + ")"
-    if origin is Literal:
-        return "(" + "|".join(json.dumps(a) for a in args) + ")"
-    if origin in (tuple, list):
-        return f"Array<{_js_type(args[0])}>"
-    if origin is dict:
-        return f"Object<string, {_js_type(args[1])}>"
-    if isinstance(hint, type) and issubclass(hint, Wire):
-        return hint.__name__
-    raise TypeError(f"no JS type for {hint!r}")
-
-
-def jsdoc() -> str:
-    """JSDoc typedefs of every message, for the dashboard's editor and reviewers."""
-    lines = ["// Generated by `python -m app.stream --write` from app/stream.py: do not edit.",
-             f"// The messages of /ws/live, stream version {STREAM_VERSION}.", "",
-             f"export const STREAM_VERSION = {STREAM_VERSION};", ""]
-    for cls in REGISTRY:
-        hints = typing.get_type_hints(cls)
-        lines.append("/**")
-        if cls.__doc__:
-            lines.append(f" * {' '.join(cls.__doc__.split())}")
-        lines.append(f" * @typedef {{Object}} {cls.__name__}")
-        if cls.TYPE:
-            lines.append(f" * @property {{{json.dumps(cls.TYPE)}}} type")
-        if getattr(cls, "EVENT_KIND", None):
-            lines.append(f" * @property {{{json.dumps(cls.EVENT_KIND)}}} kind")
-        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
-            unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
-            lines.append(f" * @property {{{_js_type(hints[f.name])}}} {f.name} - {f.metadata.get('doc', '')}{unit}")
-        lines.append(" */")
-        lines.append("")
-    return "\n".join(lines)
-
-
-ROOT = Path(__file__).resolve().parents[1]
-GENERATED = {"docs/stream.schema.json": lambda: json.dumps(stream_schema(), indent=2) + "\n",
-             "static/js/stream-types.js": jsdoc}
-
-
-def main(argv: list[str]) -> int:
-    """``python -m app.stream --write``: regenerate the schema and the typedefs; ``--check``:
-    exit 1 if they are stale."""
-    stale = []
-    for rel, make in GENERATED.items():
-        path = ROOT / rel
-        text = make()
-        if "--write" in argv:
-            path.write_text(text, encoding="utf-8")
-        elif not path.is_file() or path.read_text(encoding="utf-8") != text:
-            stale.append(rel)
-    for rel in stale:
-        print(f"{rel} is stale: run python -m app.stream --write", file=sys.stderr)
-    return 1 if stale else 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))

@@ -45,20 +45,37 @@ def test_the_wheel_carries_the_dashboard(tmp_path):
 
 def test_the_streams_schema_and_typedefs_are_generated_from_its_one_definition():
     """docs/stream.schema.json and static/js/stream-types.js come from app/stream.py:
-    `python -m app.stream --write` after changing a message."""
+    `python -m app.stream_schema --write` after changing a message."""
+    from app import stream_schema
+
+    for rel, make in stream_schema.GENERATED.items():
+        assert (ROOT / rel).read_text(encoding="utf-8") == make(), f"{rel} is stale: python -m app.stream_schema --write"
+
+
+def test_a_stream_message_without_its_own_docstring_is_refused():
+    """Its description in the schema and the typedefs is its own docstring, never dataclass's
+    signature text (``Holder(*, client_id: 'str', ...)``, issue 22)."""
+    import pytest
+
     from app import stream
 
-    for rel, make in stream.GENERATED.items():
-        assert (ROOT / rel).read_text(encoding="utf-8") == make(), f"{rel} is stale: python -m app.stream --write"
+    with pytest.raises(TypeError, match="Nameless has no docstring"):
+        @stream.wire
+        class Nameless(stream.Wire):
+            x: float = stream.doc("a value")
+    n = len(stream.REGISTRY)
+    generated = (ROOT / "static/js/stream-types.js").read_text(encoding="utf-8")
+    assert "(*," not in generated and len(stream.REGISTRY) == n
+    assert all(cls.DOC and not cls.DOC.startswith(cls.__name__ + "(") for cls in stream.REGISTRY)
 
 
 def test_every_stream_message_is_valid_against_its_own_schema():
     import jsonschema
 
-    from app import stream
+    from app import stream, stream_schema
     from app.testing import synthetic_sample
 
-    schema = stream.stream_schema()
+    schema = stream_schema.stream_schema()
     msgs = [synthetic_sample(1.0, 0.1, 0.2), stream.Pong(),
             stream.AckEvent(source="live", wall_s=1.0, command="GAIT", seq=1, t_effective_s=2.0, gait={"freq_hz": 1.0}),
             stream.Replay(state="playing", session_id=3, name="x", position_s=1.0, first_s=0.0, last_s=9.0)]

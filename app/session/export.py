@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from app import stream
+from app import stream, stream_schema
 from app.session import replay
 from app.session.compare import segments
 from app.session.store import Store, unpack_extra
@@ -257,8 +257,8 @@ def mcap_bytes(store: Store, session_id: int, comparison: dict[str, Any] | None 
     out = io.BytesIO()
     w = Writer(out, compression=CompressionType.ZSTD)
     w.start(profile="", library="fintwin")
-    schemas = {topic: (cls.__name__, stream.message_schema(cls)) for topic, cls in CHANNELS.items()}
-    schemas["/event"] = ("Event", stream.events_schema())
+    schemas = {topic: (cls.__name__, stream_schema.message_schema(cls)) for topic, cls in CHANNELS.items()}
+    schemas["/event"] = ("Event", stream_schema.events_schema())
     schemas["/comparison"] = ("Comparison", COMPARISON_SCHEMA)
     ch = {}
     for topic, (title, schema) in schemas.items():
