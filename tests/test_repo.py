@@ -49,7 +49,8 @@ def test_the_streams_schema_and_typedefs_are_generated_from_its_one_definition()
     from app import stream_schema
 
     for rel, make in stream_schema.GENERATED.items():
-        assert (ROOT / rel).read_text(encoding="utf-8") == make(), f"{rel} is stale: python -m app.stream_schema --write"
+        stale = f"{rel} is stale: python -m app.stream_schema --write"
+        assert (ROOT / rel).read_text(encoding="utf-8") == make(), stale
 
 
 def test_a_stream_message_without_its_own_docstring_is_refused():
