@@ -1,10 +1,12 @@
+// @ts-check
 // The server's HTTP API: the token and this viewer's client id on every call, JSON in and out,
 // and one way to read any error answer.
 
 const TOKEN_KEY = "fintwin-token";
 const hash = new URLSearchParams(location.hash.slice(1));
-if (hash.get("token")) {
-  sessionStorage.setItem(TOKEN_KEY, hash.get("token"));
+const fromHash = hash.get("token");
+if (fromHash) {
+  sessionStorage.setItem(TOKEN_KEY, fromHash);
   history.replaceState(null, "", location.pathname + location.search);   // out of the address bar
 }
 export const token = sessionStorage.getItem(TOKEN_KEY) || "";

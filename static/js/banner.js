@@ -1,3 +1,4 @@
+// @ts-check
 // ONE banner area for what the user must know now: the server lost (reconnecting), the link
 // down (with its reason), FAILSAFE (with "resume gait" for whoever may send it), and data
 // that stopped. Each line goes as soon as its cause does.
@@ -34,7 +35,6 @@ export class Banner {
                 { label: "retry now", run: retryNow, needs: null }]);
       return out;
     }
-    /** @type {Status} */
     const s = state.status;
     const link = s && s.link;
     if (!link || link.state === "none" || link.state === "stopped") {

@@ -1,3 +1,4 @@
+// @ts-check
 // The live (or replayed) charts: the rings they read, the one shared robot-time range, the
 // charts' own pause and zoom, gaps, staleness, and the drawing budget. One clock: every chart
 // that shows something new is drawn in the same animation frame with the same range (a round,
@@ -45,7 +46,8 @@ export class Unwrap {
 }
 
 export const stats = window.fintwinStats = {
-  fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, drawMs: 0, messages: 0, gaps: 0, lastSample: null, hello: null,
+  fps: 0, frames: 0, samples: 0, fins: 0, draws: 0, drawMs: 0, messages: 0, gaps: 0, hello: null,
+  /** @type {Sample | null} */ lastSample: null,
   rounds: 0,        // frames in which the charts were drawn (every chart with something new, one range)
   detail: 1,        // the last round's share of a smooth page's points (MIN_DETAIL..1)
   maxRoundMs: 0,    // the costliest round's script time (ms): the budget's largest overshoot
@@ -179,13 +181,13 @@ export class Board {
 
   wire() {
     $("charts-pause").addEventListener("click", () => this.setPaused(!this.paused));
-    $("window").addEventListener("change", e => this.setWindow(+e.target.value));
+    $("window").addEventListener("change", e => this.setWindow(+/** @type {HTMLSelectElement} */ (e.target).value));
     $("residuals").addEventListener("change", e => {
-      for (const c of this.charts) c.showResidual = e.target.checked;
+      for (const c of this.charts) c.showResidual = /** @type {HTMLInputElement} */ (e.target).checked;
     });
     for (const c of this.charts) {
       // a zoom (or pan) on any chart pauses the charts and sets every chart's range
-      c.el.on("plotly_relayout", ev => this.onZoom(c, ev));
+      /** @type {PlotlyElement} */ (c.el).on("plotly_relayout", ev => this.onZoom(c, ev));
     }
     on("chart-gap", () => this.gap());
   }
@@ -208,6 +210,7 @@ export class Board {
 
   // --- sizes and visibility ----------------------------------------------------------------
   observe() {
+    /** @type {Map<Element, DOMRectReadOnly> | null} */
     let pending = null;
     const ro = new ResizeObserver(entries => {
       pending = pending || new Map();
@@ -215,14 +218,14 @@ export class Board {
       requestAnimationFrame(() => {
         if (!pending) return;
         for (const [node, rect] of pending) {
-          const c = this.byEl.get(node);
+          const c = this.byEl.get(/** @type {HTMLElement} */ (node));
           if (c) { c.width = Math.round(rect.width); c.height = Math.round(rect.height); }
         }
         pending = null;
       });
     });
     const io = new IntersectionObserver(entries => {
-      for (const e of entries) { const c = this.byEl.get(e.target); if (c) c.visible = e.isIntersecting; }
+      for (const e of entries) { const c = this.byEl.get(/** @type {HTMLElement} */ (e.target)); if (c) c.visible = e.isIntersecting; }
     });
     for (const c of this.charts) { ro.observe(c.el); io.observe(c.el); }
   }
@@ -280,7 +283,7 @@ export class Board {
       const text = !state.online ? "server lost" : `no data for ${num(s, 0)} s`;
       if (text !== this.staleText) {
         this.staleText = text;
-        for (const c of this.charts) c.el.parentElement.dataset.stale = text;
+        for (const c of this.charts) /** @type {HTMLElement} */ (c.el.parentElement).dataset.stale = text;
       }
     }
   }

@@ -1,3 +1,4 @@
+// @ts-check
 // The page's shared state and a tiny publish/subscribe between the modules.
 // Topics: "hello" (also after a reconnect: `state.resumed` says whether it kept this viewer's id),
 // "status", "sample", "fins", "event", "replay", "fit", "suggestion",

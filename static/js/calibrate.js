@@ -1,3 +1,4 @@
+// @ts-check
 // Calibration: fit model parameters to a recorded session (a job on the server; its progress
 // and report arrive as `fit` messages), the report (fitted values with 95% intervals, RMSE
 // before and after on the fitted and the held-out data, warnings), the residual over the
@@ -7,7 +8,7 @@ import { api, errorText, fieldErrors } from "./api.js";
 import { on, state } from "./bus.js";
 import { fillSessionSelect, mids } from "./compare.js";
 import { ask, confirmDialog } from "./dialog.js";
-import { $, el, fill, options, say, setText } from "./dom.js";
+import { $, $input, $select, el, fill, options, say, setText } from "./dom.js";
 import { num, pct, sig } from "./format.js";
 import { progressText } from "./jobs.js";
 import { loadProfiles, PROFILE_HINT, PROFILE_NAME } from "./model.js";
@@ -37,10 +38,11 @@ export class Calibrate {
     this.listedSince = false;     // whether a list of profiles came after it was shown (or saved)
     this.relists = 0;             // fetches of that list asked for (only the newest counts)
     this.ticker = null;           // while a fit runs: its status line's clock
+    /** @type {{id: string, t: number} | null} */
     this.since = null;            // {id, t}: when this page first saw the running fit (its clock)
     $("fit-form").addEventListener("submit", e => { e.preventDefault(); this.start(); });
     $("fit-cancel").addEventListener("click", () => this.cancel());
-    $("fit-session").addEventListener("change", e => { this.sessionId = +e.target.value || null; this.latest(); });
+    $("fit-session").addEventListener("change", e => { this.sessionId = +/** @type {HTMLSelectElement} */ (e.target).value || null; this.latest(); });
     on("sessions", () => this.fillSessions());
     $("profile-delete").addEventListener("click", () => this.deleteProfile());
     on("profiles", () => { this.fillFrom(); this.fillProfiles(); this.reportAction(); });
@@ -57,11 +59,11 @@ export class Calibrate {
   }
 
   fillSessions() {
-    this.sessionId = fillSessionSelect($("fit-session"), this.sessionId);
+    this.sessionId = fillSessionSelect($select("fit-session"), this.sessionId);
   }
 
   fillFrom() {
-    const sel = $("fit-from");
+    const sel = $select("fit-from");
     const was = sel.value;
     options(sel, [["", "the better variant for the session"],
       { group: "variants", options: state.variants.map(v => [v, v]) },
@@ -73,7 +75,7 @@ export class Calibrate {
 
   /** The saved profiles, to delete one. */
   fillProfiles() {
-    const sel = $("profile-pick");
+    const sel = $select("profile-pick");
     const was = sel.value;
     const names = state.profiles.map(p => p.name);
     options(sel, names.length ? names.map(n => [n, n]) : [["", "no profiles yet"]]);
@@ -83,7 +85,7 @@ export class Calibrate {
   }
 
   async deleteProfile() {
-    const name = $("profile-pick").value;
+    const name = $select("profile-pick").value;
     if (!name) return;
     const predicting = state.status && state.status.model && state.status.model.profile === name;
     const ok = await confirmDialog({ title: "Delete the profile?", ok: "delete", danger: true,
@@ -98,7 +100,7 @@ export class Calibrate {
   show(id) {
     this.sessionId = id;
     this.fillSessions();
-    $("fit-session").value = String(id);
+    $select("fit-session").value = String(id);
     this.latest();
   }
 
@@ -111,8 +113,8 @@ export class Calibrate {
   }
 
   params() {
-    const names = [...$("fit-form").querySelectorAll("input[name=param]:checked")].map(i => i.value);
-    for (const extra of $("fit-extra").value.split(/[,\s]+/)) if (extra.trim()) names.push(extra.trim());
+    const names = [.../** @type {NodeListOf<HTMLInputElement>} */ ($("fit-form").querySelectorAll("input[name=param]:checked"))].map(i => i.value);
+    for (const extra of $input("fit-extra").value.split(/[,\s]+/)) if (extra.trim()) names.push(extra.trim());
     return [...new Set(names)];
   }
 
@@ -121,9 +123,9 @@ export class Calibrate {
     if (!id) { this.message("choose a session first", "bad"); return; }
     const params = this.params();
     if (!params.length) { this.message("choose at least one parameter", "bad"); return; }
-    const body = { params, holdout: +$("fit-holdout").value };
-    if ($("fit-from").value) body.from = $("fit-from").value;
-    const save = $("fit-save").value.trim();
+    const body = { params, holdout: +$input("fit-holdout").value };
+    if ($select("fit-from").value) body.from = $select("fit-from").value;
+    const save = $input("fit-save").value.trim();
     if (save) {
       if (!PROFILE_NAME.test(save)) { this.message(`profile name: ${PROFILE_HINT}`, "bad"); return; }
       if (!allowed().control) { this.message("saving a profile needs control (fit without a name, save it after)", "bad"); return; }
@@ -164,7 +166,7 @@ export class Calibrate {
     const bar = $("fit-progress");
     const running = !!m && m.state === "running";
     bar.hidden = !running;
-    $("fit-cancel").disabled = !running;
+    /** @type {HTMLButtonElement} */ ($("fit-cancel")).disabled = !running;
     $("fit-start").dataset.busy = running ? "1" : "0";
     applyPerms($("fit-form"));
     const p = m && m.progress;
@@ -172,7 +174,7 @@ export class Calibrate {
     if (running && (!this.since || this.since.id !== m.job_id)) {
       this.since = { id: m.job_id, t: Date.now() / 1000 - ((p && p.elapsed_s) || 0) };
     }
-    const since = running ? Date.now() / 1000 - this.since.t : undefined;
+    const since = running ? Date.now() / 1000 - /** @type {{t: number}} */ (this.since).t : undefined;
     setText($("fit-status"), !m ? "" : running
       ? `fitting: ${progressText(p, since)}`
       : m.state === "done" ? `done in ${num(m.report && m.report.elapsed_s, 1)} s` : m.state);

@@ -1,3 +1,4 @@
+// @ts-check
 // Rolling charts on plotly.js: SVG "scatter" only (WebGL is software-rendered here and 15x
 // slower). Every chart shares ONE robot-time x range (the fins chart too, so an empty stretch
 // shows as time moves on); a gap in the data is a null, never a line across it.
@@ -8,13 +9,13 @@ import { palette, PLOT_CONFIG, themed } from "./theme.js";
  * @typedef {Object} TraceSpec
  * @property {string} name
  * @property {string} color - a palette key ("meas", "pred", "resid") or a CSS colour
- * @property {function(number): number} value - the value at a ring slot (NaN: none)
+ * @property {(slot: number) => number} value - the value at a ring slot (NaN: none)
  * @property {string} [dash]
  * @property {boolean} [y2] - on the right-hand axis
  * @property {boolean} [residual] - drawn only when residuals are shown
  * @property {boolean} [legend] - listed in the legend (default true)
  * @property {string} [group] - the legend group (one entry for several traces)
- * @property {Array<function(number): number>} [band] - [lower, upper] edges at a ring slot: drawn as
+ * @property {Array<(slot: number) => number>} [band] - [lower, upper] edges at a ring slot: drawn as
  *   one filled polygon per stretch without a gap (behind the lines), not as a line; `value` is unused
  */
 
@@ -59,6 +60,7 @@ export class Chart {
 
   layout(range) {
     const p = palette();
+    /** @type {Object<string, *>} */
     const layout = {
       width: this.width || undefined, height: this.height || undefined,
       title: { text: this.title, font: { size: 12 }, x: 0, xref: "container", xanchor: "left", y: 1, yref: "container",

@@ -1,9 +1,10 @@
+// @ts-check
 // The comparison of a recorded session with the model: per channel RMSE, correlation and
 // peak ratios; the stroke-phase folding; the session in time with a what-if (a variant OR a
 // profile) and the video tracks. Static plots: drawn once per answer.
 import { api, download, errorText } from "./api.js";
 import { on, state } from "./bus.js";
-import { $, el, fill, options, say } from "./dom.js";
+import { $, $select, el, fill, options, say } from "./dom.js";
 import { clock, num, sig } from "./format.js";
 import { choiceBody, modelChoices } from "./model.js";
 import { baseLayout, draw } from "./plots.js";
@@ -47,7 +48,7 @@ export class Compare {
     this.sessionId = null;
     this.gen = 0;
     $("compare-run").addEventListener("click", () => this.run());
-    $("compare-session").addEventListener("change", e => { this.sessionId = +e.target.value || null; });
+    $("compare-session").addEventListener("change", e => { this.sessionId = +/** @type {HTMLSelectElement} */ (e.target).value || null; });
     $("compare-csv").addEventListener("click", async () => {
       if (!this.sessionId) return;
       const err = await download(`/api/sessions/${this.sessionId}/export?format=csv&table=comparison`);
@@ -63,11 +64,11 @@ export class Compare {
   }
 
   fillSessions() {
-    this.sessionId = fillSessionSelect($("compare-session"), this.sessionId);
+    this.sessionId = fillSessionSelect($select("compare-session"), this.sessionId);
   }
 
   fillModels() {
-    const sel = $("whatif-model");
+    const sel = $select("whatif-model");
     const was = sel.value;
     options(sel, modelChoices({ extra: [["", "nothing: the recorded prediction only"]] }));
     sel.value = [...sel.options].some(o => o.value === was) ? was : "";
@@ -77,7 +78,7 @@ export class Compare {
   show(id) {
     this.sessionId = id;
     this.fillSessions();
-    $("compare-session").value = String(id);
+    $select("compare-session").value = String(id);
     this.run();
   }
 
@@ -85,7 +86,7 @@ export class Compare {
     const id = this.sessionId;
     if (!id) { this.message("choose a session", "bad"); return; }
     const gen = ++this.gen;
-    const whatIf = $("whatif-model").value;
+    const whatIf = $select("whatif-model").value;
     this.message("comparing…");
     const [rec, wi, info, data] = await Promise.all([
       api("GET", `/api/sessions/${id}/compare`),

@@ -1,10 +1,11 @@
+// @ts-check
 // Control: one viewer at a time may change shared state, by a name the user chose (kept in
 // localStorage and shown to everyone). Taking it from someone asks first and uses `force`;
 // the viewer that lost it is told at once; STOP needs none of this.
 import { api, errorText } from "./api.js";
 import { holder, iHold, on, state } from "./bus.js";
 import { confirmDialog } from "./dialog.js";
-import { $, setText } from "./dom.js";
+import { $, $input, setText } from "./dom.js";
 import { wall } from "./format.js";
 import { notify } from "./notices.js";
 
@@ -50,7 +51,7 @@ export async function releaseControl() {
 function show() {
   const h = holder();
   const box = $("control");
-  const mine = iHold();
+  const mine = !!h && iHold();     // (iHold() implies a holder: said here for tsc)
   // "you have control" is what scripts and the benchmark look for
   setText(box, !state.online ? "control: -" : mine ? `you have control (${h.label})`
     : h ? `control: ${h.label}` : "control: free");
@@ -79,7 +80,7 @@ function onControlEvent(e) {
 }
 
 export function setupControl() {
-  const name = $("user-name");
+  const name = $input("user-name");
   name.value = userName();
   name.addEventListener("change", () => {
     localStorage.setItem(NAME_KEY, name.value.trim());

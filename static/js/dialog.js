@@ -1,3 +1,4 @@
+// @ts-check
 // Dialogs on <dialog> (modal, focus kept inside, Esc cancels): instead of prompt(), alert()
 // and confirm(). Esc closes an open dialog first; STOP is then the header's button.
 import { el } from "./dom.js";
@@ -6,10 +7,10 @@ import { el } from "./dom.js";
  * Show a modal dialog; resolves with the value of the button pressed, or null when cancelled.
  * @param {Object} opts
  * @param {string} opts.title
- * @param {Array<Node|string>} [opts.body]
- * @param {Array<{label: string, value: *, kind?: string, submit?: boolean}>} opts.buttons
- * @param {function(HTMLFormElement): (string|null)} [opts.check] - a reason to refuse the submit, or null
- * @param {function(HTMLFormElement): *} [opts.result] - the value of a submit (default: the button's)
+ * @param {Array<Node|string|null>} [opts.body] - (null: skipped)
+ * @param {Array<{label: string, value?: *, kind?: string, submit?: boolean}>} opts.buttons
+ * @param {(form: HTMLFormElement) => string | null} [opts.check] - a reason to refuse the submit, or null
+ * @param {(form: HTMLFormElement) => *} [opts.result] - the value of a submit (default: the button's)
  * @returns {Promise<*>}
  */
 export function dialog({ title, body = [], buttons, check, result }) {
@@ -23,9 +24,10 @@ export function dialog({ title, body = [], buttons, check, result }) {
     const dlg = el("dialog", { class: "dialog", "aria-label": title }, form);
     let value = null;
     form.addEventListener("click", e => {
-      const b = e.target.closest("button[data-index]");
+      /** @type {HTMLButtonElement | null} */
+      const b = /** @type {Element} */ (e.target).closest("button[data-index]");
       if (!b || b.type === "submit") return;
-      value = buttons[+b.dataset.index].value;
+      value = buttons[+/** @type {string} */ (b.dataset.index)].value;
       dlg.close();
     });
     form.addEventListener("submit", e => {
@@ -41,6 +43,7 @@ export function dialog({ title, body = [], buttons, check, result }) {
     dlg.addEventListener("close", () => { dlg.remove(); resolve(value); });
     document.body.appendChild(dlg);
     dlg.showModal();
+    /** @type {HTMLElement | null} */
     const first = form.querySelector("input, textarea, select") || form.querySelector("button[type=submit]");
     if (first) first.focus();
   });

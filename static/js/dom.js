@@ -1,3 +1,4 @@
+// @ts-check
 // The only way this dashboard builds DOM from data: elements and text nodes, never HTML.
 // Session names, notes, robot text, errors and profile names are all shown as text.
 
@@ -7,10 +8,11 @@
  * - a key naming a DOM property (`value`, `checked`, `disabled`, `hidden`, ...) sets it;
  * - anything else is an attribute (`aria-label`, `title`, `for`, `type`, ...);
  * - children: nodes, or strings/numbers (text nodes); null/undefined/false are skipped.
- * @param {string} tag
+ * @template {keyof HTMLElementTagNameMap} K
+ * @param {K} tag
  * @param {Object<string, *>} [attrs]
- * @param {...(Node|string|number|null|undefined|false|Array)} children
- * @returns {HTMLElement}
+ * @param {...(Node|string|number|null|undefined|false|Array<*>)} children
+ * @returns {HTMLElementTagNameMap[K]}
  */
 export function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);
@@ -21,7 +23,7 @@ export function el(tag, attrs = {}, ...children) {
     else if (key === "style") Object.assign(node.style, value);
     else if (key === "dataset") Object.assign(node.dataset, value);
     else if (key === "on") for (const [ev, fn] of Object.entries(value)) node.addEventListener(ev, fn);
-    else if (key in PROPS) node[key] = value;
+    else if (key in PROPS) /** @type {Object<string, *>} */ (node)[key] = value;
     else node.setAttribute(key, value === true ? "" : String(value));
   }
   append(node, children);
@@ -50,6 +52,20 @@ export function $(id) {
   const node = document.getElementById(id);
   if (!node) throw new Error(`no element #${id}`);
   return node;
+}
+
+/** The <input> (or <textarea>) with this id: `$`, typed for its `value` and `checked`.
+ * @param {string} id
+ * @returns {HTMLInputElement} */
+export function $input(id) {
+  return /** @type {HTMLInputElement} */ ($(id));
+}
+
+/** The <select> with this id: `$`, typed for its `value` and `options`.
+ * @param {string} id
+ * @returns {HTMLSelectElement} */
+export function $select(id) {
+  return /** @type {HTMLSelectElement} */ ($(id));
 }
 
 /** Set text only when it changed (status arrives twice a second; most of it does not change). */

@@ -1,3 +1,4 @@
+// @ts-check
 // The events log: what happened, in words (every detail as text: robot and user strings
 // are never markup). Also breaks the charts where the data jumped (a link drop).
 import { emit, on } from "./bus.js";
@@ -60,6 +61,6 @@ export function setupEvents() {
       (e.kind === "fault" && e.state === "fault") ? "bad" : "";
     log.prepend(el("li", { class: cls, dataset: { kind: e.kind } }, el("time", { text: wall(e.wall_s) }), " ",
                    el("span", { text: describe(e) })));
-    while (log.children.length > MAX) log.lastElementChild.remove();
+    while (log.children.length > MAX) log.lastElementChild?.remove();
   });
 }

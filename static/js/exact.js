@@ -1,3 +1,4 @@
+// @ts-check
 // An exact value for any slider: double-click its value (or press Enter on the slider) and type
 // it. The value is checked against the slider's own range and step before it is set; it then
 // goes the way a drag goes (the slider's "input" event), so the panel that owns the slider
@@ -33,7 +34,7 @@ export async function askExact(slider) {
 export function setupExact() {
   document.addEventListener("dblclick", e => {
     const out = e.target instanceof Element ? e.target.closest("output[for]") : null;
-    const slider = out ? document.getElementById(out.getAttribute("for")) : null;
+    const slider = out ? document.getElementById(out.getAttribute("for") || "") : null;
     if (slider instanceof HTMLInputElement && slider.type === "range") askExact(slider);
   });
   document.addEventListener("keydown", e => {

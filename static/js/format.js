@@ -1,3 +1,4 @@
+// @ts-check
 // Numbers and times as people read them.
 
 /** A number with `digits` decimals, or "-" when there is none. */

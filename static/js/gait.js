@@ -1,3 +1,4 @@
+// @ts-check
 // The gait panel follows the robot: its sliders show the gait the robot acked (whoever sent
 // it). An edit is "pending" (marked, with the acked value's tick on the track) until the
 // robot acks it or the server refuses it; a refusal names the slider that moved and the value
@@ -250,7 +251,7 @@ export class GaitPanel {
       if (this.bad && this.bad.field === name) r.row.dataset.error = this.bad.msg; else delete r.row.dataset.error;
       const refused = this.refusal && name in this.refusal.moved;     // the slider that moved, and what it asked
       setClass(r.row, "refused", !!refused);
-      if (refused) r.row.dataset.refused = String(this.refusal.moved[name]); else delete r.row.dataset.refused;
+      if (refused) r.row.dataset.refused = String(this.refusal?.moved[name]); else delete r.row.dataset.refused;
     }
     const box = $("gait-pending");
     box.hidden = !this.held;

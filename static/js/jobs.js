@@ -1,3 +1,4 @@
+// @ts-check
 // Long jobs on the server (a gait map, the optimiser, a fit): their progress in words ("337 of
 // 1024 gaits, about 3 s left"), and following a gait lab job (POST answered 202; GET
 // /api/lab/jobs/{id} until it ends; DELETE cancels it).

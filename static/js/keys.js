@@ -1,3 +1,4 @@
+// @ts-check
 // Keyboard: Esc is STOP everywhere (when a dialog is open, Esc closes the dialog first: then
 // STOP is the header's button or a second Esc); Space pauses or resumes the charts (not while
 // typing); Left and Right seek 5 s in a replay; n drops a note (an annotation) at the time shown.
@@ -10,12 +11,12 @@ const TYPING = new Set(["text", "search", "url", "number", "email", "password", 
 function typing(target) {
   if (!(target instanceof HTMLElement)) return false;
   if (target.isContentEditable || target.tagName === "TEXTAREA" || target.tagName === "SELECT") return true;
-  return target.tagName === "INPUT" && TYPING.has(target.type);
+  return target.tagName === "INPUT" && TYPING.has(/** @type {HTMLInputElement} */ (target).type);
 }
 
 /**
- * @param {{stop: function(): void, togglePause: function(): void, seekBy: function(number): void,
- *          note?: function(): void}} actions
+ * @param {{stop: () => void, togglePause: () => void, seekBy: (s: number) => void,
+ *          note?: () => void}} actions
  */
 export function setupKeys(actions) {
   document.addEventListener("keydown", e => {
@@ -27,8 +28,8 @@ export function setupKeys(actions) {
       return;
     }
     if (dialogOpen() || typing(e.target)) return;
-    const onControl = e.target instanceof HTMLElement && (e.target.tagName === "BUTTON" || e.target.type === "checkbox"
-      || e.target.type === "range");
+    const onControl = e.target instanceof HTMLElement && (e.target.tagName === "BUTTON"
+      || /** @type {HTMLInputElement} */ (e.target).type === "checkbox" || /** @type {HTMLInputElement} */ (e.target).type === "range");
     if (e.key === " " && !onControl) {
       e.preventDefault();
       actions.togglePause();

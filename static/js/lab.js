@@ -1,3 +1,4 @@
+// @ts-check
 // The gait lab: a map of the model's answer over two gait fields (a heatmap of one metric,
 // every metric in the hover, infeasible cells crossed out, the robot's gait marked), a click
 // loads that cell's gait into the sliders as a pending edit (sent only on "apply"), and
@@ -5,7 +6,7 @@
 // server (202, then polled): their progress shows as "n of N, about T s left", with a cancel.
 import { api, errorText } from "./api.js";
 import { on, state } from "./bus.js";
-import { $, el, fill, options, say, setClass, setText } from "./dom.js";
+import { $, $input, $select, el, fill, options, say, setClass, setText } from "./dom.js";
 import { num, sig } from "./format.js";
 import { cancel, follow, progressText, retryHint } from "./jobs.js";
 import { baseLayout, draw } from "./plots.js";
@@ -52,19 +53,19 @@ export class Lab {
     this.available = res.ok;
     if (!res.ok) {
       this.message(res.status === 404 ? "the gait lab is not available on this server (no /api/lab)" : errorText(res), "bad");
-      for (const id of ["lab-compute", "opt-run"]) { $(id).dataset.busy = "1"; $(id).disabled = true; }
+      for (const id of ["lab-compute", "opt-run"]) { $(id).dataset.busy = "1"; /** @type {HTMLButtonElement} */ ($(id)).disabled = true; }
       return;
     }
     this.metrics = res.data.metrics;
     this.objectives = res.data.objective_choices;       // the optimiser's: name, label, its target's unit or null
-    options($("opt-objective"), this.objectives.map(o => [o.name, o.label]));
+    options($select("opt-objective"), this.objectives.map(o => [o.name, o.label]));
     this.showTarget();
-    options($("lab-metric"), this.metrics.map(m => [m.name, m.unit ? `${m.label} (${m.unit})` : m.label]), "speed_m_s");
+    options($select("lab-metric"), this.metrics.map(m => [m.name, m.unit ? `${m.label} (${m.unit})` : m.label]), "speed_m_s");
   }
 
   /** The chosen objective, as the server describes it. */
   objective() {
-    return (this.objectives || []).find(o => o.name === $("opt-objective").value) || null;
+    return (this.objectives || []).find(o => o.name === $select("opt-objective").value) || null;
   }
 
   /** The target's box, for an objective that takes one (its unit the server's). */
@@ -76,31 +77,31 @@ export class Lab {
 
   fillFields(fields) {
     const items = fields.map(f => [f.name, f.unit ? `${f.label} (${f.unit === "deg" ? "°" : f.unit})` : f.label]);
-    options($("lab-x"), items, DEFAULT_X.field);
-    options($("lab-y"), items, DEFAULT_Y.field);
-    for (const [axis, d] of [["x", DEFAULT_X], ["y", DEFAULT_Y]]) {
-      $(`lab-${axis}-lo`).value = d.lo;
-      $(`lab-${axis}-hi`).value = d.hi;
+    options($select("lab-x"), items, DEFAULT_X.field);
+    options($select("lab-y"), items, DEFAULT_Y.field);
+    for (const [axis, d] of /** @type {Array<[string, typeof DEFAULT_X]>} */ ([["x", DEFAULT_X], ["y", DEFAULT_Y]])) {
+      $input(`lab-${axis}-lo`).value = String(d.lo);
+      $input(`lab-${axis}-hi`).value = String(d.hi);
     }
   }
 
   rangeFor(axis) {
-    const f = state.fields.find(x => x.name === $(`lab-${axis}`).value);
+    const f = state.fields.find(x => x.name === $select(`lab-${axis}`).value);
     if (!f) return;
-    $(`lab-${axis}-lo`).value = f.min_open ? f.min + f.step : f.min;
-    $(`lab-${axis}-hi`).value = f.max_open ? f.max - f.step : f.max;
-    for (const id of [`lab-${axis}-lo`, `lab-${axis}-hi`]) $(id).step = f.step;
+    $input(`lab-${axis}-lo`).value = f.min_open ? f.min + f.step : f.min;
+    $input(`lab-${axis}-hi`).value = f.max_open ? f.max - f.step : f.max;
+    for (const id of [`lab-${axis}-lo`, `lab-${axis}-hi`]) $input(id).step = f.step;
   }
 
   axis(a) {
-    return { field: $(`lab-${a}`).value, lo: +$(`lab-${a}-lo`).value, hi: +$(`lab-${a}-hi`).value,
-             n: Math.max(2, Math.min(64, Math.round(+$(`lab-${a}-n`).value || 32))) };
+    return { field: $select(`lab-${a}`).value, lo: +$input(`lab-${a}-lo`).value, hi: +$input(`lab-${a}-hi`).value,
+             n: Math.max(2, Math.min(64, Math.round(+$input(`lab-${a}-n`).value || 32))) };
   }
 
   busy(spinner, button, on_) {
     $(spinner).hidden = !on_;
     $(button).dataset.busy = on_ ? "1" : "0";
-    $(button).disabled = on_ || !state.online;
+    /** @type {HTMLButtonElement} */ ($(button)).disabled = on_ || !state.online;
   }
 
   /**
@@ -172,7 +173,7 @@ export class Lab {
 
   drawMap() {
     const m = this.map;
-    const metric = $("lab-metric").value || Object.keys(m.metrics)[0];
+    const metric = $select("lab-metric").value || Object.keys(m.metrics)[0];
     const info = Object.fromEntries(this.metrics.map(x => [x.name, x]));
     const names = Object.keys(m.metrics);
     const xs = m.x.values, ys = m.y.values;
@@ -182,7 +183,10 @@ export class Lab {
     const lines = names.map((n, k) => `${info[n] ? info[n].label : n}: %{customdata[${k}]:.4~g}${info[n] && info[n].unit ? " " + info[n].unit : ""}`);
     const fieldLabel = f => { const d = state.fields.find(x => x.name === f); return d ? `${d.label} (${d.unit === "deg" ? "°" : d.unit || "-"})` : f; };
     const z = ys.map((_, j) => xs.map((__, i) => (m.feasible[j][i] ? m.metrics[metric][j][i] : null)));
-    const cross = { x: [], y: [], text: [] }, unsteady = { x: [], y: [] };
+    /** @type {{x: number[], y: number[], text: string[]}} */
+    const cross = { x: [], y: [], text: [] };
+    /** @type {{x: number[], y: number[]}} */
+    const unsteady = { x: [], y: [] };
     ys.forEach((yv, j) => xs.forEach((xv, i) => {
       if (!m.feasible[j][i]) { cross.x.push(xv); cross.y.push(yv); cross.text.push(m.why[j][i] || "infeasible"); }
       else if (m.steady && !m.steady[j][i]) { unsteady.x.push(xv); unsteady.y.push(yv); }
@@ -206,7 +210,7 @@ export class Lab {
     layout.margin = { l: 56, r: 12, t: 26, b: 40 };
     layout.legend = { orientation: "h", x: 0, xanchor: "left", y: -0.18, yanchor: "top", font: { size: 10 } };
     draw($("lab-map"), traces, layout);
-    const plot = $("lab-map");
+    const plot = /** @type {PlotlyElement} */ ($("lab-map"));
     if (!plot.dataset.clicks) {
       plot.dataset.clicks = "1";
       plot.on("plotly_click", ev => this.pick(ev));
@@ -226,11 +230,11 @@ export class Lab {
     if (!this.available) return;
     const chosen = this.objective();
     if (!chosen) return;
-    const body = { objective: chosen.name, seed: Math.round(+$("opt-seed").value || 0) };
-    if (chosen.target) body.target = +$("opt-target").value;
+    const body = { objective: chosen.name, seed: Math.round(+$input("opt-seed").value || 0) };
+    if (chosen.target) body.target = +$input("opt-target").value;
     const x = this.axis("x"), y = this.axis("y");
-    if ($("opt-within").checked) body.within = { [x.field]: [x.lo, x.hi], [y.field]: [y.lo, y.hi] };
-    if ($("opt-fix").checked) {
+    if ($input("opt-within").checked) body.within = { [x.field]: [x.lo, x.hi], [y.field]: [y.lo, y.hi] };
+    if ($input("opt-fix").checked) {
       const shown = this.gait.base();
       body.fix = Object.fromEntries(Object.entries(shown).filter(([k]) => !(body.within && k in body.within)));
     }

@@ -1,9 +1,10 @@
+// @ts-check
 // The robot link box: the server checks the URL (its 422 reason is shown as it says it);
 // switching away from, or disconnecting, a swimming robot asks first.
 import { api, errorText } from "./api.js";
 import { on, state } from "./bus.js";
 import { confirmDialog } from "./dialog.js";
-import { $, el, fill, say, setClass, setText } from "./dom.js";
+import { $, $input, el, fill, say, setClass, setText } from "./dom.js";
 import { num, pct } from "./format.js";
 
 function swimming() {
@@ -22,7 +23,7 @@ async function askIfSwimming(doing, ok) {
 
 function message(text, kind = "") {
   say($("link-msg"), text, kind);
-  setClass($("link-url"), "bad", kind === "bad");
+  setClass($input("link-url"), "bad", kind === "bad");
 }
 
 async function put(url) {
@@ -32,7 +33,7 @@ async function put(url) {
 }
 
 async function connect() {
-  const url = $("link-url").value.trim();
+  const url = $input("link-url").value.trim();
   if (!url) { message("type a link URL first (sim://, serial:///dev/..., socket://host:port)", "bad"); return; }
   const current = state.status && state.status.link;
   if (current && current.url === url && current.state === "up") { message("already connected to that URL", ""); return; }
@@ -70,7 +71,7 @@ export function setupLink() {
     const link = s.link;
     const url = link ? link.url : null;
     // the box shows the link's URL, unless the user is typing another
-    if (url !== lastUrl && document.activeElement !== $("link-url")) $("link-url").value = url || "";
+    if (url !== lastUrl && document.activeElement !== $input("link-url")) $input("link-url").value = url || "";
     // once the link is up, the switch's message has served (an old error never lingers)
     if (link && link.state === "up" && lastState !== "up" && $("link-msg").classList.contains("ok")) message("");
     lastUrl = url;

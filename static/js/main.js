@@ -1,3 +1,4 @@
+// @ts-check
 // The dashboard: wires the modules to the stream and runs the drawing loop.
 import { api, errorText } from "./api.js";
 import { Banner } from "./banner.js";

@@ -1,10 +1,11 @@
+// @ts-check
 // The model box: variants and profiles; it always shows what really predicts (status.model),
 // never what the select was last set to: a refused change snaps back. Also the live refit's
 // suggestions, as cards.
 import { api, errorText } from "./api.js";
 import { emit, on, state } from "./bus.js";
 import { ask } from "./dialog.js";
-import { $, el, options, say, setText } from "./dom.js";
+import { $, $select, el, options, say, setText } from "./dom.js";
 import { notify } from "./notices.js";
 import { applyPerms } from "./perms.js";
 
@@ -31,7 +32,8 @@ export async function loadProfiles() {
   emit("profiles", state.profiles);
 }
 
-/** Options of "a variant or a profile" selects. */
+/** Options of "a variant or a profile" selects.
+ * @param {{extra?: Array<*>}} [opts] - options or groups before them */
 export function modelChoices({ extra = [] } = {}) {
   return [...extra,
     { group: "variants", options: state.variants.map((v, i) => [`variant:${v}`, i === 0 ? `${v} (the paper's model)` : v]) },
@@ -48,7 +50,7 @@ export function choiceBody(value) {
 
 function show() {
   const m = state.status && state.status.model;
-  const sel = $("model-select");
+  const sel = $select("model-select");
   const value = valueOf(m);
   const extra = m && !m.profile && state.profilesLoaded && !state.variants.includes(m.variant)
     ? [[`variant:${m.variant}`, `${m.variant} (set by a script)`, true]]
@@ -72,7 +74,7 @@ function message(text, kind = "") {
 }
 
 async function change() {
-  const sel = $("model-select");
+  const sel = $select("model-select");
   const want = sel.value;
   show();                                      // the box shows what predicts until the server says otherwise
   if (!want) return;

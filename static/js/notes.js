@@ -1,3 +1,4 @@
+// @ts-check
 // Annotations: a time-stamped note on the session this tab shows (the one recording, live; the
 // one replayed, in a replay). Key `n` (or the toolbar's "note" button) takes the time at once
 // and asks for the text; saving needs control. The side panel lists the session's notes (a
@@ -14,10 +15,13 @@ import { allowed, applyPerms } from "./perms.js";
 export const MAX_CHARS = 500;
 
 /** The notes the charts draw: robot time (their x axis) and a label; `version` changes with them. */
-export const chartNotes = { version: 0, /** @type {Array<{t_s: number, label: string}>} */ list: [] };
+export const chartNotes = {
+  version: 0,
+  /** @type {Array<{t_s: number, label: string}>} */ list: [],
+};
 
 export class Notes {
-  /** @param {{seek: function(number): void}} replay - seek(seconds from the session's start) */
+  /** @param {{seek: (s: number) => void}} replay - seek(seconds from the session's start) */
   constructor(replay) {
     this.replay = replay;
     this.sessionId = null;          // the session whose notes are listed

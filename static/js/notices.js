@@ -1,3 +1,4 @@
+// @ts-check
 // Notices: short messages in the corner (control lost, a profile saved...), dismissible.
 import { $, el } from "./dom.js";
 

@@ -1,3 +1,4 @@
+// @ts-check
 // What this viewer may do, applied to every element that says what it needs:
 //   data-needs="online"   the server is there (viewing, exporting, replaying, comparing, fitting)
 //   data-needs="control"  and this viewer holds control, or nobody does (rename, delete, tracks, profiles)
@@ -15,14 +16,17 @@ export function allowed() {
   return { online, control, live: control && !replaying() };
 }
 
-/** Apply to the page (or to a part just drawn). */
+/** Apply to the page (or to a part just drawn).
+ * @param {ParentNode} [root] */
 export function applyPerms(root = document) {
   const can = allowed();
   const h = holder();
   const why = !can.online ? "the server is not connected"
     : !can.control ? `control is held by ${h ? h.label : "another viewer"}: take control first`
     : "this tab replays a session: back to live first";
-  for (const node of root.querySelectorAll("[data-needs]")) {
+  /** @type {NodeListOf<HTMLButtonElement | HTMLInputElement | HTMLSelectElement>} */
+  const needy = root.querySelectorAll("[data-needs]");      // controls: buttons, inputs, selects
+  for (const node of needy) {
     const need = node.dataset.needs;
     const ok = !!can[need];
     // an element may also be disabled for its own reasons (data-busy): both must allow

@@ -1,9 +1,11 @@
+// @ts-check
 // Static plots (compare, calibration, gait lab): drawn once per answer with Plotly.react,
 // resized only when their box changes size, re-themed with the system, never redrawn on
 // a timer.
 import { onThemeChange, PLOT_CONFIG, themed } from "./theme.js";
 
 const plots = new Map();        // element -> {data, layout}
+/** @type {Map<Element, number> | null} */
 let pending = null;
 
 const ro = new ResizeObserver(entries => {
@@ -12,13 +14,14 @@ const ro = new ResizeObserver(entries => {
   for (const e of entries) pending.set(e.target, e.contentRect.width);     // no layout read here
   if (!first) return;
   requestAnimationFrame(() => {
-    const todo = pending;
+    const todo = /** @type {Map<Element, number>} */ (pending);
     pending = null;
-    for (const [node, width] of todo) if (plots.has(node) && width > 20) Plotly.Plots.resize(node);
+    for (const [node, width] of todo) if (plots.has(node) && width > 20) Plotly.Plots.resize(/** @type {HTMLElement} */ (node));
   });
 });
 
-/** The layout every static plot shares: title at the top left, legend below the plot. */
+/** The layout every static plot shares: title at the top left, legend below the plot.
+ * @returns {Object<string, *>} plotly's layout (a caller changes or adds any part) */
 export function baseLayout(title, xTitle, yTitle) {
   return {
     title: { text: title, font: { size: 12 }, x: 0, xref: "container", xanchor: "left", y: 1, yref: "container",

@@ -1,3 +1,4 @@
+// @ts-check
 // Hold a pose: six servo angles ([Ry Rz Ry] joint angles, degrees) until the next command.
 // Needs control and a live tab, like the gait; a refusal marks the angle the server names.
 // The joints, their order and their limits are the server's (GET /api/gait/fields: joints).

@@ -1,9 +1,10 @@
+// @ts-check
 // Replay is a view: this tab alone shows a session (every chart and its 3D view), its live
 // controls lock, and the timeline is the replay's (play/pause, scrubber with marks, speed,
 // one "back to live"). Other tabs stay live.
 import { api, errorText } from "./api.js";
 import { emit, on, state } from "./bus.js";
-import { $, el, fill, options, setText } from "./dom.js";
+import { $, $input, $select, el, fill, options, setText } from "./dom.js";
 import { clock } from "./format.js";
 import { notify } from "./notices.js";
 
@@ -22,8 +23,8 @@ export class ReplayView {
     this.loadSpeeds();
     $("live-back").addEventListener("click", () => this.stop());
     $("replay-play").addEventListener("click", () => this.togglePlay());
-    $("replay-speed").addEventListener("change", e => this.call("/api/replay/speed", { speed: +e.target.value }));
-    const scrub = $("replay-scrub");
+    $("replay-speed").addEventListener("change", e => this.call("/api/replay/speed", { speed: +/** @type {HTMLSelectElement} */ (e.target).value }));
+    const scrub = $input("replay-scrub");
     scrub.addEventListener("input", () => { this.scrubbing = true; this.showTime(this.fromScrub()); });
     scrub.addEventListener("change", () => { this.scrubbing = false; this.seekTo(this.fromScrub()); });
     on("replay", m => this.onReplay(m));
@@ -38,7 +39,7 @@ export class ReplayView {
     const res = await api("GET", "/api/replay/speeds");
     if (!res.ok || this.speeds) return;
     this.speeds = res.data;
-    const sel = $("replay-speed");
+    const sel = $select("replay-speed");
     const was = sel.value;
     options(sel, this.speeds.choices.map(s => [String(s), `${s}×`]), was || String(this.speeds.default));
     if (state.replay) sel.value = String(state.replay.speed);
@@ -52,7 +53,7 @@ export class ReplayView {
 
   /** Start replaying a session in this tab. */
   async play(id) {
-    const speed = +$("replay-speed").value;       // none before the choices load: the server's default
+    const speed = +$select("replay-speed").value;       // none before the choices load: the server's default
     const res = await this.call("/api/replay", { session_id: id, ...(speed ? { speed } : {}), start_s: 0 });
     if (!res.ok) return;
     const info = await api("GET", `/api/sessions/${id}`);
@@ -81,7 +82,7 @@ export class ReplayView {
 
   fromScrub() {
     const r = state.replay;
-    return r ? (+$("replay-scrub").value / 1000) * (r.last_s - r.first_s) : 0;
+    return r ? (+$input("replay-scrub").value / 1000) * (r.last_s - r.first_s) : 0;
   }
 
   /** @param {Replay} m */
@@ -99,7 +100,7 @@ export class ReplayView {
     $("timeline").hidden = false;
     setText($("replay-play"), m.state === "playing" ? "pause" : m.state === "ended" ? "play again" : "play");
     $("replay-play").setAttribute("aria-label", m.state === "playing" ? "pause the replay" : "play the replay");
-    $("replay-speed").value = String(m.speed);
+    $select("replay-speed").value = String(m.speed);
     setText($("replay-name"), `replaying #${m.session_id} “${m.name}”${m.state === "ended" ? " (ended)" : m.state === "paused" ? " (paused)" : ""}`);
     this.showPosition();
     if (!was) emit("replay-state", true);
@@ -127,7 +128,7 @@ export class ReplayView {
     const r = state.replay;
     if (!r || this.scrubbing) return;
     const span = (r.last_s - r.first_s) || 1;
-    $("replay-scrub").value = String(Math.round((1000 * (this.position - r.first_s)) / span));
+    $input("replay-scrub").value = String(Math.round((1000 * (this.position - r.first_s)) / span));
     this.showTime(this.position - r.first_s);
   }
 

@@ -1,3 +1,4 @@
+// @ts-check
 // Full-resolution history in columns (Float64Array rings): every sample stays available while
 // the charts are paused; only drawing decimates. A gap is a row of its own (the charts draw a
 // null there), so a line never crosses missing data.
@@ -18,10 +19,10 @@ export class Ring {
   }
 
   clear() {
-    this.start = 0;          // the oldest row's slot
-    this.length = 0;
-    this.lastT = -Infinity;  // robot time of the newest data row
-    this.version = (this.version || 0) + 1;
+    /** @type {number} */ this.start = 0;          // the oldest row's slot
+    /** @type {number} */ this.length = 0;
+    /** @type {number} */ this.lastT = -Infinity;  // robot time of the newest data row
+    /** @type {number} */ this.version = (this.version || 0) + 1;
   }
 
   /** Rows are kept in robot-time order: a row older than the newest starts afresh (the robot

@@ -1,3 +1,4 @@
+// @ts-check
 // Runs side by side (the compare panel's second part): two or more sessions, and a what-if of
 // the first, overlaid on one time axis: aligned by each run's start, by the robot's clock, or
 // by an event of each run (a gait change, its first note, a mark) at 0, each shifted by an exact
@@ -7,7 +8,7 @@
 // The server computes (POST /api/compare/runs); this draws, once per answer.
 import { api, errorText, token } from "./api.js";
 import { on, state } from "./bus.js";
-import { $, el, fill, options, say } from "./dom.js";
+import { $, $input, $select, el, fill, options, say } from "./dom.js";
 import { sig } from "./format.js";
 import { band } from "./compare.js";
 import { choiceBody, modelChoices } from "./model.js";
@@ -26,10 +27,10 @@ export class Runs {
     this.gen = 0;
     this.picked = [];                  // session ids, in the order picked
     this.result = null;
-    options($("runs-align"), [["event", "an event of each run"], ["session", "each run's start"], ["robot", "the robot's clock"]], "event");
-    options($("runs-event"), EVENTS, "gait:0");
-    options($("runs-channel"), RUN_CHANNELS, "ax");
-    $("runs-align").addEventListener("change", () => { $("runs-event").disabled = $("runs-align").value !== "event"; });
+    options($select("runs-align"), [["event", "an event of each run"], ["session", "each run's start"], ["robot", "the robot's clock"]], "event");
+    options($select("runs-event"), EVENTS, "gait:0");
+    options($select("runs-channel"), RUN_CHANNELS, "ax");
+    $("runs-align").addEventListener("change", () => { $select("runs-event").disabled = $select("runs-align").value !== "event"; });
     $("runs-go").addEventListener("click", () => this.run());
     $("runs-csv").addEventListener("click", () => this.csv());
     on("sessions", () => this.fillSessions());
@@ -40,7 +41,7 @@ export class Runs {
   message(text, kind = "") { say($("runs-msg"), text, kind); }
 
   fillModels() {
-    const sel = $("runs-whatif");
+    const sel = $select("runs-whatif");
     const was = sel.value;
     options(sel, modelChoices({ extra: [["", "none"]] }));
     sel.value = [...sel.options].some(o => o.value === was) ? was : "";
@@ -75,10 +76,10 @@ export class Runs {
   /** The request body, or a reason it cannot be made. */
   async body() {
     if (!this.picked.length) return "pick one or more sessions";
-    const whatIf = $("runs-whatif").value;
+    const whatIf = $select("runs-whatif").value;
     if (this.picked.length < 2 && !whatIf) return "pick two sessions, or one and a what-if";
-    const align = $("runs-align").value;
-    let event = $("runs-event").value;
+    const align = $select("runs-align").value;
+    let event = $select("runs-event").value;
     const offsets = Object.fromEntries([...$("runs-offsets").querySelectorAll("input")].map(i => [i.dataset.id, +i.value || 0]));
     const runs = [];
     for (const id of this.picked) {
@@ -94,8 +95,8 @@ export class Runs {
       runs.push(run);
     }
     if (whatIf) runs.push({ ...runs[0], what_if: choiceBody(whatIf) });
-    const num = id => { const v = $(id).value.trim(); return v === "" ? null : +v; };
-    const channels = [...new Set([$("runs-channel").value, "p_x", "p_y"])];    // and the path, for the x-y plot
+    const num = id => { const v = $input(id).value.trim(); return v === "" ? null : +v; };
+    const channels = [...new Set([$select("runs-channel").value, "p_x", "p_y"])];    // and the path, for the x-y plot
     return { runs, align, channels, t0: num("runs-t0"), t1: num("runs-t1"), max_points: 1500 };
   }
 
@@ -154,20 +155,21 @@ export class Runs {
       type: "line", xref: "x", yref: "paper", x0: m.x, x1: m.x, y0: 0, y1: 1,
       line: { color: colors[i % colors.length], width: 1, dash: m.kind === "annotation" ? "dot" : "dash" } })));
     const axis = r.align === "robot" ? "robot time (s)" : r.align === "event" ? "time from each run's event (s)" : "time from each run's start (s)";
+    /** @type {Object<string, *>} */
     const layout = { ...baseLayout(`${r.channels[ch]}: runs overlaid (zoom to choose the statistics' range)`, axis, ch), shapes };
     if (r.t0 !== null && r.t1 !== null) layout.xaxis = { ...layout.xaxis, range: [r.t0, r.t1] };
-    const node = $("runs-time");
+    const node = /** @type {PlotlyElement} */ ($("runs-time"));
     draw(node, traces, layout);
     if (!node.dataset.wired) {
       node.dataset.wired = "1";
       node.on("plotly_relayout", e => {
         if (e["xaxis.range[0]"] !== undefined) {
-          $("runs-t0").value = (+e["xaxis.range[0]"]).toFixed(3);
-          $("runs-t1").value = (+e["xaxis.range[1]"]).toFixed(3);
+          $input("runs-t0").value = (+e["xaxis.range[0]"]).toFixed(3);
+          $input("runs-t1").value = (+e["xaxis.range[1]"]).toFixed(3);
           this.run();
         } else if (e["xaxis.autorange"]) {
-          $("runs-t0").value = "";
-          $("runs-t1").value = "";
+          $input("runs-t0").value = "";
+          $input("runs-t1").value = "";
           this.run();
         }
       });

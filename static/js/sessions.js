@@ -1,10 +1,11 @@
+// @ts-check
 // Sessions: record (needs control, live), the list (names and notes are text, never markup),
 // replay for this viewer alone, export (file names from the server), compare, and the
 // session's own dialog: rename, notes, a video track, delete (need control).
 import { api, download, errorText } from "./api.js";
 import { emit, on, state } from "./bus.js";
 import { confirmDialog, dialog } from "./dialog.js";
-import { $, el, fill, say, setText } from "./dom.js";
+import { $, $input, el, fill, say, setText } from "./dom.js";
 import { clock } from "./format.js";
 import { notify } from "./notices.js";
 import { allowed, applyPerms } from "./perms.js";
@@ -13,7 +14,7 @@ import { allowed, applyPerms } from "./perms.js";
 /** @typedef {import('./stream-types.js').RecordingState} RecordingState */
 
 export class Sessions {
-  /** @param {{play: function(number): Promise<void>, compare: function(number): void, fit: function(number): void}} actions */
+  /** @param {{play: (id: number) => Promise<void>, compare: (id: number) => void, fit: (id: number) => void}} actions */
   constructor(actions) {
     this.actions = actions;
     this.gen = 0;
@@ -79,9 +80,9 @@ export class Sessions {
     const r = state.status && state.status.recording;
     const res = r
       ? await api("POST", `/api/sessions/${r.session_id}/stop`)
-      : await api("POST", "/api/sessions", { name: $("session-name").value.trim(), notes: "" });
+      : await api("POST", "/api/sessions", { name: $input("session-name").value.trim(), notes: "" });
     this.message(res.ok ? "" : errorText(res), res.ok ? "" : "bad");
-    if (res.ok && !r) $("session-name").value = "";
+    if (res.ok && !r) $input("session-name").value = "";
     this.reloadSoon();
   }
 

@@ -1,3 +1,4 @@
+// @ts-check
 // STOP: for everyone, always (never disabled). Its failure stays red until the next STOP
 // succeeds or the link comes back up.
 import { api, errorText } from "./api.js";

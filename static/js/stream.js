@@ -1,3 +1,4 @@
+// @ts-check
 // The live stream (/ws/live): hello first (this viewer's id), then messages one per frame or
 // in arrays. A closed socket is "server lost": everything waits, and the page reconnects with a
 // growing delay, as the same viewer (resume: its id, control and replay kept by the server for a
@@ -16,11 +17,13 @@ const LATE_MS = PING_MS * 1.5;  // a tick this late: the page was busy, its sile
 const BACKOFF_MS = [500, 1000, 2000, 4000, 8000];
 const RESUMED_BY_ANOTHER = 4001; // the server: another socket resumed this viewer (app/api/live.py)
 
+/** @type {WebSocket | null} */
 let ws = null;
 let attempt = 0;
 let lastHeard = 0;
 let quietMs = 0;                // silence so far, in time the page was awake
 let lastTick = performance.now();
+/** @type {number | null} */
 let timer = null;
 let resume = false;             // reconnect as the same viewer (false after the server said another socket took it)
 export const reconnect = { at: 0, attempt: 0 };

@@ -1,3 +1,4 @@
+// @ts-check
 // Light or dark, following the system (prefers-color-scheme); the plots follow too.
 const query = window.matchMedia("(prefers-color-scheme: dark)");
 const subscribers = new Set();

@@ -1,3 +1,4 @@
+// @ts-check
 // The fish's path seen from above, on a 2D canvas beside the 3D view (it costs no WebGL, so it
 // stays useful where software WebGL is slow, and when the 3D view is switched off): the estimate
 // (the model corrected by the IMU, `est`) as a green line, the open-loop prediction (`pred`) as an
@@ -84,7 +85,7 @@ export class Track2D {
       c.width = Math.round(w * dpr);
       c.height = Math.round(h * dpr);
     }
-    const g = c.getContext("2d");
+    const g = /** @type {CanvasRenderingContext2D} */ (c.getContext("2d"));   // (never null for "2d")
     const p = palette();
     g.setTransform(dpr, 0, 0, dpr, 0, 0);
     g.fillStyle = p.bg;
@@ -143,8 +144,11 @@ export class Track2D {
     line(this.est, "#2ca02c", []);
     if (this.fish) {
       const [fx, fy, psi] = this.fish, s = 7;
+      /** @type {[number, number]} */
       const tip = [X(fx) + s * Math.cos(psi), Y(fy) - s * Math.sin(psi)];
+      /** @type {[number, number]} */
       const l = [X(fx) + s * Math.cos(psi + 2.5), Y(fy) - s * Math.sin(psi + 2.5)];
+      /** @type {[number, number]} */
       const r = [X(fx) + s * Math.cos(psi - 2.5), Y(fy) - s * Math.sin(psi - 2.5)];
       g.fillStyle = "#4690dc";
       g.beginPath(); g.moveTo(...tip); g.lineTo(...l); g.lineTo(...r); g.closePath(); g.fill();

@@ -1,3 +1,4 @@
+// @ts-check
 // The 3D view (viser) in an iframe, opened on this viewer's own path (/view/CLIENT_ID) so the
 // server shows this viewer's replay there; it can be enlarged, made full screen, or switched off
 // (the 2D path beside it stays: track2d.js). In the dashboard's cell the fish comes first: viser's
@@ -6,7 +7,7 @@
 // the view (viser's own `?darkMode`), following the system's scheme as the charts do.
 import { token } from "./api.js";
 import { on } from "./bus.js";
-import { $, setClass, setText } from "./dom.js";
+import { $, $input, setClass, setText } from "./dom.js";
 import { isDark, onThemeChange } from "./theme.js";
 import { Track2D } from "./track2d.js";
 
@@ -18,9 +19,10 @@ const NOTICES_KEY = "fintwin-3d-notices";
 const HIDE_NOTICES = ".mantine-Notifications-root { display: none !important; }";
 
 export function setupView3d() {
-  const frame = $("viser");
+  const frame = /** @type {HTMLIFrameElement} */ ($("viser"));
   const cell = $("view3d");
-  new Track2D($("track2d"));
+  new Track2D(/** @type {HTMLCanvasElement} */ ($("track2d")));
+  /** @type {Hello | null} */
   let hello = null;
   let src = "";
   const notices = () => localStorage.getItem(NOTICES_KEY) === "show";
@@ -52,6 +54,7 @@ export function setupView3d() {
 
   /** The cell's own style inside viser's page (same origin: /viser/ is this server's). */
   function styleFrame() {
+    /** @type {Document | null} */
     let d = null;
     try { d = frame.contentDocument; } catch { d = null; }
     if (!d || !d.head || d.location.href === "about:blank") return;
@@ -64,10 +67,11 @@ export function setupView3d() {
    * (viser/client/src/ControlPanel/BottomPanel.tsx); its handle folds it, as a user's tap would.
    * (Wider, it is the floating panel, which the server has minimised.) */
   function foldPanel(tries = 60) {
+    /** @type {Document | null} */
     let d = null;
     try { d = frame.contentDocument; } catch { d = null; }
     if (!d || !d.body || d.location.href === "about:blank") return;
-    const sheet = [...d.querySelectorAll(".mantine-Paper-root")].find(n => n.style.position === "fixed" && n.style.bottom === "0px");
+    const sheet = [.../** @type {NodeListOf<HTMLElement>} */ (d.querySelectorAll(".mantine-Paper-root"))].find(n => n.style.position === "fixed" && n.style.bottom === "0px");
     const handle = sheet && [...sheet.querySelectorAll("div")].find(n => n.style.cursor === "pointer" && n.style.height === "3.5em");
     if (!handle || !sheet.textContent.includes("clear the trail")) {       // not drawn yet, or not all of it
       if (tries > 0 && d.defaultView && d.defaultView.innerWidth > 0) setTimeout(() => foldPanel(tries - 1), 250);
@@ -98,7 +102,7 @@ export function setupView3d() {
   };
   toggle.addEventListener("click", () => { localStorage.setItem(OFF_KEY, off() ? "0" : "1"); showToggle(); load(); });
   showToggle();
-  const noticeBox = $("view3d-notices");
+  const noticeBox = $input("view3d-notices");
   noticeBox.checked = notices();
   noticeBox.addEventListener("change", () => { localStorage.setItem(NOTICES_KEY, noticeBox.checked ? "show" : "hide"); styleFrame(); });
   $("view3d-fullscreen").addEventListener("click", () => {
