@@ -52,6 +52,18 @@ def test_the_streams_schema_and_typedefs_are_generated_from_its_one_definition()
         assert (ROOT / rel).read_text(encoding="utf-8") == make(), f"{rel} is stale: python -m app.stream_schema --write"
 
 
+def test_every_dashboard_module_is_type_checked():
+    """Every module of static/js/ starts with `// @ts-check` (the generated stream-types.js too:
+    app/stream_schema.py writes it), so a new module cannot skip tsc's check in .ci/run, which
+    runs it with static/jsconfig.json."""
+    modules = sorted((ROOT / "static" / "js").glob("*.js"))
+    assert len(modules) > 30
+    unchecked = [p.name for p in modules if not p.read_text(encoding="utf-8").startswith("// @ts-check\n")]
+    assert not unchecked, f"start these with // @ts-check: {unchecked}"
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert ci.index(".venv/bin/mypy") < ci.index("npx tsc -p static/jsconfig.json") < ci.index("-m pytest")
+
+
 def test_a_stream_message_without_its_own_docstring_is_refused():
     """Its description in the schema and the typedefs is its own docstring, never dataclass's
     signature text (``Holder(*, client_id: 'str', ...)``, issue 22)."""
