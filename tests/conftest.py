@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -10,6 +11,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+# No live refit in the servers the tests start (they inherit this), unless a test asks for one
+# with --refit-s: every server would otherwise fit the last minute every 10 s in a worker
+# process of its own, minutes of CPU over the suite that no test but the refit's reads.
+os.environ.setdefault("FINTWIN_REFIT_S", "0")
 
 
 # The files that take longest, first (seconds of a whole run on a busy 2-core machine, measured

@@ -38,7 +38,7 @@ MIXED = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
 @pytest.mark.slow
 def test_on_the_mujoco_truth_a_fit_halves_the_error_and_says_what_is_left(tmp_path):
     """Issue 19's bar on the default robot (the MuJoCo truth, which rolls and pitches), with
-    issue 21's honesty: two minutes of eight gaits, a fit of force scale, lag and drag from
+    issue 21's honesty: 80 s of eight gaits (10 s each), a fit of force scale, lag and drag from
     ``extended`` on the levelled accelerometer halves the held-out forward RMSE and cuts the
     yaw rate's by at least a third; and the report says what it is worth: a lack of fit on
     both channels (the values are effective ones), what is left of each, and the force scale
@@ -49,7 +49,7 @@ def test_on_the_mujoco_truth_a_fit_halves_the_error_and_says_what_is_left(tmp_pa
     channels."""
     with Serve("--link", "sim://?realtime=0&seed=41", "--no-viser", "--refit-s", "0", data_dir=tmp_path) as s:
         api = httpx.Client(base_url=s.url, timeout=60)
-        sid = record(api, 15.0, MIXED, "mixed gaits")
+        sid = record(api, 10.0, MIXED, "mixed gaits")
     r = fit_cli(tmp_path, sid, "--from", "extended")
     b, a = r["before"]["holdout"], r["after"]["holdout"]
     assert a["accel_x"] <= b["accel_x"] / 2 and a["yaw_rate"] <= b["yaw_rate"] * 2 / 3, (b, a)

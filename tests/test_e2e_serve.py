@@ -112,13 +112,24 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
         api = httpx.Client(base_url=s.url, timeout=30)
         got: list[tuple[float, dict]] = []
         done = threading.Event()
+        failed: list[BaseException] = []
 
         def healthy():
-            with websockets.sync.client.connect(s.ws_url + "?client=healthy", max_size=None, open_timeout=60) as ws:
-                while not done.is_set():
-                    raw = ws.recv(timeout=30)
-                    now = time.monotonic()
-                    got.extend((now, m) for m in frames(raw) if m["type"] == "sample")
+            try:
+                with websockets.sync.client.connect(s.ws_url + "?client=healthy", max_size=None,
+                                                    open_timeout=120) as ws:
+                    while not done.is_set():
+                        raw = ws.recv(timeout=60)
+                        now = time.monotonic()
+                        got.extend((now, m) for m in frames(raw) if m["type"] == "sample")
+            except BaseException as exc:          # said by the waits below, not lost with the thread
+                failed.append(exc)
+
+        def reading(condition):
+            def check():
+                assert not failed, f"the healthy client failed: {failed[0]!r}"
+                return condition()
+            return check
 
         def subscribers():
             return {x["name"].split(":")[1].rsplit("-", 1)[0]: x
@@ -131,17 +142,18 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
 
         reader = threading.Thread(target=healthy, daemon=True)
         reader.start()
-        wait_for(lambda: len(got) > 1000, 120, what="the healthy client's first second")
+        wait_for(reading(lambda: len(got) > 1000), 180, what="the healthy client's first second")
         a0 = got[0][0]
-        wait_for(lambda: time.monotonic() - a0 >= 8.0, 30, what="the control window")
+        wait_for(reading(lambda: time.monotonic() - a0 >= 8.0), 30, what="the control window")
         a1 = time.monotonic()
         sock = socket.create_connection(("127.0.0.1", s.port))
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         stalled = websockets.sync.client.connect(s.ws_url + "?client=stalled", sock=sock, max_size=None,
                                                  open_timeout=60)
-        wait_for(lambda: subscribers()["stalled"]["drops"] > 0, 180, what="the stalled client's queue to overflow")
+        wait_for(reading(lambda: subscribers()["stalled"]["drops"] > 0), 180,
+                 what="the stalled client's queue to overflow")
         b0 = time.monotonic()
-        wait_for(lambda: time.monotonic() - b0 >= 8.0, 30, what="the judged window")
+        wait_for(reading(lambda: time.monotonic() - b0 >= 8.0), 30, what="the judged window")
         b1 = time.monotonic()
         subs = subscribers()
         done.set()

@@ -144,7 +144,7 @@ def send(client: TestClient, method: str, path: str, raw: bytes, documented: set
 
 def unchanged(client: TestClient, before: dict) -> None:
     assert client.get("/api/model").json() == before
-    assert client.get("/api/profiles").json() == {"profiles": []}
+    assert client.get("/api/profiles").json()["profiles"] == []          # no profile saved
 
 
 def test_every_body_at_every_depth_refuses_each_bad_value(world):
