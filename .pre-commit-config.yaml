@@ -9,6 +9,11 @@ repos:
         entry: .venv/bin/ruff check --force-exclude
         language: system
         types: [python]
+      - id: ruff-format
+        name: ruff format --check
+        entry: .venv/bin/ruff format --check --force-exclude
+        language: system
+        types: [python]
       - id: mypy
         name: mypy (app/ and model/)
         entry: .venv/bin/mypy
@@ -17,7 +22,7 @@ repos:
         pass_filenames: false
       - id: stream-generated
         name: stream schema and typedefs are current
-        entry: .venv/bin/python -m app.stream --check
+        entry: .venv/bin/python -m app.stream_schema --check
         language: system
-        files: ^app/stream\.py$|^docs/stream\.schema\.json$|^static/js/stream-types\.js$
+        files: ^app/stream(_schema)?\.py$|^docs/stream\.schema\.json$|^static/js/stream-types\.js$
         pass_filenames: false

@@ -25,7 +25,7 @@ from typing import Any
 import httpx
 import websockets
 
-START_DEADLINE_S = 600     # a fresh container compiles the live prediction first (about 60 s here)
+START_DEADLINE_S = 600  # a fresh container compiles the live prediction first (about 60 s here)
 
 
 class CheckFailed(Exception):
@@ -61,8 +61,7 @@ def frames(raw: str | bytes) -> list[dict[str, Any]]:
 
 async def live_stream(ws_url: str, origin: str, api: httpx.Client) -> None:
     """HELLO first, then samples; a gait PUT while it listens is acked, and the ack is streamed."""
-    async with websockets.connect(ws_url, origin=websockets.Origin(origin), max_size=None,
-                                  open_timeout=30) as ws:
+    async with websockets.connect(ws_url, origin=websockets.Origin(origin), max_size=None, open_timeout=30) as ws:
         first = frames(await asyncio.wait_for(ws.recv(), 30))
         check(first[0]["type"] == "hello", "the websocket's first message is the robot's HELLO")
         seen: list[dict[str, Any]] = []
@@ -74,8 +73,10 @@ async def live_stream(ws_url: str, origin: str, api: httpx.Client) -> None:
         r = await asyncio.to_thread(api.put, "/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 60})
         check(r.status_code == 200, f"PUT /api/gait answers 200 (got {r.status_code}: {r.text[:200]})")
         ack = r.json()
-        check(ack["seq"] > 0 and ack["t_effective_s"] > 0 and ack["gait"]["freq_hz"] == 1.0,
-              f"the gait is acked by the robot (seq {ack['seq']}, effective at {ack['t_effective_s']} s)")
+        check(
+            ack["seq"] > 0 and ack["t_effective_s"] > 0 and ack["gait"]["freq_hz"] == 1.0,
+            f"the gait is acked by the robot (seq {ack['seq']}, effective at {ack['t_effective_s']} s)",
+        )
         end = time.monotonic() + 30
         while time.monotonic() < end:
             for m in frames(await asyncio.wait_for(ws.recv(), 10)):
@@ -86,8 +87,9 @@ async def live_stream(ws_url: str, origin: str, api: httpx.Client) -> None:
 
 
 async def viser_first_frame(url: str, origin: str) -> bytes | str:
-    async with websockets.connect(url, origin=websockets.Origin(origin),
-                                  subprotocols=[websockets.Subprotocol("viser-v1.1.1")], open_timeout=30) as ws:
+    async with websockets.connect(
+        url, origin=websockets.Origin(origin), subprotocols=[websockets.Subprotocol("viser-v1.1.1")], open_timeout=30
+    ) as ws:
         return await asyncio.wait_for(ws.recv(), 30)
 
 
@@ -97,8 +99,11 @@ def main(base_url: str, token: str) -> None:
     plain = httpx.Client(base_url=base_url, timeout=30)
     api = httpx.Client(base_url=base_url, timeout=30, headers={"Authorization": f"Bearer {token}"})
 
-    health = wait_for(lambda: plain.get("/api/health").status_code == 200 and plain.get("/api/health").json(),
-                      "GET /api/health answers", START_DEADLINE_S)
+    health = wait_for(
+        lambda: plain.get("/api/health").status_code == 200 and plain.get("/api/health").json(),
+        "GET /api/health answers",
+        START_DEADLINE_S,
+    )
     check(health["status"] == "ok", f"the server is up (fintwin {health['version']})")
     check(plain.get("/api/link").status_code == 401, "the API refuses a request without the token (401)")
     check(api.get("/api/link").status_code == 200, "the API answers with the token")
@@ -124,8 +129,15 @@ if __name__ == "__main__":
         sys.exit(__doc__)
     try:
         main(sys.argv[1], sys.argv[2])
-    except (CheckFailed, httpx.HTTPError, websockets.WebSocketException, OSError, TimeoutError,
-            KeyError, ValueError) as exc:
+    except (
+        CheckFailed,
+        httpx.HTTPError,
+        websockets.WebSocketException,
+        OSError,
+        TimeoutError,
+        KeyError,
+        ValueError,
+    ) as exc:
         print(f"FAILED: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         sys.exit(1)
     print("the container passed every check", flush=True)

@@ -30,7 +30,7 @@ from model.simulate import State
 from model.stepper import Hold
 
 log = logging.getLogger("fintwin.calibrate")
-VARIANTS = BUILT_IN_VARIANTS           # the paper's model, then every extension
+VARIANTS = BUILT_IN_VARIANTS  # the paper's model, then every extension
 
 
 def recording(store: Store, session_id: int) -> Recording:
@@ -45,10 +45,10 @@ def recording(store: Store, session_id: int) -> Recording:
         raise FitError(f"session {session_id} has no IMU samples: nothing to fit")
     t = a[:, 0]
     back = np.flatnonzero(np.diff(t) <= 0)
-    if len(back):                      # the robot rebooted: keep the longest run of its clock
+    if len(back):  # the robot rebooted: keep the longest run of its clock
         edges = np.r_[0, back + 1, len(t)]
         i = int(np.argmax(np.diff(edges)))
-        a = a[edges[i]:edges[i + 1]]
+        a = a[edges[i] : edges[i + 1]]
         t = a[:, 0]
     times: list[float] = []
     motions: list[Gait | Hold] = []
@@ -69,18 +69,27 @@ def recording(store: Store, session_id: int) -> Recording:
         raise FitError(f"no gait ran in session {session_id} ({info['name']!r}): record one while a gait runs")
     end = float(t[-1]) + 1e-6
     ends = [*times[1:], end]
-    segments = tuple((max(ts, float(t[0])), te) for ts, te, m in zip(times, ends, motions, strict=True)
-                     if isinstance(m, Gait) and te > max(ts, t[0]))
+    segments = tuple(
+        (max(ts, float(t[0])), te)
+        for ts, te, m in zip(times, ends, motions, strict=True)
+        if isinstance(m, Gait) and te > max(ts, t[0])
+    )
     swimming = bool(times) and times[0] < t[0] and isinstance(motions[0], Gait)
     p0 = a[0, 7:10]
     initial = State(*map(float, p0)) if swimming and np.all(np.isfinite(p0)) else State()
-    return Recording(t_s=np.ascontiguousarray(t), meas=cmp.measured(a[:, :7]),
-                     schedule=Schedule(tuple(times), tuple(motions)), segments=segments, initial=initial,
-                     level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
+    return Recording(
+        t_s=np.ascontiguousarray(t),
+        meas=cmp.measured(a[:, :7]),
+        schedule=Schedule(tuple(times), tuple(motions)),
+        segments=segments,
+        initial=initial,
+        level_gain_per_s=cmp.LEVEL_GAIN_PER_S,
+    )
 
 
-def start_params(store: Store, session_id: int, start: str | None, profiles: Profiles,
-                 rec: Recording | None = None) -> tuple[FishParams, str]:
+def start_params(
+    store: Store, session_id: int, start: str | None, profiles: Profiles, rec: Recording | None = None
+) -> tuple[FishParams, str]:
     """The model the fit starts from: a variant, a profile, or (None) the better of the two
     variants for this session (:func:`better_variant`; the model that predicted the session
     may be far off, and a fit from it can end in a valley of its own: issue 23)."""
@@ -116,8 +125,15 @@ def parse_names(text: str | None) -> list[str]:
     return [n.strip() for n in text.split(",") if n.strip()]
 
 
-def fit_session(data_dir: Path, session_id: int, names: list[str] | None = None, start: str | None = None,
-                holdout: float = 0.3, save: str | None = None, progress=None) -> dict[str, Any]:
+def fit_session(
+    data_dir: Path,
+    session_id: int,
+    names: list[str] | None = None,
+    start: str | None = None,
+    holdout: float = 0.3,
+    save: str | None = None,
+    progress=None,
+) -> dict[str, Any]:
     """Fit a stored session; its report (``fintwin sessions fit --json``), with the fitted
     parameters as ``params``; ``save`` keeps them as a profile."""
     store = Store.open(data_dir)
@@ -138,14 +154,25 @@ def fit_session(data_dir: Path, session_id: int, names: list[str] | None = None,
     report = report_of(result, session_id, from_name, holdout)
     info = store.get(session_id)
     if save is not None:
-        profiles.save(Profile(save, result.params, time.time(),
-                              {"session_id": session_id, "session_name": info["name"], "link_url": info["link_url"],
-                               "from": from_name}, report))
+        profiles.save(
+            Profile(
+                save,
+                result.params,
+                time.time(),
+                {
+                    "session_id": session_id,
+                    "session_name": info["name"],
+                    "link_url": info["link_url"],
+                    "from": from_name,
+                },
+                report,
+            )
+        )
         report["profile"] = save
     return report
 
 
-FIT_EVALUATIONS = 60           # model.calibrate.fit's max_evaluations: least_squares' max_nfev
+FIT_EVALUATIONS = 60  # model.calibrate.fit's max_evaluations: least_squares' max_nfev
 
 
 def fit_progress(progress, k: int, max_evaluations: int = FIT_EVALUATIONS):
@@ -158,15 +185,32 @@ def fit_progress(progress, k: int, max_evaluations: int = FIT_EVALUATIONS):
     def report(info: dict[str, Any], stage: str = "fitting") -> None:
         if progress is not None:
             n = int(info.get("evaluations", 0))
-            progress({"done": n, "of": None, "at_most": at_most, "unit": "model evaluations", "stage": stage,
-                      "evaluations": n, "cost": info.get("cost")})      # evaluations: as the CLI's bar reads it
+            progress(
+                {
+                    "done": n,
+                    "of": None,
+                    "at_most": at_most,
+                    "unit": "model evaluations",
+                    "stage": stage,
+                    "evaluations": n,
+                    "cost": info.get("cost"),
+                }
+            )  # evaluations: as the CLI's bar reads it
+
     return report
 
 
 def report_of(result: FitResult, session_id: int, from_name: str, holdout: float) -> dict[str, Any]:
     out = result.report()
-    out.update({"session_id": session_id, "from": from_name, "holdout": holdout, "profile": None,
-                "params": _params(result.params)})
+    out.update(
+        {
+            "session_id": session_id,
+            "from": from_name,
+            "holdout": holdout,
+            "profile": None,
+            "params": _params(result.params),
+        }
+    )
     return out
 
 
@@ -176,8 +220,15 @@ def _params(params: FishParams) -> dict[str, Any]:
     return to_dict(params)
 
 
-def fit_job(data_dir: str, session_id: int, names: list[str] | None, start: str | None, holdout: float,
-            save: str | None, progress=None) -> dict[str, Any]:
+def fit_job(
+    data_dir: str,
+    session_id: int,
+    names: list[str] | None,
+    start: str | None,
+    holdout: float,
+    save: str | None,
+    progress=None,
+) -> dict[str, Any]:
     """The server's fit, in a worker process: the fit's kernels compiled first (its time limit
     counts from there)."""
     compile_first(("fit",), progress, done=0, of=None, unit="model evaluations")
@@ -202,29 +253,41 @@ class FitJobs:
         self.hub = hub
         self.jobs = jobs
         self.data_dir = Path(data_dir)
-        self.latest: dict[int, Any] = {}          # session id -> its last job's message
-        self.owners: dict[int, str | None] = {}   # session id -> who started its last job
+        self.latest: dict[int, Any] = {}  # session id -> its last job's message
+        self.owners: dict[int, str | None] = {}  # session id -> who started its last job
         self._tasks: dict[int, asyncio.Task] = {}
 
     def running(self, session_id: int) -> bool:
         task = self._tasks.get(session_id)
         return task is not None and not task.done()
 
-    async def start(self, session_id: int, names: list[str], start: str | None, holdout: float,
-                    save: str | None, owner: str | None = None) -> Any:
+    async def start(
+        self,
+        session_id: int,
+        names: list[str],
+        start: str | None,
+        holdout: float,
+        save: str | None,
+        owner: str | None = None,
+    ) -> Any:
         """Start a fit for ``owner``: Busy while one of this session runs, JobsBusy (app.jobs)
         when the owner holds its share of the workers or none is free."""
         if self.running(session_id):
             raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
         slot = await self.jobs.acquire(owner)
-        if self.running(session_id):          # another request started one while this one waited
+        if self.running(session_id):  # another request started one while this one waited
             slot.release()
             raise Busy(f"a fit of session {session_id} is running: wait for it, or cancel it (DELETE)")
         job_id = f"fit-{session_id}-{secrets.token_hex(3)}"
         first: list[dict[str, Any]] = []
         fit_progress(first.append, len(names))({"evaluations": 0}, "starting")
-        msg = stream.Fit(job_id=job_id, session_id=session_id, state="running", started_wall=round(time.time(), 3),
-                         progress=with_eta(first[0], 0.0))
+        msg = stream.Fit(
+            job_id=job_id,
+            session_id=session_id,
+            state="running",
+            started_wall=round(time.time(), 3),
+            progress=with_eta(first[0], 0.0),
+        )
         self._publish(msg)
         self.owners[session_id] = owner
         self._tasks[session_id] = asyncio.create_task(self._run(msg, names, start, holdout, save, slot), name=job_id)
@@ -235,19 +298,30 @@ class FitJobs:
             self._publish(dataclasses.replace(msg, progress=info))
 
         try:
-            report = await self.jobs.run("app.calibrate:fit_job", str(self.data_dir), msg.session_id, names, start,
-                                         holdout, save, timeout_s=600.0, on_progress=progress, slot=slot)
+            report = await self.jobs.run(
+                "app.calibrate:fit_job",
+                str(self.data_dir),
+                msg.session_id,
+                names,
+                start,
+                holdout,
+                save,
+                timeout_s=600.0,
+                on_progress=progress,
+                slot=slot,
+            )
         except asyncio.CancelledError:
             slot.release()
             self._publish(dataclasses.replace(msg, state="cancelled", error="cancelled"))
             raise
-        except Exception as exc:          # the job's own error (FitError...), a timeout, no worker
+        except Exception as exc:  # the job's own error (FitError...), a timeout, no worker
             self._publish(dataclasses.replace(msg, state="failed", error=str(exc)))
             return
         self._publish(dataclasses.replace(msg, state="done", report=report))
         if report.get("profile"):
-            self.hub.publish(stream.ProfilesEvent(source="live", wall_s=time.time(), action="saved",
-                                                  name=report["profile"]))
+            self.hub.publish(
+                stream.ProfilesEvent(source="live", wall_s=time.time(), action="saved", name=report["profile"])
+            )
 
     def cancel(self, session_id: int) -> bool:
         task = self._tasks.get(session_id)
@@ -265,23 +339,39 @@ class FitJobs:
             task.cancel()
 
 
-def fit_live(t_s: np.ndarray, imu: np.ndarray, times: list[float], motions: list, segments: list,
-             initial: tuple[float, float, float], params: dict[str, Any], names: list[str], progress=None) -> dict:
+def fit_live(
+    t_s: np.ndarray,
+    imu: np.ndarray,
+    times: list[float],
+    motions: list,
+    segments: list,
+    initial: tuple[float, float, float],
+    params: dict[str, Any],
+    names: list[str],
+    progress=None,
+) -> dict:
     """The live refit, in a worker process on one core: the last minute of the stream (``imu``:
     its raw readings, ax, ay, az, gx, gy, gz, levelled here as a recording is: the live
     predictor's levelling is aided by its own model's prediction, which the fit's models are not)."""
     try:
         import numba
 
-        numba.set_num_threads(1)           # leave the other core to the server
+        numba.set_num_threads(1)  # leave the other core to the server
     except (ImportError, ValueError):
         pass
     compile_first(("fit",), progress, done=0, of=None, unit="model evaluations")
     meas = cmp.measured(np.column_stack([t_s, imu]))
-    rec = Recording(t_s=t_s, meas=meas, schedule=Schedule(tuple(times), tuple(motions)),
-                    segments=tuple(segments), initial=State(*initial), level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
-    result = fit(rec, FishParams.from_dict(params), names, holdout=0.3, progress=progress, max_evaluations=30,
-                 profile=False)                 # the Jacobian's intervals: the refit shares a core
+    rec = Recording(
+        t_s=t_s,
+        meas=meas,
+        schedule=Schedule(tuple(times), tuple(motions)),
+        segments=tuple(segments),
+        initial=State(*initial),
+        level_gain_per_s=cmp.LEVEL_GAIN_PER_S,
+    )
+    result = fit(
+        rec, FishParams.from_dict(params), names, holdout=0.3, progress=progress, max_evaluations=30, profile=False
+    )  # the Jacobian's intervals: the refit shares a core
     out = result.report()
     out["params"] = _params(result.params)
     return out
@@ -295,8 +385,10 @@ def suggestion_caveats(report: dict[str, Any], names: list[str]) -> list[str]:
     warnings = report.get("warnings") or []
     for n in names:
         if any(w.startswith(f"{n} = ") and "bound" in w for w in warnings):
-            out.append(f"CAUTION: {n.split('.')[-1].replace('_', ' ')} is at a bound of the fit: no measurement, "
-                       "the model's form is what is off")
+            out.append(
+                f"CAUTION: {n.split('.')[-1].replace('_', ' ')} is at a bound of the fit: no measurement, "
+                "the model's form is what is off"
+            )
     if any("plausibly" in w for w in warnings):
         out.append("CAUTION: a fitted sensor bias is larger than a sensor's can be: the model is off")
     if any(w.startswith("lack of fit") for w in warnings):
@@ -311,8 +403,9 @@ class LiveCalibration:
     WINDOW_S = 60.0
     MIN_S = 20.0
 
-    def __init__(self, twin, hub, jobs, every_s: float = 10.0, names: list[str] | None = None,
-                 min_improvement: float = 0.1) -> None:
+    def __init__(
+        self, twin, hub, jobs, every_s: float = 10.0, names: list[str] | None = None, min_improvement: float = 0.1
+    ) -> None:
         self.twin = twin
         self.hub = hub
         self.jobs = jobs
@@ -332,7 +425,7 @@ class LiveCalibration:
     def on_sample(self, imu, pred) -> None:
         s = self.samples
         if s and imu.t_s < s[-1][0]:
-            s.clear()                             # a reboot: the clock went back
+            s.clear()  # a reboot: the clock went back
             self.commands.clear()
         if pred is None:
             return
@@ -374,22 +467,43 @@ class LiveCalibration:
         t0, t1 = a[0, 0], a[-1, 0]
         before = [c for c in self.commands if c[0] <= t0]
         cmds = before[-1:] + [c for c in self.commands if c[0] > t0]
-        self.commands = cmds                      # older ones are no use any more
+        self.commands = cmds  # older ones are no use any more
         times, motions = [c[0] for c in cmds], [c[1] for c in cmds]
-        segments = [(max(t, t0), times[i + 1] if i + 1 < len(times) else t1 + 1e-6)
-                    for i, (t, m) in enumerate(cmds) if isinstance(m, Gait)]
+        segments = [
+            (max(t, t0), times[i + 1] if i + 1 < len(times) else t1 + 1e-6)
+            for i, (t, m) in enumerate(cmds)
+            if isinstance(m, Gait)
+        ]
         segments = [(a_, b_) for a_, b_ in segments if b_ > a_]
         if not segments:
             return None
-        return (a[:, 0].copy(), a[:, 1:7].copy(), times, motions, segments, tuple(a[0, 7:10]),
-                _params(self.twin.params))
+        return (
+            a[:, 0].copy(),
+            a[:, 1:7].copy(),
+            times,
+            motions,
+            segments,
+            tuple(a[0, 7:10]),
+            _params(self.twin.params),
+        )
 
     async def _refit(self, t_s, meas, times, motions, segments, initial, params) -> None:
         based_on = self.twin.profile or self.twin.params.variant_name
         try:
-            report = await self.jobs.run("app.calibrate:fit_live", t_s, meas, times, motions, segments, initial,
-                                         params, self.names, timeout_s=120.0, owner="server")
-        except Exception as exc:                  # a failed refit only means no suggestion this time
+            report = await self.jobs.run(
+                "app.calibrate:fit_live",
+                t_s,
+                meas,
+                times,
+                motions,
+                segments,
+                initial,
+                params,
+                self.names,
+                timeout_s=120.0,
+                owner="server",
+            )
+        except Exception as exc:  # a failed refit only means no suggestion this time
             log.info("the live refit did not finish: %s", exc)
             return
         self.fits += 1
@@ -399,26 +513,38 @@ class LiveCalibration:
         fitted = {k: v for k, v in report["fitted"].items() if k in self.names and v["ci95"][0] is not None}
         if not fitted:
             return
-        text = ", ".join(f"{k.split('.')[-1].replace('_', ' ')} {v['value']:.3g} +- "
-                         f"{(v['ci95'][1] - v['ci95'][0]) / 2:.2g}" for k, v in fitted.items())
+        text = ", ".join(
+            f"{k.split('.')[-1].replace('_', ' ')} {v['value']:.3g} +- {(v['ci95'][1] - v['ci95'][0]) / 2:.2g}"
+            for k, v in fitted.items()
+        )
         caveats = suggestion_caveats(report, list(fitted))
         sid = f"sug-{secrets.token_hex(4)}"
-        msg = stream.Suggestion(suggestion_id=sid, text=f"{text} would cut the RMSE by {100 * gain:.0f}%"
-                                + "".join(f"; {c}" for c in caveats),
-                                values={k: v["value"] for k, v in fitted.items()},
-                                ci95={k: v["ci95"] for k, v in fitted.items()}, improvement=round(gain, 4),
-                                window_s=round(float(t_s[-1] - t_s[0]), 2), based_on=based_on)
-        self.suggestions = {sid: (msg, report)}   # only the newest is on offer
+        msg = stream.Suggestion(
+            suggestion_id=sid,
+            text=f"{text} would cut the RMSE by {100 * gain:.0f}%" + "".join(f"; {c}" for c in caveats),
+            values={k: v["value"] for k, v in fitted.items()},
+            ci95={k: v["ci95"] for k, v in fitted.items()},
+            improvement=round(gain, 4),
+            window_s=round(float(t_s[-1] - t_s[0]), 2),
+            based_on=based_on,
+        )
+        self.suggestions = {sid: (msg, report)}  # only the newest is on offer
         self.hub.publish(msg)
 
     def adopt(self, suggestion_id: str, name: str, profiles: Profiles) -> Profile:
         """Keep a suggestion as a profile (the caller switches the prediction to it)."""
         if suggestion_id not in self.suggestions:
-            raise ProfileError("suggestion_id", f"no suggestion {suggestion_id!r} is on offer (a newer one replaced "
-                                                "it, or the server restarted)")
+            raise ProfileError(
+                "suggestion_id",
+                f"no suggestion {suggestion_id!r} is on offer (a newer one replaced it, or the server restarted)",
+            )
         msg, report = self.suggestions[suggestion_id]
-        prof = Profile(name, FishParams.from_dict(report["params"]), time.time(),
-                       {"live": True, "window_s": msg.window_s, "from": msg.based_on},
-                       {k: v for k, v in report.items() if k != "params"})
+        prof = Profile(
+            name,
+            FishParams.from_dict(report["params"]),
+            time.time(),
+            {"live": True, "window_s": msg.window_s, "from": msg.based_on},
+            {k: v for k, v in report.items() if k != "params"},
+        )
         profiles.save(prof)
         return prof

@@ -25,8 +25,10 @@ class LimitsWidened(Exception):
     narrow at run time."""
 
     def __init__(self, widened: list[str]) -> None:
-        super().__init__("the servos' safety limits come from the operator's configuration (fintwin serve "
-                         "--set/--profile) and cannot be widened over the network: " + "; ".join(widened[:6]))
+        super().__init__(
+            "the servos' safety limits come from the operator's configuration (fintwin serve "
+            "--set/--profile) and cannot be widened over the network: " + "; ".join(widened[:6])
+        )
         self.widened = widened
 
 

@@ -140,8 +140,9 @@ class Hub:
         self._last_state: dict[str, Message] = {}
         self._thread = threading.get_ident()
 
-    def subscribe(self, name: str, maxsize: int = 2000, types: Iterable[str] | None = None,
-                  replay_state: bool = True) -> Subscriber:
+    def subscribe(
+        self, name: str, maxsize: int = 2000, types: Iterable[str] | None = None, replay_state: bool = True
+    ) -> Subscriber:
         """A new subscriber; it first receives the latest state messages."""
         sub = Subscriber(self, name, maxsize, None if types is None else frozenset(types))
         self._subs.add(sub)
@@ -153,8 +154,10 @@ class Hub:
     def publish(self, value: Wire | Message) -> Message:
         """Offer a message to every subscriber; only on the event loop's thread."""
         if threading.get_ident() != self._thread:
-            raise RuntimeError("Hub.publish was called off the event loop's thread: hand the message over "
-                               "with loop.call_soon_threadsafe")
+            raise RuntimeError(
+                "Hub.publish was called off the event loop's thread: hand the message over "
+                "with loop.call_soon_threadsafe"
+            )
         msg = value if isinstance(value, Message) else Message(value)
         self.published += 1
         if msg.kind == "state":

@@ -15,7 +15,7 @@ import re
 import secrets
 from collections import OrderedDict
 
-SCRIPT_CLIENTS = 256          # clients registered over HTTP kept at once (the oldest forgotten)
+SCRIPT_CLIENTS = 256  # clients registered over HTTP kept at once (the oldest forgotten)
 _PREFIX = re.compile(r"[^A-Za-z0-9_-]")
 
 

@@ -45,8 +45,17 @@ from multiprocessing.connection import Connection
 from typing import Any, Literal
 
 log = logging.getLogger("fintwin.jobs")
-PRELOAD = ["app.worker_priority", "numpy", "scipy.signal", "scipy.optimize", "model", "model.stepper", "model.replay",
-           "app.session.tracker", "app.calibrate"]
+PRELOAD = [
+    "app.worker_priority",
+    "numpy",
+    "scipy.signal",
+    "scipy.optimize",
+    "model",
+    "model.stepper",
+    "model.replay",
+    "app.session.tracker",
+    "app.calibrate",
+]
 
 
 class JobError(Exception):
@@ -79,7 +88,7 @@ class JobsBusy(Exception):
         return max(1, min(3600, math.ceil(self.retry_after_s)))
 
 
-RETRY_S = 5.0         # when nothing running knows how long it will take
+RETRY_S = 5.0  # when nothing running knows how long it will take
 
 # A job that compiles the model first (model.warmup) says so in its progress ("clock"): while it
 # compiles its limit is COMPILE_LIMIT_S, and its own time limit counts from when it is done (a
@@ -88,8 +97,6 @@ RETRY_S = 5.0         # when nothing running knows how long it will take
 CLOCK_COMPILING = "compiling"
 CLOCK_RESTART = "restart"
 COMPILE_LIMIT_S = 3600.0
-
-
 
 
 def compile_first(parts: tuple[str, ...], progress: Callable[[Any], None] | None, **terms: Any) -> None:
@@ -103,6 +110,7 @@ def compile_first(parts: tuple[str, ...], progress: Callable[[Any], None] | None
             progress({**terms, "stage": p["stage"], "clock": p["clock"]})
 
     warm_up(parts, say)
+
 
 def with_eta(info: Any, elapsed_s: float) -> dict[str, Any]:
     """A job's progress message with the time so far and, where it says n of N, the time left
@@ -141,7 +149,7 @@ class Slot:
 def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
     from app.worker_priority import lower
 
-    lower()                 # forked from the forkserver, already low; spawned (no forkserver): now
+    lower()  # forked from the forkserver, already low; spawned (no forkserver): now
     try:
         module, _, name = target.partition(":")
         fn = getattr(importlib.import_module(module), name)
@@ -151,8 +159,8 @@ def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
 
         result = fn(*args, progress=progress, **kwargs)
         conn.send(("ok", result))
-    except BaseException as exc:            # report every failure; the parent decides
-        with contextlib.suppress(Exception):     # the parent went away: nobody to tell
+    except BaseException as exc:  # report every failure; the parent decides
+        with contextlib.suppress(Exception):  # the parent went away: nobody to tell
             from app.statuses import status_of
 
             conn.send(("error", (type(exc).__name__, str(exc), status_of(exc))))
@@ -171,8 +179,8 @@ class Jobs:
         self.per_owner = max(1, max_workers - 1)
         self._slots = asyncio.Semaphore(max_workers)
         self._running: set[Any] = set()
-        self._held: list[Slot] = []                  # slots acquired (running jobs)
-        self._owned: dict[str, int] = {}             # owner -> slots held or waited for
+        self._held: list[Slot] = []  # slots acquired (running jobs)
+        self._owned: dict[str, int] = {}  # owner -> slots held or waited for
         self.started = 0
         self.background = Background(self)
 
@@ -184,9 +192,12 @@ class Jobs:
                 mine = [s.eta_s() for s in self._held if s.owner == owner]
                 known = [e for e in mine if e is not None]
                 n = self.per_owner
-                raise JobsBusy(f"your own job{'s are' if n > 1 else ' is'} running ({n} at a time per client, so that "
-                               "others get a worker too): wait for it, or cancel it", "yours",
-                               min(known) if known else RETRY_S)
+                raise JobsBusy(
+                    f"your own job{'s are' if n > 1 else ' is'} running ({n} at a time per client, so that "
+                    "others get a worker too): wait for it, or cancel it",
+                    "yours",
+                    min(known) if known else RETRY_S,
+                )
             self._owned[owner] = self._owned.get(owner, 0) + 1
         try:
             async with asyncio.timeout(self.queue_wait_s):
@@ -194,8 +205,11 @@ class Jobs:
         except TimeoutError:
             self._disown(owner)
             known = [e for e in (s.eta_s() for s in self._held) if e is not None]
-            raise JobsBusy(f"all {self.max_workers} worker slots are busy: try again in a moment", "full",
-                           min(known) if known else RETRY_S) from None
+            raise JobsBusy(
+                f"all {self.max_workers} worker slots are busy: try again in a moment",
+                "full",
+                min(known) if known else RETRY_S,
+            ) from None
         except BaseException:
             self._disown(owner)
             raise
@@ -225,7 +239,7 @@ class Jobs:
         map or fit finds them made."""
         try:
             await self.run("app.jobs:nothing", timeout_s=60.0)
-        except Exception as exc:            # a machine where it cannot: jobs still start, slower
+        except Exception as exc:  # a machine where it cannot: jobs still start, slower
             log.warning("worker processes could not be warmed up: %s", exc)
             return
         deadline = time.monotonic() + wait_s
@@ -240,12 +254,20 @@ class Jobs:
             log.warning("the model's kernels could not be compiled ahead of need: %s", exc)
             return
         if took > 10.0:
-            log.info("compiled the gait lab's and the fit's kernels in %.0f s (once after an install)",
-                     time.monotonic() - t0)
+            log.info(
+                "compiled the gait lab's and the fit's kernels in %.0f s (once after an install)", time.monotonic() - t0
+            )
 
-    async def run(self, target: str, *args: Any, timeout_s: float = 60.0,
-                  on_progress: Callable[[Any], None] | None = None, owner: str | None = None,
-                  slot: Slot | None = None, **kwargs: Any) -> Any:
+    async def run(
+        self,
+        target: str,
+        *args: Any,
+        timeout_s: float = 60.0,
+        on_progress: Callable[[Any], None] | None = None,
+        owner: str | None = None,
+        slot: Slot | None = None,
+        **kwargs: Any,
+    ) -> Any:
         """Run ``target(*args, progress=..., **kwargs)`` in a worker process; its result.
 
         The slot is ``slot`` (acquired before, released here) or one acquired for ``owner``:
@@ -260,19 +282,30 @@ class Jobs:
         finally:
             slot.release()
 
-    async def _run(self, target: str, args: tuple, kwargs: dict, timeout_s: float,
-                   on_progress: Callable[[Any], None] | None, slot: Slot) -> Any:
+    async def _run(
+        self,
+        target: str,
+        args: tuple,
+        kwargs: dict,
+        timeout_s: float,
+        on_progress: Callable[[Any], None] | None,
+        slot: Slot,
+    ) -> Any:
         loop = asyncio.get_running_loop()
         slot.started = time.monotonic()
 
-        def progressed(value: Any) -> None:          # on the loop
+        def progressed(value: Any) -> None:  # on the loop
             slot.progress = with_eta(value, time.monotonic() - slot.started)
             if on_progress is not None:
                 on_progress(slot.progress)
 
         parent, child = self._ctx.Pipe(duplex=False)
-        proc = self._ctx.Process(target=_child, args=(child, target, args, kwargs), daemon=True,  # type: ignore[attr-defined]
-                                 name=f"fintwin-job-{target}")
+        proc = self._ctx.Process(  # type: ignore[attr-defined]
+            target=_child,
+            args=(child, target, args, kwargs),
+            daemon=True,
+            name=f"fintwin-job-{target}",
+        )
         proc.start()
         child.close()
         self.started += 1
@@ -305,7 +338,7 @@ class Jobs:
                     if clock == CLOCK_COMPILING and not restarted:
                         deadline = max(deadline, time.monotonic() + COMPILE_LIMIT_S)
                     elif clock == CLOCK_RESTART and not restarted:
-                        restarted = True         # its compile is done: the limit counts from here, once
+                        restarted = True  # its compile is done: the limit counts from here, once
                         deadline = time.monotonic() + timeout_s
                         slot.started = time.monotonic()
                     loop.call_soon_threadsafe(progressed, value)
@@ -362,15 +395,21 @@ class Job:
     state: JobState = "running"
     progress: dict[str, Any] | None = None
     result: Any = None
-    error: dict[str, Any] | None = None          # {"status": the HTTP status it would have had, "msg": ...}
+    error: dict[str, Any] | None = None  # {"status": the HTTP status it would have had, "msg": ...}
     ended_wall: float | None = None
-    ended: float | None = None                   # monotonic, for keeping it a while
+    ended: float | None = None  # monotonic, for keeping it a while
     task: asyncio.Task | None = None
 
     def to_dict(self, result: bool = True) -> dict[str, Any]:
-        out: dict[str, Any] = {"id": self.id, "kind": self.kind, "state": self.state, "progress": self.progress,
-                               "started_wall": self.started_wall, "ended_wall": self.ended_wall,
-                               "error": self.error}
+        out: dict[str, Any] = {
+            "id": self.id,
+            "kind": self.kind,
+            "state": self.state,
+            "progress": self.progress,
+            "started_wall": self.started_wall,
+            "ended_wall": self.ended_wall,
+            "error": self.error,
+        }
         if result:
             out["result"] = self.result
         return out
@@ -386,15 +425,28 @@ class Background:
         self.keep = keep
         self._jobs: OrderedDict[str, Job] = OrderedDict()
 
-    async def start(self, owner: str, kind: str, target: str, *args: Any, timeout_s: float,
-                    error: Callable[[Exception], tuple[int, str]], total: dict[str, Any] | None = None) -> Job:
+    async def start(
+        self,
+        owner: str,
+        kind: str,
+        target: str,
+        *args: Any,
+        timeout_s: float,
+        error: Callable[[Exception], tuple[int, str]],
+        total: dict[str, Any] | None = None,
+    ) -> Job:
         """Take a slot for ``owner`` (JobsBusy: the request's answer), then run ``target`` in a
         task; ``error`` turns the job's failure into (status, message). ``total`` is the
         progress to show until the job's first report (``{"done": 0, "of": N, ...}``)."""
         self._forget()
         slot = await self.jobs.acquire(owner)
-        job = Job(id=f"{kind}-{secrets.token_hex(6)}", kind=kind, owner=owner, started_wall=round(time.time(), 3),
-                  progress=with_eta(total, 0.0) if total is not None else None)
+        job = Job(
+            id=f"{kind}-{secrets.token_hex(6)}",
+            kind=kind,
+            owner=owner,
+            started_wall=round(time.time(), 3),
+            progress=with_eta(total, 0.0) if total is not None else None,
+        )
         self._jobs[job.id] = job
 
         def progressed(info: dict[str, Any]) -> None:
@@ -402,18 +454,17 @@ class Background:
 
         async def main() -> None:
             try:
-                job.result = await self.jobs.run(target, *args, timeout_s=timeout_s, on_progress=progressed,
-                                                 slot=slot)
+                job.result = await self.jobs.run(target, *args, timeout_s=timeout_s, on_progress=progressed, slot=slot)
                 job.state = "done"
                 if job.progress is not None and job.progress.get("of"):
                     job.progress = {**job.progress, "done": job.progress["of"], "eta_s": 0.0}
             except asyncio.CancelledError:
                 job.state = "cancelled"
-            except Exception as exc:        # the job's own error, a timeout, a worker that died
+            except Exception as exc:  # the job's own error, a timeout, a worker that died
                 status, msg = error(exc)
                 job.state, job.error = "failed", {"status": status, "msg": msg}
             finally:
-                slot.release()                 # run() released it, unless cancelled before it began
+                slot.release()  # run() released it, unless cancelled before it began
                 job.ended_wall = round(time.time(), 3)
                 job.ended = time.monotonic()
                 if job.progress is not None:
@@ -455,7 +506,7 @@ class Background:
             if now - (j.ended or now) > self.keep_s:
                 self._jobs.pop(j.id, None)
         ended = [j for j in self._jobs.values() if j.ended is not None]
-        for j in ended[:max(0, len(ended) - self.keep)]:
+        for j in ended[: max(0, len(ended) - self.keep)]:
             self._jobs.pop(j.id, None)
 
     def close(self) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-MAX_INT = 1 << 53           # a JSON number a float holds exactly (and JavaScript's safe integers)
+MAX_INT = 1 << 53  # a JSON number a float holds exactly (and JavaScript's safe integers)
 MAX_DEPTH = 32
 MAX_STRING = 100_000
 

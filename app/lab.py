@@ -26,13 +26,22 @@ from model.lab import METRICS, Axis, Point, Steady, Table, evaluate, evaluate_po
 from model.params import GAIT_USER_FIELD
 
 MAX_MAP_SIDE = 64
-MAX_GENERATIONS = 40          # the optimiser's differential evolution
+MAX_GENERATIONS = 40  # the optimiser's differential evolution
 # what the optimiser varies when it is not told (the rest: the base gait's)
 DEFAULT_SEARCH = ("freq_hz", "gamma1_deg", "tr_pwr", "tr_rec")
-LABELS = {"speed_m_s": "speed", "speed_bl_s": "speed", "yaw_rate_rad_s": "yaw rate", "turn_radius_m": "turn radius",
-          "power_W": "fin power", "cost_of_transport": "cost of transport", "peak_servo_speed_dps": "peak servo speed",
-          "servo_speed_used": "servo speed used", "servo_travel_used": "servo travel used",
-          "steady_after_s": "steady after", "cycles": "cycles"}
+LABELS = {
+    "speed_m_s": "speed",
+    "speed_bl_s": "speed",
+    "yaw_rate_rad_s": "yaw rate",
+    "turn_radius_m": "turn radius",
+    "power_W": "fin power",
+    "cost_of_transport": "cost of transport",
+    "peak_servo_speed_dps": "peak servo speed",
+    "servo_speed_used": "servo speed used",
+    "servo_travel_used": "servo travel used",
+    "steady_after_s": "steady after",
+    "cycles": "cycles",
+}
 
 
 def metric_list() -> list[dict[str, str]]:
@@ -61,8 +70,14 @@ def _plain(v: Any) -> Any:
     return x if math.isfinite(x) else None
 
 
-def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], params: FishParams,
-             model: dict[str, Any], progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
+def gait_map(
+    x: dict[str, Any],
+    y: dict[str, Any],
+    base: dict[str, float],
+    params: FishParams,
+    model: dict[str, Any],
+    progress: Callable[[Any], None] | None = None,
+) -> dict[str, Any]:
     """A map over two gait fields (``{"field", "lo", "hi", "n"}`` each, y the rows), every
     other field from ``base`` (user units), with ``params``: each metric as rows [y][x],
     feasible, why and steady alike (a worker-process job)."""
@@ -73,7 +88,7 @@ def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], param
             raise ParameterError(f"axis.{a.name}", a.name, "must be a gait field")
     base_gait = Gait.from_degrees(**base)
     pts = points([ay, ax], base_gait, params)
-    compile_first(("lab",), progress, done=0, of=len(pts), unit="gaits")     # its time limit starts after
+    compile_first(("lab",), progress, done=0, of=len(pts), unit="gaits")  # its time limit starts after
     table = map_table(pts, (ay.n, ax.n), progress)
     return {
         "x": {"field": ax.name, "values": [float(v) for v in ax.values()]},
@@ -81,7 +96,7 @@ def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], param
         "metrics": {name: _grid(table.columns[name], ay.n, ax.n) for name in table.columns},
         "feasible": _grid(table.feasible, ay.n, ax.n),
         "steady": _grid(table.steady, ay.n, ax.n),
-        "why": [list(table.why[j * ax.n:(j + 1) * ax.n]) for j in range(ay.n)],
+        "why": [list(table.why[j * ax.n : (j + 1) * ax.n]) for j in range(ay.n)],
         "base": {"gait": base_gait.to_degrees()},
         "model": model,
         "elapsed_s": round(table.elapsed_s, 3),
@@ -89,12 +104,13 @@ def gait_map(x: dict[str, Any], y: dict[str, Any], base: dict[str, float], param
     }
 
 
-BATCH = 256          # gaits per batch of a map: enough to keep both cores' lanes busy
-WARM_GAIN = 10.0     # a gait from rest takes about this many times a warm-started one's time (32x32: 7.4 / 0.64 ms)
+BATCH = 256  # gaits per batch of a map: enough to keep both cores' lanes busy
+WARM_GAIN = 10.0  # a gait from rest takes about this many times a warm-started one's time (32x32: 7.4 / 0.64 ms)
 
 
-def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[Any], None] | None = None,
-              batch: int = BATCH) -> Table:
+def map_table(
+    pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[Any], None] | None = None, batch: int = BATCH
+) -> Table:
     """``model.lab.evaluate_points(pts, shape=shape)`` in batches of ``batch`` gaits (the same
     table), reporting ``{"done": gaits swum, "of": all of them, "stage", "eta_s"}``: the
     warm-start grid's seeds from rest first, then the rest from their neighbours' steady
@@ -118,7 +134,7 @@ def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[
             clock["rest_t0"] = time.perf_counter()
         if progress is None:
             return
-        unbuilt = size - seeds - rest                     # the points that could not be built need no swim
+        unbuilt = size - seeds - rest  # the points that could not be built need no swim
         if seeds_done == 0 and rest_done == 0:
             stage = "starting"
         elif rest_done == 0:
@@ -126,8 +142,15 @@ def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[
         else:
             stage = "the rest, from their neighbours' steady states"
         left = eta(seeds_done, seeds, rest_done, rest)
-        progress({"done": unbuilt + seeds_done + rest_done, "of": size, "unit": "gaits", "stage": stage,
-                  "eta_s": None if left is None else round(left, 1)})
+        progress(
+            {
+                "done": unbuilt + seeds_done + rest_done,
+                "of": size,
+                "unit": "gaits",
+                "stage": stage,
+                "eta_s": None if left is None else round(left, 1),
+            }
+        )
 
     return mlab.evaluate_points(pts, shape=shape, batch=batch, progress=report)
 
@@ -139,11 +162,13 @@ def map_table(pts: Sequence[Point], shape: tuple[int, int], progress: Callable[[
 # schema, GET /api/lab/metrics, the dashboard's select and the CLI's help are made from these).
 ObjectiveName = Literal["max-speed", "min-cost-of-transport", "yaw-rate"]
 OBJECTIVES: tuple[ObjectiveName, ...] = typing.get_args(ObjectiveName)
-OBJECTIVE_LABELS: dict[ObjectiveName, str] = {"max-speed": "fastest",
-                                              "min-cost-of-transport": "least cost of transport",
-                                              "yaw-rate": "a yaw rate"}
-TARGET_UNITS: dict[ObjectiveName, str] = {"yaw-rate": "rad/s"}       # objectives that take a target, its unit
-MAX_YAW_RATE = 5.0                                                    # a yaw-rate target's bound, rad/s
+OBJECTIVE_LABELS: dict[ObjectiveName, str] = {
+    "max-speed": "fastest",
+    "min-cost-of-transport": "least cost of transport",
+    "yaw-rate": "a yaw rate",
+}
+TARGET_UNITS: dict[ObjectiveName, str] = {"yaw-rate": "rad/s"}  # objectives that take a target, its unit
+MAX_YAW_RATE = 5.0  # a yaw-rate target's bound, rad/s
 PENALTY = 1e6
 
 
@@ -163,8 +188,9 @@ class Objective:
             try:
                 target = float(value)
             except ValueError:
-                raise ParameterError("objective", text,
-                                     "must give the yaw rate to reach: yaw-rate=0.3 (rad/s)") from None
+                raise ParameterError(
+                    "objective", text, "must give the yaw rate to reach: yaw-rate=0.3 (rad/s)"
+                ) from None
             if not math.isfinite(target) or abs(target) > MAX_YAW_RATE:
                 raise ParameterError("objective", text, f"must give a yaw rate within +/- {MAX_YAW_RATE:g} rad/s")
             return cls(name, target)
@@ -182,21 +208,26 @@ class Objective:
         else:
             s = np.abs(c["yaw_rate_rad_s"] - (self.target or 0.0))
         s = np.where(np.isfinite(s), s, PENALTY)
-        return np.where(table.feasible, s, PENALTY + c["servo_speed_used"].clip(0, 1e3)
-                        + c["servo_travel_used"].clip(0, 1e3))
+        return np.where(
+            table.feasible, s, PENALTY + c["servo_speed_used"].clip(0, 1e3) + c["servo_travel_used"].clip(0, 1e3)
+        )
 
     def describe(self) -> str:
         return f"yaw-rate={self.target:g}" if self.kind == "yaw-rate" else self.kind
 
 
-def search_space(fix: dict[str, float], within: dict[str, tuple[float, float]], base: Gait,
-                 params: FishParams) -> tuple[list[str], list[tuple[float, float]], dict[str, float]]:
+def search_space(
+    fix: dict[str, float], within: dict[str, tuple[float, float]], base: Gait, params: FishParams
+) -> tuple[list[str], list[tuple[float, float]], dict[str, float]]:
     """(fields searched, their bounds, fields pinned) in user units. Fields named in neither
     are pinned at the base gait's value, unless nothing was said (then DEFAULT_SEARCH moves)."""
     for name in (*fix, *within):
         if name not in GAIT_USER_FIELD:
-            raise ParameterError(f"fix.{name}" if name in fix else f"within.{name}", name,
-                                 f"is not a gait field ({', '.join(GAIT_USER_FIELD)})")
+            raise ParameterError(
+                f"fix.{name}" if name in fix else f"within.{name}",
+                name,
+                f"is not a gait field ({', '.join(GAIT_USER_FIELD)})",
+            )
     both = set(fix) & set(within)
     if both:
         raise ParameterError(f"within.{sorted(both)[0]}", sorted(both), "cannot be both fixed and searched")
@@ -230,8 +261,13 @@ def default_bounds(name: str, params: FishParams) -> tuple[float, float]:
     """The searched range of a field the user gave no range for: its servo's travel for the
     angles, the field's own range (away from an open end) for the rest."""
     s = params.servos
-    angle_servo = {"gamma0_deg": s.left[1], "gamma1_deg": s.left[1], "beta_pwr_deg": s.left[2],
-                   "beta_rec_deg": s.left[2], "stroke_plane_deg": s.left[0]}
+    angle_servo = {
+        "gamma0_deg": s.left[1],
+        "gamma1_deg": s.left[1],
+        "beta_pwr_deg": s.left[2],
+        "beta_rec_deg": s.left[2],
+        "stroke_plane_deg": s.left[0],
+    }
     if name in angle_servo:
         sv = angle_servo[name]
         lo, hi = sv.min_deg, sv.max_deg
@@ -264,21 +300,31 @@ def _scores(objective: Objective, pts: list[Point], steady: Steady) -> tuple[np.
     return np.where([p.gait is None for p in pts], 2 * PENALTY, s), table
 
 
-def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float]], base: dict[str, float],
-             params: FishParams, seed: int, model: dict[str, Any], max_generations: int = MAX_GENERATIONS,
-             grid_side: int = 8, progress: Callable[[Any], None] | None = None) -> dict[str, Any]:
+def optimize(
+    objective: str,
+    fix: dict[str, float],
+    within: dict[str, list[float]],
+    base: dict[str, float],
+    params: FishParams,
+    seed: int,
+    model: dict[str, Any],
+    max_generations: int = MAX_GENERATIONS,
+    grid_side: int = 8,
+    progress: Callable[[Any], None] | None = None,
+) -> dict[str, Any]:
     """The best gait for ``objective`` (a worker-process job; see the module's text)."""
     from scipy.optimize import differential_evolution
 
-    compile_first(("lab",), progress, done=0, of=max_generations, unit="generations")   # the limit starts after
+    compile_first(("lab",), progress, done=0, of=max_generations, unit="generations")  # the limit starts after
     t0 = time.perf_counter()
     obj = Objective.parse(objective)
     base_gait = Gait.from_degrees(**base)
-    names, bounds, pinned = search_space(dict(fix), {k: (float(v[0]), float(v[1])) for k, v in within.items()},
-                                         base_gait, params)
+    names, bounds, pinned = search_space(
+        dict(fix), {k: (float(v[0]), float(v[1])) for k, v in within.items()}, base_gait, params
+    )
     steady = Steady()
     evaluations = 0
-    batches = 0               # the first: the initial population; then one per generation
+    batches = 0  # the first: the initial population; then one per generation
 
     def report(done: int, stage: str) -> None:
         """``done`` generations of at most ``max_generations``; the time left at the rate of the
@@ -286,11 +332,18 @@ def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float
         if progress is not None:
             spent = time.perf_counter() - t_search
             left = spent / batches * (max_generations - done) if batches and done < max_generations else None
-            progress({"done": done, "of": max_generations, "unit": "generations", "stage": stage,
-                      "evaluations": evaluations,
-                      "eta_s": 0.0 if done >= max_generations else None if left is None else round(left, 1)})
+            progress(
+                {
+                    "done": done,
+                    "of": max_generations,
+                    "unit": "generations",
+                    "stage": stage,
+                    "evaluations": evaluations,
+                    "eta_s": 0.0 if done >= max_generations else None if left is None else round(left, 1),
+                }
+            )
 
-    def f(x: np.ndarray) -> np.ndarray:          # x: (dims, population), vectorized=True
+    def f(x: np.ndarray) -> np.ndarray:  # x: (dims, population), vectorized=True
         nonlocal evaluations, batches
         pts = _points_for(np.atleast_2d(x.T), names, pinned, params)
         evaluations += len(pts)
@@ -303,16 +356,26 @@ def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float
     t_search = time.perf_counter()
     report(0, "starting (the first search after an install compiles the model first)")
 
-    result = differential_evolution(f, bounds, vectorized=True, updating="deferred", seed=seed,
-                                    maxiter=max_generations, popsize=max(5, 40 // len(names)), tol=1e-3,
-                                    polish=False, init="sobol")
+    result = differential_evolution(
+        f,
+        bounds,
+        vectorized=True,
+        updating="deferred",
+        seed=seed,
+        maxiter=max_generations,
+        popsize=max(5, 40 // len(names)),
+        tol=1e-3,
+        polish=False,
+        init="sobol",
+    )
     # the coarse grid over the same space, with the same model
     side = 8 if len(names) <= 2 else 4 if len(names) <= 4 else 3
     axes = [Axis(n, lo, hi, side) for n, (lo, hi) in zip(names, bounds, strict=True)]
-    grid = points(axes, Gait.from_degrees(**{**pinned, **{n: lo for n, (lo, _) in zip(names, bounds, strict=True)}}),
-                  params)
+    grid = points(
+        axes, Gait.from_degrees(**{**pinned, **{n: lo for n, (lo, _) in zip(names, bounds, strict=True)}}), params
+    )
     report(max_generations, f"the grid and the polish (the search settled after {int(result.nit)} generations)")
-    batches = max_generations + 2             # f's calls from here on are the polish's
+    batches = max_generations + 2  # f's calls from here on are the polish's
     grid_scores, grid_table = _scores(obj, grid, steady)
     evaluations += len(grid)
     g = int(np.argmin(grid_scores))
@@ -340,8 +403,11 @@ def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float
         "gait": best[0].gait.to_degrees() if best[0].gait is not None else None,
         "metrics": best_table.row(0) if best_table is not None else None,
         "current": {"gait": base_gait.to_degrees(), "metrics": current.row(0)},
-        "grid_best": {"gait": None if (gg := grid[g].gait) is None else gg.to_degrees(),
-                      "metrics": grid_table.row(g), "points": len(grid)},
+        "grid_best": {
+            "gait": None if (gg := grid[g].gait) is None else gg.to_degrees(),
+            "metrics": grid_table.row(g),
+            "points": len(grid),
+        },
         "evaluations": evaluations,
         "generations": int(result.nit),
         "seed": seed,
@@ -349,5 +415,3 @@ def optimize(objective: str, fix: dict[str, float], within: dict[str, list[float
         "elapsed_s": round(time.perf_counter() - t0, 3),
     }
     return out
-
-

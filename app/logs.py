@@ -20,7 +20,7 @@ PATTERNS = [
     re.compile(r"((?:x-fintwin-token|x-fintwin-secret)[\"']?\s*[:=,]\s*[\"']?)[^\s\"',)]+", re.IGNORECASE),
 ]
 HIDDEN = "***"
-MIN_SECRET = 6                   # a shorter token is not searched for as text (it would hide words)
+MIN_SECRET = 6  # a shorter token is not searched for as text (it would hide words)
 _secrets: set[str] = set()
 _installed = False
 
@@ -38,7 +38,7 @@ def _clean(value: Any) -> Any:
         return redact(value)
     if value is None or isinstance(value, int | float | bool):
         return value
-    text = str(value)                # an URL object, a scope, an exception: cleaned only if it tells
+    text = str(value)  # an URL object, a scope, an exception: cleaned only if it tells
     cleaned = redact(text)
     return value if cleaned == text else cleaned
 

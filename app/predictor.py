@@ -47,13 +47,13 @@ from model.estimator import FaultEvent as ModelFault
 from model.params import DEG
 from model.stepper import Hold, Prediction, Stepper
 
-Biases = tuple[float, float, float]        # accel x, accel y (m/s^2), gyro z (rad/s)
+Biases = tuple[float, float, float]  # accel x, accel y (m/s^2), gyro z (rad/s)
 log = logging.getLogger("fintwin.predictor")
 # The estimator's compiled lanes: on a fresh install they take a minute or more to compile, so
 # they are compiled in a thread of their own (``warm_estimator``), never before the robot's
 # HELLO, never on the loop; until then the samples carry no ``est``.
 ESTIMATOR_READY = threading.Event()
-_WARMING = threading.Event()             # its thread was started (once per process)
+_WARMING = threading.Event()  # its thread was started (once per process)
 _warming = threading.Lock()
 
 
@@ -67,32 +67,38 @@ def warm_estimator(params: FishParams) -> None:
         e.update_imu(0.01, 0.0, 0.0, 0.0, phase=0.01)
         e.update_imu(0.02, 0.0, 0.0, 0.0, phase=0.02)
         ESTIMATOR_READY.set()
-    except Exception:                      # no estimate then, and the prediction goes on
+    except Exception:  # no estimate then, and the prediction goes on
         log.exception("the estimator could not be compiled: the twin runs open loop")
     finally:
         _warming.release()
 
 
 class Predictor:
-    def __init__(self, params: FishParams, biases: Biases | None = None, *, estimate: bool = True,
-                 noise: EstimatorNoise | None = None) -> None:
+    def __init__(
+        self,
+        params: FishParams,
+        biases: Biases | None = None,
+        *,
+        estimate: bool = True,
+        noise: EstimatorNoise | None = None,
+    ) -> None:
         self.stepper = Stepper(params)
-        self.noise = noise or EstimatorNoise()     # the estimator's (a profile's fit measured its sensors')
-        self.known = True          # the model knows what the fins do
+        self.noise = noise or EstimatorNoise()  # the estimator's (a profile's fit measured its sensors')
+        self.known = True  # the model knows what the fins do
         self.gait: Gait | None = None
         self.biases: Biases = biases or (0.0, 0.0, 0.0)
         self.estimates = estimate
         self.estimator: Estimator | None = None
         if estimate and ESTIMATOR_READY.is_set():
             self._start_estimator()
-        self.faults = FaultDetector()              # innovations beyond 4 sigma (a sensor, a model known close)
-        self.changes = ChangeDetector()            # the unmodelled forces changing within a motion (a fin)
+        self.faults = FaultDetector()  # innovations beyond 4 sigma (a sensor, a model known close)
+        self.changes = ChangeDetector()  # the unmodelled forces changing within a motion (a fin)
         self.attitude = AttitudeFilter()
-        self.level_accel: tuple[float, float] = (0.0, 0.0)   # the last sample's levelled ax, ay
-        self.est: Est | None = None                    # at the last IMU line
+        self.level_accel: tuple[float, float] = (0.0, 0.0)  # the last sample's levelled ax, ay
+        self.est: Est | None = None  # at the last IMU line
         self.innovation: Innovation | None = None
-        self.fault_events: list[FaultEvent] = []       # raised or cleared at the last IMU line
-        self._fed = False                              # the estimator has followed a known motion
+        self.fault_events: list[FaultEvent] = []  # raised or cleared at the last IMU line
+        self._fed = False  # the estimator has followed a known motion
 
     @property
     def params(self) -> FishParams:
@@ -156,7 +162,7 @@ class Predictor:
         if imu.phase is None:
             if isinstance(st.motion, Gait) and not upcoming:
                 stop_at = max(imu.t_s, st.t_s)
-                st.schedule(Hold.neutral(), stop_at)    # the robot stopped its gait
+                st.schedule(Hold.neutral(), stop_at)  # the robot stopped its gait
                 if self.estimator is not None:
                     self.estimator.schedule(Hold.neutral(), stop_at)
                 self.gait = None
@@ -176,17 +182,19 @@ class Predictor:
         if self.estimator is None and self.estimates:
             if ESTIMATOR_READY.is_set():
                 self._start_estimator()
-            elif not _WARMING.is_set():       # after the robot's HELLO, never before it: in a thread
+            elif not _WARMING.is_set():  # after the robot's HELLO, never before it: in a thread
                 _WARMING.set()
-                threading.Thread(target=warm_estimator, args=(self.params,), name="estimator-warm-up",
-                                 daemon=True).start()
+                threading.Thread(
+                    target=warm_estimator, args=(self.params,), name="estimator-warm-up", daemon=True
+                ).start()
         if self.estimator is not None:
             self._estimate(imu)
         bx, by, bz = self.biases
         if bx or by or bz:
             a, g = pred.accel_m_s2, pred.gyro_rad_s
-            pred = dataclasses.replace(pred, accel_m_s2=(a[0] + bx, a[1] + by, a[2]),
-                                       gyro_rad_s=(g[0], g[1], g[2] + bz))
+            pred = dataclasses.replace(
+                pred, accel_m_s2=(a[0] + bx, a[1] + by, a[2]), gyro_rad_s=(g[0], g[1], g[2] + bz)
+            )
         return pred
 
     def _level(self, imu: Imu, pred: Pred | None) -> None:
@@ -201,8 +209,8 @@ class Predictor:
     def _estimate(self, imu: Imu) -> None:
         est = self.estimator
         assert est is not None
-        if not self._fed:           # a known motion begins (at start, or after a gait the host did not send)
-            est.reset(imu.t_s)      # from rest at this robot time, with the profile's biases
+        if not self._fed:  # a known motion begins (at start, or after a gait the host did not send)
+            est.reset(imu.t_s)  # from rest at this robot time, with the profile's biases
             if self.biases != (0.0, 0.0, 0.0):
                 est.set_biases(*self.biases)
             self.faults.reset()
@@ -212,18 +220,26 @@ class Predictor:
         inn = est.update_imu(imu.t_s, lx, ly, imu.gz, phase=imu.phase)
         self.innovation = inn
         self.est = estimate(est.state, inn)
-        self.fault_events = [FaultEvent(source="live", wall_s=0.0, channel=channel(e.channel), state="fault"
-                                        if e.kind == "fault" else "clear", t_s=e.t_s, level=round(e.level, 2),
-                                        causes=e.causes, test="change" if e.test == "change" else "innovation")
-                             for e in self._fault_events(est, inn)]
+        self.fault_events = [
+            FaultEvent(
+                source="live",
+                wall_s=0.0,
+                channel=channel(e.channel),
+                state="fault" if e.kind == "fault" else "clear",
+                t_s=e.t_s,
+                level=round(e.level, 2),
+                causes=e.causes,
+                test="change" if e.test == "change" else "innovation",
+            )
+            for e in self._fault_events(est, inn)
+        ]
 
     def _fault_events(self, est: Estimator, inn: Innovation) -> list[ModelFault]:
         events = self.faults.consume(inn)
         if est.disturbances:
             i = est.names.index(DISTURBANCE_NAMES[0])
-            events += self.changes.consume(inn.t_s, est.x[i:i + 3].tolist())
+            events += self.changes.consume(inn.t_s, est.x[i : i + 3].tolist())
         return events
-
 
 
 def channel(name: str) -> Literal["accel_x", "accel_y", "gyro_z"]:
@@ -233,31 +249,58 @@ def channel(name: str) -> Literal["accel_x", "accel_y", "gyro_z"]:
             return c
     raise ValueError(f"no channel {name!r}")
 
+
 def estimate(e: Estimate, inn: Innovation) -> Est:
     """The ``est`` part of a ``sample`` message (``app.stream.Est``), to a micro-unit (1 um/s,
     1 urad): the encoding's cost is in the digits (a float's 17 took 49 us a sample, 20 after)."""
+
     def r(x: float) -> float:
         return round(float(x), 6)
 
-    return Est(speed_m_s=r(e.speed_m_s), speed_std_m_s=r(e.speed_std_m_s), u_m_s=r(e.u_m_s), u_std_m_s=r(e.u_std_m_s),
-               v_m_s=r(e.v_m_s), v_std_m_s=r(e.v_std_m_s), r_rad_s=r(e.r_rad_s), r_std_rad_s=r(e.r_std_rad_s),
-               heading_rad=r(e.psi_rad), heading_std_rad=r(e.psi_std_rad), x_m=r(e.x_m), x_std_m=r(e.x_std_m),
-               y_m=r(e.y_m), y_std_m=r(e.y_std_m), accel_bias_m_s2=[r(e.accel_bias_x_m_s2), r(e.accel_bias_y_m_s2)],
-               accel_bias_std_m_s2=[r(e.accel_bias_x_std_m_s2), r(e.accel_bias_y_std_m_s2)],
-               gyro_bias_z_rad_s=r(e.gyro_bias_z_rad_s), gyro_bias_z_std_rad_s=r(e.gyro_bias_z_std_rad_s),
-               innovation=[r(v) for v in inn.value], innovation_std=[r(v) for v in inn.std],
-               nis=round(float(inn.nis), 4))
+    return Est(
+        speed_m_s=r(e.speed_m_s),
+        speed_std_m_s=r(e.speed_std_m_s),
+        u_m_s=r(e.u_m_s),
+        u_std_m_s=r(e.u_std_m_s),
+        v_m_s=r(e.v_m_s),
+        v_std_m_s=r(e.v_std_m_s),
+        r_rad_s=r(e.r_rad_s),
+        r_std_rad_s=r(e.r_std_rad_s),
+        heading_rad=r(e.psi_rad),
+        heading_std_rad=r(e.psi_std_rad),
+        x_m=r(e.x_m),
+        x_std_m=r(e.x_std_m),
+        y_m=r(e.y_m),
+        y_std_m=r(e.y_std_m),
+        accel_bias_m_s2=[r(e.accel_bias_x_m_s2), r(e.accel_bias_y_m_s2)],
+        accel_bias_std_m_s2=[r(e.accel_bias_x_std_m_s2), r(e.accel_bias_y_std_m_s2)],
+        gyro_bias_z_rad_s=r(e.gyro_bias_z_rad_s),
+        gyro_bias_z_std_rad_s=r(e.gyro_bias_z_std_rad_s),
+        innovation=[r(v) for v in inn.value],
+        innovation_std=[r(v) for v in inn.std],
+        nis=round(float(inn.nis), 4),
+    )
 
 
 def prediction(p: Prediction) -> Pred:
     """The ``pred`` part of a ``sample`` message (``app.stream.Pred``)."""
     g = p.__getitem__
     return Pred(
-        accel_m_s2=p.accel_m_s2, gyro_rad_s=p.gyro_rad_s, thrust_N=g("X_N"), speed_m_s=p.speed_m_s,
-        u_m_s=g("u_m_s"), v_m_s=g("v_m_s"), r_rad_s=g("r_rad_s"), x_m=g("x_m"), y_m=g("y_m"),
-        heading_rad=g("psi_rad"), phase=g("phase"), quasi_static_accel_m_s2=g("quasi_static_accel_m_s2"),
-        fins_deg=[g(n) / DEG for n in ("theta_l1_rad", "theta_l2_rad", "theta_l3_rad",
-                                       "theta_r1_rad", "theta_r2_rad", "theta_r3_rad")],
+        accel_m_s2=p.accel_m_s2,
+        gyro_rad_s=p.gyro_rad_s,
+        thrust_N=g("X_N"),
+        speed_m_s=p.speed_m_s,
+        u_m_s=g("u_m_s"),
+        v_m_s=g("v_m_s"),
+        r_rad_s=g("r_rad_s"),
+        x_m=g("x_m"),
+        y_m=g("y_m"),
+        heading_rad=g("psi_rad"),
+        phase=g("phase"),
+        quasi_static_accel_m_s2=g("quasi_static_accel_m_s2"),
+        fins_deg=[
+            g(n) / DEG
+            for n in ("theta_l1_rad", "theta_l2_rad", "theta_l3_rad", "theta_r1_rad", "theta_r2_rad", "theta_r3_rad")
+        ],
         fin_force_N=[[g("Fx_left_N"), g("Fy_left_N")], [g("Fx_right_N"), g("Fy_right_N")]],
     )
-

@@ -38,7 +38,7 @@ class ProfileError(ValueError):
     def __init__(self, field: str, message: str, loc: tuple[str | int, ...] | None = None) -> None:
         super().__init__(f"{field}: {message}")
         self.field = field
-        self.loc = loc if loc is not None else tuple(field.split("."))   # where in the JSON
+        self.loc = loc if loc is not None else tuple(field.split("."))  # where in the JSON
 
 
 class ProfileNotFound(ProfileError):
@@ -51,8 +51,10 @@ class ProfileExists(ProfileError):
 
 def check_name(name: object) -> str:
     if not isinstance(name, str) or not NAME.fullmatch(name) or name.endswith(".json"):
-        raise ProfileError("name", f"{str(name)[:64]!r} is not a profile name: 1-64 letters, digits, _ . - "
-                           "(starting with a letter or digit)")
+        raise ProfileError(
+            "name",
+            f"{str(name)[:64]!r} is not a profile name: 1-64 letters, digits, _ . - (starting with a letter or digit)",
+        )
     return name
 
 
@@ -61,14 +63,21 @@ class Profile:
     name: str
     params: FishParams
     created_wall: float = field(default_factory=time.time)
-    source: dict[str, Any] | None = None      # {"session_id": .., "session_name": .., "link_url": ..}
-    fit: dict[str, Any] | None = None         # the fit's report (fintwin sessions fit --json)
+    source: dict[str, Any] | None = None  # {"session_id": .., "session_name": .., "link_url": ..}
+    fit: dict[str, Any] | None = None  # the fit's report (fintwin sessions fit --json)
     notes: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return {"fintwin_profile": FORMAT, "name": self.name, "created_wall": self.created_wall,
-                "source": self.source, "notes": self.notes, "variant": self.params.variant_name,
-                "params": to_dict(self.params), "fit": self.fit}
+        return {
+            "fintwin_profile": FORMAT,
+            "name": self.name,
+            "created_wall": self.created_wall,
+            "source": self.source,
+            "notes": self.notes,
+            "variant": self.params.variant_name,
+            "params": to_dict(self.params),
+            "fit": self.fit,
+        }
 
     @property
     def biases(self) -> tuple[float, float, float] | None:
@@ -99,14 +108,22 @@ class Profile:
         def white(total: float, lsb: float) -> float:
             return math.sqrt(max(total**2 - lsb**2 / 12.0, (0.1 * total) ** 2))
 
-        return dataclasses.replace(d, accel_noise_m_s2=white(0.5 * (sensor[0] + sensor[1]), d.accel_lsb_m_s2),
-                                   gyro_noise_rad_s=white(sensor[2], d.gyro_lsb_rad_s))
+        return dataclasses.replace(
+            d,
+            accel_noise_m_s2=white(0.5 * (sensor[0] + sensor[1]), d.accel_lsb_m_s2),
+            gyro_noise_rad_s=white(sensor[2], d.gyro_lsb_rad_s),
+        )
 
     def summary(self) -> dict[str, Any]:
-        fitted = (self.fit or {}).get("fitted") or {}       # its shape is checked by parse()
-        return {"name": self.name, "created_wall": self.created_wall, "source": self.source,
-                "variant": self.params.variant_name, "notes": self.notes,
-                "fitted": {k: v.get("value") for k, v in fitted.items() if isinstance(v, dict)}}
+        fitted = (self.fit or {}).get("fitted") or {}  # its shape is checked by parse()
+        return {
+            "name": self.name,
+            "created_wall": self.created_wall,
+            "source": self.source,
+            "variant": self.params.variant_name,
+            "notes": self.notes,
+            "fitted": {k: v.get("value") for k, v in fitted.items() if isinstance(v, dict)},
+        }
 
 
 def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profile:
@@ -123,14 +140,15 @@ def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profil
     if not isinstance(data, dict):
         raise ProfileError("file", "must hold a JSON object")
     found = problem(data)
-    if found is not None:                 # NaN, infinity, a 401-digit integer, a lone surrogate: at any depth
+    if found is not None:  # NaN, infinity, a 401-digit integer, a lone surrogate: at any depth
         loc, msg, _ = found
         where = ".".join(str(x) for x in loc).encode("utf-8", "backslashreplace").decode("utf-8")
         raise ProfileError(where or "file", msg, loc)
     if data.get("fintwin_profile") != FORMAT:
         raise ProfileError("fintwin_profile", f"must be {FORMAT} (is this a fintwin profile?)")
-    unknown = sorted(set(data) - {"fintwin_profile", "name", "created_wall", "source", "notes", "variant", "params",
-                                  "fit"})
+    unknown = sorted(
+        set(data) - {"fintwin_profile", "name", "created_wall", "source", "notes", "variant", "params", "fit"}
+    )
     if unknown:
         raise ProfileError(unknown[0], "is not a field of a profile")
     prof_name = check_name(name if name is not None else data.get("name"))
@@ -138,8 +156,9 @@ def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profil
         params = FishParams.from_dict(data.get("params"))  # type: ignore[arg-type]
     except ParameterError as exc:
         where = exc.field.removeprefix("FishParams").lstrip(".")
-        raise ProfileError(f"params.{where}" if where else "params", f"{exc.allowed}"
-                           + (f" ({exc.detail})" if exc.detail else "")) from None
+        raise ProfileError(
+            f"params.{where}" if where else "params", f"{exc.allowed}" + (f" ({exc.detail})" if exc.detail else "")
+        ) from None
     created = data.get("created_wall", time.time())
     if isinstance(created, bool) or not isinstance(created, int | float) or not 0 <= created < 1e11:
         raise ProfileError("created_wall", "must be a Unix time in seconds")
@@ -153,8 +172,11 @@ def parse(data: bytes | str | dict[str, Any], name: str | None = None) -> Profil
         for key, item in fitted.items():
             value = item.get("value") if isinstance(item, dict) else item
             if not isinstance(item, dict) or isinstance(value, bool) or not isinstance(value, int | float | None):
-                raise ProfileError(f"fit.fitted.{key}", 'must be an object {"value": a number or null, "ci95": ...}',
-                                   ("fit", "fitted", key))
+                raise ProfileError(
+                    f"fit.fitted.{key}",
+                    'must be an object {"value": a number or null, "ci95": ...}',
+                    ("fit", "fitted", key),
+                )
     notes = data.get("notes", "")
     if not isinstance(notes, str) or len(notes) > 10_000:
         raise ProfileError("notes", "must be text of at most 10,000 characters")
@@ -183,7 +205,7 @@ class Profiles:
                 out.append(self.get(n).summary())
             except ProfileError as exc:
                 out.append({"name": n, "broken": str(exc)})
-            except Exception as exc:      # whatever a file holds, the list answers  # noqa: BLE001
+            except Exception as exc:  # whatever a file holds, the list answers  # noqa: BLE001
                 out.append({"name": n, "broken": f"cannot be read ({type(exc).__name__}: {str(exc)[:200]})"})
         return out
 
@@ -192,8 +214,9 @@ class Profiles:
         try:
             data = path.read_bytes()
         except FileNotFoundError:
-            raise ProfileNotFound("name", f"no profile {name!r} (profiles: {', '.join(self.names()) or 'none'})") \
-                from None
+            raise ProfileNotFound(
+                "name", f"no profile {name!r} (profiles: {', '.join(self.names()) or 'none'})"
+            ) from None
         except OSError as exc:
             raise ProfileError("file", f"{path}: {exc.strerror or exc}") from None
         return parse(data, name)

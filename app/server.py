@@ -45,8 +45,9 @@ another client (or busy, or damaged), 413 too large, 422 a bad field (named in `
 502 the robot refused (its reason), 503 the link is down, 504 no ACK, 507 the disk is full."""
 
 
-def initial_model(settings: Settings, profiles: Profiles
-                  ) -> tuple[FishParams, str | None, tuple[float, float, float] | None, EstimatorNoise | None]:
+def initial_model(
+    settings: Settings, profiles: Profiles
+) -> tuple[FishParams, str | None, tuple[float, float, float] | None, EstimatorNoise | None]:
     """The prediction's model at start: the profile named in the settings (and the IMU biases
     and sensor noise its fit measured), or the variant."""
     if settings.profile:
@@ -66,7 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             profiles = Profiles(settings.data_dir)
             params, profile, biases, noise = await asyncio.to_thread(initial_model, settings, profiles)
         except (StoreOpenError, ProfileError) as exc:
-            app.state.startup_error = f"fintwin cannot start: {exc}"     # one line: OneLineStartup
+            app.state.startup_error = f"fintwin cannot start: {exc}"  # one line: OneLineStartup
             raise
         twin = Twin(settings, hub, params, profile, biases, noise)
         await asyncio.to_thread(twin.predictor.warm_up)
@@ -78,8 +79,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         live_fit = LiveCalibration(twin, hub, jobs, every_s=settings.refit_s)
 
         def on_cut(session_id: int, cut_s: float | None, reason: str) -> None:
-            twin.emit(stream.SessionEvent(source="live", wall_s=time.time(), state="cut", session_id=session_id,
-                                          detail=reason))
+            twin.emit(
+                stream.SessionEvent(
+                    source="live", wall_s=time.time(), state="cut", session_id=session_id, detail=reason
+                )
+            )
             asyncio.get_running_loop().create_task(stop_cut(session_id))
 
         async def stop_cut(session_id: int) -> None:
@@ -125,8 +129,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             jobs.close()
             hub.close()
 
-    app = FastAPI(title="fintwin", version=__version__, description=DESCRIPTION, lifespan=lifespan,
-                  responses=responses(400, 403, 413))
+    app = FastAPI(
+        title="fintwin",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        responses=responses(400, 403, 413),
+    )
     app.state.settings = settings
     errors.install(app)
     for r in (robot, model, sessions, calibration, lab, replay, live, dashboard, view3d):

@@ -15,9 +15,18 @@ from app.session.tracker import TrackError, TrackNotText, TrackTooLarge
 
 # The order here does not matter: the first class of an error's own MRO found here wins.
 STATUS: dict[type[Exception], int] = {
-    StoreError: 400, NotFound: 404, Conflict: 409, BadInput: 422, Busy: 503, DiskFull: 507,
-    ProfileError: 422, ProfileNotFound: 404, ProfileExists: 409,
-    TrackError: 422, TrackTooLarge: 413, TrackNotText: 415,
+    StoreError: 400,
+    NotFound: 404,
+    Conflict: 409,
+    BadInput: 422,
+    Busy: 503,
+    DiskFull: 507,
+    ProfileError: 422,
+    ProfileNotFound: 404,
+    ProfileExists: 409,
+    TrackError: 422,
+    TrackTooLarge: 413,
+    TrackNotText: 415,
     SmoothError: 422,
 }
 

@@ -41,12 +41,12 @@ def doc(text: str, unit: str = "", *, default: Any = MISSING) -> Any:
 class Wire:
     """Base of every message and part: ``to_dict`` is generated for each subclass."""
 
-    TYPE: ClassVar[str | None] = None        # the ``type`` of a top-level message
-    KIND: ClassVar[str] = "telemetry"        # how the hub queues it: telemetry, event or state
+    TYPE: ClassVar[str | None] = None  # the ``type`` of a top-level message
+    KIND: ClassVar[str] = "telemetry"  # how the hub queues it: telemetry, event or state
     EVENT_KIND: ClassVar[str | None] = None  # an event's ``kind``
-    DOC: ClassVar[str] = ""                  # the class's own docstring, on one line (``wire``)
+    DOC: ClassVar[str] = ""  # the class's own docstring, on one line (``wire``)
 
-    def to_dict(self) -> dict[str, Any]:     # replaced by _builder
+    def to_dict(self) -> dict[str, Any]:  # replaced by _builder
         raise NotImplementedError
 
     def to_json(self) -> str:
@@ -68,8 +68,8 @@ def _builder(cls: type[Wire]) -> None:
         parts.append(f"{f.name!r}: {expr}")
     src = "def to_dict(self):\n    return {" + ", ".join(parts) + "}\n"
     scope: dict[str, Any] = {}
-    exec(src, scope)      # noqa: S102 - generated from this module's own field names
-    cls.to_dict = scope["to_dict"]      # type: ignore[method-assign]
+    exec(src, scope)  # noqa: S102 - generated from this module's own field names
+    cls.to_dict = scope["to_dict"]  # type: ignore[method-assign]
 
 
 def _is_wire(hint: Any) -> bool:
@@ -124,8 +124,7 @@ class Pred(Wire):
     phase: float = doc("the model's gait phase (cycle fraction)")
     quasi_static_accel_m_s2: float = doc("the paper's eq 28: X / m_b", "m/s^2")
     fins_deg: list[float] = doc("the model's six joint angles L1 L2 L3 R1 R2 R3", "deg")
-    fin_force_N: list[list[float]] = doc("each fin's horizontal force [[Fx, Fy] left, [Fx, Fy] right], body axes",
-                                         "N")
+    fin_force_N: list[list[float]] = doc("each fin's horizontal force [[Fx, Fy] left, [Fx, Fy] right], body axes", "N")
     power_W: float = doc("hydrodynamic power the fins put into the water", "W", default=0.0)
 
 
@@ -169,7 +168,8 @@ class Consistency(Wire):
     hi: float = doc("the band's upper end")
     verdict: Literal["consistent", "model mismatch", "overconfident noise"] = doc(
         "consistent; model mismatch (innovations too large for their predicted spread); overconfident "
-        "noise (too small: the noise model is too pessimistic)")
+        "noise (too small: the noise model is too pessimistic)"
+    )
     faults: list[str] = doc("the channels in fault now (accel_x, accel_y, gyro_z)")
 
 
@@ -205,8 +205,9 @@ class GaitState(Wire):
     robot_state: RobotState | None = doc("as the robot reports", default=None)
     battery_v: float | None = doc("battery voltage (null: unknown)", "V", default=None)
     faults: list[str] = doc("sensor faults the robot reports", default=[])
-    acked: dict[str, float] | None = doc("the last gait the robot acked (degrees where the name says _deg)",
-                                         default=None)
+    acked: dict[str, float] | None = doc(
+        "the last gait the robot acked (degrees where the name says _deg)", default=None
+    )
     t_effective_s: float | None = doc("robot time the last acked command took effect", "s", default=None)
     seq: int | None = doc("sequence number of the last acked command", default=None)
     phase: float | None = doc("the gait phase the robot last reported (null: no gait runs)", default=None)
@@ -230,8 +231,9 @@ class Fidelity(Wire):
     accel_x: ChannelFidelity = doc("forward acceleration, m/s^2")
     accel_y: ChannelFidelity = doc("lateral acceleration, m/s^2")
     yaw_rate: ChannelFidelity = doc("yaw rate, rad/s")
-    consistency: Consistency | None = doc("the estimator's innovations against their band (null: none yet)",
-                                          default=None)
+    consistency: Consistency | None = doc(
+        "the estimator's innovations against their band (null: none yet)", default=None
+    )
 
 
 @wire
@@ -261,8 +263,10 @@ class Sample(Wire):
     meas: Meas = doc("the measurement")
     pred: Pred | None = doc("the prediction (null: the model cannot know what the fins do)")
     session_s: float | None = doc("session time on replayed samples; null live", "s", default=None)
-    est: Est | None = doc("the estimate, the model corrected by the IMU (null: the model cannot know what the fins "
-                          "do, or a replay)", default=None)
+    est: Est | None = doc(
+        "the estimate, the model corrected by the IMU (null: the model cannot know what the fins do, or a replay)",
+        default=None,
+    )
 
 
 @wire
@@ -305,14 +309,19 @@ class Hello(Wire):
 
     TYPE = "hello"
     KIND = "state"
-    client_id: str = doc("this connection's public id (others may see it): X-Fintwin-Client, and the "
-                         "client_id of POST /api/replay and the control routes")
-    client_secret: str = doc("proves client_id: send it as X-Fintwin-Secret with every state-changing request; "
-                             "never share it")
+    client_id: str = doc(
+        "this connection's public id (others may see it): X-Fintwin-Client, and the "
+        "client_id of POST /api/replay and the control routes"
+    )
+    client_secret: str = doc(
+        "proves client_id: send it as X-Fintwin-Secret with every state-changing request; never share it"
+    )
     version: str = doc("fintwin's version")
     stream_version: int = doc("this message schema's version")
-    viser_port: int | None = doc("the loopback port viser listens on (null: no 3D view); browsers reach the 3D "
-                                 "view through this server's own port, at /viser/")
+    viser_port: int | None = doc(
+        "the loopback port viser listens on (null: no 3D view); browsers reach the 3D "
+        "view through this server's own port, at /viser/"
+    )
     model: dict[str, Any] = doc("the prediction's variant, flags and every parameter (GET /api/model)")
     status: Status = doc("the current status")
 
@@ -387,7 +396,7 @@ class Event(Wire):
 def event(cls: W) -> W:
     """An event kind: a subclass of Event with its own fields (after ``source`` and ``wall_s``)."""
     made = wire(cls)
-    EVENT_KINDS[str(made.EVENT_KIND)] = made      # type: ignore[assignment]
+    EVENT_KINDS[str(made.EVENT_KIND)] = made  # type: ignore[assignment]
     return made
 
 
@@ -520,8 +529,10 @@ class FaultEvent(Event):
     channel: Literal["accel_x", "accel_y", "gyro_z"] = doc("the channel that sees it")
     state: Literal["fault", "clear"] = doc("raised or cleared")
     t_s: float = doc("robot time", "s")
-    level: float = doc("innovation: the channel's RMS normalised innovation over the last second (sigmas); "
-                       "change: the force's RMS over the last second over its usual (a ratio)")
+    level: float = doc(
+        "innovation: the channel's RMS normalised innovation over the last second (sigmas); "
+        "change: the force's RMS over the last second over its usual (a ratio)"
+    )
     causes: str = doc("what usually makes it", default="")
     test: Literal["innovation", "change"] = doc("which detector raised it", default="innovation")
 
@@ -543,7 +554,7 @@ def event_from_record(kind: str, wall_s: float, session_s: float | None, fields:
     names = {f.name for f in dataclasses.fields(cls)} - {"source", "wall_s", "session_s"}
     try:
         return cls(source="live", wall_s=wall_s, session_s=session_s, **{k: v for k, v in fields.items() if k in names})
-    except TypeError:               # a field this kind needs is missing (an older recording)
+    except TypeError:  # a field this kind needs is missing (an older recording)
         return None
 
 

@@ -47,9 +47,9 @@ class SweepError(Exception):
 @dataclass(frozen=True)
 class Spec:
     axes: tuple[Axis, ...]
-    base: dict[str, float]                  # the base gait, user units
-    params: dict[str, Any]                  # FishParams as to_dict shows them
-    model: str                              # the variant or profile it came from
+    base: dict[str, float]  # the base gait, user units
+    params: dict[str, Any]  # FishParams as to_dict shows them
+    model: str  # the variant or profile it came from
     metrics: tuple[str, ...] = METRIC_NAMES
     warm: bool = True
     chunk_points: int = CHUNK_POINTS
@@ -81,19 +81,40 @@ class Spec:
         return [(i, min(i + rows, self.shape[0])) for i in range(0, self.shape[0], rows)]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"format": FORMAT, "axes": [[a.name, a.lo, a.hi, a.n] for a in self.axes], "base": self.base,
-                "params": self.params, "model": self.model, "metrics": list(self.metrics), "warm": self.warm,
-                "chunk_points": self.chunk_points}
+        return {
+            "format": FORMAT,
+            "axes": [[a.name, a.lo, a.hi, a.n] for a in self.axes],
+            "base": self.base,
+            "params": self.params,
+            "model": self.model,
+            "metrics": list(self.metrics),
+            "warm": self.warm,
+            "chunk_points": self.chunk_points,
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Spec:
-        return cls(axes=tuple(Axis(str(n), float(lo), float(hi), int(k)) for n, lo, hi, k in d["axes"]),
-                   base=dict(d["base"]), params=dict(d["params"]), model=str(d["model"]),
-                   metrics=tuple(d["metrics"]), warm=bool(d["warm"]), chunk_points=int(d["chunk_points"]))
+        return cls(
+            axes=tuple(Axis(str(n), float(lo), float(hi), int(k)) for n, lo, hi, k in d["axes"]),
+            base=dict(d["base"]),
+            params=dict(d["params"]),
+            model=str(d["model"]),
+            metrics=tuple(d["metrics"]),
+            warm=bool(d["warm"]),
+            chunk_points=int(d["chunk_points"]),
+        )
 
 
-def make_spec(axes: list[str], base: Gait, params: FishParams, model: str, metrics: list[str] | None = None,
-              yes: bool = False, warm: bool = True, chunk_points: int = CHUNK_POINTS) -> Spec:
+def make_spec(
+    axes: list[str],
+    base: Gait,
+    params: FishParams,
+    model: str,
+    metrics: list[str] | None = None,
+    yes: bool = False,
+    warm: bool = True,
+    chunk_points: int = CHUNK_POINTS,
+) -> Spec:
     """The spec from the command line's ``--vary`` texts; SweepError for anything wrong."""
     try:
         parsed = tuple(Axis.parse(a) for a in axes)
@@ -129,8 +150,12 @@ def compute_chunk(spec: dict[str, Any], index: int, threads: int | None = None) 
     lo, hi = s.chunks()[index]
     first = s.axes[0]
     values = first.values()[lo:hi]
-    sub = (Axis(first.name, float(values[0]), float(values[-1]), len(values)) if len(values) > 1
-           else Axis(first.name, float(values[0]), float(values[0]), 1), *s.axes[1:])
+    sub = (
+        Axis(first.name, float(values[0]), float(values[-1]), len(values))
+        if len(values) > 1
+        else Axis(first.name, float(values[0]), float(values[0]), 1),
+        *s.axes[1:],
+    )
     pts = points(sub, Gait.from_degrees(**s.base), FishParams.from_dict(s.params))
     table = evaluate_points(pts, Steady(), shape=tuple(a.n for a in sub), warm=s.warm)
     out: dict[str, list[Any]] = {a.name: [p.values[i] for p in pts] for i, a in enumerate(sub)}
@@ -202,8 +227,9 @@ def prepare(out: Path, spec: Spec, resume: bool) -> tuple[Path, list[int]]:
         except (OSError, ValueError):
             raise SweepError(f"{manifest} is missing or unreadable: delete {folder} to start again") from None
         if old != spec.to_dict():
-            raise SweepError(f"{folder} is a different sweep (axes, gait, model or metrics): delete it, or "
-                             "give the same options")
+            raise SweepError(
+                f"{folder} is a different sweep (axes, gait, model or metrics): delete it, or give the same options"
+            )
     else:
         if not out.parent.exists():
             raise SweepError(f"--out {out}: the folder {out.parent} does not exist")
@@ -221,10 +247,14 @@ def finish(out: Path, spec: Spec, folder: Path) -> int:
         import pyarrow.csv as pacsv
         import pyarrow.parquet as pq
 
-        types = {a.name: pa.float64() for a in spec.axes} | {m: pa.float64() for m in spec.metrics} | {
-            "steady": pa.bool_(), "feasible": pa.bool_(), "why": pa.string()}
-        opts = pacsv.ConvertOptions(column_types=types, strings_can_be_null=False,
-                                    true_values=["true"], false_values=["false"])
+        types = (
+            {a.name: pa.float64() for a in spec.axes}
+            | {m: pa.float64() for m in spec.metrics}
+            | {"steady": pa.bool_(), "feasible": pa.bool_(), "why": pa.string()}
+        )
+        opts = pacsv.ConvertOptions(
+            column_types=types, strings_can_be_null=False, true_values=["true"], false_values=["false"]
+        )
         tables = [pacsv.read_csv(_part(folder, i), convert_options=opts) for i in range(n)]
         table = pa.concat_tables(tables)
         tmp = out.with_suffix(".parquet.tmp")
@@ -264,8 +294,13 @@ def run_dask(spec: Spec, todo: list[int], scheduler: str | None, workers: int | 
         except OSError as exc:
             raise SweepError(f"--scheduler {scheduler}: cannot reach it ({exc})") from None
     else:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None, host="127.0.0.1")
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            host="127.0.0.1",
+        )
         client = Client(cluster)
     try:
         d = spec.to_dict()
@@ -289,14 +324,28 @@ class Outcome:
     engine: str
 
     def to_dict(self) -> dict[str, Any]:
-        return {"out": str(self.out), "rows": self.rows, "points_computed": self.points_computed,
-                "chunks": self.chunks, "chunks_resumed": self.resumed, "elapsed_s": round(self.elapsed_s, 3),
-                "points_per_s": round(self.points_computed / self.elapsed_s, 1) if self.elapsed_s > 0 else None,
-                "engine": self.engine}
+        return {
+            "out": str(self.out),
+            "rows": self.rows,
+            "points_computed": self.points_computed,
+            "chunks": self.chunks,
+            "chunks_resumed": self.resumed,
+            "elapsed_s": round(self.elapsed_s, 3),
+            "points_per_s": round(self.points_computed / self.elapsed_s, 1) if self.elapsed_s > 0 else None,
+            "engine": self.engine,
+        }
 
 
-def sweep(spec: Spec, out: Path, *, resume: bool = False, engine: str = "local", scheduler: str | None = None,
-          workers: int | None = None, progress: Callable[[int, int, float], None] | None = None) -> Outcome:
+def sweep(
+    spec: Spec,
+    out: Path,
+    *,
+    resume: bool = False,
+    engine: str = "local",
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> Outcome:
     """Run the sweep into ``out``; ``progress(done_points, total_points, elapsed_s)`` as chunks finish."""
     if engine not in ("local", "dask"):
         raise SweepError(f"--engine {engine}: use local or dask")

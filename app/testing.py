@@ -30,15 +30,24 @@ from app import stream
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = os.environ.get("FINTWIN_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
 
 
 def fintwin(*args: str, timeout: float = 120, check: bool = False, **kw: Any) -> subprocess.CompletedProcess:
     """Run ``fintwin ARGS`` (as ``python -m app``) and capture its output."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT, env=env, **kw)
+    proc = subprocess.run(
+        [sys.executable, "-m", "app", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env, **kw
+    )
     if check and proc.returncode != 0:
         raise AssertionError(f"fintwin {' '.join(args)} failed ({proc.returncode}): {proc.stderr}")
     return proc
@@ -59,8 +68,9 @@ async def until(condition: Callable[[], object], limit_s: float = 10.0, what: st
         await asyncio.sleep(0.01)
 
 
-def wait_for(condition: Callable[[], object], limit_s: float = 10.0, what: str = "condition",
-             interval: float = 0.01) -> object:
+def wait_for(
+    condition: Callable[[], object], limit_s: float = 10.0, what: str = "condition", interval: float = 0.01
+) -> object:
     """Poll ``condition`` until it returns something truthy; fail with ``what`` after ``limit_s``."""
     deadline = time.monotonic() + limit_s
     while True:
@@ -81,7 +91,12 @@ class Serve:
         env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app", "serve", "--port", str(port), "--data", str(data_dir), *args],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=ROOT,
+            env=env,
+        )
         self.lines: queue.Queue[str] = queue.Queue()
         self.output: list[str] = []
 
@@ -105,8 +120,8 @@ class Serve:
             if m := re.search(r"dashboard at (http://[\d.]+:\d+)/dashboard/", line):
                 self.url = m.group(1)
             if m := re.search(r"3D view at (http://[\d.]+:\d+/viser)/ \(viser on ([\d.]+:\d+)", line):
-                self.view3d_url = m.group(1)                     # the 3D view as users reach it
-                self.viser_url = "http://" + m.group(2)          # viser itself, on loopback
+                self.view3d_url = m.group(1)  # the 3D view as users reach it
+                self.viser_url = "http://" + m.group(2)  # viser itself, on loopback
         self.port = int(self.url.rsplit(":", 1)[1])
         self.ws_url = self.url.replace("http://", "ws://") + "/ws/live"
 
@@ -157,22 +172,45 @@ if out: json.dump(sent, open(out, "w"))
 """
 
 
-def synthetic_sample(t: float, meas_x: float, pred_x: float, robot_t0: float = 100.0,
-                     source: stream.Source = "live") -> stream.Sample:
+def synthetic_sample(
+    t: float, meas_x: float, pred_x: float, robot_t0: float = 100.0, source: stream.Source = "live"
+) -> stream.Sample:
     """A ``sample`` message of known signals at session time ``t`` (robot time ``robot_t0 + t``)."""
     ph = t % 1.0
     return stream.Sample(
-        t_s=robot_t0 + t, source=source, phase=round(ph, 3),
+        t_s=robot_t0 + t,
+        source=source,
+        phase=round(ph, 3),
         meas=stream.Meas(accel_m_s2=(meas_x, 0.01, 9.81), gyro_rad_s=(0.0, 0.0, 0.001)),
-        pred=stream.Pred(accel_m_s2=(pred_x, 0.0, 9.81), gyro_rad_s=(0.0, 0.0, 0.0), thrust_N=0.2,
-                         speed_m_s=0.1 * t, u_m_s=0.1, v_m_s=0.0, r_rad_s=0.0, x_m=0.1 * t, y_m=0.0, heading_rad=0.0,
-                         phase=ph, quasi_static_accel_m_s2=0.1, fins_deg=[0, 45, -90, 0, -45, -90],
-                         fin_force_N=[[0.1, 0.01], [0.1, -0.01]]))
+        pred=stream.Pred(
+            accel_m_s2=(pred_x, 0.0, 9.81),
+            gyro_rad_s=(0.0, 0.0, 0.0),
+            thrust_N=0.2,
+            speed_m_s=0.1 * t,
+            u_m_s=0.1,
+            v_m_s=0.0,
+            r_rad_s=0.0,
+            x_m=0.1 * t,
+            y_m=0.0,
+            heading_rad=0.0,
+            phase=ph,
+            quasi_static_accel_m_s2=0.1,
+            fins_deg=[0, 45, -90, 0, -45, -90],
+            fin_force_N=[[0.1, 0.01], [0.1, -0.01]],
+        ),
+    )
 
 
-def truth_session(url: str, gaits: list[dict[str, Any]] | tuple[dict[str, Any], ...], seconds_per_gait: float = 15.0,
-                  seed: int = 0, rest_s: float = 0.5, record_from_s: float = 0.0, imu_hz: float = 100.0,
-                  truth: Any = None):
+def truth_session(
+    url: str,
+    gaits: list[dict[str, Any]] | tuple[dict[str, Any], ...],
+    seconds_per_gait: float = 15.0,
+    seed: int = 0,
+    rest_s: float = 0.5,
+    record_from_s: float = 0.0,
+    imu_hz: float = 100.0,
+    truth: Any = None,
+):
     """A calibration session on the simulated robot's truth (``sim://?truth=...`` options:
     ``truth=model`` or ``parametric``, ``truth.*`` parameters, ``noise``, ``servo_response``,
     ``imu_mount``) without a server: its body and sensors (``app.link.sim.truth``) swim ``gaits``
@@ -210,6 +248,11 @@ def truth_session(url: str, gaits: list[dict[str, Any]] | tuple[dict[str, Any], 
     rows = np.array([(ti, *fish.sense(ti)) for ti in t])
     ends = [*times[1:], float(t[-1]) + 1e-6]
     segments = tuple((max(a, float(t[0])), b) for a, b in zip(times, ends, strict=True) if b > max(a, float(t[0])))
-    rec = Recording(t_s=t, meas=cmp.measured(rows), schedule=Schedule(tuple(times), tuple(motions)),
-                    segments=segments, level_gain_per_s=cmp.LEVEL_GAIN_PER_S)
+    rec = Recording(
+        t_s=t,
+        meas=cmp.measured(rows),
+        schedule=Schedule(tuple(times), tuple(motions)),
+        segments=segments,
+        level_gain_per_s=cmp.LEVEL_GAIN_PER_S,
+    )
     return rec, opts.truth_params

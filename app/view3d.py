@@ -45,18 +45,18 @@ from model.params import DEG
 from model.servos import orientation
 
 log = logging.getLogger("fintwin.view3d")
-FPS = 20.0            # scene updates per second: smooth for a 1 Hz fin beat, light on laptops
+FPS = 20.0  # scene updates per second: smooth for a 1 Hz fin beat, light on laptops
 TRAIL_POINTS = 600
 FORCE_SCALE_M_PER_N = 0.4
-TRAIL_EVERY = 10          # frames between trail updates (the trail is the heaviest node to send)
-GAP_S = 0.5               # a jump of robot time this large breaks the trail
-SETTLE_S = 0.3            # a track quiet this long (wall time) gets its trail's last points at once
-FLOOR_M = 10.0            # the floor grid's side
-FLOOR_SECTION_M = 1.0     # its thick lines; it moves with the fish in whole sections
+TRAIL_EVERY = 10  # frames between trail updates (the trail is the heaviest node to send)
+GAP_S = 0.5  # a jump of robot time this large breaks the trail
+SETTLE_S = 0.3  # a track quiet this long (wall time) gets its trail's last points at once
+FLOOR_M = 10.0  # the floor grid's side
+FLOOR_SECTION_M = 1.0  # its thick lines; it moves with the fish in whole sections
 FLOOR_Z_M = -0.3
 VIEW_PATH = re.compile(r"^/view/([A-Za-z0-9_.:-]{1,64})$")
-CAMERA_OFFSET_M = (-0.32, -0.38, 0.26)     # where a following camera starts, from the fish
-CAMERA_MIN_M, CAMERA_MAX_M = 0.15, 3.0     # how near and far a following camera may be
+CAMERA_OFFSET_M = (-0.32, -0.38, 0.26)  # where a following camera starts, from the fish
+CAMERA_MIN_M, CAMERA_MAX_M = 0.15, 3.0  # how near and far a following camera may be
 
 
 def floor_centre(x_m: float, y_m: float) -> tuple[float, float]:
@@ -70,8 +70,10 @@ def ellipsoid_mesh(length_m: float, diameter_m: float, n_lat: int = 16, n_lon: i
     lat = np.linspace(0, math.pi, n_lat + 1)
     lon = np.linspace(0, 2 * math.pi, n_lon, endpoint=False)
     la, lo = np.meshgrid(lat, lon, indexing="ij")
-    verts = np.stack([np.cos(la) * length_m / 2, np.sin(la) * np.cos(lo) * diameter_m / 2,
-                      np.sin(la) * np.sin(lo) * diameter_m / 2], axis=-1).reshape(-1, 3)
+    verts = np.stack(
+        [np.cos(la) * length_m / 2, np.sin(la) * np.cos(lo) * diameter_m / 2, np.sin(la) * np.sin(lo) * diameter_m / 2],
+        axis=-1,
+    ).reshape(-1, 3)
     faces = []
     for i in range(n_lat):
         for j in range(n_lon):
@@ -95,11 +97,11 @@ class Track:
         self.latest: stream.Sample | None = None
         self.fins_deg: list[float] = [0.0] * 6
         self.last_t: float | None = None
-        self.estimated: bool | None = None   # whether the trail's current line follows the estimate
+        self.estimated: bool | None = None  # whether the trail's current line follows the estimate
         # what changed, counted, so that each fish drawn from this track (the shared one, or
         # every viser client of a replaying viewer) knows for itself what it has not yet sent
-        self.version = 0             # anything at all
-        self.trail_version = 0       # the trail's points
+        self.version = 0  # anything at all
+        self.trail_version = 0  # the trail's points
         self.touched_s = time.monotonic()
 
     def break_trail(self, attitude: bool = True) -> None:
@@ -135,10 +137,10 @@ class Track:
         p = v.pred
         if p is not None:
             self.fins_deg = p.fins_deg
-        at = v.est if v.est is not None else p          # the pose drawn: the estimate's, else the prediction's
+        at = v.est if v.est is not None else p  # the pose drawn: the estimate's, else the prediction's
         if at is not None:
             if self.estimated is not None and self.estimated != (v.est is not None):
-                self.break_trail(attitude=False)       # never a line from one pose's path to the other's
+                self.break_trail(attitude=False)  # never a line from one pose's path to the other's
             self.estimated = v.est is not None
             line = self.trail[-1]
             if not line or math.dist(line[-1], (at.x_m, at.y_m)) > 0.005:
@@ -187,45 +189,85 @@ class FishNodes:
         self.params = params
         verts, faces = ellipsoid_mesh(p.body.length_m, p.body.diameter_m)
         self.fish = scene.add_frame("/fish", show_axes=True, axes_length=0.08, axes_radius=0.003)
-        self.handles = [self.fish,
-                        scene.add_mesh_simple("/fish/body", verts, faces, color=(70, 140, 220), opacity=0.85,
-                                              cast_shadow=False, receive_shadow=False),
-                        scene.add_icosphere("/fish/nose", radius=0.008, color=(250, 250, 250),
-                                            position=(p.body.length_m / 2, 0, 0), cast_shadow=False,
-                                            receive_shadow=False)]
+        self.handles = [
+            self.fish,
+            scene.add_mesh_simple(
+                "/fish/body", verts, faces, color=(70, 140, 220), opacity=0.85, cast_shadow=False, receive_shadow=False
+            ),
+            scene.add_icosphere(
+                "/fish/nose",
+                radius=0.008,
+                color=(250, 250, 250),
+                position=(p.body.length_m / 2, 0, 0),
+                cast_shadow=False,
+                receive_shadow=False,
+            ),
+        ]
         self.fins = {}
         for side, sigma in (("left", 1.0), ("right", -1.0)):
-            fr = scene.add_frame(f"/fish/{side}", show_axes=False,
-                                 position=(p.fin.pivot_x_m, sigma * p.fin.pivot_lateral_m, 0.0))
-            plate = scene.add_box(f"/fish/{side}/plate", color=(230, 190, 60) if sigma > 0 else (230, 120, 60),
-                                  dimensions=(p.fin.chord_m, p.fin.span_m, 0.003),
-                                  position=(0.0, sigma * (p.fin.pivot_to_tip_m - p.fin.span_m / 2), 0.0),
-                                  cast_shadow=False, receive_shadow=False)
+            fr = scene.add_frame(
+                f"/fish/{side}", show_axes=False, position=(p.fin.pivot_x_m, sigma * p.fin.pivot_lateral_m, 0.0)
+            )
+            plate = scene.add_box(
+                f"/fish/{side}/plate",
+                color=(230, 190, 60) if sigma > 0 else (230, 120, 60),
+                dimensions=(p.fin.chord_m, p.fin.span_m, 0.003),
+                position=(0.0, sigma * (p.fin.pivot_to_tip_m - p.fin.span_m / 2), 0.0),
+                cast_shadow=False,
+                receive_shadow=False,
+            )
             self.fins[side] = fr
             self.handles += [fr, plate]
         # the open-loop prediction: a faint body, hidden while there is no estimate (it is the fish then)
         self.ghost = scene.add_frame("/ghost", show_axes=False, visible=False)
-        self.handles += [self.ghost,
-                         scene.add_mesh_simple("/ghost/body", verts, faces, color=(170, 180, 200), opacity=0.25,
-                                               cast_shadow=False, receive_shadow=False)]
+        self.handles += [
+            self.ghost,
+            scene.add_mesh_simple(
+                "/ghost/body",
+                verts,
+                faces,
+                color=(170, 180, 200),
+                opacity=0.25,
+                cast_shadow=False,
+                receive_shadow=False,
+            ),
+        ]
         self.ghost_shown = False
         self.measured = scene.add_frame("/measured", show_axes=False)
-        hull = scene.add_mesh_simple("/measured/hull", verts * 1.04, faces, color=(255, 140, 0), wireframe=True,
-                                     opacity=0.5, cast_shadow=False, receive_shadow=False)
-        self.forces = scene.add_line_segments("/forces", np.zeros((2, 2, 3), dtype=np.float32),
-                                              colors=(220, 30, 30), thickness=0.004)
-        self.trail = scene.add_line_segments("/trail", np.zeros((1, 2, 3), dtype=np.float32),
-                                             colors=(120, 120, 120), thickness=0.002)
+        hull = scene.add_mesh_simple(
+            "/measured/hull",
+            verts * 1.04,
+            faces,
+            color=(255, 140, 0),
+            wireframe=True,
+            opacity=0.5,
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        self.forces = scene.add_line_segments(
+            "/forces", np.zeros((2, 2, 3), dtype=np.float32), colors=(220, 30, 30), thickness=0.004
+        )
+        self.trail = scene.add_line_segments(
+            "/trail", np.zeros((1, 2, 3), dtype=np.float32), colors=(120, 120, 120), thickness=0.002
+        )
         # a floor of 10 m with 0.25 m cells (a finer, wider one costs the page several frames a
         # second in software WebGL, docs/dashboard.md), kept under the fish in whole sections, so
         # that it looks fixed and never ends (the fish swims off a fixed 10 m in half a minute)
-        self.floor = scene.add_grid("/floor", width=FLOOR_M, height=FLOOR_M, plane="xy", cell_size=0.25,
-                                    section_size=FLOOR_SECTION_M, shadow_opacity=0.0, position=(0.0, 0.0, FLOOR_Z_M))
+        self.floor = scene.add_grid(
+            "/floor",
+            width=FLOOR_M,
+            height=FLOOR_M,
+            plane="xy",
+            cell_size=0.25,
+            section_size=FLOOR_SECTION_M,
+            shadow_opacity=0.0,
+            position=(0.0, 0.0, FLOOR_Z_M),
+        )
         self.floor_at = (0.0, 0.0)
         self.handles += [self.measured, hull, self.forces, self.trail, self.floor]
         self.frames = 0
-        self.drawn = -1              # the track's version last drawn here
-        self.trail_drawn = -1        # its trail version last sent here
+        self.drawn = -1  # the track's version last drawn here
+        self.trail_drawn = -1  # its trail version last sent here
         self.trail_frame = -TRAIL_EVERY
 
     def due(self, track: Track, now_s: float) -> bool:
@@ -237,7 +279,8 @@ class FishNodes:
 
     def _trail_due(self, track: Track, now_s: float) -> bool:
         return track.trail_version != self.trail_drawn and (
-            self.frames - self.trail_frame >= TRAIL_EVERY or now_s - track.touched_s >= SETTLE_S)
+            self.frames - self.trail_frame >= TRAIL_EVERY or now_s - track.touched_s >= SETTLE_S
+        )
 
     def show(self, track: Track, now_s: float, ghost: bool = True) -> None:
         """Draw ``track`` (what ``due`` said is new); the open-loop ghost too if ``ghost``."""
@@ -253,7 +296,7 @@ class FishNodes:
             self.ghost_shown = gp is not None
             self.ghost.visible = self.ghost_shown
         for side, k in (("left", 0), ("right", 3)):
-            th = [a * DEG for a in track.fins_deg[k:k + 3]]
+            th = [a * DEG for a in track.fins_deg[k : k + 3]]
             self.fins[side].wxyz = wxyz(orientation(*th))
         self.measured.position = (x, y, 0.0)
         at = floor_centre(x, y)
@@ -279,7 +322,7 @@ class FishNodes:
 
     def remove(self) -> None:
         for h in reversed(self.handles):
-            with contextlib.suppress(Exception):    # the client went away first
+            with contextlib.suppress(Exception):  # the client went away first
                 h.remove()
 
 
@@ -294,13 +337,13 @@ class Scene3D:
         self.server: Any = None
         self.live = Track()
         self.frames = 0
-        self.show_ghost = True        # the open-loop ghost beside the estimated fish (a GUI checkbox)
+        self.show_ghost = True  # the open-loop ghost beside the estimated fish (a GUI checkbox)
         self.ghost_box: Any = None
         self._task: asyncio.Task | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._clients: dict[int, dict[str, Any]] = {}     # viser client id -> its view id, follow, camera
-        self._replays: dict[str, Track] = {}              # view id -> the replay it shows
-        self._nodes: dict[int, FishNodes] = {}            # viser client id -> its own fish (while replaying)
+        self._clients: dict[int, dict[str, Any]] = {}  # viser client id -> its view id, follow, camera
+        self._replays: dict[str, Track] = {}  # view id -> the replay it shows
+        self._nodes: dict[int, FishNodes] = {}  # viser client id -> its own fish (while replaying)
         self.shared: FishNodes | None = None
 
     @property
@@ -311,10 +354,11 @@ class Scene3D:
         import viser
 
         self._loop = asyncio.get_running_loop()
-        self.server = await asyncio.to_thread(viser.ViserServer, host=self.host, port=self.requested_port,
-                                              verbose=False)
+        self.server = await asyncio.to_thread(
+            viser.ViserServer, host=self.host, port=self.requested_port, verbose=False
+        )
         self._build()
-        sub = self.hub.subscribe("view3d", maxsize=400, types=("sample", "fins"))   # before start returns
+        sub = self.hub.subscribe("view3d", maxsize=400, types=("sample", "fins"))  # before start returns
         self._task = asyncio.create_task(self._run(sub), name="view3d")
 
     async def stop(self) -> None:
@@ -326,10 +370,12 @@ class Scene3D:
     def _build(self) -> None:
         gui = self.server.gui
         gui.configure_theme(control_width="small", show_logo=False, show_share_button=False)
-        gui.main_panel.minimize()                         # embedded in the dashboard: the fish first
-        gui.add_markdown("blue: the fish as estimated (the model corrected by the IMU; the prediction when "
-                         "there is no estimate) · faint: the open-loop prediction · orange wire: the attitude "
-                         "the IMU measures · red: predicted fin forces · grey: the path (broken at gaps)")
+        gui.main_panel.minimize()  # embedded in the dashboard: the fish first
+        gui.add_markdown(
+            "blue: the fish as estimated (the model corrected by the IMU; the prediction when "
+            "there is no estimate) · faint: the open-loop prediction · orange wire: the attitude "
+            "the IMU measures · red: predicted fin forces · grey: the path (broken at gaps)"
+        )
         ghost = gui.add_checkbox("show the open-loop ghost", initial_value=True)
         ghost.on_update(lambda _: self._handover(self.set_ghost, bool(ghost.value)))
         self.ghost_box = ghost
@@ -358,7 +404,7 @@ class Scene3D:
         follow.on_update(lambda _: self._handover(self._set_follow, client.client_id, bool(follow.value)))
         clear = client.gui.add_button("clear the trail")
         clear.on_click(lambda _: self._handover(self._clear_trail, view_id))
-        with contextlib.suppress(Exception):      # folded for this client too (its own controls were just added)
+        with contextlib.suppress(Exception):  # folded for this client too (its own controls were just added)
             client.gui.main_panel.minimize()
         if view_id is not None and view_id in self._replays:
             self._nodes[client.client_id] = FishNodes(client.scene, self.params)
@@ -373,7 +419,7 @@ class Scene3D:
             return
         self.show_ghost = on
         for nodes, _ in self.shown():
-            nodes.drawn = -1              # drawn again at the next frame, with or without it
+            nodes.drawn = -1  # drawn again at the next frame, with or without it
 
     def _set_follow(self, client_id: int, on: bool) -> None:
         if client_id in self._clients:
@@ -397,6 +443,7 @@ class Scene3D:
     # --- replays, per dashboard viewer -------------------------------------------------------
     def view_sink(self, view_id: str):
         """Where a viewer's replay sends its messages: that viewer's own fish."""
+
         def sink(v: stream.Wire) -> None:
             if isinstance(v, stream.Replay) and v.state == "stopped":
                 self.detach_view(view_id)
@@ -408,6 +455,7 @@ class Scene3D:
                     if st["view"] == view_id and cid not in self._nodes:
                         self._nodes[cid] = FishNodes(st["client"].scene, self.params)
             track.take(v)
+
         return sink
 
     def detach_view(self, view_id: str) -> None:
@@ -438,7 +486,7 @@ class Scene3D:
                     next_frame = loop.time() + 1.0 / FPS
         except asyncio.CancelledError:
             pass
-        except Exception:          # the view must never take the server down
+        except Exception:  # the view must never take the server down
             log.exception("3D view stopped")
         finally:
             sub.close()
@@ -460,9 +508,13 @@ class Scene3D:
         whose fish moved. Nothing is sent when nothing changed; False then."""
         now_s = time.monotonic()
         due = [(nodes, track) for nodes, track in self.shown() if nodes.due(track, now_s)]
-        moves = [(st, track) for st in self._clients.values() if st["follow"]
-                 for track in (self._replays.get(st["view"], self.live),)
-                 if track.latest is not None and st["last"] != track.pose()[:2]]
+        moves = [
+            (st, track)
+            for st in self._clients.values()
+            if st["follow"]
+            for track in (self._replays.get(st["view"], self.live),)
+            if track.latest is not None and st["last"] != track.pose()[:2]
+        ]
         if not due and not moves:
             return False
         with self.server.atomic():
@@ -484,17 +536,17 @@ class Scene3D:
         x, y, _ = track.pose()
         st["last"] = (x, y)
         cam = st["client"].camera
-        with contextlib.suppress(Exception), st["client"].atomic():    # the client may be going away
+        with contextlib.suppress(Exception), st["client"].atomic():  # the client may be going away
             sets: deque[tuple[np.ndarray, np.ndarray]] = st.setdefault("sets", deque(maxlen=40))
             pos, look = np.asarray(cam.position, dtype=float), np.asarray(cam.look_at, dtype=float)
             offset = st.get("offset")
-            if offset is None:                  # a camera that starts following: the usual view of the fish
+            if offset is None:  # a camera that starts following: the usual view of the fish
                 offset = np.array(CAMERA_OFFSET_M, dtype=float)
             elif any(_near(look, lk) for _, lk in sets) and not any(_near(pos, ps) for ps, _ in sets):
                 offset = camera_offset(pos - look)
             st["offset"] = offset
             target = np.array([x, y, 0.0])
-            cam.position = tuple(target + offset)       # (viser moves look_at by as much)
+            cam.position = tuple(target + offset)  # (viser moves look_at by as much)
             cam.look_at = tuple(target)
             sets.append((target + offset, target))
 

@@ -30,21 +30,21 @@ from app.session.store import NotFound, Store
 if TYPE_CHECKING:
     from app.view3d import Scene3D
 
-QUEUE = 2000          # messages waiting per client (20 s of samples at 100 Hz)
-GRACE_S = 30.0        # a viewer whose websocket closed keeps its id, control and replay this long
+QUEUE = 2000  # messages waiting per client (20 s of samples at 100 Hz)
+GRACE_S = 30.0  # a viewer whose websocket closed keeps its id, control and replay this long
 
 
 class View:
     def __init__(self, client_id: str, sub: Subscriber, secret: str = "") -> None:
         self.id = client_id
-        self.secret = secret           # proves this viewer's id (app.identity); never published
+        self.secret = secret  # proves this viewer's id (app.identity); never published
         self.sub = sub
         self.player: Player | None = None
         self.extra_sinks: list[Callable[[stream.Wire], None]] = []
-        self.connection = 0            # which of its websockets serves it now (a resume counts one up)
-        self.kick: Callable[[], None] | None = None     # closes the websocket serving it now
-        self.away: asyncio.TimerHandle | None = None    # while away: the viewer's end, at GRACE_S
-        self.expire: Callable[[], None] | None = None   # ... and that end, to run it sooner
+        self.connection = 0  # which of its websockets serves it now (a resume counts one up)
+        self.kick: Callable[[], None] | None = None  # closes the websocket serving it now
+        self.away: asyncio.TimerHandle | None = None  # while away: the viewer's end, at GRACE_S
+        self.expire: Callable[[], None] | None = None  # ... and that end, to run it sooner
 
     @property
     def replaying(self) -> bool:
@@ -60,20 +60,19 @@ class View:
     def wants(self, msg: Message) -> bool:
         """Live samples and fin angles wait while this viewer replays."""
         if msg.type in ("sample", "fins") and self.replaying:
-            return msg.value.source != "live"        # type: ignore[attr-defined]
+            return msg.value.source != "live"  # type: ignore[attr-defined]
         return True
 
 
 class Views:
-    def __init__(self, hub: Hub, store: Store, identities: Identities | None = None,
-                 grace_s: float = GRACE_S) -> None:
+    def __init__(self, hub: Hub, store: Store, identities: Identities | None = None, grace_s: float = GRACE_S) -> None:
         self.hub = hub
         self.store = store
         self.identities = identities or Identities()
         self.grace_s = grace_s
         self.scene: Scene3D | None = None
         self._views: dict[str, View] = {}
-        self.resumed = 0              # resumes granted (for scripts and tests: GET /api/health has none of this)
+        self.resumed = 0  # resumes granted (for scripts and tests: GET /api/health has none of this)
 
     def open(self, prefix: str = "", resume: tuple[str, str] | None = None) -> tuple[View, bool]:
         """The viewer for a new websocket, and whether it is one that came back: ``resume``
@@ -88,10 +87,10 @@ class Views:
                     view.away.cancel()
                     view.away = None
                 elif view.kick is not None:
-                    view.kick()          # the websocket that served it until now goes
+                    view.kick()  # the websocket that served it until now goes
                 view.kick = None
                 view.connection += 1
-                view.sub.clear_telemetry()        # the samples that waited are old; the events are news
+                view.sub.clear_telemetry()  # the samples that waited are old; the events are news
                 self.resumed += 1
                 return view, True
         client_id, secret = self.identities.issue(prefix, self._views)
@@ -145,8 +144,9 @@ class Views:
     def get(self, client_id: str) -> View:
         view = self._views.get(client_id)
         if view is None:
-            raise NotFound(f"no viewer {client_id!r} is connected: open /ws/live and use the client_id "
-                           "of its hello message")
+            raise NotFound(
+                f"no viewer {client_id!r} is connected: open /ws/live and use the client_id of its hello message"
+            )
         return view
 
     def player(self, client_id: str) -> Player:

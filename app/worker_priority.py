@@ -13,7 +13,7 @@ NICE = 10
 
 def lower() -> None:
     """Run this process at ``NICE`` (or lower priority, if it already is)."""
-    with contextlib.suppress(AttributeError, OSError):     # no os.nice (Windows), or not allowed
+    with contextlib.suppress(AttributeError, OSError):  # no os.nice (Windows), or not allowed
         now = os.nice(0)
         if now < NICE:
             os.nice(NICE - now)

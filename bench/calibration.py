@@ -28,11 +28,18 @@ from app.calibrate import fit_session
 from app.testing import Serve, wait_for
 from bench.common import report, spread, times
 
-GAITS = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
-         {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5})
-ROBOTS = {"model_force_0.6_lag_60ms": ("sim://?truth=model&noise=0&truth.fin.force_scale=0.6"
-                                       "&truth.servos.lag_s=0.06&realtime=0&seed=21", "paper"),
-          "parametric_truth": ("sim://?realtime=0&seed=22&truth=parametric", "extended")}
+GAITS = (
+    {"freq_hz": 1.0, "gamma1_deg": 90},
+    {"freq_hz": 0.7, "gamma1_deg": 70},
+    {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5},
+)
+ROBOTS = {
+    "model_force_0.6_lag_60ms": (
+        "sim://?truth=model&noise=0&truth.fin.force_scale=0.6&truth.servos.lag_s=0.06&realtime=0&seed=21",
+        "paper",
+    ),
+    "parametric_truth": ("sim://?realtime=0&seed=22&truth=parametric", "extended"),
+}
 
 
 def record(data: Path, url: str, seconds_per_gait: float = 20.0) -> int:
@@ -41,8 +48,11 @@ def record(data: Path, url: str, seconds_per_gait: float = 20.0) -> int:
         sid = int(api.post("/api/sessions", json={"name": "three gaits, 60 s"}).json()["id"])
         for k, g in enumerate(GAITS, start=1):
             api.put("/api/gait", json=g).raise_for_status()
-            wait_for(lambda k=k: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= k * seconds_per_gait,
-                     300, what=f"gait {k} recorded")
+            wait_for(
+                lambda k=k: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= k * seconds_per_gait,
+                300,
+                what=f"gait {k} recorded",
+            )
         api.post(f"/api/sessions/{sid}/stop").raise_for_status()
     return sid
 
@@ -59,16 +69,18 @@ def truth_only(runs: int, truths: int, seed: int) -> dict[str, object]:
     truth = random_truth(rng)
     rec, _ = truth_session(url_of(truth), MIXED, 20.0, seed=seed)
     start = FishParams.variant("extended")
-    fit(rec, start, PARAMS)                                   # warm: compiled, caches touched
+    fit(rec, start, PARAMS)  # warm: compiled, caches touched
     with_profile = times(lambda: fit(rec, start, PARAMS), runs)
     jacobian_only = times(lambda: fit(rec, start, PARAMS, profile=False), runs)
-    out: dict[str, object] = {"session_s": round(float(rec.t_s[-1] - rec.t_s[0]), 2), "truth": truth,
-                              "fit_wall_s_with_profile": spread(with_profile, 2),
-                              "fit_wall_s_jacobian_only": spread(jacobian_only, 2)}
+    out: dict[str, object] = {
+        "session_s": round(float(rec.t_s[-1] - rec.t_s[0]), 2),
+        "truth": truth,
+        "fit_wall_s_with_profile": spread(with_profile, 2),
+        "fit_wall_s_jacobian_only": spread(jacobian_only, 2),
+    }
     if truths:
         ts, reports = fit_truths(truths, seed + 1)
-        out["coverage"] = {"truths": truths, "covered": covered(ts, reports), "seed": seed + 1,
-                           "params": list(PARAMS)}
+        out["coverage"] = {"truths": truths, "covered": covered(ts, reports), "seed": seed + 1, "params": list(PARAMS)}
     return out
 
 
@@ -89,7 +101,8 @@ def main() -> None:
         out = fit_session(data, sid, start=start)
         ts = times(lambda data=data, sid=sid, start=start: fit_session(data, sid, start=start), args.runs)
         figures[name] = {
-            "start": start, "fit_wall_s": spread(ts, 2),
+            "start": start,
+            "fit_wall_s": spread(ts, 2),
             "fitted": {k: round(v["value"], 4) for k, v in out["fitted"].items()},
             "holdout_rmse_accel_x_before": out["before"]["holdout"]["accel_x"],
             "holdout_rmse_accel_x_after": out["after"]["holdout"]["accel_x"],

@@ -22,8 +22,12 @@ def machine() -> dict[str, object]:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "date": datetime.date.today().isoformat()}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "date": datetime.date.today().isoformat(),
+    }
 
 
 def times(fn: Callable[[], object], runs: int = 5, warmup: int = 0) -> list[float]:
@@ -44,8 +48,12 @@ def spread(values: list[float], digits: int = 3) -> dict[str, object]:
     """The median and the range of several runs (never the best one alone: a figure that does
     not hold on the next run is not a figure)."""
     v = sorted(values)
-    return {"median": round(statistics.median(v), digits), "min": round(v[0], digits), "max": round(v[-1], digits),
-            "runs": len(v)}
+    return {
+        "median": round(statistics.median(v), digits),
+        "min": round(v[0], digits),
+        "max": round(v[-1], digits),
+        "runs": len(v),
+    }
 
 
 def rate(work: float, seconds: list[float], digits: int = 0) -> dict[str, object]:

@@ -50,7 +50,7 @@ def fix_us(params: FishParams, calls: int = 2000) -> float:
 
 
 def main(runs: int = 5) -> None:
-    update_us(FishParams.variant("extended"), 100.0, 1.0)          # compile (or load the cache) first
+    update_us(FishParams.variant("extended"), 100.0, 1.0)  # compile (or load the cache) first
     figures: dict[str, object] = {}
     for v in ("extended", "paper"):
         p = FishParams.variant(v)

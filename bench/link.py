@@ -31,12 +31,13 @@ def cpu_s() -> float:
 
 
 def decoder_lines_per_s() -> dict[str, object]:
-    lines = [encode(Imu(1000 + i, 0, (i % 1000) / 1000, 0.123, -0.456, 9.81, 0.0012, -0.0034, 0.5678))
-             for i in range(9000)]
+    lines = [
+        encode(Imu(1000 + i, 0, (i % 1000) / 1000, 0.123, -0.456, 9.81, 0.0012, -0.0034, 0.5678)) for i in range(9000)
+    ]
     lines += [encode(Fin(i, 0, 3, (0, 0.5, -1.5, 0, -0.5, -1.5))) for i in range(900)]
     lines += [encode(Status(i, 0, "RUN", 7.9, 0)) for i in range(100)]
     data = b"".join(lines)
-    chunks = [data[i:i + 4096] for i in range(0, len(data), 4096)]
+    chunks = [data[i : i + 4096] for i in range(0, len(data), 4096)]
 
     def run() -> None:
         d = Decoder()
@@ -59,8 +60,9 @@ async def reader_share_1khz(seconds: float = 8.0) -> dict[str, float]:
 
     link = Link(f"serial://{path}?baud=921600", sink=sink)
     await link.start(require_open=True)
-    writer = await asyncio.to_thread(subprocess.Popen, [sys.executable, "-c", IMU_WRITER, str(master), "1000",
-                                                         str(seconds + 1)], pass_fds=(master,))
+    writer = await asyncio.to_thread(
+        subprocess.Popen, [sys.executable, "-c", IMU_WRITER, str(master), "1000", str(seconds + 1)], pass_fds=(master,)
+    )
     await asyncio.sleep(1.0)
     c0, n0, t0 = cpu_s(), count, time.monotonic()
     await asyncio.sleep(seconds)
@@ -83,8 +85,11 @@ async def sim_share(seconds: float = 10.0) -> dict[str, float]:
     c1, t1 = cpu_s(), time.monotonic()
     st = link.status()
     await link.stop()
-    return {"cpu_share": round((c1 - c0) / (t1 - t0), 4), "lines_per_s": st["lines_per_s"],
-            "baud_share": st["baud_share"]}
+    return {
+        "cpu_share": round((c1 - c0) / (t1 - t0), 4),
+        "lines_per_s": st["lines_per_s"],
+        "baud_share": st["baud_share"],
+    }
 
 
 def main(runs: int = 3) -> None:

@@ -25,9 +25,16 @@ from model.stepper import Stepper
 
 def gaits(n: int, seed: int = 0) -> list[Gait]:
     rng = np.random.default_rng(seed)
-    return [Gait(freq_hz=float(rng.uniform(0.5, 1.5)), tr_pwr=float(rng.uniform(0.25, 0.4)),
-                 tr_rec=float(rng.uniform(0.4, 0.55)), gamma1_rad=float(rng.uniform(40, 90)) * DEG,
-                 scale_right=float(rng.uniform(0.5, 1.0))) for _ in range(n)]
+    return [
+        Gait(
+            freq_hz=float(rng.uniform(0.5, 1.5)),
+            tr_pwr=float(rng.uniform(0.25, 0.4)),
+            tr_rec=float(rng.uniform(0.4, 0.55)),
+            gamma1_rad=float(rng.uniform(40, 90)) * DEG,
+            scale_right=float(rng.uniform(0.5, 1.0)),
+        )
+        for _ in range(n)
+    ]
 
 
 def stepper_us(params: FishParams, backend: str, calls: int) -> float:
@@ -41,7 +48,7 @@ def stepper_us(params: FishParams, backend: str, calls: int) -> float:
 
 
 def variant_figures(p: FishParams, runs: int) -> dict[str, object]:
-    simulate(Gait(), p, 1.0)                       # compile (or load the cache) first
+    simulate(Gait(), p, 1.0)  # compile (or load the cache) first
     simulate_batch(gaits(2), p, 0.1, sample_dt_s=0.01)
     batch_gaits = gaits(1000)
     converged = dataclasses.replace(p, numerics=Numerics(dt_s=2.5e-4, n_elements=64, method="rk4"))
@@ -50,15 +57,16 @@ def variant_figures(p: FishParams, runs: int) -> dict[str, object]:
     assert ref.mean_speed_m_s and run.mean_speed_m_s
     return {
         "single_sim_s_per_wall_s": rate(10.0, times(lambda: simulate(Gait(), p, 10.0), runs)),
-        "single_sparse_sim_s_per_wall_s": rate(10.0, times(lambda: simulate(Gait(), p, 10.0, sample_dt_s=0.01),
-                                                           runs)),
+        "single_sparse_sim_s_per_wall_s": rate(10.0, times(lambda: simulate(Gait(), p, 10.0, sample_dt_s=0.01), runs)),
         "single_numpy_sim_s_per_wall_s": rate(1.0, times(lambda: simulate(Gait(), p, 1.0, backend="numpy"), 1), 2),
         "stepper_us_per_10ms": spread([stepper_us(p, "numba", 3000) for _ in range(runs)], 2),
         "stepper_numpy_us_per_10ms": spread([stepper_us(p, "numpy", 50)], 0),
-        "batch_fish_s_per_wall_s": rate(10_000, times(lambda: simulate_batch(batch_gaits, p, 10.0, sample_dt_s=0.01),
-                                                      runs, warmup=1)),
-        "batch_numpy_fish_s_per_wall_s": rate(100, times(lambda: simulate_batch(
-            batch_gaits[:100], p, 1.0, sample_dt_s=0.01, backend="numpy"), 1), 1),
+        "batch_fish_s_per_wall_s": rate(
+            10_000, times(lambda: simulate_batch(batch_gaits, p, 10.0, sample_dt_s=0.01), runs, warmup=1)
+        ),
+        "batch_numpy_fish_s_per_wall_s": rate(
+            100, times(lambda: simulate_batch(batch_gaits[:100], p, 1.0, sample_dt_s=0.01, backend="numpy"), 1), 1
+        ),
         "error_vs_converged": {
             "mean_speed_pct": round(100 * (run.mean_speed_m_s / ref.mean_speed_m_s - 1), 4),
             "peak_thrust_pct": round(100 * (run.peak_thrust_N / ref.peak_thrust_N - 1), 4),

@@ -30,7 +30,7 @@ from model.calibrate import DEFAULT_PARAMS, fit
 from model.replay import predict
 
 SECONDS_PER_GAIT = 16.0
-SESSION = (                                     # the standard session: forward, slow, fast, turns both ways
+SESSION = (  # the standard session: forward, slow, fast, turns both ways
     {"freq_hz": 1.0, "gamma1_deg": 90},
     {"freq_hz": 0.7, "gamma1_deg": 70},
     {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5},
@@ -50,8 +50,11 @@ def record(data: Path, url: str = URL) -> int:
         sid = int(api.post("/api/sessions", json={"name": "standard calibration session"}).json()["id"])
         for k, g in enumerate(SESSION, start=1):
             api.put("/api/gait", json=g).raise_for_status()
-            wait_for(lambda k=k: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= k * SECONDS_PER_GAIT,
-                     600, what=f"gait {k} recorded")
+            wait_for(
+                lambda k=k: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= k * SECONDS_PER_GAIT,
+                600,
+                what=f"gait {k} recorded",
+            )
         api.post(f"/api/sessions/{sid}/stop").raise_for_status()
     return sid
 
@@ -74,11 +77,23 @@ def fitted(data: Path, sid: int) -> dict[str, object]:
         def err(pred: np.ndarray, col: int, m: np.ndarray = m) -> float:
             return round(float(np.sqrt(np.mean((rec.meas[m, col] - pred[m, col]) ** 2))), 4)
 
-        gaits.append({"gait": g, "accel_x_before": err(before, 0), "accel_x_after": err(result.prediction, 0),
-                      "yaw_rate_before": err(before, 2), "yaw_rate_after": err(result.prediction, 2)})
-    return {"fitted": {k: {"value": v["value"], "ci95": v["ci95"]} for k, v in out["fitted"].items()},
-            "holdout_before": out["before"]["holdout"], "holdout_after": out["after"]["holdout"],
-            "warnings": out["warnings"], "elapsed_s": out["elapsed_s"], "per_gait": gaits}
+        gaits.append(
+            {
+                "gait": g,
+                "accel_x_before": err(before, 0),
+                "accel_x_after": err(result.prediction, 0),
+                "yaw_rate_before": err(before, 2),
+                "yaw_rate_after": err(result.prediction, 2),
+            }
+        )
+    return {
+        "fitted": {k: {"value": v["value"], "ci95": v["ci95"]} for k, v in out["fitted"].items()},
+        "holdout_before": out["before"]["holdout"],
+        "holdout_after": out["after"]["holdout"],
+        "warnings": out["warnings"],
+        "elapsed_s": out["elapsed_s"],
+        "per_gait": gaits,
+    }
 
 
 def main() -> None:
@@ -89,8 +104,16 @@ def main() -> None:
     data = args.data or Path(tempfile.mkdtemp())
     data.mkdir(parents=True, exist_ok=True)
     sid = record(data, args.url)
-    report("mujoco_session", {"url": args.url, "data": str(data), "session_id": sid,
-                              "seconds": SECONDS_PER_GAIT * len(SESSION), **fitted(data, sid)})
+    report(
+        "mujoco_session",
+        {
+            "url": args.url,
+            "data": str(data),
+            "session_id": sid,
+            "seconds": SECONDS_PER_GAIT * len(SESSION),
+            **fitted(data, sid),
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -13,8 +13,18 @@ from model.body import body_constants
 from model.params import FishParams, Gait
 
 
-def fin_force(p: FishParams, sigma: float, gamma: float, gamma_dot: float, beta: float,
-              u: float, v: float, r: float, nodes, weights) -> tuple[float, float, float]:
+def fin_force(
+    p: FishParams,
+    sigma: float,
+    gamma: float,
+    gamma_dot: float,
+    beta: float,
+    u: float,
+    v: float,
+    r: float,
+    nodes,
+    weights,
+) -> tuple[float, float, float]:
     """X, Y, N of one fin: eqs 10-20 in docs/model.md's vector form, element by element."""
     rho, c, nu = p.fluid.density_kg_m3, p.fin.chord_m, p.fluid.kinematic_viscosity_m2_s
     es = (-math.sin(gamma), sigma * math.cos(gamma), 0.0)
@@ -55,17 +65,19 @@ def simulate_naive(gait: Gait, p: FishParams, duration_s: float) -> dict[str, fl
     f, g0, g1 = gait.freq_hz, gait.gamma0_rad, gait.gamma1_rad
 
     def rates(phase, seg, u, v, r, psi):
-        if seg in (1, 3):                       # idle: zero force (eq 27)
+        if seg in (1, 3):  # idle: zero force (eq 27)
             X = Y = N = 0.0
         else:
             x = (phase - starts[seg]) / (ends[seg] - starts[seg])
             rate = (g1 - g0) * f / (ends[seg] - starts[seg])
-            gamma, gdot, beta = ((g0 + (g1 - g0) * x, rate, gait.beta_pwr_rad) if seg == 0
-                                 else (g1 - (g1 - g0) * x, -rate, gait.beta_rec_rad))
+            gamma, gdot, beta = (
+                (g0 + (g1 - g0) * x, rate, gait.beta_pwr_rad)
+                if seg == 0
+                else (g1 - (g1 - g0) * x, -rate, gait.beta_rec_rad)
+            )
             X = Y = N = 0.0
             for sigma, scale in ((1.0, gait.scale_left), (-1.0, gait.scale_right)):
-                fx, fy, fn = fin_force(p, sigma, g0 + scale * (gamma - g0), scale * gdot, beta,
-                                       u, v, r, nodes, weights)
+                fx, fy, fn = fin_force(p, sigma, g0 + scale * (gamma - g0), scale * gdot, beta, u, v, r, nodes, weights)
                 X, Y, N = X + fx, Y + fy, N + fn
         du = (X + my * v * r) / mx
         dv = (Y - mx * u * r) / my
@@ -84,7 +96,7 @@ def simulate_naive(gait: Gait, p: FishParams, duration_s: float) -> dict[str, fl
             h = min(t_end, h_left)
             k1 = rates(phase, seg, y[0], y[1], y[2], y[5])
             peak = max(peak, k1[6])
-            end = [y[i] + h * k1[i] for i in range(6)]                  # Heun's method (RK2)
+            end = [y[i] + h * k1[i] for i in range(6)]  # Heun's method (RK2)
             k2 = rates(phase + h * f, seg, end[0], end[1], end[2], end[5])
             y = [y[i] + 0.5 * h * (k1[i] + k2[i]) for i in range(6)]
             phase = ends[seg] if reach else phase + h * f

@@ -66,12 +66,15 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
     tmp = Path(tempfile.mkdtemp())
     with Serve("--link", f"serial://{os.ttyname(slave)}?baud=921600", "--no-viser", *extra, data_dir=tmp) as server:
         time.sleep(1.0)
-        cl = subprocess.Popen([sys.executable, "-c", CLIENTS, server.ws_url, str(clients), str(seconds + 2),
-                               str(tmp / "recv.json")])
+        cl = subprocess.Popen(
+            [sys.executable, "-c", CLIENTS, server.ws_url, str(clients), str(seconds + 2), str(tmp / "recv.json")]
+        )
         time.sleep(1.0)
         writer = "import gc; gc.disable()\n" + IMU_WRITER
-        wr = subprocess.Popen([sys.executable, "-c", writer, str(master), str(rate), str(seconds),
-                               str(tmp / "sent.json")], pass_fds=(master,))
+        wr = subprocess.Popen(
+            [sys.executable, "-c", writer, str(master), str(rate), str(seconds), str(tmp / "sent.json")],
+            pass_fds=(master,),
+        )
         wr.wait()
         cl.wait()
     os.close(master)
@@ -84,17 +87,23 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
     writer_gap_ms, writer_gap_k = max(((b[1] - a[1]) / 1e6, a[0]) for a, b in itertools.pairwise(sent_log))
     lat = []
     lost = 0
-    worst = (0.0, 0)                                  # (latency, sample) over every client
+    worst = (0.0, 0)  # (latency, sample) over every client
     for log in json.load(open(tmp / "recv.json")):
         got = {int(round(t_s * 1000 / period_ms)): t for t_s, t in log}
-        warm = [k for k in sent if k > rate]          # skip the first second
+        warm = [k for k in sent if k > rate]  # skip the first second
         lost += sum(1 for k in warm if k not in got)
         lat += [(got[k] - sent[k]) / 1e6 for k in warm if k in got]
         worst = max([worst] + [(got[k] - sent[k], k) for k in warm if k in got])
-    return {"p50_ms": round(percentile(lat, 50), 3), "p99_ms": round(percentile(lat, 99), 3),
-            "max_ms": round(max(lat), 3), "samples": len(lat), "lost": lost,
-            "worst_at_s": round(worst[1] * period_ms / 1000, 3),
-            "writer_pause_ms": round(writer_gap_ms, 1), "writer_pause_at_s": round(writer_gap_k * period_ms / 1000, 3)}
+    return {
+        "p50_ms": round(percentile(lat, 50), 3),
+        "p99_ms": round(percentile(lat, 99), 3),
+        "max_ms": round(max(lat), 3),
+        "samples": len(lat),
+        "lost": lost,
+        "worst_at_s": round(worst[1] * period_ms / 1000, 3),
+        "writer_pause_ms": round(writer_gap_ms, 1),
+        "writer_pause_at_s": round(writer_gap_k * period_ms / 1000, 3),
+    }
 
 
 def proc_cpu_s(pid: int) -> float:
@@ -113,8 +122,9 @@ def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
         page.on("console", lambda m: logs.append(m.text))
         t_load = time.monotonic()
         page.goto(server.url + "/dashboard/")
-        page.wait_for_function("() => document.querySelector('#control').textContent.includes('you have control')",
-                               timeout=30000)
+        page.wait_for_function(
+            "() => document.querySelector('#control').textContent.includes('you have control')", timeout=30000
+        )
         while not any("Connected!" in line for line in logs):
             page.wait_for_timeout(100)
         connected_s = time.monotonic() - t_load
@@ -122,7 +132,7 @@ def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
                          'X-Fintwin-Client': sessionStorage.getItem('fintwin-client'),
                          'X-Fintwin-Secret': sessionStorage.getItem('fintwin-secret')}, body: '{"freq_hz": 1}'})""")
         startup = []
-        for _ in range(6):                       # the 3D view's first renders: shaders compile
+        for _ in range(6):  # the 3D view's first renders: shaders compile
             page.wait_for_timeout(1000)
             startup.append(round(page.evaluate("() => fintwinStats.fps"), 1))
         c0, t0 = proc_cpu_s(server.proc.pid), time.monotonic()
@@ -133,10 +143,15 @@ def dashboard_run(seconds: float = 20.0) -> dict[str, float]:
         c1, t1 = proc_cpu_s(server.proc.pid), time.monotonic()
         samples = page.evaluate("() => fintwinStats.samples")
         browser.close()
-    return {"server_cpu_share": round((c1 - c0) / (t1 - t0), 4),
-            "dashboard_fps_median": statistics.median(fps), "dashboard_fps_min": min(fps),
-            "fps_series": fps, "startup_fps_series": startup, "viser_connected_after_s": round(connected_s, 1),
-            "samples_seen": samples}
+    return {
+        "server_cpu_share": round((c1 - c0) / (t1 - t0), 4),
+        "dashboard_fps_median": statistics.median(fps),
+        "dashboard_fps_min": min(fps),
+        "fps_series": fps,
+        "startup_fps_series": startup,
+        "viser_connected_after_s": round(connected_s, 1),
+        "samples_seen": samples,
+    }
 
 
 def main() -> None:
@@ -153,9 +168,14 @@ def main() -> None:
             runs = [latency_run(rate, clients) for _ in range(args.runs)]
             figures[f"latency_{rate}hz_{clients}_clients"] = {
                 **{k: spread([r[k] for r in runs], 3) for k in ("p50_ms", "p99_ms", "max_ms")},
-                "lost": sum(r["lost"] for r in runs), "per_run": runs}
-            print(json.dumps({f"latency_{rate}hz_{clients}_clients": figures[f"latency_{rate}hz_{clients}_clients"]}),
-                  file=sys.stderr, flush=True)
+                "lost": sum(r["lost"] for r in runs),
+                "per_run": runs,
+            }
+            print(
+                json.dumps({f"latency_{rate}hz_{clients}_clients": figures[f"latency_{rate}hz_{clients}_clients"]}),
+                file=sys.stderr,
+                flush=True,
+            )
             if clients == 10:
                 met = met and all(r["p99_ms"] <= 5 and r["max_ms"] <= 20 and r["lost"] == 0 for r in runs)
     figures["latency_targets_met_in_every_run"] = met
@@ -164,7 +184,9 @@ def main() -> None:
         figures["dashboard_100hz"] = {
             "server_cpu_share": spread([d["server_cpu_share"] for d in dash], 4),
             "fps_median": spread([d["dashboard_fps_median"] for d in dash], 1),
-            "fps_min": spread([d["dashboard_fps_min"] for d in dash], 1), "per_run": dash}
+            "fps_min": spread([d["dashboard_fps_min"] for d in dash], 1),
+            "per_run": dash,
+        }
     report("server", figures)
 
 

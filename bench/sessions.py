@@ -55,7 +55,7 @@ async def recording_rate(rate_hz: float = 25_000, seconds: float = 8.0) -> dict[
             n += 1
         await asyncio.sleep(max(0.0, t0 + n / rate_hz - time.monotonic()))
     published_s = time.monotonic() - t0
-    with contextlib.suppress(AssertionError):       # report what was written, however far it got
+    with contextlib.suppress(AssertionError):  # report what was written, however far it got
         await until(lambda: rec.written["samples"] >= n, seconds + 30, "the recorder")
     done_s = time.monotonic() - t0
     stop = True
@@ -63,10 +63,15 @@ async def recording_rate(rate_hz: float = 25_000, seconds: float = 8.0) -> dict[
     written = rec.written["samples"]
     await rec.stop()
     lags.sort()
-    return {"offered_per_s": round(n / published_s), "written_per_s": round(written / done_s),
-            "written": written, "offered": n, "drops": n - written,
-            "loop_lag_p50_ms": round(1000 * lags[len(lags) // 2], 3),
-            "loop_lag_p99_ms": round(1000 * lags[int(len(lags) * 0.99)], 3)}
+    return {
+        "offered_per_s": round(n / published_s),
+        "written_per_s": round(written / done_s),
+        "written": written,
+        "offered": n,
+        "drops": n - written,
+        "loop_lag_p50_ms": round(1000 * lags[len(lags) // 2], 3),
+        "loop_lag_p99_ms": round(1000 * lags[int(len(lags) * 0.99)], 3),
+    }
 
 
 def one_hour() -> dict[str, float]:
@@ -85,9 +90,21 @@ def one_hour() -> dict[str, float]:
         for k in range(n):
             s = synthetic_sample(k / 100.0, math.sin(k / 16), 0.8 * math.sin(k / 16))
             m, p = s.meas, s.pred
-            rows.append((sid, k + 1, s.t_s, k / 100.0, s.phase, *m.accel_m_s2, *m.gyro_rad_s,
-                         *p.accel_m_s2, *p.gyro_rad_s, *(getattr(p, key) for key in PRED_KEYS),
-                         pack_extra(p.fins_deg, p.fin_force_N)))
+            rows.append(
+                (
+                    sid,
+                    k + 1,
+                    s.t_s,
+                    k / 100.0,
+                    s.phase,
+                    *m.accel_m_s2,
+                    *m.gyro_rad_s,
+                    *p.accel_m_s2,
+                    *p.gyro_rad_s,
+                    *(getattr(p, key) for key in PRED_KEYS),
+                    pack_extra(p.fins_deg, p.fin_force_N),
+                )
+            )
             if len(rows) == 20_000:
                 store.write(db, rows, [], [])
                 rows = []
@@ -110,17 +127,24 @@ def one_hour() -> dict[str, float]:
     t = time.perf_counter()
     size = sum(len(c) for c in csv_chunks(store, sid))
     csv_s = time.perf_counter() - t
-    return {"samples": n, "fill_s": round(fill_s, 2), "finish_and_summaries_s": round(finish_s, 2),
-            "open_seek_20s_window_ms": round(1000 * statistics.median(seek), 1),
-            "open_full_hour_window_ms": round(1000 * statistics.median(full), 1),
-            "csv_export_s": round(csv_s, 2), "csv_mb": round(size / 1e6, 1),
-            "db_mb": round((d / "fintwin.sqlite").stat().st_size / 1e6, 1)}
+    return {
+        "samples": n,
+        "fill_s": round(fill_s, 2),
+        "finish_and_summaries_s": round(finish_s, 2),
+        "open_seek_20s_window_ms": round(1000 * statistics.median(seek), 1),
+        "open_full_hour_window_ms": round(1000 * statistics.median(full), 1),
+        "csv_export_s": round(csv_s, 2),
+        "csv_mb": round(size / 1e6, 1),
+        "db_mb": round((d / "fintwin.sqlite").stat().st_size / 1e6, 1),
+    }
 
 
 def main() -> None:
-    figures = {"recording_25k": asyncio.run(recording_rate(25_000)),
-               "recording_60k": asyncio.run(recording_rate(60_000, 6.0)),
-               "one_hour_session": one_hour()}
+    figures = {
+        "recording_25k": asyncio.run(recording_rate(25_000)),
+        "recording_60k": asyncio.run(recording_rate(60_000, 6.0)),
+        "one_hour_session": one_hour(),
+    }
     report("sessions", figures)
 
 

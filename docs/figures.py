@@ -33,13 +33,15 @@ from app.testing import Serve, fintwin, free_port, launch, wait_for  # noqa: E40
 
 def panel_pictures(page, server) -> None:
     page.goto(server.url + "/dashboard/")
-    page.wait_for_function("() => document.getElementById('control').textContent.includes('you have control')",
-                           timeout=30000)
+    page.wait_for_function(
+        "() => document.getElementById('control').textContent.includes('you have control')", timeout=30000
+    )
     page.click("button.drawer-open[data-tab='lab']")
     page.wait_for_selector("#lab:not([hidden])")
     page.click("#lab-compute")
-    page.wait_for_function("() => !document.getElementById('lab-spinner') || "
-                           "document.getElementById('lab-spinner').hidden", timeout=120000)
+    page.wait_for_function(
+        "() => !document.getElementById('lab-spinner') || document.getElementById('lab-spinner').hidden", timeout=120000
+    )
     page.wait_for_selector("#lab-map .main-svg", timeout=60000)
     page.wait_for_timeout(1500)
     page.locator("#drawer").screenshot(path=str(ROOT / "docs" / "gait-lab-map.png"))
@@ -74,12 +76,25 @@ Plotly.newPlot("p", traces, {title: {text: "A fin design study: the span, with t
 
 def fin_span_picture(browser, server, work: Path) -> None:
     out = work / "span.csv"
-    fintwin("sweep", "--vary", "freq_hz=0.8:1.6:3", "--vary", "fin.span_m=0.03:0.1:15", "--out", str(out),
-            "--metrics", "speed_m_s,power_W", check=True, timeout=600)
+    fintwin(
+        "sweep",
+        "--vary",
+        "freq_hz=0.8:1.6:3",
+        "--vary",
+        "fin.span_m=0.03:0.1:15",
+        "--out",
+        str(out),
+        "--metrics",
+        "speed_m_s,power_W",
+        check=True,
+        timeout=600,
+    )
     import csv
 
-    rows = [{k: (float(v) if k not in ("steady", "feasible", "why") else v) for k, v in r.items()}
-            for r in csv.DictReader(out.open())]
+    rows = [
+        {k: (float(v) if k not in ("steady", "feasible", "why") else v) for k, v in r.items()}
+        for r in csv.DictReader(out.open())
+    ]
     page = browser.new_page(viewport={"width": 900, "height": 420})
     page.set_content(FIN_SPAN_PAGE % {"plotly": server.url + "/vendor/plotly.min.js", "rows": json.dumps(rows)})
     page.wait_for_selector("#p .main-svg")
@@ -87,25 +102,30 @@ def fin_span_picture(browser, server, work: Path) -> None:
     page.close()
 
 
-GAITS = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
-         {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5})
+GAITS = (
+    {"freq_hz": 1.0, "gamma1_deg": 90},
+    {"freq_hz": 0.7, "gamma1_deg": 70},
+    {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5},
+)
 
 
 def calibration_picture(p) -> None:
-    with tempfile.TemporaryDirectory() as data, \
-            Serve("--link", "sim://?seed=3&realtime=0", "--no-viser", "--refit-s", "0", data_dir=Path(data)) as server:
+    with (
+        tempfile.TemporaryDirectory() as data,
+        Serve("--link", "sim://?seed=3&realtime=0", "--no-viser", "--refit-s", "0", data_dir=Path(data)) as server,
+    ):
         api = httpx.Client(base_url=server.url, timeout=60)
         sid = api.post("/api/sessions", json={"name": "three gaits, default truth"}).json()["id"]
         for k, g in enumerate(GAITS, start=1):
             api.put("/api/gait", json=g).raise_for_status()
-            wait_for(lambda k=k: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= 16 * k, 180,
-                     what=f"gait {k}")
+            wait_for(lambda k=k: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= 16 * k, 180, what=f"gait {k}")
         api.post(f"/api/sessions/{sid}/stop").raise_for_status()
         browser = launch(p)
         page = browser.new_page(viewport={"width": 1280, "height": 900})
         page.goto(server.url + "/dashboard/")
-        page.wait_for_function("() => document.getElementById('control').textContent.includes('you have control')",
-                               timeout=30000)
+        page.wait_for_function(
+            "() => document.getElementById('control').textContent.includes('you have control')", timeout=30000
+        )
         page.click("button.drawer-open[data-tab='calibrate']")
         page.wait_for_selector("#calibrate:not([hidden])")
         page.select_option("#fit-session", str(sid))
@@ -128,9 +148,12 @@ def main() -> int:
     args = ap.parse_args()
     with sync_playwright() as p:
         if args.only in (None, "lab"):
-            with tempfile.TemporaryDirectory() as data, \
-                    Serve("--link", "sim://?seed=7", "--viser-port", str(free_port()), "--refit-s", "0",
-                          data_dir=Path(data)) as server:
+            with (
+                tempfile.TemporaryDirectory() as data,
+                Serve(
+                    "--link", "sim://?seed=7", "--viser-port", str(free_port()), "--refit-s", "0", data_dir=Path(data)
+                ) as server,
+            ):
                 httpx.Client(base_url=server.url, timeout=20).put("/api/gait", json={"freq_hz": 1.0}).raise_for_status()
                 browser = launch(p)
                 page = browser.new_page(viewport={"width": 1280, "height": 900})

@@ -30,23 +30,27 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
-    with tempfile.TemporaryDirectory() as data, \
-            Serve("--link", "sim://?seed=7", "--viser-port", str(free_port()), "--refit-s", "0",
-                  data_dir=Path(data)) as server, sync_playwright() as p:
+    with (
+        tempfile.TemporaryDirectory() as data,
+        Serve(
+            "--link", "sim://?seed=7", "--viser-port", str(free_port()), "--refit-s", "0", data_dir=Path(data)
+        ) as server,
+        sync_playwright() as p,
+    ):
         api = httpx.Client(base_url=server.url, timeout=20)
         api.put("/api/gait", json={"freq_hz": 1.0}).raise_for_status()
         sid = api.post("/api/sessions", json={"name": "tank run, 1 Hz rowing"}).raise_for_status().json()["id"]
-        time.sleep(6)                                   # the recording's length
+        time.sleep(6)  # the recording's length
         api.post(f"/api/sessions/{sid}/stop").raise_for_status()
         browser = launch(p)
-        page = browser.new_page(viewport={"width": 1440, "height": 900},
-                                color_scheme="dark" if args.dark else "light")
+        page = browser.new_page(viewport={"width": 1440, "height": 900}, color_scheme="dark" if args.dark else "light")
         logs: list[str] = []
         page.on("console", lambda m: logs.append(m.text))
         page.add_init_script("localStorage.setItem('fintwin-name', 'lab bench')")
         page.goto(server.url + "/dashboard/")
-        page.wait_for_function("() => document.getElementById('control').textContent.includes('you have control')",
-                               timeout=30000)
+        page.wait_for_function(
+            "() => document.getElementById('control').textContent.includes('you have control')", timeout=30000
+        )
         deadline = time.monotonic() + 30
         while not any("Connected!" in line for line in logs):
             if time.monotonic() > deadline:
@@ -54,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
             page.wait_for_timeout(200)
         page.click(f"#session-list li[data-id='{sid}'] button:has-text('compare')")
         page.wait_for_selector("#compare-time .legend", timeout=20000)
-        page.wait_for_timeout(4000)                     # the 3D view compiles and draws; the charts fill
+        page.wait_for_timeout(4000)  # the 3D view compiles and draws; the charts fill
         # headless Chromium renders WebGL in software and viser says so: not for the picture
         notice = page.frame_locator("#viser").locator(".mantine-Notification-root .mantine-CloseButton-root")
         if notice.count():

@@ -19,7 +19,21 @@ from model.params import (
 from model.simulate import Batch, State, Summary, Trajectory, simulate, simulate_batch
 
 __all__ = [
-    "DEG", "Batch", "Body", "FishParams", "Fin", "Fluid", "Gait", "Numerics", "Options",
-    "ParameterError", "Servo", "Servos", "State", "Summary", "Trajectory", "simulate",
+    "DEG",
+    "Batch",
+    "Body",
+    "FishParams",
+    "Fin",
+    "Fluid",
+    "Gait",
+    "Numerics",
+    "Options",
+    "ParameterError",
+    "Servo",
+    "Servos",
+    "State",
+    "Summary",
+    "Trajectory",
+    "simulate",
     "simulate_batch",
 ]

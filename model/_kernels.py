@@ -128,7 +128,7 @@ from model._layout import (
 
 # Injected by model.backend before this file runs; the fallbacks make it importable alone.
 kernel = globals().get("kernel", lambda f: f)
-kernel_inline = globals().get("kernel_inline", kernel)   # small hot kernels, inlined by numba
+kernel_inline = globals().get("kernel_inline", kernel)  # small hot kernels, inlined by numba
 kernel_parallel = globals().get("kernel_parallel", kernel)
 prange = globals().get("prange", range)
 select = globals().get("select", np.where)
@@ -143,10 +143,10 @@ BACKEND = globals().get("BACKEND", "numpy")
 KNOWN_NOTHING, KNOWN_KINEMATICS, KNOWN_ALL = 0, 1, 2
 
 PI = math.pi
-CN_LOW_SLOPE = 2.5      # eq 18: Cn = 2.5 sin(alpha) for alpha <= pi/4
-CN_HIGH = 1.1           # eq 18: Cn = 1.1 otherwise
-BLASIUS = 1.328         # eqs 19-20
-BOUNDARY_TOL_S = 1e-9   # see substep
+CN_LOW_SLOPE = 2.5  # eq 18: Cn = 2.5 sin(alpha) for alpha <= pi/4
+CN_HIGH = 1.1  # eq 18: Cn = 1.1 otherwise
+BLASIUS = 1.328  # eqs 19-20
+BOUNDARY_TOL_S = 1e-9  # see substep
 
 
 # ------------------------------------------------------------------------------------------
@@ -184,7 +184,7 @@ def sincos(x):
     z = y * y
     s = y + y * z * (S3 + z * (S5 + z * (S7 + z * (S9 + z * (S11 + z * (S13 + z * (S15 + z * S17)))))))
     c = 1.0 - 0.5 * z + z * z * (C4 + z * (C6 + z * (C8 + z * (C10 + z * (C12 + z * (C14 + z * (C16 + z * C18)))))))
-    m = q - 4.0 * np.floor(q * 0.25)          # quadrant 0..3
+    m = q - 4.0 * np.floor(q * 0.25)  # quadrant 0..3
     sin_x = select(m == 0.0, s, select(m == 1.0, c, select(m == 2.0, -s, -c)))
     cos_x = select(m == 0.0, c, select(m == 1.0, -s, select(m == 2.0, -c, s)))
     return sin_x, cos_x
@@ -232,7 +232,7 @@ def fin_kinematics(P, G, lane, phase, seg, sigma):
     has_width = width > 0.0
     safe_width = select(has_width, width, 1.0)
     x = select(has_width, (phase - start) / safe_width, 1.0)
-    inv_t = select(has_width, f / safe_width, 0.0)          # 1 / segment duration, 1/s
+    inv_t = select(has_width, f / safe_width, 0.0)  # 1 / segment duration, 1/s
 
     smooth = P[at(SMOOTH_STROKE, lane)] > 0.5
     sin_px, cos_px = sincos(PI * x)
@@ -248,26 +248,29 @@ def fin_kinematics(P, G, lane, phase, seg, sigma):
 
     bp = G[at(BETA_PWR, lane)]
     br = G[at(BETA_REC, lane)]
-    beta_idle1 = select(smooth, bp + (br - bp) * p, br)       # instant in `paper`
+    beta_idle1 = select(smooth, bp + (br - bp) * p, br)  # instant in `paper`
     beta_idle2 = select(smooth, br + (bp - br) * p, bp)
     beta = select(seg <= 0.0, bp, select(seg == 1.0, beta_idle1, select(seg == 2.0, br, beta_idle2)))
     beta_d = select(smooth, select(seg == 1.0, (br - bp) * pd, select(seg == 3.0, (bp - br) * pd, 0.0)), 0.0)
 
     left = sigma > 0.0
     scale = select(left, G[at(SCALE_L, lane)], G[at(SCALE_R, lane)])
-    hold = G[at(MODE, lane)] > 0.5     # held still (MODE_HOLD), or driven angle by angle (MODE_DIRECT)
+    hold = G[at(MODE, lane)] > 0.5  # held still (MODE_HOLD), or driven angle by angle (MODE_DIRECT)
     direct = G[at(MODE, lane)] > 1.5
-    stroking = select(direct, G[at(DIRECT_BLADES, lane)],
-                      select(hold, 0.0, select((seg == 0.0) | (seg == 2.0), 1.0, 0.0)))
+    stroking = select(
+        direct, G[at(DIRECT_BLADES, lane)], select(hold, 0.0, select((seg == 0.0) | (seg == 2.0), 1.0, 0.0))
+    )
 
     th1 = select(hold, select(left, G[at(HOLD_L1, lane)], G[at(HOLD_R1, lane)]), G[at(PLANE, lane)])
-    c1 = select(left, G[at(COS1_L, lane)], G[at(COS1_R, lane)])    # theta1's cosine and sine, packed with
-    s1 = select(left, G[at(SIN1_L, lane)], G[at(SIN1_R, lane)])    # the motion
+    c1 = select(left, G[at(COS1_L, lane)], G[at(COS1_R, lane)])  # theta1's cosine and sine, packed with
+    s1 = select(left, G[at(SIN1_L, lane)], G[at(SIN1_R, lane)])  # the motion
     th2 = select(hold, select(left, G[at(HOLD_L2, lane)], G[at(HOLD_R2, lane)]), sigma * (g0 + scale * rel))
-    th2d = select(direct, select(left, G[at(RATE_L2, lane)], G[at(RATE_R2, lane)]),
-                  select(hold, 0.0, sigma * scale * rel_d))
-    th2dd = select(direct, select(left, G[at(ACC_L2, lane)], G[at(ACC_R2, lane)]),
-                   select(hold, 0.0, sigma * scale * rel_dd))
+    th2d = select(
+        direct, select(left, G[at(RATE_L2, lane)], G[at(RATE_R2, lane)]), select(hold, 0.0, sigma * scale * rel_d)
+    )
+    th2dd = select(
+        direct, select(left, G[at(ACC_L2, lane)], G[at(ACC_R2, lane)]), select(hold, 0.0, sigma * scale * rel_dd)
+    )
     th3 = select(hold, select(left, G[at(HOLD_L3, lane)], G[at(HOLD_R3, lane)]), -beta)
     th3d = select(direct, select(left, G[at(RATE_L3, lane)], G[at(RATE_R3, lane)]), select(hold, 0.0, -beta_d))
     return th1, th2, th2d, th2dd, th3, th3d, stroking, c1, s1
@@ -317,9 +320,14 @@ def element_velocity(esx, esy, esz, px, py, th2d, c1, s1, u, v, r):
 @kernel_inline
 def projections(ax, ay, az, bx, by, bz, esx, esy, esz, nx, ny, nz, cx, cy, cz):
     """(a.n, b.n, a.e_s, b.e_s, a.c, b.c): see :func:`fin_pose`."""
-    return (ax * nx + ay * ny + az * nz, bx * nx + by * ny + bz * nz,
-            ax * esx + ay * esy + az * esz, bx * esx + by * esy + bz * esz,
-            ax * cx + ay * cy + az * cz, bx * cx + by * cy + bz * cz)
+    return (
+        ax * nx + ay * ny + az * nz,
+        bx * nx + by * ny + bz * nz,
+        ax * esx + ay * esy + az * esz,
+        bx * esx + by * esy + bz * esz,
+        ax * cx + ay * cy + az * cz,
+        bx * cx + by * cy + bz * cz,
+    )
 
 
 @kernel_inline
@@ -335,10 +343,39 @@ def fin_pose(P, G, lane, phase, seg, sigma, u, v, r):
     s2, c2 = sincos(th2)
     s3, c3 = sincos(th3)
     esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, ax, ay, az, bx, by, bz = fin_frame(
-        P, lane, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r)
+        P, lane, sigma, c1, s1, c2, s2, c3, s3, th2d, u, v, r
+    )
     w = projections(ax, ay, az, bx, by, bz, esx, esy, esz, nx, ny, nz, cx, cy, cz)
-    return (th1, th2, th2d, th2dd, th3, th3d, blades, c1, s1, c3, s3,
-            esx, esy, esz, nx, ny, nz, cx, cy, cz, px, py, w[0], w[1], w[2], w[3], w[4], w[5])
+    return (
+        th1,
+        th2,
+        th2d,
+        th2dd,
+        th3,
+        th3d,
+        blades,
+        c1,
+        s1,
+        c3,
+        s3,
+        esx,
+        esy,
+        esz,
+        nx,
+        ny,
+        nz,
+        cx,
+        cy,
+        cz,
+        px,
+        py,
+        w[0],
+        w[1],
+        w[2],
+        w[3],
+        w[4],
+        w[5],
+    )
 
 
 @kernel_inline
@@ -363,8 +400,8 @@ def element_loads(P, lane, an0, bn0, as0, bs0, ac0, bc0, s_bar, weight, rs, rc, 
     w2 = an * an + cross2
     moving = w2 > 0.0
     safe_w2 = select(moving, w2, 1.0)
-    sin_a = select(moving, an / np.sqrt(safe_w2), 0.0)       # eq 14 generalised
-    cn_paper = select(an * an <= cross2, CN_LOW_SLOPE * sin_a, CN_HIGH)   # alpha <= pi/4
+    sin_a = select(moving, an / np.sqrt(safe_w2), 0.0)  # eq 14 generalised
+    cn_paper = select(an * an <= cross2, CN_LOW_SLOPE * sin_a, CN_HIGH)  # alpha <= pi/4
     cn_smooth = sin_a * (CN_HIGH + (CN_LOW_SLOPE - CN_HIGH) * (1.0 - sin_a * sin_a))
     cn = select(P[at(SMOOTH_CN, lane)] > 0.5, cn_smooth, cn_paper)
 
@@ -381,9 +418,21 @@ def fin_loads(P, E, lane, pose):
     ``E`` holds, per element k, rows 4k..4k+3: s_bar, length, and the two friction factors."""
     fn = fs = fc = sfn = sfc = 0.0
     for k in range(n_rows(E) // 4):
-        e = element_loads(P, lane, pose[22], pose[23], pose[24], pose[25], pose[26], pose[27],
-                          E[at(4 * k, lane)], E[at(4 * k + 1, lane)], E[at(4 * k + 2, lane)],
-                          E[at(4 * k + 3, lane)], pose[6])
+        e = element_loads(
+            P,
+            lane,
+            pose[22],
+            pose[23],
+            pose[24],
+            pose[25],
+            pose[26],
+            pose[27],
+            E[at(4 * k, lane)],
+            E[at(4 * k + 1, lane)],
+            E[at(4 * k + 2, lane)],
+            E[at(4 * k + 3, lane)],
+            pose[6],
+        )
         fn += e[0]
         fs += e[1]
         fc += e[2]
@@ -466,9 +515,27 @@ def fin_finish(P, lane, sigma, pose, ld):
     mx = py * fz - (esy * hz - esz * hy)
     my = -px * fz - (esz * hx - esx * hz)
     mz = px * fy - py * fx - (esx * hy - esy * hx)
-    am = fin_added_mass(P, lane, sigma, c1, s1, pose[9], pose[10], th2d, pose[3], pose[5], esx, esy, esz,
-                        pose[14], pose[15], pose[16], pose[20], pose[21],
-                        P[at(FIN_AM, lane)] * pose[6] * P[at(FORCE_SCALE, lane)])
+    am = fin_added_mass(
+        P,
+        lane,
+        sigma,
+        c1,
+        s1,
+        pose[9],
+        pose[10],
+        th2d,
+        pose[3],
+        pose[5],
+        esx,
+        esy,
+        esz,
+        pose[14],
+        pose[15],
+        pose[16],
+        pose[20],
+        pose[21],
+        P[at(FIN_AM, lane)] * pose[6] * P[at(FORCE_SCALE, lane)],
+    )
     # drag power: -dF . v_rel = s_bar (Fn g.n + Fc g.c), g the element's speed per unit s_bar
     gx = -th2d * c1 * esy
     gy = th2d * (c1 * esx - s1 * esz)
@@ -476,8 +543,22 @@ def fin_finish(P, lane, sigma, pose, ld):
     gn = gx * pose[14] + gy * pose[15] + gz * pose[16]
     gc = gx * pose[17] + gy * pose[18] + gz * pose[19]
     power = gn * ld[3] + gc * ld[4] + am[7]
-    return (pose[0], pose[1], pose[4], fx + am[0], fy + am[1], fz + am[2], mx + am[3],
-            my + am[4], mz + am[5], ld[0], ld[1], ld[2], am[6], power)
+    return (
+        pose[0],
+        pose[1],
+        pose[4],
+        fx + am[0],
+        fy + am[1],
+        fz + am[2],
+        mx + am[3],
+        my + am[4],
+        mz + am[5],
+        ld[0],
+        ld[1],
+        ld[2],
+        am[6],
+        power,
+    )
 
 
 @kernel_inline
@@ -529,16 +610,55 @@ def sample_row(P, lane, t, phase, u, v, r, x, y, psi, lf, rf):
     d = body_rates(P, lane, X, Y, N, u, v, r, psi)
     a = imu(P, lane, d[0], d[1], d[2], u, v, r)
     t_ = t + 0.0 * u
-    return (t_, phase + 0.0 * u,
-            lf[1], -rf[1], -lf[2], -rf[2],
-            lf[0], lf[1], lf[2], rf[0], rf[1], rf[2],
-            X, Y, Z, K, M, N,
-            lf[9], lf[10], lf[11], lf[12], rf[9], rf[10], rf[11], rf[12],
-            d[0], d[1], d[2], X / P[at(MASS, lane)],
-            u, v, r, x, y, psi,
-            a[0], a[1], a[2], a[3], a[4], a[5],
-            lf[3], lf[4], rf[3], rf[4],
-            lf[13] + rf[13])
+    return (
+        t_,
+        phase + 0.0 * u,
+        lf[1],
+        -rf[1],
+        -lf[2],
+        -rf[2],
+        lf[0],
+        lf[1],
+        lf[2],
+        rf[0],
+        rf[1],
+        rf[2],
+        X,
+        Y,
+        Z,
+        K,
+        M,
+        N,
+        lf[9],
+        lf[10],
+        lf[11],
+        lf[12],
+        rf[9],
+        rf[10],
+        rf[11],
+        rf[12],
+        d[0],
+        d[1],
+        d[2],
+        X / P[at(MASS, lane)],
+        u,
+        v,
+        r,
+        x,
+        y,
+        psi,
+        a[0],
+        a[1],
+        a[2],
+        a[3],
+        a[4],
+        a[5],
+        lf[3],
+        lf[4],
+        rf[3],
+        rf[4],
+        lf[13] + rf[13],
+    )
 
 
 @kernel
@@ -570,29 +690,47 @@ def rk_step_one(P, G, E, method, lane, seg, phase, h, u, v, r, x, y, psi):
     f = G[at(FREQ, lane)]
     k1 = rates(P, G, E, lane, phase, seg, u, v, r, psi)
     if method == 0:
-        return (u + h * k1[0], v + h * k1[1], r + h * k1[2], x + h * k1[3], y + h * k1[4], psi + h * k1[5],
-                k1[6], k1[0], k1[7])
-    if method == 1:           # Heun: the second stage at the step's end
-        k2 = rates(P, G, E, lane, phase + h * f, seg, u + h * k1[0], v + h * k1[1], r + h * k1[2],
-                   psi + h * k1[5])
+        return (
+            u + h * k1[0],
+            v + h * k1[1],
+            r + h * k1[2],
+            x + h * k1[3],
+            y + h * k1[4],
+            psi + h * k1[5],
+            k1[6],
+            k1[0],
+            k1[7],
+        )
+    if method == 1:  # Heun: the second stage at the step's end
+        k2 = rates(P, G, E, lane, phase + h * f, seg, u + h * k1[0], v + h * k1[1], r + h * k1[2], psi + h * k1[5])
         hh = 0.5 * h
-        return (u + hh * (k1[0] + k2[0]), v + hh * (k1[1] + k2[1]), r + hh * (k1[2] + k2[2]),
-                x + hh * (k1[3] + k2[3]), y + hh * (k1[4] + k2[4]), psi + hh * (k1[5] + k2[5]),
-                k1[6], k1[0], 0.5 * (k1[7] + k2[7]))
+        return (
+            u + hh * (k1[0] + k2[0]),
+            v + hh * (k1[1] + k2[1]),
+            r + hh * (k1[2] + k2[2]),
+            x + hh * (k1[3] + k2[3]),
+            y + hh * (k1[4] + k2[4]),
+            psi + hh * (k1[5] + k2[5]),
+            k1[6],
+            k1[0],
+            0.5 * (k1[7] + k2[7]),
+        )
     hh = 0.5 * h
-    k2 = rates(P, G, E, lane, phase + hh * f, seg, u + hh * k1[0], v + hh * k1[1], r + hh * k1[2],
-               psi + hh * k1[5])
-    k3 = rates(P, G, E, lane, phase + hh * f, seg, u + hh * k2[0], v + hh * k2[1], r + hh * k2[2],
-               psi + hh * k2[5])
+    k2 = rates(P, G, E, lane, phase + hh * f, seg, u + hh * k1[0], v + hh * k1[1], r + hh * k1[2], psi + hh * k1[5])
+    k3 = rates(P, G, E, lane, phase + hh * f, seg, u + hh * k2[0], v + hh * k2[1], r + hh * k2[2], psi + hh * k2[5])
     k4 = rates(P, G, E, lane, phase + h * f, seg, u + h * k3[0], v + h * k3[1], r + h * k3[2], psi + h * k3[5])
     s6 = h / 6.0
-    return (u + s6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-            v + s6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-            r + s6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-            x + s6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-            y + s6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-            psi + s6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-            k1[6], k1[0], quadrature(method, k1[7], k2[7], k3[7], k4[7]))
+    return (
+        u + s6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        v + s6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        r + s6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        x + s6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        y + s6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        psi + s6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        k1[6],
+        k1[0],
+        quadrature(method, k1[7], k2[7], k3[7], k4[7]),
+    )
 
 
 @kernel
@@ -657,28 +795,61 @@ def put_pose(Z, row, lane, pose):
 
 @kernel_inline
 def get_pose(Z, row, lane):
-    return (Z[at(row, lane)], Z[at(row + 1, lane)], Z[at(row + 2, lane)], Z[at(row + 3, lane)],
-            Z[at(row + 4, lane)], Z[at(row + 5, lane)], Z[at(row + 6, lane)], Z[at(row + 7, lane)],
-            Z[at(row + 8, lane)], Z[at(row + 9, lane)], Z[at(row + 10, lane)], Z[at(row + 11, lane)],
-            Z[at(row + 12, lane)], Z[at(row + 13, lane)], Z[at(row + 14, lane)], Z[at(row + 15, lane)],
-            Z[at(row + 16, lane)], Z[at(row + 17, lane)], Z[at(row + 18, lane)], Z[at(row + 19, lane)],
-            Z[at(row + 20, lane)], Z[at(row + 21, lane)], Z[at(row + 22, lane)], Z[at(row + 23, lane)],
-            Z[at(row + 24, lane)], Z[at(row + 25, lane)], Z[at(row + 26, lane)], Z[at(row + 27, lane)])
+    return (
+        Z[at(row, lane)],
+        Z[at(row + 1, lane)],
+        Z[at(row + 2, lane)],
+        Z[at(row + 3, lane)],
+        Z[at(row + 4, lane)],
+        Z[at(row + 5, lane)],
+        Z[at(row + 6, lane)],
+        Z[at(row + 7, lane)],
+        Z[at(row + 8, lane)],
+        Z[at(row + 9, lane)],
+        Z[at(row + 10, lane)],
+        Z[at(row + 11, lane)],
+        Z[at(row + 12, lane)],
+        Z[at(row + 13, lane)],
+        Z[at(row + 14, lane)],
+        Z[at(row + 15, lane)],
+        Z[at(row + 16, lane)],
+        Z[at(row + 17, lane)],
+        Z[at(row + 18, lane)],
+        Z[at(row + 19, lane)],
+        Z[at(row + 20, lane)],
+        Z[at(row + 21, lane)],
+        Z[at(row + 22, lane)],
+        Z[at(row + 23, lane)],
+        Z[at(row + 24, lane)],
+        Z[at(row + 25, lane)],
+        Z[at(row + 26, lane)],
+        Z[at(row + 27, lane)],
+    )
 
 
 @kernel_inline
 def get_loads(Z, row, lane):
-    return (Z[at(row, lane)], Z[at(row + 1, lane)], Z[at(row + 2, lane)], Z[at(row + 3, lane)],
-            Z[at(row + 4, lane)])
+    return (Z[at(row, lane)], Z[at(row + 1, lane)], Z[at(row + 2, lane)], Z[at(row + 3, lane)], Z[at(row + 4, lane)])
 
 
 @kernel_inline
 def element_of(P, E, Z, pose, k, lane):
     """:func:`element_loads` of element ``k`` of the fin whose pose is in rows ``pose``.."""
-    return element_loads(P, lane, Z[at(pose + 22, lane)], Z[at(pose + 23, lane)], Z[at(pose + 24, lane)],
-                         Z[at(pose + 25, lane)], Z[at(pose + 26, lane)], Z[at(pose + 27, lane)],
-                         E[at(4 * k, lane)], E[at(4 * k + 1, lane)], E[at(4 * k + 2, lane)], E[at(4 * k + 3, lane)],
-                         Z[at(pose + 6, lane)])
+    return element_loads(
+        P,
+        lane,
+        Z[at(pose + 22, lane)],
+        Z[at(pose + 23, lane)],
+        Z[at(pose + 24, lane)],
+        Z[at(pose + 25, lane)],
+        Z[at(pose + 26, lane)],
+        Z[at(pose + 27, lane)],
+        E[at(4 * k, lane)],
+        E[at(4 * k + 1, lane)],
+        E[at(4 * k + 2, lane)],
+        E[at(4 * k + 3, lane)],
+        Z[at(pose + 6, lane)],
+    )
 
 
 @kernel
@@ -711,12 +882,36 @@ def put_velocity(Z, row, lane, u, v, r):
     """Rows 22.. of the pose in rows ``row``.. (the element velocity's projections) from its
     rows 0..21 (the fin's kinematics and frame, which depend on the time only) and the body
     state (u, v, r)."""
-    a = element_velocity(Z[at(row + 11, lane)], Z[at(row + 12, lane)], Z[at(row + 13, lane)],
-                         Z[at(row + 20, lane)], Z[at(row + 21, lane)], Z[at(row + 2, lane)],
-                         Z[at(row + 7, lane)], Z[at(row + 8, lane)], u, v, r)
-    w = projections(a[0], a[1], a[2], a[3], a[4], a[5], Z[at(row + 11, lane)], Z[at(row + 12, lane)],
-                    Z[at(row + 13, lane)], Z[at(row + 14, lane)], Z[at(row + 15, lane)], Z[at(row + 16, lane)],
-                    Z[at(row + 17, lane)], Z[at(row + 18, lane)], Z[at(row + 19, lane)])
+    a = element_velocity(
+        Z[at(row + 11, lane)],
+        Z[at(row + 12, lane)],
+        Z[at(row + 13, lane)],
+        Z[at(row + 20, lane)],
+        Z[at(row + 21, lane)],
+        Z[at(row + 2, lane)],
+        Z[at(row + 7, lane)],
+        Z[at(row + 8, lane)],
+        u,
+        v,
+        r,
+    )
+    w = projections(
+        a[0],
+        a[1],
+        a[2],
+        a[3],
+        a[4],
+        a[5],
+        Z[at(row + 11, lane)],
+        Z[at(row + 12, lane)],
+        Z[at(row + 13, lane)],
+        Z[at(row + 14, lane)],
+        Z[at(row + 15, lane)],
+        Z[at(row + 16, lane)],
+        Z[at(row + 17, lane)],
+        Z[at(row + 18, lane)],
+        Z[at(row + 19, lane)],
+    )
     Z[at(row + 22, lane)] = w[0]
     Z[at(row + 23, lane)] = w[1]
     Z[at(row + 24, lane)] = w[2]
@@ -781,7 +976,7 @@ def stage(P, G, E, n, Z, k_row, frac, into, known):
     :func:`lane_rates`)."""
     for lane in lanes(n):
         Z[at(Z_EVAL, lane)] = Z[at(Z_PHASE, lane)] + frac * Z[at(Z_H, lane)] * G[at(FREQ, lane)]
-    for i in range(6):                # the lanes innermost, as everywhere: a loop the compiler runs in SIMD
+    for i in range(6):  # the lanes innermost, as everywhere: a loop the compiler runs in SIMD
         for lane in lanes(n):
             Z[at(Z_TMP + i, lane)] = Z[at(Z_STATE + i, lane)] + frac * Z[at(Z_H, lane)] * Z[at(k_row + i, lane)]
     lane_rates(P, G, E, n, Z, known)
@@ -815,12 +1010,13 @@ def rk_step(P, G, E, method, n, Z, primed):
             for lane in lanes(n):
                 Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] * Z[at(Z_K1 + i, lane)]
         return
-    if method == 1:           # Heun: the second stage at the step's end
+    if method == 1:  # Heun: the second stage at the step's end
         stage(P, G, E, n, Z, Z_K1, 1.0, Z_K2, KNOWN_NOTHING)
         for i in range(6):
             for lane in lanes(n):
                 Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + 0.5 * Z[at(Z_H, lane)] * (
-                    Z[at(Z_K1 + i, lane)] + Z[at(Z_K2 + i, lane)])
+                    Z[at(Z_K1 + i, lane)] + Z[at(Z_K2 + i, lane)]
+                )
         return
     stage(P, G, E, n, Z, Z_K1, 0.5, Z_K2, KNOWN_NOTHING)
     stage(P, G, E, n, Z, Z_K2, 0.5, Z_K3, KNOWN_NOTHING)
@@ -828,8 +1024,11 @@ def rk_step(P, G, E, method, n, Z, primed):
     for i in range(6):
         for lane in lanes(n):
             Z[at(Z_NEW + i, lane)] = Z[at(Z_STATE + i, lane)] + Z[at(Z_H, lane)] / 6.0 * (
-                Z[at(Z_K1 + i, lane)] + 2.0 * Z[at(Z_K2 + i, lane)] + 2.0 * Z[at(Z_K3 + i, lane)]
-                + Z[at(Z_K4 + i, lane)])
+                Z[at(Z_K1 + i, lane)]
+                + 2.0 * Z[at(Z_K2 + i, lane)]
+                + 2.0 * Z[at(Z_K3 + i, lane)]
+                + Z[at(Z_K4 + i, lane)]
+            )
 
 
 @kernel_inline
@@ -858,7 +1057,7 @@ def accumulate(G, lane, acc, phase, seg, end, h, reach, u0, v0, r0, u1, v1, r1, 
     new_phase = select(reach, end, phase + h * G[at(FREQ, lane)])
     wrapped = new_phase >= 1.0
     new_phase = select(wrapped, new_phase - 1.0, new_phase)
-    started = reach & (seg < 0.0)   # the lag is over: the gait's first cycle begins now
+    started = reach & (seg < 0.0)  # the lag is over: the gait's first cycle begins now
     acc[at(SUM_PEAK_THRUST, lane)] = select(x0 > acc[at(SUM_PEAK_THRUST, lane)], x0, acc[at(SUM_PEAK_THRUST, lane)])
     acc[at(SUM_PEAK_ACCEL, lane)] = select(du0 > acc[at(SUM_PEAK_ACCEL, lane)], du0, acc[at(SUM_PEAK_ACCEL, lane)])
     dist = acc[at(SUM_CYCLE_DIST, lane)] + 0.5 * h * (np.sqrt(u0 * u0 + v0 * v0) + np.sqrt(u1 * u1 + v1 * v1))
@@ -909,12 +1108,28 @@ def substep(P, G, E, method, n, Z, acc, primed):
     rk_step(P, G, E, method, n, Z, primed)
     for lane in lanes(n):
         h = Z[at(Z_H, lane)]
-        power = quadrature(method, Z[at(Z_K1 + 7, lane)], Z[at(Z_K2 + 7, lane)], Z[at(Z_K3 + 7, lane)],
-                           Z[at(Z_K4 + 7, lane)])
+        power = quadrature(
+            method, Z[at(Z_K1 + 7, lane)], Z[at(Z_K2 + 7, lane)], Z[at(Z_K3 + 7, lane)], Z[at(Z_K4 + 7, lane)]
+        )
         Z[at(Z_PHASE, lane)] = accumulate(
-            G, lane, acc, Z[at(Z_PHASE, lane)], Z[at(Z_SEG, lane)], Z[at(Z_END, lane)], h, Z[at(Z_REACH, lane)] > 0.5,
-            Z[at(Z_STATE, lane)], Z[at(Z_STATE + 1, lane)], Z[at(Z_STATE + 2, lane)], Z[at(Z_NEW, lane)],
-            Z[at(Z_NEW + 1, lane)], Z[at(Z_NEW + 2, lane)], Z[at(Z_K1 + 6, lane)], Z[at(Z_K1, lane)], power)
+            G,
+            lane,
+            acc,
+            Z[at(Z_PHASE, lane)],
+            Z[at(Z_SEG, lane)],
+            Z[at(Z_END, lane)],
+            h,
+            Z[at(Z_REACH, lane)] > 0.5,
+            Z[at(Z_STATE, lane)],
+            Z[at(Z_STATE + 1, lane)],
+            Z[at(Z_STATE + 2, lane)],
+            Z[at(Z_NEW, lane)],
+            Z[at(Z_NEW + 1, lane)],
+            Z[at(Z_NEW + 2, lane)],
+            Z[at(Z_K1 + 6, lane)],
+            Z[at(Z_K1, lane)],
+            power,
+        )
         Z[at(Z_LEFT, lane)] = Z[at(Z_LEFT, lane)] - h
         # the last stage's kinematics are the next first stage's if it ran at the phase the
         # lane is at now, in the segment it is in (not so after a boundary, nor after Euler)
@@ -997,9 +1212,20 @@ def write_samples(P, G, E, n, Z, t, out, base, k):
     for lane in lanes(n):
         lf = fin_finish(P, lane, 1.0, get_pose(Z, Z_POSE_L, lane), get_loads(Z, Z_LOADS_L, lane))
         rf = fin_finish(P, lane, -1.0, get_pose(Z, Z_POSE_R, lane), get_loads(Z, Z_LOADS_R, lane))
-        row = sample_row(P, lane, t, Z[at(Z_PHASE, lane)], Z[at(Z_STATE, lane)], Z[at(Z_STATE + 1, lane)],
-                         Z[at(Z_STATE + 2, lane)], Z[at(Z_STATE + 3, lane)], Z[at(Z_STATE + 4, lane)],
-                         Z[at(Z_STATE + 5, lane)], lf, rf)
+        row = sample_row(
+            P,
+            lane,
+            t,
+            Z[at(Z_PHASE, lane)],
+            Z[at(Z_STATE, lane)],
+            Z[at(Z_STATE + 1, lane)],
+            Z[at(Z_STATE + 2, lane)],
+            Z[at(Z_STATE + 3, lane)],
+            Z[at(Z_STATE + 4, lane)],
+            Z[at(Z_STATE + 5, lane)],
+            lf,
+            rf,
+        )
         b = member(base, lane)
         for i in range(N_OUT):
             out[b, k, i] = row[i]
@@ -1009,9 +1235,23 @@ def write_samples(P, G, E, n, Z, t, out, base, k):
 def advance_single(P, G, E, method, Z, acc, duration, n_steps):
     """:func:`advance_one` for a block of one member, its state in Z's rows."""
     for lane in lanes(1):
-        s = advance_one(P, G, E, method, lane, Z[at(Z_PHASE, lane)], duration, n_steps, Z[at(Z_STATE, lane)],
-                        Z[at(Z_STATE + 1, lane)], Z[at(Z_STATE + 2, lane)], Z[at(Z_STATE + 3, lane)],
-                        Z[at(Z_STATE + 4, lane)], Z[at(Z_STATE + 5, lane)], acc)
+        s = advance_one(
+            P,
+            G,
+            E,
+            method,
+            lane,
+            Z[at(Z_PHASE, lane)],
+            duration,
+            n_steps,
+            Z[at(Z_STATE, lane)],
+            Z[at(Z_STATE + 1, lane)],
+            Z[at(Z_STATE + 2, lane)],
+            Z[at(Z_STATE + 3, lane)],
+            Z[at(Z_STATE + 4, lane)],
+            Z[at(Z_STATE + 5, lane)],
+            acc,
+        )
         Z[at(Z_PHASE, lane)] = s[0]
         for i in range(6):
             Z[at(Z_STATE + i, lane)] = s[i + 1]
@@ -1028,7 +1268,7 @@ def run_block(P, G, E, method, n, Z, acc, state, phase0, base, t0, dt, n_steps, 
         if n == 1:
             advance_single(P, G, E, method, Z, acc, dt * every, every)
         else:
-            advance(P, G, E, method, n, Z, acc, dt * every, every, True)   # the sample's poses start it
+            advance(P, G, E, method, n, Z, acc, dt * every, every, True)  # the sample's poses start it
         write_samples(P, G, E, n, Z, t0 + k * every * dt, out, base, k)
     store_state(n, Z, state, phase0, base)
 
@@ -1042,8 +1282,23 @@ def new_scratch():
 def run_batch(P, G, E, method, counts, per_block, state, phase0, t0, dt, n_steps, every, out, acc):
     """Every block of the batch (``P[blk]``, ...: one block each), in parallel over the blocks."""
     for blk in prange(P.shape[0]):
-        run_block(P[blk], G[blk], E[blk], method, counts[blk], new_scratch(), acc[blk], state, phase0,
-                  blk * per_block, t0, dt, n_steps, every, out)
+        run_block(
+            P[blk],
+            G[blk],
+            E[blk],
+            method,
+            counts[blk],
+            new_scratch(),
+            acc[blk],
+            state,
+            phase0,
+            blk * per_block,
+            t0,
+            dt,
+            n_steps,
+            every,
+            out,
+        )
 
 
 # ------------------------------------------------------------------------------------------
@@ -1076,17 +1331,19 @@ def run_schedule_member(b, P, G, E, method, t_switch, times, state, dt, out, acc
             ts = t_switch[j + 1] + lag
             if ts > t:
                 m = int(math.ceil((ts - t) / dt - 1e-9))
-                phase, u, v, r, x, y, psi = advance_one(Pb, G[j], Eb, method, 0, phase, ts - t, max(m, 1),
-                                                        u, v, r, x, y, psi, accb)
+                phase, u, v, r, x, y, psi = advance_one(
+                    Pb, G[j], Eb, method, 0, phase, ts - t, max(m, 1), u, v, r, x, y, psi, accb
+                )
                 t = ts
                 phase = 0.0
-            else:                       # began before the first sample: where its cycle is now
+            else:  # began before the first sample: where its cycle is now
                 phase = ((t - ts) * G[j + 1][at(FREQ, 0)]) % 1.0
             j += 1
         if ti > t:
             m = int(math.ceil((ti - t) / dt - 1e-9))
-            phase, u, v, r, x, y, psi = advance_one(Pb, G[j], Eb, method, 0, phase, ti - t, max(m, 1),
-                                                    u, v, r, x, y, psi, accb)
+            phase, u, v, r, x, y, psi = advance_one(
+                Pb, G[j], Eb, method, 0, phase, ti - t, max(m, 1), u, v, r, x, y, psi, accb
+            )
             t = ti
         row = sample(Pb, G[j], Eb, 0, t, phase, u, v, r, x, y, psi)
         out[b, i, 0] = row[O_IMU_AX]
@@ -1174,10 +1431,12 @@ def steady_check(n, Z, acc, out, who, tol, min_cycles):
         # time scales), and its speed alone would look settled long before it is
         h1v = Z[at(Z_STEADY + 4, lane)]
         h1r = Z[at(Z_STEADY + 5, lane)]
-        raw_v = (ev - h1v) / select(np.abs(h1v - Z[at(Z_STEADY + 7, lane)]) > 1e-15,
-                                    h1v - Z[at(Z_STEADY + 7, lane)], np.inf)
-        raw_r = (er - h1r) / select(np.abs(h1r - Z[at(Z_STEADY + 8, lane)]) > 1e-15,
-                                    h1r - Z[at(Z_STEADY + 8, lane)], np.inf)
+        raw_v = (ev - h1v) / select(
+            np.abs(h1v - Z[at(Z_STEADY + 7, lane)]) > 1e-15, h1v - Z[at(Z_STEADY + 7, lane)], np.inf
+        )
+        raw_r = (er - h1r) / select(
+            np.abs(h1r - Z[at(Z_STEADY + 8, lane)]) > 1e-15, h1r - Z[at(Z_STEADY + 8, lane)], np.inf
+        )
         rho_v = select(raw_v > 0.0, select(raw_v < 0.99, raw_v, 0.99), 0.0)
         rho_r = select(raw_r > 0.0, select(raw_r < 0.99, raw_r, 0.99), 0.0)
         scale_r = select(np.abs(er) > 0.01, np.abs(er), 0.01)
@@ -1202,8 +1461,7 @@ def steady_check(n, Z, acc, out, who, tol, min_cycles):
         # with two modes still alive the extrapolation of each alone overshoots
         still_v = np.abs(ev - h1v) > 1e-9
         still_r = np.abs(er - h1r) > 1e-9
-        one_mode = (select(still_v, np.abs(raw_v - raw) < 0.05, True)
-                    & select(still_r, np.abs(raw_r - raw) < 0.05, True))
+        one_mode = select(still_v, np.abs(raw_v - raw) < 0.05, True) & select(still_r, np.abs(raw_r - raw) < 0.05, True)
         jump = fresh & (since >= 2.0) & one_mode & select(over, False, True)
         du = select(jump, aitken(h2u, h1u, eu), 0.0)
         dv = select(jump, aitken(Z[at(Z_STEADY + 7, lane)], Z[at(Z_STEADY + 4, lane)], ev), 0.0)
@@ -1279,7 +1537,7 @@ def steady_queue(c, P, G, E, method, chunks, state, phase0, limit, dt, tol, min_
     Z = new_scratch()
     who = np.zeros(LANES, dtype=np.int64)
     busy = np.zeros(LANES, dtype=np.bool_)
-    nxt = np.int64(c)     # (prange hands out unsigned indices: uint64 + int64 would be a float)
+    nxt = np.int64(c)  # (prange hands out unsigned indices: uint64 + int64 would be a float)
     step = np.int64(chunks)
     n = 0
     while n < LANES and nxt < size:

@@ -28,10 +28,10 @@ import numpy as np
 from model import _layout as L
 from model.backend import jit_with_kernels, kernels
 
-N_BODY = 6          # u v r X Y psi: what the kernels integrate
+N_BODY = 6  # u v r X Y psi: what the kernels integrate
 I_BAX, I_BAY, I_BGZ, I_K = 6, 7, 8, 9
-N_DIST = 5          # fast d_u d_v d_r, slow c_u c_r: after the force scale (or the biases)
-N_MEAS = 3          # accel x, accel y, gyro z
+N_DIST = 5  # fast d_u d_v d_r, slow c_u c_r: after the force scale (or the biases)
+N_MEAS = 3  # accel x, accel y, gyro z
 
 K = kernels()
 _run_block = K.run_block
@@ -119,8 +119,23 @@ def advance_numba(Pl, G, E, method, counts, per, Z, acc, states, phases, duratio
     for blk in range(Pl.shape[0]):
         for s in range(Z.shape[0]):
             Z[s] = 0.0
-        _run_block(Pl[blk], G, E, method, counts[blk], Z, acc[blk], states, phases, blk * per, 0.0,
-                   duration / every, n_steps, every, out)
+        _run_block(
+            Pl[blk],
+            G,
+            E,
+            method,
+            counts[blk],
+            Z,
+            acc[blk],
+            states,
+            phases,
+            blk * per,
+            0.0,
+            duration / every,
+            n_steps,
+            every,
+            out,
+        )
     return phases[0]
 
 
@@ -128,13 +143,36 @@ def advance_numpy(Pl, G, E, method, counts, per, Z, acc, states, phases, duratio
     """:func:`advance_numba` for numpy's kernels: every member in one block (slots x members)."""
     every = max(n_steps, 1)
     Z[...] = 0.0
-    kernels("numpy").run_block(Pl, G, E, method, states.shape[0], Z, acc, states, phases, 0, 0.0, duration / every,
-                               n_steps, every, out)
+    kernels("numpy").run_block(
+        Pl, G, E, method, states.shape[0], Z, acc, states, phases, 0, 0.0, duration / every, n_steps, every, out
+    )
     return phases[0]
 
 
-def moments(sig, x0, states, out, col, lane_of, wm, wc, sigf, zs, xbar, Pbar, zbar, Szz, Pxz, D, i_d, gain_fast,
-            decay_fast, dt, imu_x_m, imu_y_m):
+def moments(
+    sig,
+    x0,
+    states,
+    out,
+    col,
+    lane_of,
+    wm,
+    wc,
+    sigf,
+    zs,
+    xbar,
+    Pbar,
+    zbar,
+    Szz,
+    Pxz,
+    D,
+    i_d,
+    gain_fast,
+    decay_fast,
+    dt,
+    imu_x_m,
+    imu_y_m,
+):
     """The propagated sigma points and their predicted measurements (the IMU sample in column
     ``col`` of ``out`` plus each point's biases); their weighted mean and covariance, the
     measurements' mean, covariance and cross-covariance with the state, and ``D``, the
@@ -258,7 +296,7 @@ def quantised(mean, var, lsb):
     1.4 times var + lsb^2 / 12 for the ADXL335's step and 0.03 m/s^2 of noise."""
     sd = math.sqrt(var)
     if not (sd > 0.0 and sd < 1e6 and abs(mean) < 1e6) or lsb <= 0.0 or lsb < 0.5 * sd:
-        return mean, var + lsb * lsb / 12.0          # (and a NaN, which must not reach the loop's bounds)
+        return mean, var + lsb * lsb / 12.0  # (and a NaN, which must not reach the loop's bounds)
     lo = math.floor((mean - 7.0 * sd) / lsb)
     hi = math.ceil((mean + 7.0 * sd) / lsb)
     scale = 1.0 / (sd * math.sqrt(2.0))
@@ -312,9 +350,11 @@ def update(xbar, Pbar, zbar, Szz, Pxz, R, lsb, z, x, P, S, Sinv, gain, innov):
     innov[6] = nu0 * nu0 / S[0, 0]
     innov[7] = nu1 * nu1 / S[1, 1]
     innov[8] = nu2 * nu2 / S[2, 2]
-    innov[9] = (nu0 * (Sinv[0, 0] * nu0 + Sinv[0, 1] * nu1 + Sinv[0, 2] * nu2)
-                + nu1 * (Sinv[1, 0] * nu0 + Sinv[1, 1] * nu1 + Sinv[1, 2] * nu2)
-                + nu2 * (Sinv[2, 0] * nu0 + Sinv[2, 1] * nu1 + Sinv[2, 2] * nu2))
+    innov[9] = (
+        nu0 * (Sinv[0, 0] * nu0 + Sinv[0, 1] * nu1 + Sinv[0, 2] * nu2)
+        + nu1 * (Sinv[1, 0] * nu0 + Sinv[1, 1] * nu1 + Sinv[1, 2] * nu2)
+        + nu2 * (Sinv[2, 0] * nu0 + Sinv[2, 1] * nu1 + Sinv[2, 2] * nu2)
+    )
 
 
 def update_xy(x, P, ix, iy, zx, zy, var, xout, Pout, innov):

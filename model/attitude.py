@@ -24,14 +24,18 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 G = 9.81
-Quat = tuple[float, float, float, float]        # (w, x, y, z), body -> world
+Quat = tuple[float, float, float, float]  # (w, x, y, z), body -> world
 
 
 def _mul(a: Quat, b: Quat) -> Quat:
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
 
 def _rotvec(x: float, y: float, z: float) -> Quat:
@@ -58,7 +62,7 @@ class AttitudeFilter:
 
     def __init__(self, gain_per_s: float = 1.0) -> None:
         self.gain_per_s = gain_per_s
-        self._q: Quat = (1.0, 0.0, 0.0, 0.0)       # body -> world
+        self._q: Quat = (1.0, 0.0, 0.0, 0.0)  # body -> world
         self.t_s: float | None = None
 
     def reset(self) -> None:
@@ -84,7 +88,7 @@ class AttitudeFilter:
         leans the hull into it and levelling takes it away (0.02 m/s^2 over the seconds a gait
         takes to reach its speed is 0.002 rad)."""
         if self.t_s is None or t_s <= self.t_s or t_s - self.t_s > 1.0:
-            self.t_s = t_s                  # first sample, or a gap: no integration across it
+            self.t_s = t_s  # first sample, or a gap: no integration across it
             return
         dt = t_s - self.t_s
         self.t_s = t_s
@@ -94,9 +98,9 @@ class AttitudeFilter:
         if linear_m_s2 is not None:
             ax, ay, az = ax - linear_m_s2[0], ay - linear_m_s2[1], az - linear_m_s2[2]
         norm = math.sqrt(ax * ax + ay * ay + az * az)
-        if 0.5 * G < norm < 1.5 * G:        # trust the accelerometer only near 1 g
-            mx, my, mz = ax / norm, ay / norm, az / norm         # up, measured (body axes)
-            ex, ey, ez = _up_in_body(q)                          # up, estimated (body axes)
+        if 0.5 * G < norm < 1.5 * G:  # trust the accelerometer only near 1 g
+            mx, my, mz = ax / norm, ay / norm, az / norm  # up, measured (body axes)
+            ex, ey, ez = _up_in_body(q)  # up, estimated (body axes)
             k = self.gain_per_s * dt
             q = _mul(q, _rotvec(k * (my * ez - mz * ey), k * (mz * ex - mx * ez), k * (mx * ey - my * ex)))
         self._q = _normalised(q)
@@ -114,8 +118,8 @@ class AttitudeFilter:
         roll, pitch = self.roll_pitch()
         ax, ay, az = (float(v) for v in accel_m_s2)
         cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-        y1, z1 = cr * ay - sr * az, sr * ay + cr * az            # Rx(roll)
-        return cp * ax + sp * z1, y1, -sp * ax + cp * z1         # Ry(pitch)
+        y1, z1 = cr * ay - sr * az, sr * ay + cr * az  # Rx(roll)
+        return cp * ax + sp * z1, y1, -sp * ax + cp * z1  # Ry(pitch)
 
     @property
     def euler_deg(self) -> tuple[float, float, float]:
@@ -124,8 +128,13 @@ class AttitudeFilter:
         return float(roll), float(pitch), float(yaw)
 
 
-def level_series(t_s: np.ndarray, gyro_rad_s: np.ndarray, accel_m_s2: np.ndarray,
-                 gain_per_s: float = 1.0, linear_m_s2: np.ndarray | None = None) -> np.ndarray:
+def level_series(
+    t_s: np.ndarray,
+    gyro_rad_s: np.ndarray,
+    accel_m_s2: np.ndarray,
+    gain_per_s: float = 1.0,
+    linear_m_s2: np.ndarray | None = None,
+) -> np.ndarray:
     """A recording's specific force levelled sample by sample as :meth:`AttitudeFilter.level`
     does live (``t_s`` (n,), ``gyro_rad_s`` and ``accel_m_s2`` (n, 3), body axes): (n, 3).
     Non-finite samples stay non-finite and do not move the filter.

@@ -36,8 +36,8 @@ _SOURCE = Path(__file__).resolve().with_name("_kernels.py")
 # kernels' cache on all three, and that of a function elsewhere that calls them
 # (:func:`jit_with_kernels`) on its own file and the three.
 _MADE_OF = (_SOURCE, _SOURCE.with_name("_layout.py"), Path(__file__).resolve())
-_CALLERS: set[Path] = {Path(__file__).resolve()}      # and the helpers injected below
-_LOCK = threading.RLock()            # loading the kernels, and numba's setting while it is changed
+_CALLERS: set[Path] = {Path(__file__).resolve()}  # and the helpers injected below
+_LOCK = threading.RLock()  # loading the kernels, and numba's setting while it is changed
 _LOADED: dict[str, types.ModuleType] = {}
 
 
@@ -109,8 +109,13 @@ class _KernelsStamp:
         return super().from_function(py_func, py_file)  # type: ignore[misc]
 
 
-NUMBA_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator",
-                  "IPythonCacheLocator", "ZipCacheLocator")      # numba's own, in its order
+NUMBA_LOCATORS = (
+    "UserProvidedCacheLocator",
+    "InTreeCacheLocator",
+    "UserWideCacheLocator",
+    "IPythonCacheLocator",
+    "ZipCacheLocator",
+)  # numba's own, in its order
 
 
 def _locators() -> str:
@@ -141,11 +146,16 @@ def _stamped() -> Iterator[None]:
         settings = vars(config)
         chosen = settings.get("CACHE_LOCATOR_CLASSES")
         if chosen is None or chosen:
-            why = ("this numba has no NUMBA_CACHE_LOCATOR_CLASSES" if chosen is None
-                   else "NUMBA_CACHE_LOCATOR_CLASSES is set")
-            warnings.warn(f"numba's cache of the model's kernels is keyed on each function's own file here ({why}): "
-                          "after an edit of model/_layout.py or model/backend.py, delete model/__pycache__",
-                          stacklevel=3)
+            why = (
+                "this numba has no NUMBA_CACHE_LOCATOR_CLASSES"
+                if chosen is None
+                else "NUMBA_CACHE_LOCATOR_CLASSES is set"
+            )
+            warnings.warn(
+                f"numba's cache of the model's kernels is keyed on each function's own file here ({why}): "
+                "after an edit of model/_layout.py or model/backend.py, delete model/__pycache__",
+                stacklevel=3,
+            )
             yield
             return
         settings["CACHE_LOCATOR_CLASSES"] = _locators()
@@ -169,7 +179,7 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
     """The kernels, compiled by numba or as numpy (``None``: :func:`default`); loaded once per
     process and backend."""
     backend = backend or default()
-    loaded = _LOADED.get(backend)            # every Stepper and simulate asks: no lock once loaded
+    loaded = _LOADED.get(backend)  # every Stepper and simulate asks: no lock once loaded
     if loaded is not None:
         return loaded
     with _LOCK:
@@ -210,14 +220,31 @@ def _load(backend: Backend) -> types.ModuleType:
         def n_rows(X):  # pragma: no cover - compiled
             return X.shape[0] // LANES
 
-        injected = {"kernel": jit(), "kernel_inline": inline(), "kernel_parallel": jit(parallel=True),
-                    "prange": numba.prange, "select": select, "any_pending": any_pending, "at": at,
-                    "lanes": lanes, "member": member, "n_rows": n_rows}
+        injected = {
+            "kernel": jit(),
+            "kernel_inline": inline(),
+            "kernel_parallel": jit(parallel=True),
+            "prange": numba.prange,
+            "select": select,
+            "any_pending": any_pending,
+            "at": at,
+            "lanes": lanes,
+            "member": member,
+            "n_rows": n_rows,
+        }
     elif backend == "numpy":
-        injected = {"kernel": lambda f: f, "kernel_inline": lambda f: f, "kernel_parallel": lambda f: f,
-                    "prange": range, "select": np.where, "any_pending": np.any,
-                    "at": lambda slot, lane: (slot, lane), "lanes": lambda n: (Ellipsis,),
-                    "member": lambda base, lane: slice(None), "n_rows": lambda X: X.shape[0]}
+        injected = {
+            "kernel": lambda f: f,
+            "kernel_inline": lambda f: f,
+            "kernel_parallel": lambda f: f,
+            "prange": range,
+            "select": np.where,
+            "any_pending": np.any,
+            "at": lambda slot, lane: (slot, lane),
+            "lanes": lambda n: (Ellipsis,),
+            "member": lambda base, lane: slice(None),
+            "n_rows": lambda X: X.shape[0],
+        }
     else:
         raise ValueError(f"unknown backend {backend!r}: use 'numba' or 'numpy'")
     vars(module).update(injected, BACKEND=backend)

@@ -16,14 +16,14 @@ from model.params import FishParams
 class BodyConstants:
     """Derived constants of the hull, SI units."""
 
-    mass_kg: float            # m_b
+    mass_kg: float  # m_b
     yaw_inertia_kg_m2: float  # I_z
-    added_mass_x_kg: float    # m_ax
-    added_mass_y_kg: float    # m_ay
+    added_mass_x_kg: float  # m_ax
+    added_mass_y_kg: float  # m_ay
     added_inertia_z_kg_m2: float  # I_az
-    drag_x_kg_m: float        # 1/2 rho Cd A_frontal, so that X_drag = -drag_x u|u|
-    drag_y_kg_m: float        # 1/2 rho Cd_lat l d
-    drag_n_kg_m2: float       # 1/2 rho Cd_lat d (x1^4 + x2^4) / 4
+    drag_x_kg_m: float  # 1/2 rho Cd A_frontal, so that X_drag = -drag_x u|u|
+    drag_y_kg_m: float  # 1/2 rho Cd_lat l d
+    drag_n_kg_m2: float  # 1/2 rho Cd_lat d (x1^4 + x2^4) / 4
 
     @property
     def surge_mass_kg(self) -> float:
@@ -79,17 +79,20 @@ def body_constants(params: FishParams) -> BodyConstants:
     body = params.body
     length, diameter = body.length_m, body.diameter_m
     m_b = body.mass_kg if body.mass_kg is not None else ellipsoid_mass_kg(rho, length, diameter)
-    i_z = (body.yaw_inertia_kg_m2 if body.yaw_inertia_kg_m2 is not None
-           else ellipsoid_yaw_inertia_kg_m2(m_b, length, diameter))
+    i_z = (
+        body.yaw_inertia_kg_m2
+        if body.yaw_inertia_kg_m2 is not None
+        else ellipsoid_yaw_inertia_kg_m2(m_b, length, diameter)
+    )
     x1, x2 = body.x1_m, body.x2_m
     radius = diameter / 2.0
     if params.options.lamb_added_mass:
         k1, k2, k_rot = lamb_k_factors(length, diameter)
         m_ax, m_ay, i_az = k1 * m_b, k2 * m_b, k_rot * i_z
     else:
-        m_ax = 2.0 * math.pi * rho * length * diameter**2 / 6.0           # eq 5
-        m_ay = rho * math.pi * radius**2 * (x1 - x2)                       # eq 6
-        i_az = rho * math.pi * radius**2 * (x1**3 - x2**3) / 3.0           # eq 7
+        m_ax = 2.0 * math.pi * rho * length * diameter**2 / 6.0  # eq 5
+        m_ay = rho * math.pi * radius**2 * (x1 - x2)  # eq 6
+        i_az = rho * math.pi * radius**2 * (x1**3 - x2**3) / 3.0  # eq 7
     if params.options.body_drag:
         drag_x = 0.5 * rho * body.drag_coefficient * math.pi * diameter**2 / 4.0
         drag_y = 0.5 * rho * body.lateral_drag_coefficient * (x1 - x2) * diameter

@@ -46,30 +46,42 @@ from model.simulate import State
 CHANNELS = ("accel_x", "accel_y", "yaw_rate")
 DEFAULT_PARAMS = ("fin.force_scale", "servos.lag_s", "body.drag_coefficient")
 BIASES = ("bias.accel_x_m_s2", "bias.accel_y_m_s2", "bias.yaw_rate_rad_s")
-LSB = (ACCEL_LSB_M_S2, ACCEL_LSB_M_S2, GYRO_LSB_RAD_S)      # m/s^2, m/s^2, rad/s: one count of each channel
+LSB = (ACCEL_LSB_M_S2, ACCEL_LSB_M_S2, GYRO_LSB_RAD_S)  # m/s^2, m/s^2, rad/s: one count of each channel
 QUANTISATION_FLOOR = tuple(q / math.sqrt(12.0) for q in LSB)  # a quantiser's own noise, uniform over a count
-NOISE_FLOOR = QUANTISATION_FLOOR        # the name the fit's callers knew
-Z95 = 1.959964                          # the normal's two-sided 95% point
-CHI2_95 = 3.841459                      # chi-square, one degree of freedom, 95%: a profile interval's rise
-IRLS_PASSES = 3                         # reweighting rounds at most (each stops when the weights move < 10%)
-MULTI_STARTS = 6                        # seeded starts that check the optimum
-MULTI_START_STEPS = 6                   # evaluations a seeded start is followed for
-OPTIMUM_SLACK = 10.0                    # a seeded start must beat the fit by this much (and 1%) to count
+NOISE_FLOOR = QUANTISATION_FLOOR  # the name the fit's callers knew
+Z95 = 1.959964  # the normal's two-sided 95% point
+CHI2_95 = 3.841459  # chi-square, one degree of freedom, 95%: a profile interval's rise
+IRLS_PASSES = 3  # reweighting rounds at most (each stops when the weights move < 10%)
+MULTI_STARTS = 6  # seeded starts that check the optimum
+MULTI_START_STEPS = 6  # evaluations a seeded start is followed for
+OPTIMUM_SLACK = 10.0  # a seeded start must beat the fit by this much (and 1%) to count
 PROFILE_ROUNDS = 1
-TRIMMED_5 = 0.7594                      # E[x^2 | |x| < 1.96 s] / s^2 for a normal x
-LB_LAGS = 20                            # Ljung-Box over 20 lags (0.2 s at 100 Hz)
-LACK_TAU = 8.0                          # a correlation time above 8 samples is a material one
-LACK_RATIO = 1.25                       # a residual RMS 25% above the sensor's own noise is a model's error
-DEGENERATE_EIGEN = 0.05                 # a correlation matrix's eigenvalue below this: a combination not told apart
-BIAS_PLAUSIBLE = (1.5, 1.5, 0.175)       # m/s^2, m/s^2, rad/s: ADXL335's 150 mg and L3G4200D's 10 dps zero offsets
-SCALE_FAMILY = {"fin.force_scale", "body.drag_coefficient", "body.lateral_drag_coefficient", "body.mass_kg",
-                "body.yaw_inertia_kg_m2"}
+TRIMMED_5 = 0.7594  # E[x^2 | |x| < 1.96 s] / s^2 for a normal x
+LB_LAGS = 20  # Ljung-Box over 20 lags (0.2 s at 100 Hz)
+LACK_TAU = 8.0  # a correlation time above 8 samples is a material one
+LACK_RATIO = 1.25  # a residual RMS 25% above the sensor's own noise is a model's error
+DEGENERATE_EIGEN = 0.05  # a correlation matrix's eigenvalue below this: a combination not told apart
+BIAS_PLAUSIBLE = (1.5, 1.5, 0.175)  # m/s^2, m/s^2, rad/s: ADXL335's 150 mg and L3G4200D's 10 dps zero offsets
+SCALE_FAMILY = {
+    "fin.force_scale",
+    "body.drag_coefficient",
+    "body.lateral_drag_coefficient",
+    "body.mass_kg",
+    "body.yaw_inertia_kg_m2",
+}
 # Where the common parameters may go during a fit (physical ranges); others: a factor 20 around the start
-BOUNDS = {"fin.force_scale": (0.02, 5.0), "servos.lag_s": (0.0, 0.5), "body.drag_coefficient": (0.0, 5.0),
-          "body.lateral_drag_coefficient": (0.0, 10.0), "fin.chord_m": (0.005, 0.5), "fin.span_m": (0.01, 0.5),
-          "body.mass_kg": (0.05, 50.0), "body.yaw_inertia_kg_m2": (1e-5, 1.0)}
-STEP = {"servos.lag_s": 1e-3}           # finite-difference steps where the default (0.1%) is too small
-_G = 9.81                               # m/s^2, as model.attitude
+BOUNDS = {
+    "fin.force_scale": (0.02, 5.0),
+    "servos.lag_s": (0.0, 0.5),
+    "body.drag_coefficient": (0.0, 5.0),
+    "body.lateral_drag_coefficient": (0.0, 10.0),
+    "fin.chord_m": (0.005, 0.5),
+    "fin.span_m": (0.01, 0.5),
+    "body.mass_kg": (0.05, 50.0),
+    "body.yaw_inertia_kg_m2": (1e-5, 1.0),
+}
+STEP = {"servos.lag_s": 1e-3}  # finite-difference steps where the default (0.1%) is too small
+_G = 9.81  # m/s^2, as model.attitude
 
 
 class FitError(ValueError):
@@ -90,7 +102,7 @@ class Recording:
     (:meth:`as_measured`) and compares like with like."""
 
     t_s: np.ndarray
-    meas: np.ndarray                                   # (n, 3)
+    meas: np.ndarray  # (n, 3)
     schedule: Schedule
     segments: tuple[tuple[float, float], ...]
     initial: State = field(default_factory=State)
@@ -108,8 +120,7 @@ class Recording:
         return level_response(self.t_s, pred, np.all(np.isfinite(self.meas), axis=1), self.level_gain_per_s)
 
 
-def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s: float,
-                   block: int = 64) -> np.ndarray:
+def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s: float, block: int = 64) -> np.ndarray:
     """What ``model.attitude.level_series`` makes of the model's IMU on a level hull (specific
     force ``pred[:, 0:2]`` and g on z, yaw rate ``pred[:, 2]``, the gyro's x and y zero), to
     first order in the tilt: the filter's estimated "up" e follows the measured specific force
@@ -124,7 +135,7 @@ def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s
     if n == 0:
         return p
     t, ax, ay, r = t_s[idx], p[idx, 0], p[idx, 1], p[idx, 2]
-    bad = ~(np.isfinite(ax) & np.isfinite(ay) & np.isfinite(r))   # no prediction: it moves nothing, stays NaN
+    bad = ~(np.isfinite(ax) & np.isfinite(ay) & np.isfinite(r))  # no prediction: it moves nothing, stays NaN
     ax, ay, r = np.where(bad, 0.0, ax), np.where(bad, 0.0, ay), np.where(bad, 0.0, r)
     dt = np.diff(t, prepend=t[0])
     step = (dt > 0) & (dt <= 1.0)
@@ -137,9 +148,9 @@ def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s
     flat_b = np.zeros(m, dtype=complex)
     flat_c[:n], flat_b[:n] = decay, drive
     c, b = flat_c.reshape(-1, block), flat_b.reshape(-1, block)
-    P = np.cumprod(c, axis=1)                          # |P| >= 0.001 ** 64 = 1e-192: no underflow
-    local = P * np.cumsum(b / P, axis=1)               # each block from zero
-    before = np.empty(len(c), dtype=complex)           # e at the end of the block before
+    P = np.cumprod(c, axis=1)  # |P| >= 0.001 ** 64 = 1e-192: no underflow
+    local = P * np.cumsum(b / P, axis=1)  # each block from zero
+    before = np.empty(len(c), dtype=complex)  # e at the end of the block before
     e = 0j
     for j in range(len(c)):
         before[j] = e
@@ -154,22 +165,22 @@ def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s
 class FitResult:
     names: tuple[str, ...]
     values: np.ndarray
-    ci95: np.ndarray                                   # (k, 2)
+    ci95: np.ndarray  # (k, 2)
     biases: np.ndarray
     biases_ci95: np.ndarray
     correlation: np.ndarray
     before: dict[str, dict[str, float | None]]
     after: dict[str, dict[str, float | None]]
     warnings: tuple[str, ...]
-    params: FishParams                                 # the starting parameters with the fitted values
+    params: FishParams  # the starting parameters with the fitted values
     elapsed_s: float
     iterations: int
-    prediction: np.ndarray                             # (n, 3): the fitted model, biases included
-    ci95_methods: tuple[str, ...] = ()                 # per parameter: "profile", "profile (to the bound)", "jacobian"
-    ci95_jacobian: np.ndarray | None = None            # (k, 2): the Jacobian's intervals, for comparison
-    noise: dict[str, dict[str, Any]] = field(default_factory=dict)   # per channel: weights and whiteness
-    initial: dict[str, dict[str, Any]] | None = None   # the fitted initial state (a recording begun mid-swim)
-    cost: float = float("nan")                         # the weighted cost at the solution
+    prediction: np.ndarray  # (n, 3): the fitted model, biases included
+    ci95_methods: tuple[str, ...] = ()  # per parameter: "profile", "profile (to the bound)", "jacobian"
+    ci95_jacobian: np.ndarray | None = None  # (k, 2): the Jacobian's intervals, for comparison
+    noise: dict[str, dict[str, Any]] = field(default_factory=dict)  # per channel: weights and whiteness
+    initial: dict[str, dict[str, Any]] | None = None  # the fitted initial state (a recording begun mid-swim)
+    cost: float = float("nan")  # the weighted cost at the solution
 
     def report(self) -> dict[str, Any]:
         """As ``fintwin sessions fit --json`` prints it. Each fitted value has its 95% interval
@@ -178,18 +189,30 @@ class FitResult:
         values = np.concatenate([self.values, self.biases])
         cis = np.concatenate([self.ci95, self.biases_ci95])
         methods = (*(self.ci95_methods or ("jacobian",) * len(self.names)), *("jacobian (linear)",) * 3)
-        fitted: dict[str, dict[str, Any]] = {n: {"value": _num(v), "ci95": [_num(lo), _num(hi)], "method": how}
-                                             for n, v, (lo, hi), how in zip(names, values, cis, methods, strict=True)}
+        fitted: dict[str, dict[str, Any]] = {
+            n: {"value": _num(v), "ci95": [_num(lo), _num(hi)], "method": how}
+            for n, v, (lo, hi), how in zip(names, values, cis, methods, strict=True)
+        }
         if self.ci95_jacobian is not None:
             for n, (lo, hi) in zip(self.names, self.ci95_jacobian, strict=True):
                 fitted[n]["ci95_jacobian"] = [_num(lo), _num(hi)]
-        corr = {a: {b: _num(self.correlation[i, j]) for j, b in enumerate(names) if j != i}
-                for i, a in enumerate(names)}
-        noise_report = {ch: {key: (_num(v) if isinstance(v, float) else v) for key, v in d.items()}
-                        for ch, d in self.noise.items()}
-        return {"fitted": fitted, "before": self.before, "after": self.after, "correlation": corr,
-                "noise": noise_report, "initial_state": self.initial,
-                "warnings": list(self.warnings), "elapsed_s": round(self.elapsed_s, 3), "iterations": self.iterations}
+        corr = {
+            a: {b: _num(self.correlation[i, j]) for j, b in enumerate(names) if j != i} for i, a in enumerate(names)
+        }
+        noise_report = {
+            ch: {key: (_num(v) if isinstance(v, float) else v) for key, v in d.items()} for ch, d in self.noise.items()
+        }
+        return {
+            "fitted": fitted,
+            "before": self.before,
+            "after": self.after,
+            "correlation": corr,
+            "noise": noise_report,
+            "initial_state": self.initial,
+            "warnings": list(self.warnings),
+            "elapsed_s": round(self.elapsed_s, 3),
+            "iterations": self.iterations,
+        }
 
 
 def _num(x: float) -> float | None:
@@ -197,12 +220,13 @@ def _num(x: float) -> float | None:
     return round(x, 9) if math.isfinite(x) else None
 
 
-
-
 # --- parameters: dotted names, an index into a tuple, a None that means "derived" ------------------
-_DERIVED = {"body.mass_kg": lambda p: body_constants(p).mass_kg,
-            "body.yaw_inertia_kg_m2": lambda p: body_constants(p).yaw_inertia_kg_m2,
-            "body.nose_x_m": lambda p: p.body.x1_m, "body.tail_x_m": lambda p: p.body.x2_m}
+_DERIVED = {
+    "body.mass_kg": lambda p: body_constants(p).mass_kg,
+    "body.yaw_inertia_kg_m2": lambda p: body_constants(p).yaw_inertia_kg_m2,
+    "body.nose_x_m": lambda p: p.body.x1_m,
+    "body.tail_x_m": lambda p: p.body.x2_m,
+}
 
 
 def _split(name: str) -> tuple[str, int | None]:
@@ -223,8 +247,12 @@ def param_value(params: FishParams, name: str) -> float:
     value = params.value(base)
     if index is not None:
         if not isinstance(value, tuple) or index >= len(value):
-            raise ParameterError(f"FishParams.{name}", value, "cannot be fitted: it is not an element of a tuple"
-                                 + (f" of {len(value)}" if isinstance(value, tuple) else ""))
+            raise ParameterError(
+                f"FishParams.{name}",
+                value,
+                "cannot be fitted: it is not an element of a tuple"
+                + (f" of {len(value)}" if isinstance(value, tuple) else ""),
+            )
         value = value[index]
     elif value is None and base in _DERIVED:
         value = _DERIVED[base](params)
@@ -274,7 +302,7 @@ def noise(meas: np.ndarray) -> np.ndarray:
     for c in range(meas.shape[1]):
         x = meas[:, c]
         d2 = np.sort(np.diff(x[np.isfinite(x)], n=2) ** 2)
-        keep = d2[:int(0.95 * len(d2))]           # the largest 5% off: a stroke's end is a step, not noise
+        keep = d2[: int(0.95 * len(d2))]  # the largest 5% off: a stroke's end is a step, not noise
         s = math.sqrt(float(np.mean(keep)) / (6.0 * TRIMMED_5)) if len(keep) > 2 else 0.0
         out.append(max(s, QUANTISATION_FLOOR[c]))
     return np.array(out)
@@ -351,8 +379,9 @@ class _Problem:
     jumps) cross a sample, and the integrator's steps move, as steps of the cost: flat within a
     fraction of a millisecond and jumping outside, a derivative that is zero or huge."""
 
-    def __init__(self, rec: Recording, start: FishParams, names: Sequence[str], fitted: np.ndarray,
-                 fit_initial: bool) -> None:
+    def __init__(
+        self, rec: Recording, start: FishParams, names: Sequence[str], fitted: np.ndarray, fit_initial: bool
+    ) -> None:
         self.rec, self.start, self.names, self.fitted = rec, start, list(names), fitted
         self.k = len(names)
         self.m = 3 if fit_initial else 0
@@ -367,21 +396,21 @@ class _Problem:
         self.period = float(np.median(dt)) if len(dt) else 0.01
         self.cache: dict[bytes, np.ndarray] = {}
         self.evaluations = 0
-        self.scale = np.ones(3)              # each channel's sigma * sqrt(tau): the weights
+        self.scale = np.ones(3)  # each channel's sigma * sqrt(tau): the weights
 
     def initial(self, z: np.ndarray) -> State:
         if not self.m:
             return self.rec.initial
         a = self.rec.initial.as_array()
-        a[:3] = z[self.k:self.k + 3]
+        a[:3] = z[self.k : self.k + 3]
         return State(*map(float, a))
 
     def run(self, zs: list[np.ndarray]) -> list[np.ndarray]:
         """The prediction (n, 3) as measured, biases not added, for each z (its model part)."""
-        keys = [z[:self.k + self.m].tobytes() for z in zs]
+        keys = [z[: self.k + self.m].tobytes() for z in zs]
         todo = {key: z for key, z in zip(keys, zs, strict=True) if key not in self.cache}
         if todo:
-            params = [with_values(self.start, self.names, z[:self.k]) for z in todo.values()]
+            params = [with_values(self.start, self.names, z[: self.k]) for z in todo.values()]
             initials = [self.initial(z) for z in todo.values()]
             out = predict(params, self.rec.schedule, self.rec.t_s, initials)
             for key, p in zip(todo, out, strict=True):
@@ -398,7 +427,7 @@ class _Problem:
         """(rows, 3): the biases, with the levelled channels' transients."""
         out = np.tile(z[-3:], (len(self.settle[rows]), 1))
         if self.l:
-            a = z[self.k + self.m:self.k + self.m + 2]
+            a = z[self.k + self.m : self.k + self.m + 2]
             out[:, :2] += np.outer(self.settle[rows], a)
         return out
 
@@ -426,7 +455,7 @@ class _Problem:
         J = np.zeros((n * 3, km + self.l + 3))
         for i, h, p in zip(cols, hs, moved, strict=True):
             J[:, i] = np.nan_to_num(((p[self.fitted] - base[self.fitted]) / h / self.scale).ravel())
-        if self.lag_index is not None:           # in continuous time: -d pred / dt
+        if self.lag_index is not None:  # in continuous time: -d pred / dt
             rate = np.gradient(base, self.rec.t_s, axis=0)
             J[:, self.lag_index] = np.nan_to_num((-rate[self.fitted] / self.scale).ravel())
         for c in range(self.l):
@@ -440,9 +469,16 @@ class _Problem:
         return J
 
 
-def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_PARAMS, holdout: float = 0.3,
-        progress: Callable[[dict[str, Any]], None] | None = None, max_evaluations: int = 60,
-        profile: bool = True, starts: int = MULTI_STARTS) -> FitResult:
+def fit(
+    recording: Recording,
+    start: FishParams,
+    names: Sequence[str] = DEFAULT_PARAMS,
+    holdout: float = 0.3,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+    max_evaluations: int = 60,
+    profile: bool = True,
+    starts: int = MULTI_STARTS,
+) -> FitResult:
     """Fit ``names`` (dotted parameters of ``start``), the IMU's biases and (for a recording
     that begins mid-swim) the initial state to ``recording``.
 
@@ -472,8 +508,7 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
     x0 = np.array([param_value(start, n) for n in names])
     lo, hi = _bounds(names, x0)
     x0 = np.clip(x0, lo, hi)
-    steps = np.array([STEP.get(n, 1e-3 * max(abs(v), 1e-2)) for n, v in zip(names, x0, strict=True)]
-                     + [1e-3] * m)
+    steps = np.array([STEP.get(n, 1e-3 * max(abs(v), 1e-2)) for n, v in zip(names, x0, strict=True)] + [1e-3] * m)
     lo_z = np.r_[lo, [-2.0, -1.0, -5.0][:m], [-np.inf] * (lv + 3)]
     hi_z = np.r_[hi, [2.0, 1.0, 5.0][:m], [np.inf] * (lv + 3)]
 
@@ -505,10 +540,14 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
 
         a, b = lo_z[free], hi_z[free]
         with np.errstate(invalid="ignore"):
-            inside = np.clip(z_from[free], np.where(np.isfinite(a), a + 1e-12 * (1 + np.abs(a)), a),
-                             np.where(np.isfinite(b), b - 1e-12 * (1 + np.abs(b)), b))
-        sol = least_squares(res, inside, jac=jac, bounds=(lo_z[free], hi_z[free]), method="trf",
-                            x_scale="jac", max_nfev=budget)
+            inside = np.clip(
+                z_from[free],
+                np.where(np.isfinite(a), a + 1e-12 * (1 + np.abs(a)), a),
+                np.where(np.isfinite(b), b - 1e-12 * (1 + np.abs(b)), b),
+            )
+        sol = least_squares(
+            res, inside, jac=jac, bounds=(lo_z[free], hi_z[free]), method="trf", x_scale="jac", max_nfev=budget
+        )
         z = z_from.copy()
         z[free] = sol.x
         return z, int(sol.nfev)
@@ -569,7 +608,8 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
                 f"the fit from the start stopped far from its optimum: from a seeded start ({_fmt(names, found)}) "
                 f"the fit found residuals {ratio:.3g} times smaller (in RMS, at the first fit's weights); the values "
                 "reported are from there. The cost has more than one valley in these bounds, or the fit ran out of "
-                "evaluations: fit fewer parameters, or start nearer")
+                "evaluations: fit fewer parameters, or start nearer"
+            )
     # 3: the Jacobian's intervals and correlations at the solution, the weights as fitted
     report("intervals")
     J = prob.jacobian(zs, steps, hi_z)
@@ -589,8 +629,10 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
     x, b = zs[:k], zs[-3:]
     (p_after,) = prob.run([zs])
     after_pred = p_after + prob.offset(zs)
-    report_before = {"fit": rmse(p_start + z0[-3:], rec.meas, fitted),
-                     "holdout": rmse(p_start + z0[-3:], rec.meas, held)}
+    report_before = {
+        "fit": rmse(p_start + z0[-3:], rec.meas, fitted),
+        "holdout": rmse(p_start + z0[-3:], rec.meas, held),
+    }
     report_after = {"fit": rmse(after_pred, rec.meas, fitted), "holdout": rmse(after_pred, rec.meas, held)}
     e = prob.errors(zs)
     diagnostics = {}
@@ -598,26 +640,49 @@ def fit(recording: Recording, start: FishParams, names: Sequence[str] = DEFAULT_
         q, pval = ljung_box(e[:, c])
         n_c = int(np.isfinite(e[:, c]).sum())
         rms = float(np.sqrt(np.nanmean(e[:, c] ** 2)))
-        diagnostics[ch] = {"sigma": float(sigma[c]), "residual_rms": rms, "sensor_noise": float(sensor[c]),
-                           "quantisation_floor": float(QUANTISATION_FLOOR[c]),
-                           "correlation_time_s": float(taus[c] * prob.period),
-                           "effective_samples": float(n_c / taus[c]), "samples": n_c,
-                           "ljung_box_q": q, "ljung_box_lags": LB_LAGS, "ljung_box_p": pval,
-                           "noise_ratio": float(sigma[c] / sensor[c])}
+        diagnostics[ch] = {
+            "sigma": float(sigma[c]),
+            "residual_rms": rms,
+            "sensor_noise": float(sensor[c]),
+            "quantisation_floor": float(QUANTISATION_FLOOR[c]),
+            "correlation_time_s": float(taus[c] * prob.period),
+            "effective_samples": float(n_c / taus[c]),
+            "samples": n_c,
+            "ljung_box_q": q,
+            "ljung_box_lags": LB_LAGS,
+            "ljung_box_p": pval,
+            "noise_ratio": float(sigma[c] / sensor[c]),
+        }
     warnings += _warnings(names, x, se[:k], corr, live, rec, lo, hi, k, m, ci[:k])
     warnings += implausible_biases([float(v) for v in b])
     warnings += _lack_of_fit(diagnostics)
-    warnings += _left(after_pred, rec.meas, held, sensor)       # against the sensors' noise, not the fit's
+    warnings += _left(after_pred, rec.meas, held, sensor)  # against the sensors' noise, not the fit's
     initial = None
     if m:
-        initial = {n: {"value": float(v), "ci95": [float(a), float(c_)]}
-                   for n, v, (a, c_) in zip(("u_m_s", "v_m_s", "r_rad_s"), zs[k:k + 3], ci_jac[k:k + 3], strict=True)}
-    return FitResult(names=tuple(names), values=x, ci95=ci[:k], biases=b, biases_ci95=ci_jac[-3:],
-                     correlation=_without(corr, k), before=report_before, after=report_after,
-                     warnings=tuple(warnings), params=with_values(start, names, x),
-                     elapsed_s=time.perf_counter() - t0, iterations=nfev, prediction=after_pred,
-                     ci95_methods=tuple(methods), ci95_jacobian=ci_jac[:k], noise=diagnostics, initial=initial,
-                     cost=best)
+        initial = {
+            n: {"value": float(v), "ci95": [float(a), float(c_)]}
+            for n, v, (a, c_) in zip(("u_m_s", "v_m_s", "r_rad_s"), zs[k : k + 3], ci_jac[k : k + 3], strict=True)
+        }
+    return FitResult(
+        names=tuple(names),
+        values=x,
+        ci95=ci[:k],
+        biases=b,
+        biases_ci95=ci_jac[-3:],
+        correlation=_without(corr, k),
+        before=report_before,
+        after=report_after,
+        warnings=tuple(warnings),
+        params=with_values(start, names, x),
+        elapsed_s=time.perf_counter() - t0,
+        iterations=nfev,
+        prediction=after_pred,
+        ci95_methods=tuple(methods),
+        ci95_jacobian=ci_jac[:k],
+        noise=diagnostics,
+        initial=initial,
+        cost=best,
+    )
 
 
 def max_model_runs(k: int, max_evaluations: int = 60) -> int:
@@ -649,9 +714,13 @@ def _seeds(lo: np.ndarray, hi: np.ndarray, x0: np.ndarray, live: np.ndarray, n: 
     for _ in range(n):
         u = rng.random(len(lo))
         pos = (lo > 0) & (hi > 0)
-        x = np.where(pos, np.exp(np.log(np.where(pos, lo, 1.0)) + u * (np.log(np.where(pos, hi, 1.0))
-                                                                       - np.log(np.where(pos, lo, 1.0)))),
-                     lo + u * (hi - lo))
+        x = np.where(
+            pos,
+            np.exp(
+                np.log(np.where(pos, lo, 1.0)) + u * (np.log(np.where(pos, hi, 1.0)) - np.log(np.where(pos, lo, 1.0)))
+            ),
+            lo + u * (hi - lo),
+        )
         out.append(np.where(live, x, x0))
     return out
 
@@ -665,7 +734,7 @@ def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, m
     model runs). A
     side whose bound comes first ends there."""
     k = prob.k
-    ci = np.array(ci_jac, dtype=float)             # a parameter not fitted keeps its (infinite) interval
+    ci = np.array(ci_jac, dtype=float)  # a parameter not fitted keeps its (infinite) interval
     todo = [(i, s) for i in range(k) if live[i] for s in (-1.0, 1.0)]
     d = {}
     for i, s in todo:
@@ -689,7 +758,7 @@ def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, m
             z[i] = target
             points.append((z, col))
         preds = prob.run([z for z, _ in points])
-        for (z, col), p in zip(points, preds, strict=True):    # one Gauss-Newton step for the others
+        for (z, col), p in zip(points, preds, strict=True):  # one Gauss-Newton step for the others
             r = np.nan_to_num(prob.errors(z, p) / prob.scale, nan=0.0).ravel()
             others = [c for c in range(len(idx)) if c != col]
             step = np.linalg.lstsq(Jf[:, others], -r, rcond=None)[0]
@@ -715,8 +784,13 @@ def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, m
         from_profile = (prof[0] <= jac[0], prof[1] >= jac[1])
         ci[i] = (min(prof[0], jac[0]), max(prof[1], jac[1]))
         to_bound = any(capped.get((i, s)) and rise[(i, s)] < CHI2_95 for s in (-1.0, 1.0))
-        how = ("profile" if all(from_profile) else "jacobian" if not any(from_profile)
-               else "profile or jacobian, each side the wider")
+        how = (
+            "profile"
+            if all(from_profile)
+            else "jacobian"
+            if not any(from_profile)
+            else "profile or jacobian, each side the wider"
+        )
         out_methods[i] = how + (" (to the bound)" if to_bound else "")
     return ci, out_methods
 
@@ -750,17 +824,22 @@ def _lack_of_fit(diagnostics: dict[str, dict[str, Any]]) -> list[str]:
     for ch, d in diagnostics.items():
         tau = d["samples"] / max(d["effective_samples"], 1e-9)
         correlated = d["ljung_box_p"] < 1e-3 and tau > LACK_TAU
-        resolved = d["residual_rms"] > d["quantisation_floor"]     # below a count, no sensor tells it from zero
+        resolved = d["residual_rms"] > d["quantisation_floor"]  # below a count, no sensor tells it from zero
         if resolved and (correlated or d["noise_ratio"] > LACK_RATIO):
-            bad.append(f"{ch} (Ljung-Box Q = {d['ljung_box_q']:.4g} over {d['ljung_box_lags']} lags, p = "
-                       f"{d['ljung_box_p']:.2g}; correlation time {1000 * d['correlation_time_s']:.0f} ms; "
-                       f"residual RMS {d['sigma']:.3g} against the sensor's noise {d['sensor_noise']:.3g})")
+            bad.append(
+                f"{ch} (Ljung-Box Q = {d['ljung_box_q']:.4g} over {d['ljung_box_lags']} lags, p = "
+                f"{d['ljung_box_p']:.2g}; correlation time {1000 * d['correlation_time_s']:.0f} ms; "
+                f"residual RMS {d['sigma']:.3g} against the sensor's noise {d['sensor_noise']:.3g})"
+            )
     if not bad:
         return []
-    return ["lack of fit: the residuals are not white at the sensors' noise in " + "; ".join(bad)
-            + ". The model cannot represent this robot; the fitted values are effective ones (the values that make "
-              "this model track this robot best, not measurements of its parts), and their intervals are widened "
-              "for the residuals' correlation time (docs/calibration.md, \"Warnings, and what to do about each\")"]
+    return [
+        "lack of fit: the residuals are not white at the sensors' noise in "
+        + "; ".join(bad)
+        + ". The model cannot represent this robot; the fitted values are effective ones (the values that make "
+        "this model track this robot best, not measurements of its parts), and their intervals are widened "
+        'for the residuals\' correlation time (docs/calibration.md, "Warnings, and what to do about each")'
+    ]
 
 
 def _left(pred: np.ndarray, meas: np.ndarray, held: np.ndarray, sigma: np.ndarray) -> list[str]:
@@ -778,17 +857,21 @@ def _left(pred: np.ndarray, meas: np.ndarray, held: np.ndarray, sigma: np.ndarra
         err = float(np.sqrt(np.mean((pred[ok, c] - meas[ok, c]) ** 2)))
         explained = 1.0 - max(err**2 - s2, 0.0) / (spread**2 - s2)
         if explained < 0.5:
-            out.append(f"what is left: {ch}: the fitted model explains {100 * max(explained, 0.0):.0f}% of the "
-                       f"held-out variation (RMSE {err:.3g} against a spread of {spread:.3g}); the rest is not in "
-                       "these parameters but in the model's form (docs/calibration.md)")
+            out.append(
+                f"what is left: {ch}: the fitted model explains {100 * max(explained, 0.0):.0f}% of the "
+                f"held-out variation (RMSE {err:.3g} against a spread of {spread:.3g}); the rest is not in "
+                "these parameters but in the model's form (docs/calibration.md)"
+            )
     return out
 
 
 def near_bound(x: float, lo: float, hi: float) -> str | None:
-    """"lower" or "upper" when ``x`` is at or within 1% of that bound (1% of the bound's own
+    """ "lower" or "upper" when ``x`` is at or within 1% of that bound (1% of the bound's own
     size, or of the range for a bound at zero), else None."""
+
     def tol(b: float) -> float:
         return 0.01 * (abs(b) if b != 0.0 else hi - lo)
+
     if x <= lo + tol(lo):
         return "lower"
     if x >= hi - tol(hi):
@@ -800,28 +883,38 @@ def _warnings(names, x, se, corr, live, rec: Recording, lo, hi, k: int, m: int, 
     out = []
     gaits = {dataclasses.astuple(g) for g in rec.schedule.gaits}
     if len(gaits) < 2:
-        out.append("the session ran one gait only: its parameters are told apart by one motion; record two or three "
-                   "different gaits for a fit that holds across gaits")
+        out.append(
+            "the session ran one gait only: its parameters are told apart by one motion; record two or three "
+            "different gaits for a fit that holds across gaits"
+        )
     for i, n in enumerate(names):
         if not live[i]:
-            out.append(f"{n} does not change the prediction in this session (is the extension it belongs to switched "
-                       "off, as body drag is in the paper variant?): it was not fitted; leave it out of --params")
+            out.append(
+                f"{n} does not change the prediction in this session (is the extension it belongs to switched "
+                "off, as body drag is in the paper variant?): it was not fitted; leave it out of --params"
+            )
             continue
         half = max(x[i] - ci[i, 0], ci[i, 1] - x[i])
         if not math.isfinite(se[i]) or not math.isfinite(half) or half > abs(x[i]):
-            out.append(f"{n} = {x[i]:.4g} +- {half:.2g}: the interval is wider than the value, the session "
-                       "cannot tell it (it is not identifiable from this session)")
+            out.append(
+                f"{n} = {x[i]:.4g} +- {half:.2g}: the interval is wider than the value, the session "
+                "cannot tell it (it is not identifiable from this session)"
+            )
         edge = near_bound(float(x[i]), float(lo[i]), float(hi[i]))
         if edge is not None:
-            out.append(f"{n} = {x[i]:.4g} is at or within 1% of its {edge} bound ({lo[i]:.4g}-{hi[i]:.4g}): either "
-                       "the truth is there or the fit would take it further (the model's form, not this parameter, "
-                       "is then what is off); its interval is cut by the bound, not its uncertainty: do not adopt "
-                       "it without checking")
+            out.append(
+                f"{n} = {x[i]:.4g} is at or within 1% of its {edge} bound ({lo[i]:.4g}-{hi[i]:.4g}): either "
+                "the truth is there or the fit would take it further (the model's form, not this parameter, "
+                "is then what is off); its interval is cut by the bound, not its uncertainty: do not adopt "
+                "it without checking"
+            )
     steady = [n for i, n in enumerate(names) if live[i] and n in SCALE_FAMILY]
     if steady and not _changes_speed(rec):
-        out.append(f"{', '.join(steady)}: the session holds no change of gait (one gait, recorded after it began): "
-                   "at a steady gait only the ratio of the fin's force to the drag shows, so these are not "
-                   "identifiable from it, whatever their intervals say; record a start from rest or a change of gait")
+        out.append(
+            f"{', '.join(steady)}: the session holds no change of gait (one gait, recorded after it began): "
+            "at a steady gait only the ratio of the fin's force to the drag shows, so these are not "
+            "identifiable from it, whatever their intervals say; record a start from rest or a change of gait"
+        )
     out += _degenerate(names, x, corr, live, k, m)
     return out
 
@@ -838,10 +931,12 @@ def implausible_biases(biases: Sequence[float]) -> list[str]:
     out = []
     for name, b, limit in zip(BIASES, biases, BIAS_PLAUSIBLE, strict=True):
         if math.isfinite(b) and abs(b) > limit:
-            out.append(f"{name} = {b:.3g} is larger than a sensor's bias can plausibly be (at most "
-                       f"{limit:g}, the part's worst zero offset): the bias absorbs what the model gets wrong (a "
-                       "start that swims otherwise, a missing effect); do not read it as the sensor's, and try "
-                       "another start (extended)")
+            out.append(
+                f"{name} = {b:.3g} is larger than a sensor's bias can plausibly be (at most "
+                f"{limit:g}, the part's worst zero offset): the bias absorbs what the model gets wrong (a "
+                "start that swims otherwise, a missing effect); do not read it as the sensor's, and try "
+                "another start (extended)"
+            )
     return out
 
 
@@ -867,15 +962,23 @@ def _degenerate(names, x, corr, live, k: int, m: int) -> list[str]:
             continue
         if len(part) == 2:
             a, b = part
-            out.append(f"{names[a]} and {names[b]} are correlated (r = {corr[a, b]:.2f}): the session cannot tell "
-                       "them apart, they are not identifiable separately from it; record other gaits (a start from "
-                       "rest, a turn), or fit one of them")
+            out.append(
+                f"{names[a]} and {names[b]} are correlated (r = {corr[a, b]:.2f}): the session cannot tell "
+                "them apart, they are not identifiable separately from it; record other gaits (a start from "
+                "rest, a turn), or fit one of them"
+            )
             continue
         listed = ", ".join(names[a] for a in part[:-1]) + " and " + names[part[-1]]
         scale = set(names[a] for a in part) <= SCALE_FAMILY
-        why = (" (scaling them by one factor leaves the IMU's output almost unchanged: the fin's force, the drag and "
-               "the mass and inertia it moves)" if scale else "")
-        out.append(f"{listed} cannot be separated by this session{why}: only a combination of them is determined, "
-                   f"they are not identifiable separately (smallest eigenvalue of their correlations {w[j]:.3g}); fix "
-                   "one of them (the mass, weighed) and fit the others")
+        why = (
+            " (scaling them by one factor leaves the IMU's output almost unchanged: the fin's force, the drag and "
+            "the mass and inertia it moves)"
+            if scale
+            else ""
+        )
+        out.append(
+            f"{listed} cannot be separated by this session{why}: only a combination of them is determined, "
+            f"they are not identifiable separately (smallest eigenvalue of their correlations {w[j]:.3g}); fix "
+            "one of them (the mass, weighed) and fit the others"
+        )
     return out

@@ -13,13 +13,14 @@ class ParameterError(ValueError):
     range in words.
     """
 
-    def __init__(self, field: str, value: object, allowed: str, detail: str = "",
-                 also: list[ParameterError] | None = None) -> None:
+    def __init__(
+        self, field: str, value: object, allowed: str, detail: str = "", also: list[ParameterError] | None = None
+    ) -> None:
         self.field = field
         self.value = value
         self.allowed = allowed
         self.detail = detail
-        self.also = also or []          # more fields at fault in the same value (a gait's other fields)
+        self.also = also or []  # more fields at fault in the same value (a gait's other fields)
         text = f"{field} = {value!r} is not allowed: {allowed}"
         if detail:
             text += f" ({detail})"

@@ -60,18 +60,35 @@ from model.params import FishParams
 from model.simulate import State, new_accumulator
 from model.stepper import Motion, Prediction, Stepper
 
-ACCEL_LSB_M_S2 = 3.3 / 1023 / 0.330 * 9.80665     # ADXL335 (330 mV/g at 3.3 V) on a 10-bit ADC, ~0.0959
-GYRO_LSB_RAD_S = 8.75e-3 * math.pi / 180          # L3G4200D at 250 dps full scale
-STATE_NAMES = ("u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "psi_rad",
-               "accel_bias_x_m_s2", "accel_bias_y_m_s2", "gyro_bias_z_rad_s", "force_scale")
-DISTURBANCE_NAMES = ("surge_force_m_s2", "sway_force_m_s2", "yaw_moment_rad_s2",      # fast: Gauss-Markov
-                     "surge_offset_m_s2", "yaw_offset_rad_s2")                       # slow: random walks
+ACCEL_LSB_M_S2 = 3.3 / 1023 / 0.330 * 9.80665  # ADXL335 (330 mV/g at 3.3 V) on a 10-bit ADC, ~0.0959
+GYRO_LSB_RAD_S = 8.75e-3 * math.pi / 180  # L3G4200D at 250 dps full scale
+STATE_NAMES = (
+    "u_m_s",
+    "v_m_s",
+    "r_rad_s",
+    "x_m",
+    "y_m",
+    "psi_rad",
+    "accel_bias_x_m_s2",
+    "accel_bias_y_m_s2",
+    "gyro_bias_z_rad_s",
+    "force_scale",
+)
+DISTURBANCE_NAMES = (
+    "surge_force_m_s2",
+    "sway_force_m_s2",
+    "yaw_moment_rad_s2",  # fast: Gauss-Markov
+    "surge_offset_m_s2",
+    "yaw_offset_rad_s2",
+)  # slow: random walks
 
 
 def state_names(estimate_force_scale: bool, disturbances: bool = True) -> tuple[str, ...]:
     """The state vector's names: the body, the biases, the force scale if estimated, then the
     unmodelled accelerations (``DISTURBANCE_NAMES``) unless told the model is the robot."""
-    return (*STATE_NAMES[:10 if estimate_force_scale else 9], *(DISTURBANCE_NAMES if disturbances else ()))
+    return (*STATE_NAMES[: 10 if estimate_force_scale else 9], *(DISTURBANCE_NAMES if disturbances else ()))
+
+
 CHANNELS = ("accel_x", "accel_y", "gyro_z")
 FOUR_SIGMA = 4.0
 
@@ -110,20 +127,20 @@ class EstimatorNoise:
     accel_lsb_m_s2: float = ACCEL_LSB_M_S2
     gyro_noise_rad_s: float = 0.0015
     gyro_lsb_rad_s: float = GYRO_LSB_RAD_S
-    surge_accel_m2_s3: float = 1e-4           # (m/s^2)^2 / Hz: u wanders sqrt(this) m/s in 1 s
-    sway_accel_m2_s3: float = 1e-7            # small: sway feeds the yaw rate (the Munk moment)
+    surge_accel_m2_s3: float = 1e-4  # (m/s^2)^2 / Hz: u wanders sqrt(this) m/s in 1 s
+    sway_accel_m2_s3: float = 1e-7  # small: sway feeds the yaw rate (the Munk moment)
     yaw_accel_rad2_s3: float = 1e-7
-    pose_m2_s: float = 1e-8                   # X and Y
+    pose_m2_s: float = 1e-8  # X and Y
     heading_rad2_s: float = 1e-8
-    accel_bias_walk_m2_s5: float = 1e-4       # (m/s^2)^2 / s: 0.01 m/s^2 per sqrt(s) (the levelled offset moves)
-    gyro_bias_walk_rad2_s3: float = 1e-8      # (rad/s)^2 / s: 1e-4 rad/s per sqrt(s)
-    force_scale_walk_per_s: float = 1e-4      # (1)^2 / s: 0.01 per sqrt(s), when estimated
-    surge_force_m_s2: float = 0.12            # fast unmodelled accelerations: stationary std
+    accel_bias_walk_m2_s5: float = 1e-4  # (m/s^2)^2 / s: 0.01 m/s^2 per sqrt(s) (the levelled offset moves)
+    gyro_bias_walk_rad2_s3: float = 1e-8  # (rad/s)^2 / s: 1e-4 rad/s per sqrt(s)
+    force_scale_walk_per_s: float = 1e-4  # (1)^2 / s: 0.01 per sqrt(s), when estimated
+    surge_force_m_s2: float = 0.12  # fast unmodelled accelerations: stationary std
     sway_force_m_s2: float = 0.05
     yaw_moment_rad_s2: float = 0.45
-    disturbance_time_s: float = 0.07          # their correlation time
-    surge_offset_walk_m2_s5: float = 1e-6     # slow ones: (m/s^2)^2 / s
-    yaw_offset_walk_rad2_s5: float = 1e-5     # (rad/s^2)^2 / s
+    disturbance_time_s: float = 0.07  # their correlation time
+    surge_offset_walk_m2_s5: float = 1e-6  # slow ones: (m/s^2)^2 / s
+    yaw_offset_walk_rad2_s5: float = 1e-5  # (rad/s^2)^2 / s
     initial_surge_offset_m_s2: float = 0.01
     initial_yaw_offset_rad_s2: float = 0.05
     initial_speed_m_s: float = 0.05
@@ -134,7 +151,7 @@ class EstimatorNoise:
     initial_accel_bias_m_s2: float = 0.1
     initial_gyro_bias_rad_s: float = 0.01
     initial_force_scale: float = 0.2
-    reopen_speed_m_s: float = 0.3            # after a model switch: surge and sway as uncertain as a fish's range
+    reopen_speed_m_s: float = 0.3  # after a model switch: surge and sway as uncertain as a fish's range
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():
@@ -164,21 +181,49 @@ class EstimatorNoise:
         """The diagonal of the process noise's spectral density for a state of ``n`` (the force
         scale in it when ``n`` counts it): a Gauss-Markov process of std s and time tau has the
         density 2 s^2 / tau."""
-        q = [self.surge_accel_m2_s3, self.sway_accel_m2_s3, self.yaw_accel_rad2_s3, self.pose_m2_s,
-             self.pose_m2_s, self.heading_rad2_s, self.accel_bias_walk_m2_s5, self.accel_bias_walk_m2_s5,
-             self.gyro_bias_walk_rad2_s3, self.force_scale_walk_per_s]
+        q = [
+            self.surge_accel_m2_s3,
+            self.sway_accel_m2_s3,
+            self.yaw_accel_rad2_s3,
+            self.pose_m2_s,
+            self.pose_m2_s,
+            self.heading_rad2_s,
+            self.accel_bias_walk_m2_s5,
+            self.accel_bias_walk_m2_s5,
+            self.gyro_bias_walk_rad2_s3,
+            self.force_scale_walk_per_s,
+        ]
         tau = max(self.disturbance_time_s, 1e-6)
-        d = [2 * self.surge_force_m_s2**2 / tau, 2 * self.sway_force_m_s2**2 / tau,
-             2 * self.yaw_moment_rad_s2**2 / tau, self.surge_offset_walk_m2_s5, self.yaw_offset_walk_rad2_s5]
-        return np.array(q[:n - S.N_DIST] + d) if disturbances else np.array(q[:n])
+        d = [
+            2 * self.surge_force_m_s2**2 / tau,
+            2 * self.sway_force_m_s2**2 / tau,
+            2 * self.yaw_moment_rad_s2**2 / tau,
+            self.surge_offset_walk_m2_s5,
+            self.yaw_offset_walk_rad2_s5,
+        ]
+        return np.array(q[: n - S.N_DIST] + d) if disturbances else np.array(q[:n])
 
     def initial_std(self, n: int, disturbances: bool = True) -> np.ndarray:
-        s = [self.initial_speed_m_s, self.initial_sway_m_s, self.initial_yaw_rate_rad_s, self.initial_position_m,
-             self.initial_position_m, self.initial_heading_rad, self.initial_accel_bias_m_s2,
-             self.initial_accel_bias_m_s2, self.initial_gyro_bias_rad_s, self.initial_force_scale]
-        d = [self.surge_force_m_s2, self.sway_force_m_s2, self.yaw_moment_rad_s2, self.initial_surge_offset_m_s2,
-             self.initial_yaw_offset_rad_s2]
-        return np.array(s[:n - S.N_DIST] + d) if disturbances else np.array(s[:n])
+        s = [
+            self.initial_speed_m_s,
+            self.initial_sway_m_s,
+            self.initial_yaw_rate_rad_s,
+            self.initial_position_m,
+            self.initial_position_m,
+            self.initial_heading_rad,
+            self.initial_accel_bias_m_s2,
+            self.initial_accel_bias_m_s2,
+            self.initial_gyro_bias_rad_s,
+            self.initial_force_scale,
+        ]
+        d = [
+            self.surge_force_m_s2,
+            self.sway_force_m_s2,
+            self.yaw_moment_rad_s2,
+            self.initial_surge_offset_m_s2,
+            self.initial_yaw_offset_rad_s2,
+        ]
+        return np.array(s[: n - S.N_DIST] + d) if disturbances else np.array(s[:n])
 
 
 @dataclass(frozen=True)
@@ -230,7 +275,7 @@ class Estimate:
     gyro_bias_z_std_rad_s: float
     speed_m_s: float
     speed_std_m_s: float
-    force_scale: float | None = None        # the multiplier on the profile's, when estimated
+    force_scale: float | None = None  # the multiplier on the profile's, when estimated
     force_scale_std: float | None = None
 
     @property
@@ -319,7 +364,7 @@ class _Lanes(Stepper):
             self.Z = np.zeros((L.N_Z, size))
             self.acc = np.ascontiguousarray(np.repeat(acc1[:, None], size, axis=1))
         self.col = 0
-        self.stale = False        # a motion began where the lanes last sampled: their sample is the old one's
+        self.stale = False  # a motion began where the lanes last sampled: their sample is the old one's
         self._ready = True
         self._lane_params()
 
@@ -345,18 +390,46 @@ class _Lanes(Stepper):
         if duration <= 0.0:
             return
         self.stale = False
-        self.phases[:] = self.phase          # a motion that began sets it (at 0), the phase lock too
+        self.phases[:] = self.phase  # a motion that began sets it (at 0), the phase lock too
         n = max(1, int(math.ceil(duration / self._dt - 1e-9)))
-        self.phase = float(self.advance_lanes(self.Pl, self._G, self._E, self._method, self.counts, self.per, self.Z,
-                                           self.acc, self.states, self.phases, duration, n, self.out))
+        self.phase = float(
+            self.advance_lanes(
+                self.Pl,
+                self._G,
+                self._E,
+                self._method,
+                self.counts,
+                self.per,
+                self.Z,
+                self.acc,
+                self.states,
+                self.phases,
+                duration,
+                n,
+                self.out,
+            )
+        )
         self.col = 1
         self.t_s = t_end
 
     def sample_only(self) -> None:
         """The lanes' samples where they are (no step): for a second update at one instant."""
         self.phases[:] = self.phase
-        self.advance_lanes(self.Pl, self._G, self._E, self._method, self.counts, self.per, self.Z, self.acc,
-                        self.states, self.phases, 0.0, 0, self.out)
+        self.advance_lanes(
+            self.Pl,
+            self._G,
+            self._E,
+            self._method,
+            self.counts,
+            self.per,
+            self.Z,
+            self.acc,
+            self.states,
+            self.phases,
+            0.0,
+            0,
+            self.out,
+        )
         self.col = 0
 
     def predict(self) -> Prediction:
@@ -375,10 +448,19 @@ class Estimator:
     robot known to be the model itself, where they would only widen the estimate).
     """
 
-    def __init__(self, params: FishParams | None = None, noise: EstimatorNoise | None = None, *,
-                 t_s: float = 0.0, initial: State | None = None, estimate_force_scale: bool = False,
-                 unscented: Unscented | None = None, backend: Backend | None = None, record: bool = False,
-                 disturbances: bool = True) -> None:
+    def __init__(
+        self,
+        params: FishParams | None = None,
+        noise: EstimatorNoise | None = None,
+        *,
+        t_s: float = 0.0,
+        initial: State | None = None,
+        estimate_force_scale: bool = False,
+        unscented: Unscented | None = None,
+        backend: Backend | None = None,
+        record: bool = False,
+        disturbances: bool = True,
+    ) -> None:
         self.noise = noise or EstimatorNoise()
         self.disturbances = disturbances
         self.names = state_names(estimate_force_scale, disturbances)
@@ -411,7 +493,7 @@ class Estimator:
         self._q = self.noise.process_density(n, disturbances)
         self.record = record
         self.history: list[_Step] = []
-        self.diverged = 0             # restarts after a non-finite update
+        self.diverged = 0  # restarts after a non-finite update
         self.x: np.ndarray = np.zeros(n)
         self.P: np.ndarray = np.zeros((n, n))
         self.reset(t_s, initial)
@@ -421,9 +503,14 @@ class Estimator:
     def params(self) -> FishParams:
         return self._lanes.params
 
-    def set_params(self, params: FishParams, *, reopen: bool = True,
-                   biases: tuple[float, float, float] | None = None,
-                   biases_std: tuple[float, float, float] | None = None) -> None:
+    def set_params(
+        self,
+        params: FishParams,
+        *,
+        reopen: bool = True,
+        biases: tuple[float, float, float] | None = None,
+        biases_std: tuple[float, float, float] | None = None,
+    ) -> None:
         """Change the model (a profile switch) and keep the body's state and the motion (a
         force-scale state is a multiplier on the new profile's). What the old model made the
         filter sure of is not kept: with ``reopen`` (the default) the velocities', the biases'
@@ -460,8 +547,13 @@ class Estimator:
         decay = math.exp(-dt / tau)
         return tau * (1.0 - decay), decay
 
-    def set_biases(self, accel_x_m_s2: float, accel_y_m_s2: float, gyro_z_rad_s: float,
-                   std: tuple[float, float, float] | None = None) -> None:
+    def set_biases(
+        self,
+        accel_x_m_s2: float,
+        accel_y_m_s2: float,
+        gyro_z_rad_s: float,
+        std: tuple[float, float, float] | None = None,
+    ) -> None:
         """Take these as the biases' means (a profile's, a fit's) with standard deviations ``std``
         (default: the initial ones), uncorrelated with the rest."""
         idx = [S.I_BAX, S.I_BAY, S.I_BGZ]
@@ -481,7 +573,7 @@ class Estimator:
         keep = np.array([i in (3, 4, 5) or 0 <= self._i_d <= i < self._i_d + 3 for i in range(self.n)])
         var = np.diag(self.P)
         scale = np.where(keep, 1.0, np.sqrt(np.maximum(floor, var) / np.maximum(var, 1e-300)))
-        self.P = self.P * np.outer(scale, scale)      # the correlations kept, the spread widened
+        self.P = self.P * np.outer(scale, scale)  # the correlations kept, the spread widened
 
     def set_noise(self, noise: EstimatorNoise) -> None:
         """Change the noise model and keep the state."""
@@ -497,12 +589,12 @@ class Estimator:
         self._lanes.reset(t_s)
         self.t_s = float(t_s)
         self.x = np.zeros(self.n)
-        self.x[:S.N_BODY] = (state or State()).as_array()
+        self.x[: S.N_BODY] = (state or State()).as_array()
         if self.estimates_force_scale:
             self.x[S.I_K] = 1.0
         self.P = np.diag(self.noise.initial_std(self.n, self.disturbances) ** 2)
         self._spare = (np.zeros(self.n), np.zeros((self.n, self.n)))
-        self._fresh = False         # the lanes' moments are those of the current (x, P) at t_s
+        self._fresh = False  # the lanes' moments are those of the current (x, P) at t_s
         self.resets = getattr(self, "resets", -1) + 1
         self.history = []
 
@@ -537,25 +629,58 @@ class Estimator:
         dt = t_s - self.t_s
         if dt <= 0.0:
             if phase is not None:
-                lanes.advance(self.t_s, phase)       # the phase lock alone
+                lanes.advance(self.t_s, phase)  # the phase lock alone
             return
         qdt = self._q * dt
         x0, P0 = self.x, self.P
-        S.sigma_points(x0, P0, qdt, self._gamma, self._sig, self._chol, self._work, lanes.states, lanes.phases,
-                       lanes.phase, self._run_of)
+        S.sigma_points(
+            x0,
+            P0,
+            qdt,
+            self._gamma,
+            self._sig,
+            self._chol,
+            self._work,
+            lanes.states,
+            lanes.phases,
+            lanes.phase,
+            self._run_of,
+        )
         if self.estimates_force_scale:
             lanes.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.advance(t_s, phase)
-        if lanes.stale:              # a motion began at t_s: the measurement is the new one's (as the stepper's)
+        if lanes.stale:  # a motion began at t_s: the measurement is the new one's (as the stepper's)
             lanes.sample_only()
-        x, P = self._spare            # two buffers in turn: no allocation per sample
+        x, P = self._spare  # two buffers in turn: no allocation per sample
         gain, decay = self._linear(dt)
-        S.moments(self._sig, x0, lanes.states, lanes.out, lanes.col, self._lane_of, self._wm, self._wc, self._sigf,
-                  self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D, self._i_d, gain, decay, dt,
-                  self._imu_x, self._imu_y)
+        S.moments(
+            self._sig,
+            x0,
+            lanes.states,
+            lanes.out,
+            lanes.col,
+            self._lane_of,
+            self._wm,
+            self._wc,
+            self._sigf,
+            self._zs,
+            x,
+            P,
+            self._zbar,
+            self._Szz,
+            self._Pxz,
+            self._D,
+            self._i_d,
+            gain,
+            decay,
+            dt,
+            self._imu_x,
+            self._imu_y,
+        )
         if self.record:
-            self.history.append(_Step(self.t_s, t_s, x0.copy(), P0.copy(), np.diag(qdt), self._D.copy(), x.copy(),
-                                      P.copy()))
+            self.history.append(
+                _Step(self.t_s, t_s, x0.copy(), P0.copy(), np.diag(qdt), self._D.copy(), x.copy(), P.copy())
+            )
         self._spare = (x0, P0)
         self.x, self.P = x, P
         self.t_s = t_s
@@ -565,20 +690,53 @@ class Estimator:
         """The predicted measurement's moments at the current (x, P), without a step."""
         lanes = self._lanes
         zero = np.zeros(self.n)
-        S.sigma_points(self.x, self.P, zero, self._gamma, self._sig, self._chol, self._work, lanes.states,
-                       lanes.phases, lanes.phase, self._run_of)
+        S.sigma_points(
+            self.x,
+            self.P,
+            zero,
+            self._gamma,
+            self._sig,
+            self._chol,
+            self._work,
+            lanes.states,
+            lanes.phases,
+            lanes.phase,
+            self._run_of,
+        )
         if self.estimates_force_scale:
             lanes.force_scales(self._sig, lanes.Pl, self.params.fin.force_scale, lanes.per)
         lanes.sample_only()
         x, P = self._spare
-        S.moments(self._sig, self.x, lanes.states, lanes.out, lanes.col, self._lane_of, self._wm, self._wc,
-                  self._sigf, self._zs, x, P, self._zbar, self._Szz, self._Pxz, self._D, self._i_d, 0.0, 1.0, 0.0,
-                  self._imu_x, self._imu_y)
+        S.moments(
+            self._sig,
+            self.x,
+            lanes.states,
+            lanes.out,
+            lanes.col,
+            self._lane_of,
+            self._wm,
+            self._wc,
+            self._sigf,
+            self._zs,
+            x,
+            P,
+            self._zbar,
+            self._Szz,
+            self._Pxz,
+            self._D,
+            self._i_d,
+            0.0,
+            1.0,
+            0.0,
+            self._imu_x,
+            self._imu_y,
+        )
         self._fresh = True
 
     # --- updates ------------------------------------------------------------------------
-    def update_imu(self, t_s: float, ax_m_s2: float, ay_m_s2: float, gz_rad_s: float,
-                   phase: float | None = None) -> Innovation:
+    def update_imu(
+        self, t_s: float, ax_m_s2: float, ay_m_s2: float, gz_rad_s: float, phase: float | None = None
+    ) -> Innovation:
         """One IMU sample at robot time ``t_s`` (specific force x, y at the IMU, m/s^2; yaw rate,
         rad/s; body axes): propagate to it and correct. Returns the innovation."""
         t_s = float(t_s)
@@ -593,17 +751,39 @@ class Estimator:
         z[1] = ay_m_s2
         z[2] = gz_rad_s
         x, P = self._spare
-        S.update(self.x, self.P, self._zbar, self._Szz, self._Pxz, self._R, self._lsb, z, x, P, self._S, self._Sinv,
-                 self._gain, self._innov)
+        S.update(
+            self.x,
+            self.P,
+            self._zbar,
+            self._Szz,
+            self._Pxz,
+            self._R,
+            self._lsb,
+            z,
+            x,
+            P,
+            self._S,
+            self._Sinv,
+            self._gain,
+            self._innov,
+        )
         self._spare = (self.x, self.P)
         self.x, self.P = x, P
         self._fresh = False
         v = self._innov.tolist()
-        if not math.isfinite(v[9]):            # the filter diverged (a sample it could not explain at all)
+        if not math.isfinite(v[9]):  # the filter diverged (a sample it could not explain at all)
             self.diverged += 1
             self.reset(self.t_s)
-        return Innovation(self.t_s, CHANNELS, (float(ax_m_s2), float(ay_m_s2), float(gz_rad_s)),
-                          tuple(self._zbar.tolist()), (v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]), v[9])
+        return Innovation(
+            self.t_s,
+            CHANNELS,
+            (float(ax_m_s2), float(ay_m_s2), float(gz_rad_s)),
+            tuple(self._zbar.tolist()),
+            (v[0], v[1], v[2]),
+            (v[3], v[4], v[5]),
+            (v[6], v[7], v[8]),
+            v[9],
+        )
 
     def update_position(self, x_m: float, y_m: float, sigma_m: float, t_s: float | None = None) -> Innovation:
         """A position fix (tank X, Y; one standard deviation ``sigma_m`` each) at robot time
@@ -619,8 +799,16 @@ class Estimator:
         self.x, self.P = x, P
         self._fresh = False
         w = v[:7].tolist()
-        return Innovation(self.t_s, ("x", "y"), (float(x_m), float(y_m)), (float(x_m) - w[0], float(y_m) - w[1]),
-                          (w[0], w[1]), (w[2], w[3]), (w[4], w[5]), w[6])
+        return Innovation(
+            self.t_s,
+            ("x", "y"),
+            (float(x_m), float(y_m)),
+            (float(x_m) - w[0], float(y_m) - w[1]),
+            (w[0], w[1]),
+            (w[2], w[3]),
+            (w[4], w[5]),
+            w[6],
+        )
 
     # --- the estimate -------------------------------------------------------------------
     @property
@@ -665,18 +853,35 @@ def estimate_of(t_s: float, x: np.ndarray, P: np.ndarray, k: bool = False) -> Es
     sd = np.sqrt(np.maximum(np.diag(P), 0.0))
     speed, speed_std = speed_of(x, P)
     return Estimate(
-        t_s=float(t_s), u_m_s=float(x[0]), u_std_m_s=float(sd[0]), v_m_s=float(x[1]), v_std_m_s=float(sd[1]),
-        r_rad_s=float(x[2]), r_std_rad_s=float(sd[2]), psi_rad=float(x[5]), psi_std_rad=float(sd[5]),
-        x_m=float(x[3]), x_std_m=float(sd[3]), y_m=float(x[4]), y_std_m=float(sd[4]),
-        accel_bias_x_m_s2=float(x[6]), accel_bias_x_std_m_s2=float(sd[6]),
-        accel_bias_y_m_s2=float(x[7]), accel_bias_y_std_m_s2=float(sd[7]),
-        gyro_bias_z_rad_s=float(x[8]), gyro_bias_z_std_rad_s=float(sd[8]),
-        speed_m_s=speed, speed_std_m_s=speed_std,
-        force_scale=float(x[S.I_K]) if k else None, force_scale_std=float(sd[S.I_K]) if k else None)
+        t_s=float(t_s),
+        u_m_s=float(x[0]),
+        u_std_m_s=float(sd[0]),
+        v_m_s=float(x[1]),
+        v_std_m_s=float(sd[1]),
+        r_rad_s=float(x[2]),
+        r_std_rad_s=float(sd[2]),
+        psi_rad=float(x[5]),
+        psi_std_rad=float(sd[5]),
+        x_m=float(x[3]),
+        x_std_m=float(sd[3]),
+        y_m=float(x[4]),
+        y_std_m=float(sd[4]),
+        accel_bias_x_m_s2=float(x[6]),
+        accel_bias_x_std_m_s2=float(sd[6]),
+        accel_bias_y_m_s2=float(x[7]),
+        accel_bias_y_std_m_s2=float(sd[7]),
+        gyro_bias_z_rad_s=float(x[8]),
+        gyro_bias_z_std_rad_s=float(sd[8]),
+        speed_m_s=speed,
+        speed_std_m_s=speed_std,
+        force_scale=float(x[S.I_K]) if k else None,
+        force_scale_std=float(sd[S.I_K]) if k else None,
+    )
 
 
-def rts_smooth(steps: Sequence[_Step], x_end: np.ndarray, P_end: np.ndarray,
-               names: Sequence[str] = STATE_NAMES) -> Smoothed:
+def rts_smooth(
+    steps: Sequence[_Step], x_end: np.ndarray, P_end: np.ndarray, names: Sequence[str] = STATE_NAMES
+) -> Smoothed:
     """The unscented RTS smoother over recorded propagations (Sarkka 2008, with the process
     noise entering at each interval's start: the points of step k are drawn from
     N(x0, P0 + Q), so cov(x_k, x_k+1) = P0 (P0 + Q)^-1 D):
@@ -699,9 +904,9 @@ def rts_smooth(steps: Sequence[_Step], x_end: np.ndarray, P_end: np.ndarray,
     speeds[n], speed_std[n] = speed_of(xs, Ps)
     for k in range(n - 1, -1, -1):
         st = steps[k]
-        A = np.linalg.solve((st.P0 + st.Q).T, st.P0.T).T          # P0 (P0 + Q)^-1
+        A = np.linalg.solve((st.P0 + st.Q).T, st.P0.T).T  # P0 (P0 + Q)^-1
         C = A @ st.D
-        G = np.linalg.solve(st.Pbar.T, C.T).T                      # C Pbar^-1
+        G = np.linalg.solve(st.Pbar.T, C.T).T  # C Pbar^-1
         xs = st.x0 + G @ (xs - st.xbar)
         Ps = st.P0 + G @ (Ps - st.Pbar) @ G.T
         Ps = 0.5 * (Ps + Ps.T)
@@ -746,8 +951,9 @@ class NisWindow:
         return self.lo <= self.mean_nis <= self.hi
 
 
-def nis_windows(t_s: Iterable[float], nis: Iterable[float], window_s: float = 10.0, dof: int = 3,
-                confidence: float = 0.95) -> list[NisWindow]:
+def nis_windows(
+    t_s: Iterable[float], nis: Iterable[float], window_s: float = 10.0, dof: int = 3, confidence: float = 0.95
+) -> list[NisWindow]:
     """Consecutive windows of ``window_s`` of robot time: each one's mean NIS and band."""
     t = np.asarray(list(t_s), dtype=float)
     v = np.asarray(list(nis), dtype=float)
@@ -779,12 +985,12 @@ class FaultEvent:
     kind: str
     level: float
     causes: str = ""
-    test: str = "innovation"       # or "change": ChangeDetector's (level: the force's RMS over its baseline)
+    test: str = "innovation"  # or "change": ChangeDetector's (level: the force's RMS over its baseline)
 
 
 LIKELY_CAUSES = {
     "accel_x": "the fins do not push as the model says (a fin or servo not doing what was commanded, "
-               "a loose fin, a sagging battery), or a push, a wall, a tether",
+    "a loose fin, a sagging battery), or a push, a wall, a tether",
     "accel_y": "one fin pushes differently from the other (a servo, a fin), or a side force (a wall, a tether)",
     "gyro_z": "a turning moment the model does not know: one fin or servo not doing what was commanded",
 }
@@ -898,8 +1104,15 @@ class FaultDetector:
             mean = max(self._sums[c], 0.0) / k
             beyond = mean > self._threshold(k)
             if self._held[c].update(t_s, beyond):
-                events.append(FaultEvent(t_s, c, "fault" if beyond else "clear", math.sqrt(mean),
-                                         LIKELY_CAUSES.get(c, "") if beyond else ""))
+                events.append(
+                    FaultEvent(
+                        t_s,
+                        c,
+                        "fault" if beyond else "clear",
+                        math.sqrt(mean),
+                        LIKELY_CAUSES.get(c, "") if beyond else "",
+                    )
+                )
         return events
 
 
@@ -999,7 +1212,14 @@ class ChangeDetector:
             beyond = now > self.ratio * base and now > self.floor * self.spread[c]
             if self._held[c].update(t_s, beyond):
                 channel = self.channels[c]
-                events.append(FaultEvent(t_s, channel, "fault" if beyond else "clear", round(now / base, 2)
-                                         if math.isfinite(base) and base > 0 else 0.0,
-                                         LIKELY_CAUSES.get(channel, "") if beyond else "", test="change"))
+                events.append(
+                    FaultEvent(
+                        t_s,
+                        channel,
+                        "fault" if beyond else "clear",
+                        round(now / base, 2) if math.isfinite(base) and base > 0 else 0.0,
+                        LIKELY_CAUSES.get(channel, "") if beyond else "",
+                        test="change",
+                    )
+                )
         return events

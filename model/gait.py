@@ -26,8 +26,8 @@ class FinKinematics:
     theta1_rad: np.ndarray
     theta2_rad: np.ndarray
     theta3_rad: np.ndarray
-    stroking: np.ndarray        # True in the power and recovery strokes
-    segment: np.ndarray         # 0 power, 1 idle, 2 recovery, 3 idle
+    stroking: np.ndarray  # True in the power and recovery strokes
+    segment: np.ndarray  # 0 power, 1 idle, 2 recovery, 3 idle
 
 
 def phase_at(gait: Gait, t_s: np.ndarray | float, t0_s: float = 0.0) -> np.ndarray:
@@ -35,8 +35,9 @@ def phase_at(gait: Gait, t_s: np.ndarray | float, t0_s: float = 0.0) -> np.ndarr
     return np.mod((np.asarray(t_s, dtype=np.float64) - t0_s) * gait.freq_hz, 1.0)
 
 
-def kinematics(gait: Gait, phase: np.ndarray | float, side: str = "left",
-               params: FishParams | None = None) -> FinKinematics:
+def kinematics(
+    gait: Gait, phase: np.ndarray | float, side: str = "left", params: FishParams | None = None
+) -> FinKinematics:
     """Kinematics of one fin at ``phase``; ``params.options.smooth_stroke`` picks the profile."""
     params = params or FishParams()
     sigma = SIGMA[side]
@@ -46,13 +47,20 @@ def kinematics(gait: Gait, phase: np.ndarray | float, side: str = "left",
     th1, th2, th2d, th2dd, th3, th3d, stroking, _, _ = K.fin_kinematics(P, G, ..., ph, seg, sigma)
     u = lambda x: unflat(shape, x)  # noqa: E731
     return FinKinematics(
-        gamma_rad=u(sigma * th2), gamma_dot_rad_s=u(sigma * th2d), gamma_ddot_rad_s2=u(sigma * th2dd),
-        beta_rad=u(-th3), beta_dot_rad_s=u(-th3d),
-        theta1_rad=u(th1), theta2_rad=u(th2), theta3_rad=u(th3),
-        stroking=u(stroking) > 0.5, segment=u(seg).astype(int),
+        gamma_rad=u(sigma * th2),
+        gamma_dot_rad_s=u(sigma * th2d),
+        gamma_ddot_rad_s2=u(sigma * th2dd),
+        beta_rad=u(-th3),
+        beta_dot_rad_s=u(-th3d),
+        theta1_rad=u(th1),
+        theta2_rad=u(th2),
+        theta3_rad=u(th3),
+        stroking=u(stroking) > 0.5,
+        segment=u(seg).astype(int),
     )
 
 
-def kinematics_at(gait: Gait, t_s: np.ndarray | float, side: str = "left",
-                  params: FishParams | None = None, t0_s: float = 0.0) -> FinKinematics:
+def kinematics_at(
+    gait: Gait, t_s: np.ndarray | float, side: str = "left", params: FishParams | None = None, t0_s: float = 0.0
+) -> FinKinematics:
     return kinematics(gait, phase_at(gait, t_s, t0_s), side, params)

@@ -28,8 +28,8 @@ class FinLoads:
     water through its own motion relative to the body.
     """
 
-    force_N: np.ndarray       # (..., 3)
-    moment_Nm: np.ndarray     # (..., 3)
+    force_N: np.ndarray  # (..., 3)
+    moment_Nm: np.ndarray  # (..., 3)
     normal_N: np.ndarray
     spanwise_N: np.ndarray
     chordwise_N: np.ndarray
@@ -64,8 +64,16 @@ def fin_loads(
     sigma = SIGMA[side]
     K, P, _, E = packed(params)
     shape, (t1, t2, t3, t2d, uu, vv, rr, t2dd, t3d) = flat(
-        theta1_rad, theta2_rad, theta3_rad, theta2_dot_rad_s, u_m_s, v_m_s, r_rad_s,
-        theta2_ddot_rad_s2, theta3_dot_rad_s)
+        theta1_rad,
+        theta2_rad,
+        theta3_rad,
+        theta2_dot_rad_s,
+        u_m_s,
+        v_m_s,
+        r_rad_s,
+        theta2_ddot_rad_s2,
+        theta3_dot_rad_s,
+    )
     angles = (t1, t2, t3) * 2
     rates = (0.0, t2d, t3d) * 2
     G = pack_direct(angles, rates, (t2dd, t2dd), 1.0 if stroking else 0.0)
@@ -87,9 +95,14 @@ class BodyLoads:
     right: FinLoads
 
 
-def gait_loads(params: FishParams, gait: Gait, phase: float | np.ndarray,
-               u_m_s: float | np.ndarray = 0.0, v_m_s: float | np.ndarray = 0.0,
-               r_rad_s: float | np.ndarray = 0.0) -> BodyLoads:
+def gait_loads(
+    params: FishParams,
+    gait: Gait,
+    phase: float | np.ndarray,
+    u_m_s: float | np.ndarray = 0.0,
+    v_m_s: float | np.ndarray = 0.0,
+    r_rad_s: float | np.ndarray = 0.0,
+) -> BodyLoads:
     """Quasi-static loads of both fins at ``phase`` of ``gait``, the body moving at (u, v, r)."""
     K, P, G, E = packed(params, pack_gait(gait))
     shape, (ph, uu, vv, rr) = flat(np.mod(phase, 1.0), u_m_s, v_m_s, r_rad_s)
@@ -98,4 +111,3 @@ def gait_loads(params: FishParams, gait: Gait, phase: float | np.ndarray,
     tot = lf.force_N + rf.force_N
     mom = lf.moment_Nm + rf.moment_Nm
     return BodyLoads(tot[..., 0], tot[..., 1], tot[..., 2], mom[..., 0], mom[..., 1], mom[..., 2], lf, rf)
-

@@ -64,9 +64,9 @@ OBJECTIVE_METRICS = ("speed_m_s", "speed_bl_s", "yaw_rate_rad_s", "turn_radius_m
 class Steady:
     """When a run counts as settled, and how long it may try."""
 
-    tol: float = 1e-3          # relative distance of the cycle mean speed from its limit
-    min_cycles: int = 3        # at least this many cycles (the start-up transient)
-    max_cycles: int = 60       # give up after this many (the row says steady = False)
+    tol: float = 1e-3  # relative distance of the cycle mean speed from its limit
+    min_cycles: int = 3  # at least this many cycles (the start-up transient)
+    max_cycles: int = 60  # give up after this many (the row says steady = False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tol) and 0 < self.tol < 0.5):
@@ -107,8 +107,11 @@ def servo_use(gait: Gait, params: FishParams) -> tuple[float, float, float]:
     the largest share of any servo's travel the cycle sweeps; 1 plus the excess past a limit)."""
     profile = math.pi / 2 if params.options.smooth_stroke else 1.0
     sweep = abs(gait.gamma1_rad - gait.gamma0_rad) / DEG
-    peak = max(sweep * scale * gait.freq_hz / frac * profile
-               for scale in (gait.scale_left, gait.scale_right) for frac in (gait.tr_pwr, gait.tr_rec))
+    peak = max(
+        sweep * scale * gait.freq_hz / frac * profile
+        for scale in (gait.scale_left, gait.scale_right)
+        for frac in (gait.tr_pwr, gait.tr_rec)
+    )
     limit = min(params.servos.left[1].max_speed_deg_s, params.servos.right[1].max_speed_deg_s)
     travel = 0.0
     for (lo, hi), servo in zip(gait_servo_ranges_deg(gait).values(), _servos_in_range_order(params), strict=True):
@@ -145,9 +148,14 @@ def cycle_steps(gaits: Sequence[Gait], dt_s: float) -> np.ndarray:
     return period / np.ceil(period / dt_s - 1e-9)
 
 
-def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | None = None,
-             steady: Steady | None = None, *, backend: Backend | None = None,
-             initial: np.ndarray | None = None) -> Table:
+def evaluate(
+    gaits: Sequence[Gait],
+    params: Sequence[FishParams] | FishParams | None = None,
+    steady: Steady | None = None,
+    *,
+    backend: Backend | None = None,
+    initial: np.ndarray | None = None,
+) -> Table:
     """Every gait (with its parameters) to its periodic steady state; see the module's text.
 
     Gaits the servos cannot run are swum all the same (the model does not know the limits)
@@ -179,22 +187,39 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
     out = np.full((size, 11), np.nan)
     acc = new_accumulator(size)
     dt = cycle_steps(gait_list, numerics.dt_s)
-    limit = np.array([math.ceil((steady.max_cycles / g.freq_hz + p.servos.lag_s) / h) + 1
-                      for g, p, h in zip(gait_list, param_list, dt, strict=True)], dtype=np.float64)
+    limit = np.array(
+        [
+            math.ceil((steady.max_cycles / g.freq_hz + p.servos.lag_s) / h) + 1
+            for g, p, h in zip(gait_list, param_list, dt, strict=True)
+        ],
+        dtype=np.float64,
+    )
     method = L.METHODS[numerics.method]
     K = kernels(backend)
     if K.BACKEND == "numba":
         chunks = max(1, min(4 * _threads(), -(-size // L.LANES)))
-        K.run_steady(P, G, E, method, chunks, state, phases, limit, dt, steady.tol, float(steady.min_cycles), out,
-                     acc)
+        K.run_steady(P, G, E, method, chunks, state, phases, limit, dt, steady.tol, float(steady.min_cycles), out, acc)
     else:
-        K.run_steady_block(laned(P, "numpy"), laned(G, "numpy"), laned(E, "numpy"), method, size,
-                           scratch("numpy", size), laned(acc, "numpy"), state, phases, limit, dt, steady.tol,
-                           float(steady.min_cycles), out)
+        K.run_steady_block(
+            laned(P, "numpy"),
+            laned(G, "numpy"),
+            laned(E, "numpy"),
+            method,
+            size,
+            scratch("numpy", size),
+            laned(acc, "numpy"),
+            state,
+            phases,
+            limit,
+            dt,
+            steady.tol,
+            float(steady.min_cycles),
+            out,
+        )
 
     speed, _, yaw, power = out[:, 0], out[:, 1], out[:, 2], out[:, 3]
     lengths = np.array([p.body.length_m for p in param_list])
-    weight: dict[int, float] = {}           # by identity, as pack_members
+    weight: dict[int, float] = {}  # by identity, as pack_members
     for p in param_list:
         if id(p) not in weight:
             weight[id(p)] = body_constants(p).mass_kg * p.fluid.gravity_m_s2
@@ -205,13 +230,26 @@ def evaluate(gaits: Sequence[Gait], params: Sequence[FishParams] | FishParams | 
     use = np.array([servo_use(g, p) for g, p in zip(gait_list, param_list, strict=True)])
     why = tuple(feasibility(g, p) for g, p in zip(gait_list, param_list, strict=True))
     columns = {
-        "speed_m_s": speed, "speed_bl_s": speed / lengths, "yaw_rate_rad_s": yaw, "turn_radius_m": radius,
-        "power_W": power, "cost_of_transport": cot,
-        "peak_servo_speed_dps": use[:, 0], "servo_speed_used": use[:, 1], "servo_travel_used": use[:, 2],
-        "steady_after_s": np.where(out[:, 4] > 0.5, out[:, 5], np.nan), "cycles": out[:, 6],
+        "speed_m_s": speed,
+        "speed_bl_s": speed / lengths,
+        "yaw_rate_rad_s": yaw,
+        "turn_radius_m": radius,
+        "power_W": power,
+        "cost_of_transport": cot,
+        "peak_servo_speed_dps": use[:, 0],
+        "servo_speed_used": use[:, 1],
+        "servo_travel_used": use[:, 2],
+        "steady_after_s": np.where(out[:, 4] > 0.5, out[:, 5], np.nan),
+        "cycles": out[:, 6],
     }
-    return Table(columns=columns, steady=out[:, 4] > 0.5, feasible=np.array([w is None for w in why]), why=why,
-                 elapsed_s=time.perf_counter() - t0, extra={"edge": out[:, 8:11]})
+    return Table(
+        columns=columns,
+        steady=out[:, 4] > 0.5,
+        feasible=np.array([w is None for w in why]),
+        why=why,
+        elapsed_s=time.perf_counter() - t0,
+        extra={"edge": out[:, 8:11]},
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -237,11 +275,15 @@ class Axis:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ParameterError(f"axis.{self.name}.{which}", v, "must be a finite number")
         if isinstance(self.n, bool) or not isinstance(self.n, int) or not 1 <= self.n <= MAX_AXIS_POINTS:
-            raise ParameterError(f"axis.{self.name}.n", self.n,
-                                 f"must be a whole number of points in 1..{MAX_AXIS_POINTS}")
+            raise ParameterError(
+                f"axis.{self.name}.n", self.n, f"must be a whole number of points in 1..{MAX_AXIS_POINTS}"
+            )
         if self.n > 1 and not self.lo < self.hi:
-            raise ParameterError(f"axis.{self.name}", f"{self.lo}:{self.hi}",
-                                 "must run from a lower to a higher value (an empty or reversed range)")
+            raise ParameterError(
+                f"axis.{self.name}",
+                f"{self.lo}:{self.hi}",
+                "must run from a lower to a higher value (an empty or reversed range)",
+            )
         if self.n == 1 and self.lo != self.hi:
             raise ParameterError(f"axis.{self.name}.n", self.n, "must be at least 2 for a range")
         if is_gait_field(self.name):
@@ -289,8 +331,12 @@ def check_parameter_name(name: str) -> None:
     from model.params import GAIT_USER_FIELD
 
     if "." not in name:
-        raise ParameterError(f"axis.{name}", None, f"is not a gait field ({', '.join(GAIT_USER_FIELD)}) nor a "
-                                                   "dotted model parameter such as fin.pivot_to_tip_m")
+        raise ParameterError(
+            f"axis.{name}",
+            None,
+            f"is not a gait field ({', '.join(GAIT_USER_FIELD)}) nor a "
+            "dotted model parameter such as fin.pivot_to_tip_m",
+        )
     value = FishParams().value(name)
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParameterError(f"axis.{name}", value, "is not a numeric model parameter")
@@ -339,9 +385,16 @@ def _nested(overrides: dict[str, dict[str, float]]) -> dict[str, dict[str, objec
     return {k: dict(v) for k, v in overrides.items()}
 
 
-def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape: tuple[int, ...] | None = None,
-                    warm: bool = True, backend: Backend | None = None, batch: int | None = None,
-                    progress: Callable[[int, int, int, int], None] | None = None) -> Table:
+def evaluate_points(
+    pts: Sequence[Point],
+    steady: Steady | None = None,
+    *,
+    shape: tuple[int, ...] | None = None,
+    warm: bool = True,
+    backend: Backend | None = None,
+    batch: int | None = None,
+    progress: Callable[[int, int, int, int], None] | None = None,
+) -> Table:
     """:func:`evaluate` for sweep points (those that could not be built get NaN metrics and
     their reason). With ``shape`` (a grid, the last axis fastest) and ``warm``, every fourth
     point along each axis swims from rest first and the rest start from their nearest such
@@ -365,7 +418,7 @@ def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape
     seeds: list[int] = ok
     rest: list[int] = []
     if ok and warm and shape is not None and int(np.prod(shape)) == size and size >= 64:
-        index = np.array(np.unravel_index(np.arange(size), shape)).T          # (size, axes)
+        index = np.array(np.unravel_index(np.arange(size), shape)).T  # (size, axes)
         coarse = np.all((index % WARM_STRIDE == 0) | (index == np.array(shape) - 1), axis=1)
         seeds = [i for i in ok if coarse[i]]
         rest = [i for i in ok if not coarse[i]]
@@ -379,9 +432,14 @@ def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape
         edges = []
         step = batch or max(len(idx), 1)
         for k in range(0, len(idx), step):
-            part = idx[k:k + step]
-            t = evaluate([pts[i].gait for i in part], [pts[i].params for i in part], st,  # type: ignore[misc]
-                         backend=backend, initial=None if initial is None else initial[k:k + step])
+            part = idx[k : k + step]
+            t = evaluate(
+                [pts[i].gait for i in part],  # type: ignore[misc]
+                [pts[i].params for i in part],  # type: ignore[misc]
+                st,
+                backend=backend,
+                initial=None if initial is None else initial[k : k + step],
+            )
             _put(columns, steady_col, feasible, why, part, t)
             edges.append(np.asarray(t.extra["edge"]))
             done[which] += len(part)
@@ -395,8 +453,14 @@ def evaluate_points(pts: Sequence[Point], steady: Steady | None = None, *, shape
             initial = _interpolate(np.concatenate(edges), seeds, rest, shape)
             swim(1, rest, dataclasses.replace(steady, min_cycles=2), initial)
             warm_start[rest] = True
-    return Table(columns=columns, steady=steady_col, feasible=feasible, why=tuple(why),
-                 elapsed_s=time.perf_counter() - t0, extra={"warm": warm_start})
+    return Table(
+        columns=columns,
+        steady=steady_col,
+        feasible=feasible,
+        why=tuple(why),
+        elapsed_s=time.perf_counter() - t0,
+        extra={"warm": warm_start},
+    )
 
 
 WARM_STRIDE = 4
@@ -413,11 +477,18 @@ def _interpolate(edge: np.ndarray, seeds: list[int], rest: list[int], shape: tup
     where = tuple(np.searchsorted(k, seed_index[:, a]) for a, k in enumerate(knots))
     grid[where] = edge
     out = np.zeros((len(rest), 3))
-    lo = [np.clip(np.searchsorted(k, rest_index[:, a], side="right") - 1, 0, max(len(k) - 2, 0))
-          for a, k in enumerate(knots)]
-    frac = [np.where(len(k) > 1, (rest_index[:, a] - k[lo[a]]) / np.maximum(k[np.minimum(lo[a] + 1, len(k) - 1)]
-                                                                             - k[lo[a]], 1), 0.0)
-            for a, k in enumerate(knots)]
+    lo = [
+        np.clip(np.searchsorted(k, rest_index[:, a], side="right") - 1, 0, max(len(k) - 2, 0))
+        for a, k in enumerate(knots)
+    ]
+    frac = [
+        np.where(
+            len(k) > 1,
+            (rest_index[:, a] - k[lo[a]]) / np.maximum(k[np.minimum(lo[a] + 1, len(k) - 1)] - k[lo[a]], 1),
+            0.0,
+        )
+        for a, k in enumerate(knots)
+    ]
     for corner in np.ndindex(*([2] * len(shape))):
         w = np.ones(len(rest))
         idx = []

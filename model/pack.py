@@ -66,8 +66,7 @@ def pack_params(params: FishParams) -> np.ndarray:
     P[L.DRAG_N] = bc.drag_n_kg_m2
     P[L.IMU_X], P[L.IMU_Y], P[L.IMU_Z] = params.body.imu_position_m
     P[L.GRAVITY] = params.fluid.gravity_m_s2
-    P[L.FIN_AM] = (params.fluid.density_kg_m3 * math.pi * params.fin.chord_m**2 / 4.0
-                   if opt.fin_added_mass else 0.0)
+    P[L.FIN_AM] = params.fluid.density_kg_m3 * math.pi * params.fin.chord_m**2 / 4.0 if opt.fin_added_mass else 0.0
     P[L.FACES] = 2.0 if opt.chord_friction else 1.0
     P[L.MUNK] = float(opt.munk_moment)
     P[L.SMOOTH_STROKE] = float(opt.smooth_stroke)
@@ -98,8 +97,12 @@ def pack_gait(gait: Gait) -> np.ndarray:
     return G
 
 
-def pack_direct(joint_angles_rad: Sequence[Any], rates_rad_s: Sequence[Any] = (0.0,) * 6,
-                theta2_accel_rad_s2: Sequence[Any] = (0.0, 0.0), blades: Any = 1.0) -> np.ndarray:
+def pack_direct(
+    joint_angles_rad: Sequence[Any],
+    rates_rad_s: Sequence[Any] = (0.0,) * 6,
+    theta2_accel_rad_s2: Sequence[Any] = (0.0, 0.0),
+    blades: Any = 1.0,
+) -> np.ndarray:
     """Fins driven angle by angle: six joint angles (L1 L2 L3 R1 R2 R3), their rates, and the
     sweep joints' accelerations (L2, R2); ``blades`` 0 for an idle (no force in ``paper``).
     Any of them may be arrays (a batch of instants)."""
@@ -126,7 +129,7 @@ def pack_hold(joint_angles_rad: Sequence[float]) -> np.ndarray:
     G[L.MODE] = L.MODE_HOLD
     G[L.FREQ] = 1.0
     G[L.B1] = G[L.B2] = G[L.B3] = 1.0
-    G[L.HOLD_L1:L.HOLD_R3 + 1] = joint_angles_rad
+    G[L.HOLD_L1 : L.HOLD_R3 + 1] = joint_angles_rad
     G[L.COS1_L], G[L.SIN1_L] = math.cos(joint_angles_rad[0]), math.sin(joint_angles_rad[0])
     G[L.COS1_R], G[L.SIN1_R] = math.cos(joint_angles_rad[3]), math.sin(joint_angles_rad[3])
     return G
@@ -181,7 +184,7 @@ def laned(rows: np.ndarray, backend: str, per_block: int = L.LANES) -> np.ndarra
     blocks = -(-size // per_block)
     index = np.minimum(np.arange(blocks * per_block), size - 1).reshape(blocks, per_block)
     lane = np.minimum(np.arange(L.LANES), per_block - 1)
-    out = rows[index[:, lane]]                          # (blocks, LANES, slots)
+    out = rows[index[:, lane]]  # (blocks, LANES, slots)
     return np.ascontiguousarray(out.transpose(0, 2, 1).reshape(blocks, slots * L.LANES))
 
 
@@ -190,7 +193,7 @@ def unlaned(arr: np.ndarray, backend: str, size: int, per_block: int = L.LANES) 
     if backend != "numba":
         return np.ascontiguousarray(arr.T)
     blocks = arr.shape[0]
-    cube = arr.reshape(blocks, -1, L.LANES)[:, :, :per_block]     # (blocks, slots, per_block)
+    cube = arr.reshape(blocks, -1, L.LANES)[:, :, :per_block]  # (blocks, slots, per_block)
     return np.ascontiguousarray(cube.transpose(0, 2, 1).reshape(blocks * per_block, -1)[:size])
 
 

@@ -61,8 +61,7 @@ class Body:
 
     def __post_init__(self) -> None:
         check_range("Body.length_m", self.length_m, 0, 10, lo_open=True)
-        check_range("Body.diameter_m", self.diameter_m, 0, self.length_m, lo_open=True,
-                    unit=" m (no wider than long)")
+        check_range("Body.diameter_m", self.diameter_m, 0, self.length_m, lo_open=True, unit=" m (no wider than long)")
         if self.mass_kg is not None:
             check_range("Body.mass_kg", self.mass_kg, 0, 1000, lo_open=True)
         if self.yaw_inertia_kg_m2 is not None:
@@ -108,8 +107,7 @@ class Fin:
     def __post_init__(self) -> None:
         check_range("Fin.span_m", self.span_m, 0, 1, lo_open=True)
         check_range("Fin.chord_m", self.chord_m, 0, 1, lo_open=True)
-        check_range("Fin.pivot_to_tip_m", self.pivot_to_tip_m, self.span_m, 2,
-                    unit=" m (at least the span)")
+        check_range("Fin.pivot_to_tip_m", self.pivot_to_tip_m, self.span_m, 2, unit=" m (at least the span)")
         check_range("Fin.pivot_lateral_m", self.pivot_lateral_m, 0, 1)
         check_range("Fin.pivot_x_m", self.pivot_x_m, -1, 1)
         check_range("Fin.force_scale", self.force_scale, 0, 10)
@@ -142,14 +140,16 @@ class Servo:
             raise ParameterError("Servo.direction", self.direction, "must be 1 or -1")
         check_range("Servo.us_per_deg", self.us_per_deg, 0, 50, lo_open=True)
         check_range("Servo.min_deg", self.min_deg, -180, 180)
-        check_range("Servo.max_deg", self.max_deg, self.min_deg, 180, lo_open=True,
-                    unit=" deg (above min_deg)")
+        check_range("Servo.max_deg", self.max_deg, self.min_deg, 180, lo_open=True, unit=" deg (above min_deg)")
         for name in ("min_deg", "max_deg"):
             pulse = self.pulse_us(getattr(self, name))
             if not 500.0 <= pulse <= 2500.0:
-                raise ParameterError(f"Servo.{name}", getattr(self, name),
-                                     "must map to a pulse within 500-2500 us",
-                                     f"it maps to {pulse:.0f} us")
+                raise ParameterError(
+                    f"Servo.{name}",
+                    getattr(self, name),
+                    "must map to a pulse within 500-2500 us",
+                    f"it maps to {pulse:.0f} us",
+                )
         check_range("Servo.max_speed_deg_s", self.max_speed_deg_s, 0, 10000, lo_open=True)
 
     def pulse_us(self, angle_deg: float) -> float:
@@ -233,21 +233,75 @@ class GaitField:
 GAIT_FIELDS: tuple[GaitField, ...] = (
     GaitField("freq_hz", "freq_hz", "frequency", "fin beat frequency", 0.0, 5.0, lo_open=True, unit="Hz"),
     GaitField("tr_pwr", "tr_pwr", "power stroke", "power stroke's share of the cycle", 0.0, 1.0, True, True),
-    GaitField("tr_rec", "tr_rec", "recovery stroke", "recovery stroke's share of the cycle (tr_pwr + tr_rec <= 1)",
-              0.0, 1.0, True, True),
-    GaitField("gamma0_rad", "gamma0_deg", "sweep start", "sweep at the power stroke's start (+ toward the tail)",
-              -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
-    GaitField("gamma1_rad", "gamma1_deg", "sweep end", "sweep at the power stroke's end", -90.0, 90.0, unit="deg",
-              factor=DEG, step=1.0),
-    GaitField("beta_pwr_rad", "beta_pwr_deg", "feather, power", "feathering in the power stroke (90: plate faces "
-              "the stroke)", -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
-    GaitField("beta_rec_rad", "beta_rec_deg", "feather, recovery", "feathering in the recovery (0: plate edge-on)",
-              -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
-    GaitField("scale_left", "scale_left", "left amplitude", "left fin's sweep scale about the sweep start (turning)",
-              0.0, 2.0),
+    GaitField(
+        "tr_rec",
+        "tr_rec",
+        "recovery stroke",
+        "recovery stroke's share of the cycle (tr_pwr + tr_rec <= 1)",
+        0.0,
+        1.0,
+        True,
+        True,
+    ),
+    GaitField(
+        "gamma0_rad",
+        "gamma0_deg",
+        "sweep start",
+        "sweep at the power stroke's start (+ toward the tail)",
+        -90.0,
+        90.0,
+        unit="deg",
+        factor=DEG,
+        step=1.0,
+    ),
+    GaitField(
+        "gamma1_rad",
+        "gamma1_deg",
+        "sweep end",
+        "sweep at the power stroke's end",
+        -90.0,
+        90.0,
+        unit="deg",
+        factor=DEG,
+        step=1.0,
+    ),
+    GaitField(
+        "beta_pwr_rad",
+        "beta_pwr_deg",
+        "feather, power",
+        "feathering in the power stroke (90: plate faces the stroke)",
+        -90.0,
+        90.0,
+        unit="deg",
+        factor=DEG,
+        step=1.0,
+    ),
+    GaitField(
+        "beta_rec_rad",
+        "beta_rec_deg",
+        "feather, recovery",
+        "feathering in the recovery (0: plate edge-on)",
+        -90.0,
+        90.0,
+        unit="deg",
+        factor=DEG,
+        step=1.0,
+    ),
+    GaitField(
+        "scale_left", "scale_left", "left amplitude", "left fin's sweep scale about the sweep start (turning)", 0.0, 2.0
+    ),
     GaitField("scale_right", "scale_right", "right amplitude", "right fin's sweep scale (turning)", 0.0, 2.0),
-    GaitField("stroke_plane_rad", "stroke_plane_deg", "stroke plane", "0 rows (horizontal strokes), 90 flaps",
-              -90.0, 90.0, unit="deg", factor=DEG, step=1.0),
+    GaitField(
+        "stroke_plane_rad",
+        "stroke_plane_deg",
+        "stroke plane",
+        "0 rows (horizontal strokes), 90 flaps",
+        -90.0,
+        90.0,
+        unit="deg",
+        factor=DEG,
+        step=1.0,
+    ),
 )
 GAIT_FIELD = {f.name: f for f in GAIT_FIELDS}
 GAIT_USER_FIELD = {f.user_name: f for f in GAIT_FIELDS}
@@ -280,8 +334,12 @@ class Gait:
         errors = []
         for f in GAIT_FIELDS:
             value = getattr(self, f.name)
-            if f.factor != 1.0 and isinstance(value, int | float) and not isinstance(value, bool) \
-                    and math.isfinite(value):
+            if (
+                f.factor != 1.0
+                and isinstance(value, int | float)
+                and not isinstance(value, bool)
+                and math.isfinite(value)
+            ):
                 # compare in the user's units with a hair of slack, so that 90 deg passes exactly
                 value = round(value / f.factor, 9) * f.factor
             try:
@@ -290,8 +348,9 @@ class Gait:
                 exc.value = getattr(self, f.name)
                 errors.append(exc)
         if not errors and self.tr_pwr + self.tr_rec > 1.0 + 1e-12:
-            errors.append(ParameterError("Gait.tr_rec", self.tr_rec, f"tr_pwr + tr_rec must be <= 1 "
-                                         f"(tr_pwr is {self.tr_pwr:g})"))
+            errors.append(
+                ParameterError("Gait.tr_rec", self.tr_rec, f"tr_pwr + tr_rec must be <= 1 (tr_pwr is {self.tr_pwr:g})")
+            )
         if errors:
             first = errors[0]
             raise ParameterError(first.field, first.value, first.allowed, first.detail, also=errors[1:])
@@ -319,8 +378,9 @@ class Gait:
         for key, value in kw.items():
             f = GAIT_USER_FIELD.get(key)
             if f is None:
-                raise ParameterError(f"Gait.{key}", value, f"is not a gait field (fields: "
-                                     f"{', '.join(GAIT_USER_FIELD)})")
+                raise ParameterError(
+                    f"Gait.{key}", value, f"is not a gait field (fields: {', '.join(GAIT_USER_FIELD)})"
+                )
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ParameterError(f"Gait.{f.name}", value, "must be a number")
             args[f.name] = value * f.factor
@@ -386,8 +446,15 @@ class Options:
     @classmethod
     def extended(cls) -> Options:
         """Every extension docs/model.md lists for ``extended``; the smooth Cn law stays off."""
-        return cls(lamb_added_mass=True, body_drag=True, fin_added_mass=True, chord_friction=True,
-                   munk_moment=True, smooth_stroke=True, idle_blade_elements=True)
+        return cls(
+            lamb_added_mass=True,
+            body_drag=True,
+            fin_added_mass=True,
+            chord_friction=True,
+            munk_moment=True,
+            smooth_stroke=True,
+            idle_blade_elements=True,
+        )
 
     @classmethod
     def named(cls, name: str) -> Options:
@@ -488,7 +555,7 @@ def to_dict(obj: Any) -> Any:
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, tuple | list):
-        return [to_dict(x) for x in obj]       # a tuple becomes a JSON list
+        return [to_dict(x) for x in obj]  # a tuple becomes a JSON list
     return obj
 
 
@@ -506,14 +573,17 @@ def from_dict(cls: type[T], data: Any, path: str = "") -> T:
     names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(data) - names)
     if unknown:
-        raise ParameterError(f"{prefix}.{unknown[0]}", data[unknown[0]],
-                             f"is not a field of {cls.__name__} (fields: {', '.join(sorted(names))})")
+        raise ParameterError(
+            f"{prefix}.{unknown[0]}",
+            data[unknown[0]],
+            f"is not a field of {cls.__name__} (fields: {', '.join(sorted(names))})",
+        )
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         kwargs[key] = _coerce(hints[key], value, f"{prefix}.{key}")
     try:
         return cls(**kwargs)
-    except ParameterError as exc:          # "Fin.span_m" -> "FishParams.fin.span_m"
+    except ParameterError as exc:  # "Fin.span_m" -> "FishParams.fin.span_m"
         if path and "." in exc.field:
             raise ParameterError(f"{path}.{exc.field.split('.', 1)[1]}", exc.value, exc.allowed, exc.detail) from None
         raise

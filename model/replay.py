@@ -45,8 +45,13 @@ class Schedule:
         return [m for m in self.motions if isinstance(m, Gait)]
 
 
-def predict(params: Sequence[FishParams], schedule: Schedule, times_s: np.ndarray,
-            initial: State | Sequence[State] | None = None, backend: Backend | None = None) -> np.ndarray:
+def predict(
+    params: Sequence[FishParams],
+    schedule: Schedule,
+    times_s: np.ndarray,
+    initial: State | Sequence[State] | None = None,
+    backend: Backend | None = None,
+) -> np.ndarray:
     """(members, samples, 4): forward and lateral acceleration (m/s^2), yaw rate (rad/s) and
     speed (m/s) at each of ``times_s`` (robot time, increasing), for each parameter set. The
     fish starts at ``initial`` (at rest; or one state per member) at the first sample, the fins
@@ -67,10 +72,15 @@ def predict(params: Sequence[FishParams], schedule: Schedule, times_s: np.ndarra
     K = kernels(backend)
     if K.BACKEND != "numba":
         return np.stack([_predict_stepping(p, schedule, times, s0) for p, s0 in zip(members, initials, strict=True)])
-    P = laned(np.array([pack_params(p) for p in members]), "numba", 1)      # one member to a block
-    G = laned(np.array([pack_hold(Hold.neutral().joint_angles_rad)]
-                       + [pack_gait(m) if isinstance(m, Gait) else pack_hold(m.joint_angles_rad)
-                          for m in schedule.motions]), "numba", 1)
+    P = laned(np.array([pack_params(p) for p in members]), "numba", 1)  # one member to a block
+    G = laned(
+        np.array(
+            [pack_hold(Hold.neutral().joint_angles_rad)]
+            + [pack_gait(m) if isinstance(m, Gait) else pack_hold(m.joint_angles_rad) for m in schedule.motions]
+        ),
+        "numba",
+        1,
+    )
     t_switch = np.array([BEFORE_ANY, *schedule.times_s], dtype=np.float64)
     E = laned(np.array([pack_elements(p) for p in members]), "numba", 1)
     state = np.array([s0.as_array() for s0 in initials], dtype=np.float64).reshape(len(members), 6)

@@ -34,27 +34,29 @@ def orientation(theta1_rad: float, theta2_rad: float, theta3_rad: float) -> Rota
     return Rotation.from_euler("YZY", [theta1_rad, theta2_rad, theta3_rad])
 
 
-def fin_axes(sigma: float, theta1_rad: float, theta2_rad: float, theta3_rad: float
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fin_axes(
+    sigma: float, theta1_rad: float, theta2_rad: float, theta3_rad: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Span, plate normal and chord directions of fin ``sigma`` in body axes."""
     R = orientation(theta1_rad, theta2_rad, theta3_rad)
     return R.apply(REST_SPAN[sigma]), R.apply(REST_NORMAL), R.apply(REST_CHORD)
 
 
-def gait_joint_angles(sigma: float, gamma_rad: float, beta_rad: float, stroke_plane_rad: float = 0.0
-                      ) -> tuple[float, float, float]:
+def gait_joint_angles(
+    sigma: float, gamma_rad: float, beta_rad: float, stroke_plane_rad: float = 0.0
+) -> tuple[float, float, float]:
     """Joint angles (theta1, theta2, theta3) of fin ``sigma`` at sweep gamma and feathering beta."""
     return stroke_plane_rad, sigma * gamma_rad, -beta_rad
 
 
-def fin_pose_from_joint_angles(sigma: float, theta1_rad: float, theta2_rad: float, theta3_rad: float
-                               ) -> tuple[float, float, float]:
+def fin_pose_from_joint_angles(
+    sigma: float, theta1_rad: float, theta2_rad: float, theta3_rad: float
+) -> tuple[float, float, float]:
     """The inverse of :func:`gait_joint_angles`: (gamma, beta, stroke plane) of a fin."""
     return sigma * theta2_rad, -theta3_rad, theta1_rad
 
 
-def joint_angles_from_orientation(R: Rotation, stroke_plane_rad: float | None = None
-                                  ) -> tuple[float, float, float]:
+def joint_angles_from_orientation(R: Rotation, stroke_plane_rad: float | None = None) -> tuple[float, float, float]:
     """Joint angles (theta1, theta2, theta3) that give orientation ``R``, with |theta1| <= pi/2.
 
     At theta2 = 0 (gamma = 0: the fin straight out) the joint is in gimbal lock and only
@@ -68,13 +70,13 @@ def joint_angles_from_orientation(R: Rotation, stroke_plane_rad: float | None = 
         a = float(np.arctan2(m[2, 1], -m[0, 1]))
         b = float(np.arctan2(sin_b, m[1, 1]))
         c = float(np.arctan2(m[1, 2], m[1, 0]))
-        if abs(a) > np.pi / 2:          # the other solution (a + pi, -b, c + pi)
+        if abs(a) > np.pi / 2:  # the other solution (a + pi, -b, c + pi)
             a, b, c = _wrap(a + np.pi), -b, _wrap(c + np.pi)
         return a, b, c
-    if m[1, 1] < 0:                     # theta2 = pi: no servo pose, scipy's answer
+    if m[1, 1] < 0:  # theta2 = pi: no servo pose, scipy's answer
         a, b, c = R.as_euler("YZY")
         return float(a), float(b), float(c)
-    total = float(np.arctan2(m[0, 2], m[0, 0]))     # R = Ry(theta1 + theta3)
+    total = float(np.arctan2(m[0, 2], m[0, 0]))  # R = Ry(theta1 + theta3)
     a = 0.0 if stroke_plane_rad is None else float(stroke_plane_rad)
     return a, 0.0, _wrap(total - a)
 
@@ -103,8 +105,11 @@ def check_pose(angles_rad: Sequence[float], servos: Servos, field: str = "pose")
     for name, servo, a in zip(SERVO_NAMES, servos.all(), angles_rad, strict=True):
         deg = float(a) / DEG
         if not np.isfinite(deg) or not servo.min_deg - 1e-9 <= deg <= servo.max_deg + 1e-9:
-            raise ParameterError(f"{field}.{name}", round(deg, 3),
-                                 f"must be within the servo's limits [{servo.min_deg:g}, {servo.max_deg:g}] deg")
+            raise ParameterError(
+                f"{field}.{name}",
+                round(deg, 3),
+                f"must be within the servo's limits [{servo.min_deg:g}, {servo.max_deg:g}] deg",
+            )
 
 
 def _gait_servo_extremes(gait: Gait) -> list[tuple[str, float, str]]:
@@ -145,17 +150,23 @@ def check_gait(gait: Gait, servos: Servos) -> None:
                 sigma = 1.0 if name[0] == "L" else -1.0
                 if servo.min_deg - 1e-9 <= sigma * gait.gamma1_rad / DEG <= servo.max_deg + 1e-9:
                     field = "scale_left" if name[0] == "L" else "scale_right"
-            raise ParameterError(f"Gait.{field}", getattr(gait, field),
-                                 f"servo {name} would reach {deg:.1f} deg, outside its limits "
-                                 f"[{servo.min_deg:g}, {servo.max_deg:g}] deg")
+            raise ParameterError(
+                f"Gait.{field}",
+                getattr(gait, field),
+                f"servo {name} would reach {deg:.1f} deg, outside its limits "
+                f"[{servo.min_deg:g}, {servo.max_deg:g}] deg",
+            )
     sweep_deg = abs(gait.gamma1_rad - gait.gamma0_rad) / DEG
     for side, scale, servo in (("L", gait.scale_left, servos.left[1]), ("R", gait.scale_right, servos.right[1])):
         for stroke, frac in (("power", gait.tr_pwr), ("recovery", gait.tr_rec)):
             speed = sweep_deg * scale * gait.freq_hz / frac
             if speed > servo.max_speed_deg_s + 1e-9:
-                raise ParameterError("Gait.freq_hz", gait.freq_hz,
-                                     f"servo {side}2 would turn at {speed:.0f} deg/s in the {stroke} "
-                                     f"stroke, above its limit {servo.max_speed_deg_s:g} deg/s")
+                raise ParameterError(
+                    "Gait.freq_hz",
+                    gait.freq_hz,
+                    f"servo {side}2 would turn at {speed:.0f} deg/s in the {stroke} "
+                    f"stroke, above its limit {servo.max_speed_deg_s:g} deg/s",
+                )
 
 
 def check(gait: Gait, params: FishParams) -> None:

@@ -45,10 +45,10 @@ class State:
 class Summary:
     """What ``fintwin simulate --json`` prints, for one run."""
 
-    mean_speed_m_s: float | None     # over the last complete fin-beat cycle (None: no cycle ended)
+    mean_speed_m_s: float | None  # over the last complete fin-beat cycle (None: no cycle ended)
     final_speed_m_s: float
-    peak_thrust_N: float             # max of X over every force evaluation at a step start
-    peak_accel_m_s2: float           # max of du/dt at the same points
+    peak_thrust_N: float  # max of X over every force evaluation at a step start
+    peak_accel_m_s2: float  # max of du/dt at the same points
     final_x_m: float
     final_y_m: float
     final_heading_deg: float
@@ -99,7 +99,7 @@ class Batch:
         return self.data[:, :, L.OUT[name]]
 
 
-MIN_SAMPLE_DT_S = 1e-6      # as Numerics.dt_s: a sampled run steps no shorter than the shortest step
+MIN_SAMPLE_DT_S = 1e-6  # as Numerics.dt_s: a sampled run steps no shorter than the shortest step
 
 
 def _sampling(dt_s: float, sample_dt_s: float | None) -> tuple[int, float]:
@@ -130,9 +130,16 @@ def simulate(
     Samples are taken every ``sample_dt_s`` (default: every step). ``progress``, if given, is
     called with the fraction done as the run goes.
     """
-    batch = simulate_batch([gait], [params or FishParams()], duration_s, sample_dt_s=sample_dt_s,
-                           initial=[initial or State()], initial_phase=[initial_phase], backend=backend,
-                           progress=progress)
+    batch = simulate_batch(
+        [gait],
+        [params or FishParams()],
+        duration_s,
+        sample_dt_s=sample_dt_s,
+        initial=[initial or State()],
+        initial_phase=[initial_phase],
+        backend=backend,
+        progress=progress,
+    )
     return batch.trajectory(0)
 
 
@@ -178,26 +185,27 @@ def simulate_batch(
     P, G, E = pack_members(gait_list, param_list)
     method = L.METHODS[numerics.method]
     n_samples = n_steps // every
-    out = np.empty((size, n_samples + 1, L.N_OUT))      # the kernels write every sample of every member
+    out = np.empty((size, n_samples + 1, L.N_OUT))  # the kernels write every sample of every member
     acc = new_accumulator(size)
-    if progress is None:        # in one go, straight into the result (a copy of it would double the memory)
+    if progress is None:  # in one go, straight into the result (a copy of it would double the memory)
         run(backend, P, G, E, method, states, phases, 0.0, dt, n_steps, every, out, acc)
-    else:                       # in a hundred chunks, saying how far it got after each
+    else:  # in a hundred chunks, saying how far it got after each
         chunk = max(1, -(-n_samples // 100))
         done = 0
         while done < n_samples:
             m = min(chunk, n_samples - done)
             buf = np.empty((size, m + 1, L.N_OUT))
             run(backend, P, G, E, method, states, phases, done * every * dt, dt, m * every, every, buf, acc)
-            out[:, done:done + m + 1] = buf
+            out[:, done : done + m + 1] = buf
             done += m
             progress(done / n_samples)
     summaries = tuple(summarize(out[i], acc[i], param_list[i], n_steps * dt) for i in range(size))
     return Batch(out, summaries, tuple(gait_list), tuple(param_list))
 
 
-def start_phases(gaits: Sequence[Gait], params: Sequence[FishParams],
-                 initial_phase: Sequence[float] | float) -> np.ndarray:
+def start_phases(
+    gaits: Sequence[Gait], params: Sequence[FishParams], initial_phase: Sequence[float] | float
+) -> np.ndarray:
     """Each member's phase at t = 0, with its servos' lag: a gait that begins at t = 0
     (``initial_phase`` 0) starts ``lag_s`` later, its fins held at the gait's first pose until
     then (a negative phase); a gait already running (``initial_phase`` > 0) runs ``lag_s``
@@ -225,9 +233,21 @@ def new_accumulator(size: int) -> np.ndarray:
     return acc
 
 
-def run(backend: Backend | None, P: np.ndarray, G: np.ndarray, E: np.ndarray, method: int, states: np.ndarray,
-        phases: np.ndarray, t0: float, dt: float, n_steps: int, every: int, out: np.ndarray,
-        acc: np.ndarray) -> None:
+def run(
+    backend: Backend | None,
+    P: np.ndarray,
+    G: np.ndarray,
+    E: np.ndarray,
+    method: int,
+    states: np.ndarray,
+    phases: np.ndarray,
+    t0: float,
+    dt: float,
+    n_steps: int,
+    every: int,
+    out: np.ndarray,
+    acc: np.ndarray,
+) -> None:
     """Fill ``out`` (members, samples, channels) from time ``t0``; update ``states``,
     ``phases`` and ``acc`` in place. ``P``, ``G``, ``E``, ``acc``: one row per member."""
     K = kernels(backend)
@@ -235,13 +255,42 @@ def run(backend: Backend | None, P: np.ndarray, G: np.ndarray, E: np.ndarray, me
     if K.BACKEND == "numba":
         per = block_size(size)
         acc_l = laned(acc, "numba", per)
-        K.run_batch(laned(P, "numba", per), laned(G, "numba", per), laned(E, "numba", per), method,
-                    block_counts(size, per), per, states, phases, t0, dt, n_steps, every, out, acc_l)
+        K.run_batch(
+            laned(P, "numba", per),
+            laned(G, "numba", per),
+            laned(E, "numba", per),
+            method,
+            block_counts(size, per),
+            per,
+            states,
+            phases,
+            t0,
+            dt,
+            n_steps,
+            every,
+            out,
+            acc_l,
+        )
         acc[:] = unlaned(acc_l, "numba", size, per)
         return
     acc_l = laned(acc, "numpy")
-    K.run_block(laned(P, "numpy"), laned(G, "numpy"), laned(E, "numpy"), method, size, scratch("numpy", size),
-                acc_l, states, phases, 0, t0, dt, n_steps, every, out)
+    K.run_block(
+        laned(P, "numpy"),
+        laned(G, "numpy"),
+        laned(E, "numpy"),
+        method,
+        size,
+        scratch("numpy", size),
+        acc_l,
+        states,
+        phases,
+        0,
+        t0,
+        dt,
+        n_steps,
+        every,
+        out,
+    )
     acc[:] = acc_l.T
 
 

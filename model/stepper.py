@@ -28,7 +28,7 @@ from model.simulate import State, new_accumulator
 class Hold:
     """Fins held still at six joint angles (L1 L2 L3 R1 R2 R3, radians)."""
 
-    joint_angles_rad: tuple[float, ...] = (0.0,) * 6          # six: L1 L2 L3 R1 R2 R3
+    joint_angles_rad: tuple[float, ...] = (0.0,) * 6  # six: L1 L2 L3 R1 R2 R3
 
     @classmethod
     def neutral(cls) -> Hold:
@@ -38,7 +38,7 @@ class Hold:
 
 Motion = Gait | Hold
 
-PHASE_TOLERANCE = 0.0015    # cycle fraction; the robot reports whole per mille
+PHASE_TOLERANCE = 0.0015  # cycle fraction; the robot reports whole per mille
 
 
 class Prediction:
@@ -73,8 +73,14 @@ class Prediction:
 class Stepper:
     """A single fish advanced in robot time. Not thread-safe: one owner calls it."""
 
-    def __init__(self, params: FishParams | None = None, *, backend: Backend | None = None,
-                 t_s: float = 0.0, state: State | None = None) -> None:
+    def __init__(
+        self,
+        params: FishParams | None = None,
+        *,
+        backend: Backend | None = None,
+        t_s: float = 0.0,
+        state: State | None = None,
+    ) -> None:
         self._K = kernels(backend)
         self._backend = self._K.BACKEND
         self._lane = 0 if self._backend == "numba" else Ellipsis
@@ -138,8 +144,9 @@ class Stepper:
         while self._pending and self._pending[0][0] <= t + 1e-12:
             _, _, motion = self._pending.pop(0)
             self._motion = motion
-            self._G = one(pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad),
-                          self._backend)
+            self._G = one(
+                pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad), self._backend
+            )
             self.phase = 0.0
 
     # --- stepping -----------------------------------------------------------------------
@@ -173,8 +180,23 @@ class Stepper:
             return
         n = max(1, int(math.ceil(duration / self._dt - 1e-9)))
         y = self._y
-        out = self._K.advance_one(self._P, self._G, self._E, self._method, self._lane, self.phase, duration, n,
-                                  y[0], y[1], y[2], y[3], y[4], y[5], self._acc)
+        out = self._K.advance_one(
+            self._P,
+            self._G,
+            self._E,
+            self._method,
+            self._lane,
+            self.phase,
+            duration,
+            n,
+            y[0],
+            y[1],
+            y[2],
+            y[3],
+            y[4],
+            y[5],
+            self._acc,
+        )
         self.phase = float(out[0])
         y[:] = [float(c) for c in out[1:]]
         self.t_s = t_end

@@ -26,8 +26,8 @@ DEFAULT_SPEEDS_M_S = (0.0, 0.05, 0.1, 0.15, 0.2)
 
 @dataclass(frozen=True)
 class StrokeStudy:
-    stroke: str                  # "power" or "recovery"
-    omega_rad_s: float           # the fin's sweep rate in this stroke (signed: d gamma / dt)
+    stroke: str  # "power" or "recovery"
+    omega_rad_s: float  # the fin's sweep rate in this stroke (signed: d gamma / dt)
     beta_rad: float
     columns: dict[str, np.ndarray]
 
@@ -48,8 +48,9 @@ def relative_speed(omega: float, s_bar: float, speed: np.ndarray, gamma: np.ndar
     return np.sqrt(np.maximum(omega**2 * s_bar**2 + speed**2 - 2 * speed * omega * s_bar * np.cos(gamma), 0.0))
 
 
-def stroke_study(params: FishParams, gait: Gait, stroke: str,
-                 speeds_m_s: Sequence[float] = DEFAULT_SPEEDS_M_S, step_deg: float = 1.0) -> StrokeStudy:
+def stroke_study(
+    params: FishParams, gait: Gait, stroke: str, speeds_m_s: Sequence[float] = DEFAULT_SPEEDS_M_S, step_deg: float = 1.0
+) -> StrokeStudy:
     if stroke not in ("power", "recovery"):
         raise ValueError("stroke must be 'power' or 'recovery'")
     sweep = gait.gamma1_rad - gait.gamma0_rad
@@ -77,7 +78,8 @@ def stroke_study(params: FishParams, gait: Gait, stroke: str,
     return StrokeStudy(stroke, float(omega), float(beta), {k: v.ravel() for k, v in cols.items()})
 
 
-def study(params: FishParams, gait: Gait, speeds_m_s: Sequence[float] = DEFAULT_SPEEDS_M_S,
-          step_deg: float = 1.0) -> dict[str, StrokeStudy]:
+def study(
+    params: FishParams, gait: Gait, speeds_m_s: Sequence[float] = DEFAULT_SPEEDS_M_S, step_deg: float = 1.0
+) -> dict[str, StrokeStudy]:
     """Both strokes: ``{"power": ..., "recovery": ...}``."""
     return {s: stroke_study(params, gait, s, speeds_m_s, step_deg) for s in ("power", "recovery")}

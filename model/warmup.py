@@ -20,8 +20,12 @@ from typing import Any
 
 import numpy as np
 
-PARTS = {"stepper": "the live stepper and simulate", "estimator": "the estimator's lanes",
-         "lab": "the gait lab's batch", "fit": "the fit's replay"}
+PARTS = {
+    "stepper": "the live stepper and simulate",
+    "estimator": "the estimator's lanes",
+    "lab": "the gait lab's batch",
+    "fit": "the fit's replay",
+}
 
 
 def _stepper() -> None:
@@ -57,8 +61,7 @@ def _lab() -> None:
     from model.params import Options
 
     evaluate([Gait(freq_hz=4.0)], FishParams(), None)
-    evaluate_points(points([Axis("freq_hz", 1.0, 1.2, 2)], Gait(), FishParams(options=Options.extended())),
-                    shape=(2,))
+    evaluate_points(points([Axis("freq_hz", 1.0, 1.2, 2)], Gait(), FishParams(options=Options.extended())), shape=(2,))
 
 
 def _fit() -> None:
@@ -74,8 +77,7 @@ def _fit() -> None:
 RUN: dict[str, Callable[[], None]] = {"stepper": _stepper, "estimator": _estimator, "lab": _lab, "fit": _fit}
 
 
-def warm_up(parts: Iterable[str] = tuple(PARTS), progress: Callable[[dict[str, Any]], None] | None = None
-            ) -> float:
+def warm_up(parts: Iterable[str] = tuple(PARTS), progress: Callable[[dict[str, Any]], None] | None = None) -> float:
     """Compile ``parts`` (names of ``PARTS``); the seconds it took. ``progress`` gets
     ``{"done": n, "of": N, "stage": ..., "clock": "compiling"}`` before each part and
     ``"clock": "restart"`` at the end (``app.jobs``: a job's time limit counts from there)."""
@@ -86,8 +88,14 @@ def warm_up(parts: Iterable[str] = tuple(PARTS), progress: Callable[[dict[str, A
     t0 = time.perf_counter()
     for k, name in enumerate(names):
         if progress is not None:
-            progress({"done": k, "of": len(names), "stage": f"compiling {PARTS[name]} (once after an install)",
-                      "clock": "compiling"})
+            progress(
+                {
+                    "done": k,
+                    "of": len(names),
+                    "stage": f"compiling {PARTS[name]} (once after an install)",
+                    "clock": "compiling",
+                }
+            )
         RUN[name]()
     if progress is not None:
         progress({"done": len(names), "of": len(names), "stage": "compiled", "clock": "restart"})

@@ -30,7 +30,8 @@ def toolchain_missing() -> str | None:
 # In CI (CI=true) a missing toolchain is a failure, not a skip: .ci/run installs it.
 needs_avr = pytest.mark.skipif(
     toolchain_missing() is not None and os.environ.get("CI") != "true",
-    reason=f"the AVR toolchain is not installed ({toolchain_missing()} missing: {APT})")
+    reason=f"the AVR toolchain is not installed ({toolchain_missing()} missing: {APT})",
+)
 
 
 def build() -> tuple[Path, Path]:
@@ -45,8 +46,14 @@ class Chip:
     """One simulated ATmega328P running the firmware; its UART on a pty."""
 
     def __init__(self, elf: Path, harness: Path, *flags: str) -> None:
-        self.proc = subprocess.Popen([str(harness), str(elf), *flags], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            [str(harness), str(elf), *flags],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+        )
         self.frames: deque[tuple[float, list[int]]] = deque(maxlen=100_000)
         self.pty: str | None = None
         ready = threading.Event()

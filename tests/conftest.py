@@ -22,16 +22,28 @@ os.environ.setdefault("FINTWIN_REFIT_S", "0")
 # with --durations): the test workers take whole files in this order (xdist's --dist loadfile
 # with --no-loadscope-reorder, pyproject.toml), so the long ones start at once and the short
 # ones fill in at the end. A file not listed runs after these, in its usual order.
-LONG_FIRST = {"test_browser.py": 450, "test_browser_view.py": 350, "test_calibration_truths.py": 300,
-              "test_e2e_serve.py": 200, "test_calibration.py": 220, "test_gait_lab.py": 180,
-              "test_estimator_mujoco.py": 170, "test_calibration_fit.py": 130, "test_fuzz_api.py": 125,
-              "test_small_faults.py": 110, "test_browser_bench.py": 75, "test_link_faults.py": 60,
-              "test_estimator_mujoco_live.py": 56, "test_estimator_live.py": 40, "test_firmware.py": 35,
-              "test_cli_sessions.py": 35}
+LONG_FIRST = {
+    "test_browser.py": 450,
+    "test_browser_view.py": 350,
+    "test_calibration_truths.py": 300,
+    "test_e2e_serve.py": 200,
+    "test_calibration.py": 220,
+    "test_gait_lab.py": 180,
+    "test_estimator_mujoco.py": 170,
+    "test_calibration_fit.py": 130,
+    "test_fuzz_api.py": 125,
+    "test_small_faults.py": 110,
+    "test_browser_bench.py": 75,
+    "test_link_faults.py": 60,
+    "test_estimator_mujoco_live.py": 56,
+    "test_estimator_live.py": 40,
+    "test_firmware.py": 35,
+    "test_cli_sessions.py": 35,
+}
 
 
 def pytest_collection_modifyitems(session: pytest.Session, config: pytest.Config, items: list[pytest.Item]) -> None:
-    items.sort(key=lambda item: -LONG_FIRST.get(item.path.name, 0))      # stable: a file's own order kept
+    items.sort(key=lambda item: -LONG_FIRST.get(item.path.name, 0))  # stable: a file's own order kept
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
@@ -47,13 +59,17 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     # this process loads them all from numba's cache; the test workers (xdist's, which start
     # after this in the controller) only load them
     if not hasattr(session.config, "workerinput"):
-        groups = (("stepper", "estimator"), ("lab", "fit"))    # 143 + 15 s and 60 + 105 s on a cold cache here
-        procs = [subprocess.Popen([sys.executable, "-c", f"from model.warmup import warm_up; warm_up({list(g)!r})"],
-                                  cwd=ROOT) for g in groups]
+        groups = (("stepper", "estimator"), ("lab", "fit"))  # 143 + 15 s and 60 + 105 s on a cold cache here
+        procs = [
+            subprocess.Popen(
+                [sys.executable, "-c", f"from model.warmup import warm_up; warm_up({list(g)!r})"], cwd=ROOT
+            )
+            for g in groups
+        ]
         for p in procs:
             p.wait()
     warm_up()
-    fish = TruthFish(base_params("parametric"), seed=0, noise=False, servo=ServoResponse())   # truth=parametric
+    fish = TruthFish(base_params("parametric"), seed=0, noise=False, servo=ServoResponse())  # truth=parametric
     fish.schedule(Gait(), 0.0)
     fish.sense(0.02)
 

@@ -30,8 +30,8 @@ class PtyRobot:
         self.ack_delay_s = 0.0
         self.t_ms = 0
         self.running = False
-        self.fault: str | None = None       # "line": cut its next line in half; "write": the host's
-        self.cut = threading.Event()        # ... next line after 3 bytes; then set(), silent until stop()
+        self.fault: str | None = None  # "line": cut its next line in half; "write": the host's
+        self.cut = threading.Event()  # ... next line after 3 bytes; then set(), silent until stop()
         self._master: int | None = None
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
@@ -45,7 +45,7 @@ class PtyRobot:
         tty.setraw(master)
         tty.setraw(slave)
         name = os.ttyname(slave)
-        self._slave = slave          # held open: with no slave open, reading the master fails (EIO)
+        self._slave = slave  # held open: with no slave open, reading the master fails (EIO)
         tmp = self.path.with_suffix(".tmp")
         if tmp.is_symlink():
             tmp.unlink()
@@ -54,8 +54,10 @@ class PtyRobot:
         self._master = master
         self._stop.clear()
         self._gate.clear()
-        self._threads = [threading.Thread(target=self._send_loop, daemon=True),
-                         threading.Thread(target=self._recv_loop, daemon=True)]
+        self._threads = [
+            threading.Thread(target=self._send_loop, daemon=True),
+            threading.Thread(target=self._recv_loop, daemon=True),
+        ]
         for t in self._threads:
             t.start()
 
@@ -157,7 +159,7 @@ class TcpRobot:
         self.fault: str | None = None
         self.away_until = 0.0
         self.away_s = 0.3
-        self.cut = threading.Event()          # set when a fault has cut the connection
+        self.cut = threading.Event()  # set when a fault has cut the connection
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, daemon=True)
 

@@ -32,8 +32,9 @@ MARKUP = """<img src=x onerror="fetch('/api/stop',{method:'POST'})">"""
 
 # --- fixtures and helpers ------------------------------------------------------------------------
 def serve(tmp_path_factory, link: str) -> Serve:
-    return Serve("--link", link, "--viser-port", str(free_port()), "--refit-s", "0",
-                 data_dir=tmp_path_factory.mktemp("data"))
+    return Serve(
+        "--link", link, "--viser-port", str(free_port()), "--refit-s", "0", data_dir=tmp_path_factory.mktemp("data")
+    )
 
 
 def record(url: str, name: str, seconds: float) -> int:
@@ -41,7 +42,7 @@ def record(url: str, name: str, seconds: float) -> int:
     with httpx.Client(base_url=url, timeout=20) as c:
         c.put("/api/gait", json={"freq_hz": 1.0}).raise_for_status()
         sid = c.post("/api/sessions", json={"name": name, "notes": name}).raise_for_status().json()["id"]
-        time.sleep(seconds)                 # the recording's own length, not a wait for a result
+        time.sleep(seconds)  # the recording's own length, not a wait for a result
         c.post(f"/api/sessions/{sid}/stop").raise_for_status()
     return sid
 
@@ -54,8 +55,11 @@ def server(tmp_path_factory):
 
 
 def set_slider(tab: Tab, field: str, value: float) -> None:
-    tab.js("""([f, v]) => { const s = document.getElementById('g-' + f); s.value = v;
-                             s.dispatchEvent(new Event('input', {bubbles: true})); }""", [field, value])
+    tab.js(
+        """([f, v]) => { const s = document.getElementById('g-' + f); s.value = v;
+                             s.dispatchEvent(new Event('input', {bubbles: true})); }""",
+        [field, value],
+    )
 
 
 def stop_count(url: str) -> int:
@@ -69,12 +73,12 @@ def test_the_page_loads_clean_under_its_csp(tabs, server):
     tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
     tab.wait("() => fintwinStats.draws > 10")
     deadline = time.monotonic() + 30
-    while not any("Connected!" in line for line in tab.logs):    # the 3D view's own console line
+    while not any("Connected!" in line for line in tab.logs):  # the 3D view's own console line
         assert time.monotonic() < deadline, "the 3D view did not connect:\n" + "\n".join(tab.logs[-20:])
         tab.page.wait_for_timeout(200)
     src = urllib.parse.unquote(tab.js("() => document.getElementById('viser').src"))
     assert src.startswith(server.url + "/viser/?websocket=ws://")  # through this server's own port
-    assert f"/viser/view/{tab.client_id}" in src                  # ... to this viewer's own 3D view
+    assert f"/viser/view/{tab.client_id}" in src  # ... to this viewer's own 3D view
     assert tab.csp_violations() == []
     assert tab.errors == []
 
@@ -86,20 +90,25 @@ def test_replay_is_one_tabs_view_while_the_other_stays_live_and_keeps_control(ta
     other.wait("() => document.getElementById('control').textContent.includes('Ada')")
     sid = server.sessions["plain"]
     other.page.click(f"#session-list li[data-id='{sid}'] button.replay")
-    other.wait("() => !document.getElementById('timeline').hidden && document.body.classList.contains('replaying')"
-               " && fintwinStats.lastSample && fintwinStats.lastSample.source === 'replay'")
+    other.wait(
+        "() => !document.getElementById('timeline').hidden && document.body.classList.contains('replaying')"
+        " && fintwinStats.lastSample && fintwinStats.lastSample.source === 'replay'"
+    )
     other.page.select_option("#replay-speed", "0.25")
-    other.wait("() => document.getElementById('replay-speed').value === '0.25' && "
-               "fintwinStats.lastSample.source === 'replay'")
+    other.wait(
+        "() => document.getElementById('replay-speed').value === '0.25' && fintwinStats.lastSample.source === 'replay'"
+    )
     # the timeline is the replay's: pause (before the 5 s session ends on a slow machine), play
     other.page.click("#replay-play")
     other.wait("() => document.getElementById('replay-name').textContent.includes('paused')")
     # the replaying tab: its live controls locked, one way back
     assert other.js("() => document.getElementById('gait-fields').disabled")
-    assert other.js("() => document.getElementById('model-select').disabled && "
-                    "document.getElementById('link-connect').disabled && document.getElementById('record').disabled")
+    assert other.js(
+        "() => document.getElementById('model-select').disabled && "
+        "document.getElementById('link-connect').disabled && document.getElementById('record').disabled"
+    )
     assert other.page.is_visible("#gait-section .lock-note") and other.page.is_visible("#live-back")
-    other.wait("() => document.getElementById('chart-ax').data[0].x.length > 0")   # drawn on the next frame
+    other.wait("() => document.getElementById('chart-ax').data[0].x.length > 0")  # drawn on the next frame
     # the live tab: live samples, its sliders enabled, and it still commands the robot
     n = live.js("() => fintwinStats.samples")
     live.wait(f"() => fintwinStats.samples > {n + 50} && fintwinStats.lastSample.source === 'live'")
@@ -112,23 +121,34 @@ def test_replay_is_one_tabs_view_while_the_other_stays_live_and_keeps_control(ta
     assert other.js("() => document.getElementById('replay-name').textContent.includes('paused')")
     other.page.click("#replay-play")
     other.wait("() => !document.getElementById('replay-name').textContent.includes('paused')")
-    assert other.js("() => [...document.getElementById('replay-speed').options].map(o => +o.value)") == \
-        [0.1, 0.25, 0.5, 1, 2, 5, 10, 20]
+    assert other.js("() => [...document.getElementById('replay-speed').options].map(o => +o.value)") == [
+        0.1,
+        0.25,
+        0.5,
+        1,
+        2,
+        5,
+        10,
+        20,
+    ]
     other.page.click("#live-back")
-    other.wait("() => document.getElementById('timeline').hidden && !document.body.classList.contains('replaying')"
-               " && fintwinStats.lastSample.source === 'live'")
+    other.wait(
+        "() => document.getElementById('timeline').hidden && !document.body.classList.contains('replaying')"
+        " && fintwinStats.lastSample.source === 'live'"
+    )
 
 
 def test_a_gait_sent_by_anyone_shows_in_every_tab(tabs, server):
     a = tabs()
     a.wait("() => document.getElementById('control').textContent.includes('you have control')")
     b = tabs()
-    r = httpx.put(server.url + "/api/gait", json={"freq_hz": 0.73, "gamma1_deg": 70},
-                  headers=a.proof, timeout=10)
+    r = httpx.put(server.url + "/api/gait", json={"freq_hz": 0.73, "gamma1_deg": 70}, headers=a.proof, timeout=10)
     assert r.status_code == 200, r.text
     for tab in (a, b):
-        tab.wait("() => +document.getElementById('g-freq_hz').value === 0.73 && "
-                 "+document.getElementById('g-gamma1_deg').value === 70")
+        tab.wait(
+            "() => +document.getElementById('g-freq_hz').value === 0.73 && "
+            "+document.getElementById('g-gamma1_deg').value === 70"
+        )
         assert "0.73" in tab.page.inner_text("[data-field=freq_hz] output")
         assert not tab.js("() => document.querySelector('[data-field=freq_hz]').classList.contains('pending')")
 
@@ -138,8 +158,8 @@ def test_taking_control_asks_first_and_the_tab_that_lost_it_is_told(tabs, server
     a.wait("() => document.getElementById('control').textContent.includes('you have control')")
     b = tabs(name="Bea")
     b.wait("() => document.getElementById('control').textContent.includes('control: Ada')")
-    assert b.js("() => document.getElementById('gait-fields').disabled")     # without control
-    assert not b.js("() => document.getElementById('stop').disabled")        # STOP: everyone
+    assert b.js("() => document.getElementById('gait-fields').disabled")  # without control
+    assert not b.js("() => document.getElementById('stop').disabled")  # STOP: everyone
     b.page.click("#take-control")
     b.page.wait_for_selector("dialog[open]")
     assert "Ada" in b.page.inner_text("dialog[open]")
@@ -157,15 +177,18 @@ def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_c
     a.wait("() => document.getElementById('control').textContent.includes('you have control')")
     b = tabs(name="Bea")
     b.wait("() => document.getElementById('control').textContent.includes('control: Ada')")
-    r = httpx.post(server.url + "/api/profiles", json={"fintwin_profile": 1, "name": "tank-b", "params": {}},
-                   headers=a.proof, timeout=10)
+    r = httpx.post(
+        server.url + "/api/profiles",
+        json={"fintwin_profile": 1, "name": "tank-b", "params": {}},
+        headers=a.proof,
+        timeout=10,
+    )
     assert r.status_code == 201, r.text
     has = "() => [...document.getElementById('profile-pick').options].some(o => o.value === 'tank-b')"
-    for tab in (a, b):            # a script saved it: both tabs hear of it
+    for tab in (a, b):  # a script saved it: both tabs hear of it
         tab.wait(has)
-    b.wait("() => document.getElementById('profile-delete').disabled")            # without control
-    r = httpx.put(server.url + "/api/model", json={"profile": "tank-b"}, headers=a.proof,
-                  timeout=30)
+    b.wait("() => document.getElementById('profile-delete').disabled")  # without control
+    r = httpx.put(server.url + "/api/model", json={"profile": "tank-b"}, headers=a.proof, timeout=30)
     assert r.status_code == 200, r.text
     a.shows("#model-state", "model: tank-b")
     a.page.click(".drawer-open[data-tab=calibrate]")
@@ -178,14 +201,15 @@ def test_a_profile_saved_anywhere_shows_in_every_tab_and_the_holder_of_control_c
     assert "tank-b" not in [p["name"] for p in httpx.get(server.url + "/api/profiles", timeout=10).json()["profiles"]]
     for tab in (a, b):
         tab.wait(f"() => !({has.removeprefix('() => ')})")
-    a.wait("() => document.getElementById('profile-delete').disabled")            # nothing left to delete
+    a.wait("() => document.getElementById('profile-delete').disabled")  # nothing left to delete
     a.shows("#event-log", "profile “tank-b” deleted")
     # the model box still says what predicts: the deleted profile's parameters, named as such
     for tab in (a, b):
-        tab.wait("() => { const o = document.getElementById('model-select').selectedOptions;"
-                 " return o.length > 0 && o[0].text.includes('tank-b (deleted; still predicts)'); }")
-    httpx.put(server.url + "/api/model", json={"variant": "paper"}, headers=a.proof,
-              timeout=30)
+        tab.wait(
+            "() => { const o = document.getElementById('model-select').selectedOptions;"
+            " return o.length > 0 && o[0].text.includes('tank-b (deleted; still predicts)'); }"
+        )
+    httpx.put(server.url + "/api/model", json={"variant": "paper"}, headers=a.proof, timeout=30)
 
 
 def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_deletion_it_shows(tabs, server):
@@ -193,7 +217,7 @@ def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_
     a.wait("() => document.getElementById('control').textContent.includes('you have control')")
     a.page.click(".drawer-open[data-tab=calibrate]")
     a.page.select_option("#fit-session", str(server.sessions["plain"]))
-    for name in ("servos.lag_s", "body.drag_coefficient"):      # one parameter: a quick fit
+    for name in ("servos.lag_s", "body.drag_coefficient"):  # one parameter: a quick fit
         a.page.uncheck(f"#fit-form input[value='{name}']")
     a.js("""() => { window.fitTexts = []; new MutationObserver(() => fitTexts.push(
               document.getElementById('fit-status').textContent)).observe(document.getElementById('fit-status'),
@@ -203,36 +227,50 @@ def test_a_fit_from_the_calibrate_panel_reports_plots_and_saves_a_profile_whose_
     # its progress in words: the stage, then "12 model evaluations (at most 247), 3 s so far", never a raw cost
     texts = [t for t in a.js("() => fitTexts") if t.startswith("fitting: ")]
     assert texts and not any("cost" in t for t in texts), texts
-    assert all(re.match(r"fitting: (starting|reading the session|the first model run|compiling |compiled|"
-                        r"\d+ model evaluations \(at most \d+\))", t) for t in texts), texts
+    assert all(
+        re.match(
+            r"fitting: (starting|reading the session|the first model run|compiling |compiled|"
+            r"\d+ model evaluations \(at most \d+\))",
+            t,
+        )
+        for t in texts
+    ), texts
     a.shows("#fit-report caption", "fitted (from")
     assert "fin.force_scale" in a.page.inner_text("#fit-report table")
     # issue 23: the default start is the better variant for the session, never the session's own model
-    assert a.js("() => document.querySelector('#fit-from option[value=\"\"]').textContent") == \
-        "the better variant for the session"
+    assert (
+        a.js("() => document.querySelector('#fit-from option[value=\"\"]').textContent")
+        == "the better variant for the session"
+    )
     caption = a.page.inner_text("#fit-report caption")
     assert caption.startswith(("fitted (from paper", "fitted (from extended")), caption
     # every interval says which method gave it (issue 21)
-    methods = a.js("() => [...document.querySelectorAll('#fit-report table:first-of-type tbody tr')]"
-                   ".map(r => r.cells[4].textContent)")
+    methods = a.js(
+        "() => [...document.querySelectorAll('#fit-report table:first-of-type tbody tr')]"
+        ".map(r => r.cells[4].textContent)"
+    )
     assert methods and all(m.startswith(("profile", "jacobian")) for m in methods), methods
-    for plot in ("fit-residual", "fit-fold"):             # before and after, over the session and one beat
+    for plot in ("fit-residual", "fit-fold"):  # before and after, over the session and one beat
         a.wait(f"() => (document.getElementById('{plot}').data || []).length >= 2", 60)
     a.page.click("#fit-report-action button")
     a.page.wait_for_selector("dialog[open]")
     a.page.fill("dialog[open] input[name=value]", "panel-fit")
     a.page.click("dialog[open] button[type=submit]")
-    saved = ("() => { const row = document.getElementById('fit-report-action');"
-             " return row.textContent === 'saved as profile panel-fit' && row.querySelector('button') === null; }")
+    saved = (
+        "() => { const row = document.getElementById('fit-report-action');"
+        " return row.textContent === 'saved as profile panel-fit' && row.querySelector('button') === null; }"
+    )
     a.wait(saved)
     a.wait("() => [...document.getElementById('profile-pick').options].some(o => o.value === 'panel-fit')")
-    assert a.js(saved)                                 # the list that names it changes nothing
+    assert a.js(saved)  # the list that names it changes nothing
     r = httpx.delete(server.url + "/api/profiles/panel-fit", headers=a.proof, timeout=10)
     assert r.status_code == 204, r.text
     # the report no longer claims a profile that is gone, and offers to save it again
-    a.wait("() => { const row = document.getElementById('fit-report-action');"
-           " return row.textContent.startsWith('was saved as profile panel-fit, since deleted')"
-           " && row.querySelector('button') !== null; }")
+    a.wait(
+        "() => { const row = document.getElementById('fit-report-action');"
+        " return row.textContent.startsWith('was saved as profile panel-fit, since deleted')"
+        " && row.querySelector('button') !== null; }"
+    )
 
 
 @pytest.mark.parametrize("size", [(1280, 720), (1920, 1080)])
@@ -241,8 +279,10 @@ def test_no_chart_title_meets_its_legend_and_the_panels_cover_nothing(tabs, serv
     tab.page.click(".drawer-open[data-tab=compare]")
     tab.page.click("#compare-run")
     tab.page.wait_for_selector("#compare-fold .legend")
-    tab.wait("() => ['chart-fins', 'chart-ax', 'chart-ay', 'chart-gz', 'chart-thrust']"
-             ".every(id => document.querySelector('#' + id + ' .legend'))")
+    tab.wait(
+        "() => ['chart-fins', 'chart-ax', 'chart-ay', 'chart-gz', 'chart-thrust']"
+        ".every(id => document.querySelector('#' + id + ' .legend'))"
+    )
     boxes = tab.js("""() => [...document.querySelectorAll('.js-plotly-plot')].filter(p => p.offsetParent).map(p => {
         const r = n => { const b = n.getBoundingClientRect(); return [b.left, b.top, b.right, b.bottom]; };
         const all = s => [...p.querySelectorAll(s)].map(r);
@@ -275,8 +315,9 @@ def test_markup_in_a_session_name_is_text_and_runs_nothing(tabs, server):
     # everywhere else it is shown: the comparison, the replay's timeline, its dialog, the events log
     tab.page.click(f"{item} button:has-text('compare')")
     tab.wait("(m) => document.getElementById('compare-metrics').textContent.includes(m)", arg=MARKUP)
-    httpx.patch(f"{server.url}/api/sessions/{sid}", json={"notes": MARKUP}, headers=tab.proof,
-                timeout=10).raise_for_status()
+    httpx.patch(
+        f"{server.url}/api/sessions/{sid}", json={"notes": MARKUP}, headers=tab.proof, timeout=10
+    ).raise_for_status()
     tab.wait("(m) => document.getElementById('event-log').textContent.includes(m)", arg=MARKUP)
     tab.page.click(f"{item} button.replay")
     tab.wait("(m) => document.getElementById('replay-name').textContent.includes(m)", arg=MARKUP)
@@ -290,13 +331,13 @@ def test_a_refused_value_marks_the_slider_the_server_names(tabs, server):
     tab = tabs()
     tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
     before = httpx.get(server.url + "/api/gait", timeout=10).json()["gait"]
-    set_slider(tab, "freq_hz", 3)                 # the servos cannot turn that fast: 422 on freq_hz
+    set_slider(tab, "freq_hz", 3)  # the servos cannot turn that fast: 422 on freq_hz
     tab.wait("() => document.querySelector('[data-field=freq_hz]').classList.contains('bad')")
     assert "refused" in tab.page.inner_text("#gait-msg") and "deg/s" in tab.page.inner_text("#gait-msg")
     assert "deg/s" in tab.js("() => document.querySelector('[data-field=freq_hz]').dataset.error")
     # the slider shows what the robot runs again, not the refused value
     tab.wait("(v) => +document.getElementById('g-freq_hz').value === v", arg=before["freq_hz"])
-    set_slider(tab, "tr_pwr", 0.9)                # 0.9 + 0.5 > 1: the server names tr_rec
+    set_slider(tab, "tr_pwr", 0.9)  # 0.9 + 0.5 > 1: the server names tr_rec
     tab.wait("() => document.querySelector('[data-field=tr_rec]').classList.contains('bad')")
     assert not tab.js("() => document.querySelector('[data-field=freq_hz]').classList.contains('bad')")
     assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"] == before
@@ -310,9 +351,9 @@ def test_esc_is_stop_and_closes_a_dialog_first(tabs, server):
     stops = stop_count(server.url)
     tab.page.click(f"#session-list li[data-id='{server.sessions['plain']}'] button[aria-label^='rename']")
     tab.page.wait_for_selector("dialog[open]")
-    tab.page.keyboard.press("Escape")             # the dialog's: it closes, nothing is sent
+    tab.page.keyboard.press("Escape")  # the dialog's: it closes, nothing is sent
     tab.wait("() => !document.querySelector('dialog[open]')")
-    tab.page.focus("#session-name")               # Esc is STOP even while typing
+    tab.page.focus("#session-name")  # Esc is STOP even while typing
     tab.page.keyboard.press("Escape")
     tab.wait("() => document.getElementById('stop-state').textContent.startsWith('STOP acked')")
     assert stop_count(server.url) == stops + 1
@@ -327,14 +368,14 @@ def test_the_gait_lab_loads_a_cell_as_a_pending_edit(tabs, server):
     tab.page.click(".drawer-open[data-tab=lab]")
     tab.wait("() => document.getElementById('lab-metric').options.length > 0")
     tab.page.click("#lab-compute")
-    tab.page.wait_for_selector("#lab-map .heatmaplayer", timeout=120000)      # a job, polled: n of N as it goes
+    tab.page.wait_for_selector("#lab-map .heatmaplayer", timeout=120000)  # a job, polled: n of N as it goes
     assert "computed with" in tab.page.inner_text("#lab-note")
     assert tab.js("() => document.getElementById('lab-cancel').hidden")
     box = tab.page.locator("#lab-map .nsewdrag").first.bounding_box()
     tab.page.mouse.click(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.3)
     tab.wait("() => !document.getElementById('gait-pending').hidden")
     assert tab.js("() => document.querySelectorAll('#gait-fields .slider.pending').length") >= 1
-    assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"] == acked     # nothing sent yet
+    assert httpx.get(server.url + "/api/gait", timeout=10).json()["gait"] == acked  # nothing sent yet
     tab.page.click("#gait-apply")
     tab.wait("() => document.getElementById('gait-msg').textContent.startsWith('acked')")
 
@@ -345,8 +386,11 @@ def test_the_optimiser_shows_n_of_n_with_the_time_left_and_can_be_cancelled(tabs
     tab.wait("() => document.getElementById('lab-metric').options.length > 0")
     tab.page.click("#opt-run")
     # "searching: 12 of 40 generations, about 8 s left" (a job on the server, polled)
-    tab.wait("() => /searching: \\d+ of 40 generations, about \\d+ (s|min) left/"
-             ".test(document.getElementById('lab-msg').textContent)", 120)
+    tab.wait(
+        "() => /searching: \\d+ of 40 generations, about \\d+ (s|min) left/"
+        ".test(document.getElementById('lab-msg').textContent)",
+        120,
+    )
     assert not tab.js("() => document.getElementById('opt-cancel').hidden")
     tab.page.click("#opt-cancel")
     tab.shows("#lab-msg", "searching: cancelled", 30)
@@ -374,7 +418,7 @@ def control_fps(browser, server, size) -> float:
     try:
         page.goto(server.viser_url)
         page.wait_for_selector("canvas", timeout=30000)
-        page.wait_for_timeout(3000)                 # its shaders compile
+        page.wait_for_timeout(3000)  # its shaders compile
         return page.evaluate(CONTROL_FPS)
     finally:
         page.close()
@@ -392,8 +436,7 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
     size = (1280, 720)
     tab = tabs(with_3d=True, viewport={"width": size[0], "height": size[1]})
     tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
-    httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers=tab.proof,
-              timeout=10).raise_for_status()
+    httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers=tab.proof, timeout=10).raise_for_status()
     deadline = time.monotonic() + 30
     while not any("Connected!" in line for line in tab.logs):
         assert time.monotonic() < deadline, "the 3D view did not connect"
@@ -401,16 +444,18 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
     tab.page.click(".drawer-open[data-tab=compare]")
     tab.page.click("#compare-run")
     tab.page.wait_for_selector("#compare-time .legend")
-    tab.page.wait_for_timeout(5000)               # the 3D view's shaders compile: not steady yet
+    tab.page.wait_for_timeout(5000)  # the 3D view's shaders compile: not steady yet
     fps = []
     draws0, ms0 = tab.js("() => [fintwinStats.draws, fintwinStats.drawMs]")
     for _ in range(10):
         tab.page.wait_for_timeout(1000)
         fps.append(tab.js("() => fintwinStats.fps"))
     draws1, ms1 = tab.js("() => [fintwinStats.draws, fintwinStats.drawMs]")
-    print(f"fps at {size[0]}x{size[1]} with the 3D view and the compare panel: median {statistics.median(fps):.1f}, "
-          f"min {min(fps):.1f}: {[round(f, 1) for f in fps]}; chart draws {(draws1 - draws0) / 10:.1f}/s, "
-          f"{(ms1 - ms0) / 10:.0f} ms/s of script")
+    print(
+        f"fps at {size[0]}x{size[1]} with the 3D view and the compare panel: median {statistics.median(fps):.1f}, "
+        f"min {min(fps):.1f}: {[round(f, 1) for f in fps]}; chart draws {(draws1 - draws0) / 10:.1f}/s, "
+        f"{(ms1 - ms0) / 10:.0f} ms/s of script"
+    )
     # board.js: a draw's script time counts DRAW_COST = 2.5 times against a budget that accrues
     # with the page's time, wholly while frames come within 40 ms, DRAW_SHARE = 1/4 of it while
     # they run late: so the charts' script is at most 40% of the time, and 10% when late, give or
@@ -420,14 +465,16 @@ def test_the_charts_keep_to_their_budget_with_the_3d_view_and_the_compare_panel(
     carry_ms_per_s = max(30, (60 / 2.5 + round_ms) / 10)
     script_ms_per_s, draws_per_s = (ms1 - ms0) / 10, (draws1 - draws0) / 10
     assert script_ms_per_s <= 1000 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
-    if max(fps) < 20:                                               # late throughout
+    if max(fps) < 20:  # late throughout
         assert script_ms_per_s <= 1000 * 0.25 / 2.5 + carry_ms_per_s, (script_ms_per_s, fps)
-    assert draws_per_s >= 1, (draws_per_s, fps)                     # the charts are not starved (7 a round)
+    assert draws_per_s >= 1, (draws_per_s, fps)  # the charts are not starved (7 a round)
     left, top, right, bottom = tab.box("#viser")
     tab.close()
     control = control_fps(browser, server, (round(right - left), round(bottom - top)))
-    print(f"the 3D view alone at {right - left:.0f}x{bottom - top:.0f}: {control:.1f} fps; the dashboard's median "
-          f"{statistics.median(fps):.1f} is {statistics.median(fps) / control:.2f} of it")
+    print(
+        f"the 3D view alone at {right - left:.0f}x{bottom - top:.0f}: {control:.1f} fps; the dashboard's median "
+        f"{statistics.median(fps):.1f} is {statistics.median(fps) / control:.2f} of it"
+    )
     # the charts may take 40% of the page's time (above): the dashboard keeps more than a third
     # of the 3D view's own frame rate (a page that froze, or drew its charts unbudgeted, would not)
     assert statistics.median(fps) >= control / 3, (fps, control)

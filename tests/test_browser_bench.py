@@ -38,8 +38,10 @@ def record_with_change(url: str, name: str, change_s: float, total_s: float) -> 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
     with serve(tmp_path_factory, "sim://?seed=43") as s:
-        s.sessions = {"early": record_with_change(s.url, "early change", 1.5, 4.5),
-                      "late": record_with_change(s.url, "late change", 3.5, 6.0)}
+        s.sessions = {
+            "early": record_with_change(s.url, "early change", 1.5, 4.5),
+            "late": record_with_change(s.url, "late change", 3.5, 6.0),
+        }
         yield s
 
 
@@ -67,21 +69,23 @@ def test_a_note_made_live_is_listed_on_every_chart_in_replay_and_in_the_exports(
     tab.page.fill("#note-text", "fin <b>L2</b> touched the wall")
     tab.page.click("dialog button[type=submit]")
     tab.shows("#note-list li", "Ana: fin <b>L2</b> touched the wall")
-    assert tab.js("() => document.querySelectorAll('#note-list b').length") == 0          # text, never markup
+    assert tab.js("() => document.querySelectorAll('#note-list b').length") == 0  # text, never markup
     sid = tab.js("() => +document.getElementById('notes-title').textContent.match(/session ([0-9]+)/)[1]")
-    tab.page.click("#record")                                                      # stop recording
+    tab.page.click("#record")  # stop recording
     tab.wait("() => !document.getElementById('record').classList.contains('recording')")
     with httpx.Client(base_url=server.url, timeout=30) as c:
         (note,) = c.get(f"/api/sessions/{sid}/annotations").json()["annotations"]
         assert note["author"] == "Ana" and robot_t - 0.5 <= note["t_s"] <= robot_t + 0.5
         rows = list(csv.DictReader(io.StringIO(c.get(f"/api/sessions/{sid}/export?format=csv").text)))
         assert [r["annotation"] for r in rows if r["annotation"]] == ["Ana: fin <b>L2</b> touched the wall"]
-        reader = make_reader(io.BytesIO(c.get(f"/api/sessions/{sid}/export?format=mcap").content),
-                             decoder_factories=[DecoderFactory()])
+        reader = make_reader(
+            io.BytesIO(c.get(f"/api/sessions/{sid}/export?format=mcap").content), decoder_factories=[DecoderFactory()]
+        )
         logs = [(s.name, m.message) for s, _, _, m in reader.iter_decoded_messages(topics=["/annotations"])]
         assert logs == [("foxglove.Log", "fin <b>L2</b> touched the wall")]
-        names = {ch.topic: reader.get_summary().schemas[ch.schema_id].name
-                 for ch in reader.get_summary().channels.values()}
+        names = {
+            ch.topic: reader.get_summary().schemas[ch.schema_id].name for ch in reader.get_summary().channels.values()
+        }
         assert names["/tf"] == "foxglove.FrameTransform" and names["/scene"] == "foxglove.SceneUpdate"
     # in replay: listed, a click seeks there, and every chart draws it
     tab.wait("(id) => !!document.querySelector(`#session-list li[data-id='${id}'] button.replay`)", arg=sid)
@@ -89,8 +93,12 @@ def test_a_note_made_live_is_listed_on_every_chart_in_replay_and_in_the_exports(
     tab.wait("() => document.getElementById('notes-title').textContent.includes('(replayed)')")
     tab.page.click("#note-list .note-seek")
     charts = ["chart-fins", "chart-ax", "chart-ay", "chart-gz", "chart-thrust", "chart-speed", "chart-heading"]
-    tab.wait("""([ids, t]) => ids.every(id => { const l = document.getElementById(id).layout;
-                  return l && (l.shapes || []).some(s => Math.abs(s.x0 - t) < 1e-3); })""", 30, [charts, note["t_s"]])
+    tab.wait(
+        """([ids, t]) => ids.every(id => { const l = document.getElementById(id).layout;
+                  return l && (l.shapes || []).some(s => Math.abs(s.x0 - t) < 1e-3); })""",
+        30,
+        [charts, note["t_s"]],
+    )
     tab.page.click("#live-back")
     tab.wait("() => document.getElementById('timeline').hidden")
 
@@ -110,11 +118,11 @@ def test_two_sessions_overlaid_and_aligned_on_a_gait_change(tab, server):
     tab.wait("() => window.fintwinRuns && fintwinRuns.runs.length === 2", 60)
     runs = tab.js("() => fintwinRuns.runs")
     at = [r["event"]["sess_s"] for r in runs]
-    assert at[1] - at[0] > 1.0, at                         # the changes came at different session times
+    assert at[1] - at[0] > 1.0, at  # the changes came at different session times
     for r, sid in zip(runs, (early, late), strict=True):
         assert r["session_id"] == sid and "0.6 Hz" in r["event"]["label"]
         gait_x = [m["x"] for m in r["marks"] if m["kind"] == "gait"]
-        assert min(abs(x) for x in gait_x) < 1e-6           # the change is at 0 on the shared axis
+        assert min(abs(x) for x in gait_x) < 1e-6  # the change is at 0 on the shared axis
         assert r["range"]["from"] >= 0.2 and r["range"]["to"] <= 1.8 and r["stats"]["ax"]["n"] > 100
     # both drawn, one trace each, over the shared axis; the folded cycles; one table row each
     traces = tab.js("() => document.getElementById('runs-time').data.map(t => [t.name, Math.min(...t.x)])")
@@ -134,13 +142,15 @@ def test_an_exact_value_typed_into_a_slider_and_a_chart_as_png(tab, server):
     tab.page.dblclick("output[for=g-freq_hz]")
     tab.page.fill("#exact-value", "9")
     tab.page.click("dialog button[type=submit]")
-    tab.shows(".dialog-error", "outside")                               # refused, with the reason
+    tab.shows(".dialog-error", "outside")  # refused, with the reason
     value = round(round(0.85 / step) * step, 6)
     tab.page.fill("#exact-value", str(value))
     tab.page.click("dialog button[type=submit]")
     tab.wait("(v) => Math.abs(+document.getElementById('g-freq_hz').value - v) < 1e-9", arg=value)
-    tab.wait("() => !document.getElementById('gait-pending').hidden || "
-             "document.getElementById('gait-msg').textContent.startsWith('acked')")
+    tab.wait(
+        "() => !document.getElementById('gait-pending').hidden || "
+        "document.getElementById('gait-msg').textContent.startsWith('acked')"
+    )
     # any chart as a PNG (the modebar's camera), under the page's CSP
     png = tab.js("() => Plotly.toImage(document.getElementById('chart-ax'), {format: 'png', width: 400, height: 300})")
     assert png.startswith("data:image/png;base64,") and len(png) > 2000

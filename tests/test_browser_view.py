@@ -50,16 +50,18 @@ def test_a_page_blocked_for_6_s_keeps_its_socket_its_control_and_its_replay(tabs
     bo.wait("() => document.getElementById('control').textContent.includes('control: Ana')")
     ana.page.click(f"#session-list li[data-id='{server.sessions['plain']}'] button.replay")
     ana.wait("() => document.body.classList.contains('replaying') && fintwinStats.lastSample.source === 'replay'")
-    ana.page.select_option("#replay-speed", "0.1")          # 6 s of session: a minute of replay
+    ana.page.select_option("#replay-speed", "0.1")  # 6 s of session: a minute of replay
     ana.wait("() => document.getElementById('replay-speed').value === '0.1'")
     me, links = ana.client_id, ana.js("() => ({...fintwinLinks})")
-    blocked_ms = ana.js("() => { const t = performance.now(); while (performance.now() - t < 6000) {} "
-                        "return performance.now() - t; }")
+    blocked_ms = ana.js(
+        "() => { const t = performance.now(); while (performance.now() - t < 6000) {} return performance.now() - t; }"
+    )
     assert blocked_ms >= 6000
     # awake again: the replay moves on (its own session time: 0.3 s more), on the same socket
     at = ana.js("() => fintwinStats.lastSample.session_s")
-    ana.wait("(at) => fintwinStats.lastSample.source === 'replay' && fintwinStats.lastSample.session_s > at + 0.3",
-             30, at)
+    ana.wait(
+        "(at) => fintwinStats.lastSample.source === 'replay' && fintwinStats.lastSample.session_s > at + 0.3", 30, at
+    )
     # and some more of the page's own ticks (its silence check runs every 2 s)
     n = ana.js("() => fintwinStats.messages")
     ana.wait("(n) => fintwinStats.messages > n + 100", 30, n)
@@ -102,13 +104,18 @@ def ranges_agree(tab: Tab, rounds: int = 4) -> dict:
     got = tab.js(SAMPLE_RANGES, [CHARTS, rounds, 60, 180000])
     log = got["log"]
     assert all(len(f) == len(CHARTS) for f in log), "a chart is hidden"
-    bad = [(i, f) for i, f in enumerate(log)
-           if any(r is None or abs(r[0] - f[0][0]) > 1e-9 or abs(r[1] - f[0][1]) > 1e-9 for r in f)]
+    bad = [
+        (i, f)
+        for i, f in enumerate(log)
+        if any(r is None or abs(r[0] - f[0][0]) > 1e-9 or abs(r[1] - f[0][1]) > 1e-9 for r in f)
+    ]
     assert not bad, f"{len(bad)} of {len(log)} frames show different time ranges, e.g. frame {bad[0][0]}: {bad[0][1]}"
     assert got["rounds"] >= rounds and len({tuple(f[0]) for f in log}) >= rounds, got["rounds"]
     by = tab.js("() => fintwinStats.byChart")
-    print(f"{len(log)} frames, {got['rounds']} rounds, {got['fps']:.1f} fps, detail {got['detail']:.2f}; ms per draw "
-          + ", ".join(f"{k.removeprefix('chart-')} {v['ms'] / max(1, v['draws']):.0f}" for k, v in by.items()))
+    print(
+        f"{len(log)} frames, {got['rounds']} rounds, {got['fps']:.1f} fps, detail {got['detail']:.2f}; ms per draw "
+        + ", ".join(f"{k.removeprefix('chart-')} {v['ms'] / max(1, v['draws']):.0f}" for k, v in by.items())
+    )
     return got
 
 
@@ -118,7 +125,7 @@ def test_every_chart_shows_the_same_time_range_at_every_frame_live_in_replay_and
     ranges_agree(tab)
     tab.page.click(f"#session-list li[data-id='{server.sessions['plain']}'] button.replay")
     tab.wait("() => document.body.classList.contains('replaying') && fintwinStats.lastSample.source === 'replay'")
-    tab.page.select_option("#replay-speed", "0.1")          # 6 s of session: a minute of replay
+    tab.page.select_option("#replay-speed", "0.1")  # 6 s of session: a minute of replay
     tab.wait("() => document.getElementById('replay-speed').value === '0.1'")
     ranges_agree(tab, 3)
     tab.page.click("#live-back")
@@ -142,7 +149,7 @@ def test_a_refusal_names_the_slider_and_the_value_and_goes_when_its_cause_does(t
     me = tab.proof
     httpx.put(server.url + "/api/gait", json={"freq_hz": 1.0}, headers=me, timeout=10).raise_for_status()
     tab.wait("() => +document.getElementById('g-freq_hz').value === 1")
-    set_slider(tab, "freq_hz", 3)                   # too fast for the servos: refused, named
+    set_slider(tab, "freq_hz", 3)  # too fast for the servos: refused, named
     tab.wait("() => document.getElementById('gait-msg').textContent.startsWith('refused')")
     msg = tab.page.inner_text("#gait-msg")
     assert msg.startswith("refused frequency 3.00 Hz: ") and "deg/s" in msg and "the robot runs 1.00 Hz" in msg, msg
@@ -159,8 +166,10 @@ def test_a_refusal_names_the_slider_and_the_value_and_goes_when_its_cause_does(t
     finally:
         httpx.put(server.url + "/api/link", json={"url": url}, headers=me, timeout=10).raise_for_status()
     tab.wait("() => document.getElementById('link-pill').textContent === 'link: up'", 30)
-    tab.wait("() => !document.getElementById('gait-msg').textContent.startsWith('refused') && "
-             "!document.querySelector('#gait-fields .slider.refused')")
+    tab.wait(
+        "() => !document.getElementById('gait-msg').textContent.startsWith('refused') && "
+        "!document.querySelector('#gait-fields .slider.refused')"
+    )
 
 
 # --- item 1: the 3D view --------------------------------------------------------------------------
@@ -187,35 +196,48 @@ def wait_3d(tab: Tab, timeout_s: float = 60) -> None:
         tab.page.wait_for_timeout(200)
 
 
-@pytest.mark.timeout(1500)          # 10 minutes of robot time, at what a busy machine gives (2-6 times real time)
+@pytest.mark.timeout(1500)  # 10 minutes of robot time, at what a busy machine gives (2-6 times real time)
 def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_folded(browser, tmp_path_factory):
     from app.testing import Serve
 
     # the IMU at 25 Hz: the robot's time runs 14x the wall's on a quiet machine (8x at 100 Hz),
     # and the fish and its camera do not depend on how often the IMU reports
-    with Serve("--link", "sim://?seed=29&realtime=0&imu=25", "--viser-port", str(free_port()), "--refit-s", "0",
-               data_dir=tmp_path_factory.mktemp("data")) as srv:
+    with Serve(
+        "--link",
+        "sim://?seed=29&realtime=0&imu=25",
+        "--viser-port",
+        str(free_port()),
+        "--refit-s",
+        "0",
+        data_dir=tmp_path_factory.mktemp("data"),
+    ) as srv:
         tab = Tab(browser, srv, with_3d=True)
         try:
             tab.wait("() => document.getElementById('control').textContent.includes('you have control')")
             wait_3d(tab)
             tab.wait("() => document.getElementById('view3d').dataset.panel === 'folded'", 30)
             frame = tab.page.frame_locator("#viser")
-            sheet = ("() => { const d = document.getElementById('viser').contentDocument; "
-                     "const s = [...d.querySelectorAll('.mantine-Paper-root')]"
-                     ".find(n => n.style.position === 'fixed'); "
-                     "return s ? s.getBoundingClientRect().height : 0; }")
+            sheet = (
+                "() => { const d = document.getElementById('viser').contentDocument; "
+                "const s = [...d.querySelectorAll('.mantine-Paper-root')]"
+                ".find(n => n.style.position === 'fixed'); "
+                "return s ? s.getBoundingClientRect().height : 0; }"
+            )
             try:
-                tab.wait(f"() => ({sheet})() < 80", 30)           # folded (it slides shut in 0.3 s)
+                tab.wait(f"() => ({sheet})() < 80", 30)  # folded (it slides shut in 0.3 s)
             except AssertionError:
                 raise AssertionError(f"viser's panel is open in the cell ({tab.js(sheet):.0f} px high)") from None
-            assert frame.get_by_text("Software WebGL rendering detected").count() == 0 or \
-                not frame.get_by_text("Software WebGL rendering detected").first.is_visible()
+            assert (
+                frame.get_by_text("Software WebGL rendering detected").count() == 0
+                or not frame.get_by_text("Software WebGL rendering detected").first.is_visible()
+            )
             # turning gaits, one side then the other, for 10 minutes of the robot's time
             me = tab.proof
-            gaits = [{"freq_hz": 1.0, "gamma1_deg": 70, "scale_left": 0.3, "scale_right": 1.0},
-                     {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 1.0, "scale_right": 0.4},
-                     {"freq_hz": 0.8, "gamma1_deg": 70, "scale_left": 1.0, "scale_right": 1.0}]
+            gaits = [
+                {"freq_hz": 1.0, "gamma1_deg": 70, "scale_left": 0.3, "scale_right": 1.0},
+                {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 1.0, "scale_right": 0.4},
+                {"freq_hz": 0.8, "gamma1_deg": 70, "scale_left": 1.0, "scale_right": 1.0},
+            ]
             start = tab.js("() => fintwinStats.lastSample.t_s")
             k = 0
             wall0 = time.monotonic()
@@ -252,6 +274,6 @@ def test_the_dark_theme_reaches_the_3d_view(tabs, server):
 
     im = Image.open(io.BytesIO(shot_3d(tab))).convert("L")
     w, h = im.size
-    top = im.crop((0, 0, w, h // 3))                      # sky, above the floor
+    top = im.crop((0, 0, w, h // 3))  # sky, above the floor
     mean = sum(top.getdata()) / (top.size[0] * top.size[1])
     assert mean < 90, f"the 3D view is light in the dark theme (mean grey {mean:.0f})"

@@ -15,9 +15,12 @@ from helpers import Serve, fintwin, wait_for
 from model import Gait
 
 CLEAN = "sim://?truth=model&noise=0&truth.fin.force_scale=0.6&truth.servos.lag_s=0.06&realtime=0&seed=21"
-GAITS = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
-         {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5})
-STEADY = Gait.from_degrees(freq_hz=1.0, gamma1_deg=90).to_degrees()     # every field: nothing kept from before
+GAITS = (
+    {"freq_hz": 1.0, "gamma1_deg": 90},
+    {"freq_hz": 0.7, "gamma1_deg": 70},
+    {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5},
+)
+STEADY = Gait.from_degrees(freq_hz=1.0, gamma1_deg=90).to_degrees()  # every field: nothing kept from before
 
 
 def record(api: httpx.Client, seconds_per_gait: float = 16.0, gaits=GAITS, name: str = "three gaits") -> int:
@@ -25,8 +28,11 @@ def record(api: httpx.Client, seconds_per_gait: float = 16.0, gaits=GAITS, name:
     sid = api.post("/api/sessions", json={"name": name}).json()["id"]
     for k, g in enumerate(gaits, start=1):
         assert api.put("/api/gait", json=g).status_code == 200
-        wait_for(lambda: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= k * seconds_per_gait, 120,
-                 what=f"gait {k} recorded")
+        wait_for(
+            lambda: api.get(f"/api/sessions/{sid}").json()["duration_s"] >= k * seconds_per_gait,
+            120,
+            what=f"gait {k} recorded",
+        )
     assert api.post(f"/api/sessions/{sid}/stop").status_code == 200
     return sid
 
@@ -63,7 +69,7 @@ def test_a_fit_recovers_the_truth_it_was_not_told(clean):
 
 def test_what_the_session_cannot_tell_is_said(clean):
     _, _, sid, data = clean
-    r = fit_cli(data, sid, "--from", "paper")                    # body drag: off in paper
+    r = fit_cli(data, sid, "--from", "paper")  # body drag: off in paper
     assert any("body.drag_coefficient does not change the prediction" in w for w in r["warnings"])
     assert r["fitted"]["body.drag_coefficient"]["ci95"] == [None, None]
 
@@ -78,12 +84,15 @@ def test_the_default_start_is_the_better_variant_for_the_session(clean):
     assert r["fitted"]["fin.force_scale"]["value"] == pytest.approx(0.6, rel=0.05)
 
 
-@pytest.mark.parametrize("args, says", [
-    (["--params", "fin.colour"], "--params: fin.colour: is not a model parameter"),
-    (["--params", "options.body_drag"], "not a number"),
-    (["--holdout", "1.5"], "holdout must be within 0-0.9"),
-    (["--from", "no-such-profile"], "no profile 'no-such-profile'"),
-])
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--params", "fin.colour"], "--params: fin.colour: is not a model parameter"),
+        (["--params", "options.body_drag"], "not a number"),
+        (["--holdout", "1.5"], "holdout must be within 0-0.9"),
+        (["--from", "no-such-profile"], "no profile 'no-such-profile'"),
+    ],
+)
 def test_bad_requests_are_refused_with_one_line(clean, args, says):
     _, _, sid, data = clean
     out = fintwin("sessions", "--data", str(data), "fit", str(sid), *args, timeout=120)
@@ -104,14 +113,14 @@ def test_a_session_without_a_gait_or_samples_cannot_be_fitted(clean):
     idle = api.post("/api/sessions", json={"name": "idle"}).json()["id"]
     wait_for(lambda: api.get(f"/api/sessions/{idle}").json()["duration_s"] >= 1.0, 60, what="an idle second")
     api.post(f"/api/sessions/{idle}/stop")
-    swim(api, GAITS[-1], 0)      # leave the robot swimming (the fixture's last gait)
+    swim(api, GAITS[-1], 0)  # leave the robot swimming (the fixture's last gait)
     out = fintwin("sessions", "--data", str(data), "fit", str(idle), timeout=120)
     assert out.returncode == 1 and "no gait ran in session" in out.stderr
     r = api.post(f"/api/sessions/{idle}/fit", json={})
     assert r.status_code == 409 and "no gait" in r.json()["detail"]["msg"]
     r = api.post("/api/sessions/1/fit", json={"params": ["fin.force_scale", "fin.nope"]})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "params", 1]
-    r = api.post("/api/sessions/1/fit", json={"params": ["body.imu_position_m[7]"]})      # a tuple has three
+    r = api.post("/api/sessions/1/fit", json={"params": ["body.imu_position_m[7]"]})  # a tuple has three
     assert r.status_code == 422 and "not an element of a tuple of 3" in r.json()["detail"][0]["msg"], r.text
     r = api.post("/api/sessions/1/fit", json={"params": ["body.imu_position_m"]})
     assert r.status_code == 422 and "name one element" in r.json()["detail"][0]["msg"], r.text
@@ -129,10 +138,12 @@ def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     settled_at = swim(api, STEADY, 120)
     with websockets.sync.client.connect(s.ws_url, max_size=None) as ws:
         json.loads(ws.recv())
-        r = api.post(f"/api/sessions/{sid}/fit", json={"from": "paper", "params": ["fin.force_scale", "servos.lag_s"],
-                                                         "save": "tank-a"})
+        r = api.post(
+            f"/api/sessions/{sid}/fit",
+            json={"from": "paper", "params": ["fin.force_scale", "servos.lag_s"], "save": "tank-a"},
+        )
         assert r.status_code == 202 and r.json()["job"]["state"] == "running"
-        assert api.post(f"/api/sessions/{sid}/fit", json={}).status_code == 409        # one at a time
+        assert api.post(f"/api/sessions/{sid}/fit", json={}).status_code == 409  # one at a time
         seen = []
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
@@ -151,15 +162,21 @@ def test_a_fit_through_the_api_reports_on_the_stream_and_saves_a_profile(clean):
     prof = api.get("/api/profiles/tank-a").json()
     assert prof["source"]["session_id"] == sid and prof["params"]["fin"]["force_scale"] == pytest.approx(0.6, rel=0.05)
     # predict with it, while the robot swims: the next session says so
-    wait_for(lambda: (api.get("/api/link").json()["robot_t_s"] or 0.0) >= settled_at, 120,
-             what="two minutes of robot time on the steady gait")
+    wait_for(
+        lambda: (api.get("/api/link").json()["robot_t_s"] or 0.0) >= settled_at,
+        120,
+        what="two minutes of robot time on the steady gait",
+    )
     m = api.put("/api/model", json={"profile": "tank-a"}).json()
     assert m["profile"] == "tank-a" and m["params"]["servos"]["lag_s"] == pytest.approx(0.06, abs=0.01)
     # the state at the switch is the paper model's: let what differs die away for 10 s of robot
     # time before judging how the profile tracks
     t_switch = api.get("/api/link").json()["robot_t_s"] or 0.0
-    wait_for(lambda: (api.get("/api/link").json()["robot_t_s"] or 0.0) >= t_switch + 10, 120,
-             what="10 s of robot time with the profile")
+    wait_for(
+        lambda: (api.get("/api/link").json()["robot_t_s"] or 0.0) >= t_switch + 10,
+        120,
+        what="10 s of robot time with the profile",
+    )
     again = api.post("/api/sessions", json={"name": "with the profile"}).json()["id"]
     wait_for(lambda: api.get(f"/api/sessions/{again}").json()["duration_s"] >= 8, 60, what="a session")
     api.post(f"/api/sessions/{again}/stop")

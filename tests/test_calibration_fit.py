@@ -17,23 +17,33 @@ from app.testing import truth_session
 from model import FishParams
 from model.calibrate import fit
 
-MIXED = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},
-         {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5})
-TURNS = ({"freq_hz": 1.0, "gamma1_deg": 90, "scale_left": 0.4}, {"freq_hz": 1.2, "gamma1_deg": 70, "scale_right": 0.4},
-         {"freq_hz": 0.8, "gamma1_deg": 90})
+MIXED = (
+    {"freq_hz": 1.0, "gamma1_deg": 90},
+    {"freq_hz": 0.7, "gamma1_deg": 70},
+    {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5},
+)
+TURNS = (
+    {"freq_hz": 1.0, "gamma1_deg": 90, "scale_left": 0.4},
+    {"freq_hz": 1.2, "gamma1_deg": 70, "scale_right": 0.4},
+    {"freq_hz": 0.8, "gamma1_deg": 90},
+)
 PARAMS = ("fin.force_scale", "servos.lag_s", "body.drag_coefficient")
-ACCEL_NOISE, GYRO_NOISE = 0.03, 0.0015                   # the simulated parts' white noise (app.link.sim.truth)
+ACCEL_NOISE, GYRO_NOISE = 0.03, 0.0015  # the simulated parts' white noise (app.link.sim.truth)
 LSB = 3.3 / 1023 / 0.330 * 9.80665
 
 
 def random_truth(rng: np.random.Generator) -> dict[str, float]:
     """A parametric truth from wide ranges: force scale 0.4-1.3, lag 15-110 ms, drag 0.3-1.6."""
-    return {"fin.force_scale": float(rng.uniform(0.4, 1.3)), "servos.lag_s": float(rng.uniform(0.015, 0.11)),
-            "body.drag_coefficient": float(rng.uniform(0.3, 1.6))}
+    return {
+        "fin.force_scale": float(rng.uniform(0.4, 1.3)),
+        "servos.lag_s": float(rng.uniform(0.015, 0.11)),
+        "body.drag_coefficient": float(rng.uniform(0.3, 1.6)),
+    }
 
 
-EXTENDED = "&".join(f"truth.options.{k}={str(v).lower()}"
-                    for k, v in FishParams.variant("extended").options.flags().items())
+EXTENDED = "&".join(
+    f"truth.options.{k}={str(v).lower()}" for k, v in FishParams.variant("extended").options.flags().items()
+)
 
 
 def url_of(truth: dict[str, float]) -> str:
@@ -44,9 +54,12 @@ def url_of(truth: dict[str, float]) -> str:
 
 
 def covered(truths: list[dict[str, float]], reports: list[dict]) -> dict[str, int]:
-    return {n: sum(r["fitted"][n]["ci95"][0] <= t[n] <= r["fitted"][n]["ci95"][1] for t, r in zip(truths, reports,
-                                                                                                   strict=True))
-            for n in PARAMS}
+    return {
+        n: sum(
+            r["fitted"][n]["ci95"][0] <= t[n] <= r["fitted"][n]["ci95"][1] for t, r in zip(truths, reports, strict=True)
+        )
+        for n in PARAMS
+    }
 
 
 def fit_truths(count: int, seed: int) -> tuple[list[dict[str, float]], list[dict]]:
@@ -75,8 +88,12 @@ def test_three_random_truths_are_covered_by_their_intervals():
     them: its lag was lost in the quantised sensors' weights."""
     truths, reports = fit_truths(3, SEED)
     got = covered(truths, reports)
-    assert all(v >= 2 for v in got.values()), (f"FINTWIN_TEST_SEED={SEED}", got, truths,
-                                               [{n: r["fitted"][n] for n in PARAMS} for r in reports])
+    assert all(v >= 2 for v in got.values()), (
+        f"FINTWIN_TEST_SEED={SEED}",
+        got,
+        truths,
+        [{n: r["fitted"][n] for n in PARAMS} for r in reports],
+    )
     for r in reports:
         assert all(r["fitted"][n]["method"].startswith(("profile", "jacobian")) for n in PARAMS)
         assert all("ci95_jacobian" in r["fitted"][n] for n in PARAMS)
@@ -100,7 +117,7 @@ def test_the_weights_are_the_residuals_floored_at_the_quantisation():
     truth = random_truth(rng)
     rec, _ = truth_session(url_of(truth), MIXED, 12.0, seed=int(rng.integers(1 << 30)))
     r = fit(rec, FishParams.variant("extended"), PARAMS).report()
-    white = math.sqrt(ACCEL_NOISE**2 + LSB**2 / 12)       # the noise and the quantiser's, about 0.041
+    white = math.sqrt(ACCEL_NOISE**2 + LSB**2 / 12)  # the noise and the quantiser's, about 0.041
     for ch in ("accel_x", "accel_y"):
         n = r["noise"][ch]
         assert n["sigma"] >= LSB / math.sqrt(12) - 1e-9
@@ -108,7 +125,7 @@ def test_the_weights_are_the_residuals_floored_at_the_quantisation():
         assert 0.8 * white <= n["sigma"] <= 1.5 * white, (ch, n)
         assert 1 <= n["samples"] / n["effective_samples"] < 3 and n["correlation_time_s"] > 0
     assert 0.8 * GYRO_NOISE <= r["noise"]["yaw_rate"]["sigma"] <= 1.5 * GYRO_NOISE, r["noise"]["yaw_rate"]
-    assert not [w for w in r["warnings"] if "lack of fit" in w], r["warnings"]     # the model's own truth
+    assert not [w for w in r["warnings"] if "lack of fit" in w], r["warnings"]  # the model's own truth
 
 
 def test_the_lag_has_a_smooth_cost_and_an_interval_of_its_size():
@@ -134,8 +151,12 @@ def test_fitting_the_mass_too_names_the_scale_degeneracy():
     rec, _ = truth_session(url_of(truth), MIXED, 12.0, seed=int(rng.integers(1 << 30)))
     r = fit(rec, FishParams.variant("extended"), ["fin.force_scale", "body.drag_coefficient", "body.mass_kg"]).report()
     assert "body.mass_kg" in r["fitted"] and r["fitted"]["body.mass_kg"]["value"] > 0
-    said = [w for w in r["warnings"] if "fin.force_scale, body.drag_coefficient and body.mass_kg cannot be separated"
-            in w or ("body.mass_kg" in w and "correlated" in w)]
+    said = [
+        w
+        for w in r["warnings"]
+        if "fin.force_scale, body.drag_coefficient and body.mass_kg cannot be separated" in w
+        or ("body.mass_kg" in w and "correlated" in w)
+    ]
     assert said, r["warnings"]
 
 
@@ -159,8 +180,11 @@ def test_a_value_within_one_percent_of_its_bound_warns():
     truth["servos.lag_s"] = float(rng.uniform(0.0, 0.002))
     rec, _ = truth_session(url_of(truth), MIXED, 10.0, seed=int(rng.integers(1 << 30)))
     r = fit(rec, FishParams.variant("extended"), PARAMS).report()
-    assert any(w.startswith("servos.lag_s = ") and "within 1% of its lower bound" in w for w in r["warnings"]), \
-        (truth, r["fitted"]["servos.lag_s"], r["warnings"])
+    assert any(w.startswith("servos.lag_s = ") and "within 1% of its lower bound" in w for w in r["warnings"]), (
+        truth,
+        r["fitted"]["servos.lag_s"],
+        r["warnings"],
+    )
     # the live refit never offers such a value for adoption without saying so (issue 23, item 9)
     caveats = suggestion_caveats(r, list(PARAMS))
     assert any(c.startswith("CAUTION: lag s is at a bound of the fit") for c in caveats), caveats
@@ -173,8 +197,9 @@ def test_a_robot_the_model_cannot_represent_is_said_to_give_effective_values():
     rec, _ = truth_session("sim://?truth=parametric", MIXED, 12.0, seed=int(SEED % 1000))
     r = fit(rec, FishParams.variant("extended"), PARAMS).report()
     lack = [w for w in r["warnings"] if w.startswith("lack of fit")]
-    assert lack and "the model cannot represent this robot; the fitted values are effective ones" in lack[0].lower(), \
-        r["warnings"]
+    assert lack and "the model cannot represent this robot; the fitted values are effective ones" in lack[0].lower(), r[
+        "warnings"
+    ]
     assert "Ljung-Box Q = " in lack[0]
     assert any(r["noise"][ch]["ljung_box_p"] < 1e-3 for ch in r["noise"])
 
@@ -200,8 +225,9 @@ def test_a_fit_stopped_far_from_its_optimum_is_found_from_another_start():
     rng = np.random.default_rng(SEED + 6)
     truth = random_truth(rng)
     rec, _ = truth_session(url_of(truth), MIXED, 10.0, seed=int(rng.integers(1 << 30)))
-    far = FishParams.variant("extended").with_overrides({"fin": {"force_scale": 4.5},
-                                                         "body": {"drag_coefficient": 0.05}})
+    far = FishParams.variant("extended").with_overrides(
+        {"fin": {"force_scale": 4.5}, "body": {"drag_coefficient": 0.05}}
+    )
     r = fit(rec, far, PARAMS, max_evaluations=2)
     assert any("stopped far from its optimum" in w for w in r.warnings), r.warnings
 
@@ -217,5 +243,5 @@ def test_a_bias_larger_than_a_sensor_can_have_warns():
     import dataclasses
 
     r = fit(dataclasses.replace(rec, meas=meas), FishParams.variant("extended"), PARAMS, profile=False)
-    assert r.biases[2] == pytest.approx(0.3, abs=0.02)        # the offset added, and the sensor's own few mrad/s
+    assert r.biases[2] == pytest.approx(0.3, abs=0.02)  # the offset added, and the sensor's own few mrad/s
     assert any(w.startswith("bias.yaw_rate_rad_s = 0.") and "plausibly" in w for w in r.warnings), r.warnings

@@ -19,8 +19,9 @@ def test_on_the_default_robot_a_fit_halves_the_error_it_did_not_see(tmp_path):
     # truth=parametric: a fit of the model halves its error there and the fitted model explains it
     # (on the MuJoCo truth, the default, the halving is met by a fit that predicts almost nothing:
     # the next test, and docs/calibration.md)
-    with Serve("--link", "sim://?realtime=0&seed=22&truth=parametric", "--no-viser", "--refit-s", "0",
-               data_dir=tmp_path) as s:
+    with Serve(
+        "--link", "sim://?realtime=0&seed=22&truth=parametric", "--no-viser", "--refit-s", "0", data_dir=tmp_path
+    ) as s:
         api = httpx.Client(base_url=s.url, timeout=60)
         sid = record(api)
     r = fit_cli(tmp_path, sid, "--from", "extended")
@@ -28,11 +29,16 @@ def test_on_the_default_robot_a_fit_halves_the_error_it_did_not_see(tmp_path):
     assert a["accel_x"] <= b["accel_x"] / 2 and a["yaw_rate"] < b["yaw_rate"]
 
 
-MIXED = ({"freq_hz": 1.0, "gamma1_deg": 90}, {"freq_hz": 0.7, "gamma1_deg": 70},     # bench/mujoco_session.py's
-          {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5}, {"freq_hz": 0.8, "gamma1_deg": 90, "scale_right": 0.5},
-          {"freq_hz": 1.5, "gamma1_deg": 45}, {"freq_hz": 0.5, "gamma1_deg": 90},
-          {"freq_hz": 1.0, "gamma1_deg": 80, "tr_pwr": 0.4, "tr_rec": 0.4},
-          {"freq_hz": 1.0, "gamma1_deg": 90, "scale_left": 0.0})
+MIXED = (
+    {"freq_hz": 1.0, "gamma1_deg": 90},
+    {"freq_hz": 0.7, "gamma1_deg": 70},  # bench/mujoco_session.py's
+    {"freq_hz": 1.2, "gamma1_deg": 60, "scale_left": 0.5},
+    {"freq_hz": 0.8, "gamma1_deg": 90, "scale_right": 0.5},
+    {"freq_hz": 1.5, "gamma1_deg": 45},
+    {"freq_hz": 0.5, "gamma1_deg": 90},
+    {"freq_hz": 1.0, "gamma1_deg": 80, "tr_pwr": 0.4, "tr_rec": 0.4},
+    {"freq_hz": 1.0, "gamma1_deg": 90, "scale_left": 0.0},
+)
 
 
 @pytest.mark.slow
@@ -58,14 +64,23 @@ def test_on_the_mujoco_truth_a_fit_halves_the_error_and_says_what_is_left(tmp_pa
     assert "the fitted values are effective ones" in lack[0]
     left = [w for w in r["warnings"] if w.startswith("what is left: ")]
     assert any("accel_x" in w for w in left) and any("yaw_rate" in w for w in left), r["warnings"]
-    at_bound = [w for w in r["warnings"] if w.startswith(("fin.force_scale = ", "body.drag_coefficient = "))
-                and "bound" in w]
+    at_bound = [
+        w for w in r["warnings"] if w.startswith(("fin.force_scale = ", "body.drag_coefficient = ")) and "bound" in w
+    ]
     assert at_bound, r["warnings"]
 
 
 def test_the_live_refit_offers_a_better_model_and_one_click_adopts_it(tmp_path):
-    with Serve("--link", "sim://?realtime=0&seed=23", "--no-viser", "--variant", "extended", "--refit-s", "2",
-               data_dir=tmp_path) as s:
+    with Serve(
+        "--link",
+        "sim://?realtime=0&seed=23",
+        "--no-viser",
+        "--variant",
+        "extended",
+        "--refit-s",
+        "2",
+        data_dir=tmp_path,
+    ) as s:
         api = httpx.Client(base_url=s.url, timeout=60)
         api.put("/api/gait", json={"freq_hz": 1.0})
         with websockets.sync.client.connect(s.ws_url, max_size=None) as ws:
@@ -74,8 +89,9 @@ def test_the_live_refit_offers_a_better_model_and_one_click_adopts_it(tmp_path):
             deadline = time.monotonic() + 180
             while offer is None and time.monotonic() < deadline:
                 frame = json.loads(ws.recv())
-                offer = next((m for m in (frame if isinstance(frame, list) else [frame])
-                              if m["type"] == "suggestion"), None)
+                offer = next(
+                    (m for m in (frame if isinstance(frame, list) else [frame]) if m["type"] == "suggestion"), None
+                )
         assert offer is not None, "no suggestion came"
         assert "would cut the RMSE by" in offer["text"] and offer["improvement"] >= 0.1
         assert offer["based_on"] == "extended" and "fin.force_scale" in offer["values"]

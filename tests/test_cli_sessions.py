@@ -49,7 +49,7 @@ def test_import_tracker_and_compare(data, tmp_path):
     out = fintwin("sessions", "--data", str(d), "import-tracker", str(sid), str(f), "--offset-s", "1.0", check=True)
     assert "offset 1.000 s (given)" in out.stdout
     js = json.loads(fintwin("sessions", "--data", str(d), "compare", str(sid), "--json", check=True).stdout)
-    assert js["overall"]["correlation"] == pytest.approx(1.0, abs=1e-3) and len(js["segments"]) == 1   # levelled
+    assert js["overall"]["correlation"] == pytest.approx(1.0, abs=1e-3) and len(js["segments"]) == 1  # levelled
     assert "mean_0" in js["folding"]
     text = fintwin("sessions", "--data", str(d), "compare", str(sid), check=True).stdout
     assert "rmse" in text and "gait 0" in text
@@ -57,16 +57,20 @@ def test_import_tracker_and_compare(data, tmp_path):
 
 def test_what_if_from_the_command_line(data):
     d, sid = data
-    js = json.loads(fintwin("sessions", "--data", str(d), "compare", str(sid), "--json", "--variant", "extended",
-                            check=True).stdout)
+    js = json.loads(
+        fintwin("sessions", "--data", str(d), "compare", str(sid), "--json", "--variant", "extended", check=True).stdout
+    )
     assert js["model"]["what_if"] is True and js["model"]["variant"] == "extended"
 
 
-@pytest.mark.parametrize("args, says", [
-    (["export", "999", "--out", "/tmp/x.csv"], "no session 999"),
-    (["compare", "999"], "no session 999"),
-    (["import-tracker", "1", "/nonexistent.csv"], "No such file"),
-])
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["export", "999", "--out", "/tmp/x.csv"], "no session 999"),
+        (["compare", "999"], "no session 999"),
+        (["import-tracker", "1", "/nonexistent.csv"], "No such file"),
+    ],
+)
 def test_errors_are_one_line(data, args, says):
     d, _ = data
     out = fintwin("sessions", "--data", str(d), *args)

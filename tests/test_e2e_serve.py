@@ -33,8 +33,9 @@ async def collect(ws_url, seconds, client="e2e", before_closing=None):
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with Serve("--link", "sim://?seed=31&noise=0&truth=model", "--no-viser",
-               data_dir=tmp_path_factory.mktemp("data")) as s:
+    with Serve(
+        "--link", "sim://?seed=31&noise=0&truth=model", "--no-viser", data_dir=tmp_path_factory.mktemp("data")
+    ) as s:
         yield s
 
 
@@ -65,12 +66,18 @@ def test_a_gait_is_acked_and_the_predicted_thrust_follows_it(server):
     r = api.put("/api/gait", json={"freq_hz": 1.0, "gamma1_deg": 90})
     assert r.status_code == 200 and r.json()["t_effective_s"] > 0
     wait_for(lambda: robot_t(api) > r.json()["t_effective_s"], what="the gait to begin")
-    big = max(m["pred"]["thrust_N"] for _, m in asyncio.run(collect(server.ws_url, 2.2))
-              if m["type"] == "sample" and m["pred"])
+    big = max(
+        m["pred"]["thrust_N"]
+        for _, m in asyncio.run(collect(server.ws_url, 2.2))
+        if m["type"] == "sample" and m["pred"]
+    )
     r = api.put("/api/gait", json={"gamma1_deg": 40})
     wait_for(lambda: robot_t(api) > r.json()["t_effective_s"], what="the new gait to begin")
-    small = max(m["pred"]["thrust_N"] for _, m in asyncio.run(collect(server.ws_url, 2.2))
-                if m["type"] == "sample" and m["pred"])
+    small = max(
+        m["pred"]["thrust_N"]
+        for _, m in asyncio.run(collect(server.ws_url, 2.2))
+        if m["type"] == "sample" and m["pred"]
+    )
     assert big > 0.1 and small < 0.5 * big
 
 
@@ -78,8 +85,13 @@ def test_a_422_sends_no_byte(server):
     api = httpx.Client(base_url=server.url, timeout=10)
     assert api.post("/api/stop").status_code == 200
     before = api.get("/api/link").json()["sent"].get("GAIT", 0)
-    for body in ({"freq_hz": 9}, {"tr_pwr": 0.7, "tr_rec": 0.7}, {"gamma1_deg": 120},
-                 {"gamma1_deg": 90, "scale_right": 1.7}, {"freq_hz": 2.5, "gamma1_deg": 90}):
+    for body in (
+        {"freq_hz": 9},
+        {"tr_pwr": 0.7, "tr_rec": 0.7},
+        {"gamma1_deg": 120},
+        {"gamma1_deg": 90, "scale_right": 1.7},
+        {"freq_hz": 2.5, "gamma1_deg": 90},
+    ):
         r = api.put("/api/gait", json=body)
         assert r.status_code == 422, (body, r.text)
     # commands go out one at a time, in order: once this STOP is acked, nothing refused is queued
@@ -116,24 +128,29 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
 
         def healthy():
             try:
-                with websockets.sync.client.connect(s.ws_url + "?client=healthy", max_size=None,
-                                                    open_timeout=120) as ws:
+                with websockets.sync.client.connect(
+                    s.ws_url + "?client=healthy", max_size=None, open_timeout=120
+                ) as ws:
                     while not done.is_set():
                         raw = ws.recv(timeout=60)
                         now = time.monotonic()
                         got.extend((now, m) for m in frames(raw) if m["type"] == "sample")
-            except BaseException as exc:          # said by the waits below, not lost with the thread
+            except BaseException as exc:  # said by the waits below, not lost with the thread
                 failed.append(exc)
 
         def reading(condition):
             def check():
                 assert not failed, f"the healthy client failed: {failed[0]!r}"
                 return condition()
+
             return check
 
         def subscribers():
-            return {x["name"].split(":")[1].rsplit("-", 1)[0]: x
-                    for x in api.get("/api/clients").json()["subscribers"] if x["name"].startswith("ws:")}
+            return {
+                x["name"].split(":")[1].rsplit("-", 1)[0]: x
+                for x in api.get("/api/clients").json()["subscribers"]
+                if x["name"].startswith("ws:")
+            }
 
         def received(t0: float, t1: float) -> float:
             """Robot seconds the healthy client received per second of wall time within [t0, t1]."""
@@ -148,10 +165,12 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
         a1 = time.monotonic()
         sock = socket.create_connection(("127.0.0.1", s.port))
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        stalled = websockets.sync.client.connect(s.ws_url + "?client=stalled", sock=sock, max_size=None,
-                                                 open_timeout=60)
-        wait_for(reading(lambda: subscribers()["stalled"]["drops"] > 0), 180,
-                 what="the stalled client's queue to overflow")
+        stalled = websockets.sync.client.connect(
+            s.ws_url + "?client=stalled", sock=sock, max_size=None, open_timeout=60
+        )
+        wait_for(
+            reading(lambda: subscribers()["stalled"]["drops"] > 0), 180, what="the stalled client's queue to overflow"
+        )
         b0 = time.monotonic()
         wait_for(reading(lambda: time.monotonic() - b0 >= 8.0), 30, what="the judged window")
         b1 = time.monotonic()
@@ -162,10 +181,10 @@ def test_a_stopped_client_with_a_small_buffer_does_not_slow_a_healthy_one(tmp_pa
         _ = stalled
     control, judged = received(a0, a1), received(b0, b1)
     print(f"robot s per wall s: {control:.2f} alone, {judged:.2f} beside a stalled client")
-    assert no_gap([m for _, m in got], 1000)           # the healthy client lost nothing ...
+    assert no_gap([m for _, m in got], 1000)  # the healthy client lost nothing ...
     assert judged >= 0.5 * control, (judged, control)  # ... and kept its pace
     assert subs["healthy"]["drops"] == 0
-    assert subs["stalled"]["drops"] > 0                # the stalled one only filled its own queue
+    assert subs["stalled"]["drops"] > 0  # the stalled one only filled its own queue
 
 
 def test_a_taken_port_is_a_clear_error(tmp_path):

@@ -45,15 +45,15 @@ class Segment:
     duration_s: float
     params: FishParams = EXT
     push_m_s: float = 0.0
-    new_motion: bool = True       # False: the same gait goes on (a push or a fault mid-gait)
+    new_motion: bool = True  # False: the same gait goes on (a push or a fault mid-gait)
 
 
 @dataclass
 class Run:
     t: np.ndarray
-    phase: np.ndarray            # NaN while the robot runs no gait
-    truth: np.ndarray            # (samples, channels) of the model's OUT_NAMES
-    imu: np.ndarray              # (samples, 3): ax, ay, gz as sensed
+    phase: np.ndarray  # NaN while the robot runs no gait
+    truth: np.ndarray  # (samples, channels) of the model's OUT_NAMES
+    imu: np.ndarray  # (samples, 3): ax, ay, gz as sensed
     switches: list[tuple[float, Gait | Hold]]
 
     def col(self, name: str) -> np.ndarray:
@@ -72,13 +72,26 @@ def with_kicks(segments: list[Segment], every_s: float, noise: EstimatorNoise, s
         for i in range(n):
             d = seg.duration_s / n
             kick = float(rng.normal(0.0, math.sqrt(noise.surge_accel_m2_s3 * every_s))) if i or out else 0.0
-            out.append(Segment(seg.motion, d, seg.params, seg.push_m_s + kick if i == 0 else kick,
-                               seg.new_motion if i == 0 else False))
+            out.append(
+                Segment(
+                    seg.motion,
+                    d,
+                    seg.params,
+                    seg.push_m_s + kick if i == 0 else kick,
+                    seg.new_motion if i == 0 else False,
+                )
+            )
     return out
 
 
-def truth_run(segments: list[Segment], seed: int = 1, accel_bias=(0.0, 0.0), gyro_bias=0.0,
-              noise: EstimatorNoise | None = None, dt: float = DT) -> Run:
+def truth_run(
+    segments: list[Segment],
+    seed: int = 1,
+    accel_bias=(0.0, 0.0),
+    gyro_bias=0.0,
+    noise: EstimatorNoise | None = None,
+    dt: float = DT,
+) -> Run:
     """The truth through its segments, sampled every ``dt``; at a boundary where a new motion
     begins the new segment's first sample is kept (the robot reports the new gait's phase 0
     there, and the stepper predicts with the new motion), else the previous one's last."""
@@ -121,7 +134,7 @@ def truth_run(segments: list[Segment], seed: int = 1, accel_bias=(0.0, 0.0), gyr
 
 @dataclass
 class Filtered:
-    est: np.ndarray              # (samples, n) means
+    est: np.ndarray  # (samples, n) means
     std: np.ndarray
     speed: np.ndarray
     speed_std: np.ndarray
@@ -130,11 +143,18 @@ class Filtered:
     estimator: Estimator
 
 
-def run_filter(run: Run, params: FishParams = EXT, noise: EstimatorNoise | None = None, *,
-               fixes: tuple[float, float] | None = None, seed: int = 7, **kw) -> Filtered:
+def run_filter(
+    run: Run,
+    params: FishParams = EXT,
+    noise: EstimatorNoise | None = None,
+    *,
+    fixes: tuple[float, float] | None = None,
+    seed: int = 7,
+    **kw,
+) -> Filtered:
     """The estimator (and the open-loop stepper beside it) through the run's IMU samples;
     ``fixes``: position fixes every ``fixes[0]`` s with ``fixes[1]`` m of noise."""
-    est = Estimator(params, noise or EXACT, **{"disturbances": False, **kw})   # the truth is the model: none unmodelled
+    est = Estimator(params, noise or EXACT, **{"disturbances": False, **kw})  # the truth is the model: none unmodelled
     open_loop = Stepper(params)
     rng = np.random.default_rng(seed)
     pending = list(run.switches)
@@ -177,13 +197,16 @@ def tolerance(u: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 def test_a_push_is_followed_within_a_second_and_the_open_loop_is_not():
     gait = Gait()
-    run = truth_run([Segment(gait, 15.0), Segment(gait, 8.0, push_m_s=0.1, new_motion=False)],
-                    accel_bias=(0.03, -0.02), gyro_bias=0.002)
+    run = truth_run(
+        [Segment(gait, 15.0), Segment(gait, 8.0, push_m_s=0.1, new_motion=False)],
+        accel_bias=(0.03, -0.02),
+        gyro_bias=0.002,
+    )
     f = run_filter(run)
     u = run.col("u_m_s")
     i_push = int(np.searchsorted(run.t, 15.0 + 1e-9))
     err = np.abs(f.est[:, 0] - u)
-    after = (run.t >= 16.0)
+    after = run.t >= 16.0
     recovered = np.flatnonzero(err[i_push:] <= tolerance(u[i_push:]))
     # the first instant from which it stays within the tolerance
     bad = np.flatnonzero(err[i_push:] > tolerance(u[i_push:]))
@@ -192,14 +215,17 @@ def test_a_push_is_followed_within_a_second_and_the_open_loop_is_not():
     assert np.all(err[after] <= tolerance(u[after])), f"estimated surge within tolerance after {t_in:.2f} s"
     ol_err = np.abs(f.open_loop_u - u)
     assert ol_err[int(np.searchsorted(run.t, 16.0))] > tolerance(u)[int(np.searchsorted(run.t, 16.0))]
-    print(f"push: within 10% / 0.01 m/s after {t_in:.2f} s; open loop off by "
-          f"{ol_err[int(np.searchsorted(run.t, 16.0))]:.3f} m/s at 1 s")
+    print(
+        f"push: within 10% / 0.01 m/s after {t_in:.2f} s; open loop off by "
+        f"{ol_err[int(np.searchsorted(run.t, 16.0))]:.3f} m/s at 1 s"
+    )
 
 
 def test_biases_in_the_truth_are_estimated():
     bias = (0.08, -0.05, 0.004)
-    run = truth_run([Segment(Gait(), 20.0), Segment(Gait(scale_right=0.6), 20.0)],
-                    accel_bias=bias[:2], gyro_bias=bias[2], seed=3)
+    run = truth_run(
+        [Segment(Gait(), 20.0), Segment(Gait(scale_right=0.6), 20.0)], accel_bias=bias[:2], gyro_bias=bias[2], seed=3
+    )
     f = run_filter(run)
     end = f.est[-1, 6:9]
     sd = f.std[-1, 6:9]
@@ -210,8 +236,13 @@ def test_biases_in_the_truth_are_estimated():
     print(f"biases {end} +- {sd} (truth {bias})")
 
 
-MIXED = [Gait(), Gait(scale_right=0.6), Gait(freq_hz=1.3, gamma1_rad=60 * DEG), Gait(scale_left=0.7),
-         Gait(freq_hz=0.8, tr_pwr=0.35)]
+MIXED = [
+    Gait(),
+    Gait(scale_right=0.6),
+    Gait(freq_hz=1.3, gamma1_rad=60 * DEG),
+    Gait(scale_left=0.7),
+    Gait(freq_hz=0.8, tr_pwr=0.35),
+]
 
 
 def mixed_run(minutes: float, seed: int, params: FishParams = EXT, kicks_s: float | None = None) -> Run:
@@ -244,8 +275,10 @@ def consistency(run: Run) -> tuple[float, float, np.ndarray, list[float], Filter
 def test_consistency_over_three_minutes_of_mixed_gaits():
     # the truth swims with the unmodelled surge force the filter assumes (kicks every 0.5 s)
     inside, cover, per_channel, means, f = consistency(mixed_run(3.0, seed=11, kicks_s=0.5))
-    print(f"NIS inside its 95% band in {inside:.0%} of {len(means)} windows; speed within 2 sigma "
-          f"{cover:.1%} of the time; mean NIS per channel {per_channel.round(3)}; {means}")
+    print(
+        f"NIS inside its 95% band in {inside:.0%} of {len(means)} windows; speed within 2 sigma "
+        f"{cover:.1%} of the time; mean NIS per channel {per_channel.round(3)}; {means}"
+    )
     assert inside >= 0.9
     assert cover >= 0.9
     det = FaultDetector()
@@ -255,8 +288,10 @@ def test_consistency_over_three_minutes_of_mixed_gaits():
 def test_on_the_model_itself_the_filter_is_cautious():
     # no unmodelled force at all: the speed is inside its band nearly always, the NIS a little low
     inside, cover, per_channel, means, _ = consistency(mixed_run(3.0, seed=11))
-    print(f"(no kicks) NIS inside its 95% band in {inside:.0%} of {len(means)} windows; speed within 2 sigma "
-          f"{cover:.1%} of the time; mean NIS per channel {per_channel.round(3)}; {means}")
+    print(
+        f"(no kicks) NIS inside its 95% band in {inside:.0%} of {len(means)} windows; speed within 2 sigma "
+        f"{cover:.1%} of the time; mean NIS per channel {per_channel.round(3)}; {means}"
+    )
     assert cover >= 0.95 and inside >= 0.8
     assert 0.97 < per_channel[0] < 1.03 and 0.97 < per_channel[1] < 1.03 and 0.85 < per_channel[2] < 1.0
 
@@ -269,9 +304,12 @@ def test_nis_band_is_chi_square():
 def fault_run(seconds: float, t_fault: float | None, seed: int = 5) -> Run:
     if t_fault is None:
         return truth_run([Segment(Gait(), seconds)], seed=seed, accel_bias=(0.02, 0.01), gyro_bias=-0.001)
-    return truth_run([Segment(Gait(), t_fault),
-                      Segment(Gait(), seconds - t_fault, with_force_scale(EXT, 0.5), new_motion=False)],
-                     seed=seed, accel_bias=(0.02, 0.01), gyro_bias=-0.001)
+    return truth_run(
+        [Segment(Gait(), t_fault), Segment(Gait(), seconds - t_fault, with_force_scale(EXT, 0.5), new_motion=False)],
+        seed=seed,
+        accel_bias=(0.02, 0.01),
+        gyro_bias=-0.001,
+    )
 
 
 def test_a_fin_that_pushes_half_as_hard_raises_one_fault_within_three_seconds():
@@ -313,8 +351,9 @@ def test_the_fault_detector_holds_and_clears():
 
 
 def test_position_fixes_and_the_smoother_give_the_path_within_two_centimetres():
-    run = truth_run([Segment(Gait(), 10.0), Segment(Gait(scale_right=0.6), 10.0)],
-                    accel_bias=(0.03, -0.02), gyro_bias=0.002, seed=9)
+    run = truth_run(
+        [Segment(Gait(), 10.0), Segment(Gait(scale_right=0.6), 10.0)], accel_bias=(0.03, -0.02), gyro_bias=0.002, seed=9
+    )
     f = run_filter(run, fixes=(1 / 30, 0.005), record=True)
     sm = f.estimator.smooth()
     x_true = np.interp(sm.t_s, run.t, run.col("x_m"))
@@ -323,8 +362,10 @@ def test_position_fixes_and_the_smoother_give_the_path_within_two_centimetres():
     rms_filter = math.sqrt(np.mean((f.est[:, 3] - run.col("x_m")) ** 2 + (f.est[:, 4] - run.col("y_m")) ** 2))
     u_true = np.interp(sm.t_s, run.t, run.col("u_m_s"))
     u_rms = math.sqrt(np.mean((sm["u_m_s"] - u_true) ** 2))
-    print(f"path RMS smoothed {rms * 1000:.1f} mm, filtered {rms_filter * 1000:.1f} mm; surge RMS smoothed "
-          f"{u_rms * 1000:.1f} mm/s")
+    print(
+        f"path RMS smoothed {rms * 1000:.1f} mm, filtered {rms_filter * 1000:.1f} mm; surge RMS smoothed "
+        f"{u_rms * 1000:.1f} mm/s"
+    )
     assert rms < 0.02 and rms <= rms_filter
     # without fixes X, Y and psi are not observable from the IMU: their variance only grows
     g = run_filter(run)
@@ -345,18 +386,32 @@ def test_state_is_kept_across_a_stop_a_new_gait_and_a_profile_switch():
     est.predict_to(5.03, 0.0)
     assert est.state.u_m_s == pytest.approx(before.u_m_s, abs=0.03) and est.state.u_m_s > 0.05
     assert est.state.x_m == pytest.approx(before.x_m, abs=0.01)
-    est.predict_to(1.0)          # the robot's clock ran backwards: a reboot restarts the filter
+    est.predict_to(1.0)  # the robot's clock ran backwards: a reboot restarts the filter
     assert est.state.u_m_s == 0.0 and est.resets == 1
 
 
 def test_the_lanes_step_the_model_as_the_stepper_does():
     # with no noise the sigma points' mean is the stepper's own trajectory to rounding
-    est = Estimator(EXT, EstimatorNoise(initial_speed_m_s=1e-9, initial_sway_m_s=1e-9, initial_yaw_rate_rad_s=1e-9,
-                                        initial_position_m=1e-9, initial_heading_rad=1e-9,
-                                        initial_accel_bias_m_s2=1e-9, initial_gyro_bias_rad_s=1e-9,
-                                        surge_accel_m2_s3=0.0, sway_accel_m2_s3=0.0, yaw_accel_rad2_s3=0.0,
-                                        pose_m2_s=0.0, heading_rad2_s=0.0, accel_bias_walk_m2_s5=0.0,
-                                        gyro_bias_walk_rad2_s3=0.0), disturbances=False)
+    est = Estimator(
+        EXT,
+        EstimatorNoise(
+            initial_speed_m_s=1e-9,
+            initial_sway_m_s=1e-9,
+            initial_yaw_rate_rad_s=1e-9,
+            initial_position_m=1e-9,
+            initial_heading_rad=1e-9,
+            initial_accel_bias_m_s2=1e-9,
+            initial_gyro_bias_rad_s=1e-9,
+            surge_accel_m2_s3=0.0,
+            sway_accel_m2_s3=0.0,
+            yaw_accel_rad2_s3=0.0,
+            pose_m2_s=0.0,
+            heading_rad2_s=0.0,
+            accel_bias_walk_m2_s5=0.0,
+            gyro_bias_walk_rad2_s3=0.0,
+        ),
+        disturbances=False,
+    )
     s = Stepper(EXT)
     g = Gait(scale_right=0.7)
     for m in (est, s):
@@ -378,8 +433,10 @@ def test_a_force_scale_state_tracks_a_weaker_fin():
     last = run.t >= 20.0
     err = np.abs(f.est[last, 0] - u[last]).max()
     err_fixed = np.abs(fixed.est[last, 0] - u[last]).max()
-    print(f"force scale {k:.3f} +- {f.std[-1, 9]:.3f} (truth 0.8); surge error {err:.4f} m/s, "
-          f"{err_fixed:.4f} without the force scale in the state")
+    print(
+        f"force scale {k:.3f} +- {f.std[-1, 9]:.3f} (truth 0.8); surge error {err:.4f} m/s, "
+        f"{err_fixed:.4f} without the force scale in the state"
+    )
     assert err < tolerance(u[last]).min() < err_fixed
 
 
@@ -392,7 +449,7 @@ def settle_time(run: Run, est_u: np.ndarray, t_from: float) -> float:
 
 
 def profile_switch(run: Run, biases) -> tuple[float, float]:
-    est = Estimator(FishParams(), EXACT, disturbances=False)                 # `paper`: no body drag, a faster fish
+    est = Estimator(FishParams(), EXACT, disturbances=False)  # `paper`: no body drag, a faster fish
     ol = Stepper(FishParams())
     est.schedule(Gait(), 0.0)
     ol.schedule(Gait(), 0.0)
@@ -416,23 +473,34 @@ def test_a_profile_switch_from_paper_to_a_fitted_profile_is_followed_within_a_se
     run = truth_run([Segment(Gait(), 30.0)], seed=6, accel_bias=(0.02, 0.01))
     t_in, ol_off = profile_switch(run, (0.023, 0.008, 0.0))
     t_no_bias, _ = profile_switch(run, None)
-    print(f"profile switch: within 10% after {t_in:.2f} s with the profile's biases, {t_no_bias:.2f} s "
-          f"without; open loop off by {ol_off:.3f} m/s at 1 s")
+    print(
+        f"profile switch: within 10% after {t_in:.2f} s with the profile's biases, {t_no_bias:.2f} s "
+        f"without; open loop off by {ol_off:.3f} m/s at 1 s"
+    )
     assert t_in <= 1.0 and ol_off > 0.013
-    assert t_no_bias <= 6.0           # `paper` explained the IMU with a wrong bias: unlearnt in seconds, not kept
+    assert t_no_bias <= 6.0  # `paper` explained the IMU with a wrong bias: unlearnt in seconds, not kept
 
 
 def test_a_stop_and_a_new_gait_keep_what_was_learnt():
-    truth = with_force_scale(EXT, 0.8)               # the fins push less than the model says
-    run = truth_run([Segment(Gait(), 30.0, truth), Segment(Hold.neutral(), 2.0, truth),
-                     Segment(Gait(scale_right=0.7), 10.0, truth)], seed=8, accel_bias=(0.03, 0.02))
+    truth = with_force_scale(EXT, 0.8)  # the fins push less than the model says
+    run = truth_run(
+        [
+            Segment(Gait(), 30.0, truth),
+            Segment(Hold.neutral(), 2.0, truth),
+            Segment(Gait(scale_right=0.7), 10.0, truth),
+        ],
+        seed=8,
+        accel_bias=(0.03, 0.02),
+    )
     f = run_filter(run, estimate_force_scale=True)
     t_in = settle_time(run, f.est[:, 0], 32.0)
     u = run.col("u_m_s")
     i1 = int(np.searchsorted(run.t, 33.0))
     new = run.t >= 33.0
-    print(f"STOP then a new gait: within 10% after {t_in:.2f} s of the new gait (force scale "
-          f"{f.est[i1, 9]:.3f}); the open loop up to {np.abs(f.open_loop_u - u)[new].max():.3f} m/s off")
+    print(
+        f"STOP then a new gait: within 10% after {t_in:.2f} s of the new gait (force scale "
+        f"{f.est[i1, 9]:.3f}); the open loop up to {np.abs(f.open_loop_u - u)[new].max():.3f} m/s off"
+    )
     assert t_in <= 1.0
 
 

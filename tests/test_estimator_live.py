@@ -23,8 +23,13 @@ from app.server import create_app
 
 @pytest.fixture
 def client(tmp_path):
-    settings = Settings(link_url="sim://?seed=61&truth=model", data_dir=tmp_path, viser=False,
-                        allowed_hosts=["testserver"], variant="paper")
+    settings = Settings(
+        link_url="sim://?seed=61&truth=model",
+        data_dir=tmp_path,
+        viser=False,
+        allowed_hosts=["testserver"],
+        variant="paper",
+    )
     with TestClient(create_app(settings)) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         # the estimator's kernels compile in a thread of their own (a minute on a fresh install)
@@ -62,7 +67,7 @@ def test_every_sample_carries_the_estimate_with_its_spread_and_the_status_its_co
     assert len(last["innovation"]) == 3 and all(s > 0 for s in last["innovation_std"])
     # the structure-matched robot: the estimate follows the truth within its spread (the
     # sensors' noise, bias and quantisation on) ...
-    late = [m for m in got if m.get("est")][len(est) // 2:]
+    late = [m for m in got if m.get("est")][len(est) // 2 :]
     z = np.array([(m["est"]["u_m_s"] - m["truth_u_m_s"]) / m["est"]["u_std_m_s"] for m in late])
     assert np.mean(np.abs(z) < 3) > 0.8, np.percentile(np.abs(z), [50, 90])
     # ... and the innovations are no larger than predicted: the window's mean NIS at most its 3.
@@ -78,7 +83,7 @@ def test_the_estimate_keeps_its_state_across_stop_a_new_gait_and_a_profile_switc
     assert client.put("/api/gait", json={"freq_hz": 1.2}).status_code == 200
     before, _ = samples(client, 6.0)
     u_before = before[-1]["est"]["u_m_s"]
-    assert u_before > 0.02                              # it swims
+    assert u_before > 0.02  # it swims
     assert client.post("/api/stop").status_code == 200
     assert client.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
     assert client.put("/api/model", json={"variant": "extended"}).status_code == 200
@@ -95,23 +100,28 @@ def test_the_estimate_keeps_its_state_across_stop_a_new_gait_and_a_profile_switc
 def test_a_link_change_starts_the_estimate_afresh(client):
     assert client.put("/api/gait", json={"freq_hz": 1.2}).status_code == 200
     before, _ = samples(client, 6.0)
-    assert before[-1]["est"]["x_m"] > 0.1                 # it swam some way
+    assert before[-1]["est"]["x_m"] > 0.1  # it swam some way
     assert client.put("/api/link", json={"url": "sim://?seed=62&truth=model"}).status_code == 200
     wait_for(lambda: client.get("/api/link").json()["state"] == "up", what="the new link")
     assert client.put("/api/gait", json={"freq_hz": 1.2}).status_code == 200
     got, _ = samples(client, 1.5)
     first = next(m for m in got if m.get("est"))
-    assert abs(first["est"]["x_m"]) < 0.05               # a new robot: from its own start
+    assert abs(first["est"]["x_m"]) < 0.05  # a new robot: from its own start
 
 
 def test_a_profiles_fitted_biases_reach_the_live_prediction(client):
     assert client.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
     plain, _ = samples(client, 4.0)
-    fit = {"fitted": {"bias.accel_x_m_s2": {"value": 0.25, "ci95": [0.24, 0.26]},
-                      "bias.accel_y_m_s2": {"value": -0.1, "ci95": [-0.11, -0.09]},
-                      "bias.yaw_rate_rad_s": {"value": 0.0, "ci95": [-0.001, 0.001]}}}
-    r = client.post("/api/profiles", json={"fintwin_profile": 1, "name": "biased", "variant": "paper", "params": {},
-                                           "fit": fit})
+    fit = {
+        "fitted": {
+            "bias.accel_x_m_s2": {"value": 0.25, "ci95": [0.24, 0.26]},
+            "bias.accel_y_m_s2": {"value": -0.1, "ci95": [-0.11, -0.09]},
+            "bias.yaw_rate_rad_s": {"value": 0.0, "ci95": [-0.001, 0.001]},
+        }
+    }
+    r = client.post(
+        "/api/profiles", json={"fintwin_profile": 1, "name": "biased", "variant": "paper", "params": {}, "fit": fit}
+    )
     assert r.status_code == 201, r.text
     assert client.put("/api/model", json={"profile": "biased"}).status_code == 200
     biased, _ = samples(client, 4.0)
@@ -129,10 +139,20 @@ def test_a_profiles_measured_sensor_noise_reaches_the_estimator(client):
     """A fit's report carries each channel's sensor noise (``fit.noise``); a profile with it gives
     the live estimator that measurement noise (the quantiser's share taken out), and a switch
     away from it gives the defaults back."""
-    noise = {ch: {"sigma": s, "sensor_noise": s, "residual_rms": 2 * s}
-             for ch, s in (("accel_x", 0.06), ("accel_y", 0.06), ("yaw_rate", 0.004))}
-    r = client.post("/api/profiles", json={"fintwin_profile": 1, "name": "noisy", "variant": "paper", "params": {},
-                                           "fit": {"fitted": {}, "noise": noise}})
+    noise = {
+        ch: {"sigma": s, "sensor_noise": s, "residual_rms": 2 * s}
+        for ch, s in (("accel_x", 0.06), ("accel_y", 0.06), ("yaw_rate", 0.004))
+    }
+    r = client.post(
+        "/api/profiles",
+        json={
+            "fintwin_profile": 1,
+            "name": "noisy",
+            "variant": "paper",
+            "params": {},
+            "fit": {"fitted": {}, "noise": noise},
+        },
+    )
     assert r.status_code == 201, r.text
     assert client.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
     assert client.put("/api/model", json={"profile": "noisy"}).status_code == 200
@@ -141,6 +161,6 @@ def test_a_profiles_measured_sensor_noise_reaches_the_estimator(client):
     assert est.noise.accel_noise_m_s2 == pytest.approx(np.sqrt(0.06**2 - lsb**2 / 12), rel=1e-6)
     assert est.noise.gyro_noise_rad_s == pytest.approx(np.sqrt(0.004**2 - est.noise.gyro_lsb_rad_s**2 / 12), rel=1e-6)
     got, _ = samples(client, 2.0)
-    assert any(m.get("est") for m in got)                    # it runs on with it
+    assert any(m.get("est") for m in got)  # it runs on with it
     assert client.put("/api/model", json={"variant": "paper"}).status_code == 200
     assert client.app.state.twin.predictor.estimator.noise.accel_noise_m_s2 == 0.03

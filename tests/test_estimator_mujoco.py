@@ -28,16 +28,23 @@ from model.estimator import DISTURBANCE_NAMES, nis_windows
 pytestmark = pytest.mark.slow
 
 EXT = FishParams.variant("extended")
-NEAR = dataclasses.replace(EXT, body=dataclasses.replace(EXT.body, drag_coefficient=4.0, lateral_drag_coefficient=8.0),
-                           fin=dataclasses.replace(EXT.fin, force_scale=0.3))
-MIXED = ((0.0, Gait()), (12.0, Gait(freq_hz=1.2, gamma1_rad=60 * DEG, scale_left=0.5)),
-         (24.0, Gait(freq_hz=1.5, gamma1_rad=45 * DEG)), (36.0, Gait(freq_hz=0.7, gamma1_rad=70 * DEG)))
+NEAR = dataclasses.replace(
+    EXT,
+    body=dataclasses.replace(EXT.body, drag_coefficient=4.0, lateral_drag_coefficient=8.0),
+    fin=dataclasses.replace(EXT.fin, force_scale=0.3),
+)
+MIXED = (
+    (0.0, Gait()),
+    (12.0, Gait(freq_hz=1.2, gamma1_rad=60 * DEG, scale_left=0.5)),
+    (24.0, Gait(freq_hz=1.5, gamma1_rad=45 * DEG)),
+    (36.0, Gait(freq_hz=0.7, gamma1_rad=70 * DEG)),
+)
 
 
 @dataclasses.dataclass
 class Recording:
     imu: list[Imu]
-    truth_u: np.ndarray          # the truth's surge at each IMU line
+    truth_u: np.ndarray  # the truth's surge at each IMU line
     starts: list[tuple[float, Gait]]
 
 
@@ -78,8 +85,8 @@ class Filtered:
     u: np.ndarray
     u_std: np.ndarray
     open_loop_u: np.ndarray
-    nis: np.ndarray              # overall, per sample
-    nis_channels: np.ndarray     # (samples, 3)
+    nis: np.ndarray  # overall, per sample
+    nis_channels: np.ndarray  # (samples, 3)
     events: list
 
 
@@ -99,8 +106,16 @@ def filtered(rec: Recording, params: FishParams, disturbances: bool = True) -> F
         p.on_imu(m)
         events += p.fault_events
         inn, e = p.innovation, p.estimator.state
-        rows.append((m.t_s, e.u_m_s, e.u_std_m_s, p.stepper.state.u_m_s,
-                     inn.nis if inn else math.nan, *(inn.nis_channels if inn else (math.nan,) * 3)))
+        rows.append(
+            (
+                m.t_s,
+                e.u_m_s,
+                e.u_std_m_s,
+                p.stepper.state.u_m_s,
+                inn.nis if inn else math.nan,
+                *(inn.nis_channels if inn else (math.nan,) * 3),
+            )
+        )
     a = np.array(rows)
     return Filtered(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4], a[:, 5:8], events)
 
@@ -124,7 +139,7 @@ def test_unmodelled_forces_whiten_the_innovations_on_the_mujoco_fish():
     # observable in a steady swim, the spread says so)
     inside = np.mean(np.abs(with_d.u - rec.truth_u) <= 2 * with_d.u_std)
     print(f"truth's surge within 2 sigma: {inside:.2f}")
-    assert inside >= 0.7           # issue 20 asks 0.9: not met on this fish (docs/model.md)
+    assert inside >= 0.7  # issue 20 asks 0.9: not met on this fish (docs/model.md)
 
 
 def test_a_push_on_the_mujoco_fish_is_followed_and_the_open_loop_is_not():
@@ -151,7 +166,7 @@ def test_a_push_on_the_mujoco_fish_is_followed_and_the_open_loop_is_not():
     after = np.max(np.abs(f.u[f.t >= 21.0] - rec.truth_u[f.t >= 21.0]))
     print(f"largest error 14-20 s {steady:.4f} m/s, from 21 s on {after:.4f} m/s")
     assert after <= steady + 0.005
-    assert not f.events                                 # a push is not a fault
+    assert not f.events  # a push is not a fault
 
 
 def test_a_halved_fin_on_the_mujoco_fish_raises_a_fault_within_three_seconds_and_healthy_swimming_none():

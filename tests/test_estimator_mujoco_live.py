@@ -23,25 +23,32 @@ from app.server import create_app
 
 pytestmark = pytest.mark.slow
 
-NEAR = {"variant": "extended", "params": {"body": {"drag_coefficient": 4.0, "lateral_drag_coefficient": 8.0},
-                                          "fin": {"force_scale": 0.3}}}
+NEAR = {
+    "variant": "extended",
+    "params": {"body": {"drag_coefficient": 4.0, "lateral_drag_coefficient": 8.0}, "fin": {"force_scale": 0.3}},
+}
 
 
 def test_the_estimate_follows_the_mujoco_fish_through_a_switch_a_stop_a_push_and_a_fault(tmp_path):
-    settings = Settings(link_url="sim://?seed=41&push=34:0.1&fault=50:left:0.5", data_dir=tmp_path,
-                        viser=False, allowed_hosts=["testserver"], variant="paper")
+    settings = Settings(
+        link_url="sim://?seed=41&push=34:0.1&fault=50:left:0.5",
+        data_dir=tmp_path,
+        viser=False,
+        allowed_hosts=["testserver"],
+        variant="paper",
+    )
     with TestClient(create_app(settings)) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         wait_for(ESTIMATOR_READY.is_set, 600, what="the estimator's compiled kernels")
         target = c.app.state.twin.link.url.target
         truth: dict[float, float] = {}
-        rows: list[tuple[float, float, float, float]] = []     # t, estimated u, its std, open-loop u
+        rows: list[tuple[float, float, float, float]] = []  # t, estimated u, its std, open-loop u
         faults: list[dict] = []
         events: dict[str, float] = {}
         done = threading.Event()
 
         def watch() -> None:
-            while not done.wait(0.003):           # a sample every 3 ms until the run ends
+            while not done.wait(0.003):  # a sample every 3 ms until the run ends
                 s = truth_state(target)
                 truth[round(s["t_s"], 3)] = s["u_m_s"]
 
@@ -88,12 +95,14 @@ def test_the_estimate_follows_the_mujoco_fish_through_a_switch_a_stop_a_push_and
     for name, t_event in events.items():
         nxt = min([e for e in events.values() if e > t_event] + [t[-1]])
         win = (t >= t_event + 1.0) & (t < nxt)
-        cycle = (t >= t_event + 1.0) & (t < t_event + 2.0)        # the stroke (1 Hz) a second after it
+        cycle = (t >= t_event + 1.0) & (t < t_event + 2.0)  # the stroke (1 Hz) a second after it
         truth_mean, est_mean, open_mean = true_u[cycle].mean(), u[cycle].mean(), ol[cycle].mean()
-        print(f"{name} at {t_event:.2f} s; over the stroke 1-2 s later: truth {truth_mean:.4f}, estimate "
-              f"{est_mean:.4f} (+- {sd[cycle].mean():.4f}), open loop {open_mean:.4f} m/s; from then to the next "
-              f"event: error RMS {np.sqrt(np.mean(err[win]**2)):.4f} "
-              f"(open loop {np.sqrt(np.mean(err_open[win]**2)):.4f}), max {err[win].max():.4f} m/s")
+        print(
+            f"{name} at {t_event:.2f} s; over the stroke 1-2 s later: truth {truth_mean:.4f}, estimate "
+            f"{est_mean:.4f} (+- {sd[cycle].mean():.4f}), open loop {open_mean:.4f} m/s; from then to the next "
+            f"event: error RMS {np.sqrt(np.mean(err[win] ** 2)):.4f} "
+            f"(open loop {np.sqrt(np.mean(err_open[win] ** 2)):.4f}), max {err[win].max():.4f} m/s"
+        )
         # issue 20: within 10% (or 0.01 m/s) within 1 s, judged on the stroke's mean surge (within a
         # stroke this fish's surge swings 0.02-0.06 m/s in ways the model's does not); and closer
         # than the open loop over the whole stretch to the next event
@@ -111,4 +120,4 @@ def test_the_estimate_follows_the_mujoco_fish_through_a_switch_a_stop_a_push_and
     print("faults:", [(f["channel"], f["state"], f["t_s"]) for f in faults])
     raised = [f for f in faults if f["state"] == "fault"]
     assert raised and raised[0]["channel"] in ("gyro_z", "accel_x") and 50.0 < raised[0]["t_s"] <= 53.0
-    assert all(f["t_s"] > 50.0 for f in raised)            # nothing before the fin lost its force
+    assert all(f["t_s"] > 50.0 for f in raised)  # nothing before the fin lost its force

@@ -11,11 +11,11 @@ from app.fidelity import FidelityWindow, channel_metrics
 
 def test_the_window_holds_exactly_the_last_seconds_through_growth_and_a_reboot():
     rng = np.random.default_rng(1)
-    window = FidelityWindow(window_s=10.0, capacity=8)         # small: it must grow, then wrap
-    held: list[tuple[float, ...]] = []                          # the reference: a plain list
+    window = FidelityWindow(window_s=10.0, capacity=8)  # small: it must grow, then wrap
+    held: list[tuple[float, ...]] = []  # the reference: a plain list
     t, checked = 0.0, 0
     for i in range(30_000):
-        t = 0.5 if i == 15_000 else t + (0.001 if i < 20_000 else 0.01)     # a reboot, then 100 Hz
+        t = 0.5 if i == 15_000 else t + (0.001 if i < 20_000 else 0.01)  # a reboot, then 100 Hz
         row = (t, *rng.normal(size=6))
         if held and t < held[-1][0]:
             held = []

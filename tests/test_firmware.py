@@ -33,8 +33,13 @@ class Session:
         self.times = []
         self.loop = asyncio.new_event_loop()
         # simavr on busy cores may run slower than real time: ACK deadlines for a stuck chip only
-        self.link = Link(f"serial://{self.chip.pty}?baud=57600", sink=self._sink, keepalive_s=keepalive_s,
-                         ack_timeout_s=5.0, stop_answer_s=5.0)
+        self.link = Link(
+            f"serial://{self.chip.pty}?baud=57600",
+            sink=self._sink,
+            keepalive_s=keepalive_s,
+            ack_timeout_s=5.0,
+            stop_answer_s=5.0,
+        )
         self.run(self.link.start(require_open=True))
         self.chip.go()
 
@@ -54,6 +59,7 @@ class Session:
                 if time.monotonic() > deadline:
                     raise AssertionError(f"timed out waiting for {what}")
                 await asyncio.sleep(0.01)
+
         self.run(poll())
 
     def robot_ms(self) -> int:
@@ -101,7 +107,7 @@ def test_hello_imu_at_100_hz_and_every_checksum_right(robot):
     rate = (len(imus) - 1) / ((imus[-1].t_ms - imus[0].t_ms) / 1000)
     assert rate == pytest.approx(100, rel=0.02)
     assert all(b.t_ms - a.t_ms in (9, 10, 11) for a, b in zip(imus, imus[1:], strict=False))
-    assert sum(robot.link.stats.rejected.values()) == 0          # every line's checksum is right
+    assert sum(robot.link.stats.rejected.values()) == 0  # every line's checksum is right
     assert [s.state for s in robot.of(Status)][-1] == "IDLE" and robot.of(Status)[-1].faults == 0
 
 
@@ -148,15 +154,18 @@ def test_servo_pulses_follow_the_gait_within_one_degree_of_the_model(robot):
     assert worst <= 1.0
 
 
-@pytest.mark.parametrize("line, reason", [
-    ("GAIT,41,1000,300,900,0,900,900,0,1000,1000,0", "range:tr_rec"),
-    ("GAIT,42,2500,300,500,0,900,900,0,1000,1000,0", "speed:freq"),
-    ("GAIT,43,1000,300,500,0,900,900,0,1500,1000,0", "limits:gamma1"),
-    ("GAIT,44,50,300,500,0,900,900,0,1000,1000,0", "range:freq_hz"),
-    ("GAIT,45,1000", "fields"),
-    ("POSE,46,0,1000,0,0,0,0", "limits:L2"),
-    ("PING,47,1", "fields"),
-])
+@pytest.mark.parametrize(
+    "line, reason",
+    [
+        ("GAIT,41,1000,300,900,0,900,900,0,1000,1000,0", "range:tr_rec"),
+        ("GAIT,42,2500,300,500,0,900,900,0,1000,1000,0", "speed:freq"),
+        ("GAIT,43,1000,300,500,0,900,900,0,1500,1000,0", "limits:gamma1"),
+        ("GAIT,44,50,300,500,0,900,900,0,1000,1000,0", "range:freq_hz"),
+        ("GAIT,45,1000", "fields"),
+        ("POSE,46,0,1000,0,0,0,0", "limits:L2"),
+        ("PING,47,1", "fields"),
+    ],
+)
 def test_err_for_a_bad_command(robot, line, reason):
     robot.wait(lambda: robot.of(Imu), what="IMU lines")
     seq = int(line.split(",")[1])
@@ -183,15 +192,18 @@ def test_a_burst_of_50_commands_is_answered_without_a_lost_line(robot):
     seqs = lambda: {m.seq for m in robot.got if isinstance(m, Ack) and m.ok and 2000 <= m.seq < 2050}  # noqa: E731
     robot.wait(lambda: len(seqs()) == 50, timeout=10, what="50 ACKs")
     n_status = len(robot.of(Status))
-    robot.wait(lambda: len(robot.of(Imu)) > n_imu + 80 and len(robot.of(Status)) > n_status, timeout=30,
-               what="the IMU stream and a status line after the burst")
+    robot.wait(
+        lambda: len(robot.of(Imu)) > n_imu + 80 and len(robot.of(Status)) > n_status,
+        timeout=30,
+        what="the IMU stream and a status line after the burst",
+    )
     assert [s.bad_lines for s in robot.of(Status)][-1] == 0
     assert sum(robot.link.stats.rejected.values()) == 0
-    assert len(robot.of(Imu)) > n_imu + 80                      # the IMU stream went on
+    assert len(robot.of(Imu)) > n_imu + 80  # the IMU stream went on
 
 
 def test_failsafe_after_one_and_a_half_seconds_of_silence(binaries):
-    s = Session(binaries, keepalive_s=1e9)                       # a host that never pings
+    s = Session(binaries, keepalive_s=1e9)  # a host that never pings
     try:
         s.wait(lambda: s.of(Imu), what="IMU lines")
         t_ack = s.run(s.link.gait(Gait())).ack.t_ms
@@ -204,7 +216,7 @@ def test_failsafe_after_one_and_a_half_seconds_of_silence(binaries):
         assert 1500 <= first_still.t_ms - t_ack <= 1520
         assert all(m.phase is not None for m in imus if m.t_ms < first_still.t_ms)
         last = list(s.chip.frames)[-1][1]
-        assert last == [1500] * 6                               # fins to neutral, feathered
+        assert last == [1500] * 6  # fins to neutral, feathered
     finally:
         s.close()
 
@@ -212,14 +224,17 @@ def test_failsafe_after_one_and_a_half_seconds_of_silence(binaries):
 def test_sensor_values_come_out_in_si_units(robot):
     robot.wait(lambda: robot.of(Imu), what="IMU lines")
     chip = robot.chip
-    chip.adc(0, 1650 + 330)            # x: +1 g
-    chip.adc(1, 1650 - 165)            # y: -0.5 g
-    chip.adc(2, 1650)                  # z: 0 g
-    chip.adc(3, 2000)                  # battery: 2 V after a 1:3 divider
+    chip.adc(0, 1650 + 330)  # x: +1 g
+    chip.adc(1, 1650 - 165)  # y: -0.5 g
+    chip.adc(2, 1650)  # z: 0 g
+    chip.adc(3, 2000)  # battery: 2 V after a 1:3 divider
     chip.gyro(100, -200, 1000)
     t0 = robot.robot_ms()
-    robot.wait(lambda: any(st.t_ms > t0 + 20 for st in robot.of(Status)) and robot.robot_ms() > t0 + 50, 60,
-               "an IMU line and a status line sampled after the change")
+    robot.wait(
+        lambda: any(st.t_ms > t0 + 20 for st in robot.of(Status)) and robot.robot_ms() > t0 + 50,
+        60,
+        "an IMU line and a status line sampled after the change",
+    )
     m = robot.of(Imu)[-1]
     lsb = 3.3 / 1023 / 0.33 * 9.80665
     assert m.ax == pytest.approx(9.80665, abs=lsb) and m.ay == pytest.approx(-4.903, abs=lsb)

@@ -56,9 +56,10 @@ def test_fault_bits_mirror(h):
 def test_servo_mirrors(h):
     servo = Servo()
     assert h["SERVO_MAX_SPEED_DPS"] == servo.max_speed_deg_s
-    assert (h["PULSE_MIN_US"], h["PULSE_MAX_US"]) == (500, 2500)          # model.params.Servo's pulse bounds
-    rows = re.findall(r"\{\s*(-?\d+),\s*(-?\d+),\s*(-?\d+),\s*(-?\d+),\s*(-?\d+)\s*\}",
-                      (FIRMWARE / "servos.cpp").read_text())
+    assert (h["PULSE_MIN_US"], h["PULSE_MAX_US"]) == (500, 2500)  # model.params.Servo's pulse bounds
+    rows = re.findall(
+        r"\{\s*(-?\d+),\s*(-?\d+),\s*(-?\d+),\s*(-?\d+),\s*(-?\d+)\s*\}", (FIRMWARE / "servos.cpp").read_text()
+    )
     assert len(rows) == h["SERVO_COUNT"] == 6
     for neutral, direction, per90, lo, hi in (tuple(map(int, r)) for r in rows):
         assert neutral == servo.neutral_us and direction == 1

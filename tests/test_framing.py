@@ -24,31 +24,73 @@ from app.testing import Serve
 
 HTML = ["/dashboard/", "/static/index.html", "/docs", "/redoc", "/docs/oauth2-redirect"]
 DASHBOARD = ["/dashboard/", "/static/index.html"]
-OTHER = ["/", "/dashboard", "/api/health", "/api/model", "/api/profiles", "/openapi.json", "/static/js/main.js",
-         "/static/style.css", "/static/fish.svg", "/vendor/plotly.min.js", "/nope", "/static/nope.html",
-         "/api/sessions/99999", "/api/sessions/abc", "/ws/live"]
-ODD = ["/static/index.html/", "/static/index.html%2f", "/static/index.html%2F", "/static%2findex.html",
-       "/static//index.html", "//static/index.html", "/static/./index.html", "/static/js/../index.html",
-       "/static/js/..%2findex.html", "/static/js/%2e%2e/index.html", "/static/index.html/.", "/static/index.html%00",
-       "/static/index.html%5c", "/static/index.html//", "/static/", "/static", "/dashboard//", "//dashboard/",
-       "/dashboard/./", "/dashboard/index.html", "/dashboard/%2e/", "/vendor/plotly.min.js/", "/api//health",
-       "/static/index%2ehtml", "/static/index%2Ehtml", "/%64ashboard/", "/static/%69ndex.html", "/dashboard%2f"]
-MARK = b'id="viser"'                 # in the dashboard's page, in nothing else
+OTHER = [
+    "/",
+    "/dashboard",
+    "/api/health",
+    "/api/model",
+    "/api/profiles",
+    "/openapi.json",
+    "/static/js/main.js",
+    "/static/style.css",
+    "/static/fish.svg",
+    "/vendor/plotly.min.js",
+    "/nope",
+    "/static/nope.html",
+    "/api/sessions/99999",
+    "/api/sessions/abc",
+    "/ws/live",
+]
+ODD = [
+    "/static/index.html/",
+    "/static/index.html%2f",
+    "/static/index.html%2F",
+    "/static%2findex.html",
+    "/static//index.html",
+    "//static/index.html",
+    "/static/./index.html",
+    "/static/js/../index.html",
+    "/static/js/..%2findex.html",
+    "/static/js/%2e%2e/index.html",
+    "/static/index.html/.",
+    "/static/index.html%00",
+    "/static/index.html%5c",
+    "/static/index.html//",
+    "/static/",
+    "/static",
+    "/dashboard//",
+    "//dashboard/",
+    "/dashboard/./",
+    "/dashboard/index.html",
+    "/dashboard/%2e/",
+    "/vendor/plotly.min.js/",
+    "/api//health",
+    "/static/index%2ehtml",
+    "/static/index%2Ehtml",
+    "/%64ashboard/",
+    "/static/%69ndex.html",
+    "/dashboard%2f",
+]
+MARK = b'id="viser"'  # in the dashboard's page, in nothing else
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with Serve("--link", "sim://?seed=23", "--no-viser", "--refit-s", "0",
-               data_dir=tmp_path_factory.mktemp("framing")) as s:
+    with Serve(
+        "--link", "sim://?seed=23", "--no-viser", "--refit-s", "0", data_dir=tmp_path_factory.mktemp("framing")
+    ) as s:
         yield s
 
 
-def fetch(port: int, target: str, method: str = "GET", host: str | None = None,
-          extra: str = "") -> tuple[int, dict[str, str], bytes]:
+def fetch(
+    port: int, target: str, method: str = "GET", host: str | None = None, extra: str = ""
+) -> tuple[int, dict[str, str], bytes]:
     """One request with the target exactly as written (no client normalises it): status, headers, body."""
     with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
-        sock.sendall(f"{method} {target} HTTP/1.1\r\nHost: {host or f'127.0.0.1:{port}'}\r\n{extra}"
-                     "Connection: close\r\n\r\n".encode("latin-1"))
+        sock.sendall(
+            f"{method} {target} HTTP/1.1\r\nHost: {host or f'127.0.0.1:{port}'}\r\n{extra}"
+            "Connection: close\r\n\r\n".encode("latin-1")
+        )
         data = b""
         while chunk := sock.recv(1 << 16):
             data += chunk
@@ -83,7 +125,7 @@ def test_every_answer_forbids_framing(server, path):
 def test_an_odd_address_of_a_page_is_404_never_the_page(server, path):
     status, headers, body = fetch(server.port, path)
     assert MARK not in body, (path, status)
-    if status in (301, 302, 307, 308):        # to the canonical page, or to something that is not a page
+    if status in (301, 302, 307, 308):  # to the canonical page, or to something that is not a page
         to = urllib.parse.urlsplit(headers["location"]).path
         assert to in DASHBOARD or fetch(server.port, to)[0] == 404, (path, headers)
     else:
@@ -97,12 +139,17 @@ def test_the_front_doors_own_refusals_forbid_framing_too(server):
     status, headers, _ = fetch(server.port, "/dashboard/", host="attacker.example")
     assert status == 400
     assert_not_frameable(headers, "a foreign Host")
-    status, headers, _ = fetch(server.port, "/api/stop", method="POST",
-                               extra="Origin: http://evil.example\r\nContent-Length: 0\r\n")
+    status, headers, _ = fetch(
+        server.port, "/api/stop", method="POST", extra="Origin: http://evil.example\r\nContent-Length: 0\r\n"
+    )
     assert status == 403
     assert_not_frameable(headers, "a foreign Origin")
-    status, headers, _ = fetch(server.port, "/api/sessions", method="POST",
-                               extra="Content-Type: application/json\r\nContent-Length: 99999999\r\n")
+    status, headers, _ = fetch(
+        server.port,
+        "/api/sessions",
+        method="POST",
+        extra="Content-Type: application/json\r\nContent-Length: 99999999\r\n",
+    )
     assert status == 413
     assert_not_frameable(headers, "a body over the limit")
 
@@ -118,8 +165,9 @@ class Attacker(http.server.BaseHTTPRequestHandler):
         if self.path == "/own":
             body = b'<!doctype html><p id="own">a frame of my own</p>'
         else:
-            frames = "".join(f'<iframe name="f{i}" src="{t}" width="400" height="300"></iframe>'
-                             for i, t in enumerate(self.targets))
+            frames = "".join(
+                f'<iframe name="f{i}" src="{t}" width="400" height="300"></iframe>' for i, t in enumerate(self.targets)
+            )
             body = f'<!doctype html><title>a prize!</title><iframe name="own" src="/own"></iframe>{frames}'.encode()
         self.send_response(200)
         self.send_header("Content-Type", "text/html")
@@ -139,8 +187,10 @@ def viewers(server) -> list[str]:
 @needs_chromium
 def test_a_page_on_another_origin_that_frames_any_page_finds_it_blank(server):
     sync_api = pytest.importorskip("playwright.sync_api")
-    targets = [server.url + p for p in [*HTML, "/", "/static/index.html/", "/static/index.html%2f",
-                                        "/static//index.html", "/dashboard//"]]
+    targets = [
+        server.url + p
+        for p in [*HTML, "/", "/static/index.html/", "/static/index.html%2f", "/static//index.html", "/dashboard//"]
+    ]
     Attacker.targets = targets
     evil = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Attacker)
     threading.Thread(target=evil.serve_forever, daemon=True).start()
@@ -150,10 +200,11 @@ def test_a_page_on_another_origin_that_frames_any_page_finds_it_blank(server):
             browser = launch(p)
             try:
                 page = browser.new_page()
-                page.goto(f"http://127.0.0.1:{evil.server_address[1]}/", wait_until="load")   # and every frame's
+                page.goto(f"http://127.0.0.1:{evil.server_address[1]}/", wait_until="load")  # and every frame's
                 own = page.frame(name="own")
-                assert own is not None and own.evaluate("() => !!document.getElementById('own')"), \
+                assert own is not None and own.evaluate("() => !!document.getElementById('own')"), (
                     "the attacker's own frame did not load: the test cannot tell"
+                )
                 for i, target in enumerate(targets):
                     frame = page.frame(name=f"f{i}")
                     assert frame is not None, target
@@ -162,10 +213,10 @@ def test_a_page_on_another_origin_that_frames_any_page_finds_it_blank(server):
                                    || 'fintwinStats' in window,
                         text: (document.body && document.body.innerText || '').slice(0, 200) })""")
                     assert not shown["dashboard"], (target, shown)
-                    assert not shown["url"].startswith(server.url), (target, shown)      # never navigated there
+                    assert not shown["url"].startswith(server.url), (target, shown)  # never navigated there
             finally:
                 browser.close()
     finally:
         evil.shutdown()
         evil.server_close()
-    assert viewers(server) == before      # no framed dashboard connected its stream
+    assert viewers(server) == before  # no framed dashboard connected its stream

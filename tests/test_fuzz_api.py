@@ -27,7 +27,7 @@ from schemathesis.checks import (  # noqa: E402
     status_code_conformance,
 )
 
-EXAMPLES = 10          # per operation and mode: bounded, so CI stays quick
+EXAMPLES = 10  # per operation and mode: bounded, so CI stays quick
 
 
 @schemathesis.check
@@ -81,11 +81,17 @@ def test_every_operation_answers_within_its_schema_whatever_it_is_sent(world):
     for op in ops:
         for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
             strategy = st.tuples(op.as_strategy(generation_mode=mode), st.booleans()).map(
-                lambda pair: realistic(pair[0], pair[1], hdr, sid))
+                lambda pair: realistic(pair[0], pair[1], hdr, sid)
+            )
 
             @given(case=strategy)
-            @settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
-                      suppress_health_check=list(HealthCheck))
+            @settings(
+                max_examples=EXAMPLES,
+                deadline=None,
+                derandomize=True,
+                database=None,
+                suppress_health_check=list(HealthCheck),
+            )
             def run(case):
                 nonlocal calls
                 calls += 1
@@ -94,10 +100,11 @@ def test_every_operation_answers_within_its_schema_whatever_it_is_sent(world):
             try:
                 run()
             except Unsatisfiable:
-                assert mode is GenerationMode.NEGATIVE     # nothing to get wrong: no parameters, no body
-            except (Exception, BaseExceptionGroup) as exc:   # every operation's failure, reported together
-                failures.append(f"{op.method.upper()} {op.path} ({mode.value}): {exc!r} "
-                                f"{getattr(exc, 'exceptions', '')}"[:2000])
+                assert mode is GenerationMode.NEGATIVE  # nothing to get wrong: no parameters, no body
+            except (Exception, BaseExceptionGroup) as exc:  # every operation's failure, reported together
+                failures.append(
+                    f"{op.method.upper()} {op.path} ({mode.value}): {exc!r} {getattr(exc, 'exceptions', '')}"[:2000]
+                )
     assert not failures, "\n\n".join(failures)
     assert calls > 300
-    assert httpx.get(server.url + "/api/health", timeout=10).status_code == 200       # still up
+    assert httpx.get(server.url + "/api/health", timeout=10).status_code == 200  # still up

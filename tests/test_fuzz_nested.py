@@ -25,16 +25,33 @@ from hypothesis import strategies as st
 from app.config import Settings
 from app.server import create_app
 
-BAD = ["NaN", "Infinity", "-Infinity", "1e400", "-1e999", "9" * 401, "-" + "9" * 401, str(1 << 53),
-       '"\\ud800"', '"fin \\udfff"', "[NaN]", '{"x": [Infinity]}', '{"\\ud83d": 1}']
+BAD = [
+    "NaN",
+    "Infinity",
+    "-Infinity",
+    "1e400",
+    "-1e999",
+    "9" * 401,
+    "-" + "9" * 401,
+    str(1 << 53),
+    '"\\ud800"',
+    '"fin \\udfff"',
+    "[NaN]",
+    '{"x": [Infinity]}',
+    '{"\\ud83d": 1}',
+]
 HOLE, KEY = "@@fuzz-hole@@", "@@fuzz-key@@"
 PATH_VALUES = {"session_id": "1", "suggestion_id": "1", "name": "fuzz"}
 
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory):
-    settings_ = Settings(link_url="sim://?seed=183&noise=0&truth=model", data_dir=tmp_path_factory.mktemp("nested"),
-                         viser=False, allowed_hosts=["testserver"])
+    settings_ = Settings(
+        link_url="sim://?seed=183&noise=0&truth=model",
+        data_dir=tmp_path_factory.mktemp("nested"),
+        viser=False,
+        allowed_hosts=["testserver"],
+    )
     with TestClient(create_app(settings_), raise_server_exceptions=False) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         yield c, bodies(c)
@@ -52,7 +69,7 @@ def sample(spec: dict, schema: dict, params: dict) -> Any:
     if "example" in schema:
         out = copy.deepcopy(schema["example"])
         if isinstance(out, dict) and "params" in schema.get("properties", {}):
-            out["params"] = copy.deepcopy(params)          # an example's params are shallow: all of them
+            out["params"] = copy.deepcopy(params)  # an example's params are shallow: all of them
         return out
     if "default" in schema and schema["default"] is not None:
         return copy.deepcopy(schema["default"])
@@ -83,9 +100,14 @@ def bodies(client: TestClient) -> list[tuple[str, str, Any, set[int]]]:
     """(method, path, a valid-ish body, the 5xx statuses it documents) for every JSON body."""
     spec = client.get("/openapi.json").json()
     params = {k: v for k, v in client.get("/api/model").json()["params"].items()}
-    profile = {"fintwin_profile": 1, "name": "fuzz-profile", "notes": "tank 2", "params": params,
-               "source": {"session_id": 1, "session_name": "run", "link_url": "sim://"},
-               "fit": {"fitted": {"fin.force_scale": {"value": 0.8, "ci95": [0.7, 0.9]}}, "warnings": ["w"]}}
+    profile = {
+        "fintwin_profile": 1,
+        "name": "fuzz-profile",
+        "notes": "tank 2",
+        "params": params,
+        "source": {"session_id": 1, "session_name": "run", "link_url": "sim://"},
+        "fit": {"fitted": {"fin.force_scale": {"value": 0.8, "ci95": [0.7, 0.9]}}, "warnings": ["w"]},
+    }
     out = []
     for path, ops in spec["paths"].items():
         for method, op in ops.items():
@@ -94,7 +116,7 @@ def bodies(client: TestClient) -> list[tuple[str, str, Any, set[int]]]:
                 continue
             body = profile if path == "/api/profiles" else sample(spec, content["application/json"]["schema"], params)
             for name, value in PATH_VALUES.items():
-                path = path.replace("{%s}" % name, value)     # noqa: UP031 (braces of a path template)
+                path = path.replace("{%s}" % name, value)  # noqa: UP031 (braces of a path template)
             documented = {int(c) for c in op.get("responses", {}) if c.isdigit() and int(c) >= 500}
             out.append((method.upper(), path, body, documented))
     return out
@@ -137,14 +159,15 @@ def mutated(body: Any, path: tuple, bad: str, add: bool) -> bytes:
 
 def send(client: TestClient, method: str, path: str, raw: bytes, documented: set[int]) -> int:
     r = client.request(method, path, content=raw, headers={"content-type": "application/json"})
-    assert r.status_code < 500 or (r.status_code in documented and r.status_code != 500), \
+    assert r.status_code < 500 or (r.status_code in documented and r.status_code != 500), (
         f"{r.status_code} from {method} {path} {raw[:300]!r}: {r.text[:300]}"
+    )
     return r.status_code
 
 
 def unchanged(client: TestClient, before: dict) -> None:
     assert client.get("/api/model").json() == before
-    assert client.get("/api/profiles").json()["profiles"] == []          # no profile saved
+    assert client.get("/api/profiles").json()["profiles"] == []  # no profile saved
 
 
 def test_every_body_at_every_depth_refuses_each_bad_value(world):
@@ -165,15 +188,15 @@ def test_every_body_at_every_depth_refuses_each_bad_value(world):
             code = send(client, method, path, mutated(body, where, BAD[k % len(BAD)], add=True), documented)
             seen[code] = seen.get(code, 0) + 1
             k += 1
-    assert deepest >= 4                       # params.servos.left[0].direction
-    assert seen.get(422, 0) > 0.9 * k, seen   # the bodies were reached, and refused
+    assert deepest >= 4  # params.servos.left[0].direction
+    assert seen.get(422, 0) > 0.9 * k, seen  # the bodies were reached, and refused
     unchanged(client, before)
 
 
 def bad_values() -> st.SearchStrategy[str]:
     """Raw JSON tokens no body may carry: the fixed list, integers beyond 2**53, text with lone
     surrogates (as JSON escapes), and each of them inside a list or an object."""
-    huge = st.integers(min_value=1 << 53, max_value=10**450) | st.integers(min_value=-10**450, max_value=-(1 << 53))
+    huge = st.integers(min_value=1 << 53, max_value=10**450) | st.integers(min_value=-(10**450), max_value=-(1 << 53))
     lone = st.text(st.characters(categories=["Cs"]), min_size=1, max_size=3)
     surrogate = st.tuples(st.text(max_size=5), lone, st.text(max_size=5)).map(lambda t: json.dumps("".join(t)))
     one = st.sampled_from(BAD) | huge.map(str) | surrogate
@@ -189,8 +212,7 @@ def test_random_bad_values_anywhere_in_any_body(world):
     spots += [(case, where, True) for case in cases for where in objects(case[2])]
 
     @given(spot=st.sampled_from(spots), bad=bad_values())
-    @settings(max_examples=200, deadline=None, derandomize=True, database=None,
-              suppress_health_check=list(HealthCheck))
+    @settings(max_examples=200, deadline=None, derandomize=True, database=None, suppress_health_check=list(HealthCheck))
     def run(spot, bad):
         (method, path, body, documented), where, add = spot
         send(client, method, path, mutated(body, where, bad, add), documented)

@@ -59,7 +59,8 @@ def test_a_warm_started_grid_agrees_with_a_cold_one():
     cold = evaluate_points(pts, shape=(8, 8), warm=False)
     np.testing.assert_allclose(warm.columns["speed_m_s"], cold.columns["speed_m_s"], rtol=0.02)
     assert warm.extra["warm"].sum() > 30 and np.nanmean(warm.columns["steady_after_s"]) < np.nanmean(
-        cold.columns["steady_after_s"])
+        cold.columns["steady_after_s"]
+    )
 
 
 # --- fintwin sweep ----------------------------------------------------------------------------
@@ -75,11 +76,24 @@ def test_a_4x4_sweep_rises_with_frequency_and_agrees_with_simulate(tmp_path):
     # every row against a 300 s simulation of its gait, the one `fintwin simulate` runs, in this
     # process (0.3 s of CPU a row here; the command took 3.9 s a row, nearly all of it its start),
     # and the command itself on one row, which must give that simulation's very number
-    refs = [simulate(Gait(freq_hz=row.freq_hz, gamma1_rad=row.gamma1_deg * DEG), FishParams.variant("paper"),
-                     300.0).summary.mean_speed_m_s for row in df.itertuples()]
+    refs = [
+        simulate(
+            Gait(freq_hz=row.freq_hz, gamma1_rad=row.gamma1_deg * DEG), FishParams.variant("paper"), 300.0
+        ).summary.mean_speed_m_s
+        for row in df.itertuples()
+    ]
     row = df.iloc[5]
-    s = fintwin("simulate", "--freq-hz", str(row.freq_hz), "--gamma1-deg", str(row.gamma1_deg),
-                "--duration-s", "300", "--json", check=True)
+    s = fintwin(
+        "simulate",
+        "--freq-hz",
+        str(row.freq_hz),
+        "--gamma1-deg",
+        str(row.gamma1_deg),
+        "--duration-s",
+        "300",
+        "--json",
+        check=True,
+    )
     assert json.loads(s.stdout)["mean_speed_m_s"] == pytest.approx(refs[5], rel=1e-9)
     for row, ref in zip(df.itertuples(), refs, strict=True):
         assert row.speed_m_s == pytest.approx(ref, rel=0.03), (row.freq_hz, row.gamma1_deg)
@@ -95,12 +109,11 @@ def test_dask_gives_the_same_table(tmp_path):
 
 def test_parquet_reads_back_in_pandas_with_a_fin_design_axis(tmp_path):
     pytest.importorskip("pyarrow")
-    r, out = sweep(tmp_path, "--vary", "fin.span_m=0.05:0.09:3", "--vary", "freq_hz=0.8:1.6:2",
-                   name="fin.parquet")
+    r, out = sweep(tmp_path, "--vary", "fin.span_m=0.05:0.09:3", "--vary", "freq_hz=0.8:1.6:2", name="fin.parquet")
     df = pd.read_parquet(out)
     assert list(df.columns[:2]) == ["fin.span_m", "freq_hz"] and len(df) == 6
     wider = df[df["freq_hz"] == 1.6].sort_values("fin.span_m")
-    assert wider["power_W"].is_monotonic_increasing      # more blade, more power into the water
+    assert wider["power_W"].is_monotonic_increasing  # more blade, more power into the water
     assert wider["speed_m_s"].nunique() == 3
     assert df["steady"].dtype == bool
 
@@ -111,8 +124,14 @@ def test_an_interrupted_sweep_resumes_to_the_same_table(tmp_path):
     out = tmp_path / "cut.csv"
     parts = tmp_path / "cut.csv.parts"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "app", "sweep", *args, "--out", str(out)], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app", "sweep", *args, "--out", str(out)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         wait_for(lambda: parts.is_dir() and any(parts.glob("part-*.csv")), 120, "the first part")
         proc.send_signal(signal.SIGINT)
@@ -129,16 +148,19 @@ def test_an_interrupted_sweep_resumes_to_the_same_table(tmp_path):
     assert out.read_text() == whole.read_text() and not parts.exists()
 
 
-@pytest.mark.parametrize("args, says", [
-    (["--vary", "warp_hz=1:2:3"], "is not a gait field"),
-    (["--vary", "freq_hz=2:1:3"], "reversed range"),
-    (["--vary", "freq_hz=1:2:0"], "1..256"),
-    (["--vary", "freq_hz=1:2"], "LO:HI:N"),
-    (["--vary", "gamma1_deg=30:120:4"], "within +/- 90"),
-    (["--vary", "fin.pivot_to_tip_m=-1:0.1:3"], "fin.pivot_to_tip_m=-1"),
-    (["--vary", "freq_hz=0.5:2:256", "--vary", "gamma1_deg=30:90:256"], "--yes"),
-    (["--vary", "freq_hz=0.5:2:4", "--metrics", "speed,power_W"], "not a metric"),
-])
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--vary", "warp_hz=1:2:3"], "is not a gait field"),
+        (["--vary", "freq_hz=2:1:3"], "reversed range"),
+        (["--vary", "freq_hz=1:2:0"], "1..256"),
+        (["--vary", "freq_hz=1:2"], "LO:HI:N"),
+        (["--vary", "gamma1_deg=30:120:4"], "within +/- 90"),
+        (["--vary", "fin.pivot_to_tip_m=-1:0.1:3"], "fin.pivot_to_tip_m=-1"),
+        (["--vary", "freq_hz=0.5:2:256", "--vary", "gamma1_deg=30:90:256"], "--yes"),
+        (["--vary", "freq_hz=0.5:2:4", "--metrics", "speed,power_W"], "not a metric"),
+    ],
+)
 def test_bad_axes_are_refused_before_any_work(tmp_path, args, says):
     r, out = sweep(tmp_path, *args, check=False)
     assert r.returncode == 2 and says in r.stderr, r.stderr
@@ -149,28 +171,58 @@ def test_bad_axes_are_refused_before_any_work(tmp_path, args, says):
 # --- fintwin optimize -------------------------------------------------------------------------
 def test_the_optimiser_beats_the_best_row_of_a_16x16_grid(tmp_path):
     space = ["--freq-hz", "1"]
-    _, grid = sweep(tmp_path, "--vary", "gamma1_deg=30:90:16", "--vary", "tr_pwr=0.2:0.5:16", *space,
-                    "--metrics", "speed_m_s")
+    _, grid = sweep(
+        tmp_path, "--vary", "gamma1_deg=30:90:16", "--vary", "tr_pwr=0.2:0.5:16", *space, "--metrics", "speed_m_s"
+    )
     best = pd.read_csv(grid).query("feasible")["speed_m_s"].max()
-    r = fintwin("optimize", "--objective", "max-speed", "--fix", "freq_hz=1", "--within", "gamma1_deg=30:90",
-                "--within", "tr_pwr=0.2:0.5", "--seed", "3", "--json", timeout=600)
+    r = fintwin(
+        "optimize",
+        "--objective",
+        "max-speed",
+        "--fix",
+        "freq_hz=1",
+        "--within",
+        "gamma1_deg=30:90",
+        "--within",
+        "tr_pwr=0.2:0.5",
+        "--seed",
+        "3",
+        "--json",
+        timeout=600,
+    )
     found = json.loads(r.stdout)
     assert found["gait"]["freq_hz"] == 1.0 and 0.2 <= found["gait"]["tr_pwr"] <= 0.5
     assert found["metrics"]["speed_m_s"] >= best * (1 - 1e-9)
     assert found["metrics"]["speed_m_s"] >= found["current"]["metrics"]["speed_m_s"]
-    again = fintwin("optimize", "--objective", "max-speed", "--fix", "freq_hz=1", "--within", "gamma1_deg=30:90",
-                    "--within", "tr_pwr=0.2:0.5", "--seed", "3", "--json", timeout=600)
-    assert json.loads(again.stdout)["gait"] == found["gait"]       # deterministic for a seed
+    again = fintwin(
+        "optimize",
+        "--objective",
+        "max-speed",
+        "--fix",
+        "freq_hz=1",
+        "--within",
+        "gamma1_deg=30:90",
+        "--within",
+        "tr_pwr=0.2:0.5",
+        "--seed",
+        "3",
+        "--json",
+        timeout=600,
+    )
+    assert json.loads(again.stdout)["gait"] == found["gait"]  # deterministic for a seed
 
 
-@pytest.mark.parametrize("args, says", [
-    (["--objective", "max-fun"], "must be one of"),
-    (["--objective", "yaw-rate"], "yaw rate to reach"),
-    (["--objective", "max-speed", "--within", "freq_hz=2:1"], "lower to a higher"),
-    (["--objective", "max-speed", "--within", "gamma1_deg=0:200"], "within +/- 90"),
-    (["--objective", "max-speed", "--fix", "freq_hz=1", "--within", "freq_hz=0.5:2"], "both fixed and searched"),
-    (["--objective", "max-speed", "--within", "nope_deg=1:2"], "is not a gait field"),
-])
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--objective", "max-fun"], "must be one of"),
+        (["--objective", "yaw-rate"], "yaw rate to reach"),
+        (["--objective", "max-speed", "--within", "freq_hz=2:1"], "lower to a higher"),
+        (["--objective", "max-speed", "--within", "gamma1_deg=0:200"], "within +/- 90"),
+        (["--objective", "max-speed", "--fix", "freq_hz=1", "--within", "freq_hz=0.5:2"], "both fixed and searched"),
+        (["--objective", "max-speed", "--within", "nope_deg=1:2"], "is not a gait field"),
+    ],
+)
 def test_bad_objectives_and_bounds_are_refused(args, says):
     r = fintwin("optimize", *args, check=False)
     assert r.returncode == 2 and says in r.stderr, r.stderr
@@ -217,10 +269,16 @@ def finish(server, job_id: str, headers: dict | None = None, limit_s: float = 60
     return wait_for(ended, limit_s, what=f"job {job_id}", interval=0.1), seen
 
 
-MAP = {"x": {"field": "freq_hz", "lo": 0.5, "hi": 2.5, "n": 5},
-       "y": {"field": "gamma1_deg", "lo": 40, "hi": 90, "n": 3}}
-OPTIMISE = {"objective": "max-speed", "fix": {"freq_hz": 1.0, "tr_rec": 0.5},
-            "within": {"gamma1_deg": [40, 90], "tr_pwr": [0.2, 0.45]}, "seed": 1}
+MAP = {
+    "x": {"field": "freq_hz", "lo": 0.5, "hi": 2.5, "n": 5},
+    "y": {"field": "gamma1_deg", "lo": 40, "hi": 90, "n": 3},
+}
+OPTIMISE = {
+    "objective": "max-speed",
+    "fix": {"freq_hz": 1.0, "tr_rec": 0.5},
+    "within": {"gamma1_deg": [40, 90], "tr_pwr": [0.2, 0.45]},
+    "seed": 1,
+}
 
 
 def test_the_map_is_a_job_whose_result_is_rows_of_every_metric_with_the_model_named(server):
@@ -241,7 +299,7 @@ def test_the_map_is_a_job_whose_result_is_rows_of_every_metric_with_the_model_na
     assert m["x"]["values"] == [0.5, 1.0, 1.5, 2.0, 2.5] and len(m["y"]["values"]) == 3
     assert len(m["metrics"]["speed_m_s"]) == 3 and len(m["metrics"]["speed_m_s"][0]) == 5
     assert m["model"]["variant"] == "paper" and m["base"]["gait"]["tr_pwr"] == 0.3
-    assert m["feasible"][2][4] is False and "servo" in m["why"][2][4]      # 2.5 Hz x 90 deg: too fast
+    assert m["feasible"][2][4] is False and "servo" in m["why"][2][4]  # 2.5 Hz x 90 deg: too fast
     assert m["feasible"][0][0] is True and m["why"][0][0] is None
     names = {x["name"] for x in httpx.get(server.url + "/api/lab/metrics").json()["metrics"]}
     assert set(m["metrics"]) == names
@@ -249,20 +307,32 @@ def test_the_map_is_a_job_whose_result_is_rows_of_every_metric_with_the_model_na
     model = {"variant": "paper", "profile": None, "flags": m["model"]["flags"]}
     before = lab.gait_map(MAP["x"], MAP["y"], Gait().to_degrees(), FishParams(), model)
     assert set(m) == set(before)
-    assert {k: v for k, v in m.items() if k != "elapsed_s"} == \
-        json.loads(json.dumps({k: v for k, v in before.items() if k != "elapsed_s"}))
+    assert {k: v for k, v in m.items() if k != "elapsed_s"} == json.loads(
+        json.dumps({k: v for k, v in before.items() if k != "elapsed_s"})
+    )
 
 
-@pytest.mark.parametrize("body, loc", [
-    ({"x": {"field": "freq_hz", "lo": 0.5, "hi": 2, "n": 65}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
-     ["body", "x", "n"]),
-    ({"x": {"field": "freq_hz", "lo": 2, "hi": 0.5}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
-     ["body", "x", "hi"]),
-    ({"x": {"field": "freq_hz", "lo": 0.5, "hi": 2}, "y": {"field": "freq_hz", "lo": 1, "hi": 2}},
-     ["body", "y", "field"]),
-    ({"x": {"field": "warp", "lo": 0.5, "hi": 2}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
-     ["body", "x", "field"]),
-])
+@pytest.mark.parametrize(
+    "body, loc",
+    [
+        (
+            {"x": {"field": "freq_hz", "lo": 0.5, "hi": 2, "n": 65}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
+            ["body", "x", "n"],
+        ),
+        (
+            {"x": {"field": "freq_hz", "lo": 2, "hi": 0.5}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
+            ["body", "x", "hi"],
+        ),
+        (
+            {"x": {"field": "freq_hz", "lo": 0.5, "hi": 2}, "y": {"field": "freq_hz", "lo": 1, "hi": 2}},
+            ["body", "y", "field"],
+        ),
+        (
+            {"x": {"field": "warp", "lo": 0.5, "hi": 2}, "y": {"field": "gamma1_deg", "lo": 30, "hi": 90}},
+            ["body", "x", "field"],
+        ),
+    ],
+)
 def test_bad_maps_are_refused_with_the_field(server, body, loc):
     import httpx
 
@@ -279,8 +349,12 @@ def test_the_optimiser_is_a_job_that_proposes_and_compares(server):
     r = start(server, "/api/lab/optimize", OPTIMISE, me)
     assert r.status_code == 202, r.text
     job = r.json()["job"]
-    assert job["state"] == "running" and job["progress"] == {**job["progress"], "done": 0, "of": 40,
-                                                            "unit": "generations"}
+    assert job["state"] == "running" and job["progress"] == {
+        **job["progress"],
+        "done": 0,
+        "of": 40,
+        "unit": "generations",
+    }
     early = httpx.get(server.url + r.headers["location"], headers=me, timeout=30).json()["job"]
     assert early["state"] == "running", "the 202 came only once the search had ended"
     job, seen = finish(server, job["id"], me)
@@ -292,10 +366,17 @@ def test_the_optimiser_is_a_job_that_proposes_and_compares(server):
     out = job["result"]
     assert out["gait"]["freq_hz"] == 1.0 and out["metrics"]["speed_m_s"] >= out["grid_best"]["metrics"]["speed_m_s"]
     assert out["current"]["gait"] == Gait().to_degrees() and out["evaluations"] > 100
-    assert httpx.get(server.url + "/api/gait").json()["gait"] is None          # nothing was sent
+    assert httpx.get(server.url + "/api/gait").json()["gait"] is None  # nothing was sent
     # what the synchronous route answered before (deterministic for its seed): the same
-    before = lab.optimize(OPTIMISE["objective"], OPTIMISE["fix"], OPTIMISE["within"], Gait().to_degrees(),
-                          FishParams(), OPTIMISE["seed"], out["model"])
+    before = lab.optimize(
+        OPTIMISE["objective"],
+        OPTIMISE["fix"],
+        OPTIMISE["within"],
+        Gait().to_degrees(),
+        FishParams(),
+        OPTIMISE["seed"],
+        out["model"],
+    )
     assert set(out) == set(before) and out["gait"] == before["gait"] and out["evaluations"] == before["evaluations"]
     bad = httpx.post(server.url + "/api/lab/optimize", json={"objective": "yaw-rate"}, timeout=30)
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "target"]
@@ -313,14 +394,14 @@ def test_a_client_runs_one_job_at_a_time_and_another_client_still_gets_a_worker(
         assert int(again.headers["retry-after"]) >= 1
         detail = again.json()["detail"]
         assert "your own job" in detail["msg"] and detail["reason"] == "yours", detail
-        other = start(server, "/api/lab/map", MAP, b)           # b is not held up by a
+        other = start(server, "/api/lab/map", MAP, b)  # b is not held up by a
         assert other.status_code == 202, other.text
         # a's job is a's: b can neither see it nor cancel it
         jid = first.json()["job"]["id"]
         for method in ("GET", "DELETE"):
             r = httpx.request(method, f"{server.url}/api/lab/jobs/{jid}", headers=b, timeout=30)
             assert r.status_code == 403 and "another client's" in r.json()["detail"]["msg"], r.text
-        r = httpx.get(f"{server.url}/api/lab/jobs/{jid}", timeout=30)         # nor can an anonymous peer
+        r = httpx.get(f"{server.url}/api/lab/jobs/{jid}", timeout=30)  # nor can an anonymous peer
         assert r.status_code == 403
         assert httpx.get(f"{server.url}/api/lab/jobs/map-0123456789ab", headers=a, timeout=30).status_code == 404
         done, _ = finish(server, other.json()["job"]["id"], b)
@@ -357,7 +438,7 @@ def test_a_turning_fish_that_settles_slowly_is_not_called_steady_too_early():
     p = FishParams.variant("paper")
     g = Gait.from_degrees(freq_hz=1.0, gamma1_deg=70, tr_pwr=0.3, scale_right=0.6)
     ref = simulate(g, p, 240.0, sample_dt_s=0.1).summary.mean_speed_m_s
-    short = evaluate([g], p)                                  # 60 cycles: not enough, and says so
+    short = evaluate([g], p)  # 60 cycles: not enough, and says so
     assert not short.steady[0]
     # what it has is the speed still on its way up (1-9% short here, by when the run could
     # jump to the limit: that takes one rate of decay left, which the threshold judges)

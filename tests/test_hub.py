@@ -14,9 +14,18 @@ def sample(i, source="live"):
 
 
 def status(n):
-    return stream.Status(source="live", mode="live", link=None, gait=stream.GaitState(),
-                         control=stream.ControlState(holder=None), model=stream.ModelState(variant="paper", flags={}),
-                         recording=None, fidelity=None, clients=n, uptime_s=0.0)
+    return stream.Status(
+        source="live",
+        mode="live",
+        link=None,
+        gait=stream.GaitState(),
+        control=stream.ControlState(holder=None),
+        model=stream.ModelState(variant="paper", flags={}),
+        recording=None,
+        fidelity=None,
+        clients=n,
+        uptime_s=0.0,
+    )
 
 
 def ack(i):
@@ -36,7 +45,7 @@ def test_a_full_queue_drops_the_oldest_and_counts_it():
 def test_a_stopped_subscriber_never_delays_the_others():
     async def scenario():
         hub = Hub()
-        hub.subscribe("stopped", maxsize=5)            # never read
+        hub.subscribe("stopped", maxsize=5)  # never read
         fast = hub.subscribe("fast", maxsize=100)
         received = []
 
@@ -99,13 +108,14 @@ def test_type_filters():
 def test_a_wait_cancelled_as_a_message_arrives_ends_cancelled():
     """The recorder and the replay stop their loops by cancelling or closing; a cancel that
     lands in the same turn as a message (asyncio.wait_for on 3.11 loses it) must still end them."""
+
     async def scenario():
         hub = Hub()
         sub = hub.subscribe("s")
         task = asyncio.create_task(sub.wait(10.0))
-        await asyncio.sleep(0)                      # the task is waiting
-        hub.publish(sample(0))                      # wakes it ...
-        task.cancel()                               # ... and is cancelled in the same turn
+        await asyncio.sleep(0)  # the task is waiting
+        hub.publish(sample(0))  # wakes it ...
+        task.cancel()  # ... and is cancelled in the same turn
         try:
             await task
         except asyncio.CancelledError:
@@ -121,7 +131,7 @@ def test_wait_returns_on_a_message_on_close_and_on_its_timeout():
         sub = hub.subscribe("s")
         loop = asyncio.get_running_loop()
         t0 = loop.time()
-        await sub.wait(0.05)                        # nothing: the timeout
+        await sub.wait(0.05)  # nothing: the timeout
         timed_out = loop.time() - t0 >= 0.05
         loop.call_soon(hub.publish, sample(1))
         await sub.wait(10.0)
@@ -149,7 +159,7 @@ def test_publish_refuses_to_run_off_the_loops_thread():
     t.start()
     t.join()
     assert errors and "call_soon_threadsafe" in errors[0] and hub.published == 0
-    hub.publish(sample(2))                     # the thread that made it
+    hub.publish(sample(2))  # the thread that made it
     assert hub.published == 1
 
 
@@ -162,8 +172,12 @@ def test_every_route_runs_on_the_event_loop():
 
     from app.api import calibration, dashboard, lab, live, model, replay, robot, sessions
 
-    routes = [r for m in (robot, model, sessions, calibration, lab, replay, live, dashboard) for r in m.router.routes
-              if isinstance(r, APIRoute | APIWebSocketRoute)]
+    routes = [
+        r
+        for m in (robot, model, sessions, calibration, lab, replay, live, dashboard)
+        for r in m.router.routes
+        if isinstance(r, APIRoute | APIWebSocketRoute)
+    ]
     assert len(routes) > 40
     for r in routes:
         assert inspect.iscoroutinefunction(r.endpoint), f"{r.path} runs off the loop"

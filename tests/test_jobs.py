@@ -118,15 +118,24 @@ def test_a_background_job_is_kept_for_its_owner_and_a_cancel_ends_its_worker(tmp
         jobs = Jobs()
         try:
             bg = jobs.background
-            job = await bg.start("client:a", "count", "test_jobs:counting", 3, 0.05, timeout_s=60.0, error=error,
-                                 total={"done": 0, "of": 3, "unit": "steps"})
+            job = await bg.start(
+                "client:a",
+                "count",
+                "test_jobs:counting",
+                3,
+                0.05,
+                timeout_s=60.0,
+                error=error,
+                total={"done": 0, "of": 3, "unit": "steps"},
+            )
             assert job.state == "running" and job.progress["done"] == 0 and job.progress["of"] == 3
             await until(lambda: job.state != "running", "the job to end")
             assert job.state == "done" and job.result == 3 and job.progress["done"] == job.progress["of"] == 3
             assert bg.get(job.id) is job and bg.of("client:a") == [job] and bg.of("client:b") == []
             # a job that waits for ever, cancelled: its worker process is ended, its slot given back
-            slow = await bg.start("client:a", "wait", "test_jobs:waiting", str(tmp_path / "never"), timeout_s=60.0,
-                                  error=error)
+            slow = await bg.start(
+                "client:a", "wait", "test_jobs:waiting", str(tmp_path / "never"), timeout_s=60.0, error=error
+            )
             await until(lambda: jobs.running == 1, "its worker to start")
             assert bg.cancel(slow)
             await bg.cancelled(slow)
@@ -150,8 +159,9 @@ def test_ended_jobs_are_kept_a_while_and_only_so_many():
             bg = Background(jobs, keep_s=60.0, keep=2)
             done = []
             for _ in range(3):
-                j = await bg.start("client:a", "count", "test_jobs:counting", 1, 0.0, timeout_s=60.0,
-                                   error=lambda exc: (422, str(exc)))
+                j = await bg.start(
+                    "client:a", "count", "test_jobs:counting", 1, 0.0, timeout_s=60.0, error=lambda exc: (422, str(exc))
+                )
                 await until(lambda j=j: j.state == "done", "a job")
                 done.append(j)
             assert [bg.get(j.id) for j in done] == [None, done[1], done[2]]
@@ -197,19 +207,23 @@ def test_a_compile_the_job_announces_does_not_count_against_its_time_limit(tmp_p
             limit = 1.0 + 4 * (time.monotonic() - t0)
             for compiled in (True, False):
                 release = tmp_path / f"compiled-{compiled}"
-                task = asyncio.create_task(jobs.run("test_jobs:compiling_then", str(release), compiled,
-                                                    timeout_s=limit, owner=f"client:{compiled}"))
-                await asyncio.sleep(limit + 0.5)          # the compile outlasts the job's own limit
+                task = asyncio.create_task(
+                    jobs.run(
+                        "test_jobs:compiling_then", str(release), compiled, timeout_s=limit, owner=f"client:{compiled}"
+                    )
+                )
+                await asyncio.sleep(limit + 0.5)  # the compile outlasts the job's own limit
                 release.touch()
                 if compiled:
                     assert await task == "done"
                 else:
                     with pytest.raises(JobTimeout):
                         await task
-            with pytest.raises(JobTimeout):               # after the compile, the limit holds
+            with pytest.raises(JobTimeout):  # after the compile, the limit holds
                 (tmp_path / "late").touch()
-                await jobs.run("test_jobs:counting", math.ceil((limit + 1.0) / 0.25), 0.25, timeout_s=limit,
-                               owner="client:late")
+                await jobs.run(
+                    "test_jobs:counting", math.ceil((limit + 1.0) / 0.25), 0.25, timeout_s=limit, owner="client:late"
+                )
         finally:
             jobs.close()
 

@@ -38,7 +38,7 @@ def test_port_goes_away_and_comes_back_and_the_consumer_sees_the_gap(robot):
         robot.stop()
         await until(lambda: link.state == "down", what="the link to go down")
         n_before = len(imus())
-        await asyncio.sleep(0.3)                  # a while with no port at all: retries fail
+        await asyncio.sleep(0.3)  # a while with no port at all: retries fail
         assert link.state == "down"
         robot.start()
         await until(lambda: len(imus()) > n_before + 20, what="IMU lines after the port came back")
@@ -76,7 +76,7 @@ def test_every_refused_command_sends_no_byte(robot):
         fields.append(err.value.field)
         # nothing went out: the next line the robot receives is this PING
         await link.ping()
-        assert bytes(robot.received)[len(sent):].startswith(b"$PING,")
+        assert bytes(robot.received)[len(sent) :].startswith(b"$PING,")
         await link.stop()
         return fields
 
@@ -99,7 +99,7 @@ def test_commands_are_acked_and_paced_one_at_a_time(robot):
     assert all(r.ack.ok and r.rtt_s > 0.02 for r in results)
     cmds = [t for t, m in robot.host_lines if isinstance(m, (PingCommand, GaitCommand))]
     gaps = [b - a for a, b in zip(cmds, cmds[1:], strict=False)]
-    assert min(gaps) >= 0.025          # each waited for the previous ACK (30 ms away)
+    assert min(gaps) >= 0.025  # each waited for the previous ACK (30 ms away)
     assert link.stats.snapshot()["rtt_ms"] > 20
 
 
@@ -187,11 +187,13 @@ def test_the_simulated_robot_refuses_bad_commands_with_a_reason():
         link = Link("sim://?seed=11&realtime=0", sink=got.extend)
         await link.start(require_open=True)
         await until(lambda: link.state == "up", what="the link")
-        await link.raw(frame("GAIT,77,1000,300,900,0,900,900,0,1000,1000,0"))     # tr_pwr + tr_rec > 1
+        await link.raw(frame("GAIT,77,1000,300,900,0,900,900,0,1000,1000,0"))  # tr_pwr + tr_rec > 1
         await until(lambda: any(isinstance(m, Ack) and m.seq == 77 for m in got), what="the ERR")
         # a host whose servo calibration is looser than the robot's: only the robot can refuse
-        link.servos = Servos(left=(Servo(), Servo(min_deg=-120, max_deg=120), Servo()),
-                             right=(Servo(), Servo(min_deg=-120, max_deg=120), Servo()))
+        link.servos = Servos(
+            left=(Servo(), Servo(min_deg=-120, max_deg=120), Servo()),
+            right=(Servo(), Servo(min_deg=-120, max_deg=120), Servo()),
+        )
         with pytest.raises(CommandRejected) as err:
             await link.gait(Gait(gamma0_rad=-60 * DEG, gamma1_rad=60 * DEG, scale_left=1.5, scale_right=1.5))
         ok = await link.gait(Gait())
@@ -204,28 +206,34 @@ def test_the_simulated_robot_refuses_bad_commands_with_a_reason():
     assert ok.ack.ok
 
 
-@pytest.mark.parametrize("url, kind, target", [
-    ("sim://", "sim", "sim://?baud=57600"),
-    ("", "sim", "sim://?baud=57600"),
-    ("serial:///dev/rfcomm0?baud=57600", "serial", "/dev/rfcomm0"),
-    ("/dev/ttyUSB0", "serial", "/dev/ttyUSB0"),
-    ("socket://127.0.0.1:7000", "pyserial", "socket://127.0.0.1:7000"),
-    ("loop://?baud=9600", "pyserial", "loop://"),
-    ("rfc2217://host:2217", "pyserial", "rfc2217://host:2217"),
-])
+@pytest.mark.parametrize(
+    "url, kind, target",
+    [
+        ("sim://", "sim", "sim://?baud=57600"),
+        ("", "sim", "sim://?baud=57600"),
+        ("serial:///dev/rfcomm0?baud=57600", "serial", "/dev/rfcomm0"),
+        ("/dev/ttyUSB0", "serial", "/dev/ttyUSB0"),
+        ("socket://127.0.0.1:7000", "pyserial", "socket://127.0.0.1:7000"),
+        ("loop://?baud=9600", "pyserial", "loop://"),
+        ("rfc2217://host:2217", "pyserial", "rfc2217://host:2217"),
+    ],
+)
 def test_link_urls(url, kind, target):
     u = parse(url)
     assert (u.kind, u.target) == (kind, target)
 
 
-@pytest.mark.parametrize("url, says", [
-    ("serial:///dev/rfcomm0?baud=12345", "baud=12345"),
-    ("bluetooth", "not a link URL"),
-    ("serial://nowhere", "name a device"),
-    ("sim://?format=xml", "format='xml'"),
-    ("sim://?format=csv", "needs cols"),
-    ("serial:///dev/x?format=csv&cols=t_ms,ax&accel=furlongs", "accel='furlongs'"),
-])
+@pytest.mark.parametrize(
+    "url, says",
+    [
+        ("serial:///dev/rfcomm0?baud=12345", "baud=12345"),
+        ("bluetooth", "not a link URL"),
+        ("serial://nowhere", "name a device"),
+        ("sim://?format=xml", "format='xml'"),
+        ("sim://?format=csv", "needs cols"),
+        ("serial:///dev/x?format=csv&cols=t_ms,ax&accel=furlongs", "accel='furlongs'"),
+    ],
+)
 def test_bad_link_urls_say_why(url, says):
     with pytest.raises(LinkUrlError, match=says.replace("(", r"\(").replace("?", r"\?")):
         parse(url)
@@ -244,7 +252,7 @@ def test_a_robot_behind_a_tcp_socket_via_pyserials_socket_url():
     port = server.getsockname()[1]
     stop = threading.Event()
 
-    def robot():                         # a minimal robot: HELLO, IMU at 100 Hz, ACKs
+    def robot():  # a minimal robot: HELLO, IMU at 100 Hz, ACKs
         conn, _ = server.accept()
         conn.settimeout(0.01)
         dec, t = Decoder(), 0
@@ -258,7 +266,7 @@ def test_a_robot_behind_a_tcp_socket_via_pyserials_socket_url():
                         conn.sendall(encode(Ack(m.seq, True, t, 0, "")))
             except (TimeoutError, BlockingIOError):
                 pass
-            except OSError:                  # the host closed the connection: the test is over
+            except OSError:  # the host closed the connection: the test is over
                 break
             time.sleep(0.01)
         conn.close()

@@ -26,7 +26,7 @@ from app.link.messages import PingCommand
 from model import Gait
 
 RUNS = int(os.environ.get("FINTWIN_FAULT_RUNS", "3"))
-ANSWER_S = 1.0                      # the promise: POST /api/stop answers within a second
+ANSWER_S = 1.0  # the promise: POST /api/stop answers within a second
 
 
 def run(coro):
@@ -42,7 +42,7 @@ async def press_stop(link: Link) -> tuple[float, CommandResult | LinkError]:
     return time.monotonic() - t, outcome
 
 
-ANSWERS: list[float] = []          # every STOP's answer time in this process (printed with -s)
+ANSWERS: list[float] = []  # every STOP's answer time in this process (printed with -s)
 
 
 def judge(took: float, outcome: CommandResult | LinkError, case: str) -> None:
@@ -61,7 +61,7 @@ async def swimming(link: Link) -> None:
         try:
             await link.gait(Gait())
             return
-        except LinkError:           # the robot may drop again just as it came back
+        except LinkError:  # the robot may drop again just as it came back
             await until(lambda: link.state == "up", 15, "the link to be up")
     raise AssertionError("no gait was acked after the link came back")
 
@@ -90,7 +90,7 @@ def test_socket_robot_dropping_mid_line_read_and_write(mode):
         for i in range(RUNS):
             await swimming(link)
             robot.drop(mode, away_s=0.3 + 0.1 * (i % 3))
-            if mode == "write":        # the STOP is the host's write that the drop cuts
+            if mode == "write":  # the STOP is the host's write that the drop cuts
                 took, outcome = await press_stop(link)
             else:
                 assert await asyncio.to_thread(robot.cut.wait, 10), "the fault never happened"
@@ -127,7 +127,7 @@ def test_serial_port_going_away_mid_line_read_and_write(tmp_path, mode):
                 if mode == "write":
                     stop = asyncio.ensure_future(press_stop(link))
                     assert await asyncio.to_thread(robot.cut.wait, 10), "the fault never happened"
-                    await asyncio.to_thread(robot.stop)       # the port goes away mid-command
+                    await asyncio.to_thread(robot.stop)  # the port goes away mid-command
                     took, outcome = await stop
                 else:
                     assert await asyncio.to_thread(robot.cut.wait, 10), "the fault never happened"
@@ -241,13 +241,16 @@ def test_the_keepalive_stops_while_commands_do_not_flow(tmp_path):
         robot.answer = False
         await until(lambda: not link.commands_flow, 10, "the host to see that commands do not flow")
         quiet_from = time.monotonic()
-        await asyncio.sleep(1.2)                     # longer than three keep-alive periods
+        await asyncio.sleep(1.2)  # longer than three keep-alive periods
         pings_while_broken = [t for t, m in robot.host_lines if isinstance(m, PingCommand) and t > quiet_from]
         robot.answer = True
-        await link.ping()                            # an ACK: commands flow again
+        await link.ping()  # an ACK: commands flow again
         resumed = time.monotonic()
-        await until(lambda: any(isinstance(m, PingCommand) and t > resumed + 0.05 for t, m in robot.host_lines),
-                    5, "the keep-alive to resume")
+        await until(
+            lambda: any(isinstance(m, PingCommand) and t > resumed + 0.05 for t, m in robot.host_lines),
+            5,
+            "the keep-alive to resume",
+        )
         await link.stop()
         return pings_while_broken
 
@@ -270,7 +273,7 @@ def test_post_stop_answers_within_a_second_while_the_robot_is_away(tmp_path):
             robot.drop("read", away_s=3.0)
             assert robot.cut.wait(10)
             codes = []
-            while time.monotonic() < robot.away_until and len(codes) < 60:     # STOP pressed while it is away
+            while time.monotonic() < robot.away_until and len(codes) < 60:  # STOP pressed while it is away
                 t = time.monotonic()
                 r = api.post("/api/stop")
                 took = time.monotonic() - t
@@ -279,8 +282,12 @@ def test_post_stop_answers_within_a_second_while_the_robot_is_away(tmp_path):
                 if r.status_code != 200:
                     assert "failsafe" in r.json()["detail"]["msg"]
             assert any(c in (503, 504) for c in codes)
-            wait_for(lambda: api.post("/api/stop").status_code == 200, 20, "STOP acked after the robot came back",
-                     interval=0.1)
+            wait_for(
+                lambda: api.post("/api/stop").status_code == 200,
+                20,
+                "STOP acked after the robot came back",
+                interval=0.1,
+            )
     finally:
         robot.stop()
 
@@ -292,5 +299,7 @@ def test_the_stop_budget_leaves_room_for_a_busy_loop():
 def teardown_module() -> None:
     if ANSWERS:
         a = sorted(ANSWERS)
-        print(f"\nSTOP answers: {len(a)}, median {a[len(a) // 2] * 1000:.0f} ms, "
-              f"p99 {a[int(0.99 * (len(a) - 1))] * 1000:.0f} ms, max {a[-1] * 1000:.0f} ms")
+        print(
+            f"\nSTOP answers: {len(a)}, median {a[len(a) // 2] * 1000:.0f} ms, "
+            f"p99 {a[int(0.99 * (len(a) - 1))] * 1000:.0f} ms, max {a[-1] * 1000:.0f} ms"
+        )

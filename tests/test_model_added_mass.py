@@ -33,18 +33,45 @@ def cycle_mean(f, gait: Gait, n: int = 48):
 
 gaits = st.builds(
     lambda f, pw, rec, g0, span, bp, br, sl, sr, plane: Gait(
-        freq_hz=f, tr_pwr=pw, tr_rec=min(rec, 1 - pw), gamma0_rad=g0 * DEG, gamma1_rad=(g0 + span) * DEG,
-        beta_pwr_rad=bp * DEG, beta_rec_rad=br * DEG, scale_left=sl, scale_right=sr, stroke_plane_rad=plane * DEG),
-    st.floats(0.2, 1.5), st.floats(0.15, 0.6), st.floats(0.15, 0.6), st.floats(-30, 10), st.floats(10, 60),
-    st.floats(40, 90), st.floats(-20, 20), st.floats(0.5, 1.0), st.floats(0.5, 1.0), st.floats(0, 90))
+        freq_hz=f,
+        tr_pwr=pw,
+        tr_rec=min(rec, 1 - pw),
+        gamma0_rad=g0 * DEG,
+        gamma1_rad=(g0 + span) * DEG,
+        beta_pwr_rad=bp * DEG,
+        beta_rec_rad=br * DEG,
+        scale_left=sl,
+        scale_right=sr,
+        stroke_plane_rad=plane * DEG,
+    ),
+    st.floats(0.2, 1.5),
+    st.floats(0.15, 0.6),
+    st.floats(0.15, 0.6),
+    st.floats(-30, 10),
+    st.floats(10, 60),
+    st.floats(40, 90),
+    st.floats(-20, 20),
+    st.floats(0.5, 1.0),
+    st.floats(0.5, 1.0),
+    st.floats(0, 90),
+)
 velocities = st.tuples(st.floats(0.0, 0.4), st.floats(-0.05, 0.05), st.floats(-0.3, 0.3))
 
 
 def added_mass_loads(gait, phase, u, v, r):
     """The plate's acceleration reaction alone: the loads with it, less the loads without."""
     on, off = gait_loads(EXTENDED, gait, phase, u, v, r), gait_loads(NO_FIN_AM, gait, phase, u, v, r)
-    return np.stack([on.X_N - off.X_N, on.Y_N - off.Y_N, on.Z_N - off.Z_N,
-                     on.K_Nm - off.K_Nm, on.M_Nm - off.M_Nm, on.N_Nm - off.N_Nm], axis=-1)
+    return np.stack(
+        [
+            on.X_N - off.X_N,
+            on.Y_N - off.Y_N,
+            on.Z_N - off.Z_N,
+            on.K_Nm - off.K_Nm,
+            on.M_Nm - off.M_Nm,
+            on.N_Nm - off.N_Nm,
+        ],
+        axis=-1,
+    )
 
 
 @settings(max_examples=40, deadline=None, derandomize=True)
@@ -111,8 +138,7 @@ def test_a_lag_between_steps_is_exact_too():
     b = simulate(Gait(), with_lag(EXTENDED, 0.0425), 2.0425, sample_dt_s=0.01)
     t = np.arange(0.5, 1.9, 0.01)
     # the position: smooth enough to interpolate between samples (the speed has kinks at the strokes)
-    np.testing.assert_allclose(np.interp(t + 0.0425, b["t_s"], b["x_m"]), np.interp(t, a["t_s"], a["x_m"]),
-                               atol=2e-5)
+    np.testing.assert_allclose(np.interp(t + 0.0425, b["t_s"], b["x_m"]), np.interp(t, a["t_s"], a["x_m"]), atol=2e-5)
 
 
 def test_the_batch_and_the_stepper_lag_alike():
@@ -121,7 +147,7 @@ def test_the_batch_and_the_stepper_lag_alike():
     batch = simulate_batch([Gait(), Gait(freq_hz=0.8)], [EXTENDED, lagged], 2.0)
     np.testing.assert_allclose(batch.trajectory(1).data, one.data, atol=1e-12)
     st_lag, st_late = Stepper(lagged), Stepper(EXTENDED)
-    st_lag.schedule(Gait(freq_hz=0.8), 0.2)          # commanded at 0.2 s: the fins start at 0.25 s
+    st_lag.schedule(Gait(freq_hz=0.8), 0.2)  # commanded at 0.2 s: the fins start at 0.25 s
     st_late.schedule(Gait(freq_hz=0.8), 0.25)
     for t in np.arange(0.01, 2.0, 0.01):
         a, b = st_lag.advance(t), st_late.advance(t)

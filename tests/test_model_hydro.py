@@ -17,8 +17,11 @@ RHO, C, S = 1000.0, 0.05, 0.09
 
 def root_at_pivot(n_elements=8, quadrature="gauss", **opts):
     """L = S: the plate starts at the pivot (the exact limit of docs/model.md)."""
-    return FishParams(fin=Fin(pivot_to_tip_m=S), options=Options(**opts),
-                      numerics=Numerics(n_elements=n_elements, quadrature=quadrature))
+    return FishParams(
+        fin=Fin(pivot_to_tip_m=S),
+        options=Options(**opts),
+        numerics=Numerics(n_elements=n_elements, quadrature=quadrature),
+    )
 
 
 def power(params, omega, u=0.0, gamma=0.0):
@@ -135,14 +138,14 @@ def test_plate_normal_and_chord_follow_the_frames():
 def test_study_reproduces_the_papers_trends():
     tab = stroke_study(FishParams(), Gait(), "power", (0.0, 0.1, 0.2)).columns
     at = lambda v, g: tab["alpha_deg"][(tab["speed_m_s"] == v) & (np.isclose(tab["gamma_deg"], g))][0]  # noqa
-    assert at(0.1, 0.0) == pytest.approx(90.0)            # alpha = 90 at gamma = 0
-    assert at(0.2, 40.0) < at(0.2, 10.0) < 90.0           # and falls as gamma grows (Fig. 2a)
-    assert at(0.2, 40.0) < at(0.1, 40.0)                  # more at higher speed
+    assert at(0.1, 0.0) == pytest.approx(90.0)  # alpha = 90 at gamma = 0
+    assert at(0.2, 40.0) < at(0.2, 10.0) < 90.0  # and falls as gamma grows (Fig. 2a)
+    assert at(0.2, 40.0) < at(0.1, 40.0)  # more at higher speed
     fx0 = tab["Fx_N"][(tab["speed_m_s"] == 0.0) & (tab["gamma_deg"] == 0.0)][0]
     fx2 = tab["Fx_N"][(tab["speed_m_s"] == 0.2) & (tab["gamma_deg"] == 0.0)][0]
-    assert fx0 > fx2 > 0                                  # thrust falls with swimming speed
+    assert fx0 > fx2 > 0  # thrust falls with swimming speed
     rec = stroke_study(FishParams(), Gait(), "recovery", (0.1,)).columns
-    assert np.all(rec["Fx_N"] <= 0)                       # the recovery only costs
+    assert np.all(rec["Fx_N"] <= 0)  # the recovery only costs
 
 
 angle = st.floats(-math.pi / 2, math.pi / 2, allow_nan=False)
@@ -150,8 +153,17 @@ speed = st.floats(-1.0, 1.0, allow_nan=False)
 
 
 @settings(max_examples=300, deadline=None)
-@given(th1=angle, th2=angle, th3=angle, rate=st.floats(-20, 20), u=speed, v=speed, r=st.floats(-5, 5),
-       smooth_cn=st.booleans(), side=st.sampled_from(["left", "right"]))
+@given(
+    th1=angle,
+    th2=angle,
+    th3=angle,
+    rate=st.floats(-20, 20),
+    u=speed,
+    v=speed,
+    r=st.floats(-5, 5),
+    smooth_cn=st.booleans(),
+    side=st.sampled_from(["left", "right"]),
+)
 def test_loads_are_finite_for_any_orientation_and_motion(th1, th2, th3, rate, u, v, r, smooth_cn, side):
     p = FishParams(options=Options(smooth_cn=smooth_cn, chord_friction=True, fin_added_mass=True))
     f = fin_loads(p, side, th1, th2, th3, rate, u, v, r, theta2_ddot_rad_s2=rate * 3)

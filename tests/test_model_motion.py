@@ -61,12 +61,14 @@ def test_a_turning_gait_of_the_paper_model_ends_in_one_of_two_motions_by_its_sta
     gait = Gait(freq_hz=1.0, gamma1_rad=60 * DEG, scale_left=0.5)
     spin = simulate(gait, FishParams(), 60.0, sample_dt_s=0.01)
     swim = simulate(gait, FishParams(), 60.0, sample_dt_s=0.01, initial=State(u_m_s=0.22, r_rad_s=0.47))
-    last = slice(-500, None)                                   # the last 5 s: five beats
+    last = slice(-500, None)  # the last 5 s: five beats
     assert abs(np.mean(spin["u_m_s"][last])) < 0.02 and np.mean(spin["r_rad_s"][last]) == pytest.approx(0.43, abs=0.02)
     assert np.mean(swim["u_m_s"][last]) == pytest.approx(0.11, abs=0.02) and abs(np.mean(swim["r_rad_s"][last])) < 0.02
     # with body drag the same two starts end in the same motion
-    ends = [simulate(gait, FishParams.variant("extended"), 60.0, sample_dt_s=0.01, initial=s)["u_m_s"][last].mean()
-            for s in (State(), State(u_m_s=0.22, r_rad_s=0.47))]
+    ends = [
+        simulate(gait, FishParams.variant("extended"), 60.0, sample_dt_s=0.01, initial=s)["u_m_s"][last].mean()
+        for s in (State(), State(u_m_s=0.22, r_rad_s=0.47))
+    ]
     assert ends[0] == pytest.approx(ends[1], abs=1e-3)
 
 
@@ -75,9 +77,11 @@ def extended_smooth_cn() -> FishParams:
     return dataclasses.replace(p, options=dataclasses.replace(p.options, smooth_cn=True))
 
 
-@pytest.mark.parametrize(("params", "ratio"), [(FishParams.variant("paper"), 12), (extended_smooth_cn(), 12),
-                                               (FishParams.variant("extended"), 2)],
-                         ids=["paper", "extended-smooth-cn", "extended"])
+@pytest.mark.parametrize(
+    ("params", "ratio"),
+    [(FishParams.variant("paper"), 12), (extended_smooth_cn(), 12), (FishParams.variant("extended"), 2)],
+    ids=["paper", "extended-smooth-cn", "extended"],
+)
 def test_time_step_converges_at_second_order(params, ratio):
     # 4 ms -> 1 ms: 16 for second order (phase boundaries are exact). But the paper's normal-
     # force law jumps at 45 degrees of attack (eq 18), a jump in the state, which fixed steps
@@ -113,9 +117,14 @@ def test_elements_converge(variant):
 
 
 def gait_set():
-    return [Gait(), Gait(freq_hz=0.7, tr_pwr=0.4, tr_rec=0.4), Gait(scale_right=0.5),
-            Gait(gamma0_rad=-10 * DEG, gamma1_rad=70 * DEG, beta_rec_rad=10 * DEG),
-            Gait(tr_pwr=0.5, tr_rec=0.5), Gait(stroke_plane_rad=math.pi / 2, beta_pwr_rad=45 * DEG)]
+    return [
+        Gait(),
+        Gait(freq_hz=0.7, tr_pwr=0.4, tr_rec=0.4),
+        Gait(scale_right=0.5),
+        Gait(gamma0_rad=-10 * DEG, gamma1_rad=70 * DEG, beta_rec_rad=10 * DEG),
+        Gait(tr_pwr=0.5, tr_rec=0.5),
+        Gait(stroke_plane_rad=math.pi / 2, beta_pwr_rad=45 * DEG),
+    ]
 
 
 @pytest.mark.parametrize("sample_dt_s", [0.01, None])
@@ -124,9 +133,13 @@ def test_batch_equals_singles(method, sample_dt_s):
     # the batch runs in blocks of lanes and reuses the kinematics of a step's last stage and a
     # sample's poses; a single run does neither: to the last bit the same, servo lag or not
     gaits = gait_set() * 3
-    params = [with_numerics(FishParams.variant("paper" if i % 2 else "extended"), method=method)
-              .with_overrides({"servos": {"lag_s": 0.05 * (i % 3 == 0)}}) for i in range(len(gaits))]
-    assert block_size(len(gaits)) > 1                 # (the lanes are in play, however many threads)
+    params = [
+        with_numerics(FishParams.variant("paper" if i % 2 else "extended"), method=method).with_overrides(
+            {"servos": {"lag_s": 0.05 * (i % 3 == 0)}}
+        )
+        for i in range(len(gaits))
+    ]
+    assert block_size(len(gaits)) > 1  # (the lanes are in play, however many threads)
     batch = simulate_batch(gaits, params, 3.0, sample_dt_s=sample_dt_s)
     for i, (g, p) in enumerate(zip(gaits, params, strict=True)):
         single = simulate(g, p, 3.0, sample_dt_s=sample_dt_s)
@@ -177,7 +190,7 @@ def test_stepper_changes_gait_at_the_scheduled_time_and_phase_zero():
     s.schedule(Gait(), 0.0)
     s.advance(1.50)
     fast = Gait(freq_hz=1.5, tr_pwr=0.4, tr_rec=0.4)
-    s.schedule(fast, 2.0)            # the robot acked it for its next cycle boundary, t = 2 s
+    s.schedule(fast, 2.0)  # the robot acked it for its next cycle boundary, t = 2 s
     s.advance(1.99)
     assert s.motion == Gait()
     s.advance(2.01)
@@ -190,9 +203,9 @@ def test_stepper_aligns_to_the_reported_phase():
     s.schedule(Gait(), 0.0)
     s.advance(0.5, phase=0.5)
     assert s.resyncs == 0
-    s.advance(0.6, phase=0.7)        # the robot is 0.1 of a cycle ahead: take its phase
+    s.advance(0.6, phase=0.7)  # the robot is 0.1 of a cycle ahead: take its phase
     assert s.phase == pytest.approx(0.7) and s.resyncs == 1
-    s.advance(0.61, phase=0.7105)    # within the reporting resolution: keep the model's
+    s.advance(0.61, phase=0.7105)  # within the reporting resolution: keep the model's
     assert s.resyncs == 1
 
 
@@ -235,8 +248,16 @@ def test_fin_added_mass_adds_the_acceleration_reaction():
 
 def test_summary_has_the_cli_fields():
     s = simulate(Gait(), FishParams(), 3.0).summary.to_dict()
-    for key in ("mean_speed_m_s", "final_speed_m_s", "peak_thrust_N", "peak_accel_m_s2", "final_x_m",
-                "final_y_m", "final_heading_deg", "variant"):
+    for key in (
+        "mean_speed_m_s",
+        "final_speed_m_s",
+        "peak_thrust_N",
+        "peak_accel_m_s2",
+        "final_x_m",
+        "final_y_m",
+        "final_heading_deg",
+        "variant",
+    ):
         assert key in s
     assert s["variant"] == "paper" and s["cycles"] == 3
     assert simulate(Gait(), FishParams(), 0.5).summary.mean_speed_m_s is None
@@ -257,7 +278,7 @@ def test_the_compiled_kernels_are_cached_by_everything_they_are_made_of():
         pytest.skip("this numba has no NUMBA_CACHE_LOCATOR_CLASSES")
     before = numba.core.config.CACHE_LOCATOR_CLASSES
     K = backend.kernels("numba")
-    assert numba.core.config.CACHE_LOCATOR_CLASSES == before            # put back
+    assert numba.core.config.CACHE_LOCATOR_CLASSES == before  # put back
     source = Path(backend.__file__).with_name("_kernels.py")
     own = [f for f in vars(K).values() if hasattr(f, "_cache") and Path(f.py_func.__code__.co_filename) == source]
     assert len(own) > 20

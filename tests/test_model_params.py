@@ -42,23 +42,26 @@ def test_variants_are_named_by_their_flags():
         Options.named("fancy")
 
 
-@pytest.mark.parametrize("make, field", [
-    (lambda: Fin(span_m=-0.09), "Fin.span_m"),
-    (lambda: Fin(span_m=float("nan")), "Fin.span_m"),
-    (lambda: Fin(pivot_to_tip_m=0.05), "Fin.pivot_to_tip_m"),
-    (lambda: Fluid(density_kg_m3=0), "Fluid.density_kg_m3"),
-    (lambda: Body(diameter_m=0.5), "Body.diameter_m"),
-    (lambda: Gait(freq_hz=0), "Gait.freq_hz"),
-    (lambda: Gait(freq_hz=-1), "Gait.freq_hz"),
-    (lambda: Gait(tr_pwr=0.6, tr_rec=0.5), "Gait.tr_rec"),
-    (lambda: Gait(tr_pwr=float("nan")), "Gait.tr_pwr"),
-    (lambda: Gait(gamma1_rad=2.0), "Gait.gamma1_rad"),
-    (lambda: Servo(direction=0), "Servo.direction"),
-    (lambda: Servo(min_deg=10, max_deg=5), "Servo.max_deg"),
-    (lambda: Numerics(dt_s=0), "Numerics.dt_s"),
-    (lambda: Numerics(n_elements=0), "Numerics.n_elements"),
-    (lambda: Options(body_drag="yes"), "Options.body_drag"),
-])
+@pytest.mark.parametrize(
+    "make, field",
+    [
+        (lambda: Fin(span_m=-0.09), "Fin.span_m"),
+        (lambda: Fin(span_m=float("nan")), "Fin.span_m"),
+        (lambda: Fin(pivot_to_tip_m=0.05), "Fin.pivot_to_tip_m"),
+        (lambda: Fluid(density_kg_m3=0), "Fluid.density_kg_m3"),
+        (lambda: Body(diameter_m=0.5), "Body.diameter_m"),
+        (lambda: Gait(freq_hz=0), "Gait.freq_hz"),
+        (lambda: Gait(freq_hz=-1), "Gait.freq_hz"),
+        (lambda: Gait(tr_pwr=0.6, tr_rec=0.5), "Gait.tr_rec"),
+        (lambda: Gait(tr_pwr=float("nan")), "Gait.tr_pwr"),
+        (lambda: Gait(gamma1_rad=2.0), "Gait.gamma1_rad"),
+        (lambda: Servo(direction=0), "Servo.direction"),
+        (lambda: Servo(min_deg=10, max_deg=5), "Servo.max_deg"),
+        (lambda: Numerics(dt_s=0), "Numerics.dt_s"),
+        (lambda: Numerics(n_elements=0), "Numerics.n_elements"),
+        (lambda: Options(body_drag="yes"), "Options.body_drag"),
+    ],
+)
 def test_invalid_values_name_the_field_and_the_range(make, field):
     with pytest.raises(ParameterError) as err:
         make()

@@ -47,9 +47,13 @@ def options(parser: argparse.ArgumentParser) -> dict[str, argparse.Action]:
 
 # --- the variants -------------------------------------------------------------------------------
 def test_the_variants_names_are_typed_only_in_their_home():
-    found = [f"{path}:{n + 1}" for path, text in sources(".py", ".js", ".html").items() if path != "model/params.py"
-             for n, line in enumerate(text.splitlines()) if re.search(r"""["'](extended|paper)["']""", line)
-             and not re.search(r"""[xy]ref: ["']paper["']""", line)]          # plotly's own "paper" coordinates
+    found = [
+        f"{path}:{n + 1}"
+        for path, text in sources(".py", ".js", ".html").items()
+        if path != "model/params.py"
+        for n, line in enumerate(text.splitlines())
+        if re.search(r"""["'](extended|paper)["']""", line) and not re.search(r"""[xy]ref: ["']paper["']""", line)
+    ]  # plotly's own "paper" coordinates
     assert not found, f"a variant's name typed outside model/params.py: {found}"
 
 
@@ -87,20 +91,60 @@ def test_serves_options_are_the_settings_fields():
         assert field.description and field.description in (action.help or ""), name
     assert set(serve.SPELLING) | set(serve.METAVAR) <= set(Settings.model_fields)
     # the names people type today
-    assert {"--link", "--host", "--port", "--viser-port", "--data", "--token", "--variant", "--profile", "--record",
-            "--no-viser", "--refit-s", "--allow-host", "--link-host", "--open"} <= set(opts)
+    assert {
+        "--link",
+        "--host",
+        "--port",
+        "--viser-port",
+        "--data",
+        "--token",
+        "--variant",
+        "--profile",
+        "--record",
+        "--no-viser",
+        "--refit-s",
+        "--allow-host",
+        "--link-host",
+        "--open",
+    } <= set(opts)
     # no setting's default or bound typed again in serve.py
     text = (ROOT / "app" / "cli" / "serve.py").read_text(encoding="utf-8")
     assert "Field(" not in text and "default 8000" not in text and "default 10" not in text
 
 
 def test_serve_takes_each_option_as_its_setting(tmp_path):
-    args = build_parser().parse_args(["serve", "--link", "sim://?seed=3", "--data", str(tmp_path), "--no-viser",
-                                      "--allow-host", "a.example", "--allow-host", "b.example", "--port", "0",
-                                      "--record", "--variant", BUILT_IN_VARIANTS[-1], "--refit-s", "0"])
+    args = build_parser().parse_args(
+        [
+            "serve",
+            "--link",
+            "sim://?seed=3",
+            "--data",
+            str(tmp_path),
+            "--no-viser",
+            "--allow-host",
+            "a.example",
+            "--allow-host",
+            "b.example",
+            "--port",
+            "0",
+            "--record",
+            "--variant",
+            BUILT_IN_VARIANTS[-1],
+            "--refit-s",
+            "0",
+        ]
+    )
     s = serve.settings_from(args)
-    assert (s.link_url, s.data_dir, s.viser, s.allowed_hosts, s.port, s.record, s.variant, s.refit_s) == \
-        ("sim://?seed=3", tmp_path, False, ["a.example", "b.example"], 0, True, BUILT_IN_VARIANTS[-1], 0.0)
+    assert (s.link_url, s.data_dir, s.viser, s.allowed_hosts, s.port, s.record, s.variant, s.refit_s) == (
+        "sim://?seed=3",
+        tmp_path,
+        False,
+        ["a.example", "b.example"],
+        0,
+        True,
+        BUILT_IN_VARIANTS[-1],
+        0.0,
+    )
     assert serve.settings_from(build_parser().parse_args(["serve"])).port == Settings.model_fields["port"].default
 
 
@@ -130,8 +174,9 @@ def test_the_api_takes_the_rules_from_their_homes():
 
 
 def test_the_api_serves_the_rules_the_page_takes(tmp_path):
-    settings = Settings(link_url="sim://?seed=7&noise=0&truth=model", data_dir=tmp_path, viser=False,
-                        allowed_hosts=["testserver"])
+    settings = Settings(
+        link_url="sim://?seed=7&noise=0&truth=model", data_dir=tmp_path, viser=False, allowed_hosts=["testserver"]
+    )
     with TestClient(create_app(settings)) as client:
         assert client.get("/api/profiles").json()["variants"] == list(BUILT_IN_VARIANTS)
         joints = client.get("/api/gait/fields").json()["joints"]
@@ -142,14 +187,23 @@ def test_the_api_serves_the_rules_the_page_takes(tmp_path):
         assert [o["name"] for o in metrics["objective_choices"]] == metrics["objectives"] == list(lab.OBJECTIVES)
         assert {o["name"]: o["target"] for o in metrics["objective_choices"] if o["target"]} == lab.TARGET_UNITS
         speeds = client.get("/api/replay/speeds").json()
-        assert speeds == {"min": replay.MIN_SPEED, "max": replay.MAX_SPEED, "default": replay.DEFAULT_SPEED,
-                          "choices": list(replay.SPEED_CHOICES)}
+        assert speeds == {
+            "min": replay.MIN_SPEED,
+            "max": replay.MAX_SPEED,
+            "default": replay.DEFAULT_SPEED,
+            "choices": list(replay.SPEED_CHOICES),
+        }
 
 
 # --- an error's HTTP status: decided in app/statuses.py -------------------------------------------------
 def test_no_error_class_carries_its_own_http_status():
-    found = [f"{path}:{n + 1}" for path, text in sources(".py").items() if path != "app/statuses.py"
-             for n, line in enumerate(text.splitlines()) if re.match(r"\s+status(: int)? = \d{3}\b", line)]
+    found = [
+        f"{path}:{n + 1}"
+        for path, text in sources(".py").items()
+        if path != "app/statuses.py"
+        for n, line in enumerate(text.splitlines())
+        if re.match(r"\s+status(: int)? = \d{3}\b", line)
+    ]
     assert not found, f"an HTTP status decided outside app/statuses.py: {found}"
 
 

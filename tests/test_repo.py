@@ -34,12 +34,22 @@ def test_the_wheel_carries_the_dashboard(tmp_path):
     import zipfile
 
     # Build as the Dockerfile does: pip fetches the build backend named in pyproject.toml.
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
-                    "-w", str(tmp_path), str(ROOT)], check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(ROOT)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     (wheel,) = tmp_path.glob("fintwin-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for f in ("static/index.html", "static/style.css", "static/js/main.js", "static/js/sessions.js",
-              "model/_kernels.py", "app/link/sim/protocol_sim.py"):
+    for f in (
+        "static/index.html",
+        "static/style.css",
+        "static/js/main.js",
+        "static/js/sessions.js",
+        "model/_kernels.py",
+        "app/link/sim/protocol_sim.py",
+    ):
         assert f in names, f
 
 
@@ -73,9 +83,11 @@ def test_a_stream_message_without_its_own_docstring_is_refused():
     from app import stream
 
     with pytest.raises(TypeError, match="Nameless has no docstring"):
+
         @stream.wire
         class Nameless(stream.Wire):
             x: float = stream.doc("a value")
+
     n = len(stream.REGISTRY)
     generated = (ROOT / "static/js/stream-types.js").read_text(encoding="utf-8")
     assert "(*," not in generated and len(stream.REGISTRY) == n
@@ -89,9 +101,12 @@ def test_every_stream_message_is_valid_against_its_own_schema():
     from app.testing import synthetic_sample
 
     schema = stream_schema.stream_schema()
-    msgs = [synthetic_sample(1.0, 0.1, 0.2), stream.Pong(),
-            stream.AckEvent(source="live", wall_s=1.0, command="GAIT", seq=1, t_effective_s=2.0, gait={"freq_hz": 1.0}),
-            stream.Replay(state="playing", session_id=3, name="x", position_s=1.0, first_s=0.0, last_s=9.0)]
+    msgs = [
+        synthetic_sample(1.0, 0.1, 0.2),
+        stream.Pong(),
+        stream.AckEvent(source="live", wall_s=1.0, command="GAIT", seq=1, t_effective_s=2.0, gait={"freq_hz": 1.0}),
+        stream.Replay(state="playing", session_id=3, name="x", position_s=1.0, first_s=0.0, last_s=9.0),
+    ]
     for m in msgs:
         jsonschema.validate(json.loads(m.to_json()), schema)
     bad = json.loads(synthetic_sample(1.0, 0.1, 0.2).to_json())
@@ -106,8 +121,13 @@ def test_nothing_in_the_repo_points_outside_it():
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout.split()
     # the names are split so that this file does not name them itself
     outside = re.compile("|".join([r"\.\./" + "shared", "MODEL" + r"\.md", "DESIGN" + r"\.md", "FIELD" + "-NOTES"]))
-    bad = [f for f in files if not f.endswith(".png") and (ROOT / f).is_file()
-           and outside.search((ROOT / f).read_text(encoding="utf-8", errors="replace"))]
+    bad = [
+        f
+        for f in files
+        if not f.endswith(".png")
+        and (ROOT / f).is_file()
+        and outside.search((ROOT / f).read_text(encoding="utf-8", errors="replace"))
+    ]
     assert not bad, f"these files point outside the repo: {bad}"
 
 
@@ -145,6 +165,10 @@ def test_architecture_names_every_module():
         if m and folder:
             listed.add(f"{folder}/{m.group(1)}")
     folders = ("model", "app", "app/api", "app/cli", "app/link", "app/link/sim", "app/session", "static/js")
-    present = {f"{d}/{p.name}" for d in folders for p in (ROOT / d).iterdir()
-               if p.suffix in (".py", ".js") and p.name != "__init__.py"}
+    present = {
+        f"{d}/{p.name}"
+        for d in folders
+        for p in (ROOT / d).iterdir()
+        if p.suffix in (".py", ".js") and p.name != "__init__.py"
+    }
     assert listed == present, (sorted(present - listed), sorted(listed - present))

@@ -44,8 +44,9 @@ def test_a_foreign_host_is_refused_before_anything_happens(c):
     """DNS rebinding: a page on attacker.example that resolves to 127.0.0.1 sends Host: attacker.example."""
     before = c.get("/api/link").json()["sent"].get("GAIT", 0)
     for method, path in (("PUT", "/api/gait"), ("GET", "/api/link"), ("POST", "/api/stop"), ("GET", "/dashboard/")):
-        r = c.request(method, path, json={"freq_hz": 1} if method == "PUT" else None,
-                      headers={"Host": "attacker.example"})
+        r = c.request(
+            method, path, json={"freq_hz": 1} if method == "PUT" else None, headers={"Host": "attacker.example"}
+        )
         assert r.status_code == 400 and "not this server's name" in r.json()["detail"]["msg"], (method, path)
     assert c.get("/api/link").json()["sent"].get("GAIT", 0) == before
     for host in ("127.0.0.1:8000", "localhost", "[::1]:8000"):
@@ -54,8 +55,12 @@ def test_a_foreign_host_is_refused_before_anything_happens(c):
 
 def test_a_foreign_origin_cannot_change_anything(c):
     for origin in ("http://evil.example", "null", "http://127.0.0.1.evil.example", "file://"):
-        for method, path in (("POST", "/api/stop"), ("PUT", "/api/gait"), ("POST", "/api/sessions"),
-                             ("DELETE", "/api/control")):
+        for method, path in (
+            ("POST", "/api/stop"),
+            ("PUT", "/api/gait"),
+            ("POST", "/api/sessions"),
+            ("DELETE", "/api/control"),
+        ):
             r = c.request(method, path, json={} if method != "DELETE" else None, headers={"Origin": origin})
             assert r.status_code == 403 and "may not change" in r.json()["detail"]["msg"], (origin, path)
         with pytest.raises(WebSocketDisconnect):
@@ -89,8 +94,12 @@ def test_without_a_token_other_machines_are_refused(tmp_path):
     a peer from another machine is refused, whatever uvicorn was told."""
     app = create_app(Settings(data_dir=tmp_path, viser=False, link_url=SIM))
     with TestClient(app, base_url="http://127.0.0.1", client=("203.0.113.9", 51000)) as remote:
-        for method, path in (("GET", "/api/link"), ("GET", "/api/health"), ("GET", "/dashboard/"),
-                             ("POST", "/api/stop")):
+        for method, path in (
+            ("GET", "/api/link"),
+            ("GET", "/api/health"),
+            ("GET", "/dashboard/"),
+            ("POST", "/api/stop"),
+        ):
             r = remote.request(method, path)
             assert r.status_code == 403 and "this machine only" in r.json()["detail"]["msg"], path
         with pytest.raises(WebSocketDisconnect):
@@ -116,7 +125,7 @@ def test_bodies_over_the_limit_are_413_without_being_read(c):
     r = raw(c, "POST", "/api/sessions", big)
     assert r.status_code == 413 and "over" in r.json()["detail"]["msg"]
 
-    def chunks():                       # no Content-Length: counted as it streams in
+    def chunks():  # no Content-Length: counted as it streams in
         for _ in range(40):
             yield b" " * 65536
 
@@ -131,14 +140,17 @@ def test_a_422_quotes_a_short_excerpt_not_the_input(c):
     assert r.json()["detail"][0]["loc"] == ["body", "freq_hz"]
 
 
-@pytest.mark.parametrize("body, loc", [
-    ('{"freq_hz": true}', ["body", "freq_hz"]),
-    ('{"freq_hz": "1.0"}', ["body", "freq_hz"]),
-    ('{"freq_hz": NaN}', ["body", "freq_hz"]),
-    ('{"gamma1_deg": Infinity}', ["body", "gamma1_deg"]),
-    ('{"gamma1_deg": 1e400}', ["body", "gamma1_deg"]),
-    ('{"tr_pwr": -Infinity}', ["body", "tr_pwr"]),
-])
+@pytest.mark.parametrize(
+    "body, loc",
+    [
+        ('{"freq_hz": true}', ["body", "freq_hz"]),
+        ('{"freq_hz": "1.0"}', ["body", "freq_hz"]),
+        ('{"freq_hz": NaN}', ["body", "freq_hz"]),
+        ('{"gamma1_deg": Infinity}', ["body", "gamma1_deg"]),
+        ('{"gamma1_deg": 1e400}', ["body", "gamma1_deg"]),
+        ('{"tr_pwr": -Infinity}', ["body", "tr_pwr"]),
+    ],
+)
 def test_numbers_are_strict_and_finite_and_never_reach_the_robot(c, body, loc):
     before = c.get("/api/link").json()["sent"].get("GAIT", 0)
     r = raw(c, "PUT", "/api/gait", body)
@@ -147,30 +159,42 @@ def test_numbers_are_strict_and_finite_and_never_reach_the_robot(c, body, loc):
     assert c.get("/api/link").json()["sent"].get("GAIT", 0) == before
 
 
-@pytest.mark.parametrize("method, path, body", [
-    ("PUT", "/api/model", '{"variant": "paper", "params": {"fin": {"force_scale": NaN}}}'),
-    ("PUT", "/api/model", '{"variant": "paper", "params": {"numerics": {"quadrature": "gauss\\ud800"}}}'),
-    ("POST", "/api/sessions", '{"name": "\\ud800"}'),
-    ("POST", "/api/sessions", '{"name": 5}'),
-    ("PUT", "/api/link", '{"url": "sim://\\udfff"}'),
-    ("POST", "/api/control", '{"client_id": "x", "label": "\\ud800"}'),
-    ("POST", "/api/replay", '{"client_id": "x-1", "session_id": 1, "speed": NaN}'),
-    ("POST", "/api/replay", '{"client_id": "x-1", "session_id": 1, "start_s": 1e400}'),
-    ("POST", "/api/replay/seek", '{"client_id": "x-1", "t_s": Infinity}'),
-    ("POST", "/api/replay/speed", '{"client_id": "x-1", "speed": true}'),
-])
+@pytest.mark.parametrize(
+    "method, path, body",
+    [
+        ("PUT", "/api/model", '{"variant": "paper", "params": {"fin": {"force_scale": NaN}}}'),
+        ("PUT", "/api/model", '{"variant": "paper", "params": {"numerics": {"quadrature": "gauss\\ud800"}}}'),
+        ("POST", "/api/sessions", '{"name": "\\ud800"}'),
+        ("POST", "/api/sessions", '{"name": 5}'),
+        ("PUT", "/api/link", '{"url": "sim://\\udfff"}'),
+        ("POST", "/api/control", '{"client_id": "x", "label": "\\ud800"}'),
+        ("POST", "/api/replay", '{"client_id": "x-1", "session_id": 1, "speed": NaN}'),
+        ("POST", "/api/replay", '{"client_id": "x-1", "session_id": 1, "start_s": 1e400}'),
+        ("POST", "/api/replay/seek", '{"client_id": "x-1", "t_s": Infinity}'),
+        ("POST", "/api/replay/speed", '{"client_id": "x-1", "speed": true}'),
+    ],
+)
 def test_bad_values_anywhere_are_422(c, method, path, body):
     r = raw(c, method, path, body)
     assert r.status_code == 422, r.text
     assert isinstance(r.json()["detail"], list) and r.json()["detail"][0]["msg"]
 
 
-@pytest.mark.parametrize("method, path", [
-    ("GET", "/api/sessions/{id}"), ("PATCH", "/api/sessions/{id}"), ("DELETE", "/api/sessions/{id}"),
-    ("GET", "/api/sessions/{id}/data"), ("GET", "/api/sessions/{id}/export"), ("GET", "/api/sessions/{id}/compare"),
-    ("POST", "/api/sessions/{id}/whatif"), ("POST", "/api/sessions/{id}/stop"),
-    ("GET", "/api/sessions/{id}/tracks/1"), ("POST", "/api/sessions/{id}/tracks"),
-])
+@pytest.mark.parametrize(
+    "method, path",
+    [
+        ("GET", "/api/sessions/{id}"),
+        ("PATCH", "/api/sessions/{id}"),
+        ("DELETE", "/api/sessions/{id}"),
+        ("GET", "/api/sessions/{id}/data"),
+        ("GET", "/api/sessions/{id}/export"),
+        ("GET", "/api/sessions/{id}/compare"),
+        ("POST", "/api/sessions/{id}/whatif"),
+        ("POST", "/api/sessions/{id}/stop"),
+        ("GET", "/api/sessions/{id}/tracks/1"),
+        ("POST", "/api/sessions/{id}/tracks"),
+    ],
+)
 def test_session_ids_out_of_range_are_404(c, method, path):
     for sid in (2**63, 2**64 + 5, 10**30, -1, 0):
         kw = {}
@@ -183,7 +207,7 @@ def test_session_ids_out_of_range_are_404(c, method, path):
 
 
 def test_what_if_on_a_session_without_samples_is_409(c):
-    store = c.app.state.store                      # a session that ended before its first sample
+    store = c.app.state.store  # a session that ended before its first sample
     sid = store.create("empty", "", "sim://", None, {"variant": "paper", "flags": {}, "params": {}})
     store.finish(sid)
     r = c.post(f"/api/sessions/{sid}/whatif", json={"variant": "extended"})
@@ -191,11 +215,24 @@ def test_what_if_on_a_session_without_samples_is_409(c):
 
 
 # --- link URLs from the network --------------------------------------------------------------------
-@pytest.mark.parametrize("url", [
-    "spy:///dev/null?file={tmp}/spied", "serial:///etc/passwd", "/etc/passwd", "serial://{tmp}",
-    "hwgrep://.*", "alt:///dev/ttyS0?class=PosixPollSerial", "loop://", "socket://203.0.113.9:22",
-    "rfc2217://example.org:2217", "socket://127.0.0.1:9?logging=debug", "/dev/tty", "/dev/pts/0", "bogus://x",
-])
+@pytest.mark.parametrize(
+    "url",
+    [
+        "spy:///dev/null?file={tmp}/spied",
+        "serial:///etc/passwd",
+        "/etc/passwd",
+        "serial://{tmp}",
+        "hwgrep://.*",
+        "alt:///dev/ttyS0?class=PosixPollSerial",
+        "loop://",
+        "socket://203.0.113.9:22",
+        "rfc2217://example.org:2217",
+        "socket://127.0.0.1:9?logging=debug",
+        "/dev/tty",
+        "/dev/pts/0",
+        "bogus://x",
+    ],
+)
 def test_link_urls_off_the_list_are_refused_before_anything_opens(c, tmp_path, url):
     url = url.format(tmp=tmp_path)
     was = c.get("/api/link").json()["url"]
@@ -247,8 +284,9 @@ def test_a_tiny_track_that_asks_for_a_huge_grid_is_refused_at_once(c, session_id
 def test_a_track_with_non_finite_values_is_refused(c, session_id, row):
     rows = [b"%d,%g,0" % (k, 0.1 * k) for k in range(10)]
     rows[3] = row
-    r = c.post(f"/api/sessions/{session_id}/tracks", files={"file": ("bad.csv", b"t,x,y\n" + b"\n".join(rows),
-                                                                     "text/csv")})
+    r = c.post(
+        f"/api/sessions/{session_id}/tracks", files={"file": ("bad.csv", b"t,x,y\n" + b"\n".join(rows), "text/csv")}
+    )
     assert r.status_code == 422 and r.json()["detail"][0]["msg"]
 
 
@@ -262,8 +300,9 @@ def test_uploads_at_once_never_block_the_server(c, session_id):
     results: list[int] = []
 
     def upload():
-        r = c.post(f"/api/sessions/{session_id}/tracks", files={"file": ("big.csv", data, "text/csv")},
-                   data={"offset_s": "0"})
+        r = c.post(
+            f"/api/sessions/{session_id}/tracks", files={"file": ("big.csv", data, "text/csv")}, data={"offset_s": "0"}
+        )
         results.append((r.status_code, r.text[:200]))
 
     threads = [threading.Thread(target=upload) for _ in range(6)]
@@ -277,7 +316,7 @@ def test_uploads_at_once_never_block_the_server(c, session_id):
     for th in threads:
         th.join()
     codes = [code for code, _ in results]
-    assert set(codes) <= {201, 429} and 201 in codes, results        # 429: your own job runs (Retry-After)
+    assert set(codes) <= {201, 429} and 201 in codes, results  # 429: your own job runs (Retry-After)
     assert worst < 1.0, f"the server took {worst:.2f} s to answer while uploads ran"
 
 
@@ -335,4 +374,4 @@ def test_the_dashboard_forbids_inline_script_and_framing(c):
     assert "script-src 'self'" in csp and "'unsafe-inline'" not in csp.split("script-src")[1].split(";")[0]
     assert "frame-ancestors 'none'" in csp and r.headers["x-frame-options"] == "DENY"
     assert r.headers["x-content-type-options"] == "nosniff"
-    assert "<script>" not in r.text                  # every script is a file of this server
+    assert "<script>" not in r.text  # every script is a file of this server

@@ -17,8 +17,9 @@ URL = "sim://?seed={seed}&noise=0&truth=model"
 
 def make(tmp_path, seed, **kw):
     """The app in-process; its test client's host name (testserver) is allowed like a lab's own name."""
-    settings = Settings(link_url=URL.format(seed=seed), data_dir=tmp_path, viser=False,
-                        allowed_hosts=["testserver"], **kw)
+    settings = Settings(
+        link_url=URL.format(seed=seed), data_dir=tmp_path, viser=False, allowed_hosts=["testserver"], **kw
+    )
     return TestClient(create_app(settings))
 
 
@@ -39,7 +40,7 @@ def nothing_sent_since(client, gaits_before):
 
 @pytest.fixture
 def client(tmp_path, request):
-    seed = 100 + zlib.crc32(request.node.name.encode()) % 100000      # fixed per test, different across tests
+    seed = 100 + zlib.crc32(request.node.name.encode()) % 100000  # fixed per test, different across tests
     with make(tmp_path, seed) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         yield c
@@ -67,16 +68,21 @@ def test_put_gait_answers_after_the_ack_with_the_effective_time(client):
     assert cycles == pytest.approx(round(cycles), abs=0.002)
 
 
-@pytest.mark.parametrize("body, fields", [
-    ({"freq_hz": 0}, [["body", "freq_hz"]]),
-    ({"freq_hz": -1, "tr_pwr": 2, "gamma1_deg": 200},
-     [["body", "freq_hz"], ["body", "tr_pwr"], ["body", "gamma1_deg"]]),
-    ({"tr_pwr": 0.6, "tr_rec": 0.6}, [["body", "tr_rec"]]),
-    ({"freq_hz": 2.5}, [["body", "freq_hz"]]),
-    ({"scale_left": 1.5}, [["body", "scale_left"]]),
-    ({"colour": "red"}, [["body", "colour"]]),
-    ({"freq_hz": "fast"}, [["body", "freq_hz"]]),
-])
+@pytest.mark.parametrize(
+    "body, fields",
+    [
+        ({"freq_hz": 0}, [["body", "freq_hz"]]),
+        (
+            {"freq_hz": -1, "tr_pwr": 2, "gamma1_deg": 200},
+            [["body", "freq_hz"], ["body", "tr_pwr"], ["body", "gamma1_deg"]],
+        ),
+        ({"tr_pwr": 0.6, "tr_rec": 0.6}, [["body", "tr_rec"]]),
+        ({"freq_hz": 2.5}, [["body", "freq_hz"]]),
+        ({"scale_left": 1.5}, [["body", "scale_left"]]),
+        ({"colour": "red"}, [["body", "colour"]]),
+        ({"freq_hz": "fast"}, [["body", "freq_hz"]]),
+    ],
+)
 def test_invalid_gaits_are_422_naming_each_field_and_send_no_byte(client, body, fields):
     before = gaits_received(client)
     r = client.put("/api/gait", json=body)
@@ -121,7 +127,7 @@ def test_control_is_exclusive_and_stop_works_for_everyone(client):
     assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=a).status_code == 200
     r = client.put("/api/gait", json={"freq_hz": 0.7}, headers=b)
     assert r.status_code == 409 and r.json()["detail"]["holder"]["label"] == "Alice"
-    assert client.put("/api/gait", json={"freq_hz": 0.7}).status_code == 409          # a script, too
+    assert client.put("/api/gait", json={"freq_hz": 0.7}).status_code == 409  # a script, too
     taken = client.post("/api/control", json={"client_id": bob}, headers=b)
     assert taken.status_code == 409 and "Alice" in taken.json()["detail"]["msg"]
     assert client.post("/api/stop", headers=b).status_code == 200
@@ -138,8 +144,11 @@ def test_the_holder_cannot_be_impersonated(client):
     assert client.post("/api/control", json={"client_id": alice, "label": "Alice"}, headers=a).status_code == 200
     public = client.get("/api/control").json()["holder"]["client_id"]
     assert public == alice
-    for headers in ({"X-Fintwin-Client": public}, {"X-Fintwin-Client": public, "X-Fintwin-Secret": "guess"},
-                    {"X-Fintwin-Client": public, "X-Fintwin-Secret": m["X-Fintwin-Secret"]}):
+    for headers in (
+        {"X-Fintwin-Client": public},
+        {"X-Fintwin-Client": public, "X-Fintwin-Secret": "guess"},
+        {"X-Fintwin-Client": public, "X-Fintwin-Secret": m["X-Fintwin-Secret"]},
+    ):
         assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=headers).status_code == 403
         assert client.put("/api/link", json={"url": "sim://"}, headers=headers).status_code == 403
         assert client.delete("/api/control", headers=headers).status_code == 403
@@ -147,7 +156,7 @@ def test_the_holder_cannot_be_impersonated(client):
     assert client.post("/api/control", json={"client_id": alice, "force": True}, headers=m).status_code == 403
     assert client.post("/api/control", json={"client_id": alice, "force": True}).status_code == 403
     assert client.get("/api/control").json()["holder"]["client_id"] == alice
-    assert client.post("/api/stop", headers={"X-Fintwin-Client": public}).status_code == 200     # never refused
+    assert client.post("/api/stop", headers={"X-Fintwin-Client": public}).status_code == 200  # never refused
     assert client.post("/api/stop").status_code == 200
 
 
@@ -168,7 +177,7 @@ def test_model_get_and_put(client):
     assert r.status_code == 200 and r.json()["variant"] == "extended"
     assert r.json()["params"]["fin"]["force_scale"] == 0.8
     bad = client.put("/api/model", json={"variant": "paper", "params": {"fin": {"span_m": -1}}})
-    assert client.get("/api/model").json()["params"]["fin"]["force_scale"] == 0.8     # nothing changed
+    assert client.get("/api/model").json()["params"]["fin"]["force_scale"] == 0.8  # nothing changed
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "params", "fin", "span_m"]
     assert client.put("/api/model", json={"variant": "fancy"}).status_code == 422
     assert client.get("/api/model").json()["params"]["fin"]["force_scale"] == 0.8
@@ -178,8 +187,13 @@ def test_put_link_switches_and_refuses_bad_urls(client):
     assert client.put("/api/link", json={"url": "bluetooth"}).status_code == 422
     r = client.put("/api/link", json={"url": URL.format(seed=4242)})
     assert r.status_code == 200
-    wait_for(lambda: client.get("/api/link").json()["url"].endswith("4242&noise=0&truth=model")
-         and client.get("/api/link").json()["state"] == "up", what="the new link")
+    wait_for(
+        lambda: (
+            client.get("/api/link").json()["url"].endswith("4242&noise=0&truth=model")
+            and client.get("/api/link").json()["state"] == "up"
+        ),
+        what="the new link",
+    )
 
 
 def test_websocket_streams_samples_fins_and_status(client):
@@ -238,8 +252,11 @@ def test_token_guards_commands_and_websockets(tmp_path):
         assert c.get("/api/link").status_code == 401
         assert c.post("/api/stop").status_code == 401
         assert c.get("/api/link", headers={"Authorization": "Bearer wrong-token"}).status_code == 401
-        for way in ({"headers": {"Authorization": f"Bearer {token}"}}, {"headers": {"X-Fintwin-Token": token}},
-                    {"params": {"token": token}}):
+        for way in (
+            {"headers": {"Authorization": f"Bearer {token}"}},
+            {"headers": {"X-Fintwin-Token": token}},
+            {"params": {"token": token}},
+        ):
             assert c.get("/api/link", **way).status_code == 200, way
         with pytest.raises(WebSocketDisconnect):
             with c.websocket_connect("/ws/live") as ws:
@@ -268,13 +285,16 @@ def test_a_profile_saved_or_deleted_is_told_to_every_viewer(client):
         profile = {"fintwin_profile": 1, "name": "tank-c", "params": {}}
         assert client.post("/api/profiles", json=profile).status_code == 201
         assert client.delete("/api/profiles/tank-c").status_code == 204
-        assert client.delete("/api/profiles/tank-c").status_code == 404       # gone: nothing more is told
+        assert client.delete("/api/profiles/tank-c").status_code == 404  # gone: nothing more is told
         told = []
         t0 = time.monotonic()
         while len(told) < 2 and time.monotonic() - t0 < 10:
             frame = ws.receive_json()
-            told += [(m["action"], m["name"]) for m in (frame if isinstance(frame, list) else [frame])
-                     if m["type"] == "event" and m["kind"] == "profiles"]
+            told += [
+                (m["action"], m["name"])
+                for m in (frame if isinstance(frame, list) else [frame])
+                if m["type"] == "event" and m["kind"] == "profiles"
+            ]
     assert told == [("saved", "tank-c"), ("deleted", "tank-c")]
 
 
@@ -303,8 +323,15 @@ def test_the_servos_limits_cannot_be_widened_over_the_network(client):
 
 def test_a_stored_profile_with_wider_servos_is_refused_when_chosen(client):
     wide = [{"min_deg": -120, "max_deg": 120}] * 3
-    r = client.post("/api/profiles", json={"fintwin_profile": 1, "name": "loose", "variant": "paper",
-                                           "params": {"servos": {"left": wide, "right": wide}}})
+    r = client.post(
+        "/api/profiles",
+        json={
+            "fintwin_profile": 1,
+            "name": "loose",
+            "variant": "paper",
+            "params": {"servos": {"left": wide, "right": wide}},
+        },
+    )
     assert r.status_code == 201, r.text
     r = client.put("/api/model", json={"profile": "loose"})
     assert r.status_code == 403 and "L2.min_deg -120 < -90" in r.json()["detail"]["widened"]

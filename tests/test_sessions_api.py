@@ -22,8 +22,12 @@ def recorded_s(c, sid):
 
 @pytest.fixture(scope="module")
 def app_and_session(tmp_path_factory):
-    settings = Settings(link_url="sim://?seed=71&noise=0&truth=model", data_dir=tmp_path_factory.mktemp("d"),
-                        viser=False, allowed_hosts=["testserver"])
+    settings = Settings(
+        link_url="sim://?seed=71&noise=0&truth=model",
+        data_dir=tmp_path_factory.mktemp("d"),
+        viser=False,
+        allowed_hosts=["testserver"],
+    )
     with TestClient(create_app(settings)) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", 15.0, what="the link")
         assert c.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
@@ -61,7 +65,7 @@ def test_patch_and_delete(app_and_session):
     assert c.patch(f"/api/sessions/{sid}", json={"name": ""}).status_code == 422
     assert c.patch("/api/sessions/999", json={"name": "x"}).status_code == 404
     short = c.post("/api/sessions", json={"name": "short"}).json()["id"]
-    assert c.delete(f"/api/sessions/{short}").status_code == 409                    # recording
+    assert c.delete(f"/api/sessions/{short}").status_code == 409  # recording
     c.post(f"/api/sessions/{short}/stop")
     assert c.delete(f"/api/sessions/{short}").status_code == 204
     assert c.get(f"/api/sessions/{short}").status_code == 404
@@ -116,8 +120,11 @@ def test_track_upload_and_bad_uploads(app_and_session):
     pts = c.get(f"/api/sessions/{sid}/tracks/{tid}").json()["points"]
     assert pts["t_s"][0] == pytest.approx(0.5) and len(pts["a_forward_m_s2"]) == len(t)
     before = c.get(f"/api/sessions/{sid}").json()["tracks"]
-    for body, status in ((b"\x00\x01binary", 415), (b"time,distance\n1,2\n", 422),
-                         (b"t,x\n" + b"0.000001,1.000001\n" * 1_200_000, 413)):
+    for body, status in (
+        (b"\x00\x01binary", 415),
+        (b"time,distance\n1,2\n", 422),
+        (b"t,x\n" + b"0.000001,1.000001\n" * 1_200_000, 413),
+    ):
         r = c.post(f"/api/sessions/{sid}/tracks", files={"file": ("bad.csv", body, "text/csv")})
         detail = r.json()["detail"]
         assert r.status_code == status and (detail[0]["msg"] if status == 422 else detail["msg"])
@@ -135,7 +142,7 @@ def viewer(c, name="viewer"):
         assert hello["type"] == "hello"
         SECRETS[hello["client_id"]] = hello["client_secret"]
         yield ws, hello["client_id"]
-        ws.send_text("bye")                      # a page that closes says so: no grace period to wait out
+        ws.send_text("bye")  # a page that closes says so: no grace period to wait out
 
 
 SECRETS: dict[str, str] = {}
@@ -165,7 +172,7 @@ def ended(m):
 def test_replay_is_a_view_of_one_client_and_sends_nothing_to_the_robot(app_and_session):
     c, sid = app_and_session
 
-    def commands():                                # lines sent to the robot, keep-alive PINGs aside
+    def commands():  # lines sent to the robot, keep-alive PINGs aside
         return {k: n for k, n in c.get("/api/link").json()["sent"].items() if k != "PING"}
 
     out0 = commands()
@@ -179,8 +186,10 @@ def test_replay_is_a_view_of_one_client_and_sends_nothing_to_the_robot(app_and_s
         sess = [m["session_s"] for _, m in samples]
         assert sess == sorted(sess) and len(samples) > 400
         # t_s stays the robot's clock; session_s is the session's
-        assert all(m["t_s"] - m["session_s"] == pytest.approx(samples[0][1]["t_s"] - samples[0][1]["session_s"],
-                                                                 abs=1e-6) for _, m in samples)
+        assert all(
+            m["t_s"] - m["session_s"] == pytest.approx(samples[0][1]["t_s"] - samples[0][1]["session_s"], abs=1e-6)
+            for _, m in samples
+        )
         # played at twice the pace: the slope of session time against the wall, fitted over every sample
         wall = np.array([w for w, _ in samples])
         slope = np.polyfit(wall - wall[0], np.array(sess), 1)[0]
@@ -211,11 +220,12 @@ def test_replay_seek_pause_resume_and_refusals_that_change_nothing(app_and_sessi
     c, sid = app_and_session
     with viewer(c) as (ws, me):
         c.post("/api/replay", json={"client_id": me, "session_id": sid, "speed": 1.0}, headers=who(me))
-        assert c.post("/api/replay/pause", json={"client_id": me}, headers=who(me)).json()["replay"]["state"] == \
-            "paused"
-        assert c.post("/api/replay/seek", json={"client_id": me, "t_s": 3.0},
-                      headers=who(me)).json()["replay"]["position_s"] == \
-            pytest.approx(3.0)
+        assert (
+            c.post("/api/replay/pause", json={"client_id": me}, headers=who(me)).json()["replay"]["state"] == "paused"
+        )
+        assert c.post("/api/replay/seek", json={"client_id": me, "t_s": 3.0}, headers=who(me)).json()["replay"][
+            "position_s"
+        ] == pytest.approx(3.0)
         c.post("/api/replay/resume", json={"client_id": me}, headers=who(me))
         messages(ws, lambda m: m["type"] == "replay" and m["state"] == "playing" and m["position_s"] >= 3.0)
         got = messages(ws, lambda m: m["type"] == "sample" and m["source"] == "replay")
@@ -223,23 +233,28 @@ def test_replay_seek_pause_resume_and_refusals_that_change_nothing(app_and_sessi
         assert c.post("/api/replay/speed", json={"client_id": me, "speed": 30}, headers=who(me)).status_code == 422
         # a refused replay changes nothing: the one playing plays on
         for body in ({"session_id": 999}, {"session_id": sid, "start_s": 1e400}, {"session_id": sid, "speed": 0}):
-            r = c.post("/api/replay", content=json.dumps({"client_id": me, **body}).replace("Infinity", "1e400"),
-                       headers={"content-type": "application/json", **who(me)})
+            r = c.post(
+                "/api/replay",
+                content=json.dumps({"client_id": me, **body}).replace("Infinity", "1e400"),
+                headers={"content-type": "application/json", **who(me)},
+            )
             assert r.status_code in (404, 422), r.text
             assert c.get(f"/api/replay?client_id={me}", headers=who(me)).json()["replay"]["session_id"] == sid
         assert c.post("/api/replay", json={"client_id": "nobody-123456", "session_id": sid}).status_code == 403
         # another viewer's id, even with one's own secret, is not one's own
         stolen = {"X-Fintwin-Client": "nobody-123456", "X-Fintwin-Secret": SECRETS[me]}
-        assert c.post("/api/replay", json={"client_id": "nobody-123456", "session_id": sid},
-                      headers=stolen).status_code == 403
-        assert c.delete(f"/api/sessions/{sid}").status_code == 409          # being replayed
+        assert (
+            c.post("/api/replay", json={"client_id": "nobody-123456", "session_id": sid}, headers=stolen).status_code
+            == 403
+        )
+        assert c.delete(f"/api/sessions/{sid}").status_code == 409  # being replayed
         # seeks in a row while playing never trip over a read in progress
         for t in (0.5, 4.0, 1.0, 2.0, 0.0, 3.5):
             assert c.post("/api/replay/seek", json={"client_id": me, "t_s": t}, headers=who(me)).status_code == 200
         got = messages(ws, lambda m: m["type"] == "sample" and m["source"] == "replay" and m["session_s"] > 3.6)
         c.post("/api/replay/stop", json={"client_id": me}, headers=who(me))
         nothing = c.post("/api/replay/pause", json={"client_id": me}, headers=who(me))
-        assert nothing.status_code == 409                                # nothing to pause
+        assert nothing.status_code == 409  # nothing to pause
     wait_for(lambda: c.app.state.views.replaying(sid) == [], 10.0, what="the viewers that said bye gone")
 
 
@@ -271,16 +286,28 @@ def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_an
         assert c.delete(f"{path}/{ahead.json()['id']}", headers=who(ana)).status_code == 200
         back = c.post(path, json={"text": "half a second before", "t_s": a["t_s"] - 0.5}, headers=who(ana))
         assert back.status_code == 201 and back.json()["sess_s"] == pytest.approx(a["sess_s"] - 0.5, abs=1e-6)
-        bad = [({"text": ""}, "text"), ({"text": "   "}, "text"), ({"text": "x" * 501}, "text"),
-               ({"text": "bell\x07"}, "text"), ({"text": "rtl\u202eevil"}, "text"), ('{"text": "\\ud800"}', "text"),
-               ({"text": 5}, "text"), ({"text": "x", "session_s": -1}, "session_s"),
-               ({"text": "x", "session_s": 1e6}, "session_s"), ({"text": "x", "t_s": a["t_s"] - 3600}, "t_s"),
-               ({"text": "x", "t_s": a["t_s"] + 3600}, "t_s"),
-               ({"text": "x", "t_s": a["t_s"], "session_s": 1.0}, "t_s"), ({"text": "x", "extra": 1}, "extra"),
-               ({"text": "x", "session_s": "1"}, "session_s")]
+        bad = [
+            ({"text": ""}, "text"),
+            ({"text": "   "}, "text"),
+            ({"text": "x" * 501}, "text"),
+            ({"text": "bell\x07"}, "text"),
+            ({"text": "rtl\u202eevil"}, "text"),
+            ('{"text": "\\ud800"}', "text"),
+            ({"text": 5}, "text"),
+            ({"text": "x", "session_s": -1}, "session_s"),
+            ({"text": "x", "session_s": 1e6}, "session_s"),
+            ({"text": "x", "t_s": a["t_s"] - 3600}, "t_s"),
+            ({"text": "x", "t_s": a["t_s"] + 3600}, "t_s"),
+            ({"text": "x", "t_s": a["t_s"], "session_s": 1.0}, "t_s"),
+            ({"text": "x", "extra": 1}, "extra"),
+            ({"text": "x", "session_s": "1"}, "session_s"),
+        ]
         for body, field in bad:
-            r = (c.post(path, content=body, headers={**who(ana), "Content-Type": "application/json"})
-                 if isinstance(body, str) else c.post(path, json=body, headers=who(ana)))
+            r = (
+                c.post(path, content=body, headers={**who(ana), "Content-Type": "application/json"})
+                if isinstance(body, str)
+                else c.post(path, json=body, headers=who(ana))
+            )
             assert r.status_code == 422, (body, r.text)
             detail = r.json()["detail"]
             assert detail[0]["loc"][-1] == field and detail[0]["msg"], (body, detail)
@@ -293,7 +320,7 @@ def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_an
         # on the finished session (a replay's position): by session time
         late = c.post(path, json={"text": "in replay", "session_s": 0.25}, headers=who(ana))
         assert late.status_code == 201 and late.json()["t_s"] is not None
-        assert c.post(path, json={"text": "no time"}, headers=who(ana)).status_code == 422    # not recording
+        assert c.post(path, json={"text": "no time"}, headers=who(ana)).status_code == 422  # not recording
         listed = c.get(path).json()["annotations"]
         assert [x["text"] for x in listed] == ["in replay", "half a second before", "fin L2 touched the wall"]
         marks = [m for m in c.get(f"/api/sessions/{sid}").json()["marks"] if m["kind"] == "annotation"]
@@ -310,8 +337,9 @@ def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_an
     assert [t for _, t in noted] == ["Ana: half a second before", "Ana: fin L2 touched the wall"]
     assert noted[1][0] == pytest.approx(a["sess_s"], abs=0.011)
     # in the MCAP: foxglove.Log on /annotations
-    reader = make_reader(io.BytesIO(c.get(f"/api/sessions/{sid}/export?format=mcap").content),
-                         decoder_factories=[DecoderFactory()])
+    reader = make_reader(
+        io.BytesIO(c.get(f"/api/sessions/{sid}/export?format=mcap").content), decoder_factories=[DecoderFactory()]
+    )
     logs = [(s.name, m) for s, _, _, m in reader.iter_decoded_messages(topics=["/annotations"])]
     assert [n for n, _ in logs] == ["foxglove.Log"] * 2
     assert [m.message for _, m in logs] == ["half a second before", "fin L2 touched the wall"]
@@ -320,8 +348,10 @@ def test_annotations_live_and_in_replay_need_control_and_refuse_bad_input(app_an
 
 def test_runs_compared_side_by_side_with_a_what_if(app_and_session):
     c, sid = app_and_session
-    runs = [{"session_id": sid, "event": "gait:0"}, {"session_id": sid, "event": "gait:0",
-                                                     "what_if": {"variant": "extended"}}]
+    runs = [
+        {"session_id": sid, "event": "gait:0"},
+        {"session_id": sid, "event": "gait:0", "what_if": {"variant": "extended"}},
+    ]
     body = {"runs": runs, "align": "event", "channels": ["ax", "p_ax"], "t0": -1.5, "t1": 1.5, "max_points": 300}
     r = c.post("/api/compare/runs", json=body)
     assert r.status_code == 200, r.text
@@ -334,12 +364,14 @@ def test_runs_compared_side_by_side_with_a_what_if(app_and_session):
     assert wi["stats"]["ax"] == rec["stats"]["ax"] and wi["stats"]["p_ax"]["rms"] != rec["stats"]["p_ax"]["rms"]
     csv_rows = list(csv.DictReader(io.StringIO(c.post("/api/compare/runs?format=csv", json=body).text)))
     assert len(csv_rows) == 4 and float(csv_rows[0]["rms"]) == pytest.approx(rec["stats"]["ax"]["rms"])
-    for bad, loc in (({**body, "runs": runs * 4}, ["body", "runs"]),
-                     ({**body, "runs": [{"session_id": sid, "event": "gait:x"}]}, ["body", "runs", 0, "event"]),
-                     ({**body, "runs": [{"session_id": sid}]}, ["body", "runs", 0, "event"]),
-                     ({**body, "runs": [{"session_id": sid, "event": "gait:5"}]}, ["body", "runs", 0, "event"]),
-                     ({**body, "channels": ["p_extra"]}, ["body", "channels", 0]),
-                     ({**body, "t0": 2.0, "t1": 1.0}, ["body", "t1"])):
+    for bad, loc in (
+        ({**body, "runs": runs * 4}, ["body", "runs"]),
+        ({**body, "runs": [{"session_id": sid, "event": "gait:x"}]}, ["body", "runs", 0, "event"]),
+        ({**body, "runs": [{"session_id": sid}]}, ["body", "runs", 0, "event"]),
+        ({**body, "runs": [{"session_id": sid, "event": "gait:5"}]}, ["body", "runs", 0, "event"]),
+        ({**body, "channels": ["p_extra"]}, ["body", "channels", 0]),
+        ({**body, "t0": 2.0, "t1": 1.0}, ["body", "t1"]),
+    ):
         r = c.post("/api/compare/runs", json=bad)
         assert r.status_code == 422 and r.json()["detail"][0]["loc"] == loc, (bad, r.text)
     assert c.post("/api/compare/runs", json={"runs": [{"session_id": 999}]}).status_code == 404

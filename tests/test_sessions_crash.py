@@ -15,6 +15,7 @@ from app.session.store import DB_NAME, Store
 
 def test_kill_9_loses_at_most_half_a_second_and_the_database_opens_clean(tmp_path):
     with Serve("--link", "sim://?seed=81&noise=0", "--no-viser", "--record", data_dir=tmp_path) as s:
+
         async def follow():
             last = None
             async with websockets.connect(s.ws_url, max_size=None) as ws:
@@ -24,7 +25,7 @@ def test_kill_9_loses_at_most_half_a_second_and_the_database_opens_clean(tmp_pat
                     for m in frame if isinstance(frame, list) else [frame]:
                         if m["type"] == "sample":
                             last = m["t_s"]
-                s.proc.send_signal(signal.SIGKILL)          # while the stream still flows
+                s.proc.send_signal(signal.SIGKILL)  # while the stream still flows
                 s.proc.wait(10)
             return last
 
@@ -38,4 +39,4 @@ def test_kill_9_loses_at_most_half_a_second_and_the_database_opens_clean(tmp_pat
     t = store.array(session["id"], ("t_s",))[:, 0]
     assert t[-1] >= last_seen - 0.5
     gaps = np.diff(t)
-    assert gaps.max() < 0.0105 and len(t) > 300          # every sample up to there, none missing
+    assert gaps.max() < 0.0105 and len(t) > 300  # every sample up to there, none missing

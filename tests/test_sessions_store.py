@@ -71,7 +71,7 @@ def test_windows_are_decimated_and_keep_peaks(store):
     sid = record(store, 60.0, peak_at=31.37)
     full = store.window(sid, max_points=200)
     assert len(full["t_s"]) <= 100 and full["resolution"].startswith("summary")
-    assert max(full["channels"]["ax"]["max"]) == pytest.approx(7.5)           # the spike survives
+    assert max(full["channels"]["ax"]["max"]) == pytest.approx(7.5)  # the spike survives
     assert min(full["channels"]["ax"]["min"]) == pytest.approx(-0.5, abs=1e-3)
     raw = store.window(sid, 31.0, 32.0, max_points=2000)
     assert raw["resolution"] == "raw" and len(raw["t_s"]) == 101
@@ -90,7 +90,7 @@ def test_csv_export_reads_back_with_a_csv_reader(store):
     assert "meas_ax_m_s2" in rows[0] and "pred_thrust_N" in rows[0] and "fin_l2_deg" in rows[0]
     assert float(rows[25]["meas_ax_m_s2"]) == pytest.approx(meas_ax(0.25), abs=1e-9)
     assert float(rows[25]["session_s"]) == pytest.approx(0.25)
-    assert float(rows[25]["fin_l2_deg"]) == pytest.approx(45 * np.sin(0.2), abs=1e-6)   # the last FIN before it
+    assert float(rows[25]["fin_l2_deg"]) == pytest.approx(45 * np.sin(0.2), abs=1e-6)  # the last FIN before it
     # the gait in effect, in the API's names and units, on every row after it took effect
     assert {float(r["gait_freq_hz"]) for r in rows} == {1.0} and float(rows[5]["gait_gamma1_deg"]) == 90.0
     assert {r["annotation"] for r in rows} == {""}
@@ -103,13 +103,13 @@ def test_csv_carries_annotations_as_text_cells_a_spreadsheet_does_not_run(store)
     text = b"".join(export.csv_chunks(store, sid)).decode()
     rows = list(csv.DictReader(io.StringIO(text)))
     noted = {float(r["session_s"]): r["annotation"] for r in rows if r["annotation"]}
-    assert noted == {0.5: "Ana: =HYPERLINK(\"http://x\") | Ana: banana, nan", 2.99: "Ana: the end"}
+    assert noted == {0.5: 'Ana: =HYPERLINK("http://x") | Ana: banana, nan', 2.99: "Ana: the end"}
     assert all(r["meas_ax_m_s2"] not in ("nan", "") for r in rows)
     with pytest.raises(BadInput, match="outside the session"):
         store.add_annotation(sid, 5.0, "Ana", "after the end")
     with pytest.raises(BadInput):
         store.add_annotation(sid, float("nan"), "Ana", "x")
-    assert csv_cell_of("=1+1") == "\"'=1+1\"" and csv_cell_of('say "hi"') == '"say ""hi"""'
+    assert csv_cell_of("=1+1") == '"\'=1+1"' and csv_cell_of('say "hi"') == '"say ""hi"""'
 
 
 def csv_cell_of(text):
@@ -186,7 +186,7 @@ def test_phase_folding_of_a_synthetic_signal():
     f = cmp.fold(phase, signal, bins=20)
     centers = np.array(f["phase"])
     np.testing.assert_allclose(f["mean_0"], np.sin(2 * np.pi * centers), atol=0.05)
-    assert all(0.08 < s < 0.2 for s in f["std_0"])            # the noise, plus the bin's own slope
+    assert all(0.08 < s < 0.2 for s in f["std_0"])  # the noise, plus the bin's own slope
     assert sum(f["count"]) == 20000
 
 
@@ -194,7 +194,7 @@ def test_comparison_per_session_and_gait_segment(store):
     sid = record(store, 6.0)
     c = cmp.compare(store, sid)
     o = c["overall"]
-    assert o["n"] == 600 and o["correlation"] == pytest.approx(1.0, abs=1e-3)     # levelled: see below
+    assert o["n"] == 600 and o["correlation"] == pytest.approx(1.0, abs=1e-3)  # levelled: see below
     # 0.1 sin: rms 0.1/sqrt2, but compared levelled (app.session.compare.measured): with no gyro
     # to say otherwise, the attitude filter takes a little of a 1 Hz forward beat for a tilt
     # (its response passes the prediction too), which leaves 2.4% less of the residual
@@ -208,8 +208,8 @@ def test_comparison_per_session_and_gait_segment(store):
 
 def test_a_synthetic_tracker_file_with_a_known_acceleration_comes_back_right(store):
     sid = record(store, 10.0)
-    t = np.arange(0, 8, 1 / 30)                               # 30 frames a second
-    x = 0.05 * t + 0.005 * np.sin(2 * np.pi * t)              # a fin-beat surge on a steady swim
+    t = np.arange(0, 8, 1 / 30)  # 30 frames a second
+    x = 0.05 * t + 0.005 * np.sin(2 * np.pi * t)  # a fin-beat surge on a steady swim
     a_true = -0.005 * (2 * np.pi) ** 2 * np.sin(2 * np.pi * t)
     text = tracker.synthetic_csv(t, x, np.zeros_like(t))
     track = tracker.parse(text.encode(), "run.csv")
@@ -218,25 +218,29 @@ def test_a_synthetic_tracker_file_with_a_known_acceleration_comes_back_right(sto
     inner = slice(10, -10)
     np.testing.assert_allclose(p[inner, 3], 0.05 + 0.005 * 2 * np.pi * np.cos(2 * np.pi * t[inner]), atol=0.002)
     np.testing.assert_allclose(p[inner, 5], a_true[inner], atol=0.02)
-    np.testing.assert_allclose(p[inner, 7], a_true[inner], atol=0.02)          # forward = along x here
+    np.testing.assert_allclose(p[inner, 7], a_true[inner], atol=0.02)  # forward = along x here
     # aligned by cross-correlation with the IMU: this track starts 1.5 s into the session
     t_a = np.arange(0, 6, 1 / 30)
-    x_a = 0.5 / (2 * np.pi) ** 2 * -np.sin(2 * np.pi * (t_a + 1.5)) + 0.15 * t_a     # a = meas_ax(t + 1.5)
+    x_a = 0.5 / (2 * np.pi) ** 2 * -np.sin(2 * np.pi * (t_a + 1.5)) + 0.15 * t_a  # a = meas_ax(t + 1.5)
     out = tracker.import_into(store, sid, tracker.synthetic_csv(t_a, x_a, 0 * t_a).encode(), "b.csv")
     assert out["aligned_by"] == "cross-correlation" and out["score"] > 0.9
-    assert (out["offset_s"] - 1.5) % 1.0 == pytest.approx(0.0, abs=0.03) or \
-        (out["offset_s"] - 1.5) % 1.0 == pytest.approx(1.0, abs=0.03)            # a periodic signal: a whole cycle
+    assert (out["offset_s"] - 1.5) % 1.0 == pytest.approx(0.0, abs=0.03) or (
+        out["offset_s"] - 1.5
+    ) % 1.0 == pytest.approx(1.0, abs=0.03)  # a periodic signal: a whole cycle
     assert store.get(sid)["tracks"][0]["aligned_by"] == "cross-correlation"
 
 
-@pytest.mark.parametrize("data, status, says", [
-    (b"time_of_day,position\n1,2\n", 422, "no header with a time column"),
-    (b"t,y\n0,1\n0.1,2\n", 422, "no header with a time column"),
-    (b"\x00\x01\x02PK binary", 415, "not a text file"),
-    (b"t,x\n" + b"0,0\n" * 3, 422, "at least 7 are needed"),
-    (b"t,x\n0,0\nnoon,1\n" + b"1,1\n" * 8, 422, "no number in the time column"),
-    (b"t,x\n" + b"".join(b"%d,0\n" % (i // 2) for i in range(20)), 422, "repeats a value"),
-])
+@pytest.mark.parametrize(
+    "data, status, says",
+    [
+        (b"time_of_day,position\n1,2\n", 422, "no header with a time column"),
+        (b"t,y\n0,1\n0.1,2\n", 422, "no header with a time column"),
+        (b"\x00\x01\x02PK binary", 415, "not a text file"),
+        (b"t,x\n" + b"0,0\n" * 3, 422, "at least 7 are needed"),
+        (b"t,x\n0,0\nnoon,1\n" + b"1,1\n" * 8, 422, "no number in the time column"),
+        (b"t,x\n" + b"".join(b"%d,0\n" % (i // 2) for i in range(20)), 422, "repeats a value"),
+    ],
+)
 def test_bad_tracker_files_are_refused_with_a_reason(store, data, status, says):
     sid = record(store, 2.0)
     before = store.get(sid)
@@ -276,8 +280,8 @@ def test_stop_pressed_as_a_sample_arrives_ends_the_recording_with_every_sample(s
             sid = await rec.start(f"stop {attempt}", "", "sim://", None, model)
             for k in range(50):
                 hub.publish(Message(sample(k / 100)))
-            await asyncio.sleep(0.05)                 # the collector has taken them and waits again
-            hub.publish(Message(sample(0.5)))         # a sample wakes it ...
+            await asyncio.sleep(0.05)  # the collector has taken them and waits again
+            hub.publish(Message(sample(0.5)))  # a sample wakes it ...
             stopping = asyncio.create_task(rec.stop())  # ... and stop runs in the same turn
             async with asyncio.timeout(20):
                 await stopping
@@ -299,7 +303,7 @@ def test_runs_overlaid_and_aligned_on_a_gait_change(store):
         gait_marks = [m["x"] for m in r["marks"] if m["kind"] == "gait"]
         assert gait_marks == pytest.approx([-at, 0.0])
         st = r["stats"]["ax"]
-        assert st["n"] == 100 and st["mean"] == pytest.approx(1.0, abs=0.01)        # a whole 1 Hz period
+        assert st["n"] == 100 and st["mean"] == pytest.approx(1.0, abs=0.01)  # a whole 1 Hz period
         assert st["rms"] == pytest.approx(np.sqrt(1 + 0.125), abs=0.01) and st["peak"] == pytest.approx(1.5, abs=0.01)
         assert r["stats"]["p_ax"]["mean"] == pytest.approx(0.0, abs=0.01)
         assert max(r["series"]["x"]) < 6.0 - at + 1e-6 and min(r["series"]["x"]) == pytest.approx(-at, abs=0.02)
@@ -314,8 +318,10 @@ def test_runs_overlaid_and_aligned_on_a_gait_change(store):
     assert moved["stats"]["ax"]["mean"] == pytest.approx(1.0, abs=0.05)
     # aligned on a note of each run instead: its time is 0
     na, nb = store.add_annotation(a, 2.5, "Ana", "here"), store.add_annotation(b, 4.0, "Ana", "here")
-    on_notes = [cmp.run_series(store, {"session_id": s, "event": f"annotation:{n['id']}"}, "event", ["ax"], -0.49, 0.5,
-                               500) for s, n in ((a, na), (b, nb))]
+    on_notes = [
+        cmp.run_series(store, {"session_id": s, "event": f"annotation:{n['id']}"}, "event", ["ax"], -0.49, 0.5, 500)
+        for s, n in ((a, na), (b, nb))
+    ]
     assert [r["event"]["sess_s"] for r in on_notes] == [2.5, 4.0]
     assert all(r["stats"]["ax"]["mean"] == pytest.approx(1.0, abs=0.02) for r in on_notes)
     assert [m["x"] for m in on_notes[1]["marks"] if m["kind"] == "annotation"] == [0.0]

@@ -64,7 +64,7 @@ def test_the_truth_is_not_the_model():
     same noisy IMU (its bias included)."""
     diffs = {}
     for kind in ("mujoco", "model"):
-        r = Robot(f"sim://?truth={kind}&seed=7&imu_mount=0")          # the IMU aligned: physics alone
+        r = Robot(f"sim://?truth={kind}&seed=7&imu_mount=0")  # the IMU aligned: physics alone
         r.gait(Gait())
         r.run_to(12.0)
         start = r.robot.fw.running.start_ms / 1000
@@ -88,14 +88,14 @@ def test_the_left_fin_alone_rolls_the_fish_and_it_rights_itself_after_a_stop():
         rolls.append(r.state()["roll_rad"])
     gx = [m.gx for m in r.imu if m.t_s > 1.0]
     print(f"left fin alone: max |roll| {max(map(abs, rolls)):.3f} rad, max |gyro x| {max(map(abs, gx)):.3f} rad/s")
-    assert max(map(abs, rolls)) > 0.03                   # it rolls ...
-    assert max(map(abs, gx)) > 0.2                       # ... and the gyro's x reads it
+    assert max(map(abs, rolls)) > 0.03  # it rolls ...
+    assert max(map(abs, gx)) > 0.2  # ... and the gyro's x reads it
     r.send(StopCommand(r.seq + 1))
     r.run_to(11.0, keep_alive=False)
     s = r.state()
     late = [m.gx for m in r.imu if m.t_s > 10.0]
     print(f"5 s after STOP: roll {s['roll_rad']:.5f} rad, |gyro x| <= {max(map(abs, late)):.5f} rad/s")
-    assert abs(s["roll_rad"]) < 0.005 and max(map(abs, late)) < 0.01          # upright again
+    assert abs(s["roll_rad"]) < 0.005 and max(map(abs, late)) < 0.01  # upright again
     assert r.robot.fw.state == "IDLE"
 
 
@@ -112,36 +112,40 @@ def test_it_steps_many_times_faster_than_real_time():
     assert ratio >= 5
 
 
-@pytest.mark.parametrize("query, says", [
-    ("truth=fish", "must be one of mujoco, parametric, model"),
-    ("fin_flex=0", "fin_flex=0 must be within"),
-    ("fin_flex=abc", "must be a number"),
-    ("asym=0.9", "asym=0.9 must be within -0.5-0.5"),
-    ("tether=-1", "tether=-1 must be within"),
-    ("wall=0.01", "wall=0.01 must be within"),
-    ("wall=0.15", "wall=0.15 must clear the fish at its start: more than 0.158 m"),
-    ("fault=5:left", "write T:SIDE:FACTOR"),
-    ("fault=5:middle:0.5", "SIDE left or right"),
-    ("fault=5:left:2", "0 <= FACTOR <= 1"),
-    ("fault=-1:left:0.5", "T >= 0"),
-    ("fault=5:left:0.5:1", "write T:SIDE:FACTOR"),
-    ("push=5", "write T:DV"),
-    ("push=5:3", "-1 <= DV <= 1"),
-    ("push=nan:0.1", "T >= 0"),
-    ("truth=parametric&fin_flex=1", "fin_flex applies to truth=mujoco only"),
-    ("truth=model&push=1:0.1", "push applies to truth=mujoco only"),
-    ("servo_hz=5", "servo_hz applies to truth=parametric or truth=model"),
-    ("truth.fin.chord_m=0", "truth.fin.chord_m"),
-    ("truth.fin.chord_m=1e-9", "the MuJoCo truth cannot be made of these parameters: .*mass and inertia"),
-])
+@pytest.mark.parametrize(
+    "query, says",
+    [
+        ("truth=fish", "must be one of mujoco, parametric, model"),
+        ("fin_flex=0", "fin_flex=0 must be within"),
+        ("fin_flex=abc", "must be a number"),
+        ("asym=0.9", "asym=0.9 must be within -0.5-0.5"),
+        ("tether=-1", "tether=-1 must be within"),
+        ("wall=0.01", "wall=0.01 must be within"),
+        ("wall=0.15", "wall=0.15 must clear the fish at its start: more than 0.158 m"),
+        ("fault=5:left", "write T:SIDE:FACTOR"),
+        ("fault=5:middle:0.5", "SIDE left or right"),
+        ("fault=5:left:2", "0 <= FACTOR <= 1"),
+        ("fault=-1:left:0.5", "T >= 0"),
+        ("fault=5:left:0.5:1", "write T:SIDE:FACTOR"),
+        ("push=5", "write T:DV"),
+        ("push=5:3", "-1 <= DV <= 1"),
+        ("push=nan:0.1", "T >= 0"),
+        ("truth=parametric&fin_flex=1", "fin_flex applies to truth=mujoco only"),
+        ("truth=model&push=1:0.1", "push applies to truth=mujoco only"),
+        ("servo_hz=5", "servo_hz applies to truth=parametric or truth=model"),
+        ("truth.fin.chord_m=0", "truth.fin.chord_m"),
+        ("truth.fin.chord_m=1e-9", "the MuJoCo truth cannot be made of these parameters: .*mass and inertia"),
+    ],
+)
 def test_bad_options_are_refused_with_the_reason(query, says):
     with pytest.raises(SimOptionError, match=says):
         SimOptions.from_url("sim://?" + query)
 
 
 def test_the_knobs_are_read():
-    k = SimOptions.from_url("sim://?fin_flex=0.05&asym=-0.1&tether=2&wall=0.5&fault=9:right:0.25,3:left:0.5"
-                            "&push=1:0.1,2:-0.2").knobs
+    k = SimOptions.from_url(
+        "sim://?fin_flex=0.05&asym=-0.1&tether=2&wall=0.5&fault=9:right:0.25,3:left:0.5&push=1:0.1,2:-0.2"
+    ).knobs
     assert k is not None and (k.fin_flex_nm_rad, k.asym, k.tether_ns_m, k.wall_m) == (0.05, -0.1, 2.0, 0.5)
     assert k.faults == ((3.0, "left", 0.5), (9.0, "right", 0.25)) and k.pushes == ((1.0, 0.1), (2.0, -0.2))
     assert SimOptions.from_url("sim://?truth=parametric").knobs is None
@@ -159,9 +163,9 @@ def test_a_push_changes_the_surge_velocity_by_what_it_says():
     assert abs(before["u_m_s"]) < 1e-9
     assert 0.085 < after["u_m_s"] - before["u_m_s"] < 0.101
     shove = [m.ax for m in r.imu if 2.0 < m.t_s <= 2.05]
-    assert len(shove) >= 40 and min(shove) > 1.0            # about 0.1 m/s over 50 ms: 2 m/s^2
+    assert len(shove) >= 40 and min(shove) > 1.0  # about 0.1 m/s over 50 ms: 2 m/s^2
     r.run_to(4.0)
-    assert 0 < r.state()["u_m_s"] < 0.1 and r.state()["x_m"] > 0.05   # the water slows it
+    assert 0 < r.state()["u_m_s"] < 0.1 and r.state()["x_m"] > 0.05  # the water slows it
 
 
 def test_a_fin_that_loses_force_turns_the_fish_toward_its_side():
@@ -171,7 +175,7 @@ def test_a_fin_that_loses_force_turns_the_fish_toward_its_side():
     for r in (faulty, healthy):
         r.gait(Gait())
         r.run_to(3.0)
-    assert faulty.state() == healthy.state()                              # the same fish until then
+    assert faulty.state() == healthy.state()  # the same fish until then
     assert abs(faulty.state()["psi_rad"]) < 1e-9
     for r in (faulty, healthy):
         r.run_to(10.0)
@@ -189,10 +193,10 @@ def test_a_wall_stops_the_fish_and_a_tether_slows_it():
         far[q] = r.state()
     free = far[""]["x_m"]
     assert free > 0.3
-    assert far["wall=0.25"]["x_m"] < 0.25 - 0.245 / 2 + 0.01          # the nose at the wall
+    assert far["wall=0.25"]["x_m"] < 0.25 - 0.245 / 2 + 0.01  # the nose at the wall
     assert far["tether=2"]["x_m"] < 0.7 * free
     assert far["fin_flex=0.02"]["x_m"] != pytest.approx(free, rel=0.05)
-    assert abs(far["asym=0.3"]["psi_rad"]) > 0.05                      # lopsided fins turn it
+    assert abs(far["asym=0.3"]["psi_rad"]) > 0.05  # lopsided fins turn it
 
 
 def test_a_test_reaches_the_truth_behind_an_opened_port():
@@ -215,5 +219,5 @@ def test_a_test_reaches_the_truth_behind_an_opened_port():
     assert robot is not None and robot.t >= 0.5
     s = robot.truth_state()
     assert s["t_s"] == pytest.approx(robot.t, abs=1e-3)
-    assert 0.02 < s["u_m_s"] < 0.05 and s["x_m"] > 0          # pushed at 0.2 s, slowed by the water since
+    assert 0.02 < s["u_m_s"] < 0.05 and s["x_m"] > 0  # pushed at 0.2 s, slowed by the water since
     assert {"x_m", "y_m", "z_m", "psi_rad", "roll_rad", "pitch_rad", "v_m_s", "w_m_s", "p_rad_s", "q_rad_s"} <= set(s)

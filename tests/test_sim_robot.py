@@ -59,7 +59,7 @@ def test_a_new_gait_takes_effect_at_the_next_cycle_boundary():
     b.run_to(3.6)
     ack = next(a for a in b.of(Ack) if a.seq == 2)
     t0 = start.t_ms
-    assert ack.ok and ack.t_ms == t0 + 2000          # the cycle boundary after 2.3 s
+    assert ack.ok and ack.t_ms == t0 + 2000  # the cycle boundary after 2.3 s
     running = [m for m in b.of(Imu) if m.phase is not None]
     before = [m for m in running if m.t_ms < ack.t_ms]
     after = [m for m in running if m.t_ms >= ack.t_ms]
@@ -68,7 +68,7 @@ def test_a_new_gait_takes_effect_at_the_next_cycle_boundary():
     assert all(round(m.phase * 1000) == (m.t_ms - ack.t_ms) * 800 // 1000 % 1000 for m in after)
     assert before[-1].phase > 0.98 and after[0].phase < 0.01
     fins = [f for f in b.of(Fin) if f.t_ms >= t0 + 2000]
-    assert max(f.angles_rad[1] for f in fins) <= 60 * DEG + 1e-9   # gait B's sweep
+    assert max(f.angles_rad[1] for f in fins) <= 60 * DEG + 1e-9  # gait B's sweep
     assert max(f.angles_rad[1] for f in b.of(Fin) if f.t_ms < t0 + 2000) > 80 * DEG
 
 
@@ -83,7 +83,7 @@ def test_failsafe_after_one_and_a_half_seconds_without_a_host_line():
     assert [s.state for s in b.of(Status)][-1] == "FAILSAFE"
     after = [m for m in b.of(Imu) if m.t_ms > 1700]
     assert after and all(m.phase is None for m in after)
-    assert b.robot.fw.joint_angles_rad(2000) == (0.0,) * 6     # fins to neutral, feathered
+    assert b.robot.fw.joint_angles_rad(2000) == (0.0,) * 6  # fins to neutral, feathered
 
 
 def test_pings_keep_the_gait_running():
@@ -95,15 +95,18 @@ def test_pings_keep_the_gait_running():
     assert b.robot.fw.state == "RUN" and all(a.ok for a in b.of(Ack))
 
 
-@pytest.mark.parametrize("line, reason", [
-    (frame("GAIT,3,1000,300,900,0,900,900,0,1000,1000,0"), "range:tr_rec"),
-    (frame("GAIT,3,9000,300,500,0,900,900,0,1000,1000,0"), "range:freq_hz"),
-    (frame("GAIT,3,2500,300,500,0,900,900,0,1000,1000,0"), "speed:freq"),
-    (frame("GAIT,3,1000,300,500,0,900,900,0,1500,1000,0"), "limits:gamma1"),
-    (frame("GAIT,3,1000"), "fields"),
-    (frame("POSE,3,0,1000,0,0,0,0"), "limits:L2"),
-    (frame("PING,3,4"), "fields"),
-])
+@pytest.mark.parametrize(
+    "line, reason",
+    [
+        (frame("GAIT,3,1000,300,900,0,900,900,0,1000,1000,0"), "range:tr_rec"),
+        (frame("GAIT,3,9000,300,500,0,900,900,0,1000,1000,0"), "range:freq_hz"),
+        (frame("GAIT,3,2500,300,500,0,900,900,0,1000,1000,0"), "speed:freq"),
+        (frame("GAIT,3,1000,300,500,0,900,900,0,1500,1000,0"), "limits:gamma1"),
+        (frame("GAIT,3,1000"), "fields"),
+        (frame("POSE,3,0,1000,0,0,0,0"), "limits:L2"),
+        (frame("PING,3,4"), "fields"),
+    ],
+)
 def test_bad_commands_get_err_with_a_reason(line, reason):
     b = Bench()
     b.run_to(0.2)
@@ -152,13 +155,16 @@ def test_corrupted_lines_are_caught_and_the_rest_decode():
     b.run_to(20.0)
     rejected = sum(b.dec.rejected.values())
     assert 0.5 * 0.1 * b.robot.lines_sent < rejected <= 1.2 * b.robot.lines_corrupted + 5
-    assert all(m.az == pytest.approx(9.81) for m in b.of(Imu))    # no false line got through
+    assert all(m.az == pytest.approx(9.81) for m in b.of(Imu))  # no false line got through
 
 
 def test_option_errors_are_clear():
-    for url, says in [("sim://?imu=0", "imu=0"), ("sim://?noise=maybe", "noise"),
-                      ("sim://?dropout=5", "start:duration"),
-                      ("sim://?colour=red", "no option 'colour'")]:
+    for url, says in [
+        ("sim://?imu=0", "imu=0"),
+        ("sim://?noise=maybe", "noise"),
+        ("sim://?dropout=5", "start:duration"),
+        ("sim://?colour=red", "no option 'colour'"),
+    ]:
         with pytest.raises(SimOptionError, match=says):
             SimOptions.from_url(url)
 
@@ -193,10 +199,10 @@ def test_imu_rate_within_two_percent_and_in_real_time(url, rate):
 
 def test_bytes_are_paced_at_the_baud():
     async def scenario():
-        link = Link("sim://?seed=23&imu=1000&baud=9600", sink=lambda b: None)   # more than 9600 baud carries
+        link = Link("sim://?seed=23&imu=1000&baud=9600", sink=lambda b: None)  # more than 9600 baud carries
         await link.start(require_open=True)
         await until(lambda: link.status()["bytes_per_s"] > 0.5 * 960, 30, "the link to fill")
-        await asyncio.sleep(1.0)             # a second at the baud: the pacing is what is measured
+        await asyncio.sleep(1.0)  # a second at the baud: the pacing is what is measured
         st = link.status()
         await link.stop()
         return st
@@ -211,8 +217,10 @@ def test_a_dropout_takes_the_link_down_and_it_comes_back_with_a_gap():
     async def scenario():
         link = Link("sim://?seed=24&realtime=0&dropout=2:1.5", sink=got.extend)
         await link.start(require_open=True)
-        await until(lambda: link.states.count("up") >= 2 and sum(isinstance(m, Imu) and m.t_s > 4 for m in got) > 10,
-                    what="the link back after the drop-out")
+        await until(
+            lambda: link.states.count("up") >= 2 and sum(isinstance(m, Imu) and m.t_s > 4 for m in got) > 10,
+            what="the link back after the drop-out",
+        )
         await link.stop()
         return link
 
@@ -220,7 +228,7 @@ def test_a_dropout_takes_the_link_down_and_it_comes_back_with_a_gap():
     assert link.states[:4] == ["connecting", "up", "down", "up"]
     times = [m.t_s for m in got if isinstance(m, Imu)]
     gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
-    assert 1.5 <= max(gaps) <= 1.6      # the window, and the bytes in flight when it began
+    assert 1.5 <= max(gaps) <= 1.6  # the window, and the bytes in flight when it began
     assert any(isinstance(e, LinkEvent) and e.state == "down" and "drop" in e.detail for e in got)
 
 
@@ -237,4 +245,4 @@ def test_reopening_reconnects_to_the_same_robot():
         return out
 
     first, second = asyncio.run(scenario())
-    assert second[0] > first[-1]       # the robot's clock went on: it is the same robot
+    assert second[0] > first[-1]  # the robot's clock went on: it is the same robot

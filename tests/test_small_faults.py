@@ -37,8 +37,9 @@ TOKEN = "s3cret-token-for-the-log-test"
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with Serve("--link", "sim://?seed=29", "--no-viser", "--refit-s", "0",
-               data_dir=tmp_path_factory.mktemp("small")) as s:
+    with Serve(
+        "--link", "sim://?seed=29", "--no-viser", "--refit-s", "0", data_dir=tmp_path_factory.mktemp("small")
+    ) as s:
         yield s
 
 
@@ -48,12 +49,23 @@ class Uvicorn:
     def __init__(self, tmp: Path, **env: str) -> None:
         self.port = free_port()
         self.log = tmp / f"uvicorn-{self.port}.log"
-        environ = {**os.environ, "PYTHONPATH": str(ROOT), "FINTWIN_VISER": "false", "FINTWIN_REFIT_S": "0",
-                   "FINTWIN_LINK": "sim://?seed=31", "FINTWIN_DATA": str(tmp / "data"), **env}
+        environ = {
+            **os.environ,
+            "PYTHONPATH": str(ROOT),
+            "FINTWIN_VISER": "false",
+            "FINTWIN_REFIT_S": "0",
+            "FINTWIN_LINK": "sim://?seed=31",
+            "FINTWIN_DATA": str(tmp / "data"),
+            **env,
+        }
         with open(self.log, "wb") as out:
-            self.proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "app.main:app", "--host", "127.0.0.1",
-                                          "--port", str(self.port)], cwd=ROOT, env=environ, stdout=out,
-                                         stderr=subprocess.STDOUT)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "uvicorn", "app.main:app", "--host", "127.0.0.1", "--port", str(self.port)],
+                cwd=ROOT,
+                env=environ,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+            )
         self.url = f"http://127.0.0.1:{self.port}"
 
     def wait_up(self) -> None:
@@ -63,6 +75,7 @@ class Uvicorn:
                 return httpx.get(self.url + "/api/health", timeout=5).status_code == 200
             except httpx.TransportError:
                 return False
+
         wait_for(up, 90, what="uvicorn app.main:app", interval=0.2)
 
     def stop(self) -> str:
@@ -87,8 +100,7 @@ def test_tokens_never_reach_the_access_log_of_uvicorn_app_main(tmp_path):
         assert httpx.get(f"{server.url}/api/link?token={TOKEN}", timeout=10).status_code == 200
         assert httpx.get(f"{server.url}/api/link?x=1&token={TOKEN}&y=2", timeout=10).status_code == 200
         assert httpx.get(f"{server.url}/api/link?token=wrong-guess-123", timeout=10).status_code == 401
-        with websockets.sync.client.connect(f"ws://127.0.0.1:{server.port}/ws/live?token={TOKEN}",
-                                            max_size=None) as ws:
+        with websockets.sync.client.connect(f"ws://127.0.0.1:{server.port}/ws/live?token={TOKEN}", max_size=None) as ws:
             hello = json.loads(ws.recv())
             assert hello["type"] == "hello"
         # the websocket's line is written when it closes: wait for it, not for a time
@@ -127,7 +139,7 @@ def test_a_websocket_frame_over_1_kb_is_refused_by_the_protocol(server):
                 if closed.rcvd is not None:
                     assert closed.rcvd.code == 1009, closed
                     assert "at most 1 KB" not in closed.rcvd.reason, "refused by the app, after reading it whole"
-    with websockets.sync.client.connect(server.ws_url, max_size=None) as ws:   # and a small one still works
+    with websockets.sync.client.connect(server.ws_url, max_size=None) as ws:  # and a small one still works
         assert json.loads(ws.recv())["type"] == "hello"
         ws.send("ping")
         wait_for(lambda: '"type":"pong"' in ws.recv(timeout=30).replace(" ", ""), 30, what="pong")
@@ -175,7 +187,8 @@ def test_a_name_in_a_charts_legend_is_text_not_markup(server):
         try:
             page = browser.new_page()
             page.goto(server.url + "/dashboard/")
-            page.evaluate("""async (name) => {
+            page.evaluate(
+                """async (name) => {
                 const { draw } = await import("/static/js/plots.js");
                 const box = document.createElement("div");
                 box.id = "legend-probe";
@@ -183,9 +196,12 @@ def test_a_name_in_a_charts_legend_is_text_not_markup(server):
                 document.body.appendChild(box);
                 draw(box, [{ type: "scatter", x: [0, 1], y: [0, 1], name }, { type: "scatter", x: [0, 1], y: [1, 0],
                            name: "model" }], { showlegend: true });
-            }""", name)
-            page.wait_for_function("() => document.querySelectorAll('#legend-probe .legendtext').length === 2",
-                                   timeout=30_000)
+            }""",
+                name,
+            )
+            page.wait_for_function(
+                "() => document.querySelectorAll('#legend-probe .legendtext').length === 2", timeout=30_000
+            )
             shown = page.evaluate("""() => ({
                 texts: [...document.querySelectorAll('#legend-probe .legendtext')].map(n => n.textContent),
                 links: document.querySelectorAll('#legend-probe a').length })""")
@@ -220,8 +236,11 @@ def fill_up(disk: Path, limit: int = 16 << 20) -> Path:
 def test_a_full_disk_at_start_up_is_said_to_be_full_never_damage(tmp_path):
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    if not shutil.which("mount") or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=6m", "tmpfs", str(mnt)],
-                                                   capture_output=True).returncode != 0:
+    if (
+        not shutil.which("mount")
+        or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=6m", "tmpfs", str(mnt)], capture_output=True).returncode
+        != 0
+    ):
         if os.environ.get("CI") == "true":
             pytest.fail("could not mount a small tmpfs for the full-disk test")
         pytest.skip("mounting a tmpfs needs root")
@@ -230,7 +249,7 @@ def test_a_full_disk_at_start_up_is_said_to_be_full_never_damage(tmp_path):
         store = Store.open(data)
         sid = record(store, 2.0)
         with store.connect() as db:
-            db.execute("PRAGMA wal_checkpoint(TRUNCATE)")      # the server stopped: no -wal, no -shm
+            db.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # the server stopped: no -wal, no -shm
         filler = fill_up(mnt)
         assert shutil.disk_usage(mnt).free < 64 << 10
         # the reserve the last run left makes room for SQLite to open: the sessions read
@@ -245,7 +264,7 @@ def test_a_full_disk_at_start_up_is_said_to_be_full_never_damage(tmp_path):
         assert "is full" in lines[0] and str(data / DB_NAME) in lines[0], lines[0]
         assert "damaged" not in lines[0] and ".recover" not in lines[0], lines[0]
         filler.unlink()
-        assert [s["id"] for s in Store.open(data).sessions()] == [sid]             # it was healthy
+        assert [s["id"] for s in Store.open(data).sessions()] == [sid]  # it was healthy
     finally:
         subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
 
@@ -253,15 +272,23 @@ def test_a_full_disk_at_start_up_is_said_to_be_full_never_damage(tmp_path):
 def test_a_store_overwritten_while_running_never_says_the_others_stay_readable(tmp_path):
     store = Store.open(tmp_path)
     sids = [record(store, 1.0, name="a"), record(store, 1.0, name="b")]
-    with TestClient(create_app(Settings(link_url="sim://?seed=37", data_dir=tmp_path, viser=False)),
-                    base_url="http://127.0.0.1", raise_server_exceptions=False) as c:
+    with TestClient(
+        create_app(Settings(link_url="sim://?seed=37", data_dir=tmp_path, viser=False)),
+        base_url="http://127.0.0.1",
+        raise_server_exceptions=False,
+    ) as c:
         assert c.get(f"/api/sessions/{sids[0]}").status_code == 200
         size = store.path.stat().st_size
         store.path.write_bytes(random.Random(5).randbytes(size))
         for extra in ("-wal", "-shm"):
             Path(f"{store.path}{extra}").unlink(missing_ok=True)
-        for path in ("/api/sessions", f"/api/sessions/{sids[0]}", f"/api/sessions/{sids[1]}/data",
-                     f"/api/sessions/{sids[1]}/compare", f"/api/sessions/{sids[0]}/export"):
+        for path in (
+            "/api/sessions",
+            f"/api/sessions/{sids[0]}",
+            f"/api/sessions/{sids[1]}/data",
+            f"/api/sessions/{sids[1]}/compare",
+            f"/api/sessions/{sids[0]}/export",
+        ):
             r = c.get(path)
             assert r.status_code == 409, (path, r.status_code, r.text[:300])
             msg = r.json()["detail"]["msg"]
@@ -295,8 +322,14 @@ def test_a_damaged_page_is_still_one_sessions_fault(tmp_path):
 @pytest.mark.parametrize("name, value", [("FINTWIN_PORT", "abc"), ("FINTWIN_VARIANT", "bogus")])
 def test_uvicorn_app_main_with_a_wrong_setting_prints_one_line(tmp_path, name, value):
     env = dict(os.environ, PYTHONPATH=str(ROOT), **{name: value})
-    proc = subprocess.run([sys.executable, "-m", "uvicorn", "app.main:app", "--port", "0"], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "uvicorn", "app.main:app", "--port", "0"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0 and "Traceback" not in out, out
     lines = [line for line in out.splitlines() if line.strip()]

@@ -26,8 +26,13 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def session_with_track(tmp_path_factory):
-    settings = Settings(link_url="sim://?seed=41", data_dir=tmp_path_factory.mktemp("smooth"), viser=False,
-                        allowed_hosts=["testserver"], variant="extended")
+    settings = Settings(
+        link_url="sim://?seed=41",
+        data_dir=tmp_path_factory.mktemp("smooth"),
+        viser=False,
+        allowed_hosts=["testserver"],
+        variant="extended",
+    )
     with TestClient(create_app(settings)) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         wait_for(ESTIMATOR_READY.is_set, 600, what="the estimator's compiled kernels")
@@ -37,8 +42,8 @@ def session_with_track(tmp_path_factory):
         seen: dict[float, tuple[float, float]] = {}
         done = threading.Event()
 
-        def watch() -> None:                     # the truth's position at each instant it reaches
-            while not done.wait(0.005):           # a sample every 5 ms until the recording ends
+        def watch() -> None:  # the truth's position at each instant it reaches
+            while not done.wait(0.005):  # a sample every 5 ms until the recording ends
                 s = truth_state(target)
                 seen[round(s["t_s"], 3)] = (s["x_m"], s["y_m"])
 
@@ -49,16 +54,19 @@ def session_with_track(tmp_path_factory):
         th.join()
         c.post(f"/api/sessions/{sid}/stop").raise_for_status()
         rows = list(csv.DictReader(io.StringIO(c.get(f"/api/sessions/{sid}/export?format=csv").text)))
-        shift = float(rows[0]["session_s"]) - float(rows[0]["t_s"])       # session time - robot time
+        shift = float(rows[0]["session_s"]) - float(rows[0]["t_s"])  # session time - robot time
         ts = np.array(sorted(seen))
         xy = np.array([seen[t] for t in ts])
-        frames = np.arange(ts[0] + 0.5, ts[-1] - 0.5, 1 / 30)           # a 30 fps camera on the robot's clock
+        frames = np.arange(ts[0] + 0.5, ts[-1] - 0.5, 1 / 30)  # a 30 fps camera on the robot's clock
         rng = np.random.default_rng(5)
         x = np.interp(frames, ts, xy[:, 0]) + rng.normal(0, 0.003, frames.size)
         y = np.interp(frames, ts, xy[:, 1]) + rng.normal(0, 0.003, frames.size)
         body = tracker.synthetic_csv(frames, x, y).encode()
-        r = c.post(f"/api/sessions/{sid}/tracks", files={"file": ("video.csv", body, "text/csv")},
-                   data={"offset_s": str(shift)})
+        r = c.post(
+            f"/api/sessions/{sid}/tracks",
+            files={"file": ("video.csv", body, "text/csv")},
+            data={"offset_s": str(shift)},
+        )
         assert r.status_code == 201, r.text
         yield c, sid, r.json()["id"], (frames + shift, np.interp(frames, ts, xy[:, 0]), np.interp(frames, ts, xy[:, 1]))
 
@@ -77,7 +85,7 @@ def test_the_smoothed_path_is_within_two_centimetres_of_the_track(session_with_t
     print(f"smoothed path: {rms_track * 100:.2f} cm RMS from the track, {rms_truth * 100:.2f} cm from the truth")
     assert rms_track <= 0.02 and rms_truth <= 0.02
     # every value carries its spread; the track bounds the position's
-    assert max(p["x_std_m"][len(p["x_std_m"]) // 2:]) < 0.01
+    assert max(p["x_std_m"][len(p["x_std_m"]) // 2 :]) < 0.01
     assert all(s > 0 for s in p["speed_std_m_s"])
 
 

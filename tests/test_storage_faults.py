@@ -28,8 +28,11 @@ def small_disk(tmp_path):
     """A 6 MB tmpfs of our own (mounting needs root: CI runs as root; elsewhere skipped)."""
     mnt = tmp_path / "disk"
     mnt.mkdir()
-    ok = shutil.which("mount") and subprocess.run(["mount", "-t", "tmpfs", "-o", "size=6m", "tmpfs", str(mnt)],
-                                                  capture_output=True).returncode == 0
+    ok = (
+        shutil.which("mount")
+        and subprocess.run(["mount", "-t", "tmpfs", "-o", "size=6m", "tmpfs", str(mnt)], capture_output=True).returncode
+        == 0
+    )
     if not ok:
         if os.environ.get("CI") == "true":
             pytest.fail("could not mount a small tmpfs for the full-disk test")
@@ -67,8 +70,9 @@ def test_a_full_disk_stops_the_recording_once_and_keeps_what_was_written(small_d
             while "sample" not in seen:
                 frame = ws.receive_json()
                 seen |= {m["type"] for m in (frame if isinstance(frame, list) else [frame])}
-        assert info["state"] == "done" and info["cut_reason"].startswith(f"disk full: recording of session {sid} "
-                                                                          "stopped at t = ")
+        assert info["state"] == "done" and info["cut_reason"].startswith(
+            f"disk full: recording of session {sid} stopped at t = "
+        )
         assert info["samples"] > 50 and info["cut_s"] == pytest.approx(info["last_s"])
         assert c.get("/api/health").json()["status"] == "ok"
         assert c.get("/api/link").json()["state"] == "up"
@@ -171,13 +175,22 @@ def test_a_damaged_session_answers_a_clear_error_and_the_others_stay_readable(tm
     corrupt_a_leaf_of(store, bad)
     settings = Settings(link_url="sim://?seed=96", data_dir=tmp_path, viser=False)
     with TestClient(create_app(settings), base_url="http://127.0.0.1") as c:
-        for path in (f"/api/sessions/{bad}/export?format=csv", f"/api/sessions/{bad}/export?format=mcap",
-                     f"/api/sessions/{bad}/export?format=csv&table=comparison",
-                     f"/api/sessions/{bad}/data?t0=19&t1=20", f"/api/sessions/{bad}/compare"):
+        for path in (
+            f"/api/sessions/{bad}/export?format=csv",
+            f"/api/sessions/{bad}/export?format=mcap",
+            f"/api/sessions/{bad}/export?format=csv&table=comparison",
+            f"/api/sessions/{bad}/data?t0=19&t1=20",
+            f"/api/sessions/{bad}/compare",
+        ):
             r = c.get(path)
             assert r.status_code == 409, (path, r.status_code, r.text[:200])
             assert f"session {bad} is damaged" in r.json()["detail"]["msg"]
-        for path in (f"/api/sessions/{good}/export?format=csv", f"/api/sessions/{good}/export?format=mcap",
-                     f"/api/sessions/{good}/data", f"/api/sessions/{good}", "/api/sessions"):
+        for path in (
+            f"/api/sessions/{good}/export?format=csv",
+            f"/api/sessions/{good}/export?format=mcap",
+            f"/api/sessions/{good}/data",
+            f"/api/sessions/{good}",
+            "/api/sessions",
+        ):
             assert c.get(path).status_code == 200, path
         assert len(json.loads(c.get(f"/api/sessions/{good}/data").text)["t_s"]) > 10

@@ -20,29 +20,34 @@ BIG = "9" * 401
 
 @pytest.fixture(scope="module")
 def client(tmp_path_factory):
-    settings = Settings(link_url="sim://?seed=181&noise=0&truth=model", data_dir=tmp_path_factory.mktemp("valid"),
-                        viser=False, allowed_hosts=["testserver"])
+    settings = Settings(
+        link_url="sim://?seed=181&noise=0&truth=model",
+        data_dir=tmp_path_factory.mktemp("valid"),
+        viser=False,
+        allowed_hosts=["testserver"],
+    )
     with TestClient(create_app(settings), raise_server_exceptions=False) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         yield c
 
 
 def send(client, method, path, raw: str):
-    return client.request(method, path, content=raw.encode("utf-8", "surrogatepass"),
-                          headers={"content-type": "application/json"})
+    return client.request(
+        method, path, content=raw.encode("utf-8", "surrogatepass"), headers={"content-type": "application/json"}
+    )
 
 
-PARAMS = [   # (params as raw JSON, where the fault is)
+PARAMS = [  # (params as raw JSON, where the fault is)
     ('{"numerics": {"n_elements": NaN}}', ["numerics", "n_elements"]),
     ('{"numerics": {"n_elements": -Infinity}}', ["numerics", "n_elements"]),
     ('{"numerics": {"dt_s": Infinity}}', ["numerics", "dt_s"]),
     ('{"servos": {"left": [{"direction": NaN}, {}, {}]}}', ["servos", "left", 0, "direction"]),
-    ('{"fin": {"force_scale": ' + BIG + '}}', ["fin", "force_scale"]),
-    ('{"numerics": {"n_elements": -' + BIG + '}}', ["numerics", "n_elements"]),
-    ('{"body": {"imu_position_m": [' + BIG + ', 0, 0]}}', ["body", "imu_position_m", 0]),
+    ('{"fin": {"force_scale": ' + BIG + "}}", ["fin", "force_scale"]),
+    ('{"numerics": {"n_elements": -' + BIG + "}}", ["numerics", "n_elements"]),
+    ('{"body": {"imu_position_m": [' + BIG + ", 0, 0]}}", ["body", "imu_position_m", 0]),
     ('{"fin": {"force_scale": 9007199254740993}}', ["fin", "force_scale"]),
     ('{"numerics": {"quadrature": "\\ud800"}}', ["numerics", "quadrature"]),
-    ('{"fin": {"\\udfff": 1}}', ["fin", "\ufffd" * 3]),     # a name is quoted back replaced
+    ('{"fin": {"\\udfff": 1}}', ["fin", "\ufffd" * 3]),  # a name is quoted back replaced
 ]
 
 
@@ -62,13 +67,15 @@ def test_a_bad_what_if_parameter_at_any_depth_is_422(client, params, where):
     assert r.json()["detail"][0]["loc"] == ["body", "params", *where]
 
 
-PROFILES = [   # (the profile's other fields as raw JSON, where the fault is)
+PROFILES = [  # (the profile's other fields as raw JSON, where the fault is)
     ('"params": {"numerics": {"n_elements": NaN}}', ["params", "numerics", "n_elements"]),
-    ('"params": {"fin": {"force_scale": ' + BIG + '}}', ["params", "fin", "force_scale"]),
-    ('"params": {"servos": {"left": [{"direction": -Infinity}, {}, {}]}}',
-     ["params", "servos", "left", 0, "direction"]),
+    ('"params": {"fin": {"force_scale": ' + BIG + "}}", ["params", "fin", "force_scale"]),
+    (
+        '"params": {"servos": {"left": [{"direction": -Infinity}, {}, {}]}}',
+        ["params", "servos", "left", 0, "direction"],
+    ),
     ('"params": {}, "source": {"x": NaN}', ["source", "x"]),
-    ('"params": {}, "source": {"deep": [[{"x": ' + BIG + '}]]}', ["source", "deep", 0, 0, "x"]),
+    ('"params": {}, "source": {"deep": [[{"x": ' + BIG + "}]]}", ["source", "deep", 0, 0, "x"]),
     ('"params": {}, "fit": {"x": Infinity}', ["fit", "x"]),
     ('"params": {}, "fit": {"fitted": "abc"}', ["fit", "fitted"]),
     ('"params": {}, "fit": {"fitted": {"fin.force_scale": "abc"}}', ["fit", "fitted", "fin.force_scale"]),
@@ -92,7 +99,7 @@ def test_a_stored_profile_that_no_longer_loads_is_listed_as_broken(client):
     folder = client.app.state.settings.data_dir / "profiles"
     good = {"fintwin_profile": 1, "name": "good", "params": {}}
     assert client.post("/api/profiles", json=good).status_code == 201
-    files = {   # what a hand edit, another version or a half-written disk leaves behind
+    files = {  # what a hand edit, another version or a half-written disk leaves behind
         "nan": '{"fintwin_profile": 1, "name": "nan", "params": {"fin": {"force_scale": NaN}}}',
         "fitted": '{"fintwin_profile": 1, "name": "fitted", "params": {}, "fit": {"fitted": "abc"}}',
         "notes": '{"fintwin_profile": 1, "name": "notes", "params": {}, "notes": "\\ud800"}',

@@ -27,21 +27,21 @@ def test_yaw_follows_the_gyro():
 
 def test_the_accelerometer_pulls_a_tilt_back_and_a_gyro_bias_cannot_tilt_it():
     f = AttitudeFilter(gain_per_s=2.0)
-    tilted = Rotation.from_euler("x", 10, degrees=True)   # the body rolled 10 deg
+    tilted = Rotation.from_euler("x", 10, degrees=True)  # the body rolled 10 deg
     g_body = tilted.inv().apply([0, 0, 9.81])
     for k in range(1000):
         f.update(k * 0.01, [0.0, 0.0, 0.0], g_body)
     assert f.euler_deg[0] == pytest.approx(10.0, abs=0.2)
     level = AttitudeFilter(gain_per_s=2.0)
     for k in range(3000):
-        level.update(k * 0.01, [0.01, 0.0, 0.0], [0.0, 0.0, 9.81])   # 0.01 rad/s roll bias for 30 s
-    assert abs(level.euler_deg[0]) < 0.5                                # integrated alone: 17 deg
+        level.update(k * 0.01, [0.01, 0.0, 0.0], [0.0, 0.0, 9.81])  # 0.01 rad/s roll bias for 30 s
+    assert abs(level.euler_deg[0]) < 0.5  # integrated alone: 17 deg
 
 
 def test_a_gap_is_not_integrated():
     f = AttitudeFilter()
     f.update(0.0, [0, 0, 1.0], [0, 0, 9.81])
-    f.update(5.0, [0, 0, 1.0], [0, 0, 9.81])      # 5 s later: a link drop, not 5 rad of yaw
+    f.update(5.0, [0, 0, 1.0], [0, 0, 9.81])  # 5 s later: a link drop, not 5 rad of yaw
     assert abs(f.euler_deg[2]) < 1e-9
 
 
@@ -52,16 +52,32 @@ def test_ellipsoid_mesh_has_the_body_size():
 
 
 def pred_at(x, y, heading):
-    return stream.Pred(accel_m_s2=(0.0, 0.0, 9.81), gyro_rad_s=(0.0, 0.0, 0.0), thrust_N=0.2, speed_m_s=0.1,
-                       u_m_s=0.1, v_m_s=0.0, r_rad_s=0.0, x_m=x, y_m=y, heading_rad=heading, phase=0.0,
-                       quasi_static_accel_m_s2=0.0, fins_deg=[0, 40, -90, 0, -40, -90],
-                       fin_force_N=[[0.1, 0.05], [0.1, -0.05]])
+    return stream.Pred(
+        accel_m_s2=(0.0, 0.0, 9.81),
+        gyro_rad_s=(0.0, 0.0, 0.0),
+        thrust_N=0.2,
+        speed_m_s=0.1,
+        u_m_s=0.1,
+        v_m_s=0.0,
+        r_rad_s=0.0,
+        x_m=x,
+        y_m=y,
+        heading_rad=heading,
+        phase=0.0,
+        quasi_static_accel_m_s2=0.0,
+        fins_deg=[0, 40, -90, 0, -40, -90],
+        fin_force_N=[[0.1, 0.05], [0.1, -0.05]],
+    )
 
 
 def sample_at(t, x, y, heading=0.3):
-    return stream.Sample(t_s=t, source="live", phase=0.0, meas=stream.Meas(accel_m_s2=(0, 0, 9.81),
-                                                                           gyro_rad_s=(0, 0, 0)),
-                         pred=pred_at(x, y, heading))
+    return stream.Sample(
+        t_s=t,
+        source="live",
+        phase=0.0,
+        meas=stream.Meas(accel_m_s2=(0, 0, 9.81), gyro_rad_s=(0, 0, 0)),
+        pred=pred_at(x, y, heading),
+    )
 
 
 async def until(check, timeout_s: float = 10.0) -> None:
@@ -99,8 +115,9 @@ def test_the_scene_follows_the_prediction_and_the_servo_angles():
     yaw = Rotation.from_quat(scene.shared.fish.wxyz, scalar_first=True).as_euler("zyx")[0]
     assert yaw == pytest.approx(0.3)
     left = Rotation.from_quat(scene.shared.fins["left"].wxyz, scalar_first=True)
-    np.testing.assert_allclose(left.as_matrix(), Rotation.from_euler("YZY", [0, 40, -90], degrees=True).as_matrix(),
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        left.as_matrix(), Rotation.from_euler("YZY", [0, 40, -90], degrees=True).as_matrix(), atol=1e-6
+    )
 
 
 def at_x(nodes, x):
@@ -115,7 +132,7 @@ def test_the_floor_stays_under_a_fish_that_swims_far_and_its_lines_stay_put():
     async def scenario():
         async with running_scene() as (hub, scene):
             seen = []
-            for k, (x, y) in enumerate(((0.4, -0.2), (12.3, -4.6), (12.45, -4.7))):   # 12 m: off a fixed 10 m floor
+            for k, (x, y) in enumerate(((0.4, -0.2), (12.3, -4.6), (12.45, -4.7))):  # 12 m: off a fixed 10 m floor
                 hub.publish(sample_at(k * 0.01, x, y))
                 await until(lambda x=x, y=y: tuple(scene.shared.fish.position[:2]) == pytest.approx((x, y)))
                 seen.append(tuple(scene.shared.floor.position))
@@ -123,8 +140,8 @@ def test_the_floor_stays_under_a_fish_that_swims_far_and_its_lines_stay_put():
 
     near, far, nudged = asyncio.run(scenario())
     assert near == pytest.approx((0.0, 0.0, -0.3))
-    assert far == pytest.approx((12.0, -5.0, -0.3))       # under the fish, on a whole section
-    assert nudged == far                                  # a little further: the lines did not move
+    assert far == pytest.approx((12.0, -5.0, -0.3))  # under the fish, on a whole section
+    assert nudged == far  # a little further: the lines did not move
 
 
 def test_a_replay_is_drawn_with_the_robot_silent_to_its_last_sample_and_for_a_viewer_who_comes_late():
@@ -154,10 +171,10 @@ def test_a_replay_is_drawn_with_the_robot_silent_to_its_last_sample_and_for_a_vi
         for k in range(3):
             sink(sample_at(k * 0.01, 0.1 * k, 0.0))
         await until(at_x(first, 0.2))
-        sink(sample_at(0.03, 0.3, 0.0))     # one more, within a frame of that draw; then it pauses
+        sink(sample_at(0.03, 0.3, 0.0))  # one more, within a frame of that draw; then it pauses
         await until(at_x(first, 0.3))
-        await until(trail_reaches(first, 0.3))              # its trail's last points, once quiet
-        late = client_of_viewer(1002)                       # connects while it is paused
+        await until(trail_reaches(first, 0.3))  # its trail's last points, once quiet
+        late = client_of_viewer(1002)  # connects while it is paused
         await until(at_x(late, 0.3))
         await until(trail_reaches(late, 0.3))
 
@@ -166,17 +183,17 @@ def test_a_replay_is_drawn_with_the_robot_silent_to_its_last_sample_and_for_a_vi
 
 def test_the_trail_breaks_at_gaps_and_never_draws_across_one():
     track = Track()
-    for k in range(20):                                   # 0.2 s along x
+    for k in range(20):  # 0.2 s along x
         track.take(sample_at(k * 0.01, k * 0.01, 0.0))
-    for k in range(20):                                   # 5 s later, elsewhere: a reconnect
+    for k in range(20):  # 5 s later, elsewhere: a reconnect
         track.take(sample_at(5.0 + k * 0.01, 1.0, k * 0.01))
-    track.take(stream.Replay(state="playing", session_id=1, gap=True))     # a seek
+    track.take(stream.Replay(state="playing", session_id=1, gap=True))  # a seek
     for k in range(20):
         track.take(sample_at(6.0 + k * 0.01, -1.0, -k * 0.01))
     assert len([line for line in track.trail if line]) == 3
     segs = track.segments()
     lengths = np.linalg.norm(segs[:, 1, :2] - segs[:, 0, :2], axis=1)
-    assert lengths.max() < 0.02                           # no segment spans a gap
+    assert lengths.max() < 0.02  # no segment spans a gap
 
 
 def listening_addresses(port):
@@ -190,7 +207,7 @@ def listening_addresses(port):
         for line in lines:
             local, state = line.split()[1], line.split()[3]
             addr, p = local.split(":")
-            if int(p, 16) == port and state == "0A":          # 0A: LISTEN
+            if int(p, 16) == port and state == "0A":  # 0A: LISTEN
                 out.append(addr)
     return out
 
@@ -201,12 +218,12 @@ def test_the_3d_view_binds_the_apps_host():
         async with running_scene() as (_, scene):
             return listening_addresses(scene.port)
 
-    assert asyncio.run(scenario()) == ["0100007F"]          # 127.0.0.1, and nothing else
+    assert asyncio.run(scenario()) == ["0100007F"]  # 127.0.0.1, and nothing else
 
 
 def test_the_quaternion_filter_integrates_as_scipy_does_and_levels_a_tilted_reading():
     rng = np.random.default_rng(1)
-    f = AttitudeFilter(gain_per_s=0.0)          # the gyro alone
+    f = AttitudeFilter(gain_per_s=0.0)  # the gyro alone
     truth, t = Rotation.identity(), 0.0
     f.step(t, (0, 0, 0), (0, 0, 9.81))
     for _ in range(500):
@@ -229,11 +246,29 @@ def test_the_quaternion_filter_integrates_as_scipy_does_and_levels_a_tilted_read
 
 
 def est_at(x, y, heading):
-    return stream.Est(speed_m_s=0.1, speed_std_m_s=0.01, u_m_s=0.1, u_std_m_s=0.01, v_m_s=0.0, v_std_m_s=0.01,
-                      r_rad_s=0.0, r_std_rad_s=0.01, heading_rad=heading, heading_std_rad=0.02, x_m=x, x_std_m=0.01,
-                      y_m=y, y_std_m=0.01, accel_bias_m_s2=[0.0, 0.0], accel_bias_std_m_s2=[0.01, 0.01],
-                      gyro_bias_z_rad_s=0.0, gyro_bias_z_std_rad_s=0.001, innovation=[0.0, 0.0, 0.0],
-                      innovation_std=[0.1, 0.1, 0.01], nis=3.0)
+    return stream.Est(
+        speed_m_s=0.1,
+        speed_std_m_s=0.01,
+        u_m_s=0.1,
+        u_std_m_s=0.01,
+        v_m_s=0.0,
+        v_std_m_s=0.01,
+        r_rad_s=0.0,
+        r_std_rad_s=0.01,
+        heading_rad=heading,
+        heading_std_rad=0.02,
+        x_m=x,
+        x_std_m=0.01,
+        y_m=y,
+        y_std_m=0.01,
+        accel_bias_m_s2=[0.0, 0.0],
+        accel_bias_std_m_s2=[0.01, 0.01],
+        gyro_bias_z_rad_s=0.0,
+        gyro_bias_z_std_rad_s=0.001,
+        innovation=[0.0, 0.0, 0.0],
+        innovation_std=[0.1, 0.1, 0.01],
+        nis=3.0,
+    )
 
 
 def yaw_of(node):
@@ -244,6 +279,7 @@ def test_the_fish_swims_at_the_estimate_and_the_open_loop_ghost_at_the_predictio
     """With an estimate the fish (and its trail and camera) is at the estimated pose and a faint
     ghost at the open-loop one; the checkbox hides the ghost; a sample without an estimate (a
     replay) puts the fish back at the prediction, with no ghost."""
+
     async def scenario():
         async with running_scene() as (hub, scene):
             fish, ghost = scene.shared.fish, scene.shared.ghost
@@ -251,13 +287,17 @@ def test_the_fish_swims_at_the_estimate_and_the_open_loop_ghost_at_the_predictio
                 s = sample_at(k * 0.01, 0.5, -0.2, heading=0.3)
                 hub.publish(dataclasses.replace(s, est=est_at(0.45, -0.1, 0.4)))
             await until(lambda: tuple(fish.position[:2]) == pytest.approx((0.45, -0.1)))
-            seen = {"fish": (tuple(fish.position), yaw_of(fish)), "ghost": (tuple(ghost.position), yaw_of(ghost)),
-                    "ghost visible": ghost.visible, "pose": scene.live.pose()}
+            seen = {
+                "fish": (tuple(fish.position), yaw_of(fish)),
+                "ghost": (tuple(ghost.position), yaw_of(ghost)),
+                "ghost visible": ghost.visible,
+                "pose": scene.live.pose(),
+            }
             scene.set_ghost(False)
             await until(lambda: not ghost.visible)
             scene.set_ghost(True)
             await until(lambda: ghost.visible)
-            hub.publish(sample_at(0.05, 0.6, -0.3))                 # no estimate: the prediction, no ghost
+            hub.publish(sample_at(0.05, 0.6, -0.3))  # no estimate: the prediction, no ghost
             await until(lambda: tuple(fish.position[:2]) == pytest.approx((0.6, -0.3)))
             seen["ghost without an estimate"] = ghost.visible
             seen["trail lines"] = len([line for line in scene.live.trail if line])
@@ -270,7 +310,7 @@ def test_the_fish_swims_at_the_estimate_and_the_open_loop_ghost_at_the_predictio
     assert gpos == pytest.approx((0.5, -0.2, 0.0)) and gyaw == pytest.approx(0.3)
     assert seen["ghost visible"] and seen["pose"] == pytest.approx((0.45, -0.1, 0.4))
     assert seen["ghost without an estimate"] is False
-    assert seen["trail lines"] == 2              # the estimate's path and the prediction's, never joined
+    assert seen["trail lines"] == 2  # the estimate's path and the prediction's, never joined
 
 
 def test_a_following_camera_keeps_the_viewers_angle_within_its_distances_and_never_drifts():
@@ -280,7 +320,7 @@ def test_a_following_camera_keeps_the_viewers_angle_within_its_distances_and_nev
     from app.view3d import CAMERA_MAX_M, CAMERA_MIN_M, CAMERA_OFFSET_M, camera_offset
 
     mine = np.array([0.3, -0.4, 0.5])
-    assert np.allclose(camera_offset(mine), mine)                           # the viewer's own orbit
+    assert np.allclose(camera_offset(mine), mine)  # the viewer's own orbit
     far = camera_offset(np.array([30.0, 0.0, 40.0]))
     assert np.linalg.norm(far) == pytest.approx(CAMERA_MAX_M) and far[0] / far[2] == pytest.approx(0.75)
     near = camera_offset(np.array([0.0, 0.01, 0.0]))

@@ -18,8 +18,15 @@ TOKEN = "door-test-token"
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with Serve("--link", "sim://?truth=model&seed=41", "--token", TOKEN, "--viser-port", "0",
-               data_dir=tmp_path_factory.mktemp("door")) as s:
+    with Serve(
+        "--link",
+        "sim://?truth=model&seed=41",
+        "--token",
+        TOKEN,
+        "--viser-port",
+        "0",
+        data_dir=tmp_path_factory.mktemp("door"),
+    ) as s:
         yield s
 
 
@@ -30,7 +37,7 @@ def listening_on(port: int) -> set[str]:
         local, state = line.split()[1], line.split()[3]
         addr, p = local.split(":")
         if int(p, 16) == port and state == "0A":
-            out.add(".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0)))
+            out.add(".".join(str(int(addr[i : i + 2], 16)) for i in (6, 4, 2, 0)))
     return out
 
 
@@ -42,7 +49,7 @@ def test_viser_listens_on_loopback_only(server):
 
 def test_the_page_is_framed_by_the_dashboard_only(server):
     r = httpx.get(server.view3d_url + "/", timeout=10)
-    assert r.status_code == 200 and "<div id=\"root\">" in r.text
+    assert r.status_code == 200 and '<div id="root">' in r.text
     assert r.headers["x-frame-options"] == "SAMEORIGIN"
     assert r.headers["content-security-policy"] == "frame-ancestors 'self'"
     dash = httpx.get(server.url + "/dashboard/", timeout=10).headers["content-security-policy"]
@@ -57,11 +64,11 @@ async def first_frame(url: str, **kw) -> bytes | str:
 def test_the_scene_needs_the_token_and_an_origin_of_this_server(server):
     ws_url = server.url.replace("http://", "ws://") + "/viser/view/probe-1"
     with pytest.raises(WebSocketException):
-        asyncio.run(first_frame(ws_url))                                   # no token
+        asyncio.run(first_frame(ws_url))  # no token
     with pytest.raises(WebSocketException):
         asyncio.run(first_frame(ws_url + f"?token={TOKEN}", origin="http://evil.example"))
     frame = asyncio.run(first_frame(ws_url + f"?token={TOKEN}", origin=server.url))
-    assert isinstance(frame, bytes) and len(frame) > 0                      # viser's own first message
+    assert isinstance(frame, bytes) and len(frame) > 0  # viser's own first message
 
 
 def test_an_odd_view_id_is_refused_before_viser(server):

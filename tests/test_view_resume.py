@@ -16,8 +16,13 @@ from app.server import create_app
 
 @pytest.fixture
 def client(tmp_path):
-    settings = Settings(link_url="sim://?seed=77&noise=0&truth=model", data_dir=tmp_path, viser=False,
-                        allowed_hosts=["testserver"], refit_s=0)
+    settings = Settings(
+        link_url="sim://?seed=77&noise=0&truth=model",
+        data_dir=tmp_path,
+        viser=False,
+        allowed_hosts=["testserver"],
+        refit_s=0,
+    )
     with TestClient(create_app(settings)) as c:
         wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
         yield c
@@ -56,10 +61,13 @@ def test_a_viewer_that_comes_back_with_its_secret_keeps_its_id_control_and_repla
     with client.websocket_connect("/ws/live?client=ana") as ws:
         ana = hello(ws)
         me = proof(ana)
-        assert client.post("/api/control", json={"client_id": ana["client_id"], "label": "Ana"},
-                           headers=me).status_code == 200
-        r = client.post("/api/replay", json={"client_id": ana["client_id"], "session_id": sid, "speed": 0.5},
-                        headers=me)
+        assert (
+            client.post("/api/control", json={"client_id": ana["client_id"], "label": "Ana"}, headers=me).status_code
+            == 200
+        )
+        r = client.post(
+            "/api/replay", json={"client_id": ana["client_id"], "session_id": sid, "speed": 0.5}, headers=me
+        )
         assert r.status_code == 200, r.text
     # the socket is closed: Ana is away, and keeps control; another viewer is refused it
     with client.websocket_connect("/ws/live?client=bo") as other:
@@ -79,7 +87,7 @@ def test_a_viewer_that_comes_back_with_its_secret_keeps_its_id_control_and_repla
         until_message(ws, lambda m: m["type"] == "sample" and m["source"] == "replay", "replayed sample")
         r = client.post("/api/replay/pause", json={"client_id": ana["client_id"]}, headers=me)
         assert r.status_code == 200, r.text
-        assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=me).status_code == 200   # control works
+        assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=me).status_code == 200  # control works
 
 
 def test_a_second_socket_that_resumes_closes_the_first_and_serves_the_viewer(client):
@@ -88,7 +96,7 @@ def test_a_second_socket_that_resumes_closes_the_first_and_serves_the_viewer(cli
         with client.websocket_connect(f"/ws/live?resume={h['client_id']}&secret={h['client_secret']}") as second:
             assert hello(second)["client_id"] == h["client_id"]
             closed = None
-            for _ in range(5000):                 # the first one is told, after what was on its way
+            for _ in range(5000):  # the first one is told, after what was on its way
                 m = first.receive()
                 if m["type"] == "websocket.close":
                     closed = m
@@ -101,8 +109,12 @@ def test_a_viewer_away_longer_than_the_grace_period_is_gone_and_its_control_rele
     client.app.state.views.grace_s = 0.5
     with client.websocket_connect("/ws/live?client=ana") as ws:
         ana = hello(ws)
-        assert client.post("/api/control", json={"client_id": ana["client_id"], "label": "Ana"},
-                           headers=proof(ana)).status_code == 200
+        assert (
+            client.post(
+                "/api/control", json={"client_id": ana["client_id"], "label": "Ana"}, headers=proof(ana)
+            ).status_code
+            == 200
+        )
     with client.websocket_connect("/ws/live?client=bo") as other:
         hello(other)
         event = until_message(other, lambda m: m["type"] == "event" and m["kind"] == "control", "control event")
@@ -110,16 +122,20 @@ def test_a_viewer_away_longer_than_the_grace_period_is_gone_and_its_control_rele
         assert event["detail"] == "disconnected"
         wait_for(lambda: client.get("/api/control").json()["holder"] is None, 10.0, what="control released")
     with client.websocket_connect(f"/ws/live?resume={ana['client_id']}&secret={ana['client_secret']}") as ws:
-        assert hello(ws)["client_id"] != ana["client_id"]           # a new viewer: the old one is gone
+        assert hello(ws)["client_id"] != ana["client_id"]  # a new viewer: the old one is gone
     assert client.put("/api/gait", json={"freq_hz": 0.9}, headers=proof(ana)).status_code == 403
 
 
 def test_a_page_that_says_bye_is_gone_at_once_and_its_control_free(client):
     with client.websocket_connect("/ws/live?client=ana") as ws:
         ana = hello(ws)
-        assert client.post("/api/control", json={"client_id": ana["client_id"], "label": "Ana"},
-                           headers=proof(ana)).status_code == 200
-        ws.send_text("bye")                  # what the dashboard sends when its tab closes (pagehide)
+        assert (
+            client.post(
+                "/api/control", json={"client_id": ana["client_id"], "label": "Ana"}, headers=proof(ana)
+            ).status_code
+            == 200
+        )
+        ws.send_text("bye")  # what the dashboard sends when its tab closes (pagehide)
     # well inside the 30 s a lost connection would keep it
     wait_for(lambda: client.get("/api/control").json()["holder"] is None, 5.0, what="control freed after bye")
     with client.websocket_connect(f"/ws/live?resume={ana['client_id']}&secret={ana['client_secret']}") as ws:

@@ -26,11 +26,16 @@ router = APIRouter(prefix="/api", tags=["calibration"])
 
 class FitIn(Strict):
     params: list[Annotated[Text, Field(max_length=80)]] = Field(
-        default_factory=lambda: list(DEFAULT_PARAMS), max_length=12,
-        description="dotted model parameters to fit (the IMU's biases are always estimated)")
-    start: ProfileName | None = Field(None, alias="from",
-                                      description="the variant or profile to start from (default: the better variant "
-                                                  f"for the session, {' or '.join(BUILT_IN_VARIANTS)})")
+        default_factory=lambda: list(DEFAULT_PARAMS),
+        max_length=12,
+        description="dotted model parameters to fit (the IMU's biases are always estimated)",
+    )
+    start: ProfileName | None = Field(
+        None,
+        alias="from",
+        description="the variant or profile to start from (default: the better variant "
+        f"for the session, {' or '.join(BUILT_IN_VARIANTS)})",
+    )
     holdout: float = Field(0.3, ge=0.0, le=0.9, description="the share at the end of every gait segment never fitted")
     save: ProfileName | None = Field(None, description="keep the result as a profile of this name (needs control)")
 
@@ -40,8 +45,9 @@ class AdoptIn(Strict):
 
 
 @router.post("/sessions/{session_id}/fit", status_code=202, responses=responses(*COMMON, 404, 409, 429))
-async def start_fit(session_id: int, body: FitIn, request: Request, twin: TwinDep, client: ClientDep,
-                    owner: OwnerDep) -> dict:
+async def start_fit(
+    session_id: int, body: FitIn, request: Request, twin: TwinDep, client: ClientDep, owner: OwnerDep
+) -> dict:
     """Fit the model to a session: a background job (its progress, model evaluations so far of
     at most a bound, and its report as ``fit`` messages on the stream, and here with GET), one
     at a time per session (409 while one runs) and per client (429 with Retry-After while your
@@ -65,8 +71,9 @@ async def start_fit(session_id: int, body: FitIn, request: Request, twin: TwinDe
         except ProfileError as exc:
             raise profile_error(exc, ["from"]) from None
     try:
-        job = await request.app.state.fits.start(session_id, parse_names(",".join(body.params)), body.start,
-                                                 body.holdout, body.save, owner)
+        job = await request.app.state.fits.start(
+            session_id, parse_names(",".join(body.params)), body.start, body.holdout, body.save, owner
+        )
     except Busy as exc:
         raise HTTPException(409, detail={"msg": str(exc)}) from None
     except JobsBusy as exc:
@@ -91,8 +98,13 @@ async def cancel_fit(session_id: int, request: Request, owner: OwnerDep) -> dict
     if not fits.running(session_id):
         raise NotFound(f"no fit of session {session_id} is running")
     if fits.owners.get(session_id) != owner:
-        raise HTTPException(403, detail={"msg": f"the fit of session {session_id} is another client's: only the "
-                                                "client that started it may cancel it"})
+        raise HTTPException(
+            403,
+            detail={
+                "msg": f"the fit of session {session_id} is another client's: only the "
+                "client that started it may cancel it"
+            },
+        )
     fits.cancel(session_id)
     return {"cancelled": True}
 
@@ -105,13 +117,19 @@ async def suggestions(request: Request) -> dict:
 
 
 @router.post("/suggestions/{suggestion_id}/adopt", responses=responses(*COMMON, 404, 409))
-async def adopt(suggestion_id: Annotated[str, Path(max_length=64)], body: AdoptIn, request: Request,
-                twin: TwinDep, client: ClientDep) -> dict:
+async def adopt(
+    suggestion_id: Annotated[str, Path(max_length=64)],
+    body: AdoptIn,
+    request: Request,
+    twin: TwinDep,
+    client: ClientDep,
+) -> dict:
     """Keep a suggestion as a profile and predict with it from now on (needs control)."""
     twin.control.check(client)
     try:
-        prof = await asyncio.to_thread(request.app.state.live_fit.adopt, suggestion_id, body.name,
-                                       request.app.state.profiles)
+        prof = await asyncio.to_thread(
+            request.app.state.live_fit.adopt, suggestion_id, body.name, request.app.state.profiles
+        )
     except ProfileError as exc:
         if exc.field == "suggestion_id":
             raise NotFound(str(exc)) from None

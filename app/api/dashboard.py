@@ -43,8 +43,9 @@ async def dashboard() -> FileResponse:
 
 @router.get("/vendor/plotly.min.js")
 async def plotly(request: Request) -> Response:
-    body, etag = await asyncio.to_thread(plotly_js)       # read from the plotly wheel once, off the loop
+    body, etag = await asyncio.to_thread(plotly_js)  # read from the plotly wheel once, off the loop
     if request.headers.get("if-none-match") == etag:
         return Response(status_code=304)
-    return Response(body, media_type="application/javascript",
-                    headers={"ETag": etag, "Cache-Control": "public, max-age=86400"})
+    return Response(
+        body, media_type="application/javascript", headers={"ETag": etag, "Cache-Control": "public, max-age=86400"}
+    )

@@ -14,20 +14,28 @@ def get_twin(request: Request) -> Twin:
     return request.app.state.twin
 
 
-def client_id(request: Request,
-              x_fintwin_client: Annotated[str | None, Header(max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$",
-                                                             description="your client id (hello.client_id)")] = None,
-              x_fintwin_secret: Annotated[str | None, Header(max_length=128,
-                                                             description="its secret (hello.client_secret)")] = None,
-              ) -> str | None:
+def client_id(
+    request: Request,
+    x_fintwin_client: Annotated[
+        str | None, Header(max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$", description="your client id (hello.client_id)")
+    ] = None,
+    x_fintwin_secret: Annotated[
+        str | None, Header(max_length=128, description="its secret (hello.client_secret)")
+    ] = None,
+) -> str | None:
     """Who is asking, proven (``app.identity``): the id of X-Fintwin-Client if X-Fintwin-Secret
     is its secret (403 otherwise); None for a client that names nobody."""
     if not x_fintwin_client:
         return None
     if not request.app.state.views.identities.proves(x_fintwin_client, x_fintwin_secret):
-        raise HTTPException(403, detail={"msg": f"X-Fintwin-Client {x_fintwin_client!r} needs its own "
-                                                "X-Fintwin-Secret (the client_secret of your websocket's hello, "
-                                                "or of POST /api/clients)"})
+        raise HTTPException(
+            403,
+            detail={
+                "msg": f"X-Fintwin-Client {x_fintwin_client!r} needs its own "
+                "X-Fintwin-Secret (the client_secret of your websocket's hello, "
+                "or of POST /api/clients)"
+            },
+        )
     return x_fintwin_client
 
 
@@ -35,15 +43,21 @@ def same_client(named: str, client: str | None) -> str:
     """A request that names a client (``client_id`` in its body or query) may name only the
     client it proved to be: 403 otherwise."""
     if client != named:
-        raise HTTPException(403, detail={"msg": f"this request names client {named!r}: prove it is you with "
-                                                "X-Fintwin-Client and X-Fintwin-Secret (you may act only as yourself)"})
+        raise HTTPException(
+            403,
+            detail={
+                "msg": f"this request names client {named!r}: prove it is you with "
+                "X-Fintwin-Client and X-Fintwin-Secret (you may act only as yourself)"
+            },
+        )
     return named
 
 
-def client_if_proven(request: Request,
-                     x_fintwin_client: Annotated[str | None, Header(max_length=64,
-                                                                    pattern=r"^[A-Za-z0-9_.:-]+$")] = None,
-                     x_fintwin_secret: Annotated[str | None, Header(max_length=128)] = None) -> str | None:
+def client_if_proven(
+    request: Request,
+    x_fintwin_client: Annotated[str | None, Header(max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")] = None,
+    x_fintwin_secret: Annotated[str | None, Header(max_length=128)] = None,
+) -> str | None:
     """For STOP, which anyone may send and which is never refused: the proven id, or None."""
     if x_fintwin_client and request.app.state.views.identities.proves(x_fintwin_client, x_fintwin_secret):
         return x_fintwin_client
@@ -69,5 +83,8 @@ OwnerDep = Annotated[str, Depends(job_owner)]
 
 def too_busy(exc: JobsBusy) -> HTTPException:
     """429 with Retry-After (whole seconds): the owner's own job runs, or every worker is busy."""
-    return HTTPException(429, detail={"msg": str(exc), "reason": exc.reason, "retry_after_s": exc.retry_after},
-                         headers={"Retry-After": str(exc.retry_after)})
+    return HTTPException(
+        429,
+        detail={"msg": str(exc), "reason": exc.reason, "retry_after_s": exc.retry_after},
+        headers={"Retry-After": str(exc.retry_after)},
+    )

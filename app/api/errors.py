@@ -21,7 +21,7 @@ from model import ParameterError
 from model.params import GAIT_FIELD, gait_error_in_user_terms
 from model.servos import SERVO_NAMES
 
-_POSE_INDEX = {name: i for i, name in enumerate(SERVO_NAMES)}      # pose.L2 -> angles_deg[1]
+_POSE_INDEX = {name: i for i, name in enumerate(SERVO_NAMES)}  # pose.L2 -> angles_deg[1]
 EXCERPT = 60
 
 
@@ -44,9 +44,13 @@ def excerpt(value: Any) -> Any:
 
 
 def field_error(loc: list[Any], msg: str, value: Any = None, kind: str = "value_error") -> dict[str, Any]:
-    msg = msg.encode("utf-8", "backslashreplace").decode("utf-8")         # a name quoted from the input
-    return {"loc": [excerpt(str(x)) if not isinstance(x, int) else x for x in loc], "msg": msg, "type": kind,
-            "input": excerpt(value)}
+    msg = msg.encode("utf-8", "backslashreplace").decode("utf-8")  # a name quoted from the input
+    return {
+        "loc": [excerpt(str(x)) if not isinstance(x, int) else x for x in loc],
+        "msg": msg,
+        "type": kind,
+        "input": excerpt(value),
+    }
 
 
 def unprocessable(loc: list[Any], msg: str, value: Any = None) -> HTTPException:
@@ -111,8 +115,9 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
-        return JSONResponse({"detail": shaped(exc.status_code, exc.detail)}, status_code=exc.status_code,
-                            headers=exc.headers)
+        return JSONResponse(
+            {"detail": shaped(exc.status_code, exc.detail)}, status_code=exc.status_code, headers=exc.headers
+        )
 
     for cls in (ParameterError, LinkError, LinkUrlError, ControlHeld, LimitsWidened, StoreError):
         app.add_exception_handler(cls, _mapped)

@@ -46,11 +46,13 @@ class MapIn(Strict):
 
 class OptimizeIn(Strict):
     objective: lab.ObjectiveName
-    target: float | None = Field(None, ge=-lab.MAX_YAW_RATE, le=lab.MAX_YAW_RATE,
-                                 description="yaw-rate: the yaw rate to reach, rad/s")
+    target: float | None = Field(
+        None, ge=-lab.MAX_YAW_RATE, le=lab.MAX_YAW_RATE, description="yaw-rate: the yaw rate to reach, rad/s"
+    )
     fix: dict[GaitName, Finite] = Field(default_factory=dict, max_length=10, description="fields pinned, user units")
     within: dict[GaitName, Annotated[list[Finite], Field(min_length=2, max_length=2)]] = Field(
-        default_factory=dict, max_length=10, description="fields searched, [lo, hi] in user units")
+        default_factory=dict, max_length=10, description="fields searched, [lo, hi] in user units"
+    )
     base: GaitIn | None = Field(None, description="the gait the rest comes from (default: the robot's)")
     seed: int = Field(0, ge=0, le=2**31 - 1)
 
@@ -69,7 +71,7 @@ def _model(twin) -> dict:
     return {"variant": state.variant, "profile": state.profile, "flags": state.flags}
 
 
-MAP_TIMEOUT_S = 600.0          # no request waits for it: long enough for a first map's compile on a slow machine
+MAP_TIMEOUT_S = 600.0  # no request waits for it: long enough for a first map's compile on a slow machine
 OPTIMIZE_TIMEOUT_S = 900.0
 JobId = Annotated[str, Path(max_length=64, pattern=r"^[a-z]+-[0-9a-f]+$", description="the job's id (its 202 said)")]
 
@@ -81,14 +83,17 @@ def _failure(what: str, timeout_s: float):
         if isinstance(exc, JobTimeout):
             return 503, f"the {what} took longer than {timeout_s:g} s and was stopped: ask for less"
         return 500, f"the {what} failed: {exc}"
+
     return error
 
 
-async def _start(request: Request, response: Response, owner: str, kind: str, target: str, *args,
-                 timeout_s: float, total: dict) -> dict:
+async def _start(
+    request: Request, response: Response, owner: str, kind: str, target: str, *args, timeout_s: float, total: dict
+) -> dict:
     try:
-        job = await request.app.state.jobs.background.start(owner, kind, target, *args, timeout_s=timeout_s,
-                                                            error=_failure(kind, timeout_s), total=total)
+        job = await request.app.state.jobs.background.start(
+            owner, kind, target, *args, timeout_s=timeout_s, error=_failure(kind, timeout_s), total=total
+        )
     except JobsBusy as exc:
         raise too_busy(exc) from None
     response.headers["Location"] = f"/api/lab/jobs/{job.id}"
@@ -98,11 +103,21 @@ async def _start(request: Request, response: Response, owner: str, kind: str, ta
 def _job(request: Request, job_id: str, owner: str) -> Job:
     job = request.app.state.jobs.background.get(job_id)
     if job is None:
-        raise HTTPException(404, detail={"msg": f"no job {job_id!r}: it never was, or it ended over "
-                                                f"{request.app.state.jobs.background.keep_s:g} s ago"})
+        raise HTTPException(
+            404,
+            detail={
+                "msg": f"no job {job_id!r}: it never was, or it ended over "
+                f"{request.app.state.jobs.background.keep_s:g} s ago"
+            },
+        )
     if job.owner != owner:
-        raise HTTPException(403, detail={"msg": f"job {job_id!r} is another client's: only the client that "
-                                                "started it (its X-Fintwin-Client and -Secret) may see or cancel it"})
+        raise HTTPException(
+            403,
+            detail={
+                "msg": f"job {job_id!r} is another client's: only the client that "
+                "started it (its X-Fintwin-Client and -Secret) may see or cancel it"
+            },
+        )
     return job
 
 
@@ -110,8 +125,12 @@ def _job(request: Request, job_id: str, owner: str) -> Job:
 async def metrics() -> dict:
     """Every metric a map or an optimisation reports: name, label, unit, meaning; the
     optimiser's objectives (``objective_choices``: name, label, and its target's unit or null)."""
-    return {"metrics": lab.metric_list(), "objectives": list(lab.OBJECTIVES), "objective_choices": lab.objective_list(),
-            "max_side": lab.MAX_MAP_SIDE}
+    return {
+        "metrics": lab.metric_list(),
+        "objectives": list(lab.OBJECTIVES),
+        "objective_choices": lab.objective_list(),
+        "max_side": lab.MAX_MAP_SIDE,
+    }
 
 
 @router.post("/map", status_code=202, responses=responses(*COMMON, 429))
@@ -131,9 +150,20 @@ async def gait_map(body: MapIn, request: Request, response: Response, twin: Twin
             where = exc.field.rsplit(".", 1)[-1]
             raise unprocessable([name, where if where in ("lo", "hi", "n") else "hi"], exc.allowed, exc.value) from None
     base = _base(twin, body.base)
-    return await _start(request, response, owner, "map", "app.lab:gait_map", body.x.model_dump(), body.y.model_dump(),
-                        base, twin.params, _model(twin), timeout_s=MAP_TIMEOUT_S,
-                        total={"done": 0, "of": body.x.n * body.y.n, "unit": "gaits", "stage": "starting"})
+    return await _start(
+        request,
+        response,
+        owner,
+        "map",
+        "app.lab:gait_map",
+        body.x.model_dump(),
+        body.y.model_dump(),
+        base,
+        twin.params,
+        _model(twin),
+        timeout_s=MAP_TIMEOUT_S,
+        total={"done": 0, "of": body.x.n * body.y.n, "unit": "gaits", "stage": "starting"},
+    )
 
 
 @router.post("/optimize", status_code=202, responses=responses(*COMMON, 429))
@@ -146,8 +176,9 @@ async def optimize(body: OptimizeIn, request: Request, response: Response, twin:
     objective: str = body.objective
     if body.objective in lab.TARGET_UNITS:
         if body.target is None:
-            raise unprocessable(["target"], f"{objective} needs the target yaw rate "
-                                            f"({lab.TARGET_UNITS[body.objective]})")
+            raise unprocessable(
+                ["target"], f"{objective} needs the target yaw rate ({lab.TARGET_UNITS[body.objective]})"
+            )
         objective = f"{objective}={body.target}"
     elif body.target is not None:
         raise unprocessable(["target"], f"{objective} takes no target", body.target)
@@ -158,10 +189,22 @@ async def optimize(body: OptimizeIn, request: Request, response: Response, twin:
     except ParameterError as exc:
         section, _, name = exc.field.partition(".")
         raise unprocessable([section, name] if name else [section], exc.allowed, exc.value) from None
-    return await _start(request, response, owner, "optimize", "app.lab:optimize", objective, dict(body.fix),
-                        {k: list(v) for k, v in within.items()}, base, twin.params, body.seed, _model(twin),
-                        timeout_s=OPTIMIZE_TIMEOUT_S, total={"done": 0, "of": lab.MAX_GENERATIONS,
-                                                             "unit": "generations", "stage": "starting"})
+    return await _start(
+        request,
+        response,
+        owner,
+        "optimize",
+        "app.lab:optimize",
+        objective,
+        dict(body.fix),
+        {k: list(v) for k, v in within.items()},
+        base,
+        twin.params,
+        body.seed,
+        _model(twin),
+        timeout_s=OPTIMIZE_TIMEOUT_S,
+        total={"done": 0, "of": lab.MAX_GENERATIONS, "unit": "generations", "stage": "starting"},
+    )
 
 
 @router.get("/jobs", responses=responses(*COMMON))

@@ -25,7 +25,7 @@ from app import __version__, stream
 
 router = APIRouter()
 log = logging.getLogger("fintwin.live")
-BATCH = 64            # messages per frame at most
+BATCH = 64  # messages per frame at most
 MAX_CLIENT_FRAME = 1024
 
 
@@ -44,13 +44,18 @@ async def live(ws: WebSocket) -> None:
     view.kick = kicked.set
     sub = view.sub
     scene = app.state.scene
-    hello = stream.Hello(client_id=view.id, client_secret=view.secret, version=__version__,
-                         stream_version=stream.STREAM_VERSION,
-                         viser_port=None if scene is None else scene.port, model=twin.model_info(),
-                         status=twin.status())
+    hello = stream.Hello(
+        client_id=view.id,
+        client_secret=view.secret,
+        version=__version__,
+        stream_version=stream.STREAM_VERSION,
+        viser_port=None if scene is None else scene.port,
+        model=twin.model_info(),
+        status=twin.status(),
+    )
     await ws.send_text(hello.to_json())
     if resumed and view.player is not None and view.player.active:
-        view.deliver(view.player.state(gap=True))        # where its replay is now
+        view.deliver(view.player.state(gap=True))  # where its replay is now
     twin.publish_status()
 
     async def sender() -> None:
@@ -72,12 +77,12 @@ async def live(ws: WebSocket) -> None:
             if message["type"] == "websocket.disconnect":
                 return
             text = message.get("text")
-            if text is None:                      # a binary frame: not KeyError('text') in the log
+            if text is None:  # a binary frame: not KeyError('text') in the log
                 await ws.close(code=1003, reason="frames from clients are text")
                 return
             if text == "ping":
                 await ws.send_text(pong)
-            elif text == "bye":                   # the page is closing: no grace period to wait out
+            elif text == "bye":  # the page is closing: no grace period to wait out
                 said_bye.set()
                 return
             elif len(text) > MAX_CLIENT_FRAME:
@@ -94,8 +99,10 @@ async def live(ws: WebSocket) -> None:
             t.add_done_callback(_quiet)
         # the viewer is away (its id, control and replay kept for its return), unless a newer
         # websocket of the same client serves it already
-        if views.leave(view, connection, gone=lambda: twin.release_control(view.id, "disconnected")) \
-                and said_bye.is_set():
+        if (
+            views.leave(view, connection, gone=lambda: twin.release_control(view.id, "disconnected"))
+            and said_bye.is_set()
+        ):
             views.expire_now(view)
         if kicked.is_set():
             with contextlib.suppress(RuntimeError, OSError):

@@ -78,8 +78,12 @@ async def get_profile(name: ProfileName, request: Request) -> dict:
 
 
 @router.post("/profiles", status_code=201, responses=responses(*COMMON, 409))
-async def import_profile(request: Request, twin: TwinDep, client: ClientDep,
-                         body: Annotated[PlainObject, Body(description="a profile file's JSON")]) -> dict:
+async def import_profile(
+    request: Request,
+    twin: TwinDep,
+    client: ClientDep,
+    body: Annotated[PlainObject, Body(description="a profile file's JSON")],
+) -> dict:
     """Add a profile from its JSON (needs control); refused naming the field at fault."""
     twin.control.check(client)
     try:

@@ -36,8 +36,12 @@ async def replay_status(request: Request, client_id: Annotated[ClientId, Query()
 async def replay_speeds() -> dict:
     """A replay's speeds: the bounds any speed must be within, the default, and the choices
     the dashboard offers (multiples of real time)."""
-    return {"min": player_rules.MIN_SPEED, "max": player_rules.MAX_SPEED, "default": player_rules.DEFAULT_SPEED,
-            "choices": list(player_rules.SPEED_CHOICES)}
+    return {
+        "min": player_rules.MIN_SPEED,
+        "max": player_rules.MAX_SPEED,
+        "default": player_rules.DEFAULT_SPEED,
+        "choices": list(player_rules.SPEED_CHOICES),
+    }
 
 
 @router.post("", responses=ERRORS)

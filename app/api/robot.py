@@ -24,8 +24,12 @@ COMMAND_ERRORS = responses(*COMMON, 409, 502, 503, 504)
 @router.get("/health", tags=["server"], responses=responses(400, 403))
 async def health(twin: TwinDep) -> dict:
     """Is the server up, and the robot link (no token needed)."""
-    return {"status": "ok", "version": __version__, "link": None if twin.link is None else twin.link.state,
-            "uptime_s": twin.uptime_s}
+    return {
+        "status": "ok",
+        "version": __version__,
+        "link": None if twin.link is None else twin.link.state,
+        "uptime_s": twin.uptime_s,
+    }
 
 
 @router.get("/link", tags=["link"], responses=responses(*COMMON))
@@ -62,11 +66,27 @@ async def gait_fields(twin: TwinDep) -> dict:
     the dashboard draws its sliders from this); and ``joints``, the servos a pose sets, in
     the order of its ``angles_deg``, with the limits the host holds them to (degrees)."""
     defaults = Gait().to_degrees()
-    return {"fields": [{"name": f.user_name, "label": f.label, "doc": f.doc, "unit": f.unit, "min": f.lo, "max": f.hi,
-                        "min_open": f.lo_open, "max_open": f.hi_open, "step": f.step, "default": defaults[f.user_name]}
-                       for f in GAIT_FIELDS],
-            "joints": [{"name": name, "min": s.min_deg, "max": s.max_deg}
-                       for name, s in zip(SERVO_NAMES, twin.params.servos.all(), strict=True)]}
+    return {
+        "fields": [
+            {
+                "name": f.user_name,
+                "label": f.label,
+                "doc": f.doc,
+                "unit": f.unit,
+                "min": f.lo,
+                "max": f.hi,
+                "min_open": f.lo_open,
+                "max_open": f.hi_open,
+                "step": f.step,
+                "default": defaults[f.user_name],
+            }
+            for f in GAIT_FIELDS
+        ],
+        "joints": [
+            {"name": name, "min": s.min_deg, "max": s.max_deg}
+            for name, s in zip(SERVO_NAMES, twin.params.servos.all(), strict=True)
+        ],
+    }
 
 
 @router.get("/gait", tags=["gait"], responses=responses(*COMMON))
@@ -83,8 +103,12 @@ async def put_gait(body: GaitIn, twin: TwinDep, client: ClientDep) -> GaitAck:
     gait = (twin.gait or Gait()).with_user(**body.model_dump(exclude_none=True))
     result = await twin.set_gait(gait, client)
     assert twin.gait is not None
-    return GaitAck(seq=result.ack.seq, t_effective_s=result.ack.t_s, rtt_ms=round(result.rtt_s * 1000, 2),
-                   gait=twin.gait.to_degrees())
+    return GaitAck(
+        seq=result.ack.seq,
+        t_effective_s=result.ack.t_s,
+        rtt_ms=round(result.rtt_s * 1000, 2),
+        gait=twin.gait.to_degrees(),
+    )
 
 
 @router.post("/stop", tags=["gait"], responses=responses(400, 401, 403, 413, 502, 503, 504))
@@ -136,5 +160,16 @@ async def register_client(body: ClientLabelIn, request: Request) -> dict:
 async def clients(request: Request) -> dict:
     """Every subscriber of the live stream (websockets, recorder, 3D view): what waits, what it dropped."""
     hub = request.app.state.hub
-    return {"subscribers": [{"name": s.name, "pending": s.pending, "delivered": s.delivered, "drops": s.drops,
-                             "event_drops": s.event_drops} for s in hub.subscribers], "published": hub.published}
+    return {
+        "subscribers": [
+            {
+                "name": s.name,
+                "pending": s.pending,
+                "delivered": s.delivered,
+                "drops": s.drops,
+                "event_drops": s.event_drops,
+            }
+            for s in hub.subscribers
+        ],
+        "published": hub.published,
+    }

@@ -36,18 +36,33 @@ def _plain(value: Any) -> Any:
     found = problem(value)
     if found is not None:
         loc, msg, bad = found
-        raise ValidationError.from_exception_data("plain JSON", [InitErrorDetails(
-            type=PydanticCustomError("plain_json", msg), loc=loc, input=bad)])
+        raise ValidationError.from_exception_data(
+            "plain JSON", [InitErrorDetails(type=PydanticCustomError("plain_json", msg), loc=loc, input=bad)]
+        )
     return value
 
 
 Params = Annotated[dict[str, dict[str, Any]], AfterValidator(_plain)]
 PlainObject = Annotated[dict[str, Any], AfterValidator(_plain)]
-ClientId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$",
-                                description="the client_id of your websocket's hello message")]
+ClientId = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=64,
+        pattern=r"^[A-Za-z0-9_.:-]+$",
+        description="the client_id of your websocket's hello message",
+    ),
+]
 SessionId = Annotated[int, Field(ge=1, le=(1 << 63) - 1, description="a session's id")]
-ProfileName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$",
-                                   description="letters, digits, _ . - (a file name in the data folder)")]
+ProfileName = Annotated[
+    str,
+    Field(
+        min_length=1,
+        max_length=64,
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$",
+        description="letters, digits, _ . - (a file name in the data folder)",
+    ),
+]
 
 
 class Strict(BaseModel):
@@ -89,7 +104,7 @@ ERRORS = {
     415: "the uploaded file is not text",
     422: "a bad field: detail lists each, loc names it",
     429: "no worker for this job now: your own job is running, or every worker is busy (detail.reason: yours, "
-         "full); try again after Retry-After seconds",
+    "full); try again after Retry-After seconds",
     502: "the robot refused the command (detail.reason)",
     503: "the robot link is down, or the server is busy",
     504: "no ACK from the robot in time",
@@ -99,8 +114,9 @@ ERRORS = {
 
 def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     """OpenAPI ``responses`` for the error statuses a route really answers."""
-    return {code: {"description": ERRORS[code], "model": FieldErrorsOut if code == 422 else ProblemOut}
-            for code in codes}
+    return {
+        code: {"description": ERRORS[code], "model": FieldErrorsOut if code == 422 else ProblemOut} for code in codes
+    }
 
 
 COMMON = (400, 401, 403, 413, 422)
@@ -116,10 +132,12 @@ def _gait_field(f) -> tuple[Any, Any]:
 
 
 GaitIn = create_model(  # type: ignore[call-overload]
-    "GaitIn", __base__=Strict,
+    "GaitIn",
+    __base__=Strict,
     __doc__="A gait in the API's names (degrees where a name says _deg). Fields left out keep their "
-            "current values (the last acked gait, or the defaults).",
-    **{f.user_name: _gait_field(f) for f in GAIT_FIELDS})
+    "current values (the last acked gait, or the defaults).",
+    **{f.user_name: _gait_field(f) for f in GAIT_FIELDS},
+)
 
 
 class GaitAck(BaseModel):
@@ -131,9 +149,12 @@ class GaitAck(BaseModel):
 
 class PoseIn(Strict):
     model_config = ConfigDict(json_schema_extra={"example": {"angles_deg": [0, 30, -45, 0, -30, -45]}})
-    angles_deg: list[float] = Field(min_length=len(SERVO_NAMES), max_length=len(SERVO_NAMES),
-                                    description=f"servo angles {' '.join(SERVO_NAMES)} ([Ry Rz Ry] joint angles), "
-                                                "degrees (GET /api/gait/fields: joints, their limits)")
+    angles_deg: list[float] = Field(
+        min_length=len(SERVO_NAMES),
+        max_length=len(SERVO_NAMES),
+        description=f"servo angles {' '.join(SERVO_NAMES)} ([Ry Rz Ry] joint angles), "
+        "degrees (GET /api/gait/fields: joints, their limits)",
+    )
 
 
 class CommandAck(BaseModel):
@@ -162,15 +183,15 @@ class ClientLabelIn(Strict):
 
 
 # --- the model ---------------------------------------------------------------------------------
-VARIANT_PATTERN = f"^({'|'.join(BUILT_IN_VARIANTS)})$"      # a str and a pattern: the answers stay as before
+VARIANT_PATTERN = f"^({'|'.join(BUILT_IN_VARIANTS)})$"  # a str and a pattern: the answers stay as before
 
 
 class ModelIn(Strict):
-    model_config = ConfigDict(json_schema_extra={"example": {"variant": BUILT_IN_VARIANTS[-1],
-                                                             "params": {"fin": {"force_scale": 0.8}}}})
+    model_config = ConfigDict(
+        json_schema_extra={"example": {"variant": BUILT_IN_VARIANTS[-1], "params": {"fin": {"force_scale": 0.8}}}}
+    )
     variant: str = Field(DEFAULT_VARIANT, pattern=VARIANT_PATTERN)
-    params: Params = Field(default_factory=dict,
-                           description="overrides of FishParams, nested as GET /api/model shows")
+    params: Params = Field(default_factory=dict, description="overrides of FishParams, nested as GET /api/model shows")
     profile: ProfileName | None = Field(None, description="switch to this profile (variant and params ignored)")
 
 
@@ -190,8 +211,16 @@ def _note_text(text: str) -> str:
     text = text.strip()
     if not text:
         raise ValueError("must hold some text (not only spaces)")
-    bad = next((c for c in text if (ord(c) < 32 and c not in "\n\t") or 0x7F <= ord(c) < 0xA0
-                or c in "\u2028\u2029\u202e\u2066\u2067\u2068\u2069\u202a\u202b\u202c\u202d"), None)
+    bad = next(
+        (
+            c
+            for c in text
+            if (ord(c) < 32 and c not in "\n\t")
+            or 0x7F <= ord(c) < 0xA0
+            or c in "\u2028\u2029\u202e\u2066\u2067\u2068\u2069\u202a\u202b\u202c\u202d"
+        ),
+        None,
+    )
     if bad is not None:
         raise ValueError(f"must not hold control characters (it holds U+{ord(bad):04X})")
     return text
@@ -203,15 +232,24 @@ NoteText = Annotated[Text, Field(min_length=1, max_length=500), AfterValidator(_
 class AnnotationIn(Strict):
     model_config = ConfigDict(json_schema_extra={"example": {"text": "fin L2 touched the wall", "session_s": 12.5}})
     text: NoteText = Field(description="the note: 1-500 characters, no control characters but newline and tab")
-    session_s: float | None = Field(None, ge=0, le=1e9, description="session time it points at (a replay's "
-                                    "sample.session_s); leave out for the recording's time now")
-    t_s: float | None = Field(None, ge=-1e9, le=1e12, description="or the robot time it points at (a live "
-                              "sample.t_s; within the last minute of the recording)")
+    session_s: float | None = Field(
+        None,
+        ge=0,
+        le=1e9,
+        description="session time it points at (a replay's sample.session_s); leave out for the recording's time now",
+    )
+    t_s: float | None = Field(
+        None,
+        ge=-1e9,
+        le=1e12,
+        description="or the robot time it points at (a live sample.t_s; within the last minute of the recording)",
+    )
 
 
 class ReplayIn(Strict):
-    model_config = ConfigDict(json_schema_extra={"example": {"client_id": "viewer-1a2b3c", "session_id": 1,
-                                                             "speed": 2.0, "start_s": 0}})
+    model_config = ConfigDict(
+        json_schema_extra={"example": {"client_id": "viewer-1a2b3c", "session_id": 1, "speed": 2.0, "start_s": 0}}
+    )
     client_id: ClientId
     session_id: SessionId
     speed: float = Field(DEFAULT_SPEED, ge=MIN_SPEED, le=MAX_SPEED)
@@ -235,29 +273,63 @@ class WhatIfIn(Strict):
     profile: ProfileName | None = Field(None, description="re-run with this profile instead")
 
 
-RunChannel = Literal["ax", "ay", "az", "gx", "gy", "gz", "p_ax", "p_ay", "p_gz", "p_thrust", "p_speed", "p_x", "p_y",
-                     "p_heading", "phase"]
+RunChannel = Literal[
+    "ax",
+    "ay",
+    "az",
+    "gx",
+    "gy",
+    "gz",
+    "p_ax",
+    "p_ay",
+    "p_gz",
+    "p_thrust",
+    "p_speed",
+    "p_x",
+    "p_y",
+    "p_heading",
+    "phase",
+]
 
 
 class RunIn(Strict):
     session_id: SessionId
-    what_if: WhatIfIn | None = Field(None, description="re-run the prediction with another model: the run's p_ax, "
-                                     "p_ay, p_gz and p_speed are then the what-if's")
-    event: str | None = Field(None, pattern=r"^(gait|mark|annotation):[0-9]{1,9}$",
-                              description="align='event': gait:N (its N-th gait change, from 0), mark:N (its N-th "
-                                          "timeline mark) or annotation:ID")
+    what_if: WhatIfIn | None = Field(
+        None,
+        description="re-run the prediction with another model: the run's p_ax, "
+        "p_ay, p_gz and p_speed are then the what-if's",
+    )
+    event: str | None = Field(
+        None,
+        pattern=r"^(gait|mark|annotation):[0-9]{1,9}$",
+        description="align='event': gait:N (its N-th gait change, from 0), mark:N (its N-th "
+        "timeline mark) or annotation:ID",
+    )
     offset_s: float = Field(0.0, ge=-1e6, le=1e6, description="added to the run's time on the shared axis, s")
     label: Text | None = Field(None, max_length=100)
 
 
 class RunsIn(Strict):
-    model_config = ConfigDict(json_schema_extra={"example": {
-        "runs": [{"session_id": 1}, {"session_id": 2, "offset_s": 0.5}], "align": "event", "channels": ["ax", "p_ax"]}})
+    model_config = ConfigDict(
+        json_schema_extra={
+            "example": {
+                "runs": [{"session_id": 1}, {"session_id": 2, "offset_s": 0.5}],
+                "align": "event",
+                "channels": ["ax", "p_ax"],
+            }
+        }
+    )
     runs: list[RunIn] = Field(min_length=1, max_length=6)
-    align: Literal["session", "robot", "event"] = Field("session", description="session: each from its own start; "
-                                                        "robot: the robot's clock; event: each run's event at 0")
+    align: Literal["session", "robot", "event"] = Field(
+        "session",
+        description="session: each from its own start; robot: the robot's clock; event: each run's event at 0",
+    )
     channels: list[RunChannel] = Field(["ax", "p_ax"], min_length=1, max_length=8)
-    t0: float | None = Field(None, ge=-1e7, le=1e7, description="the statistics' and the cycle's range on the shared "
-                             "axis, s (the whole run without)")
+    t0: float | None = Field(
+        None,
+        ge=-1e7,
+        le=1e7,
+        description="the statistics' and the cycle's range on the shared axis, s (the whole run without)",
+    )
     t1: float | None = Field(None, ge=-1e7, le=1e7)
     max_points: int = Field(1500, ge=10, le=20_000, description="points per run and channel at most")

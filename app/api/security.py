@@ -47,17 +47,17 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 PUBLIC_PREFIXES = ("/dashboard/", "/static/", "/vendor/", "/docs", "/redoc", "/openapi.json")
-PUBLIC_PATHS = frozenset({"/", "/api/health", "/favicon.ico", "/viser/"})   # /viser/: viser's client page
+PUBLIC_PATHS = frozenset({"/", "/api/health", "/favicon.ico", "/viser/"})  # /viser/: viser's client page
 UPLOAD_PATHS_SUFFIX = ("/tracks",)
-FILE_PREFIXES = ("/static/", "/vendor/")          # files: never a trailing slash
-DOCS_PREFIXES = ("/docs", "/redoc")                # FastAPI's pages: their own scripts (a CDN, inline)
+FILE_PREFIXES = ("/static/", "/vendor/")  # files: never a trailing slash
+DOCS_PREFIXES = ("/docs", "/redoc")  # FastAPI's pages: their own scripts (a CDN, inline)
 NOT_FRAMED = "frame-ancestors 'none'"
 # Paths the dashboard itself frames (a 3D view proxied on this port would be one): framed by
 # this server's own pages only (frame-ancestors 'self', X-Frame-Options: SAMEORIGIN).
 SELF_FRAMED_PREFIXES: tuple[str, ...] = ("/viser/",)
 
 
-UNRESERVED_ESCAPE = re.compile(rb"%(?:[46][1-9a-f]|[57][0-9a]|3[0-9]|2[de]|5f|7e)")   # %41 for A, %2e for .
+UNRESERVED_ESCAPE = re.compile(rb"%(?:[46][1-9a-f]|[57][0-9a]|3[0-9]|2[de]|5f|7e)")  # %41 for A, %2e for .
 
 
 def canonical(path: str, raw_path: bytes | None) -> bool:
@@ -83,7 +83,7 @@ def host_name(host_header: str) -> str | None:
         return None
     parts = urllib.parse.urlsplit("//" + text)
     try:
-        _ = parts.port                           # a port that is not a number: malformed
+        _ = parts.port  # a port that is not a number: malformed
     except ValueError:
         return None
     return parts.hostname
@@ -101,7 +101,7 @@ class Security:
     def __init__(self, app: ASGIApp, settings: Settings, frame_origin: Callable[[str], str | None]) -> None:
         self.app = app
         self.settings = settings
-        self.frame_origin = frame_origin          # the 3D view's origin for a host name (for the CSP)
+        self.frame_origin = frame_origin  # the 3D view's origin for a host name (for the CSP)
         bound = settings.host.strip().lower().strip("[]")
         self.names = {"localhost", "127.0.0.1", "::1"} | {h.lower() for h in settings.allowed_hosts}
         if not settings.wildcard:
@@ -118,9 +118,9 @@ class Security:
     def origin_ok(self, origin: str, host_header: str) -> bool:
         parts = urllib.parse.urlsplit(origin.strip())
         if parts.scheme not in ("http", "https") or not parts.netloc:
-            return False                          # "null", file://, chrome-extension://
+            return False  # "null", file://, chrome-extension://
         if parts.netloc.lower() == host_header.strip().lower():
-            return True                           # same origin
+            return True  # same origin
         return parts.hostname is not None and parts.hostname in {h.lower() for h in self.settings.allowed_hosts}
 
     def token_ok(self, headers: dict[str, str], query: dict[str, list[str]]) -> bool:
@@ -145,16 +145,22 @@ class Security:
         client = scope.get("client")
         peer = client[0] if client else ""
         if self.token is None and _is_ip(peer.strip("[]")) and not is_loopback(peer):
-            return 403, ("this server answers this machine only: start it with --host ADDRESS --token SECRET "
-                         "to serve other machines")
+            return 403, (
+                "this server answers this machine only: start it with --host ADDRESS --token SECRET "
+                "to serve other machines"
+            )
         host = headers.get("host", "")
         if not self.host_ok(host_name(host)):
-            return 400, (f"Host {host[:80]!r} is not this server's name: use its address, or start it with "
-                         "--allow-host NAME")
+            return 400, (
+                f"Host {host[:80]!r} is not this server's name: use its address, or start it with --allow-host NAME"
+            )
         method = scope.get("method", "GET")
         origin = headers.get("origin")
-        if origin is not None and (scope["type"] == "websocket" or method not in SAFE_METHODS) \
-                and not self.origin_ok(origin, host):
+        if (
+            origin is not None
+            and (scope["type"] == "websocket" or method not in SAFE_METHODS)
+            and not self.origin_ok(origin, host)
+        ):
             return 403, f"requests from the web page {origin[:80]!r} may not change this server"
         path = scope.get("path", "")
         if path != "/" and not canonical(path, scope.get("raw_path")):
@@ -235,10 +241,14 @@ class Security:
         out = [h for h in headers if h[0].lower() not in OURS]
         path = scope.get("path", "")
         if SELF_FRAMED_PREFIXES and path.startswith(SELF_FRAMED_PREFIXES):
-            return out + [*FIXED[:2], (b"x-frame-options", b"SAMEORIGIN"),
-                          (b"content-security-policy", b"frame-ancestors 'self'")]
-        policy = self.csp(scope) if (html or path == "/dashboard/") and not path.startswith(DOCS_PREFIXES) \
-            else NOT_FRAMED
+            return out + [
+                *FIXED[:2],
+                (b"x-frame-options", b"SAMEORIGIN"),
+                (b"content-security-policy", b"frame-ancestors 'self'"),
+            ]
+        policy = (
+            self.csp(scope) if (html or path == "/dashboard/") and not path.startswith(DOCS_PREFIXES) else NOT_FRAMED
+        )
         return out + [*FIXED, (b"content-security-policy", policy.encode("latin-1"))]
 
     def csp(self, scope: Scope) -> str:
@@ -249,11 +259,21 @@ class Security:
         name = host_name(host) or "localhost"
         frame = self.frame_origin(name)
         ws = f"ws://{host} wss://{host}" if host else ""
-        return "; ".join([
-            "default-src 'self'", "script-src 'self'", "style-src 'self' 'unsafe-inline'",
-            "img-src 'self' data: blob:", "font-src 'self' data:", f"connect-src 'self' {ws}".strip(),
-            f"frame-src {frame}" if frame else "frame-src 'none'", NOT_FRAMED, "base-uri 'none'",
-            "form-action 'self'", "object-src 'none'"])
+        return "; ".join(
+            [
+                "default-src 'self'",
+                "script-src 'self'",
+                "style-src 'self' 'unsafe-inline'",
+                "img-src 'self' data: blob:",
+                "font-src 'self' data:",
+                f"connect-src 'self' {ws}".strip(),
+                f"frame-src {frame}" if frame else "frame-src 'none'",
+                NOT_FRAMED,
+                "base-uri 'none'",
+                "form-action 'self'",
+                "object-src 'none'",
+            ]
+        )
 
 
 FIXED = [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer"), (b"x-frame-options", b"DENY")]
@@ -262,8 +282,17 @@ OURS = frozenset({b"x-content-type-options", b"referrer-policy", b"x-frame-optio
 
 async def _answer(send: Send, status: int, reason: str) -> None:
     body = json.dumps({"detail": {"msg": reason}}).encode()
-    await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                            *FIXED, (b"content-security-policy", NOT_FRAMED.encode())]
-                + ([(b"www-authenticate", b"Bearer")] if status == 401 else [])})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                *FIXED,
+                (b"content-security-policy", NOT_FRAMED.encode()),
+            ]
+            + ([(b"www-authenticate", b"Bearer")] if status == 401 else []),
+        }
+    )
     await send({"type": "http.response.body", "body": body})

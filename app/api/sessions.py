@@ -95,8 +95,9 @@ async def get_session(session_id: int, request: Request) -> dict:
 
 
 @router.patch("/sessions/{session_id}", responses=CHANGE)
-async def patch_session(session_id: int, body: SessionPatch, request: Request, twin: TwinDep,
-                        client: ClientDep) -> dict:
+async def patch_session(
+    session_id: int, body: SessionPatch, request: Request, twin: TwinDep, client: ClientDep
+) -> dict:
     """Rename a session or change its notes (needs control)."""
     twin.control.check(client)
     info = await asyncio.to_thread(_store(request).update, session_id, body.name, body.notes)
@@ -116,10 +117,13 @@ async def delete_session(session_id: int, request: Request, twin: TwinDep, clien
 
 
 @router.get("/sessions/{session_id}/data", responses=READ)
-async def session_data(session_id: int, request: Request,
-                       t0: Annotated[float | None, Query(allow_inf_nan=False, description="session time, s")] = None,
-                       t1: Annotated[float | None, Query(allow_inf_nan=False)] = None,
-                       max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000) -> dict:
+async def session_data(
+    session_id: int,
+    request: Request,
+    t0: Annotated[float | None, Query(allow_inf_nan=False, description="session time, s")] = None,
+    t1: Annotated[float | None, Query(allow_inf_nan=False)] = None,
+    max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000,
+) -> dict:
     """The chart channels over [t0, t1] (session time), decimated to at most ``max_points``
     per channel: the min and the max of each bucket, so peaks are kept."""
     return await asyncio.to_thread(_store(request).window, session_id, t0, t1, max_points)
@@ -130,14 +134,19 @@ def _filename(session: dict[str, Any], suffix: str) -> dict[str, str]:
     slug = re.sub(r"[^A-Za-z0-9]+", "-", session["name"]).strip("-").lower()[:60]
     stem = f"fintwin-{session['id']}" + (f"-{slug}" if slug else "")
     full = f"fintwin-{session['id']}-{session['name'][:60]}{suffix}"
-    return {"Content-Disposition": f'attachment; filename="{stem}{suffix}"; '
-                                   f"filename*=UTF-8''{urllib.parse.quote(full, safe='')}"}
+    return {
+        "Content-Disposition": f'attachment; filename="{stem}{suffix}"; '
+        f"filename*=UTF-8''{urllib.parse.quote(full, safe='')}"
+    }
 
 
 @router.get("/sessions/{session_id}/export", responses=READ)
-async def export_session(session_id: int, request: Request,
-                         format: Annotated[str, Query(pattern="^(csv|mcap)$")] = "csv",
-                         table: Annotated[str, Query(pattern="^(samples|comparison)$")] = "samples"):
+async def export_session(
+    session_id: int,
+    request: Request,
+    format: Annotated[str, Query(pattern="^(csv|mcap)$")] = "csv",
+    table: Annotated[str, Query(pattern="^(samples|comparison)$")] = "samples",
+):
     """``csv``: the samples (one row per IMU line, measured and predicted, the fin angles, the
     video tracks), units in the header; ``table=comparison`` the phase folding and metrics per
     gait segment. ``mcap``: the session's stream messages, one channel per message type (opens
@@ -146,6 +155,7 @@ async def export_session(session_id: int, request: Request,
     info = await asyncio.to_thread(store.get, session_id)
     await asyncio.to_thread(store.check_readable, session_id)
     if format == "mcap":
+
         def mcap() -> bytes:
             return export.mcap_bytes(store, session_id, cmp.plain(cmp.compare(store, session_id)))
 
@@ -154,8 +164,9 @@ async def export_session(session_id: int, request: Request,
     if table == "comparison":
         body = await asyncio.to_thread(lambda: export.comparison_csv(cmp.compare(store, session_id)))
         return Response(body, media_type="text/csv", headers=_filename(info, "-comparison.csv"))
-    return StreamingResponse(export.csv_chunks(store, session_id), media_type="text/csv",
-                             headers=_filename(info, ".csv"))
+    return StreamingResponse(
+        export.csv_chunks(store, session_id), media_type="text/csv", headers=_filename(info, ".csv")
+    )
 
 
 async def _what_if_params(request: Request, body: WhatIfIn, loc: list[Any]) -> FishParams:
@@ -178,8 +189,9 @@ async def compare_session(session_id: int, request: Request) -> dict:
 
 
 @router.post("/sessions/{session_id}/whatif", responses=READ)
-async def what_if(session_id: int, body: WhatIfIn, request: Request,
-                  max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000) -> dict:
+async def what_if(
+    session_id: int, body: WhatIfIn, request: Request, max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000
+) -> dict:
     """Re-run the prediction over the recorded session with another variant, parameters or a
     profile: its comparison, and its forward acceleration decimated like /data (``what_if``).
     409 for a session without samples."""
@@ -197,8 +209,7 @@ async def what_if(session_id: int, body: WhatIfIn, request: Request,
 
 # --- runs side by side -----------------------------------------------------------------------------
 @router.post("/compare/runs", responses=READ)
-async def compare_runs(body: RunsIn, request: Request,
-                       format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
+async def compare_runs(body: RunsIn, request: Request, format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
     """Two or more runs overlaid on one time axis (a session, or a what-if of one): aligned by
     session time, the robot's clock, or an event of each run (``event``: a gait change, an
     annotation, a mark) at 0, each shifted by its ``offset_s``. Per run: its channels decimated
@@ -211,35 +222,64 @@ async def compare_runs(body: RunsIn, request: Request,
     channels: list[str] = list(dict.fromkeys(body.channels))
     runs = []
     for i, run in enumerate(body.runs):
-        params = None if run.what_if is None else await _what_if_params(request, run.what_if,
-                                                                          ["runs", i, "what_if"])
+        params = None if run.what_if is None else await _what_if_params(request, run.what_if, ["runs", i, "what_if"])
         label = run.label
         if params is not None and label is None:
             label = f"#{run.session_id} what-if: {run.what_if.profile or run.what_if.variant}"  # type: ignore[union-attr]
         if body.align == "event" and run.event is None:
             raise unprocessable(["runs", i, "event"], "align 'event' needs each run's event (e.g. gait:0)")
         try:
-            runs.append(await asyncio.to_thread(cmp.run_series, store, run.model_dump(), body.align, channels,
-                                                body.t0, body.t1, body.max_points, params, label))
+            runs.append(
+                await asyncio.to_thread(
+                    cmp.run_series,
+                    store,
+                    run.model_dump(),
+                    body.align,
+                    channels,
+                    body.t0,
+                    body.t1,
+                    body.max_points,
+                    params,
+                    label,
+                )
+            )
         except cmp.RunError as exc:
             raise unprocessable(["runs", i, *exc.loc], str(exc)) from None
-    result = {"align": body.align, "channels": {c: cmp.RUN_CHANNELS[c] for c in channels},
-              "t0": body.t0, "t1": body.t1, "runs": runs}
+    result = {
+        "align": body.align,
+        "channels": {c: cmp.RUN_CHANNELS[c] for c in channels},
+        "t0": body.t0,
+        "t1": body.t1,
+        "runs": runs,
+    }
     if format == "csv":
-        return Response(cmp.runs_csv(result), media_type="text/csv",
-                        headers={"Content-Disposition": 'attachment; filename="fintwin-runs.csv"'})
+        return Response(
+            cmp.runs_csv(result),
+            media_type="text/csv",
+            headers={"Content-Disposition": 'attachment; filename="fintwin-runs.csv"'},
+        )
     return result
 
 
 # --- annotations -------------------------------------------------------------------------------
-LIVE_NOTE_S = 60.0           # a live note may point this far back in robot time
-LIVE_LEAD_S = 2.0            # ... and this far ahead of the last sample the recorder has taken
+LIVE_NOTE_S = 60.0  # a live note may point this far back in robot time
+LIVE_LEAD_S = 2.0  # ... and this far ahead of the last sample the recorder has taken
 
 
 def _annotation_event(twin, action: Literal["added", "deleted"], a: dict[str, Any]) -> None:
-    twin.emit(stream.AnnotationEvent(source="live", wall_s=time.time(), action=action, session_id=a["session_id"],
-                                     annotation_id=a["id"], sess_s=a["sess_s"], t_s=a["t_s"], author=a["author"],
-                                     text=a["text"]))
+    twin.emit(
+        stream.AnnotationEvent(
+            source="live",
+            wall_s=time.time(),
+            action=action,
+            session_id=a["session_id"],
+            annotation_id=a["id"],
+            sess_s=a["sess_s"],
+            t_s=a["t_s"],
+            author=a["author"],
+            text=a["text"],
+        )
+    )
 
 
 @router.get("/sessions/{session_id}/annotations", responses=READ)
@@ -249,8 +289,9 @@ async def list_annotations(session_id: int, request: Request) -> dict:
 
 
 @router.post("/sessions/{session_id}/annotations", status_code=201, responses=CHANGE)
-async def add_annotation(session_id: int, body: AnnotationIn, request: Request, twin: TwinDep,
-                         client: ClientDep) -> dict:
+async def add_annotation(
+    session_id: int, body: AnnotationIn, request: Request, twin: TwinDep, client: ClientDep
+) -> dict:
     """Drop a time-stamped note on a session (needs control). Give ``session_s`` (a replay's
     position), or ``t_s`` (the live robot time the note was begun at; the session must be the one
     recording, and the time within its last minute), or neither for the recording's time now.
@@ -264,25 +305,28 @@ async def add_annotation(session_id: int, body: AnnotationIn, request: Request, 
     sess_s, t_s, until_s = body.session_s, None, (recorder.now_s if recording else None)
     if sess_s is None:
         if not recording:
-            await asyncio.to_thread(_store(request).get, session_id)      # 404 for no such session
-            raise unprocessable(["session_s"], f"session {session_id} is not recording: give session_s, the "
-                                "session time to annotate")
+            await asyncio.to_thread(_store(request).get, session_id)  # 404 for no such session
+            raise unprocessable(
+                ["session_s"], f"session {session_id} is not recording: give session_s, the session time to annotate"
+            )
         last = recorder.last_robot_t
         if body.t_s is None:
             sess_s, t_s = recorder.now_s, last
         else:
             # a page may hold a sample the recorder has not taken yet (it batches): LIVE_LEAD_S ahead is now
             if last is None or not -LIVE_LEAD_S <= last - body.t_s <= LIVE_NOTE_S:
-                raise unprocessable(["t_s"], f"robot time {body.t_s:g} s is not within the recording's last "
-                                    f"{LIVE_NOTE_S:g} s" + ("" if last is None else f" (its robot time is {last:g} s)"),
-                                    body.t_s)
+                raise unprocessable(
+                    ["t_s"],
+                    f"robot time {body.t_s:g} s is not within the recording's last "
+                    f"{LIVE_NOTE_S:g} s" + ("" if last is None else f" (its robot time is {last:g} s)"),
+                    body.t_s,
+                )
             sess_s, t_s = recorder.session_time(body.t_s), body.t_s
             until_s = max(recorder.now_s, sess_s)
     holder = twin.control.holder
     author = holder.label if holder is not None and holder.client_id == client else (client or "anonymous")
     try:
-        a = await asyncio.to_thread(_store(request).add_annotation, session_id, sess_s, author, body.text, t_s,
-                                    until_s)
+        a = await asyncio.to_thread(_store(request).add_annotation, session_id, sess_s, author, body.text, t_s, until_s)
     except BadInput as exc:
         raise unprocessable(["session_s" if body.t_s is None else "t_s"], str(exc), sess_s) from None
     _annotation_event(twin, "added", a)
@@ -290,8 +334,13 @@ async def add_annotation(session_id: int, body: AnnotationIn, request: Request, 
 
 
 @router.delete("/sessions/{session_id}/annotations/{annotation_id}", responses=CHANGE)
-async def delete_annotation(session_id: int, request: Request, twin: TwinDep, client: ClientDep,
-                            annotation_id: int = Path(ge=1, le=(1 << 63) - 1)) -> dict:
+async def delete_annotation(
+    session_id: int,
+    request: Request,
+    twin: TwinDep,
+    client: ClientDep,
+    annotation_id: int = Path(ge=1, le=(1 << 63) - 1),
+) -> dict:
     """Delete an annotation (needs control); answers with the one deleted."""
     twin.control.check(client)
     a = await asyncio.to_thread(_store(request).delete_annotation, session_id, annotation_id)
@@ -301,9 +350,16 @@ async def delete_annotation(session_id: int, request: Request, twin: TwinDep, cl
 
 # --- video tracks ------------------------------------------------------------------------------
 @router.post("/sessions/{session_id}/tracks", status_code=201, responses=responses(*COMMON, 404, 409, 415, 429))
-async def import_track(session_id: int, request: Request, twin: TwinDep, client: ClientDep, owner: OwnerDep,
-                       file: UploadFile = File(...), offset_s: float | None = Form(None),
-                       name: Text | None = Form(None, max_length=200)) -> dict:
+async def import_track(
+    session_id: int,
+    request: Request,
+    twin: TwinDep,
+    client: ClientDep,
+    owner: OwnerDep,
+    file: UploadFile = File(...),
+    offset_s: float | None = Form(None),
+    name: Text | None = Form(None, max_length=200),
+) -> dict:
     """Import a Tracker CSV (t, x, y in s and m; needs control). Velocity and acceleration come
     from a Savitzky-Golay filter; the track is aligned by ``offset_s`` (session time = track time +
     offset) or, without one, by cross-correlating its forward acceleration with the IMU's. The
@@ -316,9 +372,18 @@ async def import_track(session_id: int, request: Request, twin: TwinDep, client:
         raise HTTPException(413, detail={"msg": f"the file is over {tracker.MAX_BYTES // (1 << 20)} MB"})
     a = await asyncio.to_thread(lambda: (store.get(session_id), store.array(session_id, ("sess_s", "ax")))[1])
     filename = (file.filename or "track.csv")[:200]
-    result = await _job(request, "app.session.tracker:compute", data, filename, a[:, 0], a[:, 1], offset_s,
-                        timeout_s=20.0, owner=owner,
-                        too_long="the track took too long to compute: is it a Tracker export?")
+    result = await _job(
+        request,
+        "app.session.tracker:compute",
+        data,
+        filename,
+        a[:, 0],
+        a[:, 1],
+        offset_s,
+        timeout_s=20.0,
+        owner=owner,
+        too_long="the track took too long to compute: is it a Tracker export?",
+    )
     out = await asyncio.to_thread(tracker.store_track, store, session_id, result, filename, name)
     _event(twin, "track", session_id, name=out["name"])
     return out
@@ -339,20 +404,38 @@ async def get_track(session_id: int, track_id: int, request: Request) -> dict:
 
 
 @router.get("/sessions/{session_id}/smoothed", responses=responses(*COMMON, 404, 409, 422, 429))
-async def smoothed(session_id: int, request: Request, owner: OwnerDep,
-                   track: Annotated[int | None, Query(ge=1, description="a track's id (default: the last)")] = None,
-                   sigma_m: Annotated[float, Query(ge=1e-4, le=1.0, description="the track's position error, m")] =
-                   smoothing.DEFAULT_SIGMA_M,
-                   start: Annotated[str | None, Query(max_length=100, description="a variant or profile (default: "
-                                                      "the model that predicted the session)")] = None,
-                   from_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None,
-                   to_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None) -> dict:
+async def smoothed(
+    session_id: int,
+    request: Request,
+    owner: OwnerDep,
+    track: Annotated[int | None, Query(ge=1, description="a track's id (default: the last)")] = None,
+    sigma_m: Annotated[
+        float, Query(ge=1e-4, le=1.0, description="the track's position error, m")
+    ] = smoothing.DEFAULT_SIGMA_M,
+    start: Annotated[
+        str | None,
+        Query(max_length=100, description="a variant or profile (default: the model that predicted the session)"),
+    ] = None,
+    from_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None,
+    to_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None,
+) -> dict:
     """The session smoothed (docs/sessions.md, "Smoothed"): the estimator forward over its IMU
     samples with the track's positions as fixes, then the unscented RTS smoother backwards; per
     instant (session time) the path, heading, surge, sway and speed with one standard
     deviation, and the smoothed path's RMS distance from the track. At most
     300 s of robot time at once (the track's span by default). Work in a worker process with a
     time limit (429 with Retry-After while your own job runs or every worker is busy)."""
-    return await _job(request, "app.session.smooth:smooth_job", str(_store(request).data_dir), session_id, start,
-                      track, sigma_m, from_s, to_s, timeout_s=180.0, owner=owner,
-                      too_long="smoothing took too long: ask for a shorter window (from_s, to_s)")
+    return await _job(
+        request,
+        "app.session.smooth:smooth_job",
+        str(_store(request).data_dir),
+        session_id,
+        start,
+        track,
+        sigma_m,
+        from_s,
+        to_s,
+        timeout_s=180.0,
+        owner=owner,
+        too_long="smoothing took too long: ask for a shorter window (from_s, to_s)",
+    )

@@ -24,7 +24,7 @@ from fastapi.responses import Response
 
 router = APIRouter(include_in_schema=False)
 log = logging.getLogger("fintwin.view3d")
-MAX_FRAME = 50 * 1024 * 1024           # viser's own limit on one message
+MAX_FRAME = 50 * 1024 * 1024  # viser's own limit on one message
 ViewId = Annotated[str, PathParam(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
 
 
@@ -56,8 +56,13 @@ async def viser_socket(ws: WebSocket, view_id: ViewId) -> None:
         return
     asked = [Subprotocol(p) for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")][:4]
     try:
-        upstream = await connect(f"ws://127.0.0.1:{scene.port}/view/{view_id}", subprotocols=asked or None,
-                                 max_size=MAX_FRAME, compression=None, open_timeout=5)
+        upstream = await connect(
+            f"ws://127.0.0.1:{scene.port}/view/{view_id}",
+            subprotocols=asked or None,
+            max_size=MAX_FRAME,
+            compression=None,
+            open_timeout=5,
+        )
     except (OSError, TimeoutError, ConnectionClosed) as exc:
         log.warning("3D view: viser did not answer: %r", exc)
         await ws.close(code=1011, reason="the 3D view is not answering")

@@ -41,16 +41,29 @@ def add_gait_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("gait (eq 27)")
     for f in GAIT_FIELDS:
         default = f.to_user(getattr(defaults, f.name))
-        group.add_argument(gait_option(f), type=float, default=default, metavar="X",
-                           help=f"{f.doc}: {f.allowed()} (default {default:g})".replace("%", "%%"))
+        group.add_argument(
+            gait_option(f),
+            type=float,
+            default=default,
+            metavar="X",
+            help=f"{f.doc}: {f.allowed()} (default {default:g})".replace("%", "%%"),
+        )
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--variant", choices=BUILT_IN_VARIANTS, default=DEFAULT_VARIANT,
-                        help=f"the paper's model, or every extension of docs/model.md (default {DEFAULT_VARIANT})")
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                        help="change one model parameter, e.g. fin.pivot_to_tip_m=0.12 or "
-                             "options.body_drag=true (repeatable)")
+    parser.add_argument(
+        "--variant",
+        choices=BUILT_IN_VARIANTS,
+        default=DEFAULT_VARIANT,
+        help=f"the paper's model, or every extension of docs/model.md (default {DEFAULT_VARIANT})",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="change one model parameter, e.g. fin.pivot_to_tip_m=0.12 or options.body_drag=true (repeatable)",
+    )
 
 
 def gait_from_args(args: argparse.Namespace) -> Gait:

@@ -23,8 +23,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("monitor", help=HELP, description=HELP)
     p.add_argument("url", nargs="?", default="sim://", help="link URL (default sim://)")
     p.add_argument("--raw", action="store_true", help="print the bytes as they arrive, not decoded lines")
-    p.add_argument("--send", action="append", default=[], metavar="LINE",
-                   help="send a line once the port is open, e.g. '$PING,1' (the checksum is added; repeatable)")
+    p.add_argument(
+        "--send",
+        action="append",
+        default=[],
+        metavar="LINE",
+        help="send a line once the port is open, e.g. '$PING,1' (the checksum is added; repeatable)",
+    )
     p.add_argument("--seconds", type=float, default=None, metavar="N", help="stop after N seconds")
     p.add_argument("--json", action="store_true", help="with --seconds: print one JSON summary at the end")
     p.add_argument("--quiet", action="store_true", help="print nothing while running")
@@ -46,8 +51,10 @@ def framed(text: str) -> bytes:
 def describe(m: Any) -> str:
     if isinstance(m, Imu):
         ph = "  -  " if m.phase is None else f"{m.phase:.3f}"
-        return (f"IMU   t={m.t_s:10.3f} s  phase {ph}  a=({m.ax:+.3f},{m.ay:+.3f},{m.az:+.3f}) m/s^2  "
-                f"w=({m.gx:+.4f},{m.gy:+.4f},{m.gz:+.4f}) rad/s")
+        return (
+            f"IMU   t={m.t_s:10.3f} s  phase {ph}  a=({m.ax:+.3f},{m.ay:+.3f},{m.az:+.3f}) m/s^2  "
+            f"w=({m.gx:+.4f},{m.gy:+.4f},{m.gz:+.4f}) rad/s"
+        )
     if isinstance(m, Fin):
         angles = " ".join(f"{math.degrees(a):+6.1f}" for a in m.angles_rad)
         return f"FIN   t={m.t_s:10.3f} s  cycle {m.cycle}  {angles} deg"
@@ -124,10 +131,13 @@ async def monitor(args: argparse.Namespace) -> dict[str, object]:
     if len(imu_times) > 1 and imu_times[-1] > imu_times[0]:
         rate = (len(imu_times) - 1) / (imu_times[-1] - imu_times[0])
     return {
-        "valid": st["valid"], "rejected": st["rejected"], "bytes": st["bytes_in"],
+        "valid": st["valid"],
+        "rejected": st["rejected"],
+        "bytes": st["bytes_in"],
         "imu_rate_hz": None if rate is None else round(rate, 3),
         "imu_per_wall_s": round(len(imu_times) / elapsed, 3) if elapsed > 0 else None,
-        "seconds": round(elapsed, 3), "states": link.states,
+        "seconds": round(elapsed, 3),
+        "states": link.states,
         "robot": None if link.hello is None else link.hello._asdict(),
     }
 

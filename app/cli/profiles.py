@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     profiles = Profiles(args.data or default_data_dir())
     try:
         return {"list": _list, "show": _show, "delete": _delete, "export": _export, "import": _import}[args.action](
-            profiles, args)
+            profiles, args
+        )
     except ProfileError as exc:
         raise CliError(str(exc), 1) from None
 

@@ -32,10 +32,18 @@ HELP = "start the live twin: dashboard, API and 3D view"
 # The command line's own spellings where they are not the setting's name (``--name-with-dashes``;
 # a true-by-default flag is ``--no-name``), and metavars: every other word of an option
 # (its type, help, default, choices) comes from the setting itself (``app.config.Settings``).
-SPELLING = {"link_url": "--link", "data_dir": "--data", "allowed_hosts": "--allow-host",
-            "link_hosts": "--link-host"}
-METAVAR = {"link_url": "URL", "data_dir": "DIR", "profile": "NAME", "refit_s": "S", "allowed_hosts": "NAME",
-           "link_hosts": "HOST", "status_hz": "HZ", "max_body_bytes": "BYTES", "max_upload_bytes": "BYTES"}
+SPELLING = {"link_url": "--link", "data_dir": "--data", "allowed_hosts": "--allow-host", "link_hosts": "--link-host"}
+METAVAR = {
+    "link_url": "URL",
+    "data_dir": "DIR",
+    "profile": "NAME",
+    "refit_s": "S",
+    "allowed_hosts": "NAME",
+    "link_hosts": "HOST",
+    "status_hz": "HZ",
+    "max_body_bytes": "BYTES",
+    "max_upload_bytes": "BYTES",
+}
 
 
 def _is_bool(field: FieldInfo) -> bool:
@@ -80,7 +88,7 @@ def _add_setting(p: argparse.ArgumentParser, name: str, field: FieldInfo) -> Non
         kw.update(action="append", help=f"{field.description} (repeatable; {environment_of(name)}, comma-separated)")
     else:
         kind = field.annotation
-        if isinstance(kind, types.UnionType):               # str | None: the option takes a str
+        if isinstance(kind, types.UnionType):  # str | None: the option takes a str
             kind = next(a for a in typing.get_args(kind) if a is not type(None))
         if typing.get_origin(kind) is typing.Literal:
             kw["choices"] = typing.get_args(kind)
@@ -145,8 +153,11 @@ def bind(host: str, port: int) -> socket.socket:
     except OSError as exc:
         sock.close()
         if exc.errno == errno.EADDRINUSE:
-            raise CliError(f"port {port} on {host} is taken (is fintwin already running?): stop that, or use "
-                           "--port N (--port 0 for any free port)", 1) from None
+            raise CliError(
+                f"port {port} on {host} is taken (is fintwin already running?): stop that, or use "
+                "--port N (--port 0 for any free port)",
+                1,
+            ) from None
         raise CliError(f"cannot bind {host}:{port}: {exc.strerror or exc}: check --host", 1) from None
     sock.listen(128)
     sock.setblocking(False)
@@ -162,11 +173,20 @@ async def serve(settings: Settings, sock: socket.socket, open_browser: bool) -> 
     app = create_app(settings)
     # ws_max_size: a client's frame over 1 KB is refused by the protocol before it is read whole
     # (uvicorn's default reads up to 16 MiB first)
-    config = uvicorn.Config(app, log_level="warning", ws_per_message_deflate=False, lifespan="on",
-                            timeout_graceful_shutdown=5, ws_max_size=MAX_CLIENT_FRAME)
+    config = uvicorn.Config(
+        app,
+        log_level="warning",
+        ws_per_message_deflate=False,
+        lifespan="on",
+        timeout_graceful_shutdown=5,
+        ws_max_size=MAX_CLIENT_FRAME,
+    )
     server = uvicorn.Server(config)
-    print("fintwin: starting (the first start after an install compiles the model's kernels: a minute or more, "
-          "minutes on a busy machine)", flush=True)
+    print(
+        "fintwin: starting (the first start after an install compiles the model's kernels: a minute or more, "
+        "minutes on a busy machine)",
+        flush=True,
+    )
     task = asyncio.create_task(server.serve(sockets=[sock]))
     while not server.started:
         if task.done():
@@ -180,8 +200,10 @@ async def serve(settings: Settings, sock: socket.socket, open_browser: bool) -> 
     scene = app.state.scene
     if scene is not None:
         moved = "" if scene.port == settings.viser_port else f" (port {settings.viser_port} was taken)"
-        print(f"fintwin: 3D view at http://{shown_host}:{port}/viser/ (viser on 127.0.0.1:{scene.port}{moved})",
-              flush=True)
+        print(
+            f"fintwin: 3D view at http://{shown_host}:{port}/viser/ (viser on 127.0.0.1:{scene.port}{moved})",
+            flush=True,
+        )
     print(f"fintwin: robot link {settings.link_url}; API docs at http://{shown_host}:{port}/docs", flush=True)
     if open_browser:
         webbrowser.open(url)

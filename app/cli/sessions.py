@@ -30,43 +30,79 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     ex = s.add_parser("export", help="write a session to a file")
     ex.add_argument("id", type=int)
     ex.add_argument("--format", choices=("csv", "mcap"), default="csv")
-    ex.add_argument("--table", choices=("samples", "comparison"), default="samples",
-                    help="csv: the samples (default) or the comparison per gait segment")
+    ex.add_argument(
+        "--table",
+        choices=("samples", "comparison"),
+        default="samples",
+        help="csv: the samples (default) or the comparison per gait segment",
+    )
     ex.add_argument("--out", type=Path, required=True, metavar="FILE")
     im = s.add_parser("import-tracker", help="add a video track (a Tracker CSV) to a session")
     im.add_argument("id", type=int)
     im.add_argument("file", type=Path)
-    im.add_argument("--offset-s", type=float, default=None,
-                    help="session time = track time + offset; default: found by cross-correlation with the IMU")
+    im.add_argument(
+        "--offset-s",
+        type=float,
+        default=None,
+        help="session time = track time + offset; default: found by cross-correlation with the IMU",
+    )
     im.add_argument("--name", default=None)
     co = s.add_parser("compare", help="model against measurement; with --variant or --set, a what-if re-run")
     co.add_argument("id", type=int)
     co.add_argument("--json", action="store_true")
     add_model_options(co)
     co.set_defaults(variant=None)
-    fi = s.add_parser("fit", help="fit the model to a session: force scale, servo lag, drag and the IMU's biases",
-                      description="Replays the session's commands through the model and fits the chosen parameters "
-                                  "(and the IMU's biases) to the measured forward and lateral acceleration and yaw "
-                                  "rate by bounded least squares; the end of every gait segment is held out.")
+    fi = s.add_parser(
+        "fit",
+        help="fit the model to a session: force scale, servo lag, drag and the IMU's biases",
+        description="Replays the session's commands through the model and fits the chosen parameters "
+        "(and the IMU's biases) to the measured forward and lateral acceleration and yaw "
+        "rate by bounded least squares; the end of every gait segment is held out.",
+    )
     fi.add_argument("id", type=int)
-    fi.add_argument("--params", default=None, metavar="A,B,...",
-                    help="dotted model parameters to fit (default fin.force_scale,servos.lag_s,body.drag_coefficient)")
-    fi.add_argument("--from", dest="start", default=None, metavar="VARIANT|PROFILE",
-                    help="the model to start from (default: the better variant for the session, "
-                         f"{' or '.join(BUILT_IN_VARIANTS)})")
-    fi.add_argument("--holdout", type=float, default=0.3, metavar="FRACTION",
-                    help="the share at the end of every gait segment that is never fitted (default 0.3)")
+    fi.add_argument(
+        "--params",
+        default=None,
+        metavar="A,B,...",
+        help="dotted model parameters to fit (default fin.force_scale,servos.lag_s,body.drag_coefficient)",
+    )
+    fi.add_argument(
+        "--from",
+        dest="start",
+        default=None,
+        metavar="VARIANT|PROFILE",
+        help=f"the model to start from (default: the better variant for the session, {' or '.join(BUILT_IN_VARIANTS)})",
+    )
+    fi.add_argument(
+        "--holdout",
+        type=float,
+        default=0.3,
+        metavar="FRACTION",
+        help="the share at the end of every gait segment that is never fitted (default 0.3)",
+    )
     fi.add_argument("--save", default=None, metavar="NAME", help="keep the fitted model as a profile")
     fi.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    sm = s.add_parser("smooth", help="the session's path, speed and heading from the IMU and its video track together",
-                      description="Runs the estimator over the session's IMU samples with the track's positions as "
-                                  "fixes, then the RTS smoother backwards (docs/sessions.md, Smoothed).")
+    sm = s.add_parser(
+        "smooth",
+        help="the session's path, speed and heading from the IMU and its video track together",
+        description="Runs the estimator over the session's IMU samples with the track's positions as "
+        "fixes, then the RTS smoother backwards (docs/sessions.md, Smoothed).",
+    )
     sm.add_argument("id", type=int)
     sm.add_argument("--track", type=int, default=None, help="a track's id (default: the last imported)")
-    sm.add_argument("--sigma-m", type=float, default=None,
-                    help="the track's position error, m (default: app.session.smooth.DEFAULT_SIGMA_M, 5 mm)")
-    sm.add_argument("--from", dest="start", default=None, metavar="VARIANT|PROFILE",
-                    help="the model (default: the one that predicted the session)")
+    sm.add_argument(
+        "--sigma-m",
+        type=float,
+        default=None,
+        help="the track's position error, m (default: app.session.smooth.DEFAULT_SIGMA_M, 5 mm)",
+    )
+    sm.add_argument(
+        "--from",
+        dest="start",
+        default=None,
+        metavar="VARIANT|PROFILE",
+        help="the model (default: the one that predicted the session)",
+    )
     sm.add_argument("--out", type=Path, default=None, metavar="FILE", help="write the points as CSV")
     sm.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(run=run)
@@ -82,8 +118,14 @@ def _store(args: argparse.Namespace) -> Store:
 def run(args: argparse.Namespace) -> int:
     store = _store(args)
     try:
-        return {"list": _list, "export": _export, "import-tracker": _import, "compare": _compare,
-                "fit": _fit, "smooth": _smooth}[args.action](store, args)
+        return {
+            "list": _list,
+            "export": _export,
+            "import-tracker": _import,
+            "compare": _compare,
+            "fit": _fit,
+            "smooth": _smooth,
+        }[args.action](store, args)
     except StoreError as exc:
         raise CliError(str(exc), 1) from None
 
@@ -99,8 +141,10 @@ def _list(store: Store, args: argparse.Namespace) -> int:
     print(f"{'id':>4}  {'started':19}  {'duration':>9}  {'samples':>8}  {'state':11}  gaits  name")
     for s in sessions:
         started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(s["started_wall"]))
-        print(f"{s['id']:>4}  {started}  {s['duration_s']:>8.1f}s  {s['samples']:>8}  {s['state']:11}  "
-              f"{len(s['gaits']):>5}  {s['name']}")
+        print(
+            f"{s['id']:>4}  {started}  {s['duration_s']:>8.1f}s  {s['samples']:>8}  {s['state']:11}  "
+            f"{len(s['gaits']):>5}  {s['name']}"
+        )
     return 0
 
 
@@ -136,8 +180,10 @@ def _import(store: Store, args: argparse.Namespace) -> int:
     except tracker.TrackError as exc:
         raise CliError(str(exc), 1) from None
     how = "given" if t["aligned_by"] == "given" else f"cross-correlation, r = {t['score']:.2f}"
-    print(f"track {t['id']} '{t['name']}' ({t['frames']} frames at {t['frame_interval_s'] * 1000:.1f} ms) "
-          f"in session {args.id}, offset {t['offset_s']:.3f} s ({how})")
+    print(
+        f"track {t['id']} '{t['name']}' ({t['frames']} frames at {t['frame_interval_s'] * 1000:.1f} ms) "
+        f"in session {args.id}, offset {t['offset_s']:.3f} s ({how})"
+    )
     return 0
 
 
@@ -166,13 +212,17 @@ def _compare(store: Store, args: argparse.Namespace) -> int:
     if o["rmse"] is None:
         print("  no samples with a prediction")
         return 0
-    print(f"  overall  n {o['n']}  rmse {o['rmse']:.4f} m/s^2  r {o['correlation'] or float('nan'):.3f}  "
-          f"peak ratio {o['peak_ratio'] or float('nan'):.2f}  trough ratio {o['trough_ratio'] or float('nan'):.2f}")
+    print(
+        f"  overall  n {o['n']}  rmse {o['rmse']:.4f} m/s^2  r {o['correlation'] or float('nan'):.3f}  "
+        f"peak ratio {o['peak_ratio'] or float('nan'):.2f}  trough ratio {o['trough_ratio'] or float('nan'):.2f}"
+    )
     for i, s in enumerate(result["segments"]):
         g = s.get("gait") or {}
-        print(f"  gait {i}  {s['start_s']:.1f}-{s['end_s']:.1f} s  {g.get('freq_hz', '?')} Hz  rmse "
-              f"{(s['rmse'] or float('nan')):.4f}  r {(s['correlation'] or float('nan')):.3f}  "
-              f"peak ratio {(s['peak_ratio'] or float('nan')):.2f}")
+        print(
+            f"  gait {i}  {s['start_s']:.1f}-{s['end_s']:.1f} s  {g.get('freq_hz', '?')} Hz  rmse "
+            f"{(s['rmse'] or float('nan')):.4f}  r {(s['correlation'] or float('nan')):.3f}  "
+            f"peak ratio {(s['peak_ratio'] or float('nan')):.2f}"
+        )
     return 0
 
 
@@ -183,9 +233,15 @@ def _fit(store: Store, args: argparse.Namespace) -> int:
 
     progress = Progress("fitting") if not args.json else None
     try:
-        report = fit_session(store.data_dir, args.id, parse_names(args.params), args.start, args.holdout, args.save,
-                             progress=(lambda info: progress(min(0.99, info["evaluations"] / 60)))
-                             if progress is not None else None)
+        report = fit_session(
+            store.data_dir,
+            args.id,
+            parse_names(args.params),
+            args.start,
+            args.holdout,
+            args.save,
+            progress=(lambda info: progress(min(0.99, info["evaluations"] / 60))) if progress is not None else None,
+        )
     except ParameterError as exc:
         raise CliError(f"--params: {exc.field.removeprefix('FishParams.')}: {exc.allowed}") from None
     except (FitError, ProfileError) as exc:
@@ -196,21 +252,31 @@ def _fit(store: Store, args: argparse.Namespace) -> int:
         report.pop("params")
         print(json.dumps(report))
         return 0
-    print(f"session {args.id}: fitted from {report['from']} in {report['elapsed_s']:.1f} s "
-          f"({report['iterations']} evaluations)")
+    print(
+        f"session {args.id}: fitted from {report['from']} in {report['elapsed_s']:.1f} s "
+        f"({report['iterations']} evaluations)"
+    )
     for name, f in report["fitted"].items():
         lo, hi = f["ci95"]
         ci = "not identifiable" if lo is None else f"95% {lo:.5g} .. {hi:.5g}, {f.get('method', 'jacobian')}"
         print(f"  {name:28s} {f['value']:.5g}   ({ci})")
     noise = report.get("noise") or {}
     if noise:
-        print("  noise (the weights):  " + "  ".join(
-            f"{ch} {d['sigma']:.3g} (sensor {d['sensor_noise']:.3g}, "
-            f"correlation {1000 * d['correlation_time_s']:.0f} ms)" for ch, d in noise.items()))
+        print(
+            "  noise (the weights):  "
+            + "  ".join(
+                f"{ch} {d['sigma']:.3g} (sensor {d['sensor_noise']:.3g}, "
+                f"correlation {1000 * d['correlation_time_s']:.0f} ms)"
+                for ch, d in noise.items()
+            )
+        )
     for what in ("fit", "holdout"):
         b, a = report["before"][what], report["after"][what]
-        cells = "  ".join(f"{ch} {b[ch] if b[ch] is not None else float('nan'):.4g} -> "
-                          f"{a[ch] if a[ch] is not None else float('nan'):.4g}" for ch in b)
+        cells = "  ".join(
+            f"{ch} {b[ch] if b[ch] is not None else float('nan'):.4g} -> "
+            f"{a[ch] if a[ch] is not None else float('nan'):.4g}"
+            for ch in b
+        )
         print(f"  RMSE ({what:7s})  {cells}")
     for w in report["warnings"]:
         print(f"  warning: {w}")
@@ -239,13 +305,21 @@ def _smooth(store: Store, args: argparse.Namespace) -> int:
         print(json.dumps({**out, "points": points if args.out is None else str(args.out)}))
         return 0
     track = out["track"]
-    print(f"session {args.id}: {out['samples']} IMU samples and {out['fixes']} position fixes smoothed with "
-          f"{out['model']}" + (f"; {track['rms_m'] * 100:.2f} cm RMS from track {track['id']} ({track['name']})"
-                               if track and track["rms_m"] is not None else "; no track"))
+    print(
+        f"session {args.id}: {out['samples']} IMU samples and {out['fixes']} position fixes smoothed with "
+        f"{out['model']}"
+        + (
+            f"; {track['rms_m'] * 100:.2f} cm RMS from track {track['id']} ({track['name']})"
+            if track and track["rms_m"] is not None
+            else "; no track"
+        )
+    )
     if points["t_s"]:
-        print(f"  end: x {points['x_m'][-1]:.3f} +- {points['x_std_m'][-1]:.3f} m, y {points['y_m'][-1]:.3f} "
-              f"+- {points['y_std_m'][-1]:.3f} m, speed {points['speed_m_s'][-1]:.3f} +- "
-              f"{points['speed_std_m_s'][-1]:.3f} m/s")
+        print(
+            f"  end: x {points['x_m'][-1]:.3f} +- {points['x_std_m'][-1]:.3f} m, y {points['y_m'][-1]:.3f} "
+            f"+- {points['y_std_m'][-1]:.3f} m, speed {points['speed_m_s'][-1]:.3f} +- "
+            f"{points['speed_std_m_s'][-1]:.3f} m/s"
+        )
     if args.out is not None:
         print(f"  wrote {len(points['t_s'])} rows to {args.out}")
     return 0

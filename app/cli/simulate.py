@@ -27,8 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_model_options(p)
     add_gait_options(p)
     p.add_argument("--duration-s", type=float, default=10.0, metavar="S", help="simulated time (default 10)")
-    p.add_argument("--dt-s", type=float, default=None, metavar="S",
-                   help=f"integration step (default {Numerics().dt_s:g})")
+    p.add_argument(
+        "--dt-s", type=float, default=None, metavar="S", help=f"integration step (default {Numerics().dt_s:g})"
+    )
     p.add_argument("--csv", type=Path, default=None, metavar="PATH", help="write the time series here")
     p.add_argument("--json", action="store_true", help="print one JSON object with the summary")
     p.set_defaults(run=run)
@@ -79,8 +80,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"  final speed                          {s.final_speed_m_s:.4f} m/s")
     print(f"  peak thrust (both fins)              {s.peak_thrust_N:.4f} N")
     print(f"  peak forward acceleration            {s.peak_accel_m_s2:.4f} m/s^2")
-    print(f"  final pose                           x {s.final_x_m:.3f} m, y {s.final_y_m:.3f} m, "
-          f"heading {s.final_heading_deg:.1f} deg")
+    print(
+        f"  final pose                           x {s.final_x_m:.3f} m, y {s.final_y_m:.3f} m, "
+        f"heading {s.final_heading_deg:.1f} deg"
+    )
     if args.csv is not None:
         print(f"  time series                          {args.csv}")
     return 0

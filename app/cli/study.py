@@ -17,8 +17,12 @@ HELP = "the paper's parametric study: power.csv, recovery.csv and index.html in 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("study", help=HELP, description=HELP)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder to write into")
-    p.add_argument("--speeds", default=",".join(f"{v:g}" for v in DEFAULT_SPEEDS_M_S), metavar="LIST",
-                   help="swimming speeds in m/s, comma-separated (default %(default)s)")
+    p.add_argument(
+        "--speeds",
+        default=",".join(f"{v:g}" for v in DEFAULT_SPEEDS_M_S),
+        metavar="LIST",
+        help="swimming speeds in m/s, comma-separated (default %(default)s)",
+    )
     add_model_options(p)
     add_gait_options(p)
     p.set_defaults(run=run)
@@ -64,17 +68,28 @@ def figures_html(tables: dict[str, StrokeStudy], title: str) -> str:
             speeds = sorted(set(table.columns["speed_m_s"]))
             for v in speeds:
                 mask = table.columns["speed_m_s"] == v
-                fig.add_trace(go.Scatter(x=table.columns["gamma_deg"][mask], y=table.columns[column][mask],
-                                         mode="lines", name=f"V = {v:g} m/s", legendgroup=f"{v:g}",
-                                         showlegend=col == 1), row=1, col=col)
+                fig.add_trace(
+                    go.Scatter(
+                        x=table.columns["gamma_deg"][mask],
+                        y=table.columns[column][mask],
+                        mode="lines",
+                        name=f"V = {v:g} m/s",
+                        legendgroup=f"{v:g}",
+                        showlegend=col == 1,
+                    ),
+                    row=1,
+                    col=col,
+                )
             fig.update_xaxes(title_text="fin orientation gamma (deg)", row=1, col=col)
             fig.update_yaxes(title_text=axis, row=1, col=col)
         fig.update_layout(title=caption, height=380, margin=dict(t=70, b=40))
         divs.append(fig.to_html(full_html=False, include_plotlyjs=False))
     body = "\n".join(f"<section>{d}</section>" for d in divs)
-    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-            f"<script>{get_plotlyjs()}</script></head><body style='font-family:sans-serif'>"
-            f"<h1>{html.escape(title)}</h1>{body}</body></html>")
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<script>{get_plotlyjs()}</script></head><body style='font-family:sans-serif'>"
+        f"<h1>{html.escape(title)}</h1>{body}</body></html>"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -89,8 +104,10 @@ def run(args: argparse.Namespace) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         for name, table in tables.items():
             write_table(args.out / f"{name}.csv", table)
-        title = (f"fintwin parametric study: variant {params.variant_name}, f = {gait.freq_hz:g} Hz, "
-                 f"tr_pwr = {gait.tr_pwr:g}, tr_rec = {gait.tr_rec:g}")
+        title = (
+            f"fintwin parametric study: variant {params.variant_name}, f = {gait.freq_hz:g} Hz, "
+            f"tr_pwr = {gait.tr_pwr:g}, tr_rec = {gait.tr_rec:g}"
+        )
         (args.out / "index.html").write_text(figures_html(tables, title), encoding="utf-8")
     except OSError as exc:
         raise CliError(f"--out {args.out}: {exc.strerror or exc}") from None

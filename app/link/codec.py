@@ -39,9 +39,9 @@ MAX_LINE_BYTES = 96
 REASONS = ("checksum", "too_long", "unknown_type", "bad_field", "truncated")
 SEQ_MODULO = 65536
 U32 = 1 << 32
-MM = 1e-3                     # mm/s^2 -> m/s^2
-GYRO = 1e-4                   # 1e-4 rad/s -> rad/s
-DECIDEG = math.pi / 1800.0    # 0.1 deg -> rad
+MM = 1e-3  # mm/s^2 -> m/s^2
+GYRO = 1e-4  # 1e-4 rad/s -> rad/s
+DECIDEG = math.pi / 1800.0  # 0.1 deg -> rad
 TOKEN_FORBIDDEN = frozenset(b",*$\r\n")
 
 _HEX = {f"{i:02X}".encode(): i for i in range(256)} | {f"{i:02x}".encode(): i for i in range(256)}
@@ -51,7 +51,7 @@ def checksum(payload: bytes) -> int:
     """XOR of the bytes of ``payload`` (what lies between ``$`` and ``*``)."""
     n = int.from_bytes(payload, "little")
     width = len(payload)
-    while width > 1:                       # fold the integer's halves together
+    while width > 1:  # fold the integer's halves together
         half = (width + 1) // 2
         n = (n >> (8 * half)) ^ (n & ((1 << (8 * half)) - 1))
         width = half
@@ -94,37 +94,65 @@ def encode(message: Message) -> bytes:
     if isinstance(m, Imu):
         phase = -1 if m.phase is None else min(999, _int(m.phase * 1000, 0, 1000, "phase"))
         p = "IMU,%d,%d,%d,%d,%d,%d,%d,%d" % (
-            _int(m.t_ms, 0, U32 - 1, "t_ms"), phase,
-            _int(m.ax / MM, -(1 << 31), (1 << 31) - 1, "ax"), _int(m.ay / MM, -(1 << 31), (1 << 31) - 1, "ay"),
-            _int(m.az / MM, -(1 << 31), (1 << 31) - 1, "az"), _int(m.gx / GYRO, -(1 << 31), (1 << 31) - 1, "gx"),
-            _int(m.gy / GYRO, -(1 << 31), (1 << 31) - 1, "gy"), _int(m.gz / GYRO, -(1 << 31), (1 << 31) - 1, "gz"))
+            _int(m.t_ms, 0, U32 - 1, "t_ms"),
+            phase,
+            _int(m.ax / MM, -(1 << 31), (1 << 31) - 1, "ax"),
+            _int(m.ay / MM, -(1 << 31), (1 << 31) - 1, "ay"),
+            _int(m.az / MM, -(1 << 31), (1 << 31) - 1, "az"),
+            _int(m.gx / GYRO, -(1 << 31), (1 << 31) - 1, "gx"),
+            _int(m.gy / GYRO, -(1 << 31), (1 << 31) - 1, "gy"),
+            _int(m.gz / GYRO, -(1 << 31), (1 << 31) - 1, "gz"),
+        )
     elif isinstance(m, Fin):
-        p = "FIN,%d,%d,%s" % (_int(m.t_ms, 0, U32 - 1, "t_ms"), _int(m.cycle, 0, U32 - 1, "cycle"),
-                              ",".join(str(_deci(a, "angle")) for a in _six(m.angles_rad)))
+        p = "FIN,%d,%d,%s" % (
+            _int(m.t_ms, 0, U32 - 1, "t_ms"),
+            _int(m.cycle, 0, U32 - 1, "cycle"),
+            ",".join(str(_deci(a, "angle")) for a in _six(m.angles_rad)),
+        )
     elif isinstance(m, Status):
         if m.state not in STATES:
             raise EncodeError(f"state {m.state!r} must be one of {', '.join(STATES)}")
         mv = 0 if m.battery_v is None else _int(m.battery_v * 1000, 0, 65535, "battery")
-        p = "STA,%d,%s,%d,%d,%d" % (_int(m.t_ms, 0, U32 - 1, "t_ms"), m.state, mv,
-                                    _int(m.bad_lines, 0, U32 - 1, "bad_lines"), _int(m.faults, 0, 255, "faults"))
+        p = "STA,%d,%s,%d,%d,%d" % (
+            _int(m.t_ms, 0, U32 - 1, "t_ms"),
+            m.state,
+            mv,
+            _int(m.bad_lines, 0, U32 - 1, "bad_lines"),
+            _int(m.faults, 0, 255, "faults"),
+        )
     elif isinstance(m, Ack):
-        head = "ACK,%d,%s,%d" % (_int(m.seq, 0, SEQ_MODULO - 1, "seq"), "OK" if m.ok else "ERR",
-                                 _int(m.t_ms, 0, U32 - 1, "t_ms"))
+        head = "ACK,%d,%s,%d" % (
+            _int(m.seq, 0, SEQ_MODULO - 1, "seq"),
+            "OK" if m.ok else "ERR",
+            _int(m.t_ms, 0, U32 - 1, "t_ms"),
+        )
         p = head if m.ok else f"{head},{_token(m.reason, 'reason')}"
     elif isinstance(m, Hello):
-        p = "HELLO,%s,%d,%d" % (_token(m.firmware, "firmware"), _int(m.protocol, 0, 999, "protocol"),
-                                _int(m.imu_rate_hz, 1, 10000, "imu_rate_hz"))
+        p = "HELLO,%s,%d,%d" % (
+            _token(m.firmware, "firmware"),
+            _int(m.protocol, 0, 999, "protocol"),
+            _int(m.imu_rate_hz, 1, 10000, "imu_rate_hz"),
+        )
     elif isinstance(m, GaitCommand):
         g = m.gait
         p = "GAIT,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d" % (
-            _int(m.seq, 0, SEQ_MODULO - 1, "seq"), _int(g.freq_hz * 1000, 1, 99999, "freq"),
-            _int(g.tr_pwr * 1000, 0, 1000, "tr_pwr"), _int(g.tr_rec * 1000, 0, 1000, "tr_rec"),
-            _deci(g.gamma0_rad, "gamma0"), _deci(g.gamma1_rad, "gamma1"), _deci(g.beta_pwr_rad, "beta_pwr"),
-            _deci(g.beta_rec_rad, "beta_rec"), _int(g.scale_left * 1000, 0, 9999, "scale_left"),
-            _int(g.scale_right * 1000, 0, 9999, "scale_right"), _deci(g.stroke_plane_rad, "stroke_plane"))
+            _int(m.seq, 0, SEQ_MODULO - 1, "seq"),
+            _int(g.freq_hz * 1000, 1, 99999, "freq"),
+            _int(g.tr_pwr * 1000, 0, 1000, "tr_pwr"),
+            _int(g.tr_rec * 1000, 0, 1000, "tr_rec"),
+            _deci(g.gamma0_rad, "gamma0"),
+            _deci(g.gamma1_rad, "gamma1"),
+            _deci(g.beta_pwr_rad, "beta_pwr"),
+            _deci(g.beta_rec_rad, "beta_rec"),
+            _int(g.scale_left * 1000, 0, 9999, "scale_left"),
+            _int(g.scale_right * 1000, 0, 9999, "scale_right"),
+            _deci(g.stroke_plane_rad, "stroke_plane"),
+        )
     elif isinstance(m, PoseCommand):
-        p = "POSE,%d,%s" % (_int(m.seq, 0, SEQ_MODULO - 1, "seq"),
-                            ",".join(str(_deci(a, "angle")) for a in _six(m.angles_rad)))
+        p = "POSE,%d,%s" % (
+            _int(m.seq, 0, SEQ_MODULO - 1, "seq"),
+            ",".join(str(_deci(a, "angle")) for a in _six(m.angles_rad)),
+        )
     elif isinstance(m, StopCommand):
         p = "STOP,%d" % _int(m.seq, 0, SEQ_MODULO - 1, "seq")
     elif isinstance(m, PingCommand):
@@ -161,7 +189,7 @@ def _ranged(raw: bytes, lo: int, hi: int) -> int:
 
 
 def _angles(fields: list[bytes], start: int) -> tuple[float, ...]:
-    return tuple(_ranged(f, -1800, 1800) * DECIDEG for f in fields[start:start + 6])
+    return tuple(_ranged(f, -1800, 1800) * DECIDEG for f in fields[start : start + 6])
 
 
 class Decoder:
@@ -176,8 +204,14 @@ class Decoder:
         self._last_raw = -1
         self._offset = 0
         self._parsers: dict[bytes, Callable[[list[bytes]], Message]] = {
-            b"IMU": self._imu, b"FIN": self._fin, b"STA": self._sta, b"ACK": self._ack,
-            b"HELLO": self._hello, b"GAIT": self._gait, b"POSE": self._pose, b"STOP": self._stop,
+            b"IMU": self._imu,
+            b"FIN": self._fin,
+            b"STA": self._sta,
+            b"ACK": self._ack,
+            b"HELLO": self._hello,
+            b"GAIT": self._gait,
+            b"POSE": self._pose,
+            b"STOP": self._stop,
             b"PING": self._ping,
         }
 
@@ -212,7 +246,7 @@ class Decoder:
             return data[dollar:]
         if nl >= 0:
             self._overflow = False
-            return data[nl + 1:]
+            return data[nl + 1 :]
         return b""
 
     def _trim_unterminated(self, rest: bytes) -> bytes:
@@ -247,7 +281,7 @@ class Decoder:
             rejected["truncated"] += 1
             return
         payload = raw[1:star]
-        want = _HEX.get(raw[star + 1:])
+        want = _HEX.get(raw[star + 1 :])
         if want is None or want != checksum(payload):
             rejected["checksum"] += 1
             return
@@ -295,8 +329,17 @@ class Decoder:
         if not -1 <= ph <= 999:
             raise ValueError
         # dividing (not multiplying by 1e-3) keeps the shortest decimal: 34 -> 0.034, not 0.034000000000000002
-        return Imu(t, self._clock(t), None if ph < 0 else ph / 1000, int(f[3]) / 1000, int(f[4]) / 1000,
-                   int(f[5]) / 1000, int(f[6]) / 10000, int(f[7]) / 10000, int(f[8]) / 10000)
+        return Imu(
+            t,
+            self._clock(t),
+            None if ph < 0 else ph / 1000,
+            int(f[3]) / 1000,
+            int(f[4]) / 1000,
+            int(f[5]) / 1000,
+            int(f[6]) / 10000,
+            int(f[7]) / 10000,
+            int(f[8]) / 10000,
+        )
 
     def _fin(self, f: list[bytes]) -> Fin:
         if len(f) != 9:
@@ -305,7 +348,7 @@ class Decoder:
         return Fin(t, self._clock(t), _ranged(f[2], 0, U32 - 1), _angles(f, 3))
 
     def _sta(self, f: list[bytes]) -> Status:
-        if len(f) not in (5, 6):              # the sixth field, faults, is optional
+        if len(f) not in (5, 6):  # the sixth field, faults, is optional
             raise ValueError
         state = robot_state(f[2].decode("ascii"))
         t = _ranged(f[1], 0, U32 - 1)
@@ -340,9 +383,18 @@ class Decoder:
         except ValueError:
             return BadCommand(seq, "GAIT", "fields")
         try:
-            g = Gait(freq_hz=n[0] * 1e-3, tr_pwr=n[1] * 1e-3, tr_rec=n[2] * 1e-3, gamma0_rad=n[3] * DECIDEG,
-                     gamma1_rad=n[4] * DECIDEG, beta_pwr_rad=n[5] * DECIDEG, beta_rec_rad=n[6] * DECIDEG,
-                     scale_left=n[7] * 1e-3, scale_right=n[8] * 1e-3, stroke_plane_rad=n[9] * DECIDEG)
+            g = Gait(
+                freq_hz=n[0] * 1e-3,
+                tr_pwr=n[1] * 1e-3,
+                tr_rec=n[2] * 1e-3,
+                gamma0_rad=n[3] * DECIDEG,
+                gamma1_rad=n[4] * DECIDEG,
+                beta_pwr_rad=n[5] * DECIDEG,
+                beta_rec_rad=n[6] * DECIDEG,
+                scale_left=n[7] * 1e-3,
+                scale_right=n[8] * 1e-3,
+                stroke_plane_rad=n[9] * DECIDEG,
+            )
         except ParameterError as exc:
             return BadCommand(seq, "GAIT", "range:" + exc.field.rsplit(".", 1)[-1].removesuffix("_rad"))
         return GaitCommand(seq, g)

@@ -19,8 +19,14 @@ from app.link.messages import Imu
 
 KNOWN_COLUMNS = ("t_ms", "t_s", "t_us", "ax", "ay", "az", "gx", "gy", "gz", "phase", "_")
 ACCEL_UNITS = {"m/s2": 1.0, "ms2": 1.0, "mm/s2": 1e-3, "mms2": 1e-3, "g": 9.80665, "mg": 9.80665e-3}
-GYRO_UNITS = {"rad/s": 1.0, "rads": 1.0, "dps": math.pi / 180.0, "deg/s": math.pi / 180.0,
-              "mdps": math.pi / 180e3, "mrad/s": 1e-3}
+GYRO_UNITS = {
+    "rad/s": 1.0,
+    "rads": 1.0,
+    "dps": math.pi / 180.0,
+    "deg/s": math.pi / 180.0,
+    "mdps": math.pi / 180e3,
+    "mrad/s": 1e-3,
+}
 MAX_CSV_LINE = 256
 
 
@@ -63,8 +69,7 @@ class CsvFormat:
             rate = float(q.get("rate", 100))
         except ValueError:
             raise CsvFormatError("rate must be a number of Hz") from None
-        return cls(tuple(c.strip() for c in cols.split(",")), q.get("accel", "m/s2"), q.get("gyro", "rad/s"),
-                   rate, sep)
+        return cls(tuple(c.strip() for c in cols.split(",")), q.get("accel", "m/s2"), q.get("gyro", "rad/s"), rate, sep)
 
 
 class CsvDecoder:
@@ -130,8 +135,17 @@ class CsvDecoder:
             phase = min(values[ix["phase"]], 999) * 1e-3
         self.valid["IMU"] = self.valid.get("IMU", 0) + 1
         ka, kg = self._ka, self._kg
-        return Imu(int(round(t_s * 1000)) % (1 << 32), t_s, phase, get("ax") * ka, get("ay") * ka, get("az") * ka,
-                   get("gx") * kg, get("gy") * kg, get("gz") * kg)
+        return Imu(
+            int(round(t_s * 1000)) % (1 << 32),
+            t_s,
+            phase,
+            get("ax") * ka,
+            get("ay") * ka,
+            get("az") * ka,
+            get("gx") * kg,
+            get("gy") * kg,
+            get("gz") * kg,
+        )
 
     def reset(self) -> None:
         self._buf = b""

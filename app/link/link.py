@@ -67,12 +67,12 @@ from model import FishParams, Gait, ParameterError, Servos
 from model.servos import check_gait, check_pose
 
 STATES: tuple[str, ...] = get_args(LinkState)
-BACKLOG_BATCHES = 8         # undelivered batches before the reader waits for the consumer
-BACKLOG_WAIT_S = 0.2        # ... for at most this long (a real port's buffer must not overflow)
-STOP_ANSWER_S = 0.8         # POST /api/stop answers within this (plus the loop's own latency)
-STOP_SEND_S = 0.3           # ... and STOP is written within this or not at all
-WRITER_BEAT_S = 0.25        # a writer silent this long is not carrying commands: no keep-alive
-FLOW_BROKEN_AFTER = 2       # ACK time-outs in a row after which commands do not flow
+BACKLOG_BATCHES = 8  # undelivered batches before the reader waits for the consumer
+BACKLOG_WAIT_S = 0.2  # ... for at most this long (a real port's buffer must not overflow)
+STOP_ANSWER_S = 0.8  # POST /api/stop answers within this (plus the loop's own latency)
+STOP_SEND_S = 0.3  # ... and STOP is written within this or not at all
+WRITER_BEAT_S = 0.25  # a writer silent this long is not carrying commands: no keep-alive
+FLOW_BROKEN_AFTER = 2  # ACK time-outs in a row after which commands do not flow
 FAILSAFE_NOTE = f"the robot is in, or will reach within {FAILSAFE_MS / 1000:g} s, its failsafe (fins neutral)"
 
 log = logging.getLogger(__name__)
@@ -160,14 +160,22 @@ Sink = Callable[[list], None]
 
 
 class Link:
-    def __init__(self, url: str | LinkUrl | None = None, *, sink: Sink | None = None,
-                 servos: Servos | None = None, ack_timeout_s: float = 1.0, keepalive_s: float = 0.4,
-                 stale_after_s: float = 2.0, on_bytes: Callable[[bytes], None] | None = None,
-                 stop_answer_s: float = STOP_ANSWER_S) -> None:
+    def __init__(
+        self,
+        url: str | LinkUrl | None = None,
+        *,
+        sink: Sink | None = None,
+        servos: Servos | None = None,
+        ack_timeout_s: float = 1.0,
+        keepalive_s: float = 0.4,
+        stale_after_s: float = 2.0,
+        on_bytes: Callable[[bytes], None] | None = None,
+        stop_answer_s: float = STOP_ANSWER_S,
+    ) -> None:
         self.url = url if isinstance(url, LinkUrl) else parse(url)
         self.servos = servos or FishParams().servos
         self.ack_timeout_s = ack_timeout_s
-        self.stop_answer_s = stop_answer_s        # a simulated chip slower than real time needs more
+        self.stop_answer_s = stop_answer_s  # a simulated chip slower than real time needs more
         self.keepalive_s = keepalive_s
         self.stale_after_s = stale_after_s
         self.stats = LinkStats(self.url.baud)
@@ -189,9 +197,9 @@ class Link:
         self._seq = itertools.count(1)
         self._cv = threading.Condition()
         self._inflight: dict[int, _Pending] = {}
-        self._urgent: list[_Outgoing] = []     # STOP: under _cv, taken before anything else
-        self._held: _Outgoing | None = None     # the writer's next command, waiting for its turn
-        self._gait_acked = False          # the host sent a gait and has not stopped it since
+        self._urgent: list[_Outgoing] = []  # STOP: under _cv, taken before anything else
+        self._held: _Outgoing | None = None  # the writer's next command, waiting for its turn
+        self._gait_acked = False  # the host sent a gait and has not stopped it since
         self._imu_phase: float | None = None
         self._last_sent_wall = 0.0
         self._last_sent_robot: float | None = None
@@ -199,9 +207,9 @@ class Link:
         self._threads: list[threading.Thread] = []
         self._backlog = threading.BoundedSemaphore(BACKLOG_BATCHES)
         self._writer_beat = time.monotonic()
-        self._timeouts_in_row = 0         # ACK time-outs since the last ACK: commands do not flow
+        self._timeouts_in_row = 0  # ACK time-outs since the last ACK: commands do not flow
         self._logged: set[tuple[str, str]] = set()
-        self.thread_faults = 0            # exceptions the supervisor caught in the reader or writer
+        self.thread_faults = 0  # exceptions the supervisor caught in the reader or writer
         self._opened_once = False
         self._opened_wall = 0.0
         self._decoder: Decoder | CsvDecoder = Decoder() if self.url.csv is None else CsvDecoder(self.url.csv)
@@ -219,10 +227,10 @@ class Link:
             self._queue = asyncio.Queue()
         if require_open:
             await asyncio.to_thread(self._open)
-        self._threads = [threading.Thread(target=self._supervised, args=("reader", self._reader),
-                                          name="link-reader", daemon=True),
-                         threading.Thread(target=self._supervised, args=("writer", self._writer),
-                                          name="link-writer", daemon=True)]
+        self._threads = [
+            threading.Thread(target=self._supervised, args=("reader", self._reader), name="link-reader", daemon=True),
+            threading.Thread(target=self._supervised, args=("writer", self._writer), name="link-writer", daemon=True),
+        ]
         for t in self._threads:
             t.start()
 
@@ -305,9 +313,9 @@ class Link:
         assert loop is not None
         future = loop.create_future()
         now = time.monotonic()
-        if priority == 0:                  # STOP: written at once or not at all, answered in time
+        if priority == 0:  # STOP: written at once or not at all, answered in time
             send_by, answer_by = now + min(STOP_SEND_S, self.stop_answer_s), now + self.stop_answer_s
-        else:                              # its turn comes after those queued and in flight
+        else:  # its turn comes after those queued and in flight
             with self._cv:
                 ahead = self._out.qsize() + len(self._inflight)
             send_by, answer_by = now + self.ack_timeout_s * (1 + ahead), float("inf")
@@ -323,7 +331,7 @@ class Link:
             return await future
         finally:
             handle.cancel()
-            if not future.done():          # the caller was cancelled: never write it later
+            if not future.done():  # the caller was cancelled: never write it later
                 with self._cv:
                     out.abandoned = True
                     self._inflight.pop(out.seq, None)
@@ -343,8 +351,10 @@ class Link:
                 if now >= min(out.send_by, out.answer_by):
                     out.abandoned = True
                     why = f": {self.stats.last_error}" if self.state != "up" and self.stats.last_error else ""
-                    error = LinkDown(f"{out.name} was not sent: the link is not carrying commands "
-                                     f"(it is {self.state}{why}); {FAILSAFE_NOTE}")
+                    error = LinkDown(
+                        f"{out.name} was not sent: the link is not carrying commands "
+                        f"(it is {self.state}{why}); {FAILSAFE_NOTE}"
+                    )
                     if self._timeouts_in_row < FLOW_BROKEN_AFTER:
                         self._timeouts_in_row = FLOW_BROKEN_AFTER
             else:
@@ -353,11 +363,16 @@ class Link:
                     self._inflight.pop(out.seq, None)
                     self._cv.notify_all()
                     self._timeouts_in_row += 1
-                    error = CommandTimeout(f"no ACK for {out.name} (seq {out.seq}) within {due - out.sent_wall:.2g} s"
-                                           + (f"; {FAILSAFE_NOTE}" if out.priority == 0 else ""))
+                    error = CommandTimeout(
+                        f"no ACK for {out.name} (seq {out.seq}) within {due - out.sent_wall:.2g} s"
+                        + (f"; {FAILSAFE_NOTE}" if out.priority == 0 else "")
+                    )
         if error is None:
-            nxt = out.answer_by if out.sent_wall is None and out.answer_by < out.send_by else (
-                out.send_by if out.sent_wall is None else min(out.sent_wall + self.ack_timeout_s, out.answer_by))
+            nxt = (
+                out.answer_by
+                if out.sent_wall is None and out.answer_by < out.send_by
+                else (out.send_by if out.sent_wall is None else min(out.sent_wall + self.ack_timeout_s, out.answer_by))
+            )
             assert self._loop is not None
             self._loop.call_at(self._loop.time() + max(0.0, nxt - now), self._judge, out)
             return
@@ -381,10 +396,17 @@ class Link:
 
     def status(self) -> dict[str, object]:
         return {
-            "url": self.url.raw, "kind": self.url.kind, "state": self.state, "read_only": self.read_only,
-            "baud": self.url.baud, "robot": None if self.hello is None else self.hello._asdict(),
-            "robot_state": self.robot_state, "robot_t_s": self.robot_t_s, "commands_flow": self.commands_flow,
-            "thread_faults": self.thread_faults, **self.stats.snapshot(),
+            "url": self.url.raw,
+            "kind": self.url.kind,
+            "state": self.state,
+            "read_only": self.read_only,
+            "baud": self.url.baud,
+            "robot": None if self.hello is None else self.hello._asdict(),
+            "robot_state": self.robot_state,
+            "robot_t_s": self.robot_t_s,
+            "commands_flow": self.commands_flow,
+            "thread_faults": self.thread_faults,
+            **self.stats.snapshot(),
         }
 
     # --- threads --------------------------------------------------------------------------
@@ -405,13 +427,13 @@ class Link:
             self.stats.consumer_lag += 1
         try:
             loop.call_soon_threadsafe(self._deliver, batch)
-        except RuntimeError:            # the loop closed under us
+        except RuntimeError:  # the loop closed under us
             pass
 
     def _delivered(self) -> None:
         try:
             self._backlog.release()
-        except ValueError:              # delivered a batch that did not wait (after a timeout)
+        except ValueError:  # delivered a batch that did not wait (after a timeout)
             pass
 
     def _deliver(self, batch: list) -> None:
@@ -468,8 +490,10 @@ class Link:
             self._inflight.clear()
             self._cv.notify_all()
         for p in pending:
-            self._resolve(p.out.future, LinkDown(f"the link dropped before the ACK of {p.out.name} "
-                                                 f"({self.stats.last_error}); {FAILSAFE_NOTE}"))
+            self._resolve(
+                p.out.future,
+                LinkDown(f"the link dropped before the ACK of {p.out.name} ({self.stats.last_error}); {FAILSAFE_NOTE}"),
+            )
         self._set_state("down", self.stats.last_error)
 
     def _supervised(self, name: str, body: Callable[[], None]) -> None:
@@ -489,7 +513,7 @@ class Link:
                     log.exception("link %s: %s; the link goes down and reconnects", name, exc)
                 try:
                     self._drop(exc)
-                except Exception:          # closing a broken port may fail too: it is closed
+                except Exception:  # closing a broken port may fail too: it is closed
                     log.debug("link %s: dropping after a fault failed", name, exc_info=True)
                 self._stopping.wait(0.05)
 
@@ -509,14 +533,17 @@ class Link:
                 continue
             try:
                 data = port.read(port.in_waiting or 1)
-            except Exception as exc:        # pyserial raises TypeError/AttributeError mid-close too
+            except Exception as exc:  # pyserial raises TypeError/AttributeError mid-close too
                 if not self._stopping.is_set() and port is self._port:
                     self._drop(exc)
                 continue
             if data:
                 self._received(data)
-            elif self.state == "up" and self.stats.last_line_wall is not None \
-                    and time.monotonic() - self.stats.last_line_wall > self.stale_after_s:
+            elif (
+                self.state == "up"
+                and self.stats.last_line_wall is not None
+                and time.monotonic() - self.stats.last_line_wall > self.stale_after_s
+            ):
                 self._set_state("stale", f"no valid line for {self.stale_after_s:g} s")
             elif self.state in ("connecting", "down") and time.monotonic() - self._opened_wall > self.stale_after_s:
                 self._set_state("stale", "the port is open but nothing valid arrives")
@@ -591,10 +618,10 @@ class Link:
         if self.read_only or self._port is None or not self.robot_running or not self.commands_flow:
             return
         if not self._ping_lock.acquire(blocking=False):
-            return                          # the other thread is pinging
+            return  # the other thread is pinging
         try:
             self._ping_once()
-        except Exception as exc:            # the write failed: the port is gone
+        except Exception as exc:  # the write failed: the port is gone
             self._drop(exc)
         finally:
             self._ping_lock.release()
@@ -603,11 +630,12 @@ class Link:
         now = time.monotonic()
         wall_due = now - self._last_sent_wall >= self.keepalive_s
         robot_due = self.robot_t_s is not None and (
-            self._last_sent_robot is None or self.robot_t_s - self._last_sent_robot >= self.keepalive_s)
+            self._last_sent_robot is None or self.robot_t_s - self._last_sent_robot >= self.keepalive_s
+        )
         if not (wall_due or robot_due):
             return
         with self._cv:
-            if self._inflight:              # a command is in flight: it keeps the robot awake
+            if self._inflight:  # a command is in flight: it keeps the robot awake
                 return
             seq = self._next_seq()
             out = _Outgoing(1, next(self._order), seq, encode(PingCommand(seq)), PingCommand(seq), sent_wall=now)
@@ -650,8 +678,7 @@ class Link:
     def commands_flow(self) -> bool:
         """Whether commands can reach the robot, as far as the host can tell: the writer beats
         and the last ACKs did not all time out. The keep-alive runs only while they do."""
-        return (time.monotonic() - self._writer_beat <= WRITER_BEAT_S
-                and self._timeouts_in_row < FLOW_BROKEN_AFTER)
+        return time.monotonic() - self._writer_beat <= WRITER_BEAT_S and self._timeouts_in_row < FLOW_BROKEN_AFTER
 
     def _writer(self) -> None:
         """Write STOP at once; other commands one at a time, each after the previous one's ACK
@@ -686,7 +713,7 @@ class Link:
         wants_ack = not isinstance(item.command, HelloRequest)
         with self._cv:
             if item.abandoned or (item.future is not None and item.future.done()):
-                return                       # given up by the loop: never written late
+                return  # given up by the loop: never written late
             if self._port is None:
                 item.abandoned = True
                 self._resolve(item.future, LinkDown(f"the link is {self.state}; {FAILSAFE_NOTE}"))
@@ -697,11 +724,12 @@ class Link:
                 self._inflight[item.seq] = _Pending(item, now)
         try:
             self._write(item.line)
-        except Exception as exc:             # TypeError too: pyserial's socket mid-close
+        except Exception as exc:  # TypeError too: pyserial's socket mid-close
             with self._cv:
                 self._inflight.pop(item.seq, None)
-            self._resolve(item.future, LinkDown(f"could not write to the robot ({type(exc).__name__}: {exc}); "
-                                                f"{FAILSAFE_NOTE}"))
+            self._resolve(
+                item.future, LinkDown(f"could not write to the robot ({type(exc).__name__}: {exc}); {FAILSAFE_NOTE}")
+            )
             self._drop(exc)
 
     def _write(self, line: bytes, wait: bool = True) -> bool:

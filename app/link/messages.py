@@ -13,8 +13,8 @@ from typing import Literal, NamedTuple, get_args
 
 from model import Gait
 
-RobotState = Literal["IDLE", "RUN", "POSE", "FAILSAFE"]                  # what the robot reports ($STA)
-LinkState = Literal["connecting", "up", "stale", "down", "stopped"]      # the host's link (app.link.link)
+RobotState = Literal["IDLE", "RUN", "POSE", "FAILSAFE"]  # what the robot reports ($STA)
+LinkState = Literal["connecting", "up", "stale", "down", "stopped"]  # the host's link (app.link.link)
 STATES: tuple[str, ...] = get_args(RobotState)
 
 
@@ -24,8 +24,10 @@ def robot_state(text: str) -> RobotState:
         if text == s:
             return s
     raise ValueError(f"{text!r} is not a robot state ({', '.join(STATES)})")
+
+
 FAULTS = {1: "gyro not answering", 2: "accelerometer at a rail"}
-FAILSAFE_MS = 1500      # the firmware's silence before FAILSAFE (firmware/fintwin/config.h)
+FAILSAFE_MS = 1500  # the firmware's silence before FAILSAFE (firmware/fintwin/config.h)
 
 
 class Hello(NamedTuple):
@@ -37,11 +39,11 @@ class Hello(NamedTuple):
 class Imu(NamedTuple):
     t_ms: int
     t_s: float
-    phase: float | None      # cycle fraction in [0, 1); None when no gait runs
-    ax: float                # m/s^2, body axes: x forward, y left, z up
+    phase: float | None  # cycle fraction in [0, 1); None when no gait runs
+    ax: float  # m/s^2, body axes: x forward, y left, z up
     ay: float
     az: float
-    gx: float                # rad/s
+    gx: float  # rad/s
     gy: float
     gz: float
 
@@ -58,24 +60,24 @@ class Fin(NamedTuple):
     t_ms: int
     t_s: float
     cycle: int
-    angles_rad: tuple[float, ...]   # L1 L2 L3 R1 R2 R3, as commanded
+    angles_rad: tuple[float, ...]  # L1 L2 L3 R1 R2 R3, as commanded
 
 
 class Status(NamedTuple):
     t_ms: int
     t_s: float
-    state: RobotState        # checked by the decoder
+    state: RobotState  # checked by the decoder
     battery_v: float | None  # None when the robot does not know
-    bad_lines: int           # lines the robot could not read, since boot
-    faults: int = 0          # bit mask: 1 the gyro does not answer, 2 the accelerometer reads a rail
+    bad_lines: int  # lines the robot could not read, since boot
+    faults: int = 0  # bit mask: 1 the gyro does not answer, 2 the accelerometer reads a rail
 
 
 class Ack(NamedTuple):
     seq: int
     ok: bool
     t_ms: int
-    t_s: float               # when the command takes effect (a gait: the next cycle boundary)
-    reason: str              # "" when ok
+    t_s: float  # when the command takes effect (a gait: the next cycle boundary)
+    reason: str  # "" when ok
 
 
 class GaitCommand(NamedTuple):
@@ -105,17 +107,27 @@ class BadCommand(NamedTuple):
     robot must refuse: it answers ``$ACK,seq,ERR,t,reason``."""
 
     seq: int
-    kind: str                # "GAIT", "POSE", ...
-    reason: str              # a token: "fields", "range:tr_rec", ...
+    kind: str  # "GAIT", "POSE", ...
+    reason: str  # a token: "fields", "range:tr_rec", ...
 
 
 RobotMessage = Hello | Imu | Fin | Status | Ack
 Command = GaitCommand | PoseCommand | StopCommand | PingCommand | HelloRequest | BadCommand
 Message = RobotMessage | Command
 
-KIND = {Hello: "HELLO", Imu: "IMU", Fin: "FIN", Status: "STA", Ack: "ACK", GaitCommand: "GAIT",
-        PoseCommand: "POSE", StopCommand: "STOP", PingCommand: "PING", HelloRequest: "HELLO",
-        BadCommand: "BAD"}
+KIND = {
+    Hello: "HELLO",
+    Imu: "IMU",
+    Fin: "FIN",
+    Status: "STA",
+    Ack: "ACK",
+    GaitCommand: "GAIT",
+    PoseCommand: "POSE",
+    StopCommand: "STOP",
+    PingCommand: "PING",
+    HelloRequest: "HELLO",
+    BadCommand: "BAD",
+}
 
 
 def kind(message: Message) -> str:

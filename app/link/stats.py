@@ -26,7 +26,7 @@ class LinkStats:
     bytes_in: int = 0
     bytes_out: int = 0
     lines_out: int = 0
-    sent: dict[str, int] = field(default_factory=dict)     # lines written, by command (GAIT, PING, ...)
+    sent: dict[str, int] = field(default_factory=dict)  # lines written, by command (GAIT, PING, ...)
     rtt_last_ms: float | None = None
     rtt_ewma_ms: float | None = None
     rtt_max_ms: float | None = None

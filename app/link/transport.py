@@ -54,6 +54,12 @@ def open_port(url: LinkUrl) -> serial.SerialBase:
 def list_serial_ports() -> list[dict[str, str]]:
     """Serial ports this machine has, with the URL to use for each (HC-05s show as rfcomm or
     as "Standard Serial over Bluetooth link" COM ports)."""
-    return [{"device": p.device, "description": p.description or "", "hwid": p.hwid or "",
-             "url": f"serial://{p.device}?baud={DEFAULT_BAUD}"}
-            for p in sorted(list_ports.comports(), key=lambda p: p.device)]
+    return [
+        {
+            "device": p.device,
+            "description": p.description or "",
+            "hwid": p.hwid or "",
+            "url": f"serial://{p.device}?baud={DEFAULT_BAUD}",
+        }
+        for p in sorted(list_ports.comports(), key=lambda p: p.device)
+    ]

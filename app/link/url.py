@@ -26,7 +26,7 @@ from app.link.csvcodec import CsvFormat, CsvFormatError
 DEFAULT_URL = "sim://"
 DEFAULT_BAUD = 57600
 OUR_KEYS = {"baud", "format", "cols", "accel", "gyro", "rate", "sep"}
-WINDOWS = os.name == "nt"       # COM names are ports there only
+WINDOWS = os.name == "nt"  # COM names are ports there only
 BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600, 1000000)
 
 
@@ -37,8 +37,8 @@ class LinkUrlError(ValueError):
 @dataclass(frozen=True)
 class LinkUrl:
     raw: str
-    kind: str              # "sim", "serial" or "pyserial"
-    target: str            # what serial.serial_for_url opens
+    kind: str  # "sim", "serial" or "pyserial"
+    target: str  # what serial.serial_for_url opens
     baud: int
     csv: CsvFormat | None  # set when format=csv: the link is read-only
 
@@ -56,8 +56,10 @@ def parse(url: str | None) -> LinkUrl:
         if re.fullmatch(r"(?i)COM\d+|/dev/[\w./-]+|/[\w./-]+", raw.split("?")[0]):
             scheme, rest = "serial", raw
         else:
-            raise LinkUrlError(f"{raw!r} is not a link URL: use sim://, serial:///dev/rfcomm0?baud=57600, "
-                               "a device path, or a pyserial URL such as socket://host:port")
+            raise LinkUrlError(
+                f"{raw!r} is not a link URL: use sim://, serial:///dev/rfcomm0?baud=57600, "
+                "a device path, or a pyserial URL such as socket://host:port"
+            )
     scheme = scheme.lower()
     base, _, query = rest.partition("?")
     try:
@@ -81,7 +83,7 @@ def parse(url: str | None) -> LinkUrl:
         from app.link.sim.options import SimOptionError, SimOptions
 
         try:
-            SimOptions.from_url(target)          # a bad option (or truth.*) is refused here, with why
+            SimOptions.from_url(target)  # a bad option (or truth.*) is refused here, with why
         except SimOptionError as exc:
             raise LinkUrlError(str(exc)) from None
         return LinkUrl(raw, "sim", target, baud, csv)
@@ -89,8 +91,10 @@ def parse(url: str | None) -> LinkUrl:
         device = base
         if re.fullmatch(r"/?COM\d+", device, re.IGNORECASE):
             if not WINDOWS:
-                raise LinkUrlError(f"{device.lstrip('/')} is a Windows port name: on this machine name the device, "
-                                   "e.g. /dev/ttyUSB0 or /dev/rfcomm0 (GET /api/ports lists them)")
+                raise LinkUrlError(
+                    f"{device.lstrip('/')} is a Windows port name: on this machine name the device, "
+                    "e.g. /dev/ttyUSB0 or /dev/rfcomm0 (GET /api/ports lists them)"
+                )
             device = device.lstrip("/")
         elif not re.fullmatch(r"/[\w./-]+", device):
             raise LinkUrlError(f"serial://{base}: name a device, e.g. serial:///dev/rfcomm0 or serial://COM5")
@@ -100,8 +104,10 @@ def parse(url: str | None) -> LinkUrl:
     if not re.fullmatch(r"[a-z][a-z0-9+]*", scheme):
         raise LinkUrlError(f"{scheme!r} is not a URL scheme")
     if importlib.util.find_spec(f"serial.urlhandler.protocol_{scheme}") is None:
-        raise LinkUrlError(f"{scheme}:// is not a link URL scheme: use sim://, serial://DEVICE, socket://HOST:PORT, "
-                           "rfc2217://HOST:PORT or another pyserial URL")
+        raise LinkUrlError(
+            f"{scheme}:// is not a link URL scheme: use sim://, serial://DEVICE, socket://HOST:PORT, "
+            "rfc2217://HOST:PORT or another pyserial URL"
+        )
     target = f"{scheme}://{base}" + ("?" + urllib.parse.urlencode(theirs) if theirs else "")
     return LinkUrl(raw, "pyserial", target, baud, csv)
 
@@ -121,9 +127,11 @@ def _baud(text: str) -> int:
 # devices, Windows COM ports. Not /dev/tty (the server's own terminal), the virtual consoles
 # (/dev/tty0-63) or pseudo-terminals (/dev/pts/N: someone's shell).
 SERIAL_NAME = re.compile(r"/dev/tty[A-Za-z][A-Za-z0-9_]*|/dev/rfcomm\d+|/dev/cu\.[A-Za-z0-9_.-]+|COM\d+", re.I)
-NETWORK_RULE = ("from the API and the dashboard a link is sim://, a serial port (/dev/tty*, /dev/rfcomm*, "
-                "/dev/cu.*, COMn, or one GET /api/ports lists), or socket:// or rfc2217:// to this machine "
-                "(or a host the server was started with --link-host); fintwin serve --link takes any URL")
+NETWORK_RULE = (
+    "from the API and the dashboard a link is sim://, a serial port (/dev/tty*, /dev/rfcomm*, "
+    "/dev/cu.*, COMn, or one GET /api/ports lists), or socket:// or rfc2217:// to this machine "
+    "(or a host the server was started with --link-host); fintwin serve --link takes any URL"
+)
 
 
 def check_from_network(url: LinkUrl, link_hosts: Iterable[str] = (), ports: Iterable[str] = ()) -> None:
@@ -141,7 +149,7 @@ def check_from_network(url: LinkUrl, link_hosts: Iterable[str] = (), ports: Iter
             try:
                 mode = os.stat(device).st_mode
             except OSError:
-                return              # a port that is not there (yet): the link says so, and retries
+                return  # a port that is not there (yet): the link says so, and retries
             if not stat.S_ISCHR(mode):
                 raise LinkUrlError(f"{device} is not a serial device: {NETWORK_RULE}")
         return

@@ -41,12 +41,14 @@ from model.stepper import Hold
 
 PHASE_BINS = 50
 # channel -> (measured column, predicted column, what it is); ax and ay are compared levelled (``measured``)
-CHANNELS = {"accel_x": ("ax", "p_ax", "forward acceleration (levelled), m/s^2"),
-            "accel_y": ("ay", "p_ay", "lateral acceleration (levelled), m/s^2"),
-            "yaw_rate": ("gz", "p_gz", "yaw rate, rad/s")}
+CHANNELS = {
+    "accel_x": ("ax", "p_ax", "forward acceleration (levelled), m/s^2"),
+    "accel_y": ("ay", "p_ay", "lateral acceleration (levelled), m/s^2"),
+    "yaw_rate": ("gz", "p_gz", "yaw rate, rad/s"),
+}
 COLUMNS = ("sess_s", "t_s", "phase", "ax", "ay", "az", "gx", "gy", "gz", "p_ax", "p_ay", "p_gz", "p_speed")
-IMU_COLUMNS = ("t_s", "ax", "ay", "az", "gx", "gy", "gz")     # what ``measured`` needs, in its order
-LEVEL_GAIN_PER_S = 1.0          # the attitude filter's gain, as the live predictor's (AttitudeFilter())
+IMU_COLUMNS = ("t_s", "ax", "ay", "az", "gx", "gy", "gz")  # what ``measured`` needs, in its order
+LEVEL_GAIN_PER_S = 1.0  # the attitude filter's gain, as the live predictor's (AttitudeFilter())
 
 
 def measured(imu: np.ndarray, linear_m_s2: np.ndarray | None = None) -> np.ndarray:
@@ -72,10 +74,12 @@ def metrics(meas: np.ndarray, pred: np.ndarray) -> dict[str, float | int | None]
         "n": int(len(m)),
         "rmse": float(np.sqrt(np.mean((p - m) ** 2))),
         "correlation": corr,
-        "peak_ratio": float(p.max() / m.max()) if m.max() > 0 else None,       # predicted / measured
+        "peak_ratio": float(p.max() / m.max()) if m.max() > 0 else None,  # predicted / measured
         "trough_ratio": float(p.min() / m.min()) if m.min() < 0 else None,
-        "measured_peak": float(m.max()), "predicted_peak": float(p.max()),
-        "measured_trough": float(m.min()), "predicted_trough": float(p.min()),
+        "measured_peak": float(m.max()),
+        "predicted_peak": float(p.max()),
+        "measured_trough": float(m.min()),
+        "predicted_trough": float(p.min()),
     }
 
 
@@ -117,7 +121,7 @@ def segments(events: list[dict[str, Any]], end_s: float) -> list[dict[str, Any]]
     for e in events:
         if e.get("sess_s") is None:
             continue
-        if e["kind"] == "session" and e.get("gait"):                 # the gait running at the start
+        if e["kind"] == "session" and e.get("gait"):  # the gait running at the start
             cuts.append((e["sess_s"], "GAIT", e["gait"]))
         elif e["kind"] == "ack" and e.get("command") in ("GAIT", "STOP", "POSE"):
             cuts.append((max(took_effect_s(e["sess_s"], e), e["sess_s"]), e["command"], e.get("gait")))
@@ -138,22 +142,32 @@ def compare(store: Store, session_id: int, params: FishParams | None = None) -> 
     out: dict[str, Any] = {"session_id": session_id, "name": info["name"], "channel": CHANNELS["accel_x"][2]}
     col = {c: i for i, c in enumerate(COLUMNS)}
     if params is None:
-        out["model"] = {"variant": info["model"].get("variant"), "flags": info["model"].get("flags"),
-                        "profile": info["model"].get("profile"), "what_if": False}
+        out["model"] = {
+            "variant": info["model"].get("variant"),
+            "flags": info["model"].get("flags"),
+            "profile": info["model"].get("profile"),
+            "what_if": False,
+        }
     else:
         out["model"] = {"variant": params.variant_name, "flags": params.options.flags(), "what_if": True}
     if len(a) == 0:
         empty = metrics(np.zeros(0), np.zeros(0))
-        return {**out, "overall": empty, "segments": [], "folding": None, "tracks": [],
-                "channels": {k: {"what": w, "overall": empty, "segments": []} for k, (_, _, w) in CHANNELS.items()},
-                "prediction": np.zeros(0)}
+        return {
+            **out,
+            "overall": empty,
+            "segments": [],
+            "folding": None,
+            "tracks": [],
+            "channels": {k: {"what": w, "overall": empty, "segments": []} for k, (_, _, w) in CHANNELS.items()},
+            "prediction": np.zeros(0),
+        }
     sess, phase = a[:, 0], a[:, 2]
     if params is None:
         pred = {k: a[:, col[p]] for k, (_, p, _) in CHANNELS.items()}
         speed = a[:, col["p_speed"]]
     else:
         pred, speed = rerun(a, events, params)
-    shown = pred["accel_x"]                    # the prediction itself, for the what-if's chart
+    shown = pred["accel_x"]  # the prediction itself, for the what-if's chart
     linear = np.column_stack([pred["accel_x"], pred["accel_y"], np.zeros(len(a))])
     lev = measured(a[:, [col[c] for c in IMU_COLUMNS]], linear)
     meas = {"accel_x": lev[:, 0], "accel_y": lev[:, 1], "yaw_rate": lev[:, 2]}
@@ -175,8 +189,11 @@ def compare(store: Store, session_id: int, params: FishParams | None = None) -> 
         m = (sess >= s["start_s"]) & (sess < s["end_s"])
         out["segments"].append({**s, "folding": fold(phase[m], meas["accel_x"][m], pred["accel_x"][m])})
     longest = max(out["segments"], key=lambda s: s["end_s"] - s["start_s"]) if out["segments"] else None
-    out["folding"] = None if longest is None else {**longest["folding"], "start_s": longest["start_s"],
-                                                   "end_s": longest["end_s"], "gait": longest["gait"]}
+    out["folding"] = (
+        None
+        if longest is None
+        else {**longest["folding"], "start_s": longest["start_s"], "end_s": longest["end_s"], "gait": longest["gait"]}
+    )
     out["tracks"] = [track_speed(t, sess, speed) for t in store.tracks(session_id)]
     out["prediction"] = shown
     return out
@@ -189,11 +206,16 @@ def track_speed(track: dict[str, Any], sess: np.ndarray, pred_speed: np.ndarray)
     video = np.hypot(p[:, 3], p[:, 4])
     inside = (sess >= ts[0]) & (sess <= ts[-1])
     v = np.interp(sess[inside], ts, video)
-    return {"id": track["id"], "name": track["name"], "what": "speed, m/s (video against predicted)",
-            "speed": metrics(v, pred_speed[inside]),
-            "video_mean_speed_m_s": None if not inside.any() else float(np.mean(v)),
-            "predicted_mean_speed_m_s": None if not np.isfinite(pred_speed[inside]).any()
-            else float(np.nanmean(pred_speed[inside]))}
+    return {
+        "id": track["id"],
+        "name": track["name"],
+        "what": "speed, m/s (video against predicted)",
+        "speed": metrics(v, pred_speed[inside]),
+        "video_mean_speed_m_s": None if not inside.any() else float(np.mean(v)),
+        "predicted_mean_speed_m_s": None
+        if not np.isfinite(pred_speed[inside]).any()
+        else float(np.nanmean(pred_speed[inside])),
+    }
 
 
 def rerun(a: np.ndarray, events: list[dict[str, Any]], params: FishParams) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -238,8 +260,10 @@ def decimated(store: Store, session_id: int, pred: np.ndarray, max_points: int =
         b = bucketize(rows, t[0], max((t[-1] - t[0]) / n, 1e-9), n)
     else:
         b = np.column_stack([t, t, pred, pred])
-    return {"t_s": clean_floats((b[:, 0] + b[:, 1]) / 2),
-            "pred_ax": {"min": clean_floats(b[:, 2]), "max": clean_floats(b[:, 3])}}
+    return {
+        "t_s": clean_floats((b[:, 0] + b[:, 1]) / 2),
+        "pred_ax": {"min": clean_floats(b[:, 2]), "max": clean_floats(b[:, 3])},
+    }
 
 
 # --- runs side by side -----------------------------------------------------------------------------
@@ -247,14 +271,24 @@ def decimated(store: Store, session_id: int, pred: np.ndarray, max_points: int =
 # session time (each from its own start), by the robot's clock, or by an event of each run (a
 # gait change, an annotation, any timeline mark), plus a manual offset per run; each run's
 # phase-folded cycle (mean and spread per phase bin); statistics over a range of that axis.
-RUN_CHANNELS = {"ax": "forward acceleration (IMU), m/s^2", "ay": "lateral acceleration (IMU), m/s^2",
-                "az": "vertical acceleration (IMU), m/s^2", "gx": "roll rate (IMU), rad/s",
-                "gy": "pitch rate (IMU), rad/s", "gz": "yaw rate (IMU), rad/s",
-                "p_ax": "forward acceleration (model), m/s^2", "p_ay": "lateral acceleration (model), m/s^2",
-                "p_gz": "yaw rate (model), rad/s", "p_thrust": "thrust (model), N", "p_speed": "speed (model), m/s",
-                "p_x": "x (model), m", "p_y": "y (model), m", "p_heading": "heading (model), rad",
-                "phase": "gait phase (robot), cycles"}
-RERUN_OF = {"p_ax": "accel_x", "p_ay": "accel_y", "p_gz": "yaw_rate"}   # what a what-if replaces (and p_speed)
+RUN_CHANNELS = {
+    "ax": "forward acceleration (IMU), m/s^2",
+    "ay": "lateral acceleration (IMU), m/s^2",
+    "az": "vertical acceleration (IMU), m/s^2",
+    "gx": "roll rate (IMU), rad/s",
+    "gy": "pitch rate (IMU), rad/s",
+    "gz": "yaw rate (IMU), rad/s",
+    "p_ax": "forward acceleration (model), m/s^2",
+    "p_ay": "lateral acceleration (model), m/s^2",
+    "p_gz": "yaw rate (model), rad/s",
+    "p_thrust": "thrust (model), N",
+    "p_speed": "speed (model), m/s",
+    "p_x": "x (model), m",
+    "p_y": "y (model), m",
+    "p_heading": "heading (model), rad",
+    "phase": "gait phase (robot), cycles",
+}
+RERUN_OF = {"p_ax": "accel_x", "p_ay": "accel_y", "p_gz": "yaw_rate"}  # what a what-if replaces (and p_speed)
 MAX_RUNS = 6
 
 
@@ -279,8 +313,11 @@ def event_time(info: dict[str, Any], event: str) -> tuple[float, str]:
         return found[0]["sess_s"], f"{found[0]['author']}: {found[0]['text']}"
     pool = [m for m in marks if m["kind"] == "gait"] if kind == "gait" else marks
     if n >= len(pool):
-        raise RunError(["event"], f"session {info['id']} has {len(pool)} {'gait change' if kind == 'gait' else 'mark'}"
-                                  f"{'' if len(pool) == 1 else 's'}: {event} is not one of them")
+        raise RunError(
+            ["event"],
+            f"session {info['id']} has {len(pool)} {'gait change' if kind == 'gait' else 'mark'}"
+            f"{'' if len(pool) == 1 else 's'}: {event} is not one of them",
+        )
     return pool[n]["sess_s"], pool[n]["label"]
 
 
@@ -293,9 +330,13 @@ def _bucket_means(x: np.ndarray, v: np.ndarray, max_points: int) -> tuple[np.nda
     counts = np.bincount(idx, minlength=max_points).astype(float)
     with np.errstate(invalid="ignore", divide="ignore"):
         xs = np.bincount(idx, weights=x, minlength=max_points) / counts
-        out = np.column_stack([np.bincount(idx, weights=np.nan_to_num(v[:, k]), minlength=max_points)
-                               / np.bincount(idx, weights=np.isfinite(v[:, k]).astype(float), minlength=max_points)
-                               for k in range(v.shape[1])])
+        out = np.column_stack(
+            [
+                np.bincount(idx, weights=np.nan_to_num(v[:, k]), minlength=max_points)
+                / np.bincount(idx, weights=np.isfinite(v[:, k]).astype(float), minlength=max_points)
+                for k in range(v.shape[1])
+            ]
+        )
     keep = counts > 0
     return xs[keep], out[keep]
 
@@ -305,13 +346,27 @@ def range_stats(v: np.ndarray) -> dict[str, float | int | None]:
     f = v[np.isfinite(v)]
     if len(f) == 0:
         return {"n": 0, "mean": None, "rms": None, "peak": None, "min": None, "max": None}
-    return {"n": int(len(f)), "mean": float(f.mean()), "rms": float(np.sqrt(np.mean(f * f))),
-            "peak": float(f[np.argmax(np.abs(f))]), "min": float(f.min()), "max": float(f.max())}
+    return {
+        "n": int(len(f)),
+        "mean": float(f.mean()),
+        "rms": float(np.sqrt(np.mean(f * f))),
+        "peak": float(f[np.argmax(np.abs(f))]),
+        "min": float(f.min()),
+        "max": float(f.max()),
+    }
 
 
-def run_series(store: Store, run: dict[str, Any], align: str, channels: list[str],
-               t0: float | None, t1: float | None, max_points: int,
-               params: FishParams | None = None, label: str | None = None) -> dict[str, Any]:
+def run_series(
+    store: Store,
+    run: dict[str, Any],
+    align: str,
+    channels: list[str],
+    t0: float | None,
+    t1: float | None,
+    max_points: int,
+    params: FishParams | None = None,
+    label: str | None = None,
+) -> dict[str, Any]:
     """One run on the shared axis: its decimated channels, folded cycle and statistics over
     [t0, t1] (the shared axis' seconds; the whole run without them)."""
     sid = run["session_id"]
@@ -335,7 +390,7 @@ def run_series(store: Store, run: dict[str, Any], align: str, channels: list[str
     if align == "robot":
         zero = 0.0
         x = robot + offset
-        shift = robot[0] - sess[0]                  # robot time = session time + shift (until a reboot)
+        shift = robot[0] - sess[0]  # robot time = session time + shift (until a reboot)
     elif align == "event":
         zero, what = event_time(info, run.get("event") or "gait:0")
         event = {"name": run.get("event") or "gait:0", "sess_s": zero, "label": what}
@@ -345,8 +400,9 @@ def run_series(store: Store, run: dict[str, Any], align: str, channels: list[str
         zero = sess[0]
         x = sess - zero + offset
         shift = -zero
-    marks = [{"x": round(m["sess_s"] + shift + offset, 6), "kind": m["kind"], "label": m["label"]}
-             for m in info["marks"]]
+    marks = [
+        {"x": round(m["sess_s"] + shift + offset, 6), "kind": m["kind"], "label": m["label"]} for m in info["marks"]
+    ]
     lo = -math.inf if t0 is None else t0
     hi = math.inf if t1 is None else t1
     inside = (x >= lo) & (x <= hi)
@@ -354,16 +410,27 @@ def run_series(store: Store, run: dict[str, Any], align: str, channels: list[str
     xs, vs = _bucket_means(x, v, max_points)
     folded = fold(phase[inside], *[values[c][inside] for c in channels])
     return {
-        "session_id": sid, "name": info["name"], "label": label or f"#{sid} {info['name']}",
-        "model": ({"variant": params.variant_name, "what_if": True} if params is not None
-                  else {"variant": info["model"].get("variant"), "what_if": False}),
-        "offset_s": offset, "event": event, "marks": marks,
-        "range": {"from": None if not inside.any() else round(float(x[inside][0]), 6),
-                  "to": None if not inside.any() else round(float(x[inside][-1]), 6)},
+        "session_id": sid,
+        "name": info["name"],
+        "label": label or f"#{sid} {info['name']}",
+        "model": (
+            {"variant": params.variant_name, "what_if": True}
+            if params is not None
+            else {"variant": info["model"].get("variant"), "what_if": False}
+        ),
+        "offset_s": offset,
+        "event": event,
+        "marks": marks,
+        "range": {
+            "from": None if not inside.any() else round(float(x[inside][0]), 6),
+            "to": None if not inside.any() else round(float(x[inside][-1]), 6),
+        },
         "series": {"x": clean_floats(xs), "channels": {c: clean_floats(vs[:, k]) for k, c in enumerate(channels)}},
-        "fold": {"phase": folded["phase"], "count": folded["count"],
-                 "channels": {c: {"mean": folded[f"mean_{k}"], "std": folded[f"std_{k}"]}
-                              for k, c in enumerate(channels)}},
+        "fold": {
+            "phase": folded["phase"],
+            "count": folded["count"],
+            "channels": {c: {"mean": folded[f"mean_{k}"], "std": folded[f"std_{k}"]} for k, c in enumerate(channels)},
+        },
         "stats": {c: range_stats(values[c][inside]) for c in channels},
     }
 
@@ -371,13 +438,30 @@ def run_series(store: Store, run: dict[str, Any], align: str, channels: list[str
 def runs_csv(result: dict[str, Any]) -> bytes:
     """The statistics of every run and channel over the range, as CSV."""
     buf = io.StringIO()
-    buf.write("run,session_id,name,model,what_if,aligned_by,offset_s,channel,what,from_s,to_s,n,mean,rms,peak,min,max\n")
+    buf.write(
+        "run,session_id,name,model,what_if,aligned_by,offset_s,channel,what,from_s,to_s,n,mean,rms,peak,min,max\n"
+    )
     for i, r in enumerate(result["runs"]):
         for c, s in r["stats"].items():
-            vals = [i, r["session_id"], r["label"], r["model"]["variant"], int(r["model"]["what_if"]),
-                    result["align"] if r["event"] is None else f"event {r['event']['name']}", r["offset_s"], c,
-                    RUN_CHANNELS[c], r["range"]["from"], r["range"]["to"], s["n"], s["mean"], s["rms"], s["peak"],
-                    s["min"], s["max"]]
+            vals = [
+                i,
+                r["session_id"],
+                r["label"],
+                r["model"]["variant"],
+                int(r["model"]["what_if"]),
+                result["align"] if r["event"] is None else f"event {r['event']['name']}",
+                r["offset_s"],
+                c,
+                RUN_CHANNELS[c],
+                r["range"]["from"],
+                r["range"]["to"],
+                s["n"],
+                s["mean"],
+                s["rms"],
+                s["peak"],
+                s["min"],
+                s["max"],
+            ]
             buf.write(",".join(_cell(v) for v in vals) + "\n")
     return buf.getvalue().encode()
 

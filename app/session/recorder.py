@@ -29,7 +29,7 @@ from app.session.store import Conflict, DiskFull, Store, StoreError, is_disk_ful
 
 log = logging.getLogger("fintwin.recorder")
 BATCH_S = 0.2
-QUEUE = 100_000            # messages the recorder's subscription holds (minutes at 100 Hz)
+QUEUE = 100_000  # messages the recorder's subscription holds (minutes at 100 Hz)
 _NONE_PRED: tuple[float | None, ...] = (None,) * len(PRED)
 
 
@@ -60,11 +60,11 @@ class Recorder:
         self._sess_s = 0.0
         self._last_robot_t = 0.0
         self._sub: Subscriber | None = None
-        self._early: list[stream.Event] = []       # events before the first sample: no robot time yet
+        self._early: list[stream.Event] = []  # events before the first sample: no robot time yet
         self._loop: asyncio.AbstractEventLoop | None = None
-        self.cut: tuple[float | None, str] | None = None     # (session time kept to, why) after a fault
-        self._closed = False                                   # the fault's handler closed the session
-        self.on_cut: Callable[[int, float | None, str], None] | None = None   # set by the server
+        self.cut: tuple[float | None, str] | None = None  # (session time kept to, why) after a fault
+        self._closed = False  # the fault's handler closed the session
+        self.on_cut: Callable[[int, float | None, str], None] | None = None  # set by the server
 
     @property
     def recording(self) -> bool:
@@ -73,10 +73,17 @@ class Recorder:
     def status(self) -> stream.RecordingState | None:
         if self.session_id is None:
             return None
-        return stream.RecordingState(session_id=self.session_id, name=self.name, since_wall_s=self.started_wall,
-                                     duration_s=round(self._sess_s, 2), samples=self.written["samples"],
-                                     fins=self.written["fins"], events=self.written["events"], error=self.error,
-                                     drops=self._sub.drops if self._sub is not None else 0)
+        return stream.RecordingState(
+            session_id=self.session_id,
+            name=self.name,
+            since_wall_s=self.started_wall,
+            duration_s=round(self._sess_s, 2),
+            samples=self.written["samples"],
+            fins=self.written["fins"],
+            events=self.written["events"],
+            error=self.error,
+            drops=self._sub.drops if self._sub is not None else 0,
+        )
 
     def session_time(self, t_s: float) -> float | None:
         """The session time of robot time ``t_s`` in the recording (None before its first
@@ -99,7 +106,7 @@ class Recorder:
         if self.recording:
             raise Conflict(f"session {self.session_id} is recording: stop it first")
         self._loop = asyncio.get_running_loop()
-        await asyncio.to_thread(self.store.keep_reserve)     # space to close it cleanly if the disk fills
+        await asyncio.to_thread(self.store.keep_reserve)  # space to close it cleanly if the disk fills
         sid = await asyncio.to_thread(self.store.create, name, notes, link_url, hello, model)
         self.session_id, self.name, self.started_wall = sid, name, time.time()
         self.cut = None
@@ -110,8 +117,9 @@ class Recorder:
         self._last_t, self._sess_s = None, 0.0
         self._early = []
         self._q = queue.Queue(maxsize=300)
-        self._sub = self.hub.subscribe(f"recorder:{sid}", maxsize=QUEUE, types=("sample", "fins", "event"),
-                                       replay_state=False)
+        self._sub = self.hub.subscribe(
+            f"recorder:{sid}", maxsize=QUEUE, types=("sample", "fins", "event"), replay_state=False
+        )
         self._thread = threading.Thread(target=self._writer, args=(sid, self._q), name=f"recorder-{sid}", daemon=True)
         self._thread.start()
         self._task = asyncio.create_task(self._collect(), name=f"recorder-{sid}")
@@ -122,7 +130,7 @@ class Recorder:
         sid = self.session_id
         if sid is None or self._sub is None or self._task is None or self._thread is None:
             return None
-        self._sub.close()                      # the collector drains what is waiting and returns
+        self._sub.close()  # the collector drains what is waiting and returns
         failed: BaseException | None
         (failed,) = await asyncio.gather(self._task, return_exceptions=True)
         if isinstance(failed, BaseException):
@@ -131,7 +139,7 @@ class Recorder:
         await asyncio.to_thread(self._thread.join)
         self.session_id = None
         if self._closed:
-            return sid                           # the storage fault closed it, as far as it was kept
+            return sid  # the storage fault closed it, as far as it was kept
         try:
             await asyncio.to_thread(self.store.finish, sid, "done")
         except StoreError as exc:
@@ -161,17 +169,18 @@ class Recorder:
         for m in sub.take():
             self._add(m.value, batch)
         early, self._early = self._early, []
-        for e in early:                        # a session with no sample at all keeps its events
+        for e in early:  # a session with no sample at all keeps its events
             self._seq["event"] += 1
-            batch.events.append((self.session_id, self._seq["event"], e.wall_s, 0.0, e.EVENT_KIND,
-                                 json.dumps(_details(e))))
+            batch.events.append(
+                (self.session_id, self._seq["event"], e.wall_s, 0.0, e.EVENT_KIND, json.dumps(_details(e)))
+            )
         if batch and self.cut is None:
             self._hand_over(batch, block=True)
 
     def _hand_over(self, batch: _Batch, block: bool = False) -> None:
         try:
             self._q.put(batch, block=block, timeout=5.0 if block else None)
-        except queue.Full:              # the disk is far behind: keep the rows, count them lost
+        except queue.Full:  # the disk is far behind: keep the rows, count them lost
             self.error = "the disk cannot keep up: rows were lost"
             log.warning(self.error)
 
@@ -183,10 +192,10 @@ class Recorder:
             t = v.t_s
             if self._last_t is not None:
                 dt = t - self._last_t
-                self._sess_s += dt if 0 <= dt < 3600 else 0.01       # a reboot: the clock went back
+                self._sess_s += dt if 0 <= dt < 3600 else 0.01  # a reboot: the clock went back
             self._last_t = self._last_robot_t = t
             early, self._early = self._early, []
-            for e in early:                    # now they have a robot time: the session's start
+            for e in early:  # now they have a robot time: the session's start
                 self._add(e, batch)
             self._seq["sample"] += 1
             p = v.pred
@@ -196,8 +205,19 @@ class Recorder:
             else:
                 pred = (*p.accel_m_s2, *p.gyro_rad_s, *(getattr(p, k) for k in PRED_KEYS))
                 extra = pack_extra(p.fins_deg, p.fin_force_N)
-            batch.samples.append((sid, self._seq["sample"], t, self._sess_s, v.phase,
-                                  *v.meas.accel_m_s2, *v.meas.gyro_rad_s, *pred, extra))
+            batch.samples.append(
+                (
+                    sid,
+                    self._seq["sample"],
+                    t,
+                    self._sess_s,
+                    v.phase,
+                    *v.meas.accel_m_s2,
+                    *v.meas.gyro_rad_s,
+                    *pred,
+                    extra,
+                )
+            )
         elif isinstance(v, stream.Fins):
             self._seq["fin"] += 1
             sess = self._sess_s + (v.t_s - self._last_robot_t if self._last_t is not None else 0.0)
@@ -228,10 +248,10 @@ class Recorder:
                     if batch.samples:
                         kept_s = batch.samples[-1][3]
                 else:
-                    return                         # stop(): everything was written
-        except Exception as exc:                   # the connection itself failed
+                    return  # stop(): everything was written
+        except Exception as exc:  # the connection itself failed
             self._fault(sid, kept_s, exc)
-        while q.get() is not None:                 # after a fault nothing more is written
+        while q.get() is not None:  # after a fault nothing more is written
             pass
 
     def _fault(self, sid: int, kept_s: float | None, exc: BaseException) -> None:
@@ -244,12 +264,12 @@ class Recorder:
         self.cut = (kept_s, reason)
         self.error = reason
         log.error(reason)
-        self.store.release_reserve()             # the space set aside: enough to close the session
+        self.store.release_reserve()  # the space set aside: enough to close the session
         try:
             self.store.close_cut(sid, kept_s, reason)
             self._closed = True
         except StoreError:
-            pass                                 # closed as 'interrupted' when the store next opens
+            pass  # closed as 'interrupted' when the store next opens
         loop = self._loop
         if loop is not None and not loop.is_closed():
             try:
@@ -261,7 +281,7 @@ class Recorder:
         if self.session_id != sid:
             return
         if self._sub is not None:
-            self._sub.close()                      # nothing more is collected
+            self._sub.close()  # nothing more is collected
         if self.on_cut is not None:
             self.on_cut(sid, kept_s, reason)
 

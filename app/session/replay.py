@@ -37,27 +37,41 @@ def sample_message(row: tuple) -> stream.Sample:
     """A stored sample row (``COLUMNS``) as the stream's replayed ``sample``."""
     sess_s, t_s, phase = row[0], row[1], row[2]
     meas = row[3:9]
-    p = row[9:9 + len(PRED)]
+    p = row[9 : 9 + len(PRED)]
     pred = None
     if p[0] is not None:
         extra = unpack_extra(row[9 + len(PRED)])
         fins_deg, forces = extra if extra else ([0.0] * 6, [[0.0, 0.0], [0.0, 0.0]])
         named = dict(zip(PRED_KEYS, p[6:], strict=True))
-        pred = stream.Pred(accel_m_s2=tuple(p[0:3]), gyro_rad_s=tuple(p[3:6]), fins_deg=fins_deg,
-                           fin_force_N=forces, **named)
-    return stream.Sample(t_s=t_s, session_s=sess_s, source="replay", phase=phase,
-                         meas=stream.Meas(accel_m_s2=tuple(meas[0:3]), gyro_rad_s=tuple(meas[3:6])), pred=pred)
+        pred = stream.Pred(
+            accel_m_s2=tuple(p[0:3]), gyro_rad_s=tuple(p[3:6]), fins_deg=fins_deg, fin_force_N=forces, **named
+        )
+    return stream.Sample(
+        t_s=t_s,
+        session_s=sess_s,
+        source="replay",
+        phase=phase,
+        meas=stream.Meas(accel_m_s2=tuple(meas[0:3]), gyro_rad_s=tuple(meas[3:6])),
+        pred=pred,
+    )
 
 
 def fins_message(row: tuple) -> stream.Fins:
     """A stored fin row (``Store.fins``) as the stream's replayed ``fins``."""
-    return stream.Fins(t_s=row[1], session_s=row[0], source="replay", cycle=int(row[2]),
-                       left_deg=list(row[3:6]), right_deg=list(row[6:9]))
+    return stream.Fins(
+        t_s=row[1],
+        session_s=row[0],
+        source="replay",
+        cycle=int(row[2]),
+        left_deg=list(row[3:6]),
+        right_deg=list(row[6:9]),
+    )
 
 
 def check_speed(speed: float) -> float:
-    if isinstance(speed, bool) or not (isinstance(speed, int | float) and math.isfinite(speed)
-                                       and MIN_SPEED <= speed <= MAX_SPEED):
+    if isinstance(speed, bool) or not (
+        isinstance(speed, int | float) and math.isfinite(speed) and MIN_SPEED <= speed <= MAX_SPEED
+    ):
         raise BadInput(f"speed must be within {MIN_SPEED:g}-{MAX_SPEED:g}")
     return float(speed)
 
@@ -78,8 +92,8 @@ class Player:
         self.session: dict[str, Any] | None = None
         self.speed = DEFAULT_SPEED
         self.playing = False
-        self.position_s = 0.0          # session time shown last
-        self._anchor: tuple[float, float] = (0.0, 0.0)    # (monotonic, session time) when playing began
+        self.position_s = 0.0  # session time shown last
+        self._anchor: tuple[float, float] = (0.0, 0.0)  # (monotonic, session time) when playing began
         self._task: asyncio.Task | None = None
         self._wake = asyncio.Event()
         self._lock = asyncio.Lock()
@@ -99,9 +113,16 @@ class Player:
             return stream.Replay(state="stopped", session_id=None)
         now = self.now_s()
         ended = not self.playing and now >= (s["last_s"] or 0.0)
-        return stream.Replay(state="playing" if self.playing else ("ended" if ended else "paused"),
-                             session_id=s["id"], name=s["name"], position_s=round(now, 3),
-                             first_s=s["first_s"], last_s=s["last_s"], speed=self.speed, gap=gap)
+        return stream.Replay(
+            state="playing" if self.playing else ("ended" if ended else "paused"),
+            session_id=s["id"],
+            name=s["name"],
+            position_s=round(now, 3),
+            first_s=s["first_s"],
+            last_s=s["last_s"],
+            speed=self.speed,
+            gap=gap,
+        )
 
     def now_s(self) -> float:
         if not self.playing or self.session is None:
@@ -235,12 +256,12 @@ class Player:
                 wait = self._wall_until(rows[i][0])
                 if wait > 0.002:
                     self._wake.clear()
-                    try:                           # not wait_for: see Subscriber.wait
+                    try:  # not wait_for: see Subscriber.wait
                         async with asyncio.timeout(wait):
                             await self._wake.wait()
                     except TimeoutError:
                         pass
-                    continue                       # the speed may have changed: look again
+                    continue  # the speed may have changed: look again
                 now_s = self.now_s()
                 while i < len(rows) and rows[i][0] <= now_s + 0.002:
                     while fin_i < len(fins) and fins[fin_i][0] <= rows[i][0]:

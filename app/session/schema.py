@@ -8,11 +8,37 @@ from __future__ import annotations
 
 # measured and predicted channels of a sample row, in the order of the table's columns
 MEAS = ("ax", "ay", "az", "gx", "gy", "gz")
-PRED = ("p_ax", "p_ay", "p_az", "p_gx", "p_gy", "p_gz", "p_thrust", "p_speed", "p_u", "p_v", "p_r",
-        "p_x", "p_y", "p_heading", "p_phase", "p_qs_accel")
+PRED = (
+    "p_ax",
+    "p_ay",
+    "p_az",
+    "p_gx",
+    "p_gy",
+    "p_gz",
+    "p_thrust",
+    "p_speed",
+    "p_u",
+    "p_v",
+    "p_r",
+    "p_x",
+    "p_y",
+    "p_heading",
+    "p_phase",
+    "p_qs_accel",
+)
 # the ``pred`` fields of a sample message (docs/api.md) that PRED[6:] hold (PRED[:6]: its accel and gyro)
-PRED_KEYS = ("thrust_N", "speed_m_s", "u_m_s", "v_m_s", "r_rad_s", "x_m", "y_m", "heading_rad", "phase",
-             "quasi_static_accel_m_s2")
+PRED_KEYS = (
+    "thrust_N",
+    "speed_m_s",
+    "u_m_s",
+    "v_m_s",
+    "r_rad_s",
+    "x_m",
+    "y_m",
+    "heading_rad",
+    "phase",
+    "quasi_static_accel_m_s2",
+)
 SAMPLE_COLUMNS = ("session_id", "seq", "t_s", "sess_s", "phase", *MEAS, *PRED, "p_extra")
 # channels kept at reduced resolution (min/max per bucket) for long time ranges
 SUMMARY_CHANNELS = ("phase", *MEAS, *PRED[:8], "p_x", "p_y", "p_heading", "p_qs_accel")
@@ -105,6 +131,6 @@ CREATE TABLE annotation (
 CREATE INDEX annotation_time ON annotation (session_id, sess_s);
 """
 
-APPLICATION_ID = 0x46545731         # "FTW1": PRAGMA application_id of a fintwin session store
+APPLICATION_ID = 0x46545731  # "FTW1": PRAGMA application_id of a fintwin session store
 MIGRATIONS: tuple[str, ...] = (V1, V2, V3)
 VERSION = len(MIGRATIONS)

@@ -31,10 +31,10 @@ from app.session.store import Store
 from model.estimator import Estimator, EstimatorNoise
 from model.simulate import State
 
-MAX_SPAN_S = 300.0                # robot time smoothed at once
-MAX_POINTS = 4000                 # the answer's rows at most (thinned evenly)
-HEADING_STD_RAD = 0.5             # the camera's frame against the fish's, before the track says
-DEFAULT_SIGMA_M = 0.005           # a track's position error, one standard deviation
+MAX_SPAN_S = 300.0  # robot time smoothed at once
+MAX_POINTS = 4000  # the answer's rows at most (thinned evenly)
+HEADING_STD_RAD = 0.5  # the camera's frame against the fish's, before the track says
+DEFAULT_SIGMA_M = 0.005  # a track's position error, one standard deviation
 
 
 class SmoothError(ValueError):
@@ -51,9 +51,17 @@ def _heading_of(points: np.ndarray, moved_m: float = 0.01) -> float | None:
     return math.atan2(points[k, 2] - points[0, 2], points[k, 1] - points[0, 1])
 
 
-def smooth(store: Store, session_id: int, *, start: str | None = None, profiles: Profiles | None = None,
-           track_id: int | None = None, sigma_m: float = DEFAULT_SIGMA_M, from_s: float | None = None,
-           to_s: float | None = None) -> dict[str, Any]:
+def smooth(
+    store: Store,
+    session_id: int,
+    *,
+    start: str | None = None,
+    profiles: Profiles | None = None,
+    track_id: int | None = None,
+    sigma_m: float = DEFAULT_SIGMA_M,
+    from_s: float | None = None,
+    to_s: float | None = None,
+) -> dict[str, Any]:
     """The session's smoothed state (session time, robot time, X, Y, heading, u, v, speed, each
     with one standard deviation) and, with a track (``track_id``, default the last imported),
     the RMS distance of the smoothed path from the track's positions."""
@@ -78,7 +86,7 @@ def smooth(store: Store, session_id: int, *, start: str | None = None, profiles:
     fixes = np.zeros((0, 3))
     if track is not None:
         p = track["points"]
-        fixes = np.column_stack([p[:, 0] + track["offset_s"] - shift, p[:, 1], p[:, 2]])    # robot time, x, y
+        fixes = np.column_stack([p[:, 0] + track["offset_s"] - shift, p[:, 1], p[:, 2]])  # robot time, x, y
         fixes = fixes[np.all(np.isfinite(fixes), axis=1)]
     lo = t_all[0] if from_s is None else float(from_s) - shift
     hi = t_all[-1] if to_s is None else float(to_s) - shift
@@ -114,20 +122,34 @@ def smooth(store: Store, session_id: int, *, start: str | None = None, profiles:
             k_fix += 1
         if k == 0:
             continue
-        ph = phase_of.get(tk)          # the phase the robot reported (NaN while no gait ran)
-        est.update_imu(tk, float(meas[k, 0]), float(meas[k, 1]), float(meas[k, 2]),
-                       phase=float(ph) if ph is not None and math.isfinite(ph) else None)
+        ph = phase_of.get(tk)  # the phase the robot reported (NaN while no gait ran)
+        est.update_imu(
+            tk,
+            float(meas[k, 0]),
+            float(meas[k, 1]),
+            float(meas[k, 2]),
+            phase=float(ph) if ph is not None and math.isfinite(ph) else None,
+        )
     sm = est.smooth()
     i_x, i_y, i_psi = sm.names.index("x_m"), sm.names.index("y_m"), sm.names.index("psi_rad")
     i_u, i_v = sm.names.index("u_m_s"), sm.names.index("v_m_s")
-    out: dict[str, Any] = {"session_id": session_id, "model": model_name, "samples": int(len(t)),
-                           "fixes": int(n_fix), "sigma_m": sigma_m, "robot_to_session_s": shift}
+    out: dict[str, Any] = {
+        "session_id": session_id,
+        "model": model_name,
+        "samples": int(len(t)),
+        "fixes": int(n_fix),
+        "sigma_m": sigma_m,
+        "robot_to_session_s": shift,
+    }
     if track is not None:
         ok = (fixes[:, 0] >= sm.t_s[0]) & (fixes[:, 0] <= sm.t_s[-1])
         dx = np.interp(fixes[ok, 0], sm.t_s, sm.mean[:, i_x]) - fixes[ok, 1]
         dy = np.interp(fixes[ok, 0], sm.t_s, sm.mean[:, i_y]) - fixes[ok, 2]
-        out["track"] = {"id": track["id"], "name": track["name"],
-                        "rms_m": round(float(np.sqrt(np.mean(dx**2 + dy**2))), 5) if ok.any() else None}
+        out["track"] = {
+            "id": track["id"],
+            "name": track["name"],
+            "rms_m": round(float(np.sqrt(np.mean(dx**2 + dy**2))), 5) if ok.any() else None,
+        }
     else:
         out["track"] = None
     step = max(1, -(-len(sm.t_s) // MAX_POINTS))
@@ -137,19 +159,43 @@ def smooth(store: Store, session_id: int, *, start: str | None = None, profiles:
         return np.round(a[rows], digits).tolist()
 
     out["points"] = {
-        "t_s": col(sm.t_s + shift), "robot_t_s": col(sm.t_s),
-        "x_m": col(sm.mean[:, i_x]), "x_std_m": col(sm.std[:, i_x]),
-        "y_m": col(sm.mean[:, i_y]), "y_std_m": col(sm.std[:, i_y]),
-        "heading_rad": col(sm.mean[:, i_psi]), "heading_std_rad": col(sm.std[:, i_psi]),
-        "u_m_s": col(sm.mean[:, i_u]), "u_std_m_s": col(sm.std[:, i_u]),
-        "v_m_s": col(sm.mean[:, i_v]), "v_std_m_s": col(sm.std[:, i_v]),
-        "speed_m_s": col(sm.speed_m_s), "speed_std_m_s": col(sm.speed_std_m_s)}
+        "t_s": col(sm.t_s + shift),
+        "robot_t_s": col(sm.t_s),
+        "x_m": col(sm.mean[:, i_x]),
+        "x_std_m": col(sm.std[:, i_x]),
+        "y_m": col(sm.mean[:, i_y]),
+        "y_std_m": col(sm.std[:, i_y]),
+        "heading_rad": col(sm.mean[:, i_psi]),
+        "heading_std_rad": col(sm.std[:, i_psi]),
+        "u_m_s": col(sm.mean[:, i_u]),
+        "u_std_m_s": col(sm.std[:, i_u]),
+        "v_m_s": col(sm.mean[:, i_v]),
+        "v_std_m_s": col(sm.std[:, i_v]),
+        "speed_m_s": col(sm.speed_m_s),
+        "speed_std_m_s": col(sm.speed_std_m_s),
+    }
     return out
 
 
-def smooth_job(data_dir: str, session_id: int, start: str | None, track_id: int | None, sigma_m: float,
-               from_s: float | None, to_s: float | None, progress=None) -> dict[str, Any]:
+def smooth_job(
+    data_dir: str,
+    session_id: int,
+    start: str | None,
+    track_id: int | None,
+    sigma_m: float,
+    from_s: float | None,
+    to_s: float | None,
+    progress=None,
+) -> dict[str, Any]:
     """The server's smoothing, in a worker process."""
     store = Store.open(Path(data_dir))
-    return smooth(store, session_id, start=start, profiles=Profiles(Path(data_dir)), track_id=track_id,
-                  sigma_m=sigma_m, from_s=from_s, to_s=to_s)
+    return smooth(
+        store,
+        session_id,
+        start=start,
+        profiles=Profiles(Path(data_dir)),
+        track_id=track_id,
+        sigma_m=sigma_m,
+        from_s=from_s,
+        to_s=to_s,
+    )

@@ -35,12 +35,12 @@ from app.session.schema import APPLICATION_ID, MIGRATIONS, SAMPLE_COLUMNS, SUMMA
 
 log = logging.getLogger("fintwin.store")
 DB_NAME = "fintwin.sqlite"
-RESERVE_NAME = ".fintwin-reserve"     # space kept aside, freed to close a session when the disk fills
+RESERVE_NAME = ".fintwin-reserve"  # space kept aside, freed to close a session when the disk fills
 RESERVE_BYTES = 1 << 20
 SUMMARY_LEVELS_S = (0.1, 1.0, 10.0)
 EXTRA = struct.Struct("<10f")
-MAX_ID = (1 << 63) - 1             # SQLite's integers
-MAX_ANNOTATIONS = 1000             # per session
+MAX_ID = (1 << 63) - 1  # SQLite's integers
+MAX_ANNOTATIONS = 1000  # per session
 ANNOTATION_CHARS = 500
 
 
@@ -77,7 +77,7 @@ class StoreOpenError(Exception):
     and what to do, in one line."""
 
 
-SQLITE_CORRUPT, SQLITE_NOTADB = 11, 26   # primary result codes: the file's content is wrong
+SQLITE_CORRUPT, SQLITE_NOTADB = 11, 26  # primary result codes: the file's content is wrong
 
 
 def is_disk_full(exc: BaseException) -> bool:
@@ -112,8 +112,10 @@ def storage_error(exc: sqlite3.Error, what: str, store: Store | None = None) -> 
     if store is not None and not is_corrupt(exc) and no_space(store.data_dir):
         return DiskFull(f"the disk is full: {what} cannot be read or written ({text}); free some space")
     if store is not None and not store.readable():
-        return Damaged(f"the session store {store.path} cannot be read ({text}): was it replaced or overwritten "
-                       "while fintwin ran? No session can be read: restart fintwin, which says what to do")
+        return Damaged(
+            f"the session store {store.path} cannot be read ({text}): was it replaced or overwritten "
+            "while fintwin ran? No session can be read: restart fintwin, which says what to do"
+        )
     if not is_corrupt(exc):
         return Damaged(f"{what} cannot be read from the database ({text})")
     return Damaged(f"{what} is damaged in the database ({text}); the other sessions stay readable")
@@ -128,17 +130,20 @@ def check_id(session_id: int) -> int:
 def guarded(what: str = "the session store") -> Callable:
     """Turn SQLite's own errors inside a store method into named StoreErrors (the session
     named when the method's first argument is a session id)."""
+
     def wrap(fn: Callable) -> Callable:
         @functools.wraps(fn)
         def inner(self, *args, **kw):
             if args and isinstance(args[0], int) and not isinstance(args[0], bool):
-                check_id(args[0])              # a session id: beyond SQLite's integers is no session
+                check_id(args[0])  # a session id: beyond SQLite's integers is no session
             try:
                 return fn(self, *args, **kw)
             except sqlite3.Error as exc:
                 sid = args[0] if args and isinstance(args[0], int) and not isinstance(args[0], bool) else None
                 raise storage_error(exc, what if sid is None else f"session {sid}", self) from None
+
         return inner
+
     return wrap
 
 
@@ -178,8 +183,10 @@ class Store:
         try:
             store.data_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise StoreOpenError(f"{store.data_dir}: cannot make the data folder ({exc.strerror or exc}): "
-                                 "pass --data DIR with a folder you can write") from None
+            raise StoreOpenError(
+                f"{store.data_dir}: cannot make the data folder ({exc.strerror or exc}): "
+                "pass --data DIR with a folder you can write"
+            ) from None
         try:
             store.check_identity()
             with store.connect() as db:
@@ -198,20 +205,27 @@ class Store:
                 if _retry and store.release_reserve():
                     log.warning("disk full: %s opened with the space kept in reserve; free some space", path)
                     return cls.open(data_dir, _retry=False)
-                raise StoreOpenError(f"the disk holding {path} is full ({exc}): free some space, or pass --data DIR "
-                                     "on another disk") from None
+                raise StoreOpenError(
+                    f"the disk holding {path} is full ({exc}): free some space, or pass --data DIR on another disk"
+                ) from None
             if "not a database" in str(exc):
-                raise StoreOpenError(f"{path} is not a SQLite database: move it away (or pass --data DIR) "
-                                     "and fintwin starts a new one") from None
+                raise StoreOpenError(
+                    f"{path} is not a SQLite database: move it away (or pass --data DIR) and fintwin starts a new one"
+                ) from None
             if not is_corrupt(exc):
-                raise StoreOpenError(f"{path} cannot be opened ({exc}): check the disk and the data folder's "
-                                     "permissions, or pass --data DIR") from None
-            raise StoreOpenError(f"{path} is damaged ({exc}): move it away (or pass --data DIR); "
-                                 "`sqlite3 FILE .recover` may save its sessions") from None
+                raise StoreOpenError(
+                    f"{path} cannot be opened ({exc}): check the disk and the data folder's "
+                    "permissions, or pass --data DIR"
+                ) from None
+            raise StoreOpenError(
+                f"{path} is damaged ({exc}): move it away (or pass --data DIR); "
+                "`sqlite3 FILE .recover` may save its sessions"
+            ) from None
         except OSError as exc:
-            raise StoreOpenError(f"{path}: {exc.strerror or exc}: check the data folder's permissions, or pass "
-                                 "--data DIR") from None
-        store.keep_reserve()                 # unless that would fill the disk again
+            raise StoreOpenError(
+                f"{path}: {exc.strerror or exc}: check the data folder's permissions, or pass --data DIR"
+            ) from None
+        store.keep_reserve()  # unless that would fill the disk again
         return store
 
     def readable(self) -> bool:
@@ -235,7 +249,7 @@ class Store:
             return True
         try:
             if shutil.disk_usage(self.data_dir).free < 2 * RESERVE_BYTES:
-                return False              # taking it would leave SQLite no room to open the store
+                return False  # taking it would leave SQLite no room to open the store
             with open(path, "wb") as fh:
                 if hasattr(os, "posix_fallocate"):
                     os.posix_fallocate(fh.fileno(), 0, RESERVE_BYTES)
@@ -286,13 +300,16 @@ class Store:
         (version,) = db.execute("PRAGMA user_version").fetchone()
         (app_id,) = db.execute("PRAGMA application_id").fetchone()
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        not_ours = StoreOpenError(f"{self.path} is not a fintwin session store (another program's database): "
-                                  "move it away or pass --data DIR")
+        not_ours = StoreOpenError(
+            f"{self.path} is not a fintwin session store (another program's database): move it away or pass --data DIR"
+        )
         if app_id not in (0, APPLICATION_ID):
             raise not_ours
         if version > VERSION:
-            raise StoreOpenError(f"{self.path} was written by a newer fintwin (schema {version}; this one knows "
-                                 f"{VERSION}): upgrade fintwin, or pass --data DIR for another folder")
+            raise StoreOpenError(
+                f"{self.path} was written by a newer fintwin (schema {version}; this one knows "
+                f"{VERSION}): upgrade fintwin, or pass --data DIR for another folder"
+            )
         if (version == 0 and tables) or (version > 0 and "session" not in tables):
             raise not_ours
         return version
@@ -300,7 +317,7 @@ class Store:
     def migrate(self, db: sqlite3.Connection) -> int:
         version = self._identity(db)
         (app_id,) = db.execute("PRAGMA application_id").fetchone()
-        for i in range(version, VERSION):       # each step in one transaction, with its version
+        for i in range(version, VERSION):  # each step in one transaction, with its version
             db.executescript(f"BEGIN;\n{MIGRATIONS[i]}\nPRAGMA user_version = {i + 1};\nCOMMIT;")
         if app_id == 0:
             db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
@@ -313,7 +330,8 @@ class Store:
             cur = db.execute(
                 "INSERT INTO session (name, notes, state, started_wall, link_url, hello, model) "
                 "VALUES (?, ?, 'recording', ?, ?, ?, ?)",
-                (name, notes, time.time(), link_url, None if hello is None else json.dumps(hello), json.dumps(model)))
+                (name, notes, time.time(), link_url, None if hello is None else json.dumps(hello), json.dumps(model)),
+            )
             assert cur.lastrowid is not None
             return int(cur.lastrowid)
 
@@ -323,17 +341,19 @@ class Store:
             self._close_session(db, session_id, state)
         self.build_summaries(session_id)
 
-
     def _close_session(self, db: sqlite3.Connection, session_id: int, state: str) -> None:
-        n, first, last = db.execute("SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?",
-                                    (session_id,)).fetchone()
+        n, first, last = db.execute(
+            "SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?", (session_id,)
+        ).fetchone()
         ended = time.time()
-        if state == "interrupted":      # when the last thing was written, not now
-            started, = db.execute("SELECT started_wall FROM session WHERE id = ?", (session_id,)).fetchone()
-            last_event, = db.execute("SELECT max(wall_s) FROM event WHERE session_id = ?", (session_id,)).fetchone()
+        if state == "interrupted":  # when the last thing was written, not now
+            (started,) = db.execute("SELECT started_wall FROM session WHERE id = ?", (session_id,)).fetchone()
+            (last_event,) = db.execute("SELECT max(wall_s) FROM event WHERE session_id = ?", (session_id,)).fetchone()
             ended = max(started + ((last or 0.0) - (first or 0.0)), last_event or started)
-        db.execute("UPDATE session SET state = ?, ended_wall = ?, samples = ?, first_s = ?, last_s = ? WHERE id = ?",
-                   (state, ended, n, first, last, session_id))
+        db.execute(
+            "UPDATE session SET state = ?, ended_wall = ?, samples = ?, first_s = ?, last_s = ? WHERE id = ?",
+            (state, ended, n, first, last, session_id),
+        )
 
     def _row(self, db: sqlite3.Connection, session_id: int) -> sqlite3.Row:
         check_id(session_id)
@@ -352,24 +372,35 @@ class Store:
     def summary(self, db: sqlite3.Connection, row: sqlite3.Row) -> dict[str, Any]:
         sid = row["id"]
         if row["state"] == "recording":
-            n, first, last = db.execute("SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?",
-                                        (sid,)).fetchone()
+            n, first, last = db.execute(
+                "SELECT count(*), min(sess_s), max(sess_s) FROM sample WHERE session_id = ?", (sid,)
+            ).fetchone()
         else:
             n, first, last = row["samples"], row["first_s"], row["last_s"]
-        gaits = []                 # the gait running at the start, then each acked one
-        for kind, data in db.execute("SELECT kind, data FROM event WHERE session_id = ? AND kind IN ('ack', 'session') "
-                                     "ORDER BY seq", (sid,)):
+        gaits = []  # the gait running at the start, then each acked one
+        for kind, data in db.execute(
+            "SELECT kind, data FROM event WHERE session_id = ? AND kind IN ('ack', 'session') ORDER BY seq", (sid,)
+        ):
             e = json.loads(data)
             if (kind == "session" or e.get("command") == "GAIT") and e.get("gait") and e["gait"] not in gaits:
                 gaits.append(e["gait"])
         model = json.loads(row["model"])
         return {
-            "id": sid, "name": row["name"], "notes": row["notes"], "state": row["state"],
-            "started_wall": row["started_wall"], "ended_wall": row["ended_wall"], "link_url": row["link_url"],
-            "samples": n, "duration_s": 0.0 if first is None else round(last - first, 3),
-            "first_s": first, "last_s": last, "gaits": gaits,
+            "id": sid,
+            "name": row["name"],
+            "notes": row["notes"],
+            "state": row["state"],
+            "started_wall": row["started_wall"],
+            "ended_wall": row["ended_wall"],
+            "link_url": row["link_url"],
+            "samples": n,
+            "duration_s": 0.0 if first is None else round(last - first, 3),
+            "first_s": first,
+            "last_s": last,
+            "gaits": gaits,
             "model": {"variant": model.get("variant"), "flags": model.get("flags"), "profile": row["profile"]},
-            "cut_s": row["cut_s"], "cut_reason": row["cut_reason"],
+            "cut_s": row["cut_s"],
+            "cut_reason": row["cut_reason"],
         }
 
     @guarded()
@@ -389,10 +420,13 @@ class Store:
             out["model"] = json.loads(row["model"])
             out["marks"] = self.marks(db, session_id)
             out["annotations"] = self._annotations(db, session_id)
-            out["tracks"] = [{"id": t[0], "name": t[1], "source": t[2], "offset_s": t[3], "aligned_by": t[4],
-                              "score": t[5]} for t in db.execute(
-                "SELECT id, name, source, offset_s, aligned_by, score FROM track WHERE session_id = ? ORDER BY id",
-                (session_id,))]
+            out["tracks"] = [
+                {"id": t[0], "name": t[1], "source": t[2], "offset_s": t[3], "aligned_by": t[4], "score": t[5]}
+                for t in db.execute(
+                    "SELECT id, name, source, offset_s, aligned_by, score FROM track WHERE session_id = ? ORDER BY id",
+                    (session_id,),
+                )
+            ]
             out["fins"] = db.execute("SELECT count(*) FROM fin WHERE session_id = ?", (session_id,)).fetchone()[0]
             out["events"] = db.execute("SELECT count(*) FROM event WHERE session_id = ?", (session_id,)).fetchone()[0]
             return out
@@ -440,14 +474,19 @@ class Store:
     @guarded()
     def events(self, session_id: int) -> list[dict[str, Any]]:
         with self.connect() as db:
-            return [{"seq": s, "wall_s": w, "sess_s": t, "kind": k, **json.loads(d)} for s, w, t, k, d in db.execute(
-                "SELECT seq, wall_s, sess_s, kind, data FROM event WHERE session_id = ? ORDER BY seq", (session_id,))]
+            return [
+                {"seq": s, "wall_s": w, "sess_s": t, "kind": k, **json.loads(d)}
+                for s, w, t, k, d in db.execute(
+                    "SELECT seq, wall_s, sess_s, kind, data FROM event WHERE session_id = ? ORDER BY seq", (session_id,)
+                )
+            ]
 
     def marks(self, db: sqlite3.Connection, session_id: int) -> list[dict[str, Any]]:
         """Gait changes (at the time they took effect), stops, link drops and returns, failsafes."""
         out = []
         for sess_s, kind, data in db.execute(
-                "SELECT sess_s, kind, data FROM event WHERE session_id = ? ORDER BY seq", (session_id,)):
+            "SELECT sess_s, kind, data FROM event WHERE session_id = ? ORDER BY seq", (session_id,)
+        ):
             e = json.loads(data)
             if sess_s is None:
                 continue
@@ -464,18 +503,22 @@ class Store:
             elif kind == "robot" and e.get("state") == "FAILSAFE":
                 out.append({"sess_s": sess_s, "kind": "failsafe", "label": "FAILSAFE"})
         for a in self._annotations(db, session_id):
-            out.append({"sess_s": a["sess_s"], "kind": "annotation", "label": f"{a['author']}: {a['text']}",
-                        "id": a["id"]})
+            out.append(
+                {"sess_s": a["sess_s"], "kind": "annotation", "label": f"{a['author']}: {a['text']}", "id": a["id"]}
+            )
         out.sort(key=lambda m: m["sess_s"])
         return out
 
     # --- annotations ---------------------------------------------------------------------------
     @staticmethod
     def _annotations(db: sqlite3.Connection, session_id: int) -> list[dict[str, Any]]:
-        return [{"id": i, "session_id": session_id, "sess_s": s, "t_s": t, "wall_s": w, "author": a, "text": x}
-                for i, s, t, w, a, x in db.execute(
-                    "SELECT id, sess_s, t_s, wall_s, author, text FROM annotation WHERE session_id = ? "
-                    "ORDER BY sess_s, id", (session_id,))]
+        return [
+            {"id": i, "session_id": session_id, "sess_s": s, "t_s": t, "wall_s": w, "author": a, "text": x}
+            for i, s, t, w, a, x in db.execute(
+                "SELECT id, sess_s, t_s, wall_s, author, text FROM annotation WHERE session_id = ? ORDER BY sess_s, id",
+                (session_id,),
+            )
+        ]
 
     @guarded()
     def annotations(self, session_id: int) -> list[dict[str, Any]]:
@@ -485,8 +528,15 @@ class Store:
             return self._annotations(db, session_id)
 
     @guarded()
-    def add_annotation(self, session_id: int, sess_s: float, author: str, text: str, t_s: float | None = None,
-                       until_s: float | None = None) -> dict[str, Any]:
+    def add_annotation(
+        self,
+        session_id: int,
+        sess_s: float,
+        author: str,
+        text: str,
+        t_s: float | None = None,
+        until_s: float | None = None,
+    ) -> dict[str, Any]:
         """Keep a note at session time ``sess_s`` (within the session's samples, or up to
         ``until_s`` for a recording, whose last rows may not be written yet). ``t_s``: the robot
         time there, if the caller knows it; else that of the nearest sample before it."""
@@ -507,13 +557,22 @@ class Store:
             if n >= MAX_ANNOTATIONS:
                 raise Conflict(f"session {session_id} holds {MAX_ANNOTATIONS} annotations already: delete some first")
             if t_s is None:
-                near = db.execute("SELECT t_s, sess_s FROM sample WHERE session_id = ? AND sess_s <= ? "
-                                  "ORDER BY sess_s DESC LIMIT 1", (session_id, sess_s)).fetchone()
+                near = db.execute(
+                    "SELECT t_s, sess_s FROM sample WHERE session_id = ? AND sess_s <= ? ORDER BY sess_s DESC LIMIT 1",
+                    (session_id, sess_s),
+                ).fetchone()
                 t_s = None if near is None else near[0] + (sess_s - near[1])
-            cur = db.execute("INSERT INTO annotation (session_id, sess_s, t_s, wall_s, author, text) "
-                             "VALUES (?, ?, ?, ?, ?, ?)",
-                             (session_id, round(float(sess_s), 6), None if t_s is None else round(float(t_s), 6),
-                              round(time.time(), 3), author, text))
+            cur = db.execute(
+                "INSERT INTO annotation (session_id, sess_s, t_s, wall_s, author, text) VALUES (?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    round(float(sess_s), 6),
+                    None if t_s is None else round(float(t_s), 6),
+                    round(time.time(), 3),
+                    author,
+                    text,
+                ),
+            )
             aid = cur.lastrowid
         return next(a for a in self.annotations(session_id) if a["id"] == aid)
 
@@ -529,8 +588,14 @@ class Store:
             db.execute("DELETE FROM annotation WHERE session_id = ? AND id = ?", (session_id, annotation_id))
             return found[0]
 
-    def samples(self, session_id: int, columns: tuple[str, ...], t0: float | None = None, t1: float | None = None,
-                chunk: int = 5000) -> Iterator[list[tuple]]:
+    def samples(
+        self,
+        session_id: int,
+        columns: tuple[str, ...],
+        t0: float | None = None,
+        t1: float | None = None,
+        chunk: int = 5000,
+    ) -> Iterator[list[tuple]]:
         """Rows of ``columns`` in time order, in chunks (Damaged if SQLite cannot read them)."""
         check_id(session_id)
         cols = ", ".join(columns)
@@ -538,16 +603,20 @@ class Store:
         hi = math.inf if t1 is None else t1
         try:
             with self.connect() as db:
-                cur = db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? AND sess_s <= ? "
-                                 "ORDER BY session_id, sess_s", (session_id, lo, hi))
+                cur = db.execute(
+                    f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? AND sess_s <= ? "
+                    "ORDER BY session_id, sess_s",
+                    (session_id, lo, hi),
+                )
                 while rows := cur.fetchmany(chunk):
                     yield rows
         except sqlite3.Error as exc:
             raise storage_error(exc, f"session {session_id}", self) from None
 
     @guarded()
-    def sample_rows(self, session_id: int, columns: tuple[str, ...], t0: float, limit: int,
-                    after: tuple[float, int] | None = None) -> list[tuple]:
+    def sample_rows(
+        self, session_id: int, columns: tuple[str, ...], t0: float, limit: int, after: tuple[float, int] | None = None
+    ) -> list[tuple]:
         """Up to ``limit`` rows from session time ``t0`` on, or after the row ``(sess_s, seq)``
         (a page of its own: each call opens, reads and closes, so pages can be read from any
         thread in any order). ``columns`` must end with ``seq``."""
@@ -555,11 +624,15 @@ class Store:
         cols = ", ".join(columns)
         with self.connect() as db:
             if after is None:
-                return db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? "
-                                  "ORDER BY sess_s, seq LIMIT ?", (session_id, t0, limit)).fetchall()
-            return db.execute(f"SELECT {cols} FROM sample WHERE session_id = ? AND (sess_s > ? OR (sess_s = ? AND "
-                              "seq > ?)) ORDER BY sess_s, seq LIMIT ?",
-                              (session_id, after[0], after[0], after[1], limit)).fetchall()
+                return db.execute(
+                    f"SELECT {cols} FROM sample WHERE session_id = ? AND sess_s >= ? ORDER BY sess_s, seq LIMIT ?",
+                    (session_id, t0, limit),
+                ).fetchall()
+            return db.execute(
+                f"SELECT {cols} FROM sample WHERE session_id = ? AND (sess_s > ? OR (sess_s = ? AND "
+                "seq > ?)) ORDER BY sess_s, seq LIMIT ?",
+                (session_id, after[0], after[0], after[1], limit),
+            ).fetchall()
 
     @guarded()
     def check_readable(self, session_id: int) -> None:
@@ -571,26 +644,36 @@ class Store:
             # every leaf page of the session's rows, and its part of the time index
             every = " + ".join(f"total(length(quote({c})))" for c in SAMPLE_COLUMNS)
             db.execute(f"SELECT count(*), {every} FROM sample WHERE session_id = ?", (session_id,)).fetchone()
-            db.execute(f"SELECT count(*), {every} FROM sample INDEXED BY sample_time WHERE session_id = ? "   # noqa: S608
-                       "AND sess_s > -1e308", (session_id,)).fetchone()      # as the exports read them
-            db.execute("SELECT count(*), total(length(quote(t_s))) + total(length(quote(l1))) "
-                       "+ total(length(quote(r3))) FROM fin WHERE session_id = ?", (session_id,)).fetchone()
+            db.execute(
+                f"SELECT count(*), {every} FROM sample INDEXED BY sample_time WHERE session_id = ? "  # noqa: S608
+                "AND sess_s > -1e308",
+                (session_id,),
+            ).fetchone()  # as the exports read them
+            db.execute(
+                "SELECT count(*), total(length(quote(t_s))) + total(length(quote(l1))) "
+                "+ total(length(quote(r3))) FROM fin WHERE session_id = ?",
+                (session_id,),
+            ).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM event WHERE session_id = ?", (session_id,)).fetchone()
             db.execute("SELECT count(*), sum(length(data)) FROM track WHERE session_id = ?", (session_id,)).fetchone()
-            db.execute("SELECT count(*), sum(length(text)) FROM annotation WHERE session_id = ?",
-                       (session_id,)).fetchone()
+            db.execute(
+                "SELECT count(*), sum(length(text)) FROM annotation WHERE session_id = ?", (session_id,)
+            ).fetchone()
 
-    def array(self, session_id: int, columns: tuple[str, ...], t0: float | None = None,
-              t1: float | None = None) -> np.ndarray:
+    def array(
+        self, session_id: int, columns: tuple[str, ...], t0: float | None = None, t1: float | None = None
+    ) -> np.ndarray:
         parts = [np.array(rows, dtype=np.float64) for rows in self.samples(session_id, columns, t0, t1)]
         return np.concatenate(parts) if parts else np.zeros((0, len(columns)))
 
     @guarded()
     def fins(self, session_id: int, t0: float | None = None, t1: float | None = None) -> list[tuple]:
         with self.connect() as db:
-            return db.execute("SELECT sess_s, t_s, cycle, l1, l2, l3, r1, r2, r3 FROM fin WHERE session_id = ? "
-                              "AND sess_s >= ? AND sess_s <= ? ORDER BY seq",
-                              (session_id, -math.inf if t0 is None else t0, math.inf if t1 is None else t1)).fetchall()
+            return db.execute(
+                "SELECT sess_s, t_s, cycle, l1, l2, l3, r1, r2, r3 FROM fin WHERE session_id = ? "
+                "AND sess_s >= ? AND sess_s <= ? ORDER BY seq",
+                (session_id, -math.inf if t0 is None else t0, math.inf if t1 is None else t1),
+            ).fetchall()
 
     # --- decimated windows for charts --------------------------------------------------------------
     @guarded()
@@ -603,12 +686,14 @@ class Store:
                 return
             for level in SUMMARY_LEVELS_S:
                 data = bucketize(a, a[0, 0], level)
-                db.execute("INSERT INTO summary VALUES (?, ?, ?)",
-                           (session_id, level, data.astype(np.float64).tobytes()))
+                db.execute(
+                    "INSERT INTO summary VALUES (?, ?, ?)", (session_id, level, data.astype(np.float64).tobytes())
+                )
 
     @guarded()
-    def window(self, session_id: int, t0: float | None = None, t1: float | None = None,
-               max_points: int = 2000) -> dict[str, Any]:
+    def window(
+        self, session_id: int, t0: float | None = None, t1: float | None = None, max_points: int = 2000
+    ) -> dict[str, Any]:
         """Min and max of every chart channel per bucket over [t0, t1] (session time), at most
         ``max_points`` points per channel (two per bucket), peaks kept."""
         if not 10 <= max_points <= 100_000:
@@ -626,15 +711,22 @@ class Store:
             buckets = max(1, max_points // 2)
             width = max((t1 - t0) / buckets, 1e-9)
             period = (last - first) / max(1, info["samples"] - 1) if info["samples"] > 1 else 0.01
-            levels = [] if row["state"] == "recording" else [
-                (b, d) for b, d in db.execute(
-                    "SELECT bucket_s, data FROM summary WHERE session_id = ? ORDER BY bucket_s", (session_id,))]
+            levels = (
+                []
+                if row["state"] == "recording"
+                else [
+                    (b, d)
+                    for b, d in db.execute(
+                        "SELECT bucket_s, data FROM summary WHERE session_id = ? ORDER BY bucket_s", (session_id,)
+                    )
+                ]
+            )
         if row["state"] != "recording" and not levels and info["samples"]:
             try:
                 self.build_summaries(session_id)
                 return self.window(session_id, t0, t1, max_points)
             except (DiskFull, Busy):
-                pass                               # a full disk: read the samples themselves
+                pass  # a full disk: read the samples themselves
         usable = [(b, d) for b, d in levels if b <= width]
         if width <= 1.5 * period or not usable:
             a = self.array(session_id, ("sess_s", *SUMMARY_CHANNELS), t0, t1)
@@ -652,14 +744,32 @@ class Store:
 
     # --- tracks ------------------------------------------------------------------------------------
     @guarded()
-    def add_track(self, session_id: int, name: str, source: str, offset_s: float, aligned_by: str,
-                  score: float | None, points: np.ndarray) -> int:
+    def add_track(
+        self,
+        session_id: int,
+        name: str,
+        source: str,
+        offset_s: float,
+        aligned_by: str,
+        score: float | None,
+        points: np.ndarray,
+    ) -> int:
         with self.connect() as db:
             self._row(db, session_id)
-            cur = db.execute("INSERT INTO track (session_id, name, source, imported_wall, offset_s, aligned_by, score, "
-                             "data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                             (session_id, name, source, time.time(), offset_s, aligned_by, score,
-                              np.ascontiguousarray(points, dtype=np.float64).tobytes()))
+            cur = db.execute(
+                "INSERT INTO track (session_id, name, source, imported_wall, offset_s, aligned_by, score, "
+                "data) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    name,
+                    source,
+                    time.time(),
+                    offset_s,
+                    aligned_by,
+                    score,
+                    np.ascontiguousarray(points, dtype=np.float64).tobytes(),
+                ),
+            )
             assert cur.lastrowid is not None
             return int(cur.lastrowid)
 
@@ -668,11 +778,21 @@ class Store:
         with self.connect() as db:
             out = []
             for tid, name, source, offset, by, score, blob in db.execute(
-                    "SELECT id, name, source, offset_s, aligned_by, score, data FROM track WHERE session_id = ? "
-                    "ORDER BY id",
-                    (session_id,)):
-                out.append({"id": tid, "name": name, "source": source, "offset_s": offset, "aligned_by": by,
-                            "score": score, "points": np.frombuffer(blob, dtype=np.float64).reshape(-1, 8)})
+                "SELECT id, name, source, offset_s, aligned_by, score, data FROM track WHERE session_id = ? "
+                "ORDER BY id",
+                (session_id,),
+            ):
+                out.append(
+                    {
+                        "id": tid,
+                        "name": name,
+                        "source": source,
+                        "offset_s": offset,
+                        "aligned_by": by,
+                        "score": score,
+                        "points": np.frombuffer(blob, dtype=np.float64).reshape(-1, 8),
+                    }
+                )
             return out
 
 
@@ -704,8 +824,8 @@ def merge_buckets(s: np.ndarray, t0: float, width: float, buckets: int | None = 
     n = (s.shape[1] - 2) // 2
     starts = _bucket_starts(s[:, 0], t0, width, buckets)
     with np.errstate(invalid="ignore"):
-        mins = np.fmin.reduceat(s[:, 2:2 + n], starts, axis=0)
-        maxs = np.fmax.reduceat(s[:, 2 + n:], starts, axis=0)
+        mins = np.fmin.reduceat(s[:, 2 : 2 + n], starts, axis=0)
+        maxs = np.fmax.reduceat(s[:, 2 + n :], starts, axis=0)
     return np.column_stack([s[starts, 0], np.maximum.reduceat(s[:, 1], starts), mins, maxs])
 
 
@@ -717,13 +837,16 @@ def clean_floats(x: np.ndarray) -> list[float | None]:
 def _windowed(data: np.ndarray, width: float, resolution: str) -> dict[str, Any]:
     n = len(SUMMARY_CHANNELS)
     t = (data[:, 0] + data[:, 1]) / 2 if len(data) else np.zeros(0)
-    channels = {ch: {"min": clean_floats(data[:, 2 + i]), "max": clean_floats(data[:, 2 + n + i])}
-                for i, ch in enumerate(SUMMARY_CHANNELS)}
+    channels = {
+        ch: {"min": clean_floats(data[:, 2 + i]), "max": clean_floats(data[:, 2 + n + i])}
+        for i, ch in enumerate(SUMMARY_CHANNELS)
+    }
     return {"t_s": clean_floats(t), "bucket_s": round(width, 6), "resolution": resolution, "channels": channels}
 
 
 def _raw(a: np.ndarray) -> dict[str, Any]:
-    channels = {ch: {"min": clean_floats(a[:, 1 + i]), "max": clean_floats(a[:, 1 + i])}
-                for i, ch in enumerate(SUMMARY_CHANNELS)}
+    channels = {
+        ch: {"min": clean_floats(a[:, 1 + i]), "max": clean_floats(a[:, 1 + i])}
+        for i, ch in enumerate(SUMMARY_CHANNELS)
+    }
     return {"t_s": clean_floats(a[:, 0]), "bucket_s": None, "resolution": "raw", "channels": channels}
-

@@ -27,10 +27,10 @@ from scipy.signal import correlate, correlation_lags, savgol_filter
 MAX_BYTES = 20 * 1024 * 1024
 MAX_ROWS = 500_000
 MAX_DURATION_S = 24 * 3600.0
-MIN_DT_S = 1e-4                  # a 10,000 fps camera
-MAX_GRID_FACTOR = 4              # the frame grid may hold at most 4x the marked frames (unmarked gaps)
-MAX_WINDOW = 255                 # Savitzky-Golay window, points
-MAX_ABS = 1e6                    # metres or seconds: anything larger is not a track
+MIN_DT_S = 1e-4  # a 10,000 fps camera
+MAX_GRID_FACTOR = 4  # the frame grid may hold at most 4x the marked frames (unmarked gaps)
+MAX_WINDOW = 255  # Savitzky-Golay window, points
+MAX_ABS = 1e6  # metres or seconds: anything larger is not a track
 ALIGN_RATE_HZ = 50.0
 
 
@@ -78,7 +78,7 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
-        text = data.decode("latin-1")          # Tracker on Windows; every byte is a latin-1 character
+        text = data.decode("latin-1")  # Tracker on Windows; every byte is a latin-1 character
     lines = [ln for ln in text.splitlines() if ln.strip()]
     if not lines:
         raise TrackError(f"{filename} is empty")
@@ -91,18 +91,21 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
     if len(lines) > MAX_ROWS + 50:
         raise TrackTooLarge(f"{filename} has {len(lines)} lines: at most {MAX_ROWS} frames are read")
     rows = list(csv.reader(lines, delimiter=delim))
-    header_at = next((i for i, r in enumerate(rows[:20])
-                      if any(_T.match(c) for c in r) and any(_X.match(c) for c in r)), None)
+    header_at = next(
+        (i for i, r in enumerate(rows[:20]) if any(_T.match(c) for c in r) and any(_X.match(c) for c in r)), None
+    )
     if header_at is None:
-        raise TrackError(f"{filename}: no header with a time column (t) and an x column: export the track's "
-                         "data table from Tracker with t and x (and y)")
+        raise TrackError(
+            f"{filename}: no header with a time column (t) and an x column: export the track's "
+            "data table from Tracker with t and x (and y)"
+        )
     header = rows[header_at]
     it = next(i for i, c in enumerate(header) if _T.match(c))
     ix = next(i for i, c in enumerate(header) if _X.match(c))
     iy = next((i for i, c in enumerate(header) if _Y.match(c)), None)
     name = rows[header_at - 1][0].strip() if header_at > 0 and rows[header_at - 1] else "track"
     t, x, y = [], [], []
-    for n, r in enumerate(rows[header_at + 1:], start=header_at + 2):
+    for n, r in enumerate(rows[header_at + 1 :], start=header_at + 2):
         try:
             tv = float(r[it])
         except (ValueError, IndexError):
@@ -114,7 +117,7 @@ def parse(data: bytes, filename: str = "track.csv") -> Track:
         if not math.isfinite(tv) or abs(tv) > MAX_ABS:
             raise TrackError(f"{filename}, line {n}: the time {r[it][:20]!r} is not a finite number of seconds")
         if xv is None or yv is None:
-            continue                        # a frame Tracker did not mark
+            continue  # a frame Tracker did not mark
         t.append(tv)
         x.append(xv)
         y.append(yv)
@@ -157,8 +160,10 @@ def check_grid(track: Track, filename: str = "track") -> None:
         raise TrackError(f"{filename}: frames {dt:.2g} s apart; the shortest frame interval read is {MIN_DT_S:g} s")
     grid = duration / dt + 1
     if grid > MAX_GRID_FACTOR * len(track.t_s) + 10:
-        raise TrackError(f"{filename}: the frame times are irregular ({len(track.t_s)} frames, but {grid:.0f} at "
-                         f"their median interval of {dt:.3g} s): export every frame from Tracker")
+        raise TrackError(
+            f"{filename}: the frame times are irregular ({len(track.t_s)} frames, but {grid:.0f} at "
+            f"their median interval of {dt:.3g} s): export every frame from Tracker"
+        )
 
 
 def _is_units_row(r: list[str]) -> bool:
@@ -226,8 +231,14 @@ def align(points: np.ndarray, sess_s: np.ndarray, forward_accel: np.ndarray) -> 
     return float(offset), float(score[k])
 
 
-def compute(data: bytes, filename: str, sess_s: np.ndarray, forward_accel: np.ndarray,
-            offset_s: float | None = None, progress=None) -> dict:
+def compute(
+    data: bytes,
+    filename: str,
+    sess_s: np.ndarray,
+    forward_accel: np.ndarray,
+    offset_s: float | None = None,
+    progress=None,
+) -> dict:
     """Parse, derive and align a Tracker file against a session's IMU (``sess_s``, forward
     acceleration); the points and how they were aligned. Bounded work (see the limits above);
     the server runs it in a worker process with a time limit."""
@@ -240,23 +251,38 @@ def compute(data: bytes, filename: str, sess_s: np.ndarray, forward_accel: np.nd
     else:
         offset_s, score = align(points, sess_s, forward_accel)
         by = "cross-correlation"
-    return {"name": track.name, "points": points, "offset_s": float(offset_s), "aligned_by": by,
-            "score": None if score is None or not math.isfinite(score) else float(score),
-            "frames": int(len(track.t_s)), "frame_interval_s": track.dt_s}
+    return {
+        "name": track.name,
+        "points": points,
+        "offset_s": float(offset_s),
+        "aligned_by": by,
+        "score": None if score is None or not math.isfinite(score) else float(score),
+        "frames": int(len(track.t_s)),
+        "frame_interval_s": track.dt_s,
+    }
 
 
 def store_track(store, session_id: int, result: dict, filename: str, name: str | None = None) -> dict:
     """Keep a computed track in its session."""
     name = name or result["name"]
-    tid = store.add_track(session_id, name, filename, result["offset_s"], result["aligned_by"], result["score"],
-                          result["points"])
-    return {"id": tid, "name": name, "source": filename, "offset_s": result["offset_s"],
-            "aligned_by": result["aligned_by"], "score": result["score"], "frames": result["frames"],
-            "frame_interval_s": result["frame_interval_s"]}
+    tid = store.add_track(
+        session_id, name, filename, result["offset_s"], result["aligned_by"], result["score"], result["points"]
+    )
+    return {
+        "id": tid,
+        "name": name,
+        "source": filename,
+        "offset_s": result["offset_s"],
+        "aligned_by": result["aligned_by"],
+        "score": result["score"],
+        "frames": result["frames"],
+        "frame_interval_s": result["frame_interval_s"],
+    }
 
 
-def import_into(store, session_id: int, data: bytes, filename: str, offset_s: float | None = None,
-                name: str | None = None) -> dict:
+def import_into(
+    store, session_id: int, data: bytes, filename: str, offset_s: float | None = None, name: str | None = None
+) -> dict:
     """Parse, derive, align and store a Tracker file in a session, in this process (the CLI);
     nothing is stored if any step fails (an unknown session, a bad file, no overlap)."""
     store.get(session_id)

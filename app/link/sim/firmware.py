@@ -34,7 +34,7 @@ from model.stepper import Hold, Motion
 PROTOCOL_VERSION = 1
 
 
-_PROFILE = FishParams()        # the stroke profile the firmware runs: the paper's (constant rate, instant feathering)
+_PROFILE = FishParams()  # the stroke profile the firmware runs: the paper's (constant rate, instant feathering)
 
 
 def gait_angles_rad(gait: Gait, start_ms: int, t_ms: np.ndarray) -> np.ndarray:
@@ -44,8 +44,10 @@ def gait_angles_rad(gait: Gait, start_ms: int, t_ms: np.ndarray) -> np.ndarray:
     f_mhz = int(round(gait.freq_hz * 1000))
     phase = ((np.asarray(t_ms, dtype=np.int64) - start_ms) * f_mhz % 1_000_000) / 1_000_000
     left, right = (kinematics(gait, phase, side, _PROFILE) for side in ("left", "right"))
-    return np.stack([left.theta1_rad, left.theta2_rad, left.theta3_rad,
-                     right.theta1_rad, right.theta2_rad, right.theta3_rad], axis=-1)
+    return np.stack(
+        [left.theta1_rad, left.theta2_rad, left.theta3_rad, right.theta1_rad, right.theta2_rad, right.theta3_rad],
+        axis=-1,
+    )
 
 
 @dataclass
@@ -65,10 +67,10 @@ class Firmware:
         self.imu_rate_hz = imu_rate_hz
         self.state: RobotState = "IDLE"
         self.running: Running | None = None
-        self.pending: tuple[Running, int] | None = None   # (gait, t_effective_ms)
+        self.pending: tuple[Running, int] | None = None  # (gait, t_effective_ms)
         self.pose = Hold.neutral()
         self.last_host_ms = 0
-        self.changes: list[tuple[int, Motion]] = []        # motions for the fins, with their times
+        self.changes: list[tuple[int, Motion]] = []  # motions for the fins, with their times
 
     def hello(self) -> Hello:
         return Hello(self.name, PROTOCOL_VERSION, self.imu_rate_hz)
@@ -125,7 +127,7 @@ class Firmware:
                 check_gait(msg.gait, self.servos)
             except ParameterError as exc:
                 short = exc.field.rsplit(".", 1)[-1].removesuffix("_rad").removesuffix("_hz")
-                if short.startswith("scale_"):      # the firmware names the sweep's end (docs/protocol.md)
+                if short.startswith("scale_"):  # the firmware names the sweep's end (docs/protocol.md)
                     short = "gamma1"
                 return [Ack(msg.seq, False, t_ms, 0.0, ("speed:" if short == "freq" else "limits:") + short)]
             t_eff = self.next_boundary_ms(t_ms)

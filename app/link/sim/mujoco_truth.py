@@ -78,23 +78,23 @@ from app.link.sim.truth import DT_S, MISALIGNMENT_DEG, ImuNoise
 from model import Body, FishParams
 from model.stepper import Hold, Motion
 
-SERVO_STALL_NM = 1.8 * 9.80665e-2           # SG90 datasheet: 1.8 kg cm at 4.8 V
-SERVO_SPEED_DEG_S = 60.0 / 0.1              # SG90 datasheet: 0.1 s / 60 deg at 4.8 V
-SERVO_BAND_DEG = 5.0                        # stall torque at this error (assumed)
+SERVO_STALL_NM = 1.8 * 9.80665e-2  # SG90 datasheet: 1.8 kg cm at 4.8 V
+SERVO_SPEED_DEG_S = 60.0 / 0.1  # SG90 datasheet: 0.1 s / 60 deg at 4.8 V
+SERVO_BAND_DEG = 5.0  # stall torque at this error (assumed)
 SERVO_KP_NM_RAD = SERVO_STALL_NM / math.radians(SERVO_BAND_DEG)
-SERVO_ARMATURE_KG_M2 = 5e-5                 # gear train's reflected inertia (assumed)
-HORN_MASS_KG = 0.002                        # each intermediate body of a fin's hinge chain
+SERVO_ARMATURE_KG_M2 = 5e-5  # gear train's reflected inertia (assumed)
+HORN_MASS_KG = 0.002  # each intermediate body of a fin's hinge chain
 HORN_INERTIA_KG_M2 = 2e-7
 FIN_THICKNESS_M = 0.002
-METACENTRIC_M = 0.01                        # centre of buoyancy above the centre of mass (assumed)
+METACENTRIC_M = 0.01  # centre of buoyancy above the centre of mass (assumed)
 BUOY_MASS_KG = 0.001
-FLEX_DAMPING_NMS_RAD = 2e-4                 # of the passive fin joint
+FLEX_DAMPING_NMS_RAD = 2e-4  # of the passive fin joint
 IMU_POSITION_M = (0.04, -0.01, 0.01)
 MUJOCO_FLUIDCOEF = (0.5, 0.25, 1.5, 1.0, 1.0)  # MuJoCo's defaults: blunt, slender, angular drag, Kutta, Magnus
-HULL_BLUNT = 0.25                           # MuJoCo's C rho A v^2 = the model's 1/2 rho Cd A v^2 with Cd 0.5
-END_STOP_DEG = 5.0                          # each hinge's mechanical stop beyond its servo's travel
-BLOCK_MS = 1000                             # commands made this many steps at a time
-PUSH_S = 0.05                               # a push's duration (a hand's shove)
+HULL_BLUNT = 0.25  # MuJoCo's C rho A v^2 = the model's 1/2 rho Cd A v^2 with Cd 0.5
+END_STOP_DEG = 5.0  # each hinge's mechanical stop beyond its servo's travel
+BLOCK_MS = 1000  # commands made this many steps at a time
+PUSH_S = 0.05  # a push's duration (a hand's shove)
 
 
 def base_params() -> FishParams:
@@ -111,8 +111,8 @@ class Knobs:
     asym: float = 0.0
     tether_ns_m: float = 0.0
     wall_m: float | None = None
-    faults: tuple[tuple[float, str, float], ...] = ()      # (t_s, side, force factor)
-    pushes: tuple[tuple[float, float], ...] = ()           # (t_s, surge change m/s)
+    faults: tuple[tuple[float, str, float], ...] = ()  # (t_s, side, force factor)
+    pushes: tuple[tuple[float, float], ...] = ()  # (t_s, surge change m/s)
 
 
 def _f(x: float) -> str:
@@ -127,13 +127,13 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
     """The MJCF of the fish described by ``params`` (module docstring)."""
     b, fin, fl = params.body, params.fin, params.fluid
     a, r = b.length_m / 2, b.diameter_m / 2
-    mass = b.mass_kg if b.mass_kg is not None else fl.density_kg_m3 * math.pi * b.length_m * b.diameter_m ** 2 / 6
+    mass = b.mass_kg if b.mass_kg is not None else fl.density_kg_m3 * math.pi * b.length_m * b.diameter_m**2 / 6
     buoy = min(BUOY_MASS_KG, mass / 100)
     hull_mass = mass - buoy
     collide = knobs.wall_m is not None
     con = 'contype="1" conaffinity="0"' if collide else 'contype="0" conaffinity="0"'
     x, y, z, w = Rotation.from_euler("xyz", MISALIGNMENT_DEG if misaligned else (0, 0, 0), degrees=True).as_quat()
-    imu_quat = (w, x, y, z)                         # MuJoCo's order (scipy < 1.14 has no scalar_first)
+    imu_quat = (w, x, y, z)  # MuJoCo's order (scipy < 1.14 has no scalar_first)
     fins = []
     for side, sigma in (("left", 1.0), ("right", -1.0)):
         shrink = knobs.asym if (knobs.asym > 0) == (sigma > 0) else 0.0
@@ -141,32 +141,41 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
         servo = params.servos.left if sigma > 0 else params.servos.right
         rng = [f'range="{_v(s.min_deg - END_STOP_DEG, s.max_deg + END_STOP_DEG)}"' for s in servo]
         horn = f'<inertial pos="0 0 0" mass="{_f(HORN_MASS_KG)}" diaginertia="{_v(*[HORN_INERTIA_KG_M2] * 3)}"/>'
-        plate = (f'<geom name="{side}_fin" type="box" size="{_v(chord / 2, fin.span_m / 2, FIN_THICKNESS_M / 2)}" '
-                 f'pos="{_v(0, sigma * (fin.pivot_to_tip_m - fin.span_m / 2), 0)}" '
-                 f'density="{_f(fl.density_kg_m3)}" fluidshape="ellipsoid" {con}/>')
-        if knobs.fin_flex_nm_rad is not None:      # a passive hinge about the chord at the fin's root
-            plate = (f'<body name="{side}_plate" pos="0 0 0" gravcomp="1">'
-                     f'<joint name="{side}_flex" type="hinge" axis="1 0 0" pos="{_v(0, sigma * fin.root_m, 0)}" '
-                     f'stiffness="{_f(knobs.fin_flex_nm_rad)}" damping="{_f(FLEX_DAMPING_NMS_RAD)}" '
-                     f'range="-80 80" limited="true"/>{plate}</body>')
+        plate = (
+            f'<geom name="{side}_fin" type="box" size="{_v(chord / 2, fin.span_m / 2, FIN_THICKNESS_M / 2)}" '
+            f'pos="{_v(0, sigma * (fin.pivot_to_tip_m - fin.span_m / 2), 0)}" '
+            f'density="{_f(fl.density_kg_m3)}" fluidshape="ellipsoid" {con}/>'
+        )
+        if knobs.fin_flex_nm_rad is not None:  # a passive hinge about the chord at the fin's root
+            plate = (
+                f'<body name="{side}_plate" pos="0 0 0" gravcomp="1">'
+                f'<joint name="{side}_flex" type="hinge" axis="1 0 0" pos="{_v(0, sigma * fin.root_m, 0)}" '
+                f'stiffness="{_f(knobs.fin_flex_nm_rad)}" damping="{_f(FLEX_DAMPING_NMS_RAD)}" '
+                f'range="-80 80" limited="true"/>{plate}</body>'
+            )
         fins.append(
             f'<body name="{side}_1" pos="{_v(fin.pivot_x_m, sigma * fin.pivot_lateral_m, 0)}" gravcomp="1">{horn}'
             f'<joint name="{side}_1" axis="0 1 0" {rng[0]}/>'
             f'<body name="{side}_2" gravcomp="1">{horn}<joint name="{side}_2" axis="0 0 1" {rng[1]}/>'
             f'<body name="{side}_3" gravcomp="1">{horn if knobs.fin_flex_nm_rad is not None else ""}'
             f'<joint name="{side}_3" axis="0 1 0" {rng[2]}/>'
-            f'{plate}</body></body></body>')
+            f"{plate}</body></body></body>"
+        )
     actuators = "".join(
         f'<position name="{j}" joint="{j}" kp="{_f(SERVO_KP_NM_RAD)}" dampratio="1" '
         f'forcerange="{_v(-SERVO_STALL_NM, SERVO_STALL_NM)}" forcelimited="true"/>'
-        for j in ("left_1", "left_2", "left_3", "right_1", "right_2", "right_3"))
+        for j in ("left_1", "left_2", "left_3", "right_1", "right_2", "right_3")
+    )
     walls = ""
     if knobs.wall_m is not None:
         d = knobs.wall_m
-        walls = "".join(f'<geom name="wall_{i}" type="plane" pos="{_v(*p)}" zaxis="{_v(*n)}" size="0 0 0.01" '
-                        f'contype="0" conaffinity="1"/>'
-                        for i, (p, n) in enumerate([((d, 0, 0), (-1, 0, 0)), ((-d, 0, 0), (1, 0, 0)),
-                                                    ((0, d, 0), (0, -1, 0)), ((0, -d, 0), (0, 1, 0))]))
+        walls = "".join(
+            f'<geom name="wall_{i}" type="plane" pos="{_v(*p)}" zaxis="{_v(*n)}" size="0 0 0.01" '
+            f'contype="0" conaffinity="1"/>'
+            for i, (p, n) in enumerate(
+                [((d, 0, 0), (-1, 0, 0)), ((-d, 0, 0), (1, 0, 0)), ((0, d, 0), (0, -1, 0)), ((0, -d, 0), (0, 1, 0))]
+            )
+        )
     flags = "" if collide else '<flag contact="disable"/>'
     viscosity = fl.density_kg_m3 * fl.kinematic_viscosity_m2_s
     return (
@@ -175,17 +184,18 @@ def mjcf(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) ->
         f'<option timestep="{_f(DT_S)}" integrator="Euler" gravity="0 0 {_f(-fl.gravity_m_s2)}" '
         f'density="{_f(fl.density_kg_m3)}" viscosity="{_f(viscosity)}">{flags}</option>'
         f'<default><joint armature="{_f(SERVO_ARMATURE_KG_M2)}"/></default>'
-        f'<worldbody>{walls}'
+        f"<worldbody>{walls}"
         f'<body name="hull" pos="0 0 0"><freejoint name="hull"/>'
         f'<geom name="hull" type="ellipsoid" size="{_v(a, r, r)}" mass="{_f(hull_mass)}" fluidshape="ellipsoid" '
         f'fluidcoef="{_v(HULL_BLUNT, *MUJOCO_FLUIDCOEF[1:])}" {con}/>'
         f'<site name="imu" pos="{_v(*b.imu_position_m)}" quat="{_v(*imu_quat)}" size="0.005"/>'
         f'<body name="buoyancy" pos="{_v(0, 0, METACENTRIC_M)}" gravcomp="{_f(mass / buoy)}">'
         f'<inertial pos="0 0 0" mass="{_f(buoy)}" diaginertia="1e-9 1e-9 1e-9"/></body>'
-        f'{"".join(fins)}</body></worldbody>'
-        f'<actuator>{actuators}</actuator>'
+        f"{''.join(fins)}</body></worldbody>"
+        f"<actuator>{actuators}</actuator>"
         f'<sensor><accelerometer name="accel" site="imu"/><gyro name="gyro" site="imu"/></sensor>'
-        f'</mujoco>')
+        f"</mujoco>"
+    )
 
 
 def compile_model(params: FishParams, knobs: Knobs = Knobs(), misaligned: bool = True) -> mujoco.MjModel:
@@ -197,8 +207,9 @@ class MujocoFish:
     """The MuJoCo truth behind the robot: the interface of :class:`app.link.sim.truth.TruthFish`
     (``schedule``, ``catch_up``, ``sense``, ``describe``) and ``truth_state`` for tests."""
 
-    def __init__(self, params: FishParams, seed: int, noise: bool, knobs: Knobs = Knobs(),
-                 misaligned: bool = True) -> None:
+    def __init__(
+        self, params: FishParams, seed: int, noise: bool, knobs: Knobs = Knobs(), misaligned: bool = True
+    ) -> None:
         self.params = params
         self.knobs = knobs
         self.misaligned = misaligned
@@ -211,7 +222,7 @@ class MujocoFish:
             m.dof_damping[0:3] = knobs.tether_ns_m
         self._fin_geoms = {s: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_fin") for s in ("left", "right")}
         for g in self._fin_geoms.values():
-            m.geom_fluid[g, 6:] = 0.0                  # no added mass on the plates (module docstring)
+            m.geom_fluid[g, 6:] = 0.0  # no added mass on the plates (module docstring)
             m.geom_fluid[g, 1:] *= params.fin.force_scale
         self._hull = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "hull")
         self._accel = m.sensor_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, "accel")]
@@ -219,7 +230,7 @@ class MujocoFish:
         self._step_deg = SERVO_SPEED_DEG_S * DT_S
         self._max_step = math.radians(self._step_deg)
         mujoco.mj_forward(m, self.data)
-        self.t_ms = 0                                   # steps taken (1 ms each)
+        self.t_ms = 0  # steps taken (1 ms each)
         self._pending: list[tuple[int, int, Motion]] = []
         self._serial = 0
         self._events: list[tuple[int, int, str, tuple]] = []
@@ -232,8 +243,8 @@ class MujocoFish:
         self._events.sort()
         self.motion: Motion = Hold.neutral()
         self._start_ms = 0
-        self._setpoint = np.zeros(6)                    # what the actuators are fed (rate-limited)
-        self._block: np.ndarray | None = None           # commands of the steps from _block_ms
+        self._setpoint = np.zeros(6)  # what the actuators are fed (rate-limited)
+        self._block: np.ndarray | None = None  # commands of the steps from _block_ms
         self._block_ms = 0
         self.sensed = (0.0, 0.0, params.fluid.gravity_m_s2, 0.0, 0.0, 0.0)
 
@@ -254,10 +265,11 @@ class MujocoFish:
         blk = self._block
         if blk is None or k0 < self._block_ms or k0 + n > self._block_ms + len(blk):
             self._block_ms = k0
-            blk = self._block = gait_angles_rad(self.motion, self._start_ms,
-                                                np.arange(k0, k0 + max(n, BLOCK_MS), dtype=np.int64))
+            blk = self._block = gait_angles_rad(
+                self.motion, self._start_ms, np.arange(k0, k0 + max(n, BLOCK_MS), dtype=np.int64)
+            )
         i = k0 - self._block_ms
-        return blk[i:i + n]
+        return blk[i : i + n]
 
     def _setpoints(self, cmd: np.ndarray) -> list[list[float]]:
         """The rate-limited set points for these commands (each moves at most the servo's speed
@@ -290,7 +302,7 @@ class MujocoFish:
         if kind == "fault":
             side, factor = args
             m.geom_fluid[self._fin_geoms[side], 1:] *= factor
-        elif kind == "push":          # a force along the hull's x axis, held by MuJoCo in the world frame
+        elif kind == "push":  # a force along the hull's x axis, held by MuJoCo in the world frame
             (dv,) = args
             x_axis = d.xmat[self._hull].reshape(3, 3)[:, 0]
             d.xfrc_applied[self._hull, 0:3] = self._mass_kg * dv / PUSH_S * x_axis
@@ -300,8 +312,11 @@ class MujocoFish:
     def advance(self, t_s: float) -> None:
         k_target = _ms(t_s)
         while True:
-            nxt = min(k_target + 1, self._pending[0][0] if self._pending else k_target + 1,
-                      self._events[0][0] if self._events else k_target + 1)
+            nxt = min(
+                k_target + 1,
+                self._pending[0][0] if self._pending else k_target + 1,
+                self._events[0][0] if self._events else k_target + 1,
+            )
             if nxt > k_target:
                 self._run(k_target)
                 return
@@ -324,7 +339,7 @@ class MujocoFish:
         self.advance(t_s)
         s = self.data.sensordata
         a, g = self._accel, self._gyro
-        return self.imu.read(s[a:a + 3].tolist(), s[g:g + 3].tolist())
+        return self.imu.read(s[a : a + 3].tolist(), s[g : g + 3].tolist())
 
     def truth_state(self) -> dict[str, float]:
         """The truth's state now (world frame X Y Z up, Z-Y-X Euler angles; body velocities
@@ -335,19 +350,38 @@ class MujocoFish:
         psi, pitch, roll = rot.as_euler("ZYX")
         u, v, w = rot.inv().apply(np.array(d.qvel[0:3]))
         p, qq, r = (float(x) for x in d.qvel[3:6])
-        return {"t_s": self.t_s, "x_m": float(q[0]), "y_m": float(q[1]), "z_m": float(q[2]),
-                "psi_rad": float(psi), "roll_rad": float(roll), "pitch_rad": float(pitch),
-                "u_m_s": float(u), "v_m_s": float(v), "w_m_s": float(w),
-                "p_rad_s": p, "q_rad_s": qq, "r_rad_s": r}
+        return {
+            "t_s": self.t_s,
+            "x_m": float(q[0]),
+            "y_m": float(q[1]),
+            "z_m": float(q[2]),
+            "psi_rad": float(psi),
+            "roll_rad": float(roll),
+            "pitch_rad": float(pitch),
+            "u_m_s": float(u),
+            "v_m_s": float(v),
+            "w_m_s": float(w),
+            "p_rad_s": p,
+            "q_rad_s": qq,
+            "r_rad_s": r,
+        }
 
     def describe(self) -> dict[str, object]:
-        return {"variant": "mujoco", "params": dataclasses.asdict(self.params), "noise": self.noise,
-                "knobs": dataclasses.asdict(self.knobs),
-                "servo": {"kp_nm_rad": SERVO_KP_NM_RAD, "stall_nm": SERVO_STALL_NM,
-                          "speed_deg_s": SERVO_SPEED_DEG_S, "armature_kg_m2": SERVO_ARMATURE_KG_M2},
-                "metacentric_height_m": METACENTRIC_M,
-                "imu_misalignment_deg": MISALIGNMENT_DEG if self.misaligned else None,
-                "mujoco": mujoco.__version__}
+        return {
+            "variant": "mujoco",
+            "params": dataclasses.asdict(self.params),
+            "noise": self.noise,
+            "knobs": dataclasses.asdict(self.knobs),
+            "servo": {
+                "kp_nm_rad": SERVO_KP_NM_RAD,
+                "stall_nm": SERVO_STALL_NM,
+                "speed_deg_s": SERVO_SPEED_DEG_S,
+                "armature_kg_m2": SERVO_ARMATURE_KG_M2,
+            },
+            "metacentric_height_m": METACENTRIC_M,
+            "imu_misalignment_deg": MISALIGNMENT_DEG if self.misaligned else None,
+            "mujoco": mujoco.__version__,
+        }
 
 
 def _ms(t_s: float) -> int:

@@ -69,8 +69,9 @@ def truth_of(kind: str, overrides: dict) -> FishParams:
         return (mujoco_truth.base_params() if kind == "mujoco" else base_params(kind)).with_overrides(overrides)
     except ParameterError as exc:
         where = exc.field.removeprefix("FishParams.")
-        raise SimOptionError(f"sim:// option truth.{where}={exc.value!r}: {exc.allowed}"
-                             + (f" ({exc.detail})" if exc.detail else "")) from None
+        raise SimOptionError(
+            f"sim:// option truth.{where}={exc.value!r}: {exc.allowed}" + (f" ({exc.detail})" if exc.detail else "")
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,7 @@ class SimOptions:
     truth_params: FishParams = field(default_factory=FishParams)
     servo: ServoResponse | None = None
     misaligned: bool = False
-    knobs: Knobs | None = None          # the MuJoCo truth's (None with the others)
+    knobs: Knobs | None = None  # the MuJoCo truth's (None with the others)
 
     @classmethod
     def from_url(cls, url: str) -> SimOptions:
@@ -97,8 +98,21 @@ class SimOptions:
             q = dict(urllib.parse.parse_qsl(parts.query, keep_blank_values=True, strict_parsing=bool(parts.query)))
         except ValueError:
             raise SimOptionError(f"the options of {url!r} are not key=value pairs") from None
-        known = {"seed", "imu", "fin", "sta", "baud", "noise", "truth", "corrupt", "dropout", "realtime",
-                 "imu_mount", *SERVO_OPTIONS, *MUJOCO_KNOBS}
+        known = {
+            "seed",
+            "imu",
+            "fin",
+            "sta",
+            "baud",
+            "noise",
+            "truth",
+            "corrupt",
+            "dropout",
+            "realtime",
+            "imu_mount",
+            *SERVO_OPTIONS,
+            *MUJOCO_KNOBS,
+        }
         unknown = sorted(k for k in set(q) - known if not k.startswith("truth."))
         if unknown:
             raise SimOptionError(f"sim:// has no option {unknown[0]!r} (options: {', '.join(sorted(known))})")
@@ -121,12 +135,16 @@ class SimOptions:
         truth = q.get("truth", "mujoco")
         truth = "mujoco" if truth == "default" else truth
         if truth not in TRUTHS:
-            raise SimOptionError(f"sim:// option truth={truth!r} must be one of {', '.join(TRUTHS)} "
-                                 "(or default: mujoco)")
+            raise SimOptionError(
+                f"sim:// option truth={truth!r} must be one of {', '.join(TRUTHS)} (or default: mujoco)"
+            )
         wrong = [k for k in (SERVO_OPTIONS if truth == "mujoco" else MUJOCO_KNOBS) if k in q]
         if wrong:
-            where = ("truth=parametric or truth=model: the MuJoCo truth's servos are its actuators"
-                     if truth == "mujoco" else "truth=mujoco only")
+            where = (
+                "truth=parametric or truth=model: the MuJoCo truth's servos are its actuators"
+                if truth == "mujoco"
+                else "truth=mujoco only"
+            )
             raise SimOptionError(f"sim:// option {wrong[0]} applies to {where}")
         windows = []
         for item in filter(None, q.get("dropout", "").split(",")):
@@ -138,8 +156,9 @@ class SimOptions:
                 raise SimOptionError(f"sim:// dropout {item!r}: start >= 0 and 0 < duration <= 3600 s")
             windows.append((start, dur))
         try:
-            overrides = parse_assignments([(k.removeprefix("truth."), v) for k, v in q.items()
-                                           if k.startswith("truth.")])
+            overrides = parse_assignments(
+                [(k.removeprefix("truth."), v) for k, v in q.items() if k.startswith("truth.")]
+            )
         except ParameterError as exc:
             raise SimOptionError(f"sim:// option truth.{exc.field}: {exc.allowed}") from None
         params = truth_of(truth, overrides)
@@ -147,27 +166,45 @@ class SimOptions:
         servo = None
         knobs = _knobs(q, number) if truth == "mujoco" else None
         if truth != "mujoco" and flag("servo_response", default):
-            servo = ServoResponse(hz=number("servo_hz", 6.0, 0.5, 100.0), zeta=number("servo_zeta", 0.8, 0.05, 5.0),
-                                  rate_dps=number("servo_rate_dps", 450.0, 10.0, 5000.0))
+            servo = ServoResponse(
+                hz=number("servo_hz", 6.0, 0.5, 100.0),
+                zeta=number("servo_zeta", 0.8, 0.05, 5.0),
+                rate_dps=number("servo_rate_dps", 450.0, 10.0, 5000.0),
+            )
         misaligned = flag("imu_mount", truth != "model")
         if knobs is not None and knobs.wall_m is not None:
-            reach = max(params.body.length_m / 2 + abs(params.fin.pivot_x_m),
-                        params.fin.pivot_lateral_m + params.fin.pivot_to_tip_m)
+            reach = max(
+                params.body.length_m / 2 + abs(params.fin.pivot_x_m),
+                params.fin.pivot_lateral_m + params.fin.pivot_to_tip_m,
+            )
             if knobs.wall_m <= reach + 0.01:
-                raise SimOptionError(f"sim:// option wall={knobs.wall_m:g} must clear the fish at its start: "
-                                     f"more than {reach + 0.01:.3g} m (its reach, and 1 cm)")
+                raise SimOptionError(
+                    f"sim:// option wall={knobs.wall_m:g} must clear the fish at its start: "
+                    f"more than {reach + 0.01:.3g} m (its reach, and 1 cm)"
+                )
         if knobs is not None:
             try:
                 mujoco_truth.compile_model(params, knobs, misaligned)
             except ValueError as exc:
-                raise SimOptionError(f"sim:// the MuJoCo truth cannot be made of these parameters: "
-                                     f"{str(exc).splitlines()[0]}") from None
-        return cls(seed=int(number("seed", 0, 0, 2**32 - 1)), imu_hz=number("imu", 100, 1, 1000),
-                   fin_hz=number("fin", 10, 0.1, 100), sta_hz=number("sta", 1, 0.1, 10),
-                   baud=int(number("baud", 57600, 1200, 1_000_000)), noise=flag("noise", True), truth=truth,
-                   corrupt=number("corrupt", 0.0, 0.0, 1.0), dropouts=tuple(sorted(windows)),
-                   realtime=flag("realtime", True), truth_params=params, servo=servo,
-                   misaligned=misaligned, knobs=knobs)
+                raise SimOptionError(
+                    f"sim:// the MuJoCo truth cannot be made of these parameters: {str(exc).splitlines()[0]}"
+                ) from None
+        return cls(
+            seed=int(number("seed", 0, 0, 2**32 - 1)),
+            imu_hz=number("imu", 100, 1, 1000),
+            fin_hz=number("fin", 10, 0.1, 100),
+            sta_hz=number("sta", 1, 0.1, 10),
+            baud=int(number("baud", 57600, 1200, 1_000_000)),
+            noise=flag("noise", True),
+            truth=truth,
+            corrupt=number("corrupt", 0.0, 0.0, 1.0),
+            dropouts=tuple(sorted(windows)),
+            realtime=flag("realtime", True),
+            truth_params=params,
+            servo=servo,
+            misaligned=misaligned,
+            knobs=knobs,
+        )
 
     def in_dropout(self, t_s: float) -> tuple[float, float] | None:
         for start, dur in self.dropouts:
@@ -188,8 +225,9 @@ def _knobs(q: dict[str, str], number: Callable[[str, float, float, float], float
             if len(parts) != 3:
                 raise ValueError
         except (ValueError, IndexError):
-            raise SimOptionError(f"sim:// fault {item!r}: write T:SIDE:FACTOR (seconds, left or right, 0-1), "
-                                 "e.g. fault=20:left:0.5") from None
+            raise SimOptionError(
+                f"sim:// fault {item!r}: write T:SIDE:FACTOR (seconds, left or right, 0-1), e.g. fault=20:left:0.5"
+            ) from None
         if not (math.isfinite(t) and t >= 0) or side not in ("left", "right") or not 0.0 <= factor <= 1.0:
             raise SimOptionError(f"sim:// fault {item!r}: T >= 0 s, SIDE left or right, 0 <= FACTOR <= 1")
         faults.append((t, side, factor))
@@ -201,6 +239,11 @@ def _knobs(q: dict[str, str], number: Callable[[str, float, float, float], float
         if not (math.isfinite(t) and t >= 0) or not -1.0 <= dv <= 1.0:
             raise SimOptionError(f"sim:// push {item!r}: T >= 0 s and -1 <= DV <= 1 m/s")
         pushes.append((t, dv))
-    return Knobs(fin_flex_nm_rad=flex, asym=number("asym", 0.0, -0.5, 0.5),
-                 tether_ns_m=number("tether", 0.0, 0.0, 100.0), wall_m=wall,
-                 faults=tuple(sorted(faults)), pushes=tuple(sorted(pushes)))
+    return Knobs(
+        fin_flex_nm_rad=flex,
+        asym=number("asym", 0.0, -0.5, 0.5),
+        tether_ns_m=number("tether", 0.0, 0.0, 100.0),
+        wall_m=wall,
+        faults=tuple(sorted(faults)),
+        pushes=tuple(sorted(pushes)),
+    )

@@ -94,11 +94,13 @@ class Serial(SerialBase):
             window = opts.in_dropout(t)
             if window is not None:
                 if opts.realtime:
-                    raise SerialException(f"could not open {url}: the robot is out of reach "
-                                          f"(drop-out {window[0]:g}-{window[0] + window[1]:g} s)")
-                t = window[0] + window[1]        # simulated time: the drop-out passes at once
+                    raise SerialException(
+                        f"could not open {url}: the robot is out of reach "
+                        f"(drop-out {window[0]:g}-{window[0] + window[1]:g} s)"
+                    )
+                t = window[0] + window[1]  # simulated time: the drop-out passes at once
             if host.opened_before:
-                host.robot.catch_up(t)     # the robot went on while no host listened
+                host.robot.catch_up(t)  # the robot went on while no host listened
             host.attached = True
             host.opened_before = True
         self._host = host

@@ -35,7 +35,7 @@ class Uart:
 
     def __init__(self, baud: int) -> None:
         self.byte_s = 10.0 / baud
-        self.lines: deque[list] = deque()     # [start_s, data, bytes already taken]
+        self.lines: deque[list] = deque()  # [start_s, data, bytes already taken]
         self.free_at = 0.0
 
     def push(self, data: bytes, t: float) -> None:
@@ -87,7 +87,7 @@ class SimRobot:
         self.truth = make_truth(opts)
         self.decoder = Decoder()
         self.uart = Uart(opts.baud)
-        self.rng = random.Random(opts.seed * 7919 + 1)      # noqa: S311 - simulated line noise, seeded
+        self.rng = random.Random(opts.seed * 7919 + 1)  # noqa: S311 - simulated line noise, seeded
         self.t = 0.0
         self._next = {"imu": 0, "fin": 0, "sta": 0}
         self._inbox: list[tuple[float, int, bytes]] = []
@@ -111,7 +111,7 @@ class SimRobot:
 
     def _corrupt(self, line: bytes) -> bytes:
         b = bytearray(line)
-        i = self.rng.randrange(1, len(b) - 2)      # never the '$' or the line end
+        i = self.rng.randrange(1, len(b) - 2)  # never the '$' or the line end
         mode = self.rng.randrange(4)
         if mode == 0:
             b[i] ^= self.rng.randrange(1, 128) or 1
@@ -120,7 +120,7 @@ class SimRobot:
         elif mode == 1:
             del b[i]
         elif mode == 2:
-            del b[i:]                              # the tail and its line end are lost
+            del b[i:]  # the tail and its line end are lost
         else:
             b.insert(i, self.rng.choice(b"#@!~09AZ"))
         return bytes(b)

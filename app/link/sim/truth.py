@@ -36,13 +36,13 @@ from model.pack import one, pack_direct, pack_elements, pack_gait, pack_hold, pa
 from model.simulate import new_accumulator
 from model.stepper import Hold, Motion, Prediction, Stepper
 
-ACCEL_LSB_M_S2 = 3.3 / 1023 / 0.330 * 9.80665     # ADXL335 (330 mV/g at 3.3 V) on a 10-bit ADC
-GYRO_LSB_RAD_S = 8.75e-3 * np.pi / 180            # L3G4200D at 250 dps full scale
+ACCEL_LSB_M_S2 = 3.3 / 1023 / 0.330 * 9.80665  # ADXL335 (330 mV/g at 3.3 V) on a 10-bit ADC
+GYRO_LSB_RAD_S = 8.75e-3 * np.pi / 180  # L3G4200D at 250 dps full scale
 ACCEL_NOISE_M_S2 = 0.03
 GYRO_NOISE_RAD_S = 0.0015
 ACCEL_BIAS_M_S2 = 0.04
 GYRO_BIAS_RAD_S = 0.003
-MISALIGNMENT_DEG = (1.5, -2.0, 2.5)               # roll, pitch, yaw of the IMU on the hull
+MISALIGNMENT_DEG = (1.5, -2.0, 2.5)  # roll, pitch, yaw of the IMU on the hull
 DT_S = 1e-3
 
 
@@ -50,8 +50,11 @@ def base_params(kind: str) -> FishParams:
     """The truth's parameters before the URL's ``truth.*`` changes."""
     if kind == "model":
         return FishParams()
-    p = FishParams(options=Options.extended(), fin=Fin(force_scale=0.75),
-                   body=Body(drag_coefficient=0.6, imu_position_m=(0.04, -0.01, 0.0)))
+    p = FishParams(
+        options=Options.extended(),
+        fin=Fin(force_scale=0.75),
+        body=Body(drag_coefficient=0.6, imu_position_m=(0.04, -0.01, 0.0)),
+    )
     return dataclasses.replace(p, servos=dataclasses.replace(p.servos, lag_s=0.04))
 
 
@@ -88,7 +91,7 @@ def _drive(P, Gc, Gd, E, method, lane, phase, n, h, srv, lim, wn, zeta, rmax, u,
             rate = srv[j, 1] + h * accel
             rate = min(max(rate, -rmax), rmax)
             angle = srv[j, 0] + h * rate
-            if angle < lim[j, 0] or angle > lim[j, 1]:       # at the end of its travel
+            if angle < lim[j, 0] or angle > lim[j, 1]:  # at the end of its travel
                 angle = min(max(angle, lim[j, 0]), lim[j, 1])
                 rate = 0.0
             srv[j, 2] = (rate - srv[j, 1]) / h
@@ -122,7 +125,7 @@ _RATE_L2, _ACC_L2, _RATE_L3 = L.RATE_L2, L.ACC_L2, L.RATE_L3
 _RATE_R2, _ACC_R2, _RATE_R3 = L.RATE_R2, L.ACC_R2, L.RATE_R3
 _COS1_L, _SIN1_L, _COS1_R, _SIN1_R = L.COS1_L, L.SIN1_L, L.COS1_R, L.SIN1_R
 if K.BACKEND == "numba":
-    _drive = jit_with_kernels(_drive)          # cached by this file and everything the kernels are made of
+    _drive = jit_with_kernels(_drive)  # cached by this file and everything the kernels are made of
 
 
 class ServoFish:
@@ -147,8 +150,7 @@ class ServoFish:
 
     def _set(self, motion: Motion) -> None:
         self.motion = motion
-        self._Gc = one(pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad),
-                       K.BACKEND)
+        self._Gc = one(pack_gait(motion) if isinstance(motion, Gait) else pack_hold(motion.joint_angles_rad), K.BACKEND)
         self._phase = 0.0
 
     def schedule(self, motion: Motion, t_s: float) -> None:
@@ -168,9 +170,29 @@ class ServoFish:
             return
         s = self.servo
         y = self._y
-        out = _drive(self._P, self._Gc, self._Gd, self._E, self._method, self._lane, self._phase, n, DT_S, self._srv,
-                     self._lim, 2 * math.pi * s.hz, s.zeta, math.radians(s.rate_dps), y[0], y[1], y[2], y[3], y[4],
-                     y[5], self._acc)
+        out = _drive(
+            self._P,
+            self._Gc,
+            self._Gd,
+            self._E,
+            self._method,
+            self._lane,
+            self._phase,
+            n,
+            DT_S,
+            self._srv,
+            self._lim,
+            2 * math.pi * s.hz,
+            s.zeta,
+            math.radians(s.rate_dps),
+            y[0],
+            y[1],
+            y[2],
+            y[3],
+            y[4],
+            y[5],
+            self._acc,
+        )
         self._phase = float(out[0])
         y[:] = [float(c) for c in out[1:]]
         self.t_s += n * DT_S
@@ -205,8 +227,13 @@ class ImuNoise:
             accel = self.rng.normal(0.0, ACCEL_NOISE_M_S2, 3).tolist()
             return [*accel, *self.rng.normal(0.0, GYRO_NOISE_RAD_S, 3).tolist()]
         if not self._drawn:
-            block = np.concatenate([self.rng.normal(0.0, ACCEL_NOISE_M_S2, (self.batch, 3)),
-                                    self.rng.normal(0.0, GYRO_NOISE_RAD_S, (self.batch, 3))], axis=1)
+            block = np.concatenate(
+                [
+                    self.rng.normal(0.0, ACCEL_NOISE_M_S2, (self.batch, 3)),
+                    self.rng.normal(0.0, GYRO_NOISE_RAD_S, (self.batch, 3)),
+                ],
+                axis=1,
+            )
             self._drawn = block.tolist()[::-1]
         return self._drawn.pop()
 
@@ -219,13 +246,14 @@ class ImuNoise:
         out = []
         for i in range(6):
             lsb = ACCEL_LSB_M_S2 if i < 3 else GYRO_LSB_RAD_S
-            out.append(round((x[i] + b[i] + w[i]) / lsb) * lsb)      # np.round's half-to-even, as Python's
+            out.append(round((x[i] + b[i] + w[i]) / lsb) * lsb)  # np.round's half-to-even, as Python's
         return tuple(out)
 
 
 class TruthFish:
-    def __init__(self, params: FishParams, seed: int, noise: bool, servo: ServoResponse | None = None,
-                 misaligned: bool = False) -> None:
+    def __init__(
+        self, params: FishParams, seed: int, noise: bool, servo: ServoResponse | None = None, misaligned: bool = False
+    ) -> None:
         self.params = params
         self.servo = servo
         self.fish: Stepper | ServoFish = Stepper(params) if servo is None else ServoFish(params, servo)
@@ -264,12 +292,28 @@ class TruthFish:
         """The truth's state now (planar: no heave, roll or pitch). For tests and benches only."""
         fish = self.fish
         u, v, r, x, y, psi = (fish.state.as_array() if isinstance(fish, Stepper) else fish._y).tolist()
-        return {"t_s": fish.t_s, "x_m": x, "y_m": y, "z_m": 0.0, "psi_rad": psi, "roll_rad": 0.0,
-                "pitch_rad": 0.0, "u_m_s": u, "v_m_s": v, "w_m_s": 0.0, "p_rad_s": 0.0, "q_rad_s": 0.0,
-                "r_rad_s": r}
+        return {
+            "t_s": fish.t_s,
+            "x_m": x,
+            "y_m": y,
+            "z_m": 0.0,
+            "psi_rad": psi,
+            "roll_rad": 0.0,
+            "pitch_rad": 0.0,
+            "u_m_s": u,
+            "v_m_s": v,
+            "w_m_s": 0.0,
+            "p_rad_s": 0.0,
+            "q_rad_s": 0.0,
+            "r_rad_s": r,
+        }
 
     def describe(self) -> dict[str, object]:
-        return {"variant": self.params.variant_name, "flags": self.params.options.flags(),
-                "params": dataclasses.asdict(self.params), "noise": self.noise,
-                "servo_response": None if self.servo is None else dataclasses.asdict(self.servo),
-                "imu_misalignment_deg": None if self.mount is None else MISALIGNMENT_DEG}
+        return {
+            "variant": self.params.variant_name,
+            "flags": self.params.options.flags(),
+            "params": dataclasses.asdict(self.params),
+            "noise": self.noise,
+            "servo_response": None if self.servo is None else dataclasses.asdict(self.servo),
+            "imu_misalignment_deg": None if self.mount is None else MISALIGNMENT_DEG,
+        }
