@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import os
-import time
 
 import httpx
 import pytest
 
-from app.testing import CHROMIUM, launch
+from app.testing import CHROMIUM, launch, wait_for
 
 __all__ = ["CHROMIUM", "VIEWPORT", "Tab", "launch", "needs_chromium"]
 
@@ -114,12 +113,13 @@ class Tab:
             me = self.js("() => fintwinStats.hello && fintwinStats.hello.client_id")
             self.js("() => dispatchEvent(new PageTransitionEvent('pagehide'))")
             url = self.page.url.split("/dashboard/")[0]
-            deadline = time.monotonic() + 10
-            while me and time.monotonic() < deadline:
+
+            def released() -> bool:
                 holder = httpx.get(url + "/api/control", timeout=10).json()["holder"]
-                if not holder or holder["client_id"] != me:
-                    break
-                time.sleep(0.05)
-        except (playwright_api.Error, httpx.HTTPError):
+                return not holder or holder["client_id"] != me
+
+            if me:
+                wait_for(released, 10, what="the closed tab's control to be free", interval=0.05)
+        except (playwright_api.Error, httpx.HTTPError, AssertionError):
             pass  # the page or the server is gone already
         self.context.close()

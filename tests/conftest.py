@@ -53,18 +53,17 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
     from app.link.sim.truth import ServoResponse, TruthFish, base_params
     from model import Gait
-    from model.warmup import warm_up
+    from model.warmup import GROUPS, warm_up
 
     # on a fresh clone each part compiles for a minute or more: two at a time, one a core, then
     # this process loads them all from numba's cache; the test workers (xdist's, which start
     # after this in the controller) only load them
     if not hasattr(session.config, "workerinput"):
-        groups = (("stepper", "estimator"), ("lab", "fit"))  # 143 + 15 s and 60 + 105 s on a cold cache here
         procs = [
             subprocess.Popen(
                 [sys.executable, "-c", f"from model.warmup import warm_up; warm_up({list(g)!r})"], cwd=ROOT
             )
-            for g in groups
+            for g in GROUPS
         ]
         for p in procs:
             p.wait()

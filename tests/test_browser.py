@@ -22,7 +22,7 @@ import httpx
 import pytest
 from browser import Tab, needs_chromium
 
-from app.testing import Serve, free_port
+from app.testing import Serve, free_port, wait_for
 
 pytestmark = [pytest.mark.browser, needs_chromium]
 playwright_api = pytest.importorskip("playwright.sync_api")
@@ -42,7 +42,12 @@ def record(url: str, name: str, seconds: float) -> int:
     with httpx.Client(base_url=url, timeout=20) as c:
         c.put("/api/gait", json={"freq_hz": 1.0}).raise_for_status()
         sid = c.post("/api/sessions", json={"name": name, "notes": name}).raise_for_status().json()["id"]
-        time.sleep(seconds)  # the recording's own length, not a wait for a result
+        # the recording's own length, on the robot's clock (the session's duration)
+        wait_for(
+            lambda: c.get(f"/api/sessions/{sid}").json()["duration_s"] >= seconds,
+            60 + 10 * seconds,
+            what=f"{seconds} s recorded",
+        )
         c.post(f"/api/sessions/{sid}/stop").raise_for_status()
     return sid
 
