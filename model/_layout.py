@@ -165,8 +165,8 @@ LANES = 8
 # and summed element loads, the steady-state driver's rows. Every kernel addresses them by
 # these constants only, so the compiler sees that the lanes of a loop never overlap.
 N_RATE = 8
-N_POSE = 28  # see model._kernels.fin_pose
-N_LOADS = 5  # see model._kernels.fin_loads
+N_POSE = 28  # see model._kernels_physics.fin_pose
+N_LOADS = 5  # see model._kernels_physics.fin_loads
 Z_STATE = 0  # u v r x y psi
 Z_NEW = 6  # the state at the step's end
 Z_TMP = 12  # a stage's state (lane_rates reads its body state here)
@@ -186,7 +186,7 @@ Z_POSE_L = Z_PHASE + 7
 Z_POSE_R = Z_POSE_L + N_POSE
 Z_LOADS_L = Z_POSE_R + N_POSE
 Z_LOADS_R = Z_LOADS_L + N_LOADS
-Z_STEADY = Z_LOADS_R + N_LOADS  # N_STEADY rows: see model._kernels.steady_check
+Z_STEADY = Z_LOADS_R + N_LOADS  # N_STEADY rows: see model._kernels_drivers.steady_check
 N_STEADY = 12
 Z_KIN = Z_STEADY + N_STEADY  # 1.0: the poses' time-only rows hold the phase the lane is at
 N_Z = Z_KIN + 1

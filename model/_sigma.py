@@ -1,6 +1,6 @@
 """The unscented filter's arithmetic, compiled: sigma points, their propagation through the
 model's own kernels in SIMD lanes, their moments and the measurement update
-(docs/model.md, "The estimator"). No physics here: the lanes run ``model._kernels.run_block``,
+(docs/model.md, "The estimator"). No physics here: the lanes run ``model._kernels_drivers.run_block``,
 the function every batch runs, each sigma point one member of a block.
 
 The state vector (``model.estimator.STATE_NAMES``): u, v, r, X, Y, psi (the kernels' own six,

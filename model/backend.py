@@ -1,6 +1,9 @@
-"""Choose how the physics in ``model/_kernels.py`` runs: compiled by numba, or as numpy.
+"""Choose how the model's kernels run: compiled by numba, or as numpy.
 
-``kernels("numba")`` compiles the file with ``numba.njit(cache=True)`` (the machine code is
+The kernels are three files run in order, each importing from the ones before it:
+``_kernels_physics`` (the forces and the IMU), ``_kernels_stepping`` (a step in time) and
+``_kernels_drivers`` (whole runs); what they run with is ``_kernel_env`` (rules there).
+``kernels("numba")`` compiles them with ``numba.njit(cache=True)`` (the machine code is
 cached next to the source, so only the first run of a fresh install pays the compile), its
 lane loops over blocks of ``LANES`` members in SIMD; ``kernels("numpy")`` runs the same lines
 on arrays, the whole batch at once. ``kernels()`` picks numba when it can be
@@ -24,28 +27,30 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
-
 from model._layout import LANES
 
 Backend = Literal["numba", "numpy"]
-_SOURCE = Path(__file__).resolve().with_name("_kernels.py")
-# What the compiled kernels are made of: their source, the slots and constants they read from
-# _layout.py, and the helpers this file injects. numba keys a function's cache on its own file
-# alone, so an edit of the others would run stale machine code; the locators below key the
-# kernels' cache on all three, and that of a function elsewhere that calls them
-# (:func:`jit_with_kernels`) on its own file and the three.
-_MADE_OF = (_SOURCE, _SOURCE.with_name("_layout.py"), Path(__file__).resolve())
+_HERE = Path(__file__).resolve()
+PARTS = ("_kernels_physics", "_kernels_stepping", "_kernels_drivers")  # in the order they load
+_SOURCES = tuple(_HERE.with_name(f"{part}.py") for part in PARTS)
+_ENV = "model._kernel_env"
+# What the compiled kernels are made of: their three files, the slots and constants they read
+# from _layout.py, the numpy helpers of _kernel_env.py and the compiled ones this file makes.
+# numba keys a function's cache on its own file alone, so an edit of the others would run stale
+# machine code (a kernel inlines the others'); the locators below key every kernel's cache on
+# all of them, and that of a function elsewhere that calls them (:func:`jit_with_kernels`) on
+# its own file and all of them.
+_MADE_OF = (*_SOURCES, _HERE.with_name("_layout.py"), _HERE.with_name("_kernel_env.py"), _HERE)
 _CALLERS: set[Path] = {Path(__file__).resolve()}  # and the helpers injected below
 _LOCK = threading.RLock()  # loading the kernels, and numba's setting while it is changed
 _LOADED: dict[str, types.ModuleType] = {}
 
 
-def source_stamp(path: Path = _SOURCE) -> bytes:
+def source_stamp(path: Path = _SOURCES[0]) -> bytes:
     """The digest the numba cache of the functions in ``path`` is keyed on: the kernels' files
     (``_MADE_OF``), and ``path`` itself when it is another file."""
     digest = hashlib.sha256()
-    for part in _MADE_OF + (() if path == _SOURCE else (path,)):
+    for part in _MADE_OF + (() if path in _MADE_OF else (path,)):
         digest.update(part.read_bytes())
     return digest.digest()
 
@@ -104,7 +109,7 @@ class _KernelsStamp:
     @classmethod
     def from_function(cls, py_func, py_file):
         path = Path(py_file).resolve()
-        if path != _SOURCE and path not in _CALLERS:
+        if path not in _SOURCES and path not in _CALLERS:
             return None
         return super().from_function(py_func, py_file)  # type: ignore[misc]
 
@@ -166,7 +171,7 @@ def _stamped() -> Iterator[None]:
 
 
 def jit_with_kernels(fn: Callable) -> Callable:
-    """``numba.njit(cache=True)`` for a function outside ``_kernels.py`` that calls the kernels:
+    """``numba.njit(cache=True)`` for a function outside the kernels' files that calls them:
     its cache is keyed on its own file and everything the kernels are made of."""
     import numba
 
@@ -189,66 +194,77 @@ def kernels(backend: Backend | None = None) -> types.ModuleType:
 
 
 def _load(backend: Backend) -> types.ModuleType:
-    name = f"model._kernels_{backend}"
-    spec = importlib.util.spec_from_file_location(name, _SOURCE)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    if backend == "numba":
-        import numba
-
-        jit = functools.partial(numba.njit, cache=True, error_model="numpy")
-        inline = functools.partial(jit, inline="always")
-        select = _select_instruction()
-
-        @inline
-        def any_pending(flag):  # pragma: no cover - compiled
-            return flag
-
-        @inline
-        def at(slot, lane):  # pragma: no cover - compiled
-            return slot * LANES + lane
-
-        @inline
-        def lanes(n):  # pragma: no cover - compiled
-            return range(n)
-
-        @inline
-        def member(base, lane):  # pragma: no cover - compiled
-            return base + lane
-
-        @inline
-        def n_rows(X):  # pragma: no cover - compiled
-            return X.shape[0] // LANES
-
-        injected = {
-            "kernel": jit(),
-            "kernel_inline": inline(),
-            "kernel_parallel": jit(parallel=True),
-            "prange": numba.prange,
-            "select": select,
-            "any_pending": any_pending,
-            "at": at,
-            "lanes": lanes,
-            "member": member,
-            "n_rows": n_rows,
-        }
-    elif backend == "numpy":
-        injected = {
-            "kernel": lambda f: f,
-            "kernel_inline": lambda f: f,
-            "kernel_parallel": lambda f: f,
-            "prange": range,
-            "select": np.where,
-            "any_pending": np.any,
-            "at": lambda slot, lane: (slot, lane),
-            "lanes": lambda n: (Ellipsis,),
-            "member": lambda base, lane: slice(None),
-            "n_rows": lambda X: X.shape[0],
-        }
-    else:
+    """The three parts run in order under names of this backend's own (numba's cache finds a
+    compiled function by its module's name), each bound for the next one's imports, with
+    ``_kernel_env`` bound to the backend's helpers, all while the lock is held; the names put
+    back after. One module holds what the three define."""
+    if backend not in ("numba", "numpy"):
         raise ValueError(f"unknown backend {backend!r}: use 'numba' or 'numpy'")
-    vars(module).update(injected, BACKEND=backend)
-    sys.modules[name] = module  # numba's cache finds compiled functions by module name
-    with _stamped() if backend == "numba" else contextlib.nullcontext():
-        spec.loader.exec_module(module)
-    return module
+    env = _numba_env() if backend == "numba" else importlib.import_module(_ENV)
+    out = types.ModuleType(f"model._kernels_{backend}", "The model's kernels, run by this backend.")
+    bound = [_ENV, *(f"model.{part}" for part in PARTS)]
+    saved = {name: sys.modules.get(name) for name in bound}
+    sys.modules[_ENV] = env
+    try:
+        for part, path in zip(PARTS, _SOURCES, strict=True):
+            name = f"model.{part}_{backend}"
+            spec = importlib.util.spec_from_file_location(name, path)
+            assert spec is not None and spec.loader is not None
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = sys.modules[f"model.{part}"] = module
+            with _stamped() if backend == "numba" else contextlib.nullcontext():
+                spec.loader.exec_module(module)
+            vars(out).update((k, v) for k, v in vars(module).items() if not k.startswith("__"))
+    finally:
+        for name, was in saved.items():
+            if was is None:
+                sys.modules.pop(name, None)
+            else:
+                sys.modules[name] = was
+    out.BACKEND = backend  # type: ignore[attr-defined]
+    return out
+
+
+def _numba_env() -> types.ModuleType:
+    """``_kernel_env`` for numba: its decorators numba's, its lane helpers compiled (one lane at
+    a time, ``LANES`` side by side in a block)."""
+    import numba
+
+    jit = functools.partial(numba.njit, cache=True, error_model="numpy")
+    inline = functools.partial(jit, inline="always")
+
+    @inline
+    def any_pending(flag):  # pragma: no cover - compiled
+        return flag
+
+    @inline
+    def at(slot, lane):  # pragma: no cover - compiled
+        return slot * LANES + lane
+
+    @inline
+    def lanes(n):  # pragma: no cover - compiled
+        return range(n)
+
+    @inline
+    def member(base, lane):  # pragma: no cover - compiled
+        return base + lane
+
+    @inline
+    def n_rows(X):  # pragma: no cover - compiled
+        return X.shape[0] // LANES
+
+    env = types.ModuleType(f"{_ENV}_numba")
+    vars(env).update(
+        BACKEND="numba",
+        kernel=jit(),
+        kernel_inline=inline(),
+        kernel_parallel=jit(parallel=True),
+        prange=numba.prange,
+        select=_select_instruction(),
+        any_pending=any_pending,
+        at=at,
+        lanes=lanes,
+        member=member,
+        n_rows=n_rows,
+    )
+    return env

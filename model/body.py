@@ -1,6 +1,6 @@
 """The hull: mass, inertia, added mass (eqs 5-7, or Lamb's k-factors) and drag coefficients.
 
-The equations of motion themselves (eqs 2-4, 8-9) live in ``model._kernels.body_rates``;
+The equations of motion themselves (eqs 2-4, 8-9) live in ``model._kernels_physics.body_rates``;
 this module computes the constants they use, for the record and for the packer.
 """
 

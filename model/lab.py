@@ -2,7 +2,7 @@
 
 :func:`evaluate` swims a batch of gaits (each with its own parameters, if wanted) from rest
 until each reaches its periodic steady state, all at once in the compiled lanes
-(``model._kernels.run_steady``), and returns the metrics of docs/gait-lab.md:
+(``model._kernels_drivers.run_steady``), and returns the metrics of docs/gait-lab.md:
 
 - the means over the last cycle of speed (m/s and body lengths per second), yaw rate and the
   hydrodynamic power the fins put into the water (``P_fins_W``, docs/model.md "Power"),

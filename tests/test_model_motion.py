@@ -279,13 +279,15 @@ def test_the_compiled_kernels_are_cached_by_everything_they_are_made_of():
     before = numba.core.config.CACHE_LOCATOR_CLASSES
     K = backend.kernels("numba")
     assert numba.core.config.CACHE_LOCATOR_CLASSES == before  # put back
-    source = Path(backend.__file__).with_name("_kernels.py")
-    own = [f for f in vars(K).values() if hasattr(f, "_cache") and Path(f.py_func.__code__.co_filename) == source]
+    here = Path(backend.__file__)
+    parts = [here.with_name(f"{part}.py") for part in ("_kernels_physics", "_kernels_stepping", "_kernels_drivers")]
+    own = [f for f in vars(K).values() if hasattr(f, "_cache") and Path(f.py_func.__code__.co_filename) in parts]
+    assert {Path(f.py_func.__code__.co_filename) for f in own} == set(parts)  # each part's kernels, cached
     assert len(own) > 20
 
     def digest(*files):
         return hashlib.sha256(b"".join(Path(f).read_bytes() for f in files)).digest()
 
-    made_of = [source.with_name(n) for n in ("_kernels.py", "_layout.py", "backend.py")]
+    made_of = [*parts, *(here.with_name(n) for n in ("_layout.py", "_kernel_env.py", "backend.py"))]
     assert {f._cache._impl.locator.get_source_stamp() for f in own} == {digest(*made_of)}
     assert truth._drive._cache._impl.locator.get_source_stamp() == digest(*made_of, truth.__file__)

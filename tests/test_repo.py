@@ -47,7 +47,8 @@ def test_the_wheel_carries_the_dashboard(tmp_path):
         "static/style.css",
         "static/js/main.js",
         "static/js/sessions.js",
-        "model/_kernels.py",
+        "model/_kernels_physics.py",
+        "model/_kernel_env.py",
         "app/link/sim/protocol_sim.py",
     ):
         assert f in names, f
