@@ -34,11 +34,13 @@ def kernel(f: Any) -> Any:
     return f
 
 
-kernel_inline = kernel  # small hot kernels, inlined by numba
-kernel_parallel = kernel  # a kernel whose prange loops numba runs on every core
-prange = range
-select = np.where  # select(c, a, b): c ? a : b, lane by lane
-any_pending = np.any  # whether any lane's flag is set
+# typed Any: the kernels' code is typed by numba when it compiles (a lane is an int there and
+# the whole batch here), not by mypy
+kernel_inline: Any = kernel  # small hot kernels, inlined by numba
+kernel_parallel: Any = kernel  # a kernel whose prange loops numba runs on every core
+prange: Any = range
+select: Any = np.where  # select(c, a, b): c ? a : b, lane by lane
+any_pending: Any = np.any  # whether any lane's flag is set
 
 
 def at(slot: int, lane: Any) -> tuple[int, Any]:
