@@ -75,8 +75,9 @@ def recording(store: Store, session_id: int) -> Recording:
         if isinstance(m, Gait) and te > max(ts, t[0])
     )
     swimming = bool(times) and times[0] < t[0] and isinstance(motions[0], Gait)
-    p0 = a[0, 7:10]
-    initial = State(*map(float, p0)) if swimming and np.all(np.isfinite(p0)) else State()
+    p0 = a[0, 7:10]  # the live predictor's surge, sway and yaw rate (the open-loop model's, not the estimator's)
+    known = swimming and bool(np.all(np.isfinite(p0)))
+    initial = State(*map(float, p0)) if known else State()
     return Recording(
         t_s=np.ascontiguousarray(t),
         meas=cmp.measured(a[:, :7]),
@@ -84,6 +85,7 @@ def recording(store: Store, session_id: int) -> Recording:
         segments=segments,
         initial=initial,
         level_gain_per_s=cmp.LEVEL_GAIN_PER_S,
+        initial_from="recording" if known else "rest",
     )
 
 
@@ -150,7 +152,9 @@ def fit_session(
     rec = recording(store, session_id)
     params0, from_name = start_params(store, session_id, start, profiles, rec)
     report_progress({"evaluations": 0}, "the first model run (the first fit after an install compiles the model first)")
-    result = fit(rec, params0, names, holdout, progress=report_progress)
+    # smooth: a session begun mid-swim starts the fit from the estimator's smoothed state at its
+    # first sample (the live predictor's state only seeds the smoother)
+    result = fit(rec, params0, names, holdout, progress=report_progress, smooth=True)
     report = report_of(result, session_id, from_name, holdout)
     info = store.get(session_id)
     if save is not None:

@@ -38,7 +38,7 @@ from scipy.stats import chi2
 
 from model.body import body_constants
 from model.errors import ParameterError
-from model.estimator import ACCEL_LSB_M_S2, GYRO_LSB_RAD_S
+from model.estimator import ACCEL_LSB_M_S2, GYRO_LSB_RAD_S, Estimator, EstimatorNoise
 from model.params import FishParams, Gait
 from model.replay import Schedule, predict
 from model.simulate import State
@@ -107,10 +107,17 @@ class Recording:
     segments: tuple[tuple[float, float], ...]
     initial: State = field(default_factory=State)
     level_gain_per_s: float | None = None
+    # where ``initial`` came from: "rest" (nothing known), "recording" (as recorded: the live
+    # predictor's state), "smoother" (:func:`smoothed_start`, which sets ``initial_std`` too: the
+    # smoothed surge, sway and yaw rate's standard deviations, the fit's prior on them)
+    initial_from: str = "rest"
+    initial_std: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.meas.shape != (len(self.t_s), 3):
             raise ValueError("meas must hold three channels per sample")
+        if self.initial_std is not None and not all(math.isfinite(s) and s > 0.0 for s in self.initial_std):
+            raise ValueError("initial_std must be three standard deviations > 0")
 
     def as_measured(self, pred: np.ndarray) -> np.ndarray:
         """A prediction (n, 3: forward and lateral acceleration, yaw rate) as this recording
@@ -179,7 +186,7 @@ class FitResult:
     ci95_methods: tuple[str, ...] = ()  # per parameter: "profile", "profile (to the bound)", "jacobian"
     ci95_jacobian: np.ndarray | None = None  # (k, 2): the Jacobian's intervals, for comparison
     noise: dict[str, dict[str, Any]] = field(default_factory=dict)  # per channel: weights and whiteness
-    initial: dict[str, dict[str, Any]] | None = None  # the fitted initial state (a recording begun mid-swim)
+    initial: dict[str, Any] | None = None  # the fitted initial state (a recording begun mid-swim) and its source
     cost: float = float("nan")  # the weighted cost at the solution
 
     def report(self) -> dict[str, Any]:
@@ -367,6 +374,60 @@ def swimming_at_start(rec: Recording) -> bool:
     return bool(before and isinstance(before[-1], Gait)) or bool(np.any(rec.initial.as_array()[:3] != 0.0))
 
 
+SMOOTH_SPAN_S = 20.0  # the recording's first seconds smoothed for its initial state
+SMOOTH_MIN_STD = (0.005, 0.001, 0.002)  # m/s, m/s, rad/s: the prior never narrower than this
+
+
+def gait_phase(schedule: Schedule, t_s: float) -> float | None:
+    """The phase the robot reports at ``t_s`` (a cycle fraction) as the replay has it: a gait
+    begins at phase 0 when it is commanded; None while a hold runs or before any motion."""
+    j = int(np.searchsorted(np.asarray(schedule.times_s), t_s, side="right")) - 1
+    if j < 0 or not isinstance(schedule.motions[j], Gait):
+        return None
+    return float(((t_s - schedule.times_s[j]) * schedule.motions[j].freq_hz) % 1.0)
+
+
+def smoothed_start(
+    rec: Recording, params: FishParams, noise: EstimatorNoise | None = None, span_s: float = SMOOTH_SPAN_S
+) -> Recording:
+    """``rec`` with its initial state estimated: the estimator (``model.estimator``, on
+    ``params``, from ``rec.initial`` with its initial spread) run forward over the first
+    ``span_s`` of the samples, with the gait's phase as the replay has it, and smoothed back
+    (the unscented RTS smoother); the smoothed surge, sway and yaw rate at the first sample
+    become ``initial`` and their standard deviations (floored at ``SMOOTH_MIN_STD``)
+    ``initial_std``, which the fit takes as a prior on the initial state it fits. A recording
+    that begins at rest is returned as it is; so is one the estimator cannot follow (too few
+    samples, a filter that diverged: ``initial_from`` then says what it is)."""
+    if not swimming_at_start(rec):
+        return rec
+    ok = np.all(np.isfinite(rec.meas), axis=1) & (rec.t_s <= rec.t_s[0] + span_s)
+    idx = np.flatnonzero(ok)
+    if len(idx) < 20:
+        return rec
+    t0 = float(rec.t_s[idx[0]])
+    est = Estimator(params, noise or EstimatorNoise(), t_s=t0, initial=rec.initial, record=True)
+    for ts, motion in zip(rec.schedule.times_s, rec.schedule.motions, strict=True):
+        est.schedule(motion, ts)
+    est.predict_to(t0, gait_phase(rec.schedule, t0))  # the phase lock alone: the fins where the robot's are
+    for k in idx[1:]:
+        tk = float(rec.t_s[k])
+        est.update_imu(tk, *map(float, rec.meas[k]), phase=gait_phase(rec.schedule, tk))
+    if est.diverged or not est.history:
+        return rec
+    sm = est.smooth()
+    mean, std = sm.mean[0, :3], np.maximum(sm.std[0, :3], SMOOTH_MIN_STD)
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(std))):
+        return rec
+    a = rec.initial.as_array()
+    a[:3] = mean
+    return dataclasses.replace(
+        rec,
+        initial=State(*map(float, a)),
+        initial_from="smoother",
+        initial_std=(float(std[0]), float(std[1]), float(std[2])),
+    )
+
+
 class _Problem:
     """The fit's model runs and residuals. The vector z holds the fitted parameters (k), the
     initial surge, sway and yaw rate when they are fitted (0 or 3), and the three biases.
@@ -397,6 +458,10 @@ class _Problem:
         self.cache: dict[bytes, np.ndarray] = {}
         self.evaluations = 0
         self.scale = np.ones(3)  # each channel's sigma * sqrt(tau): the weights
+        # the smoother's estimate of the initial state, a prior on the fitted one (3 more residuals)
+        self.prior = None
+        if self.m and rec.initial_std is not None:
+            self.prior = (rec.initial.as_array()[:3], np.asarray(rec.initial_std, dtype=float))
 
     def initial(self, z: np.ndarray) -> State:
         if not self.m:
@@ -431,8 +496,13 @@ class _Problem:
             out[:, :2] += np.outer(self.settle[rows], a)
         return out
 
-    def residuals(self, z: np.ndarray) -> np.ndarray:
-        return np.nan_to_num(self.errors(z) / self.scale, nan=0.0).ravel()
+    def residuals(self, z: np.ndarray, pred: np.ndarray | None = None) -> np.ndarray:
+        """The weighted residuals: the fitted samples', then the prior's on the initial state."""
+        r = np.nan_to_num(self.errors(z, pred) / self.scale, nan=0.0).ravel()
+        if self.prior is None:
+            return r
+        mu, sd = self.prior
+        return np.r_[r, (z[self.k : self.k + 3] - mu) / sd]
 
     def cost(self, z: np.ndarray) -> float:
         r = self.residuals(z)
@@ -466,6 +536,9 @@ class _Problem:
             col = np.zeros((n, 3))
             col[:, c] = 1.0 / self.scale[c]
             J[:, km + self.l + c] = col.ravel()
+        if self.prior is not None:
+            J = np.vstack([J, np.zeros((3, J.shape[1]))])
+            J[-3:, self.k : self.k + 3] = np.diag(1.0 / self.prior[1])
         return J
 
 
@@ -478,6 +551,7 @@ def fit(
     max_evaluations: int = 60,
     profile: bool = True,
     starts: int = MULTI_STARTS,
+    smooth: bool = False,
 ) -> FitResult:
     """Fit ``names`` (dotted parameters of ``start``), the IMU's biases and (for a recording
     that begins mid-swim) the initial state to ``recording``.
@@ -486,7 +560,13 @@ def fit(
     (:func:`noise`), the next by what the first left (each channel's residual RMS, floored at
     LSB / sqrt(12), and its correlation time: weight 1 / (sigma^2 tau)). Then a few seeded
     starts check the optimum, the Jacobian gives intervals and correlations, and a profile of
-    the cost gives each parameter's 95% interval (``profile=False``: the Jacobian's only)."""
+    the cost gives each parameter's 95% interval (``profile=False``: the Jacobian's only).
+
+    ``smooth``: a recording begun mid-swim whose initial state is not the smoother's yet has it
+    estimated first (:func:`smoothed_start`) on the model of a quick fit from ``recording.initial``
+    (the Jacobian's, no seeded starts: the lag and the force scale it finds put the estimator's
+    fins where the robot's are, which the start's often do not); the fit then starts from the
+    smoothed state, with its spread as a prior."""
     t0 = time.perf_counter()
     names = check_names(start, names)
     if not 0.0 <= holdout < 1.0:
@@ -501,6 +581,11 @@ def fit(
     if fitted.sum() < 20:
         raise FitError("after the holdout too few samples are left to fit: lower --holdout or record longer")
     fit_initial = swimming_at_start(rec)
+    if smooth and fit_initial and rec.initial_from != "smoother":
+        if progress is not None:
+            progress({"evaluations": 0, "stage": "estimating the initial state"})
+        quick = fit(rec, start, names, holdout, max_evaluations=max(2, max_evaluations // 2), profile=False, starts=0)
+        rec = smoothed_start(rec, quick.params)
     prob = _Problem(rec, start, names, fitted, fit_initial)
     k, m, lv = prob.k, prob.m, prob.l
     sensor = noise(rec.meas[fitted])
@@ -657,12 +742,14 @@ def fit(
     warnings += implausible_biases([float(v) for v in b])
     warnings += _lack_of_fit(diagnostics)
     warnings += _left(after_pred, rec.meas, held, sensor)  # against the sensors' noise, not the fit's
-    initial = None
+    initial: dict[str, Any] | None = None
     if m:
-        initial = {
-            n: {"value": float(v), "ci95": [float(a), float(c_)]}
-            for n, v, (a, c_) in zip(("u_m_s", "v_m_s", "r_rad_s"), zs[k : k + 3], ci_jac[k : k + 3], strict=True)
-        }
+        sd0 = rec.initial_std if rec.initial_std is not None else (None, None, None)
+        initial = {"from": rec.initial_from}
+        for n, v, (a, c_), s0, sd in zip(
+            ("u_m_s", "v_m_s", "r_rad_s"), zs[k : k + 3], ci_jac[k : k + 3], init0, sd0, strict=True
+        ):
+            initial[n] = {"value": float(v), "ci95": [float(a), float(c_)], "start": float(s0), "prior_std": sd}
     return FitResult(
         names=tuple(names),
         values=x,
@@ -759,7 +846,7 @@ def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, m
             points.append((z, col))
         preds = prob.run([z for z, _ in points])
         for (z, col), p in zip(points, preds, strict=True):  # one Gauss-Newton step for the others
-            r = np.nan_to_num(prob.errors(z, p) / prob.scale, nan=0.0).ravel()
+            r = prob.residuals(z, p)
             others = [c for c in range(len(idx)) if c != col]
             step = np.linalg.lstsq(Jf[:, others], -r, rcond=None)[0]
             z[idx[others]] = np.clip(z[idx[others]] + step, lo_z[idx[others]], hi_z[idx[others]])
