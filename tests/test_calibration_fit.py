@@ -245,3 +245,33 @@ def test_a_bias_larger_than_a_sensor_can_have_warns():
     r = fit(dataclasses.replace(rec, meas=meas), FishParams.variant("extended"), PARAMS, profile=False)
     assert r.biases[2] == pytest.approx(0.3, abs=0.02)  # the offset added, and the sensor's own few mrad/s
     assert any(w.startswith("bias.yaw_rate_rad_s = 0.") and "plausibly" in w for w in r.warnings), r.warnings
+
+
+def test_a_session_recorded_mid_swim_starts_its_fit_from_the_smoothed_state():
+    """Issue 20 item 7: a steady gait recorded mid-swim is fitted from the estimator's smoothed
+    state at its first sample (``fit(smooth=True)``, as ``fintwin sessions fit`` runs it), the
+    smoother's spread a prior on the fitted initial state, and the report says so. The control,
+    the same fit from rest, ended further from the truth's drag (measured: 2.46 [2.43, 2.48]
+    from rest, 1.80 [1.48, 2.13] from the smoother, for 0.37): on one steady gait the IMU hardly
+    sees the speed (the smoother's surge spread is ~0.03 m/s of 0.16), so neither interval
+    covers and the report says drag is not identifiable from such a session."""
+    rng = np.random.default_rng(SEED + 5)
+    truth = random_truth(rng)
+    rec, _ = truth_session(url_of(truth), MIXED[:1], 60.0, seed=int(rng.integers(1 << 30)), record_from_s=30.0)
+    assert rec.initial_from == "rest"
+    start = FishParams.variant("extended")
+    smoothed = fit(rec, start, PARAMS, smooth=True).report()
+    rest = fit(rec, start, PARAMS).report()
+    init = smoothed["initial_state"]
+    assert init["from"] == "smoother" and rest["initial_state"]["from"] == "rest"
+    assert all(init[n]["prior_std"] > 0.0 for n in ("u_m_s", "v_m_s", "r_rad_s")), init
+    assert init["u_m_s"]["start"] > 0.02 and init["u_m_s"]["value"] > 0.02, init  # swimming, not at rest
+    d = truth["body.drag_coefficient"]
+
+    def error(r):
+        return abs(math.log(r["fitted"]["body.drag_coefficient"]["value"] / d))
+
+    assert error(smoothed) < error(rest), (truth, smoothed["fitted"], rest["fitted"])
+    lo, hi = smoothed["fitted"]["body.drag_coefficient"]["ci95"]
+    said = any("body.drag_coefficient" in w and "not identifiable" in w for w in smoothed["warnings"])
+    assert lo <= d <= hi or said, (truth, smoothed["fitted"], smoothed["warnings"])
