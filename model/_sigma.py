@@ -22,10 +22,12 @@ for checks only).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from model import _layout as L
+from model._typing import FloatArray, IntArray
 from model.backend import jit_with_kernels, kernels
 
 N_BODY = 6  # u v r X Y psi: what the kernels integrate
@@ -41,7 +43,7 @@ _O_AX, _O_AY, _O_GZ = L.O_IMU_AX, L.O_IMU_AY, L.O_IMU_GZ
 NUMBA = K.BACKEND == "numba"
 
 
-def cholesky(A, out):
+def cholesky(A: FloatArray, out: FloatArray) -> bool:
     """Lower Cholesky factor of the symmetric ``A`` into ``out``; a pivot that is not positive
     (a covariance that lost its definiteness to rounding) is taken as 1e-300, so the factor
     stays finite. Returns False if that happened."""
@@ -66,7 +68,19 @@ def cholesky(A, out):
     return ok
 
 
-def sigma_points(x, P, q, gamma, sig, chol, work, states, phases, phase, run_of):
+def sigma_points(
+    x: FloatArray,
+    P: FloatArray,
+    q: FloatArray,
+    gamma: float,
+    sig: FloatArray,
+    chol: FloatArray,
+    work: FloatArray,
+    states: FloatArray,
+    phases: FloatArray,
+    phase: float,
+    run_of: IntArray,
+) -> bool:
     """Sigma points of N(x, P + diag(q)) (2n + 1 of them: the mean, then the mean plus and
     minus gamma times each column of the Cholesky factor) into ``sig``; the body states of the
     points that run (lane l runs point ``run_of[l]``) into ``states`` and the phase into
@@ -93,7 +107,7 @@ def sigma_points(x, P, q, gamma, sig, chol, work, states, phases, phase, run_of)
     return ok
 
 
-def force_scales_numba(sig, Pl, force_base, per):
+def force_scales_numba(sig: FloatArray, Pl: FloatArray, force_base: float, per: int) -> None:
     """Each lane's force scale (the profile's times the point's multiplier) into the laned
     parameters (blocks of ``per`` lanes; the unused lanes of the last block repeat its last
     member, as ``model.pack.laned`` does)."""
@@ -105,12 +119,26 @@ def force_scales_numba(sig, Pl, force_base, per):
         Pl[last, _FORCE_SCALE * _LANES + lane] = force_base * sig[m - 1, I_K]
 
 
-def force_scales_numpy(sig, Pl, force_base, per):
+def force_scales_numpy(sig: FloatArray, Pl: FloatArray, force_base: float, per: int) -> None:
     """:func:`force_scales_numba` for numpy's layout (slots x members)."""
     Pl[_FORCE_SCALE, :] = force_base * sig[:, I_K]
 
 
-def advance_numba(Pl, G, E, method, counts, per, Z, acc, states, phases, duration, n_steps, out):
+def advance_numba(
+    Pl: FloatArray,
+    G: FloatArray,
+    E: FloatArray,
+    method: int,
+    counts: IntArray,
+    per: int,
+    Z: FloatArray,
+    acc: FloatArray,
+    states: FloatArray,
+    phases: FloatArray,
+    duration: float,
+    n_steps: int,
+    out: FloatArray,
+) -> float:
     """Every sigma point (member) by ``duration`` in ``n_steps`` equal steps of motion ``G``
     (the same for every lane: the stepper's own packed block), each block of ``per`` lanes in
     turn on this thread; ``out[i, 0]`` and ``out[i, 1]`` the samples at the start and the end
@@ -136,43 +164,59 @@ def advance_numba(Pl, G, E, method, counts, per, Z, acc, states, phases, duratio
             every,
             out,
         )
-    return phases[0]
+    end: float = phases[0]
+    return end
 
 
-def advance_numpy(Pl, G, E, method, counts, per, Z, acc, states, phases, duration, n_steps, out):
+def advance_numpy(
+    Pl: FloatArray,
+    G: FloatArray,
+    E: FloatArray,
+    method: int,
+    counts: IntArray,
+    per: int,
+    Z: FloatArray,
+    acc: FloatArray,
+    states: FloatArray,
+    phases: FloatArray,
+    duration: float,
+    n_steps: int,
+    out: FloatArray,
+) -> float:
     """:func:`advance_numba` for numpy's kernels: every member in one block (slots x members)."""
     every = max(n_steps, 1)
     Z[...] = 0.0
     kernels("numpy").run_block(
         Pl, G, E, method, states.shape[0], Z, acc, states, phases, 0, 0.0, duration / every, n_steps, every, out
     )
-    return phases[0]
+    end: float = phases[0]
+    return end
 
 
 def moments(
-    sig,
-    x0,
-    states,
-    out,
-    col,
-    lane_of,
-    wm,
-    wc,
-    sigf,
-    zs,
-    xbar,
-    Pbar,
-    zbar,
-    Szz,
-    Pxz,
-    D,
-    i_d,
-    gain_fast,
-    decay_fast,
-    dt,
-    imu_x_m,
-    imu_y_m,
-):
+    sig: FloatArray,
+    x0: FloatArray,
+    states: FloatArray,
+    out: FloatArray,
+    col: int,
+    lane_of: IntArray,
+    wm: FloatArray,
+    wc: FloatArray,
+    sigf: FloatArray,
+    zs: FloatArray,
+    xbar: FloatArray,
+    Pbar: FloatArray,
+    zbar: FloatArray,
+    Szz: FloatArray,
+    Pxz: FloatArray,
+    D: FloatArray,
+    i_d: int,
+    gain_fast: float,
+    decay_fast: float,
+    dt: float,
+    imu_x_m: float,
+    imu_y_m: float,
+) -> None:
     """The propagated sigma points and their predicted measurements (the IMU sample in column
     ``col`` of ``out`` plus each point's biases); their weighted mean and covariance, the
     measurements' mean, covariance and cross-covariance with the state, and ``D``, the
@@ -266,7 +310,7 @@ def moments(
                 Szz[a, b] += w * za * (zs[i, b] - zbar[b])
 
 
-def inverse3(S, out):
+def inverse3(S: FloatArray, out: FloatArray) -> None:
     """The inverse of a 3 x 3 matrix (its adjugate over its determinant)."""
     a, b, c = S[0, 0], S[0, 1], S[0, 2]
     d, e, f = S[1, 0], S[1, 1], S[1, 2]
@@ -287,7 +331,7 @@ def inverse3(S, out):
     out[2, 2] = (a * e - b * d) * inv
 
 
-def quantised(mean, var, lsb):
+def quantised(mean: float, var: float, lsb: float) -> tuple[float, float]:
     """The mean and variance of a reading rounded to a step of ``lsb`` when the value before
     rounding is Gaussian (``mean``, ``var``: the prediction's and the sensor's noise together):
     the exact sum over the levels it can land on (a step of at most half the standard
@@ -312,7 +356,22 @@ def quantised(mean, var, lsb):
     return m1, max(v, 1e-30)
 
 
-def update(xbar, Pbar, zbar, Szz, Pxz, R, lsb, z, x, P, S, Sinv, gain, innov):
+def update(
+    xbar: FloatArray,
+    Pbar: FloatArray,
+    zbar: FloatArray,
+    Szz: FloatArray,
+    Pxz: FloatArray,
+    R: FloatArray,
+    lsb: FloatArray,
+    z: FloatArray,
+    x: FloatArray,
+    P: FloatArray,
+    S: FloatArray,
+    Sinv: FloatArray,
+    gain: FloatArray,
+    innov: FloatArray,
+) -> None:
     """The Kalman update with the unscented moments: S = Szz + R, K = Pxz S^-1,
     x = xbar + K (z - zbar), P = Pbar - K S K^T (symmetrised). ``R``: each channel's white
     noise variance; ``lsb``: its quantisation step (:func:`quantised` gives each channel's
@@ -357,7 +416,18 @@ def update(xbar, Pbar, zbar, Szz, Pxz, R, lsb, z, x, P, S, Sinv, gain, innov):
     )
 
 
-def update_xy(x, P, ix, iy, zx, zy, var, xout, Pout, innov):
+def update_xy(
+    x: FloatArray,
+    P: FloatArray,
+    ix: int,
+    iy: int,
+    zx: float,
+    zy: float,
+    var: float,
+    xout: FloatArray,
+    Pout: FloatArray,
+    innov: FloatArray,
+) -> None:
     """A linear measurement of states ``ix`` and ``iy`` (a position fix), each with variance
     ``var``: Kalman's own update into ``xout``, ``Pout``. ``innov``: the two innovations, their
     predicted standard deviations, normalised squares and the NIS."""
@@ -403,7 +473,7 @@ if NUMBA:
     update = jit_with_kernels(update)
 
 
-def for_backend(backend: str):
+def for_backend(backend: str) -> tuple[Callable[..., float], Callable[..., None]]:
     """(advance the lanes, set the lanes' force scales) for the kernels of ``backend``."""
     if backend == "numba":
         return advance_numba, force_scales_numba

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 
+from model._typing import FloatArray
 from model.backend import kernels
 from model.pack import pack_elements, pack_params
 from model.params import FishParams
@@ -16,7 +19,9 @@ def flat(*arrays: object) -> tuple[tuple[int, ...], list[np.ndarray]]:
     return shape, [x.reshape(-1, 1) for x in b]
 
 
-def packed(params: FishParams, packed_gait: np.ndarray | None = None):
+def packed(
+    params: FishParams, packed_gait: np.ndarray | None = None
+) -> tuple[types.ModuleType, FloatArray, FloatArray | None, FloatArray]:
     """(K, P, G, E) for the numpy kernels (called with the lane ``...``), P, G and E shaped
     (N, 1, 1) so that they broadcast against (B, 1) columns."""
     K = kernels("numpy")

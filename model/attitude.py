@@ -19,6 +19,7 @@ not the raw ones.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -75,11 +76,17 @@ class AttitudeFilter:
         w, x, y, z = self._q
         return Rotation.from_quat([x, y, z, w])
 
-    def update(self, t_s: float, gyro_rad_s, accel_m_s2) -> Rotation:
+    def update(self, t_s: float, gyro_rad_s: Iterable[float], accel_m_s2: Iterable[float]) -> Rotation:
         self.step(t_s, gyro_rad_s, accel_m_s2)
         return self.q
 
-    def step(self, t_s: float, gyro_rad_s, accel_m_s2, linear_m_s2: tuple[float, float, float] | None = None) -> None:
+    def step(
+        self,
+        t_s: float,
+        gyro_rad_s: Iterable[float],
+        accel_m_s2: Iterable[float],
+        linear_m_s2: tuple[float, float, float] | None = None,
+    ) -> None:
         """One sample: integrate the gyro, pull roll and pitch toward the accelerometer's up.
 
         ``linear_m_s2``: the body's own acceleration as far as it is known (the model's
@@ -112,7 +119,7 @@ class AttitudeFilter:
         pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
         return roll, pitch
 
-    def level(self, accel_m_s2) -> tuple[float, float, float]:
+    def level(self, accel_m_s2: Iterable[float]) -> tuple[float, float, float]:
         """The specific force ``accel_m_s2`` (body axes) in the level frame of the current roll
         and pitch (yaw left out): what a level IMU would read. f_level = Ry(pitch) Rx(roll) f."""
         roll, pitch = self.roll_pitch()

@@ -22,12 +22,14 @@ import types
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal, TypeVar, cast
 
 import numpy as np
 
 from model._layout import LANES
+from model._typing import FloatArray
 
+_F = TypeVar("_F", bound=Callable[..., Any])
 Backend = Literal["numba", "numpy"]
 _SOURCE = Path(__file__).resolve().with_name("_kernels.py")
 # What the compiled kernels are made of: their source, the slots and constants they read from
@@ -65,7 +67,7 @@ def default() -> Backend:
     return "numba"
 
 
-def _select_instruction():
+def _select_instruction() -> Callable[..., Any]:
     """``select(cond, a, b)`` as LLVM's own ``select`` instruction: no branch, so a loop of them
     stays one basic block (the compiler can vectorise it and prune the reference counts of the
     arrays it reads), where ``a if cond else b`` would be a branch."""
@@ -73,14 +75,14 @@ def _select_instruction():
     from numba.extending import intrinsic
 
     @intrinsic
-    def select(typingctx, cond, a, b):
+    def select(typingctx: Any, cond: Any, a: Any, b: Any) -> Any:
         result = typingctx.unify_types(a, b)
         if result is None:
             return None
         if isinstance(result, types.Literal):
             result = result.literal_type
 
-        def codegen(context, builder, signature, args):
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
             c = context.cast(builder, args[0], signature.args[0], types.boolean)
             x = context.cast(builder, args[1], signature.args[1], result)
             y = context.cast(builder, args[2], signature.args[2], result)
@@ -102,7 +104,7 @@ class _KernelsStamp:
         return source_stamp(Path(self._py_file).resolve())
 
     @classmethod
-    def from_function(cls, py_func, py_file):
+    def from_function(cls, py_func: Callable[..., Any], py_file: str) -> Any:
         path = Path(py_file).resolve()
         if path != _SOURCE and path not in _CALLERS:
             return None
@@ -165,14 +167,14 @@ def _stamped() -> Iterator[None]:
             settings["CACHE_LOCATOR_CLASSES"] = chosen
 
 
-def jit_with_kernels(fn: Callable) -> Callable:
+def jit_with_kernels(fn: _F) -> _F:
     """``numba.njit(cache=True)`` for a function outside ``_kernels.py`` that calls the kernels:
     its cache is keyed on its own file and everything the kernels are made of."""
     import numba
 
     _CALLERS.add(Path(inspect.getfile(fn)).resolve())
     with _stamped():
-        return numba.njit(cache=True)(fn)
+        return cast(_F, numba.njit(cache=True)(fn))
 
 
 def kernels(backend: Backend | None = None) -> types.ModuleType:
@@ -201,24 +203,25 @@ def _load(backend: Backend) -> types.ModuleType:
         select = _select_instruction()
 
         @inline
-        def any_pending(flag):  # pragma: no cover - compiled
+        def any_pending(flag: bool) -> bool:  # pragma: no cover - compiled
             return flag
 
         @inline
-        def at(slot, lane):  # pragma: no cover - compiled
+        def at(slot: int, lane: int) -> int:  # pragma: no cover - compiled
             return slot * LANES + lane
 
         @inline
-        def lanes(n):  # pragma: no cover - compiled
+        def lanes(n: int) -> range:  # pragma: no cover - compiled
             return range(n)
 
         @inline
-        def member(base, lane):  # pragma: no cover - compiled
+        def member(base: int, lane: int) -> int:  # pragma: no cover - compiled
             return base + lane
 
         @inline
-        def n_rows(X):  # pragma: no cover - compiled
-            return X.shape[0] // LANES
+        def n_rows(X: FloatArray) -> int:  # pragma: no cover - compiled
+            rows: int = X.shape[0] // LANES
+            return rows
 
         injected = {
             "kernel": jit(),

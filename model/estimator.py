@@ -55,6 +55,7 @@ from scipy import stats
 
 from model import _layout as L
 from model import _sigma as S
+from model._typing import FloatArray
 from model.backend import Backend
 from model.params import FishParams
 from model.simulate import State, new_accumulator
@@ -162,18 +163,18 @@ class EstimatorNoise:
                 raise ValueError(f"EstimatorNoise.{name} must be > 0")
 
     @property
-    def measurement_variance(self) -> np.ndarray:
+    def measurement_variance(self) -> FloatArray:
         """Variance of accel x, accel y, gyro z per sample, as a signal that moves through
         several steps sees it: noise^2 + lsb^2 / 12."""
         return self.white_variance + self.lsb**2 / 12.0
 
     @property
-    def white_variance(self) -> np.ndarray:
+    def white_variance(self) -> FloatArray:
         """The white noise's variance of accel x, accel y, gyro z (before the quantiser)."""
         return np.array([self.accel_noise_m_s2**2, self.accel_noise_m_s2**2, self.gyro_noise_rad_s**2])
 
     @property
-    def lsb(self) -> np.ndarray:
+    def lsb(self) -> FloatArray:
         """The quantisation steps of accel x, accel y, gyro z."""
         return np.array([self.accel_lsb_m_s2, self.accel_lsb_m_s2, self.gyro_lsb_rad_s])
 
@@ -495,7 +496,7 @@ class Estimator:
         self.history: list[_Step] = []
         self.diverged = 0  # restarts after a non-finite update
         self.x: np.ndarray = np.zeros(n)
-        self.P: np.ndarray = np.zeros((n, n))
+        self.P: FloatArray = np.zeros((n, n))
         self.reset(t_s, initial)
 
     # --- configuration ------------------------------------------------------------------
@@ -821,7 +822,7 @@ class Estimator:
         return self.P.copy()
 
     @property
-    def std(self) -> np.ndarray:
+    def std(self) -> FloatArray:
         """One standard deviation of each state (``names``)."""
         return np.sqrt(np.maximum(np.diag(self.P), 0.0))
 
@@ -1040,7 +1041,7 @@ class FaultDetector:
     window_s: float = 1.0
     channels: tuple[str, ...] = CHANNELS
     test: str = "rms"
-    _windows: dict[str, collections.deque] = field(default_factory=dict, repr=False)
+    _windows: dict[str, collections.deque[tuple[float, float]]] = field(default_factory=dict, repr=False)
     _sums: dict[str, float] = field(default_factory=dict, repr=False)
     _held: dict[str, _Held] = field(default_factory=dict, repr=False)
     _thresholds: dict[int, float] = field(default_factory=dict, repr=False)
@@ -1150,11 +1151,11 @@ class ChangeDetector:
     settle_s: float = 5.0
     baseline_s: float = 5.0
     hold_s: float = 2.0
-    _win: list[collections.deque] = field(default_factory=list, repr=False)
+    _win: list[collections.deque[tuple[float, float]]] = field(default_factory=list, repr=False)
     _sums: list[float] = field(default_factory=list, repr=False)
     _base: list[float] = field(default_factory=list, repr=False)
     _base_n: int = field(default=0, repr=False)
-    _delay: collections.deque = field(default_factory=collections.deque, repr=False)
+    _delay: collections.deque[tuple[float, list[float]]] = field(default_factory=collections.deque, repr=False)
     _t0: float | None = field(default=None, repr=False)
     _held: list[_Held] = field(default_factory=list, repr=False)
     _last_t: float | None = field(default=None, repr=False)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from model._typing import FloatArray
 from model._vector import flat, packed, unflat
 from model.pack import pack_gait
 from model.params import FishParams, Gait
@@ -45,7 +46,10 @@ def kinematics(
     shape, (ph,) = flat(np.mod(phase, 1.0))
     seg = K.segment_of(G, ..., ph)
     th1, th2, th2d, th2dd, th3, th3d, stroking, _, _ = K.fin_kinematics(P, G, ..., ph, seg, sigma)
-    u = lambda x: unflat(shape, x)  # noqa: E731
+
+    def u(x: FloatArray) -> FloatArray:
+        return unflat(shape, x)
+
     return FinKinematics(
         gamma_rad=u(sigma * th2),
         gamma_dot_rad_s=u(sigma * th2d),

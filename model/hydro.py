@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from model._typing import FloatArray
 from model._vector import flat, packed, unflat
 from model.gait import SIGMA
 from model.pack import pack_direct, pack_gait
@@ -37,7 +38,7 @@ class FinLoads:
     power_W: np.ndarray
 
 
-def _fin(out, shape) -> FinLoads:
+def _fin(out: FloatArray, shape: tuple[int, ...]) -> FinLoads:
     f = [unflat(shape, x) for x in out[3:]]
     return FinLoads(np.stack(f[0:3], axis=-1), np.stack(f[3:6], axis=-1), f[6], f[7], f[8], f[9], f[10])
 

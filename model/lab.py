@@ -24,13 +24,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from model import _layout as L
+from model._typing import FloatArray
 from model.backend import Backend, kernels
 from model.body import body_constants
 from model.errors import ParameterError
 from model.pack import _threads, laned, pack_members, scratch
-from model.params import DEG, FishParams, Gait
+from model.params import DEG, FishParams, Gait, Servo
 from model.servos import check_gait, gait_servo_ranges_deg
 from model.simulate import new_accumulator, start_phases
 
@@ -123,7 +125,7 @@ def servo_use(gait: Gait, params: FishParams) -> tuple[float, float, float]:
     return peak, peak / limit if limit > 0 else math.inf, travel
 
 
-def _servos_in_range_order(params: FishParams):
+def _servos_in_range_order(params: FishParams) -> tuple[Servo, ...]:
     s = params.servos
     return (s.left[0], s.left[1], s.left[2], s.right[0], s.right[1], s.right[2])
 
@@ -137,14 +139,14 @@ def feasibility(gait: Gait, params: FishParams) -> str | None:
     return None
 
 
-def cycle_steps(gaits: Sequence[Gait], dt_s: float) -> np.ndarray:
+def cycle_steps(gaits: Sequence[Gait], dt_s: float) -> FloatArray:
     """Each gait's step: the longest that is at most ``dt_s`` and fits its cycle a whole number
     of times. Every cycle is then swum in the same steps, so the cycle map the steady state is
     judged on is the same map from cycle to cycle; with one step for all, the steps fall
     differently in each cycle and the cycle means jitter by the step's error (at 2.5 ms, 3 of
     128 gaits of 0.5-2 Hz never looked steady within 60 cycles: tests/test_gait_lab.py,
     ``test_every_cycle_is_swum_in_the_same_steps_so_a_coarse_step_still_settles``)."""
-    period = np.array([1.0 / g.freq_hz for g in gaits])
+    period: FloatArray = np.array([1.0 / g.freq_hz for g in gaits])
     return period / np.ceil(period / dt_s - 1e-9)
 
 
@@ -503,7 +505,14 @@ def _interpolate(edge: np.ndarray, seeds: list[int], rest: list[int], shape: tup
     return np.nan_to_num(out)
 
 
-def _put(columns, steady_col, feasible, why, where, table: Table) -> None:
+def _put(
+    columns: dict[str, FloatArray],
+    steady_col: npt.NDArray[np.bool_],
+    feasible: npt.NDArray[np.bool_],
+    why: list[str | None],
+    where: list[int],
+    table: Table,
+) -> None:
     for name in METRIC_NAMES:
         columns[name][where] = table.columns[name]
     steady_col[where] = table.steady

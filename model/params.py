@@ -18,7 +18,7 @@ import math
 import types
 import typing
 from dataclasses import dataclass, field
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, TypeVar, cast
 
 from model.errors import ParameterError, check_bool, check_range
 
@@ -540,7 +540,7 @@ class FishParams:
         return self.options.name
 
     def to_dict(self) -> dict[str, Any]:
-        return to_dict(self)
+        return cast(dict[str, Any], to_dict(self))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FishParams:

@@ -90,7 +90,7 @@ class Batch:
     params: tuple[FishParams, ...]
 
     def __len__(self) -> int:
-        return self.data.shape[0]
+        return int(self.data.shape[0])
 
     def trajectory(self, i: int) -> Trajectory:
         return Trajectory(self.data[i], self.summaries[i], self.gaits[i], self.params[i])

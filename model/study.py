@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from model._typing import FloatArray
 from model.hydro import fin_loads
 from model.params import DEG, FishParams, Gait
 
@@ -35,7 +36,7 @@ class StrokeStudy:
         return list(zip(*(self.columns[c] for c in COLUMNS), strict=True))
 
 
-def flow_angle_deg(omega: float, s_bar: float, speed: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+def flow_angle_deg(omega: float, s_bar: float, speed: FloatArray, gamma: FloatArray) -> FloatArray:
     """The flow angle in the stroke plane, as the paper plots alpha (eq 14 with beta = 90 deg):
     atan(|omega s_bar - V cos g| / (V |sin g|)), 90 deg where V sin g = 0."""
     num = np.abs(omega * s_bar - speed * np.cos(gamma))
@@ -43,7 +44,7 @@ def flow_angle_deg(omega: float, s_bar: float, speed: np.ndarray, gamma: np.ndar
     return np.degrees(np.arctan2(num, den))
 
 
-def relative_speed(omega: float, s_bar: float, speed: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+def relative_speed(omega: float, s_bar: float, speed: FloatArray, gamma: FloatArray) -> FloatArray:
     """Eq 13 (corrected: cos, not sin): sqrt(w^2 s^2 + V^2 - 2 V w s cos g)."""
     return np.sqrt(np.maximum(omega**2 * s_bar**2 + speed**2 - 2 * speed * omega * s_bar * np.cos(gamma), 0.0))
 
