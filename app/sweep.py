@@ -259,7 +259,7 @@ def finish(out: Path, spec: Spec, folder: Path) -> int:
         table = pa.concat_tables(tables)
         tmp = out.with_suffix(".parquet.tmp")
         pq.write_table(table, tmp)
-        rows = table.num_rows
+        rows: int = table.num_rows
     else:
         tmp = out.with_suffix(".csv.tmp")
         rows = 0

@@ -24,9 +24,13 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from app import stream
+
+if TYPE_CHECKING:
+    from model import FishParams
+    from model.calibrate import Recording
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = os.environ.get("FINTWIN_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
@@ -42,7 +46,7 @@ CHROMIUM_ARGS = [
 ]
 
 
-def fintwin(*args: str, timeout: float = 120, check: bool = False, **kw: Any) -> subprocess.CompletedProcess:
+def fintwin(*args: str, timeout: float = 120, check: bool = False, **kw: Any) -> subprocess.CompletedProcess[str]:
     """Run ``fintwin ARGS`` (as ``python -m app``) and capture its output."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run(
@@ -56,7 +60,8 @@ def fintwin(*args: str, timeout: float = 120, check: bool = False, **kw: Any) ->
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+        port: int = s.getsockname()[1]
+        return port
 
 
 async def until(condition: Callable[[], object], limit_s: float = 10.0, what: str = "condition") -> None:
@@ -210,7 +215,7 @@ def truth_session(
     record_from_s: float = 0.0,
     imu_hz: float = 100.0,
     truth: Any = None,
-):
+) -> tuple[Recording, FishParams]:
     """A calibration session on the simulated robot's truth (``sim://?truth=...`` options:
     ``truth=model`` or ``parametric``, ``truth.*`` parameters, ``noise``, ``servo_response``,
     ``imu_mount``) without a server: its body and sensors (``app.link.sim.truth``) swim ``gaits``

@@ -32,14 +32,17 @@ import math
 import re
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
 from app import stream
-from app.hub import Hub
+from app.hub import Hub, Subscriber
 from model import FishParams
+from model._typing import FloatArray
 from model.attitude import AttitudeFilter
 from model.params import DEG
 from model.servos import orientation
@@ -65,7 +68,9 @@ def floor_centre(x_m: float, y_m: float) -> tuple[float, float]:
     return (round(x_m / FLOOR_SECTION_M) * FLOOR_SECTION_M, round(y_m / FLOOR_SECTION_M) * FLOOR_SECTION_M)
 
 
-def ellipsoid_mesh(length_m: float, diameter_m: float, n_lat: int = 16, n_lon: int = 24):
+def ellipsoid_mesh(
+    length_m: float, diameter_m: float, n_lat: int = 16, n_lon: int = 24
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint32]]:
     """Vertices and triangles of an ellipsoid of revolution about body x."""
     lat = np.linspace(0, math.pi, n_lat + 1)
     lon = np.linspace(0, 2 * math.pi, n_lon, endpoint=False)
@@ -83,8 +88,9 @@ def ellipsoid_mesh(length_m: float, diameter_m: float, n_lat: int = 16, n_lon: i
     return verts.astype(np.float32), np.array(faces, dtype=np.uint32)
 
 
-def wxyz(R: Rotation) -> np.ndarray:
-    return R.as_quat(scalar_first=True)
+def wxyz(R: Rotation) -> FloatArray:
+    q: FloatArray = R.as_quat(scalar_first=True)
+    return q
 
 
 class Track:
@@ -339,7 +345,7 @@ class Scene3D:
         self.frames = 0
         self.show_ghost = True  # the open-loop ghost beside the estimated fish (a GUI checkbox)
         self.ghost_box: Any = None
-        self._task: asyncio.Task | None = None
+        self._task: asyncio.Task[None] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._clients: dict[int, dict[str, Any]] = {}  # viser client id -> its view id, follow, camera
         self._replays: dict[str, Track] = {}  # view id -> the replay it shows
@@ -391,7 +397,7 @@ class Scene3D:
         self.server.on_client_disconnect(lambda client: self._handover(self._disconnected, client.client_id))
 
     # --- viser's thread hands over to the loop ---------------------------------------------------
-    def _handover(self, fn, *args) -> None:
+    def _handover(self, fn: Callable[..., None], *args: Any) -> None:
         loop = self._loop
         if loop is not None and not loop.is_closed():
             loop.call_soon_threadsafe(fn, *args)
@@ -441,7 +447,7 @@ class Scene3D:
         return m.group(1) if m else None
 
     # --- replays, per dashboard viewer -------------------------------------------------------
-    def view_sink(self, view_id: str):
+    def view_sink(self, view_id: str) -> Callable[[stream.Wire], None]:
         """Where a viewer's replay sends its messages: that viewer's own fish."""
 
         def sink(v: stream.Wire) -> None:
@@ -469,7 +475,7 @@ class Scene3D:
                 st["last"] = None
 
     # --- the loop ----------------------------------------------------------------------------
-    async def _run(self, sub) -> None:
+    async def _run(self, sub: Subscriber) -> None:
         try:
             loop = asyncio.get_running_loop()
             next_frame = loop.time()
@@ -555,7 +561,7 @@ def _near(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.all(np.abs(a - b) < 1e-4))
 
 
-def camera_offset(offset: np.ndarray) -> np.ndarray:
+def camera_offset(offset: FloatArray) -> FloatArray:
     """A following camera's place relative to the fish: the viewer's own, its distance kept within
     ``CAMERA_MIN_M``..``CAMERA_MAX_M``; the default when it is not a usable one (not finite, or
     nothing)."""

@@ -18,8 +18,8 @@ not noticed) closes that older one; a resume that does not prove the id gets a n
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING, cast
 
 from app import stream
 from app.hub import Hub, Message, Subscriber
@@ -60,7 +60,7 @@ class View:
     def wants(self, msg: Message) -> bool:
         """Live samples and fin angles wait while this viewer replays."""
         if msg.type in ("sample", "fins") and self.replaying:
-            return msg.value.source != "live"  # type: ignore[attr-defined]
+            return cast(stream.Sample | stream.Fins, msg.value).source != "live"
         return True
 
 
@@ -166,5 +166,5 @@ class Views:
     def __len__(self) -> int:
         return len(self._views)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[View]:
         return iter(tuple(self._views.values()))

@@ -23,7 +23,7 @@ SWEEP_HELP = (
 OPTIMIZE_HELP = "the best gait for an objective within the servos' limits (differential evolution)"
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sweep", help=SWEEP_HELP, description=SWEEP_HELP)
     p.add_argument(
         "--vary",

@@ -19,7 +19,7 @@ from app.link.url import LinkUrlError, parse
 HELP = "print what a robot link carries, decoded (or raw), and send it protocol lines"
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("monitor", help=HELP, description=HELP)
     p.add_argument("url", nargs="?", default="sim://", help="link URL (default sim://)")
     p.add_argument("--raw", action="store_true", help="print the bytes as they arrive, not decoded lines")

@@ -14,7 +14,7 @@ from app.profiles import ProfileError, Profiles, parse
 HELP = "list, show, delete, export and import calibrated profiles"
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("profiles", help=HELP, description=HELP)
     p.add_argument("--data", type=Path, default=None, metavar="DIR", help=f"default {default_data_dir()}")
     s = p.add_subparsers(dest="action", metavar="ACTION")

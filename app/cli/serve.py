@@ -99,7 +99,7 @@ def _add_setting(p: argparse.ArgumentParser, name: str, field: FieldInfo) -> Non
     p.add_argument(option_of(name), help=kw.pop("help", help_).replace("%", "%%"), **kw)
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("serve", help=HELP, description=HELP)
     for name, field in Settings.model_fields.items():
         _add_setting(p, name, field)

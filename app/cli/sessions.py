@@ -6,6 +6,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 from app.cli.common import CliError, Progress, add_model_options, explain, params_from_args
 from app.config import default_data_dir
@@ -20,7 +21,7 @@ from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT
 HELP = "list, export, import video tracks into and compare recorded sessions"
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sessions", help=HELP, description=HELP)
     p.add_argument("--data", type=Path, default=None, metavar="DIR", help=f"default {default_data_dir()}")
     s = p.add_subparsers(dest="action", metavar="ACTION")
@@ -187,7 +188,7 @@ def _import(store: Store, args: argparse.Namespace) -> int:
     return 0
 
 
-def _plain(result: dict) -> dict:
+def _plain(result: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k != "prediction"}
 
 

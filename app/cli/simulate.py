@@ -18,11 +18,12 @@ from app.cli.common import (
 )
 from model import Numerics, ParameterError, simulate
 from model.params import DEG
+from model.simulate import Trajectory
 
 HELP = "simulate a gait with the model (docs/model.md) and print a summary, JSON or a CSV time series"
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("simulate", help=HELP, description=HELP)
     add_model_options(p)
     add_gait_options(p)
@@ -46,7 +47,7 @@ def csv_columns(names: tuple[str, ...]) -> list[tuple[str, int, float]]:
     return cols
 
 
-def write_csv(path: Path, traj) -> None:
+def write_csv(path: Path, traj: Trajectory) -> None:
     cols = csv_columns(traj.names)
     try:
         with path.open("w", newline="") as fh:

@@ -14,7 +14,7 @@ from model.study import COLUMNS, DEFAULT_SPEEDS_M_S, StrokeStudy, study
 HELP = "the paper's parametric study: power.csv, recovery.csv and index.html in --out"
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("study", help=HELP, description=HELP)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder to write into")
     p.add_argument(

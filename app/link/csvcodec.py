@@ -120,7 +120,10 @@ class CsvDecoder:
             self.rejected["bad_field"] += 1
             return None
         ix = self._index
-        get = lambda name: values[ix[name]] if name in ix else 0.0  # noqa: E731
+
+        def get(name: str) -> float:
+            return values[ix[name]] if name in ix else 0.0
+
         if "t_ms" in ix:
             t_s = values[ix["t_ms"]] * 1e-3
         elif "t_us" in ix:

@@ -9,7 +9,7 @@ the decoder makes 100 to 10,000 a second). Times: ``t_ms`` is the robot's raw ui
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple, get_args
+from typing import Literal, NamedTuple, cast, get_args
 
 from model import Gait
 
@@ -22,7 +22,7 @@ def robot_state(text: str) -> RobotState:
     """``text`` as a robot state; ValueError if it is none of ``STATES``."""
     for s in get_args(RobotState):
         if text == s:
-            return s
+            return cast(RobotState, s)
     raise ValueError(f"{text!r} is not a robot state ({', '.join(STATES)})")
 
 

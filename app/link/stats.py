@@ -35,7 +35,7 @@ class LinkStats:
     consumer_lag: int = 0
     last_error: str = ""
     last_line_wall: float | None = None
-    _snaps: deque = field(default_factory=lambda: deque(maxlen=64))
+    _snaps: deque[_Snapshot] = field(default_factory=lambda: deque(maxlen=64))
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def count_in(self, bytes_in: int, valid: dict[str, int], rejected: dict[str, int], got_lines: bool) -> None:

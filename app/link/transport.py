@@ -24,7 +24,7 @@ def register_sim() -> None:
         serial.protocol_handler_packages.append(SIM_PACKAGE)
 
 
-class KeepingSocket(protocol_socket.Serial):
+class KeepingSocket(protocol_socket.Serial):  # type: ignore[misc]  # pyserial has no type stubs
     """pyserial's ``socket://``, but the bytes that arrive while it connects are kept: its
     ``open()`` ends by flushing the input, which loses a robot's first lines (its HELLO)."""
 

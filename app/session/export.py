@@ -30,7 +30,7 @@ from app import stream, stream_schema
 from app.session import replay
 from app.session.compare import segments
 from app.session.store import Store, unpack_extra
-from model.params import GAIT_FIELDS
+from model.params import GAIT_FIELDS, FishParams
 
 # CSV column -> the session's sample column it holds (by name: a new channel cannot shift another)
 SAMPLE_CSV = {
@@ -188,7 +188,7 @@ BODY_RGBA = (0.27, 0.55, 0.86, 0.85)
 FIN_RGBA = {"left": (0.9, 0.75, 0.24, 1.0), "right": (0.9, 0.47, 0.24, 1.0)}
 
 
-def _params(info: dict[str, Any]):
+def _params(info: dict[str, Any]) -> FishParams:
     """The session's model parameters (its body and fins' sizes), or the default ones."""
     from model import FishParams
     from model.errors import ParameterError
@@ -202,7 +202,7 @@ def _params(info: dict[str, Any]):
 class Foxglove:
     """The fish in Foxglove's well-known schemas (protobuf): its pose and its scene."""
 
-    def __init__(self, params) -> None:
+    def __init__(self, params: FishParams) -> None:
         from foxglove_schemas_protobuf import (
             Color_pb2,
             CubePrimitive_pb2,
@@ -229,17 +229,17 @@ class Foxglove:
         self.p = params
 
     @staticmethod
-    def _stamp(msg, ns: int) -> None:
+    def _stamp(msg: Any, ns: int) -> None:
         msg.timestamp.seconds, msg.timestamp.nanos = divmod(ns, 1_000_000_000)
 
-    def transform(self, ns: int, x: float, y: float, heading: float):
+    def transform(self, ns: int, x: float, y: float, heading: float) -> Any:
         m = self.pb["FrameTransform"](parent_frame_id="world", child_frame_id="fish")
         self._stamp(m, ns)
         m.translation.x, m.translation.y = x, y
         m.rotation.z, m.rotation.w = math.sin(heading / 2), math.cos(heading / 2)
         return m
 
-    def pose(self, ns: int, x: float, y: float, heading: float):
+    def pose(self, ns: int, x: float, y: float, heading: float) -> Any:
         m = self.pb["PoseInFrame"](frame_id="world")
         self._stamp(m, ns)
         m.pose.position.x, m.pose.position.y = x, y
@@ -265,7 +265,7 @@ class Foxglove:
             quats[:, j] = R.as_quat()
         return centres, quats
 
-    def scene(self, ns: int, centres: np.ndarray, quats: np.ndarray):
+    def scene(self, ns: int, centres: np.ndarray, quats: np.ndarray) -> Any:
         """The body (an ellipsoid), its nose, and each fin's plate (``fin_poses``' one row)."""
         body, fin = self.p.body, self.p.fin
         e = self.pb["SceneEntity"](frame_id="fish", id="fish", frame_locked=True)
@@ -288,7 +288,7 @@ class Foxglove:
             c.color.r, c.color.g, c.color.b, c.color.a = FIN_RGBA[side]
         return self.pb["SceneUpdate"](entities=[e])
 
-    def log(self, ns: int, author: str, text: str):
+    def log(self, ns: int, author: str, text: str) -> Any:
         log_cls: Any = self.pb["Log"]
         m = log_cls(level=log_cls.Level.INFO, message=text, name=author, file="annotation")
         self._stamp(m, ns)
@@ -330,7 +330,7 @@ def mcap_bytes(store: Store, session_id: int, comparison: dict[str, Any] | None 
         ns = at(sess_s)
         w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=text.encode())
 
-    def put_pb(topic: str, ns: int, msg) -> None:
+    def put_pb(topic: str, ns: int, msg: Any) -> None:
         w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=msg.SerializeToString())
 
     col = {c: i for i, c in enumerate(replay.COLUMNS)}

@@ -20,12 +20,15 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from app import stream
 from app.hub import Hub, Subscriber
 from app.session.schema import PRED, PRED_KEYS
 from app.session.store import Conflict, DiskFull, Store, StoreError, is_disk_full, pack_extra
+
+if TYPE_CHECKING:
+    from app.twin import Twin
 
 log = logging.getLogger("fintwin.recorder")
 BATCH_S = 0.2
@@ -35,9 +38,9 @@ _NONE_PRED: tuple[float | None, ...] = (None,) * len(PRED)
 
 @dataclass
 class _Batch:
-    samples: list[tuple] = field(default_factory=list)
-    fins: list[tuple] = field(default_factory=list)
-    events: list[tuple] = field(default_factory=list)
+    samples: list[tuple[Any, ...]] = field(default_factory=list)
+    fins: list[tuple[Any, ...]] = field(default_factory=list)
+    events: list[tuple[Any, ...]] = field(default_factory=list)
 
     def __bool__(self) -> bool:
         return bool(self.samples or self.fins or self.events)
@@ -52,7 +55,7 @@ class Recorder:
         self.started_wall = 0.0
         self.written = {"samples": 0, "fins": 0, "events": 0}
         self.error = ""
-        self._task: asyncio.Task | None = None
+        self._task: asyncio.Task[None] | None = None
         self._thread: threading.Thread | None = None
         self._q: queue.Queue[_Batch | None] = queue.Queue(maxsize=300)
         self._seq = {"sample": 0, "fin": 0, "event": 0}
@@ -102,12 +105,14 @@ class Recorder:
         return self._last_t
 
     # --- life cycle --------------------------------------------------------------------------
-    async def start(self, name: str, notes: str, link_url: str, hello: dict | None, model: dict) -> int:
+    async def start(
+        self, name: str, notes: str, link_url: str, hello: dict[str, Any] | None, model: dict[str, Any]
+    ) -> int:
         if self.recording:
             raise Conflict(f"session {self.session_id} is recording: stop it first")
         self._loop = asyncio.get_running_loop()
         await asyncio.to_thread(self.store.keep_reserve)  # space to close it cleanly if the disk fills
-        sid = await asyncio.to_thread(self.store.create, name, notes, link_url, hello, model)
+        sid: int = await asyncio.to_thread(self.store.create, name, notes, link_url, hello, model)
         self.session_id, self.name, self.started_wall = sid, name, time.time()
         self.cut = None
         self._closed = False
@@ -232,7 +237,7 @@ class Recorder:
             batch.events.append((sid, self._seq["event"], v.wall_s, self._sess_s, v.EVENT_KIND, json.dumps(data)))
 
     # --- the writer's thread -----------------------------------------------------------------
-    def _writer(self, sid: int, q: queue.Queue) -> None:
+    def _writer(self, sid: int, q: queue.Queue[_Batch | None]) -> None:
         kept_s: float | None = None
         try:
             with self.store.connect() as db:
@@ -294,7 +299,7 @@ def _details(e: stream.Event) -> dict[str, Any]:
     return d
 
 
-async def record_on_connect(recorder: Recorder, hub: Hub, twin) -> None:
+async def record_on_connect(recorder: Recorder, hub: Hub, twin: Twin) -> None:
     """``fintwin serve --record``: start a session whenever the robot link comes up and none
     is recording (a drop and return within a session stays in that session)."""
     sub = hub.subscribe("auto-record", types=("event",), replay_state=False)

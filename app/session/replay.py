@@ -33,7 +33,7 @@ SPEED_CHOICES = (MIN_SPEED, 0.25, 0.5, DEFAULT_SPEED, 2.0, 5.0, 10.0, MAX_SPEED)
 Sink = Callable[[stream.Wire], None]
 
 
-def sample_message(row: tuple) -> stream.Sample:
+def sample_message(row: tuple[Any, ...]) -> stream.Sample:
     """A stored sample row (``COLUMNS``) as the stream's replayed ``sample``."""
     sess_s, t_s, phase = row[0], row[1], row[2]
     meas = row[3:9]
@@ -56,7 +56,7 @@ def sample_message(row: tuple) -> stream.Sample:
     )
 
 
-def fins_message(row: tuple) -> stream.Fins:
+def fins_message(row: tuple[Any, ...]) -> stream.Fins:
     """A stored fin row (``Store.fins``) as the stream's replayed ``fins``."""
     return stream.Fins(
         t_s=row[1],
@@ -94,7 +94,7 @@ class Player:
         self.playing = False
         self.position_s = 0.0  # session time shown last
         self._anchor: tuple[float, float] = (0.0, 0.0)  # (monotonic, session time) when playing began
-        self._task: asyncio.Task | None = None
+        self._task: asyncio.Task[None] | None = None
         self._wake = asyncio.Event()
         self._lock = asyncio.Lock()
         self.published = 0

@@ -20,8 +20,9 @@ robot time is smoothed at once (the track's span, or the session's first ``MAX_S
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -156,7 +157,7 @@ def smooth(
     rows = slice(None, None, step)
 
     def col(a: np.ndarray, digits: int = 6) -> list[float]:
-        return np.round(a[rows], digits).tolist()
+        return cast(list[float], np.round(a[rows], digits).tolist())
 
     out["points"] = {
         "t_s": col(sm.t_s + shift),
@@ -185,7 +186,7 @@ def smooth_job(
     sigma_m: float,
     from_s: float | None,
     to_s: float | None,
-    progress=None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """The server's smoothing, in a worker process."""
     store = Store.open(Path(data_dir))

@@ -19,10 +19,15 @@ import csv
 import io
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.signal import correlate, correlation_lags, savgol_filter
+
+if TYPE_CHECKING:
+    from app.session.store import Store
 
 MAX_BYTES = 20 * 1024 * 1024
 MAX_ROWS = 500_000
@@ -237,8 +242,8 @@ def compute(
     sess_s: np.ndarray,
     forward_accel: np.ndarray,
     offset_s: float | None = None,
-    progress=None,
-) -> dict:
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
     """Parse, derive and align a Tracker file against a session's IMU (``sess_s``, forward
     acceleration); the points and how they were aligned. Bounded work (see the limits above);
     the server runs it in a worker process with a time limit."""
@@ -262,7 +267,9 @@ def compute(
     }
 
 
-def store_track(store, session_id: int, result: dict, filename: str, name: str | None = None) -> dict:
+def store_track(
+    store: Store, session_id: int, result: dict[str, Any], filename: str, name: str | None = None
+) -> dict[str, Any]:
     """Keep a computed track in its session."""
     name = name or result["name"]
     tid = store.add_track(
@@ -281,8 +288,13 @@ def store_track(store, session_id: int, result: dict, filename: str, name: str |
 
 
 def import_into(
-    store, session_id: int, data: bytes, filename: str, offset_s: float | None = None, name: str | None = None
-) -> dict:
+    store: Store,
+    session_id: int,
+    data: bytes,
+    filename: str,
+    offset_s: float | None = None,
+    name: str | None = None,
+) -> dict[str, Any]:
     """Parse, derive, align and store a Tracker file in a session, in this process (the CLI);
     nothing is stored if any step fails (an unknown session, a bad file, no overlap)."""
     store.get(session_id)

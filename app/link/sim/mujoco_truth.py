@@ -68,6 +68,7 @@ import bisect
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -233,7 +234,7 @@ class MujocoFish:
         self.t_ms = 0  # steps taken (1 ms each)
         self._pending: list[tuple[int, int, Motion]] = []
         self._serial = 0
-        self._events: list[tuple[int, int, str, tuple]] = []
+        self._events: list[tuple[int, int, str, tuple[Any, ...]]] = []
         for i, (t, side, factor) in enumerate(knobs.faults):
             self._events.append((_ms(t), i, "fault", (side, factor)))
         for i, (t, dv) in enumerate(knobs.pushes):
@@ -297,7 +298,7 @@ class MujocoFish:
                 step(m, d)
             self.t_ms += n
 
-    def _apply(self, kind: str, args: tuple) -> None:
+    def _apply(self, kind: str, args: tuple[Any, ...]) -> None:
         m, d = self.model, self.data
         if kind == "fault":
             side, factor = args

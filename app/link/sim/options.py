@@ -47,6 +47,7 @@ import math
 import urllib.parse
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from app.link.sim import mujoco_truth
 from app.link.sim.mujoco_truth import Knobs
@@ -64,7 +65,7 @@ MUJOCO_KNOBS = ("fin_flex", "asym", "tether", "wall", "fault", "push")
 SERVO_OPTIONS = ("servo_response", "servo_hz", "servo_zeta", "servo_rate_dps")
 
 
-def truth_of(kind: str, overrides: dict) -> FishParams:
+def truth_of(kind: str, overrides: dict[str, Any]) -> FishParams:
     try:
         return (mujoco_truth.base_params() if kind == "mujoco" else base_params(kind)).with_overrides(overrides)
     except ParameterError as exc:

@@ -70,7 +70,7 @@ def truth_state(url: str) -> dict[str, float] | None:
         return host.robot.truth_state()
 
 
-class Serial(SerialBase):
+class Serial(SerialBase):  # type: ignore[misc]  # pyserial has no type stubs
     """The simulated robot behind the pyserial API (read, write, in_waiting, timeouts)."""
 
     def open(self) -> None:

@@ -12,6 +12,7 @@ import heapq
 import math
 import random
 from collections import deque
+from typing import Any
 
 from app.link.codec import Decoder, encode
 from app.link.messages import Fin, Imu, Message, Status
@@ -35,7 +36,7 @@ class Uart:
 
     def __init__(self, baud: int) -> None:
         self.byte_s = 10.0 / baud
-        self.lines: deque[list] = deque()  # [start_s, data, bytes already taken]
+        self.lines: deque[list[Any]] = deque()  # [start_s, data, bytes already taken]
         self.free_at = 0.0
 
     def push(self, data: bytes, t: float) -> None:
@@ -73,7 +74,7 @@ class Uart:
         if not self.lines:
             return None
         start, data, _ = self.lines[0]
-        return start + len(data) * self.byte_s
+        return float(start + len(data) * self.byte_s)
 
     def clear(self, t: float) -> None:
         self.lines.clear()

@@ -25,12 +25,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterable
+from types import EllipsisType
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from model import Body, Fin, FishParams, Gait, Options
 from model import _layout as L
+from model._typing import FloatArray
 from model.backend import jit_with_kernels, kernels
 from model.pack import one, pack_direct, pack_elements, pack_gait, pack_hold, pack_params
 from model.simulate import new_accumulator
@@ -67,7 +70,29 @@ class ServoResponse:
     rate_dps: float = 450.0
 
 
-def _drive(P, Gc, Gd, E, method, lane, phase, n, h, srv, lim, wn, zeta, rmax, u, v, r, x, y, psi, acc):
+def _drive(
+    P: FloatArray,
+    Gc: FloatArray,
+    Gd: FloatArray,
+    E: FloatArray,
+    method: int,
+    lane: int | EllipsisType,
+    phase: float,
+    n: int,
+    h: float,
+    srv: FloatArray,
+    lim: FloatArray,
+    wn: float,
+    zeta: float,
+    rmax: float,
+    u: float,
+    v: float,
+    r: float,
+    x: float,
+    y: float,
+    psi: float,
+    acc: FloatArray,
+) -> tuple[float, float, float, float, float, float, float]:
     """``n`` steps of ``h``: the servos follow the commands of motion ``Gc`` (a gait at
     ``phase``, or a held pose) and the body moves with the fins where the servos put them.
     ``srv`` holds each joint's angle, rate and acceleration (L1 L2 L3 R1 R2 R3); ``lim`` its
@@ -237,7 +262,7 @@ class ImuNoise:
             self._drawn = block.tolist()[::-1]
         return self._drawn.pop()
 
-    def read(self, accel, gyro) -> tuple[float, ...]:
+    def read(self, accel: Iterable[float], gyro: Iterable[float]) -> tuple[float, ...]:
         """The readings of a true specific force ``accel`` and rate ``gyro`` (three each)."""
         x = [*map(float, accel), *map(float, gyro)]
         if not self.noise:
