@@ -4,7 +4,7 @@ the live refit's suggestions."""
 from __future__ import annotations
 
 import asyncio
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Path, Request
 from pydantic import Field
@@ -47,7 +47,7 @@ class AdoptIn(Strict):
 @router.post("/sessions/{session_id}/fit", status_code=202, responses=responses(*COMMON, 404, 409, 429))
 async def start_fit(
     session_id: int, body: FitIn, request: Request, twin: TwinDep, client: ClientDep, owner: OwnerDep
-) -> dict:
+) -> dict[str, Any]:
     """Fit the model to a session: a background job (its progress, model evaluations so far of
     at most a bound, and its report as ``fit`` messages on the stream, and here with GET), one
     at a time per session (409 while one runs) and per client (429 with Retry-After while your
@@ -82,7 +82,7 @@ async def start_fit(
 
 
 @router.get("/sessions/{session_id}/fit", responses=responses(*COMMON, 404))
-async def get_fit(session_id: int, request: Request) -> dict:
+async def get_fit(session_id: int, request: Request) -> dict[str, Any]:
     """The session's latest fit: running (with its progress), done (with its report), failed or cancelled."""
     job = request.app.state.fits.latest.get(session_id)
     if job is None:
@@ -91,7 +91,7 @@ async def get_fit(session_id: int, request: Request) -> dict:
 
 
 @router.delete("/sessions/{session_id}/fit", responses=responses(*COMMON, 404))
-async def cancel_fit(session_id: int, request: Request, owner: OwnerDep) -> dict:
+async def cancel_fit(session_id: int, request: Request, owner: OwnerDep) -> dict[str, Any]:
     """Cancel the session's running fit (its worker process is ended): only the client that
     started it may (403 for another)."""
     fits = request.app.state.fits
@@ -110,7 +110,7 @@ async def cancel_fit(session_id: int, request: Request, owner: OwnerDep) -> dict
 
 
 @router.get("/suggestions", responses=responses(*COMMON))
-async def suggestions(request: Request) -> dict:
+async def suggestions(request: Request) -> dict[str, Any]:
     """What the live refit offers now (the newest suggestion, if any)."""
     live = request.app.state.live_fit
     return {"suggestions": [m.to_dict() for m, _ in live.suggestions.values()], "refits": live.fits}
@@ -123,7 +123,7 @@ async def adopt(
     request: Request,
     twin: TwinDep,
     client: ClientDep,
-) -> dict:
+) -> dict[str, Any]:
     """Keep a suggestion as a profile and predict with it from now on (needs control)."""
     twin.control.check(client)
     try:

@@ -11,7 +11,8 @@ from app.twin import Twin
 
 
 def get_twin(request: Request) -> Twin:
-    return request.app.state.twin
+    twin: Twin = request.app.state.twin
+    return twin
 
 
 def client_id(

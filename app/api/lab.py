@@ -12,7 +12,8 @@ one when every worker is busy, is 429 with Retry-After.
 
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Path, Request, Response
 from pydantic import Field
@@ -22,6 +23,7 @@ from app.api.deps import OwnerDep, TwinDep, too_busy
 from app.api.errors import unprocessable
 from app.api.schemas import COMMON, GaitIn, Strict, responses
 from app.jobs import Job, JobError, JobsBusy, JobTimeout
+from app.twin import Twin
 from model import Gait, ParameterError
 from model.lab import Axis
 from model.params import GAIT_USER_FIELD
@@ -57,7 +59,7 @@ class OptimizeIn(Strict):
     seed: int = Field(0, ge=0, le=2**31 - 1)
 
 
-def _base(twin, body: GaitIn | None) -> dict[str, float]:
+def _base(twin: Twin, body: GaitIn | None) -> dict[str, float]:
     gait = twin.gait or Gait()
     extra = {} if body is None else body.model_dump(exclude_none=True)
     try:
@@ -66,7 +68,7 @@ def _base(twin, body: GaitIn | None) -> dict[str, float]:
         raise unprocessable(["base", exc.field.removeprefix("Gait.")], exc.allowed, exc.value) from None
 
 
-def _model(twin) -> dict:
+def _model(twin: Twin) -> dict[str, Any]:
     state = twin.model_state()
     return {"variant": state.variant, "profile": state.profile, "flags": state.flags}
 
@@ -76,7 +78,7 @@ OPTIMIZE_TIMEOUT_S = 900.0
 JobId = Annotated[str, Path(max_length=64, pattern=r"^[a-z]+-[0-9a-f]+$", description="the job's id (its 202 said)")]
 
 
-def _failure(what: str, timeout_s: float):
+def _failure(what: str, timeout_s: float) -> Callable[[Exception], tuple[int, str]]:
     def error(exc: Exception) -> tuple[int, str]:
         if isinstance(exc, JobError):
             return exc.status or 422, str(exc)
@@ -88,8 +90,15 @@ def _failure(what: str, timeout_s: float):
 
 
 async def _start(
-    request: Request, response: Response, owner: str, kind: str, target: str, *args, timeout_s: float, total: dict
-) -> dict:
+    request: Request,
+    response: Response,
+    owner: str,
+    kind: str,
+    target: str,
+    *args: Any,
+    timeout_s: float,
+    total: dict[str, Any],
+) -> dict[str, Any]:
     try:
         job = await request.app.state.jobs.background.start(
             owner, kind, target, *args, timeout_s=timeout_s, error=_failure(kind, timeout_s), total=total
@@ -101,7 +110,7 @@ async def _start(
 
 
 def _job(request: Request, job_id: str, owner: str) -> Job:
-    job = request.app.state.jobs.background.get(job_id)
+    job: Job | None = request.app.state.jobs.background.get(job_id)
     if job is None:
         raise HTTPException(
             404,
@@ -122,7 +131,7 @@ def _job(request: Request, job_id: str, owner: str) -> Job:
 
 
 @router.get("/metrics", responses=responses(*COMMON))
-async def metrics() -> dict:
+async def metrics() -> dict[str, Any]:
     """Every metric a map or an optimisation reports: name, label, unit, meaning; the
     optimiser's objectives (``objective_choices``: name, label, and its target's unit or null)."""
     return {
@@ -134,7 +143,7 @@ async def metrics() -> dict:
 
 
 @router.post("/map", status_code=202, responses=responses(*COMMON, 429))
-async def gait_map(body: MapIn, request: Request, response: Response, twin: TwinDep, owner: OwnerDep) -> dict:
+async def gait_map(body: MapIn, request: Request, response: Response, twin: TwinDep, owner: OwnerDep) -> dict[str, Any]:
     """Start a map over two gait fields (x across, y down; up to 64 x 64) with the twin's model,
     every other field from ``base``: a job (202, ``Location: /api/lab/jobs/{id}``) whose result
     has each metric as rows ``[y][x]``, with ``feasible``, ``why`` (the servo limit a cell
@@ -167,7 +176,9 @@ async def gait_map(body: MapIn, request: Request, response: Response, twin: Twin
 
 
 @router.post("/optimize", status_code=202, responses=responses(*COMMON, 429))
-async def optimize(body: OptimizeIn, request: Request, response: Response, twin: TwinDep, owner: OwnerDep) -> dict:
+async def optimize(
+    body: OptimizeIn, request: Request, response: Response, twin: TwinDep, owner: OwnerDep
+) -> dict[str, Any]:
     """Start a search for the best gait for the objective within the servos' limits (scipy's
     differential evolution, one batch per generation; deterministic for a seed): a job (202,
     ``Location: /api/lab/jobs/{id}``) whose result is the gait, beside the current gait and the
@@ -208,13 +219,13 @@ async def optimize(body: OptimizeIn, request: Request, response: Response, twin:
 
 
 @router.get("/jobs", responses=responses(*COMMON))
-async def my_jobs(request: Request, owner: OwnerDep) -> dict:
+async def my_jobs(request: Request, owner: OwnerDep) -> dict[str, Any]:
     """Your gait lab jobs (running, and those that ended in the last minutes), without their results."""
     return {"jobs": [j.to_dict(result=False) for j in request.app.state.jobs.background.of(owner)]}
 
 
 @router.get("/jobs/{job_id}", responses=responses(*COMMON, 404))
-async def get_job(job_id: JobId, request: Request, owner: OwnerDep) -> dict:
+async def get_job(job_id: JobId, request: Request, owner: OwnerDep) -> dict[str, Any]:
     """A job of yours: ``state`` (running, done, failed, cancelled), ``progress`` (``done`` of
     ``of`` in its ``unit``, ``elapsed_s``, ``eta_s``: the time left at the rate so far), and once
     done its ``result`` (what the map or optimiser computed) or its ``error`` (``status``: the
@@ -223,7 +234,7 @@ async def get_job(job_id: JobId, request: Request, owner: OwnerDep) -> dict:
 
 
 @router.delete("/jobs/{job_id}", responses=responses(*COMMON, 404))
-async def cancel_job(job_id: JobId, request: Request, owner: OwnerDep) -> dict:
+async def cancel_job(job_id: JobId, request: Request, owner: OwnerDep) -> dict[str, Any]:
     """Cancel a job of yours (its worker process is ended; the job says ``cancelled``), or
     forget one that has ended."""
     background = request.app.state.jobs.background

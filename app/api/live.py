@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
@@ -110,7 +111,7 @@ async def live(ws: WebSocket) -> None:
         twin.publish_status()
 
 
-def _quiet(task: asyncio.Task) -> None:
+def _quiet(task: asyncio.Task[Any]) -> None:
     """Collect a finished sender's or receiver's outcome (a disconnect is the normal end)."""
     if not task.cancelled():
         exc = task.exception()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, HTTPException, Request
 from fastapi.responses import Response
@@ -23,7 +23,8 @@ router = APIRouter(prefix="/api", tags=["model"])
 
 
 def profiles(request: Request) -> Profiles:
-    return request.app.state.profiles
+    profiles: Profiles = request.app.state.profiles
+    return profiles
 
 
 def tell_profiles(twin: Twin, action: Literal["saved", "deleted"], name: str, client: str | None) -> None:
@@ -39,13 +40,13 @@ def profile_error(exc: ProfileError, loc: list[str]) -> HTTPException:
 
 
 @router.get("/model", responses=responses(*COMMON))
-async def get_model(twin: TwinDep) -> dict:
+async def get_model(twin: TwinDep) -> dict[str, Any]:
     """The variant, its flags, the profile if one predicts, and every parameter (SI units in the names)."""
     return twin.model_info()
 
 
 @router.put("/model", responses=responses(*COMMON, 404, 409))
-async def put_model(body: ModelIn, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+async def put_model(body: ModelIn, request: Request, twin: TwinDep, client: ClientDep) -> dict[str, Any]:
     """Change the prediction (needs control): a variant with parameter overrides, or a profile by
     name. The live stepper keeps its state; a bad value or profile changes nothing."""
     twin.control.check(client)
@@ -61,14 +62,14 @@ async def put_model(body: ModelIn, request: Request, twin: TwinDep, client: Clie
 
 
 @router.get("/profiles", responses=responses(*COMMON))
-async def list_profiles(request: Request) -> dict:
+async def list_profiles(request: Request) -> dict[str, Any]:
     """Every profile: name, when, from which session, the values fitted; and ``variants``, the
     built-in models one may choose instead (``PUT /api/model``'s ``variant``)."""
     return {"profiles": await asyncio.to_thread(profiles(request).list), "variants": list(BUILT_IN_VARIANTS)}
 
 
 @router.get("/profiles/{name}", responses=responses(*COMMON, 404))
-async def get_profile(name: ProfileName, request: Request) -> dict:
+async def get_profile(name: ProfileName, request: Request) -> dict[str, Any]:
     """One profile whole: every parameter, its source and its fit report."""
     try:
         prof = await asyncio.to_thread(profiles(request).get, name)
@@ -83,7 +84,7 @@ async def import_profile(
     twin: TwinDep,
     client: ClientDep,
     body: Annotated[PlainObject, Body(description="a profile file's JSON")],
-) -> dict:
+) -> dict[str, Any]:
     """Add a profile from its JSON (needs control); refused naming the field at fault."""
     twin.control.check(client)
     try:

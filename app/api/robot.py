@@ -6,6 +6,8 @@ the loop's, and no route changes them from another thread.
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import APIRouter, Request
 
 from app import __version__
@@ -22,7 +24,7 @@ COMMAND_ERRORS = responses(*COMMON, 409, 502, 503, 504)
 
 
 @router.get("/health", tags=["server"], responses=responses(400, 403))
-async def health(twin: TwinDep) -> dict:
+async def health(twin: TwinDep) -> dict[str, Any]:
     """Is the server up, and the robot link (no token needed)."""
     return {
         "status": "ok",
@@ -33,14 +35,14 @@ async def health(twin: TwinDep) -> dict:
 
 
 @router.get("/link", tags=["link"], responses=responses(*COMMON))
-async def get_link(twin: TwinDep) -> dict:
+async def get_link(twin: TwinDep) -> dict[str, Any]:
     """The robot link: URL, state, robot, statistics (lines/s by type, bytes/s, share of the baud,
     rejected lines by reason, round trip, last error)."""
     return twin.link_status()
 
 
 @router.put("/link", tags=["link"], responses=responses(*COMMON, 409))
-async def put_link(body: LinkIn, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+async def put_link(body: LinkIn, request: Request, twin: TwinDep, client: ClientDep) -> dict[str, Any]:
     """Switch the robot link (needs control), e.g. to ``serial:///dev/rfcomm0?baud=57600`` or back to
     ``sim://``; ``{"url": null}`` disconnects. From the network only sim://, serial ports and
     sockets to this machine are allowed (docs/security.md); the URL is checked before anything
@@ -55,13 +57,13 @@ async def put_link(body: LinkIn, request: Request, twin: TwinDep, client: Client
 
 
 @router.get("/ports", tags=["link"], responses=responses(*COMMON))
-async def ports() -> dict:
+async def ports() -> dict[str, Any]:
     """Serial ports on this machine (pyserial's list_ports), and the simulated robot."""
     return {"ports": list_serial_ports(), "simulated": "sim://"}
 
 
 @router.get("/gait/fields", tags=["gait"], responses=responses(*COMMON))
-async def gait_fields(twin: TwinDep) -> dict:
+async def gait_fields(twin: TwinDep) -> dict[str, Any]:
     """Every gait field: its name, label, unit, range, step and default (the model's own rules;
     the dashboard draws its sliders from this); and ``joints``, the servos a pose sets, in
     the order of its ``angles_deg``, with the limits the host holds them to (degrees)."""
@@ -90,7 +92,7 @@ async def gait_fields(twin: TwinDep) -> dict:
 
 
 @router.get("/gait", tags=["gait"], responses=responses(*COMMON))
-async def get_gait(twin: TwinDep) -> dict:
+async def get_gait(twin: TwinDep) -> dict[str, Any]:
     """The last gait the robot acked (degrees), when it took effect, and what the robot reports."""
     return {"gait": None if twin.gait is None else twin.gait.to_degrees(), **twin.status().gait.to_dict()}
 
@@ -126,13 +128,13 @@ async def pose(body: PoseIn, twin: TwinDep, client: ClientDep) -> CommandAck:
 
 
 @router.get("/control", tags=["control"], responses=responses(*COMMON))
-async def get_control(twin: TwinDep) -> dict:
+async def get_control(twin: TwinDep) -> dict[str, Any]:
     """Who holds control (may change shared state: gait, pose, link, model, sessions). STOP is for everyone."""
     return twin.control.state().to_dict()
 
 
 @router.post("/control", tags=["control"], responses=responses(*COMMON, 409))
-async def take_control(body: ControlIn, twin: TwinDep, client: ClientDep) -> dict:
+async def take_control(body: ControlIn, twin: TwinDep, client: ClientDep) -> dict[str, Any]:
     """Take control, by the name others will see. Refused (409, naming the holder) while another
     client holds it, unless ``force``: then the previous holder is told at once. ``client_id``
     must be your own, proven by X-Fintwin-Client and X-Fintwin-Secret (403 otherwise)."""
@@ -141,7 +143,7 @@ async def take_control(body: ControlIn, twin: TwinDep, client: ClientDep) -> dic
 
 
 @router.delete("/control", tags=["control"], responses=responses(*COMMON))
-async def release_control(twin: TwinDep, client: ClientDep) -> dict:
+async def release_control(twin: TwinDep, client: ClientDep) -> dict[str, Any]:
     """Release control (if the caller, by X-Fintwin-Client, holds it)."""
     if client:
         twin.release_control(client)
@@ -149,7 +151,7 @@ async def release_control(twin: TwinDep, client: ClientDep) -> dict:
 
 
 @router.post("/clients", tags=["control"], status_code=201, responses=responses(*COMMON))
-async def register_client(body: ClientLabelIn, request: Request) -> dict:
+async def register_client(body: ClientLabelIn, request: Request) -> dict[str, Any]:
     """An identity for a script without a websocket: its ``client_id`` (public) and
     ``client_secret`` (send both, as X-Fintwin-Client and X-Fintwin-Secret, on every request)."""
     cid, secret = request.app.state.views.identities.register_script(body.label)
@@ -157,7 +159,7 @@ async def register_client(body: ClientLabelIn, request: Request) -> dict:
 
 
 @router.get("/clients", tags=["server"], responses=responses(*COMMON))
-async def clients(request: Request) -> dict:
+async def clients(request: Request) -> dict[str, Any]:
     """Every subscriber of the live stream (websockets, recorder, 3D view): what waits, what it dropped."""
     hub = request.app.state.hub
     return {

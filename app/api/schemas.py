@@ -15,7 +15,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from app.jsoncheck import problem
 from app.session.replay import DEFAULT_SPEED, MAX_SPEED, MIN_SPEED
-from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, GAIT_FIELDS
+from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, GAIT_FIELDS, GaitField
 from model.servos import SERVO_NAMES
 
 
@@ -123,7 +123,7 @@ COMMON = (400, 401, 403, 413, 422)
 
 
 # --- the robot ---------------------------------------------------------------------------------
-def _gait_field(f) -> tuple[Any, Any]:
+def _gait_field(f: GaitField) -> tuple[Any, Any]:
     bound: dict[str, Any] = {}
     bound["exclusiveMinimum" if f.lo_open else "minimum"] = f.lo
     bound["exclusiveMaximum" if f.hi_open else "maximum"] = f.hi

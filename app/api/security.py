@@ -234,7 +234,7 @@ class Security:
             if not refused:
                 raise
 
-    def _headers(self, scope: Scope, headers: list) -> list:
+    def _headers(self, scope: Scope, headers: list[tuple[bytes, bytes]]) -> list[tuple[bytes, bytes]]:
         """Ours on every answer, replacing the app's: never framed, whatever the path or status;
         the whole policy on every HTML page (found by its content type, not its path)."""
         html = any(k.lower() == b"content-type" and v.lower().startswith(b"text/html") for k, v in headers)

@@ -22,11 +22,12 @@ from app.api.errors import unprocessable
 from app.api.model import profile_error
 from app.api.schemas import COMMON, AnnotationIn, RunsIn, SessionIn, SessionPatch, Text, WhatIfIn, responses
 from app.jobs import JobError, JobsBusy, JobTimeout
-from app.profiles import ProfileError
+from app.profiles import ProfileError, Profiles
 from app.session import compare as cmp
 from app.session import export, tracker
 from app.session import smooth as smoothing
 from app.session.store import BadInput, Conflict, NotFound, Store
+from app.twin import Twin
 from model import FishParams
 
 router = APIRouter(prefix="/api", tags=["sessions"])
@@ -35,7 +36,8 @@ CHANGE = responses(*COMMON, 404, 409, 503, 507)
 
 
 def _store(request: Request) -> Store:
-    return request.app.state.store
+    store: Store = request.app.state.store
+    return store
 
 
 async def _job(request: Request, target: str, *args: Any, timeout_s: float, owner: str, too_long: str) -> Any:
@@ -51,56 +53,59 @@ async def _job(request: Request, target: str, *args: Any, timeout_s: float, owne
         raise too_busy(exc) from None
 
 
-def _event(twin, state: str, session_id: int, **fields: Any) -> None:
+def _event(twin: Twin, state: str, session_id: int, **fields: Any) -> None:
     twin.emit(stream.SessionEvent(source="live", wall_s=time.time(), state=state, session_id=session_id, **fields))
 
 
 # --- recording ---------------------------------------------------------------------------------
 @router.post("/sessions", status_code=201, responses=CHANGE)
-async def start_session(body: SessionIn, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+async def start_session(body: SessionIn, request: Request, twin: TwinDep, client: ClientDep) -> dict[str, Any]:
     """Start recording the live stream as a new session (needs control; 409 if one is recording)."""
     twin.control.check(client)
     sid = await twin.start_recording(body.name or "session", body.notes)
-    return await asyncio.to_thread(_store(request).get, sid)
+    info: dict[str, Any] = await asyncio.to_thread(_store(request).get, sid)
+    return info
 
 
 @router.post("/sessions/{session_id}/stop", responses=CHANGE)
-async def stop_session(session_id: int, request: Request, twin: TwinDep, client: ClientDep) -> dict:
+async def stop_session(session_id: int, request: Request, twin: TwinDep, client: ClientDep) -> dict[str, Any]:
     """Stop recording (needs control). A recording a storage fault already stopped answers with
     the session as kept, and where it was cut."""
     twin.control.check(client)
     store, recorder = _store(request), request.app.state.recorder
     if recorder.session_id != session_id:
-        info = await asyncio.to_thread(store.get, session_id)
+        info: dict[str, Any] = await asyncio.to_thread(store.get, session_id)
         if info.get("cut_reason"):
             return info
         raise Conflict(f"session {session_id} is not recording (it is {info['state']})")
     await recorder.stop()
     _event(twin, "done", session_id)
     twin.publish_status()
-    return await asyncio.to_thread(store.get, session_id)
+    done: dict[str, Any] = await asyncio.to_thread(store.get, session_id)
+    return done
 
 
 # --- reading -----------------------------------------------------------------------------------
 @router.get("/sessions", responses=responses(*COMMON, 409, 503))
-async def list_sessions(request: Request) -> dict:
+async def list_sessions(request: Request) -> dict[str, Any]:
     """Every session: name, notes, state, start, duration, sample count, the gaits used, the model."""
     return {"sessions": await asyncio.to_thread(_store(request).sessions)}
 
 
 @router.get("/sessions/{session_id}", responses=READ)
-async def get_session(session_id: int, request: Request) -> dict:
+async def get_session(session_id: int, request: Request) -> dict[str, Any]:
     """One session with its robot, model, timeline marks (gait changes, stops, link drops) and tracks."""
-    return await asyncio.to_thread(_store(request).get, session_id)
+    info: dict[str, Any] = await asyncio.to_thread(_store(request).get, session_id)
+    return info
 
 
 @router.patch("/sessions/{session_id}", responses=CHANGE)
 async def patch_session(
     session_id: int, body: SessionPatch, request: Request, twin: TwinDep, client: ClientDep
-) -> dict:
+) -> dict[str, Any]:
     """Rename a session or change its notes (needs control)."""
     twin.control.check(client)
-    info = await asyncio.to_thread(_store(request).update, session_id, body.name, body.notes)
+    info: dict[str, Any] = await asyncio.to_thread(_store(request).update, session_id, body.name, body.notes)
     _event(twin, "renamed", session_id, name=info["name"])
     return info
 
@@ -123,10 +128,11 @@ async def session_data(
     t0: Annotated[float | None, Query(allow_inf_nan=False, description="session time, s")] = None,
     t1: Annotated[float | None, Query(allow_inf_nan=False)] = None,
     max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000,
-) -> dict:
+) -> dict[str, Any]:
     """The chart channels over [t0, t1] (session time), decimated to at most ``max_points``
     per channel: the min and the max of each bucket, so peaks are kept."""
-    return await asyncio.to_thread(_store(request).window, session_id, t0, t1, max_points)
+    window: dict[str, Any] = await asyncio.to_thread(_store(request).window, session_id, t0, t1, max_points)
+    return window
 
 
 def _filename(session: dict[str, Any], suffix: str) -> dict[str, str]:
@@ -146,7 +152,7 @@ async def export_session(
     request: Request,
     format: Annotated[str, Query(pattern="^(csv|mcap)$")] = "csv",
     table: Annotated[str, Query(pattern="^(samples|comparison)$")] = "samples",
-):
+) -> Response:
     """``csv``: the samples (one row per IMU line, measured and predicted, the fin angles, the
     video tracks), units in the header; ``table=comparison`` the phase folding and metrics per
     gait segment. ``mcap``: the session's stream messages, one channel per message type (opens
@@ -171,8 +177,9 @@ async def export_session(
 
 async def _what_if_params(request: Request, body: WhatIfIn, loc: list[Any]) -> FishParams:
     if body.profile is not None:
+        profiles: Profiles = request.app.state.profiles
         try:
-            return (await asyncio.to_thread(request.app.state.profiles.get, body.profile)).params
+            return (await asyncio.to_thread(profiles.get, body.profile)).params
         except ProfileError as exc:
             raise profile_error(exc, loc + ["profile"]) from None
     return FishParams.variant_with(body.variant, body.params)
@@ -180,7 +187,7 @@ async def _what_if_params(request: Request, body: WhatIfIn, loc: list[Any]) -> F
 
 # --- comparison --------------------------------------------------------------------------------
 @router.get("/sessions/{session_id}/compare", responses=READ)
-async def compare_session(session_id: int, request: Request) -> dict:
+async def compare_session(session_id: int, request: Request) -> dict[str, Any]:
     """Model against measurement for forward and lateral acceleration and yaw rate: RMSE,
     correlation and peak ratios, overall and per gait segment; the stroke-phase folding of the
     longest segment; the video tracks' speed against the predicted speed."""
@@ -191,7 +198,7 @@ async def compare_session(session_id: int, request: Request) -> dict:
 @router.post("/sessions/{session_id}/whatif", responses=READ)
 async def what_if(
     session_id: int, body: WhatIfIn, request: Request, max_points: Annotated[int, Query(ge=10, le=100_000)] = 2000
-) -> dict:
+) -> dict[str, Any]:
     """Re-run the prediction over the recorded session with another variant, parameters or a
     profile: its comparison, and its forward acceleration decimated like /data (``what_if``).
     409 for a session without samples."""
@@ -208,8 +215,10 @@ async def what_if(
 
 
 # --- runs side by side -----------------------------------------------------------------------------
-@router.post("/compare/runs", responses=READ)
-async def compare_runs(body: RunsIn, request: Request, format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
+@router.post("/compare/runs", responses=READ, response_model=None)
+async def compare_runs(
+    body: RunsIn, request: Request, format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"
+) -> dict[str, Any] | Response:
     """Two or more runs overlaid on one time axis (a session, or a what-if of one): aligned by
     session time, the robot's clock, or an event of each run (``event``: a gait change, an
     annotation, a mark) at 0, each shifted by its ``offset_s``. Per run: its channels decimated
@@ -266,7 +275,7 @@ LIVE_NOTE_S = 60.0  # a live note may point this far back in robot time
 LIVE_LEAD_S = 2.0  # ... and this far ahead of the last sample the recorder has taken
 
 
-def _annotation_event(twin, action: Literal["added", "deleted"], a: dict[str, Any]) -> None:
+def _annotation_event(twin: Twin, action: Literal["added", "deleted"], a: dict[str, Any]) -> None:
     twin.emit(
         stream.AnnotationEvent(
             source="live",
@@ -283,7 +292,7 @@ def _annotation_event(twin, action: Literal["added", "deleted"], a: dict[str, An
 
 
 @router.get("/sessions/{session_id}/annotations", responses=READ)
-async def list_annotations(session_id: int, request: Request) -> dict:
+async def list_annotations(session_id: int, request: Request) -> dict[str, Any]:
     """A session's annotations in time order: id, sess_s (session time), t_s (robot time), wall_s, author, text."""
     return {"annotations": await asyncio.to_thread(_store(request).annotations, session_id)}
 
@@ -291,7 +300,7 @@ async def list_annotations(session_id: int, request: Request) -> dict:
 @router.post("/sessions/{session_id}/annotations", status_code=201, responses=CHANGE)
 async def add_annotation(
     session_id: int, body: AnnotationIn, request: Request, twin: TwinDep, client: ClientDep
-) -> dict:
+) -> dict[str, Any]:
     """Drop a time-stamped note on a session (needs control). Give ``session_s`` (a replay's
     position), or ``t_s`` (the live robot time the note was begun at; the session must be the one
     recording, and the time within its last minute), or neither for the recording's time now.
@@ -326,7 +335,9 @@ async def add_annotation(
     holder = twin.control.holder
     author = holder.label if holder is not None and holder.client_id == client else (client or "anonymous")
     try:
-        a = await asyncio.to_thread(_store(request).add_annotation, session_id, sess_s, author, body.text, t_s, until_s)
+        a: dict[str, Any] = await asyncio.to_thread(
+            _store(request).add_annotation, session_id, sess_s, author, body.text, t_s, until_s
+        )
     except BadInput as exc:
         raise unprocessable(["session_s" if body.t_s is None else "t_s"], str(exc), sess_s) from None
     _annotation_event(twin, "added", a)
@@ -340,10 +351,10 @@ async def delete_annotation(
     twin: TwinDep,
     client: ClientDep,
     annotation_id: int = Path(ge=1, le=(1 << 63) - 1),
-) -> dict:
+) -> dict[str, Any]:
     """Delete an annotation (needs control); answers with the one deleted."""
     twin.control.check(client)
-    a = await asyncio.to_thread(_store(request).delete_annotation, session_id, annotation_id)
+    a: dict[str, Any] = await asyncio.to_thread(_store(request).delete_annotation, session_id, annotation_id)
     _annotation_event(twin, "deleted", a)
     return a
 
@@ -359,7 +370,7 @@ async def import_track(
     file: UploadFile = File(...),
     offset_s: float | None = Form(None),
     name: Text | None = Form(None, max_length=200),
-) -> dict:
+) -> dict[str, Any]:
     """Import a Tracker CSV (t, x, y in s and m; needs control). Velocity and acceleration come
     from a Savitzky-Golay filter; the track is aligned by ``offset_s`` (session time = track time +
     offset) or, without one, by cross-correlating its forward acceleration with the IMU's. The
@@ -390,7 +401,7 @@ async def import_track(
 
 
 @router.get("/sessions/{session_id}/tracks/{track_id}", responses=READ)
-async def get_track(session_id: int, track_id: int, request: Request) -> dict:
+async def get_track(session_id: int, track_id: int, request: Request) -> dict[str, Any]:
     """A track's points in session time: x, y (m), velocity, acceleration, forward acceleration."""
     tracks = await asyncio.to_thread(_store(request).tracks, session_id)
     t = next((t for t in tracks if t["id"] == track_id), None)
@@ -418,14 +429,14 @@ async def smoothed(
     ] = None,
     from_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None,
     to_s: Annotated[float | None, Query(ge=-1e9, le=1e9)] = None,
-) -> dict:
+) -> dict[str, Any]:
     """The session smoothed (docs/sessions.md, "Smoothed"): the estimator forward over its IMU
     samples with the track's positions as fixes, then the unscented RTS smoother backwards; per
     instant (session time) the path, heading, surge, sway and speed with one standard
     deviation, and the smoothed path's RMS distance from the track. At most
     300 s of robot time at once (the track's span by default). Work in a worker process with a
     time limit (429 with Retry-After while your own job runs or every worker is busy)."""
-    return await _job(
+    smoothed: dict[str, Any] = await _job(
         request,
         "app.session.smooth:smooth_job",
         str(_store(request).data_dir),
@@ -439,3 +450,4 @@ async def smoothed(
         owner=owner,
         too_long="smoothing took too long: ask for a shorter window (from_s, to_s)",
     )
+    return smoothed
