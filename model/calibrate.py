@@ -382,9 +382,10 @@ def gait_phase(schedule: Schedule, t_s: float) -> float | None:
     """The phase the robot reports at ``t_s`` (a cycle fraction) as the replay has it: a gait
     begins at phase 0 when it is commanded; None while a hold runs or before any motion."""
     j = int(np.searchsorted(np.asarray(schedule.times_s), t_s, side="right")) - 1
-    if j < 0 or not isinstance(schedule.motions[j], Gait):
+    motion = schedule.motions[j] if j >= 0 else None
+    if not isinstance(motion, Gait):
         return None
-    return float(((t_s - schedule.times_s[j]) * schedule.motions[j].freq_hz) % 1.0)
+    return float(((t_s - schedule.times_s[j]) * motion.freq_hz) % 1.0)
 
 
 def smoothed_start(
@@ -411,7 +412,8 @@ def smoothed_start(
     est.predict_to(t0, gait_phase(rec.schedule, t0))  # the phase lock alone: the fins where the robot's are
     for k in idx[1:]:
         tk = float(rec.t_s[k])
-        est.update_imu(tk, *map(float, rec.meas[k]), phase=gait_phase(rec.schedule, tk))
+        ax, ay, gz = map(float, rec.meas[k])  # the fit's three channels
+        est.update_imu(tk, ax, ay, gz, phase=gait_phase(rec.schedule, tk))
     if est.diverged or not est.history:
         return rec
     sm = est.smooth()
