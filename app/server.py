@@ -28,8 +28,9 @@ from app.hub import Hub
 from app.jobs import Jobs
 from app.predictor import ESTIMATOR_READY
 from app.profiles import ProfileError, Profiles
+from app.session.faults import StoreOpenError
 from app.session.recorder import Recorder, record_on_connect
-from app.session.store import Store, StoreOpenError
+from app.session.store import Store
 from app.twin import Twin
 from app.views import Views
 from model import FishParams

@@ -9,8 +9,8 @@ failure answers as the same error would have in the server. docs/api.md lists th
 from __future__ import annotations
 
 from app.profiles import ProfileError, ProfileExists, ProfileNotFound
+from app.session.faults import BadInput, Busy, Conflict, DiskFull, NotFound, StoreError
 from app.session.smooth import SmoothError
-from app.session.store import BadInput, Busy, Conflict, DiskFull, NotFound, StoreError
 from app.session.tracker import TrackError, TrackNotText, TrackTooLarge
 
 # The order here does not matter: the first class of an error's own MRO found here wins.

@@ -24,8 +24,9 @@ from typing import TYPE_CHECKING
 from app import stream
 from app.hub import Hub, Message, Subscriber
 from app.identity import Identities
+from app.session.faults import NotFound
 from app.session.replay import Player
-from app.session.store import NotFound, Store
+from app.session.store import Store
 
 if TYPE_CHECKING:
     from app.view3d import Scene3D

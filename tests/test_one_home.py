@@ -18,7 +18,7 @@ from app.config import Settings
 from app.profiles import ProfileError
 from app.server import create_app
 from app.session import replay
-from app.session.store import StoreError
+from app.session.faults import StoreError
 from app.session.tracker import TrackError
 from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT, GAIT_FIELDS, BuiltInVariant, VariantName
 from model.servos import SERVO_NAMES

@@ -12,9 +12,10 @@ from sessions_fixture import GAIT, meas_ax, pred_ax, record, sample
 from app.hub import Hub, Message
 from app.session import compare as cmp
 from app.session import export, tracker
+from app.session.faults import BadInput, Conflict, NotFound, StoreOpenError
 from app.session.recorder import Recorder
 from app.session.schema import VERSION
-from app.session.store import BadInput, Conflict, NotFound, Store, StoreOpenError
+from app.session.store import Store
 
 
 @pytest.fixture

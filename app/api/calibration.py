@@ -16,7 +16,7 @@ from app.api.schemas import COMMON, ProfileName, Strict, Text, responses
 from app.calibrate import Busy, parse_names, recording
 from app.jobs import JobsBusy
 from app.profiles import ProfileError
-from app.session.store import Conflict, NotFound
+from app.session.faults import Conflict, NotFound
 from model import FishParams, ParameterError
 from model.calibrate import DEFAULT_PARAMS, FitError, check_names
 from model.params import BUILT_IN_VARIANTS

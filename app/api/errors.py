@@ -1,6 +1,9 @@
 """Errors as HTTP answers: every bad input a 4xx naming what is wrong, in the API's own names
 and units, quoting at most a short excerpt of the input; every body of the documented shape
-(``{"detail": {"msg": ...}}``, or for 422 ``{"detail": [{"loc", "msg", "type", "input"}]}``)."""
+(``{"detail": {"msg": ...}}``, or for 422 ``{"detail": [{"loc", "msg", "type", "input"}]}``).
+
+Not the session store's errors themselves: those, and SQLite's faults named as them, are
+``app/session/faults.py``'s; this module only answers them (with ``app/statuses.py``'s status)."""
 
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from app.control import ControlHeld, LimitsWidened
 from app.link.link import CommandInvalid, CommandRejected, CommandTimeout, LinkDown, LinkError, LinkReadOnly
 from app.link.url import LinkUrlError
-from app.session.store import StoreError
+from app.session.faults import StoreError
 from app.statuses import status_of
 from model import ParameterError
 from model.params import GAIT_FIELD, gait_error_in_user_terms

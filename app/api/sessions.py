@@ -26,7 +26,8 @@ from app.profiles import ProfileError
 from app.session import compare as cmp
 from app.session import export, tracker
 from app.session import smooth as smoothing
-from app.session.store import BadInput, Conflict, NotFound, Store
+from app.session.faults import BadInput, Conflict, NotFound
+from app.session.store import Store
 from model import FishParams
 
 router = APIRouter(prefix="/api", tags=["sessions"])

@@ -26,7 +26,8 @@ from app.cli.common import CliError
 from app.config import Settings
 from app.link.url import LinkUrlError, parse
 from app.profiles import ProfileError, Profiles
-from app.session.store import Store, StoreOpenError
+from app.session.faults import StoreOpenError
+from app.session.store import Store
 
 HELP = "start the live twin: dashboard, API and 3D view"
 # The command line's own spellings where they are not the setting's name (``--name-with-dashes``;

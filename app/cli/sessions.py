@@ -9,7 +9,8 @@ from pathlib import Path
 
 from app.cli.common import CliError, Progress, add_model_options, explain, params_from_args
 from app.config import default_data_dir
-from app.session.store import Store, StoreError
+from app.session.faults import StoreError
+from app.session.store import Store
 from model import ParameterError
 from model.params import BUILT_IN_VARIANTS, DEFAULT_VARIANT
 

@@ -33,7 +33,8 @@ import numpy as np
 
 from app.link.messages import Imu
 from app.predictor import Predictor
-from app.session.store import Store, bucketize, clean_floats, took_effect_s
+from app.session.store import Store, took_effect_s
+from app.session.thinning import bucketize, clean_floats
 from model import FishParams, Gait
 from model.attitude import level_series
 from model.params import DEG

@@ -24,8 +24,9 @@ from typing import Any
 
 from app import stream
 from app.hub import Hub, Subscriber
+from app.session.faults import Conflict, DiskFull, StoreError, is_disk_full
 from app.session.schema import PRED, PRED_KEYS
-from app.session.store import Conflict, DiskFull, Store, StoreError, is_disk_full, pack_extra
+from app.session.store import Store, pack_extra
 
 log = logging.getLogger("fintwin.recorder")
 BATCH_S = 0.2

@@ -20,8 +20,9 @@ from collections.abc import Callable
 from typing import Any
 
 from app import stream
+from app.session.faults import BadInput, Conflict
 from app.session.schema import MEAS, PRED, PRED_KEYS
-from app.session.store import BadInput, Conflict, Store, unpack_extra
+from app.session.store import Store, unpack_extra
 
 COLUMNS = ("sess_s", "t_s", "phase", *MEAS, *PRED, "p_extra", "seq")
 CHUNK = 2000

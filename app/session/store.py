@@ -2,10 +2,12 @@
 
 Writers and readers each use their own connection (``Store.connect``): the recorder's thread
 writes while API handlers read, which WAL allows without blocking either. Long time ranges
-are served from min/max summaries (built when a session ends, or on first use), so a chart of
-an hour-long session costs a few thousand rows, not 360,000.
+are served from min/max summaries (built when a session ends, or on first use; the thinning is
+``app/session/thinning.py``'s), so a chart of an hour-long session costs a few thousand rows,
+not 360,000.
 
-Faults are named, not raised raw: a file that is not fintwin's, is from a newer fintwin, or is
+Faults are named, not raised raw (the errors, and SQLite's faults named as them, are
+``app/session/faults.py``'s): a file that is not fintwin's, is from a newer fintwin, or is
 damaged stops :meth:`Store.open` with :class:`StoreOpenError` (the file, what is wrong, what to
 do; a full disk is said to be full, never damage); a full disk at start-up leaves the store
 readable (with the reserve's space if SQLite needs it to open); a damaged session answers
@@ -15,7 +17,6 @@ longer be read at all (overwritten while running) says so, not that the others s
 
 from __future__ import annotations
 
-import functools
 import json
 import logging
 import math
@@ -24,127 +25,38 @@ import shutil
 import sqlite3
 import struct
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from app.session import thinning
+from app.session.faults import (
+    MAX_ID,
+    RESERVE_BYTES,
+    BadInput,
+    Busy,
+    Conflict,
+    DiskFull,
+    NotFound,
+    StoreOpenError,
+    check_id,
+    guarded,
+    is_corrupt,
+    is_disk_full,
+    no_space,
+    storage_error,
+)
 from app.session.schema import APPLICATION_ID, MIGRATIONS, SAMPLE_COLUMNS, SUMMARY_CHANNELS, VERSION
 
 log = logging.getLogger("fintwin.store")
 DB_NAME = "fintwin.sqlite"
 RESERVE_NAME = ".fintwin-reserve"  # space kept aside, freed to close a session when the disk fills
-RESERVE_BYTES = 1 << 20
-SUMMARY_LEVELS_S = (0.1, 1.0, 10.0)
 EXTRA = struct.Struct("<10f")
-MAX_ID = (1 << 63) - 1  # SQLite's integers
 MAX_ANNOTATIONS = 1000  # per session
 ANNOTATION_CHARS = 500
-
-
-class StoreError(Exception):
-    """A store operation that cannot be done (its HTTP status: ``app/statuses.py``)."""
-
-
-class NotFound(StoreError):
-    pass
-
-
-class Conflict(StoreError):
-    pass
-
-
-class Damaged(Conflict):
-    """Stored data that SQLite cannot read back (a corrupt page)."""
-
-
-class BadInput(StoreError):
-    pass
-
-
-class Busy(StoreError):
-    pass
-
-
-class DiskFull(StoreError):
-    pass
-
-
-class StoreOpenError(Exception):
-    """The data folder's database cannot be used: the message names the file, what is wrong
-    and what to do, in one line."""
-
-
-SQLITE_CORRUPT, SQLITE_NOTADB = 11, 26  # primary result codes: the file's content is wrong
-
-
-def is_disk_full(exc: BaseException) -> bool:
-    return isinstance(exc, sqlite3.OperationalError) and "full" in str(exc)
-
-
-def is_corrupt(exc: sqlite3.Error) -> bool:
-    """SQLite found the file's content wrong (not a failure to read or write it)."""
-    code = getattr(exc, "sqlite_errorcode", None)
-    if code is not None:
-        return code & 0xFF in (SQLITE_CORRUPT, SQLITE_NOTADB)
-    return isinstance(exc, sqlite3.DatabaseError) and any(w in str(exc) for w in ("malformed", "not a database"))
-
-
-def no_space(folder: Path) -> bool:
-    """The disk holding ``folder`` has (next to) no room left: SQLite's "disk I/O error" or
-    "unable to open" on it mean a full disk, not a damaged file."""
-    try:
-        return shutil.disk_usage(folder).free < RESERVE_BYTES
-    except OSError:
-        return False
-
-
-def storage_error(exc: sqlite3.Error, what: str, store: Store | None = None) -> StoreError:
-    """A SQLite failure while working on ``what`` ("session 3", "the session store"), named;
-    the other sessions are said to stay readable only when the store's own table still reads."""
-    text = str(exc)
-    if is_disk_full(exc):
-        return DiskFull(f"the disk is full: {what} cannot be written ({text}); free some space")
-    if isinstance(exc, sqlite3.OperationalError) and ("locked" in text or "busy" in text):
-        return Busy(f"the session store is busy ({text}): try again")
-    if store is not None and not is_corrupt(exc) and no_space(store.data_dir):
-        return DiskFull(f"the disk is full: {what} cannot be read or written ({text}); free some space")
-    if store is not None and not store.readable():
-        return Damaged(
-            f"the session store {store.path} cannot be read ({text}): was it replaced or overwritten "
-            "while fintwin ran? No session can be read: restart fintwin, which says what to do"
-        )
-    if not is_corrupt(exc):
-        return Damaged(f"{what} cannot be read from the database ({text})")
-    return Damaged(f"{what} is damaged in the database ({text}); the other sessions stay readable")
-
-
-def check_id(session_id: int) -> int:
-    if isinstance(session_id, bool) or not isinstance(session_id, int) or not 0 < session_id <= MAX_ID:
-        raise NotFound(f"no session {session_id}")
-    return session_id
-
-
-def guarded(what: str = "the session store") -> Callable:
-    """Turn SQLite's own errors inside a store method into named StoreErrors (the session
-    named when the method's first argument is a session id)."""
-
-    def wrap(fn: Callable) -> Callable:
-        @functools.wraps(fn)
-        def inner(self, *args, **kw):
-            if args and isinstance(args[0], int) and not isinstance(args[0], bool):
-                check_id(args[0])  # a session id: beyond SQLite's integers is no session
-            try:
-                return fn(self, *args, **kw)
-            except sqlite3.Error as exc:
-                sid = args[0] if args and isinstance(args[0], int) and not isinstance(args[0], bool) else None
-                raise storage_error(exc, what if sid is None else f"session {sid}", self) from None
-
-        return inner
-
-    return wrap
 
 
 def pack_extra(fins_deg: list[float], fin_force_N: list[list[float]]) -> bytes:
@@ -675,27 +587,22 @@ class Store:
                 (session_id, -math.inf if t0 is None else t0, math.inf if t1 is None else t1),
             ).fetchall()
 
-    # --- decimated windows for charts --------------------------------------------------------------
+    # --- decimated windows for charts (app/session/thinning.py) -------------------------------------
     @guarded()
     def build_summaries(self, session_id: int) -> None:
-        cols = ("sess_s", *SUMMARY_CHANNELS)
-        a = self.array(session_id, cols)
+        a = self.array(session_id, ("sess_s", *SUMMARY_CHANNELS))
         with self.connect() as db:
             db.execute("DELETE FROM summary WHERE session_id = ?", (session_id,))
             if len(a) == 0:
                 return
-            for level in SUMMARY_LEVELS_S:
-                data = bucketize(a, a[0, 0], level)
-                db.execute(
-                    "INSERT INTO summary VALUES (?, ?, ?)", (session_id, level, data.astype(np.float64).tobytes())
-                )
+            db.executemany("INSERT INTO summary VALUES (?, ?, ?)", [(session_id, *s) for s in thinning.summaries(a)])
 
     @guarded()
     def window(
         self, session_id: int, t0: float | None = None, t1: float | None = None, max_points: int = 2000
     ) -> dict[str, Any]:
         """Min and max of every chart channel per bucket over [t0, t1] (session time), at most
-        ``max_points`` points per channel (two per bucket), peaks kept."""
+        ``max_points`` points per channel (two per bucket), peaks kept (``thinning.window``)."""
         if not 10 <= max_points <= 100_000:
             raise BadInput("max_points must be within 10-100000")
         with self.connect() as db:
@@ -703,13 +610,11 @@ class Store:
             info = self.summary(db, row)
             first, last = info["first_s"], info["last_s"]
             if first is None:
-                return {"t_s": [], "bucket_s": None, "resolution": "raw", "channels": {}}
+                return dict(thinning.EMPTY)
             t0 = first if t0 is None else max(first, t0)
             t1 = last if t1 is None else min(last, t1)
             if t1 < t0:
                 raise BadInput("t1 must not be before t0")
-            buckets = max(1, max_points // 2)
-            width = max((t1 - t0) / buckets, 1e-9)
             period = (last - first) / max(1, info["samples"] - 1) if info["samples"] > 1 else 0.01
             levels = (
                 []
@@ -727,20 +632,14 @@ class Store:
                 return self.window(session_id, t0, t1, max_points)
             except (DiskFull, Busy):
                 pass  # a full disk: read the samples themselves
-        usable = [(b, d) for b, d in levels if b <= width]
-        if width <= 1.5 * period or not usable:
-            a = self.array(session_id, ("sess_s", *SUMMARY_CHANNELS), t0, t1)
-            if len(a) <= max_points:
-                return _raw(a)
-            data = bucketize(a, t0, width, buckets)
-            resolution = "raw, bucketed"
-        else:
-            level, blob = usable[-1]
-            s = np.frombuffer(blob, dtype=np.float64).reshape(-1, 2 + 2 * len(SUMMARY_CHANNELS))
-            s = s[(s[:, 1] >= t0) & (s[:, 0] <= t1)]
-            data = merge_buckets(s, t0, width, buckets)
-            resolution = f"summary {level:g} s"
-        return _windowed(data, width, resolution)
+        return thinning.window(
+            t0,
+            t1,
+            max_points,
+            period,
+            levels,
+            lambda lo, hi: self.array(session_id, ("sess_s", *SUMMARY_CHANNELS), lo, hi),
+        )
 
     # --- tracks ------------------------------------------------------------------------------------
     @guarded()
@@ -794,59 +693,3 @@ class Store:
                     }
                 )
             return out
-
-
-def _bucket_starts(t: np.ndarray, t0: float, width: float, buckets: int | None) -> np.ndarray:
-    """Where each bucket of ``width`` from ``t0`` begins in the sorted times ``t``; with
-    ``buckets``, a time at the range's very end joins the last bucket."""
-    idx = np.floor((t - t0) / width).astype(np.int64)
-    if buckets is not None:
-        idx = np.minimum(idx, buckets - 1)
-    return np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
-
-
-def bucketize(a: np.ndarray, t0: float, width: float, buckets: int | None = None) -> np.ndarray:
-    """Rows (t, channels...) -> per bucket: t_min, t_max, min of each channel, max of each."""
-    starts = _bucket_starts(a[:, 0], t0, width, buckets)
-    vals = a[:, 1:]
-    with np.errstate(invalid="ignore"):
-        mins = np.fmin.reduceat(vals, starts, axis=0)
-        maxs = np.fmax.reduceat(vals, starts, axis=0)
-    tmin = a[starts, 0]
-    tmax = np.maximum.reduceat(a[:, 0], starts)
-    return np.column_stack([tmin, tmax, mins, maxs])
-
-
-def merge_buckets(s: np.ndarray, t0: float, width: float, buckets: int | None = None) -> np.ndarray:
-    """Coarser buckets from finer summary rows."""
-    if len(s) == 0:
-        return s
-    n = (s.shape[1] - 2) // 2
-    starts = _bucket_starts(s[:, 0], t0, width, buckets)
-    with np.errstate(invalid="ignore"):
-        mins = np.fmin.reduceat(s[:, 2 : 2 + n], starts, axis=0)
-        maxs = np.fmax.reduceat(s[:, 2 + n :], starts, axis=0)
-    return np.column_stack([s[starts, 0], np.maximum.reduceat(s[:, 1], starts), mins, maxs])
-
-
-def clean_floats(x: np.ndarray) -> list[float | None]:
-    """JSON-ready: rounded to 1e-6, NaN and infinities as None."""
-    return [None if not math.isfinite(v) else round(float(v), 6) for v in x]
-
-
-def _windowed(data: np.ndarray, width: float, resolution: str) -> dict[str, Any]:
-    n = len(SUMMARY_CHANNELS)
-    t = (data[:, 0] + data[:, 1]) / 2 if len(data) else np.zeros(0)
-    channels = {
-        ch: {"min": clean_floats(data[:, 2 + i]), "max": clean_floats(data[:, 2 + n + i])}
-        for i, ch in enumerate(SUMMARY_CHANNELS)
-    }
-    return {"t_s": clean_floats(t), "bucket_s": round(width, 6), "resolution": resolution, "channels": channels}
-
-
-def _raw(a: np.ndarray) -> dict[str, Any]:
-    channels = {
-        ch: {"min": clean_floats(a[:, 1 + i]), "max": clean_floats(a[:, 1 + i])}
-        for i, ch in enumerate(SUMMARY_CHANNELS)
-    }
-    return {"t_s": clean_floats(a[:, 0]), "bucket_s": None, "resolution": "raw", "channels": channels}
