@@ -260,10 +260,10 @@ class Twin:
         wire carries it (whole mHz, per mille, tenths of a degree)."""
         self.control.check(client)
         link = self._require_link()
-        wire_gait = link.wire_gait(gait)  # CommandInvalid for a gait the servos cannot do
-        result = await self._send("GAIT", lambda lk: lk.gait(wire_gait), client, gait=wire_gait.to_degrees())
-        self.predictor.gait_acked(wire_gait, result.ack.t_s)
-        self.gait = wire_gait
+        wire = link.wire_gait(gait)  # checked and encoded, once: CommandInvalid for a gait the servos cannot do
+        result = await self._send("GAIT", lambda lk: lk.gait(wire), client, gait=wire.gait.to_degrees())
+        self.predictor.gait_acked(wire.gait, result.ack.t_s)
+        self.gait = wire.gait
         return result
 
     async def set_pose(self, joint_angles_rad: tuple[float, ...], client: str | None = None) -> CommandResult:

@@ -68,6 +68,40 @@ def test_put_gait_answers_after_the_ack_with_the_effective_time(client):
     assert cycles == pytest.approx(round(cycles), abs=0.002)
 
 
+def test_a_gait_is_checked_and_encoded_once_on_its_way_to_the_wire(client, monkeypatch):
+    """One PUT /api/gait: the servos' check runs once, the gait is turned into the wire's
+    numbers once (the line is written as made then) and read back into a gait once on the host
+    (its rounding) and once by the robot; the model predicts exactly what the robot runs."""
+    from app.link import codec, link
+
+    calls = {"check": 0, "encode": 0, "read": 0}
+
+    def counted(name, real):
+        def wrapper(*args, **kw):
+            calls[name] += 1
+            return real(*args, **kw)
+
+        return wrapper
+
+    monkeypatch.setattr(link, "check_gait", counted("check", link.check_gait))
+    monkeypatch.setattr(codec, "gait_fields", counted("encode", codec.gait_fields))
+    monkeypatch.setattr(codec, "gait_of_fields", counted("read", codec.gait_of_fields))
+    predictor = client.app.state.twin.predictor
+    predicted = []
+    monkeypatch.setattr(
+        predictor, "gait_acked", lambda g, t, real=predictor.gait_acked: (predicted.append(g), real(g, t))
+    )
+    before = gaits_received(client)
+    r = client.put("/api/gait", json={"freq_hz": 0.8123, "gamma1_deg": 70.04, "tr_pwr": 0.3333})
+    assert r.status_code == 200, r.text
+    assert gaits_received(client) == before + 1
+    assert calls == {"check": 1, "encode": 1, "read": 2}
+    fw = robot(client).fw
+    ran = (fw.pending[0] if fw.pending is not None else fw.running).gait
+    assert predicted == [ran] and ran.freq_hz == pytest.approx(0.812, abs=1e-12)
+    assert r.json()["gait"]["gamma1_deg"] == pytest.approx(70.0) and r.json()["gait"]["tr_pwr"] == pytest.approx(0.333)
+
+
 @pytest.mark.parametrize(
     "body, fields",
     [

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from app.link.messages import (
     STATES,
@@ -134,20 +135,7 @@ def encode(message: Message) -> bytes:
             _int(m.imu_rate_hz, 1, 10000, "imu_rate_hz"),
         )
     elif isinstance(m, GaitCommand):
-        g = m.gait
-        p = "GAIT,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d,%d" % (
-            _int(m.seq, 0, SEQ_MODULO - 1, "seq"),
-            _int(g.freq_hz * 1000, 1, 99999, "freq"),
-            _int(g.tr_pwr * 1000, 0, 1000, "tr_pwr"),
-            _int(g.tr_rec * 1000, 0, 1000, "tr_rec"),
-            _deci(g.gamma0_rad, "gamma0"),
-            _deci(g.gamma1_rad, "gamma1"),
-            _deci(g.beta_pwr_rad, "beta_pwr"),
-            _deci(g.beta_rec_rad, "beta_rec"),
-            _int(g.scale_left * 1000, 0, 9999, "scale_left"),
-            _int(g.scale_right * 1000, 0, 9999, "scale_right"),
-            _deci(g.stroke_plane_rad, "stroke_plane"),
-        )
+        p = "GAIT,%d,%s" % (_int(m.seq, 0, SEQ_MODULO - 1, "seq"), _gait_text(gait_fields(m.gait)))
     elif isinstance(m, PoseCommand):
         p = "POSE,%d,%s" % (
             _int(m.seq, 0, SEQ_MODULO - 1, "seq"),
@@ -164,14 +152,73 @@ def encode(message: Message) -> bytes:
     return frame(p)
 
 
-def on_the_wire(gait: Gait) -> Gait:
-    """The gait as the robot receives it: rounded to the wire's units (mHz, per mille, 0.1 deg).
-    EncodeError if it cannot be written, or reads back as a gait the robot must refuse."""
-    (cmd,), _ = decode_all(encode(GaitCommand(0, gait)))
-    if isinstance(cmd, BadCommand):
-        raise EncodeError(f"the gait rounds to one the robot refuses ({cmd.reason})")
-    assert isinstance(cmd, GaitCommand)
-    return cmd.gait
+def gait_fields(g: Gait) -> tuple[int, ...]:
+    """A GAIT line's ten numbers after its sequence number, in the wire's units (mHz, per
+    mille, 0.1 deg). EncodeError if one is outside the wire's range."""
+    return (
+        _int(g.freq_hz * 1000, 1, 99999, "freq"),
+        _int(g.tr_pwr * 1000, 0, 1000, "tr_pwr"),
+        _int(g.tr_rec * 1000, 0, 1000, "tr_rec"),
+        _deci(g.gamma0_rad, "gamma0"),
+        _deci(g.gamma1_rad, "gamma1"),
+        _deci(g.beta_pwr_rad, "beta_pwr"),
+        _deci(g.beta_rec_rad, "beta_rec"),
+        _int(g.scale_left * 1000, 0, 9999, "scale_left"),
+        _int(g.scale_right * 1000, 0, 9999, "scale_right"),
+        _deci(g.stroke_plane_rad, "stroke_plane"),
+    )
+
+
+def gait_of_fields(n: tuple[int, ...] | list[int]) -> Gait:
+    """The gait a GAIT line's ten numbers (:func:`gait_fields`) stand for, in SI: the robot's
+    reading of them. ParameterError if they make no gait."""
+    return Gait(
+        freq_hz=n[0] * 1e-3,
+        tr_pwr=n[1] * 1e-3,
+        tr_rec=n[2] * 1e-3,
+        gamma0_rad=n[3] * DECIDEG,
+        gamma1_rad=n[4] * DECIDEG,
+        beta_pwr_rad=n[5] * DECIDEG,
+        beta_rec_rad=n[6] * DECIDEG,
+        scale_left=n[7] * 1e-3,
+        scale_right=n[8] * 1e-3,
+        stroke_plane_rad=n[9] * DECIDEG,
+    )
+
+
+def _gait_text(fields: tuple[int, ...]) -> str:
+    return ",".join(str(n) for n in fields)
+
+
+@dataclass(frozen=True)
+class WireGait:
+    """A gait rounded to the wire's units once (:func:`to_wire`): ``gait`` as the robot will
+    read it, ``text`` its GAIT line's fields, written as they are (:meth:`line`). The link's
+    ``wire_gait`` makes one after its check against the servos; ``Link.gait`` sends it without
+    checking or encoding it again."""
+
+    gait: Gait
+    text: str
+
+    def line(self, seq: int) -> bytes:
+        """The whole GAIT line with sequence number ``seq``."""
+        return frame("GAIT,%d,%s" % (_int(seq, 0, SEQ_MODULO - 1, "seq"), self.text))
+
+
+def to_wire(gait: Gait) -> WireGait:
+    """The gait as the robot receives it: rounded to the wire's units (mHz, per mille, 0.1 deg),
+    with its line's fields. EncodeError if it cannot be written, or rounds to a gait the robot
+    must refuse."""
+    fields = gait_fields(gait)
+    try:
+        wire = gait_of_fields(fields)
+    except ParameterError as exc:
+        raise EncodeError(f"the gait rounds to one the robot refuses (range:{_field_name(exc)})") from None
+    return WireGait(wire, _gait_text(fields))
+
+
+def _field_name(exc: ParameterError) -> str:
+    return exc.field.rsplit(".", 1)[-1].removesuffix("_rad")
 
 
 def _six(angles) -> tuple:
@@ -383,20 +430,9 @@ class Decoder:
         except ValueError:
             return BadCommand(seq, "GAIT", "fields")
         try:
-            g = Gait(
-                freq_hz=n[0] * 1e-3,
-                tr_pwr=n[1] * 1e-3,
-                tr_rec=n[2] * 1e-3,
-                gamma0_rad=n[3] * DECIDEG,
-                gamma1_rad=n[4] * DECIDEG,
-                beta_pwr_rad=n[5] * DECIDEG,
-                beta_rec_rad=n[6] * DECIDEG,
-                scale_left=n[7] * 1e-3,
-                scale_right=n[8] * 1e-3,
-                stroke_plane_rad=n[9] * DECIDEG,
-            )
+            g = gait_of_fields(n)
         except ParameterError as exc:
-            return BadCommand(seq, "GAIT", "range:" + exc.field.rsplit(".", 1)[-1].removesuffix("_rad"))
+            return BadCommand(seq, "GAIT", "range:" + _field_name(exc))
         return GaitCommand(seq, g)
 
     def _pose(self, f: list[bytes]) -> PoseCommand | BadCommand:

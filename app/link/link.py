@@ -44,7 +44,7 @@ from typing import get_args
 
 from serial import SerialException
 
-from app.link.codec import Decoder, EncodeError, encode, on_the_wire
+from app.link.codec import Decoder, EncodeError, WireGait, encode, to_wire
 from app.link.csvcodec import CsvDecoder
 from app.link.messages import (
     FAILSAFE_MS,
@@ -253,22 +253,24 @@ class Link:
         self._set_state("stopped", "")
 
     # --- commands -----------------------------------------------------------------------
-    def wire_gait(self, gait: Gait) -> Gait:
-        """The gait as the robot will run it (rounded to the wire's units), after the one check
-        that it keeps every servo within its limits and speed; CommandInvalid otherwise."""
+    def wire_gait(self, gait: Gait) -> WireGait:
+        """The gait as the robot will run it (rounded to the wire's units, its line's fields
+        encoded), after the one check that it keeps every servo within its limits and speed;
+        CommandInvalid otherwise. :meth:`gait` sends what this returns as it is."""
         try:
             check_gait(gait, self.servos)
-            return on_the_wire(gait)
+            return to_wire(gait)
         except ParameterError as exc:
             raise CommandInvalid(exc.field, exc.allowed, exc.value) from None
         except EncodeError as exc:
             raise CommandInvalid("Gait", str(exc)) from None
 
-    async def gait(self, gait: Gait) -> CommandResult:
-        """Send ``gait``, checked and rounded by :meth:`wire_gait` (CommandInvalid, and no byte
-        sent, if the servos cannot do it); the result's command holds the gait as sent."""
-        wire = self.wire_gait(gait)
-        result = await self._command(lambda seq: GaitCommand(seq, wire))
+    async def gait(self, gait: Gait | WireGait) -> CommandResult:
+        """Send ``gait``: a :class:`WireGait` from :meth:`wire_gait` as it is (checked and
+        encoded once, there), a plain Gait through :meth:`wire_gait` first (CommandInvalid, and
+        no byte sent, if the servos cannot do it); the result's command holds the gait as sent."""
+        wire = gait if isinstance(gait, WireGait) else self.wire_gait(gait)
+        result = await self._command(lambda seq: GaitCommand(seq, wire.gait), line=lambda seq: wire.line(seq))
         self._gait_acked = True
         return result
 
@@ -297,7 +299,11 @@ class Link:
             raise LinkReadOnly("this link reads a plain-CSV robot: it cannot send")
         await asyncio.to_thread(self._write, line)
 
-    async def _command(self, build: Callable[[int], Command], priority: int = 1) -> CommandResult:
+    async def _command(
+        self, build: Callable[[int], Command], priority: int = 1, line: Callable[[int], bytes] | None = None
+    ) -> CommandResult:
+        """Send the command ``build(seq)`` makes, as ``line(seq)`` (already encoded) or encoded
+        here; its result once acked."""
         if self.read_only:
             raise LinkReadOnly("this link reads a plain-CSV robot: it cannot send commands")
         if self._port is None:
@@ -306,7 +312,7 @@ class Link:
         seq = self._next_seq()
         command = build(seq)
         try:
-            line = encode(command)
+            data = encode(command) if line is None else line(seq)
         except EncodeError as exc:
             raise CommandInvalid(type(command).__name__, str(exc)) from None
         loop = self._loop
@@ -319,7 +325,7 @@ class Link:
             with self._cv:
                 ahead = self._out.qsize() + len(self._inflight)
             send_by, answer_by = now + self.ack_timeout_s * (1 + ahead), float("inf")
-        out = _Outgoing(priority, next(self._order), seq, line, command, future, send_by, answer_by)
+        out = _Outgoing(priority, next(self._order), seq, data, command, future, send_by, answer_by)
         if priority == 0:
             with self._cv:
                 self._urgent.append(out)
