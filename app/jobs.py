@@ -35,6 +35,7 @@ import math
 import multiprocessing
 import os
 import secrets
+import signal
 import sys
 import threading
 import time
@@ -68,8 +69,21 @@ class JobError(Exception):
         self.status = status
 
 
+class JobStopped(JobError):
+    """The job's worker was stopped by a signal (SIGTERM, SIGINT: the server, or the machine,
+    shutting down), not failed by its own error; ``signal`` names it."""
+
+    def __init__(self, signal_name: str) -> None:
+        super().__init__("JobStopped", f"the job was stopped ({signal_name}) before it ended")
+        self.signal = signal_name
+
+
 class JobTimeout(Exception):
     pass
+
+
+class _Stopped(BaseException):
+    """In a worker: a signal asked it to end (raised by its handler, reported to the server)."""
 
 
 class JobsBusy(Exception):
@@ -97,6 +111,7 @@ RETRY_S = 5.0  # when nothing running knows how long it will take
 CLOCK_COMPILING = "compiling"
 CLOCK_RESTART = "restart"
 COMPILE_LIMIT_S = 3600.0
+STOPPED = "the compile of the model's kernels ahead of need was stopped ({why}): they compile when first needed"
 
 
 def compile_first(parts: tuple[str, ...], progress: Callable[[Any], None] | None, **terms: Any) -> None:
@@ -150,6 +165,14 @@ def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
     from app.worker_priority import lower
 
     lower()  # forked from the forkserver, already low; spawned (no forkserver): now
+
+    def stopped(signum: int, frame: Any) -> None:
+        raise _Stopped(signal.Signals(signum).name)
+
+    # a stop sent to the whole process group (Ctrl-C, a service manager's SIGTERM) reaches the
+    # worker too, often before the server has cancelled its job: said as a stop, not a failure
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, stopped)
     try:
         module, _, name = target.partition(":")
         fn = getattr(importlib.import_module(module), name)
@@ -159,6 +182,9 @@ def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
 
         result = fn(*args, progress=progress, **kwargs)
         conn.send(("ok", result))
+    except _Stopped as exc:
+        with contextlib.suppress(Exception):
+            conn.send(("stopped", str(exc)))
     except BaseException as exc:  # report every failure; the parent decides
         with contextlib.suppress(Exception):  # the parent went away: nobody to tell
             from app.statuses import status_of
@@ -231,12 +257,14 @@ class Jobs:
         self._disown(slot.owner)
         self._slots.release()
 
-    async def warm_up(self, ready: Callable[[], bool] | None = None, wait_s: float = 300.0) -> None:
+    async def warm_up(
+        self, ready: Callable[[], bool] | None = None, wait_s: float = 300.0, target: str = "model.warmup:warm_up_job"
+    ) -> None:
         """Start the forkserver now (it imports the model once), not on the first upload; then,
         once ``ready()`` (the live twin's own compile is done: it must not slow the robot's
         HELLO) or after ``wait_s``, compile the gait lab's and the fit's kernels in a worker
         (``model.warmup``: a second once cached, minutes on a fresh install), so that the first
-        map or fit finds them made."""
+        map or fit finds them made (``target``: that job). A stop at shutdown is said as one."""
         try:
             await self.run("app.jobs:nothing", timeout_s=60.0)
         except Exception as exc:  # a machine where it cannot: jobs still start, slower
@@ -249,7 +277,13 @@ class Jobs:
             await asyncio.sleep(0.5)
         t0 = time.monotonic()
         try:
-            took = await self.run("model.warmup:warm_up_job", timeout_s=COMPILE_LIMIT_S, owner="server")
+            took = await self.run(target, timeout_s=COMPILE_LIMIT_S, owner="server")
+        except JobStopped as exc:  # a shutdown's signal reached the worker before the server cancelled it
+            log.warning(STOPPED.format(why=exc.signal))
+            return
+        except asyncio.CancelledError:
+            log.warning(STOPPED.format(why="the server is stopping"))
+            raise
         except Exception as exc:
             log.warning("the model's kernels could not be compiled ahead of need: %s", exc)
             return
@@ -359,6 +393,8 @@ class Jobs:
         if kind == "error":
             name, message, status = value
             raise JobError(name, message, status)
+        if kind == "stopped":
+            raise JobStopped(value)
         raise JobError("WorkerDied", f"the worker process ended without an answer (exit code {proc.exitcode})")
 
     def _end(self, proc: Any) -> None:

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from app.jobs import Jobs
+from app.jobs import STOPPED, Jobs
 
 
 def niceness(progress) -> int:
@@ -245,3 +245,44 @@ def test_the_warm_up_job_compiles_every_part_and_says_so():
     stages = [p["stage"] for p in seen]
     assert stages[-1] == "compiled" and seen[-1]["clock"] == "restart"
     assert sum("compiling" in s for s in stages) == 4 and all(p["of"] == 4 for p in seen)
+
+
+def test_a_warm_up_ended_by_a_shutdown_says_it_was_stopped_not_that_it_failed(caplog):
+    """A stop sent to the whole process group (Ctrl-C, a service manager's SIGTERM) reaches the
+    compiling worker before the server cancels the warm-up (it said "could not be compiled ...:
+    the worker process ended without an answer (exit code 255)"); the server's own cancel at
+    shutdown, too, is said as a stop."""
+    import signal
+
+    said = lambda: [r.getMessage() for r in caplog.records if r.name == "fintwin.jobs"]  # noqa: E731
+
+    async def main():
+        jobs = Jobs()
+        try:
+            for stop in ("SIGTERM", "cancel"):
+                caplog.clear()
+                task = asyncio.create_task(jobs.warm_up(target="test_jobs:waiting_for", wait_s=0.0))
+                # its first progress: the worker is past its signal handlers' setting
+                await until(lambda: any(s.progress for s in jobs._held), what="the job's first progress")
+                if stop == "SIGTERM":
+                    (proc,) = tuple(jobs._running)
+                    os.kill(proc.pid, signal.SIGTERM)
+                    await asyncio.wait_for(task, 30)
+                    assert said() == [STOPPED.format(why="SIGTERM")]
+                else:
+                    task.cancel()
+                    with pytest.raises(asyncio.CancelledError):
+                        await task
+                    assert said() == [STOPPED.format(why="the server is stopping")]
+                assert jobs.running == 0
+        finally:
+            jobs.close()
+
+    with caplog.at_level("INFO", logger="fintwin.jobs"):
+        asyncio.run(main())
+
+
+def waiting_for(progress) -> None:
+    """A job that runs until it is stopped."""
+    progress({"done": 0, "of": 1, "unit": "files"})
+    time.sleep(120)
