@@ -173,3 +173,24 @@ def test_architecture_names_every_module():
         if p.suffix in (".py", ".js") and p.name != "__init__.py"
     }
     assert listed == present, (sorted(present - listed), sorted(listed - present))
+
+
+def test_the_buses_header_names_every_topic_the_page_uses():
+    """static/js/bus.js's header lists the topics (in double quotes), and they are exactly those
+    that the page's modules publish (``emit``) or subscribe to (``on``): a topic added, renamed or
+    dropped must be said there. A topic published and never heard, or heard and never published,
+    is a mistake too (one was: "reconnecting", which the banner reads from stream.js itself)."""
+    js = ROOT / "static" / "js"
+    header = []
+    for line in (js / "bus.js").read_text(encoding="utf-8").splitlines()[1:]:
+        if not line.startswith("//"):
+            break
+        header.append(line)
+    listed = set(re.findall(r'"([a-z0-9-]+)"', "\n".join(header).split("Topics:", 1)[1]))
+    source = "\n".join(p.read_text(encoding="utf-8") for p in sorted(js.glob("*.js")))
+    emitted = set(re.findall(r'\bemit\("([a-z0-9-]+)"', source))
+    heard = set(re.findall(r'\bon\("([a-z0-9-]+)"', source))
+    for loop in re.findall(r"for \(const topic of \[([^\]]*)\]\) on\(topic", source):
+        heard |= set(re.findall(r'"([a-z0-9-]+)"', loop))
+    assert listed == emitted | heard, (sorted((emitted | heard) - listed), sorted(listed - (emitted | heard)))
+    assert emitted == heard, (sorted(emitted - heard), sorted(heard - emitted))

@@ -2,7 +2,7 @@
 // The page's shared state and a tiny publish/subscribe between the modules.
 // Topics: "hello" (also after a reconnect: `state.resumed` says whether it kept this viewer's id),
 // "status", "sample", "fins", "event", "replay", "fit", "suggestion",
-// "online" (the websocket is open or not), "reconnecting", "perm" (what this viewer may do changed),
+// "online" (the websocket is open or not), "perm" (what this viewer may do changed),
 // "profiles", "sessions", "gait-fields", "chart-gap", "stale" (no sample for a second, or back),
 // "tab" (a drawer tab opened), "replay-state" (this tab starts or stops replaying).
 

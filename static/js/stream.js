@@ -72,8 +72,7 @@ function lost() {
   const delay = BACKOFF_MS[Math.min(attempt, BACKOFF_MS.length - 1)];
   attempt++;
   reconnect.at = performance.now() + delay;
-  reconnect.attempt = attempt;
-  emit("reconnecting", reconnect);
+  reconnect.attempt = attempt;          // the banner reads `reconnect` as it redraws (banner.js)
   clearTimeout(timer);
   timer = setTimeout(() => connect(reconnect.stats), delay);
 }
