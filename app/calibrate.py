@@ -12,25 +12,45 @@ import logging
 import math
 import secrets
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from app import stream
-from app.jobs import compile_first, with_eta
+from app.hub import Hub
+from app.jobs import Jobs, Slot, compile_first, with_eta
+from app.link.messages import Imu
 from app.profiles import Profile, ProfileError, Profiles
 from app.session import compare as cmp
 from app.session.store import Store
 from model import DEG, FishParams, Gait
+from model._typing import FloatArray
 from model.calibrate import DEFAULT_PARAMS, FitError, FitResult, Recording, fit, max_model_runs
 from model.params import BUILT_IN_VARIANTS
 from model.replay import Schedule
 from model.simulate import State
 from model.stepper import Hold
 
+if TYPE_CHECKING:
+    from app.twin import Twin
+
 log = logging.getLogger("fintwin.calibrate")
 VARIANTS = BUILT_IN_VARIANTS  # the paper's model, then every extension
+Progress = Callable[[dict[str, Any]], None]  # a job's progress (app.jobs), a fit's
+Segment = tuple[float, float]  # a gait segment's start and end (robot time, s)
+# the live refit's input (LiveCalibration.prepare): t_s, raw readings, command times and
+# motions, gait segments, the prediction's initial state, the model's parameters
+RefitInput = tuple[
+    FloatArray, FloatArray, list[float], list[Gait | Hold], list[Segment], tuple[float, ...], dict[str, Any]
+]
+
+
+class FitProgress(Protocol):
+    """:func:`fit_progress`'s reporter: a fit's progress (its ``info``) at a stage."""
+
+    def __call__(self, info: dict[str, Any], stage: str = "fitting") -> None: ...
 
 
 def recording(store: Store, session_id: int) -> Recording:
@@ -134,7 +154,7 @@ def fit_session(
     start: str | None = None,
     holdout: float = 0.3,
     save: str | None = None,
-    progress=None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """Fit a stored session; its report (``fintwin sessions fit --json``), with the fitted
     parameters as ``params``; ``save`` keeps them as a profile."""
@@ -179,7 +199,7 @@ def fit_session(
 FIT_EVALUATIONS = 60  # model.calibrate.fit's max_evaluations: least_squares' max_nfev
 
 
-def fit_progress(progress, k: int, max_evaluations: int = FIT_EVALUATIONS):
+def fit_progress(progress: Progress | None, k: int, max_evaluations: int = FIT_EVALUATIONS) -> FitProgress:
     """The fit's progress as n of N: ``done`` model evaluations so far. The fit stops when it
     has converged, which it cannot know ahead, so ``of`` is None; ``at_most`` is the bound its
     budget sets (``model.calibrate.max_model_runs``: the fit, its reweighting, the seeded
@@ -221,7 +241,8 @@ def report_of(result: FitResult, session_id: int, from_name: str, holdout: float
 def _params(params: FishParams) -> dict[str, Any]:
     from model.params import to_dict
 
-    return to_dict(params)
+    out: dict[str, Any] = to_dict(params)
+    return out
 
 
 def fit_job(
@@ -231,7 +252,7 @@ def fit_job(
     start: str | None,
     holdout: float,
     save: str | None,
-    progress=None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """The server's fit, in a worker process: the fit's kernels compiled first (its time limit
     counts from there)."""
@@ -253,13 +274,13 @@ class Busy(Exception):
 class FitJobs:
     """One fit at a time per session, in a worker process; each job's state on the stream."""
 
-    def __init__(self, hub, jobs, data_dir: Path) -> None:
+    def __init__(self, hub: Hub, jobs: Jobs, data_dir: Path) -> None:
         self.hub = hub
         self.jobs = jobs
         self.data_dir = Path(data_dir)
-        self.latest: dict[int, Any] = {}  # session id -> its last job's message
+        self.latest: dict[int | None, stream.Fit] = {}  # session id -> its last job's message
         self.owners: dict[int, str | None] = {}  # session id -> who started its last job
-        self._tasks: dict[int, asyncio.Task] = {}
+        self._tasks: dict[int, asyncio.Task[None]] = {}
 
     def running(self, session_id: int) -> bool:
         task = self._tasks.get(session_id)
@@ -273,7 +294,7 @@ class FitJobs:
         holdout: float,
         save: str | None,
         owner: str | None = None,
-    ) -> Any:
+    ) -> stream.Fit:
         """Start a fit for ``owner``: Busy while one of this session runs, JobsBusy (app.jobs)
         when the owner holds its share of the workers or none is free."""
         if self.running(session_id):
@@ -297,7 +318,9 @@ class FitJobs:
         self._tasks[session_id] = asyncio.create_task(self._run(msg, names, start, holdout, save, slot), name=job_id)
         return msg
 
-    async def _run(self, msg, names, start, holdout, save, slot) -> None:
+    async def _run(
+        self, msg: stream.Fit, names: list[str], start: str | None, holdout: float, save: str | None, slot: Slot
+    ) -> None:
         def progress(info: dict[str, Any]) -> None:
             self._publish(dataclasses.replace(msg, progress=info))
 
@@ -334,7 +357,7 @@ class FitJobs:
         task.cancel()
         return True
 
-    def _publish(self, msg) -> None:
+    def _publish(self, msg: stream.Fit) -> None:
         self.latest[msg.session_id] = msg
         self.hub.publish(msg)
 
@@ -344,16 +367,16 @@ class FitJobs:
 
 
 def fit_live(
-    t_s: np.ndarray,
-    imu: np.ndarray,
+    t_s: FloatArray,
+    imu: FloatArray,
     times: list[float],
-    motions: list,
-    segments: list,
+    motions: list[Gait | Hold],
+    segments: list[Segment],
     initial: tuple[float, float, float],
     params: dict[str, Any],
     names: list[str],
-    progress=None,
-) -> dict:
+    progress: Progress | None = None,
+) -> dict[str, Any]:
     """The live refit, in a worker process on one core: the last minute of the stream (``imu``:
     its raw readings, ax, ay, az, gx, gy, gz, levelled here as a recording is: the live
     predictor's levelling is aided by its own model's prediction, which the fit's models are not)."""
@@ -408,7 +431,13 @@ class LiveCalibration:
     MIN_S = 20.0
 
     def __init__(
-        self, twin, hub, jobs, every_s: float = 10.0, names: list[str] | None = None, min_improvement: float = 0.1
+        self,
+        twin: Twin,
+        hub: Hub,
+        jobs: Jobs,
+        every_s: float = 10.0,
+        names: list[str] | None = None,
+        min_improvement: float = 0.1,
     ) -> None:
         self.twin = twin
         self.hub = hub
@@ -417,16 +446,16 @@ class LiveCalibration:
         self.names = names or list(DEFAULT_PARAMS)
         self.min_improvement = min_improvement
         # (t, ax, ay, az, gx, gy, gz, u, v, r): the raw readings (fit_live levels them) and the prediction's state
-        self.samples: collections.deque = collections.deque()
-        self.commands: list[tuple[float, Any]] = []
+        self.samples: collections.deque[tuple[float, ...]] = collections.deque()
+        self.commands: list[tuple[float, Gait | Hold]] = []
         self.suggestions: dict[str, tuple[stream.Suggestion, dict[str, Any]]] = {}
         self.fits = 0
-        self._task: asyncio.Task | None = None
-        self._loop_task: asyncio.Task | None = None
+        self._task: asyncio.Task[None] | None = None
+        self._loop_task: asyncio.Task[None] | None = None
         twin.sample_sinks.append(self.on_sample)
         twin.command_sinks.append(self.on_command)
 
-    def on_sample(self, imu, pred) -> None:
+    def on_sample(self, imu: Imu, pred: stream.Pred | None) -> None:
         s = self.samples
         if s and imu.t_s < s[-1][0]:
             s.clear()  # a reboot: the clock went back
@@ -439,7 +468,7 @@ class LiveCalibration:
 
     def on_command(self, name: str, payload: Any, t_effective_s: float) -> None:
         if name == "GAIT" and payload:
-            motion: Any = Gait.from_degrees(**payload)
+            motion: Gait | Hold = Gait.from_degrees(**payload)
         elif name == "POSE" and payload:
             motion = Hold(tuple(x * DEG for x in payload))
         else:
@@ -462,7 +491,7 @@ class LiveCalibration:
                 if job is not None:
                     self._task = asyncio.create_task(self._refit(*job))
 
-    def prepare(self) -> tuple | None:
+    def prepare(self) -> RefitInput | None:
         """The refit's input, or None when the last minute has too little of a gait."""
         s = self.samples
         if len(s) < 50 or s[-1][0] - s[0][0] < self.MIN_S or not isinstance(self.twin.gait, Gait):
@@ -491,7 +520,16 @@ class LiveCalibration:
             _params(self.twin.params),
         )
 
-    async def _refit(self, t_s, meas, times, motions, segments, initial, params) -> None:
+    async def _refit(
+        self,
+        t_s: FloatArray,
+        meas: FloatArray,
+        times: list[float],
+        motions: list[Gait | Hold],
+        segments: list[Segment],
+        initial: tuple[float, ...],
+        params: dict[str, Any],
+    ) -> None:
         based_on = self.twin.profile or self.twin.params.variant_name
         try:
             report = await self.jobs.run(

@@ -43,6 +43,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
 from typing import Any, Literal
 
 log = logging.getLogger("fintwin.jobs")
@@ -161,7 +162,7 @@ class Slot:
         return None if self.progress is None else self.progress.get("eta_s")
 
 
-def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
+def _child(conn: Connection, target: str, args: tuple[Any, ...], kwargs: dict[str, Any]) -> None:
     from app.worker_priority import lower
 
     lower()  # forked from the forkserver, already low; spawned (no forkserver): now
@@ -197,14 +198,18 @@ def _child(conn: Connection, target: str, args: tuple, kwargs: dict) -> None:
 class Jobs:
     def __init__(self, max_workers: int = 2, queue_wait_s: float = 5.0) -> None:
         methods = multiprocessing.get_all_start_methods()
-        self._ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        self._ctx = (
+            multiprocessing.get_context("forkserver")
+            if "forkserver" in methods
+            else multiprocessing.get_context("spawn")
+        )
         if "forkserver" in methods:
             self._ctx.set_forkserver_preload(_main_preload() + PRELOAD)
         self.max_workers = max_workers
         self.queue_wait_s = queue_wait_s
         self.per_owner = max(1, max_workers - 1)
         self._slots = asyncio.Semaphore(max_workers)
-        self._running: set[Any] = set()
+        self._running: set[BaseProcess] = set()
         self._held: list[Slot] = []  # slots acquired (running jobs)
         self._owned: dict[str, int] = {}  # owner -> slots held or waited for
         self.started = 0
@@ -319,8 +324,8 @@ class Jobs:
     async def _run(
         self,
         target: str,
-        args: tuple,
-        kwargs: dict,
+        args: tuple[Any, ...],
+        kwargs: dict[str, Any],
         timeout_s: float,
         on_progress: Callable[[Any], None] | None,
         slot: Slot,
@@ -334,7 +339,7 @@ class Jobs:
                 on_progress(slot.progress)
 
         parent, child = self._ctx.Pipe(duplex=False)
-        proc = self._ctx.Process(  # type: ignore[attr-defined]
+        proc = self._ctx.Process(
             target=_child,
             args=(child, target, args, kwargs),
             daemon=True,
@@ -397,7 +402,7 @@ class Jobs:
             raise JobStopped(value)
         raise JobError("WorkerDied", f"the worker process ended without an answer (exit code {proc.exitcode})")
 
-    def _end(self, proc: Any) -> None:
+    def _end(self, proc: BaseProcess) -> None:
         self._running.discard(proc)
         if proc.is_alive():
             proc.terminate()
@@ -434,7 +439,7 @@ class Job:
     error: dict[str, Any] | None = None  # {"status": the HTTP status it would have had, "msg": ...}
     ended_wall: float | None = None
     ended: float | None = None  # monotonic, for keeping it a while
-    task: asyncio.Task | None = None
+    task: asyncio.Task[None] | None = None
 
     def to_dict(self, result: bool = True) -> dict[str, Any]:
         out: dict[str, Any] = {

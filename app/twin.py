@@ -23,7 +23,7 @@ from app.config import Settings
 from app.control import Control, LimitsWidened
 from app.fidelity import FidelityWindow
 from app.hub import Hub
-from app.link.link import FAILSAFE_NOTE, STOP_ANSWER_S, CommandResult, CommandTimeout, Link, LinkError
+from app.link.link import FAILSAFE_NOTE, STOP_ANSWER_S, Batch, CommandResult, CommandTimeout, Link, LinkError
 from app.link.link import LinkEvent as LinkStateChange
 from app.link.messages import FAULTS, Ack, Fin, Hello, Imu, Status
 from app.link.url import LinkUrl, parse
@@ -68,7 +68,7 @@ class Twin:
         self.recorder: Recorder | None = None  # set by the server
         self.sample_sinks: list[Callable[[Imu, stream.Pred | None], None]] = []
         self.command_sinks: list[Callable[[str, Any, float], None]] = []
-        self._status_task: asyncio.Task | None = None
+        self._status_task: asyncio.Task[None] | None = None
         self._link_lock = asyncio.Lock()
 
     # --- life cycle --------------------------------------------------------------------------
@@ -109,11 +109,10 @@ class Twin:
         return self.link.status() if self.link is not None else {"state": "none", "url": None}
 
     # --- from the robot (on the loop's thread) -------------------------------------------------
-    def _on_link(self, batch: list) -> None:
+    def _on_link(self, batch: Batch) -> None:
         publish = self.hub.publish
         for m in batch:
-            kind = type(m)
-            if kind is Imu:
+            if type(m) is Imu:
                 self.last_phase = m.phase
                 predictor = self.predictor
                 pred = predictor.on_imu(m)
@@ -144,7 +143,7 @@ class Twin:
                     self.emit(dataclasses.replace(fault, wall_s=time.time()))
                 for sink in self.sample_sinks:
                     sink(m, pred)
-            elif kind is Fin:
+            elif type(m) is Fin:
                 publish(
                     stream.Fins(
                         t_s=m.t_s,
@@ -154,7 +153,7 @@ class Twin:
                         right_deg=[a / DEG for a in m.angles_rad[3:]],
                     )
                 )
-            elif kind is LinkStateChange:
+            elif type(m) is LinkStateChange:
                 self.emit(stream.LinkEvent(source="live", wall_s=m.wall_s, state=m.state, detail=m.detail))
                 if m.state != "up":
                     # what the robot does now is unknown until its next status line (it may be
@@ -165,11 +164,11 @@ class Twin:
                         acked=g.acked, t_effective_s=g.t_effective_s, seq=g.seq, prediction=g.prediction
                     )
                 self.publish_status()
-            elif kind is Status:
+            elif type(m) is Status:
                 self._robot_status(m)
-            elif kind is Hello:
+            elif type(m) is Hello:
                 self.emit(stream.RobotEvent(source="live", wall_s=time.time(), hello=m._asdict()))
-            elif kind is Ack:
+            elif type(m) is Ack:
                 pass  # commands resolve through the link's futures
 
     def _robot_status(self, m: Status) -> None:

@@ -33,15 +33,19 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from scipy.optimize import least_squares
 from scipy.stats import chi2
 
+from model._typing import FloatArray
 from model.body import body_constants
 from model.errors import ParameterError
 from model.estimator import ACCEL_LSB_M_S2, GYRO_LSB_RAD_S, Estimator, EstimatorNoise
 from model.params import FishParams, Gait
 from model.replay import Schedule, predict
 from model.simulate import State
+
+BoolArray = npt.NDArray[np.bool_]  # a mask of samples, parameters (as model/lab.py writes it)
 
 CHANNELS = ("accel_x", "accel_y", "yaw_rate")
 DEFAULT_PARAMS = ("fin.force_scale", "servos.lag_s", "body.drag_coefficient")
@@ -101,8 +105,8 @@ class Recording:
     fit passes the prediction through the same filter's response on a level hull
     (:meth:`as_measured`) and compares like with like."""
 
-    t_s: np.ndarray
-    meas: np.ndarray  # (n, 3)
+    t_s: FloatArray
+    meas: FloatArray  # (n, 3)
     schedule: Schedule
     segments: tuple[tuple[float, float], ...]
     initial: State = field(default_factory=State)
@@ -119,7 +123,7 @@ class Recording:
         if self.initial_std is not None and not all(math.isfinite(s) and s > 0.0 for s in self.initial_std):
             raise ValueError("initial_std must be three standard deviations > 0")
 
-    def as_measured(self, pred: np.ndarray) -> np.ndarray:
+    def as_measured(self, pred: FloatArray) -> FloatArray:
         """A prediction (n, 3: forward and lateral acceleration, yaw rate) as this recording
         measured it: levelled as its ``meas`` were, when they were."""
         if self.level_gain_per_s is None:
@@ -127,7 +131,7 @@ class Recording:
         return level_response(self.t_s, pred, np.all(np.isfinite(self.meas), axis=1), self.level_gain_per_s)
 
 
-def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s: float, block: int = 64) -> np.ndarray:
+def level_response(t_s: FloatArray, pred: FloatArray, ok: BoolArray, gain_per_s: float, block: int = 64) -> FloatArray:
     """What ``model.attitude.level_series`` makes of the model's IMU on a level hull (specific
     force ``pred[:, 0:2]`` and g on z, yaw rate ``pred[:, 2]``, the gyro's x and y zero), to
     first order in the tilt: the filter's estimated "up" e follows the measured specific force
@@ -171,20 +175,20 @@ def level_response(t_s: np.ndarray, pred: np.ndarray, ok: np.ndarray, gain_per_s
 @dataclass(frozen=True)
 class FitResult:
     names: tuple[str, ...]
-    values: np.ndarray
-    ci95: np.ndarray  # (k, 2)
-    biases: np.ndarray
-    biases_ci95: np.ndarray
-    correlation: np.ndarray
+    values: FloatArray
+    ci95: FloatArray  # (k, 2)
+    biases: FloatArray
+    biases_ci95: FloatArray
+    correlation: FloatArray
     before: dict[str, dict[str, float | None]]
     after: dict[str, dict[str, float | None]]
     warnings: tuple[str, ...]
     params: FishParams  # the starting parameters with the fitted values
     elapsed_s: float
     iterations: int
-    prediction: np.ndarray  # (n, 3): the fitted model, biases included
+    prediction: FloatArray  # (n, 3): the fitted model, biases included
     ci95_methods: tuple[str, ...] = ()  # per parameter: "profile", "profile (to the bound)", "jacobian"
-    ci95_jacobian: np.ndarray | None = None  # (k, 2): the Jacobian's intervals, for comparison
+    ci95_jacobian: FloatArray | None = None  # (k, 2): the Jacobian's intervals, for comparison
     noise: dict[str, dict[str, Any]] = field(default_factory=dict)  # per channel: weights and whiteness
     initial: dict[str, Any] | None = None  # the fitted initial state (a recording begun mid-swim) and its source
     cost: float = float("nan")  # the weighted cost at the solution
@@ -228,7 +232,7 @@ def _num(x: float) -> float | None:
 
 
 # --- parameters: dotted names, an index into a tuple, a None that means "derived" ------------------
-_DERIVED = {
+_DERIVED: dict[str, Callable[[FishParams], float]] = {
     "body.mass_kg": lambda p: body_constants(p).mass_kg,
     "body.yaw_inertia_kg_m2": lambda p: body_constants(p).yaw_inertia_kg_m2,
     "body.nose_x_m": lambda p: p.body.x1_m,
@@ -284,7 +288,7 @@ def check_names(params: FishParams, names: Sequence[str]) -> list[str]:
     return out
 
 
-def with_values(params: FishParams, names: Sequence[str], values: Sequence[float] | np.ndarray) -> FishParams:
+def with_values(params: FishParams, names: Sequence[str], values: Sequence[float] | FloatArray) -> FishParams:
     overrides: dict[str, dict[str, Any]] = {}
     for name, v in zip(names, values, strict=True):
         base, index = _split(name)
@@ -299,7 +303,7 @@ def with_values(params: FishParams, names: Sequence[str], values: Sequence[float
 
 
 # --- the noise: the sensors' own, and what the fit leaves --------------------------------------------
-def noise(meas: np.ndarray) -> np.ndarray:
+def noise(meas: FloatArray) -> FloatArray:
     """Each channel's white noise before any fit: the spread of second differences (white noise
     of variance s^2 gives 6 s^2 there; a beat of a few hertz at 100 Hz adds almost nothing; the
     largest 5% left out, which takes a normal's mean square to ``TRIMMED_5`` of itself),
@@ -315,7 +319,7 @@ def noise(meas: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def correlation_time(e: np.ndarray) -> float:
+def correlation_time(e: FloatArray) -> float:
     """The integrated autocorrelation time of a residual series, in samples (1: white):
     tau = 1 + 2 sum_k rho_k, summed over lags k < 5 tau (Sokal's window), at most n / 20.
     N samples hold N / tau independent ones' worth of information."""
@@ -335,7 +339,7 @@ def correlation_time(e: np.ndarray) -> float:
     return float(min(max(tau, 1.0), n / 20.0))
 
 
-def ljung_box(e: np.ndarray, lags: int = LB_LAGS) -> tuple[float, float]:
+def ljung_box(e: FloatArray, lags: int = LB_LAGS) -> tuple[float, float]:
     """Ljung-Box's Q = n (n + 2) sum_k rho_k^2 / (n - k) over ``lags`` lags and its p-value
     (chi-square with ``lags`` degrees of freedom): small when the series is not white."""
     x = e[np.isfinite(e)]
@@ -349,7 +353,7 @@ def ljung_box(e: np.ndarray, lags: int = LB_LAGS) -> tuple[float, float]:
     return q, float(chi2.sf(q, lags))
 
 
-def holdout_mask(t_s: np.ndarray, segments: Sequence[tuple[float, float]], fraction: float) -> np.ndarray:
+def holdout_mask(t_s: FloatArray, segments: Sequence[tuple[float, float]], fraction: float) -> BoolArray:
     """True for the samples in the last ``fraction`` of each gait segment."""
     out = np.zeros(len(t_s), dtype=bool)
     for start, end in segments:
@@ -358,7 +362,7 @@ def holdout_mask(t_s: np.ndarray, segments: Sequence[tuple[float, float]], fract
     return out
 
 
-def rmse(pred: np.ndarray, meas: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
+def rmse(pred: FloatArray, meas: FloatArray, mask: BoolArray) -> dict[str, float | None]:
     out = {}
     for k, ch in enumerate(CHANNELS):
         ok = mask & np.isfinite(pred[:, k]) & np.isfinite(meas[:, k])
@@ -443,7 +447,7 @@ class _Problem:
     fraction of a millisecond and jumping outside, a derivative that is zero or huge."""
 
     def __init__(
-        self, rec: Recording, start: FishParams, names: Sequence[str], fitted: np.ndarray, fit_initial: bool
+        self, rec: Recording, start: FishParams, names: Sequence[str], fitted: BoolArray, fit_initial: bool
     ) -> None:
         self.rec, self.start, self.names, self.fitted = rec, start, list(names), fitted
         self.k = len(names)
@@ -457,7 +461,7 @@ class _Problem:
         self.lag_index = self.names.index("servos.lag_s") if "servos.lag_s" in self.names else None
         dt = np.diff(rec.t_s)
         self.period = float(np.median(dt)) if len(dt) else 0.01
-        self.cache: dict[bytes, np.ndarray] = {}
+        self.cache: dict[bytes, FloatArray] = {}
         self.evaluations = 0
         self.scale = np.ones(3)  # each channel's sigma * sqrt(tau): the weights
         # the smoother's estimate of the initial state, a prior on the fitted one (3 more residuals)
@@ -465,14 +469,14 @@ class _Problem:
         if self.m and rec.initial_std is not None:
             self.prior = (rec.initial.as_array()[:3], np.asarray(rec.initial_std, dtype=float))
 
-    def initial(self, z: np.ndarray) -> State:
+    def initial(self, z: FloatArray) -> State:
         if not self.m:
             return self.rec.initial
         a = self.rec.initial.as_array()
         a[:3] = z[self.k : self.k + 3]
         return State(*map(float, a))
 
-    def run(self, zs: list[np.ndarray]) -> list[np.ndarray]:
+    def run(self, zs: list[FloatArray]) -> list[FloatArray]:
         """The prediction (n, 3) as measured, biases not added, for each z (its model part)."""
         keys = [z[: self.k + self.m].tobytes() for z in zs]
         todo = {key: z for key, z in zip(keys, zs, strict=True) if key not in self.cache}
@@ -485,12 +489,12 @@ class _Problem:
             self.evaluations += len(todo)
         return [self.cache[key] for key in keys]
 
-    def errors(self, z: np.ndarray, pred: np.ndarray | None = None) -> np.ndarray:
+    def errors(self, z: FloatArray, pred: FloatArray | None = None) -> FloatArray:
         """(fitted samples, 3): prediction + bias - measurement."""
         p = self.run([z])[0] if pred is None else pred
         return p[self.fitted] + self.offset(z, self.fitted) - self.rec.meas[self.fitted]
 
-    def offset(self, z: np.ndarray, rows: np.ndarray | slice = slice(None)) -> np.ndarray:
+    def offset(self, z: FloatArray, rows: BoolArray | slice = slice(None)) -> FloatArray:
         """(rows, 3): the biases, with the levelled channels' transients."""
         out = np.tile(z[-3:], (len(self.settle[rows]), 1))
         if self.l:
@@ -498,19 +502,20 @@ class _Problem:
             out[:, :2] += np.outer(self.settle[rows], a)
         return out
 
-    def residuals(self, z: np.ndarray, pred: np.ndarray | None = None) -> np.ndarray:
+    def residuals(self, z: FloatArray, pred: FloatArray | None = None) -> FloatArray:
         """The weighted residuals: the fitted samples', then the prior's on the initial state."""
         r = np.nan_to_num(self.errors(z, pred) / self.scale, nan=0.0).ravel()
         if self.prior is None:
             return r
         mu, sd = self.prior
-        return np.r_[r, (z[self.k : self.k + 3] - mu) / sd]
+        with_prior: FloatArray = np.r_[r, (z[self.k : self.k + 3] - mu) / sd]
+        return with_prior
 
-    def cost(self, z: np.ndarray) -> float:
+    def cost(self, z: FloatArray) -> float:
         r = self.residuals(z)
         return float(r @ r)
 
-    def jacobian(self, z: np.ndarray, steps: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    def jacobian(self, z: FloatArray, steps: FloatArray, hi: FloatArray) -> FloatArray:
         km = self.k + self.m
         probes, hs, cols = [z], [], []
         for i in range(km):
@@ -612,13 +617,13 @@ def fit(
     live = norms > 1e-9 * max(norms.max(initial=0.0), 1e-300)
     free = np.r_[live, [True] * (m + lv + 3)]
 
-    def solve(z_from: np.ndarray, budget: int) -> tuple[np.ndarray, int]:
-        def res(zf: np.ndarray) -> np.ndarray:
+    def solve(z_from: FloatArray, budget: int) -> tuple[FloatArray, int]:
+        def res(zf: FloatArray) -> FloatArray:
             z = z_from.copy()
             z[free] = zf
             return prob.residuals(z)
 
-        def jac(zf: np.ndarray) -> np.ndarray:
+        def jac(zf: FloatArray) -> FloatArray:
             z = z_from.copy()
             z[free] = zf
             if progress is not None:
@@ -784,18 +789,19 @@ def max_model_runs(k: int, max_evaluations: int = 60) -> int:
     return per * solves + MULTI_STARTS + 2 * PROFILE_ROUNDS * 2 * k + 1
 
 
-def _without(corr: np.ndarray, k: int) -> np.ndarray:
+def _without(corr: FloatArray, k: int) -> FloatArray:
     """The correlations of the parameters and the biases (the initial state's and the
     levelling's transients left out)."""
     keep = np.r_[np.arange(k), np.arange(len(corr) - 3, len(corr))]
-    return corr[np.ix_(keep, keep)]
+    kept: FloatArray = corr[np.ix_(keep, keep)]
+    return kept
 
 
-def _fmt(names: Sequence[str], x: np.ndarray) -> str:
+def _fmt(names: Sequence[str], x: FloatArray) -> str:
     return ", ".join(f"{n} {v:.4g}" for n, v in zip(names, x, strict=True))
 
 
-def _seeds(lo: np.ndarray, hi: np.ndarray, x0: np.ndarray, live: np.ndarray, n: int) -> list[np.ndarray]:
+def _seeds(lo: FloatArray, hi: FloatArray, x0: FloatArray, live: BoolArray, n: int) -> list[FloatArray]:
     """``n`` seeded points in the bounds (log-uniform where both bounds are positive), the
     parameters that do not change the prediction kept at the start."""
     rng = np.random.default_rng(20261221)
@@ -814,7 +820,21 @@ def _seeds(lo: np.ndarray, hi: np.ndarray, x0: np.ndarray, live: np.ndarray, n: 
     return out
 
 
-def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods, ci_jac):
+def _profile(
+    prob: _Problem,
+    zs: FloatArray,
+    J: FloatArray,
+    cov: FloatArray,
+    free: BoolArray,
+    live: BoolArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    lo_z: FloatArray,
+    hi_z: FloatArray,
+    best: float,
+    methods: list[str],
+    ci_jac: FloatArray,
+) -> tuple[FloatArray, list[str]]:
     """Each live parameter's 95% interval from the profile of the (weighted) cost: the values
     of it at which the cost, minimised over everything else, rises by 3.84 (chi-square, one
     degree of freedom) above its minimum. Everything else follows by Gauss-Newton steps with
@@ -884,7 +904,7 @@ def _profile(prob: _Problem, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, m
     return ci, out_methods
 
 
-def _bounds(names: Sequence[str], x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _bounds(names: Sequence[str], x0: FloatArray) -> tuple[FloatArray, FloatArray]:
     lo, hi = [], []
     for n, v in zip(names, x0, strict=True):
         if n in BOUNDS:
@@ -931,7 +951,7 @@ def _lack_of_fit(diagnostics: dict[str, dict[str, Any]]) -> list[str]:
     ]
 
 
-def _left(pred: np.ndarray, meas: np.ndarray, held: np.ndarray, sigma: np.ndarray) -> list[str]:
+def _left(pred: FloatArray, meas: FloatArray, held: BoolArray, sigma: FloatArray) -> list[str]:
     """What the fitted model leaves: per channel whose held-out variance is at least twice the
     noise's, a note when the fit explains less than half of the variance above the noise
     (the held-out R^2 with the noise taken out: 1 - (MSE - noise^2) / (variance - noise^2))."""
@@ -968,7 +988,19 @@ def near_bound(x: float, lo: float, hi: float) -> str | None:
     return None
 
 
-def _warnings(names, x, se, corr, live, rec: Recording, lo, hi, k: int, m: int, ci) -> list[str]:
+def _warnings(
+    names: Sequence[str],
+    x: FloatArray,
+    se: FloatArray,
+    corr: FloatArray,
+    live: BoolArray,
+    rec: Recording,
+    lo: FloatArray,
+    hi: FloatArray,
+    k: int,
+    m: int,
+    ci: FloatArray,
+) -> list[str]:
     out = []
     gaits = {dataclasses.astuple(g) for g in rec.schedule.gaits}
     if len(gaits) < 2:
@@ -1029,7 +1061,7 @@ def implausible_biases(biases: Sequence[float]) -> list[str]:
     return out
 
 
-def _degenerate(names, x, corr, live, k: int, m: int) -> list[str]:
+def _degenerate(names: Sequence[str], x: FloatArray, corr: FloatArray, live: BoolArray, k: int, m: int) -> list[str]:
     """Combinations the session cannot separate: each small eigenvalue (below 0.05, as a pair
     with |r| > 0.95 has) of the live parameters' correlation matrix, naming the parameters that
     make up its direction; the scale degeneracy (fin force, drag, mass and inertia scaled by

@@ -15,7 +15,7 @@ no ``$``). It resynchronises at the next ``$`` and never raises.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from app.link.messages import (
@@ -221,7 +221,7 @@ def _field_name(exc: ParameterError) -> str:
     return exc.field.rsplit(".", 1)[-1].removesuffix("_rad")
 
 
-def _six(angles) -> tuple:
+def _six(angles: Sequence[float]) -> tuple[float, ...]:
     if len(angles) != 6:
         raise EncodeError("six servo angles are needed (L1 L2 L3 R1 R2 R3)")
     return tuple(angles)

@@ -38,11 +38,11 @@ import logging
 import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass, field
-from typing import get_args
+from typing import TypeAlias, get_args
 
-from serial import SerialException
+from serial import SerialBase, SerialException
 
 from app.link.codec import Decoder, EncodeError, WireGait, encode, to_wire
 from app.link.csvcodec import CsvDecoder
@@ -55,6 +55,7 @@ from app.link.messages import (
     HelloRequest,
     Imu,
     LinkState,
+    Message,
     PingCommand,
     PoseCommand,
     Status,
@@ -118,7 +119,7 @@ class CommandTimeout(LinkError):
 class LinkEvent:
     """A change of the link's state, delivered in order with the messages."""
 
-    state: str
+    state: LinkState
     wall_s: float
     detail: str = ""
 
@@ -137,7 +138,7 @@ class _Outgoing:
     seq: int = field(compare=False)
     line: bytes = field(compare=False)
     command: Command = field(compare=False)
-    future: asyncio.Future | None = field(compare=False, default=None)
+    future: asyncio.Future[CommandResult] | None = field(compare=False, default=None)
     # deadlines (time.monotonic); the loop's timer judges them, the writer only reads them
     send_by: float = field(compare=False, default=float("inf"))
     answer_by: float = field(compare=False, default=float("inf"))
@@ -156,7 +157,9 @@ class _Pending:
     sent_wall: float
 
 
-Sink = Callable[[list], None]
+Delivered: TypeAlias = Message | LinkEvent  # what the link hands on, in order
+Batch: TypeAlias = Sequence[Delivered]
+Sink = Callable[[Batch], None]
 
 
 class Link:
@@ -179,16 +182,16 @@ class Link:
         self.keepalive_s = keepalive_s
         self.stale_after_s = stale_after_s
         self.stats = LinkStats(self.url.baud)
-        self.state = "connecting"
-        self.states: list[str] = ["connecting"]
+        self.state: LinkState = "connecting"
+        self.states: list[LinkState] = ["connecting"]
         self.hello: Hello | None = None
         self.robot_state: str | None = None
         self.robot_t_s: float | None = None
         self._sink = sink
         self._on_bytes = on_bytes
-        self._queue: asyncio.Queue | None = None
+        self._queue: asyncio.Queue[Batch] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._port = None
+        self._port: SerialBase | None = None
         self._port_lock = threading.Lock()
         self._write_lock = threading.Lock()
         self._stopping = threading.Event()
@@ -317,7 +320,7 @@ class Link:
             raise CommandInvalid(type(command).__name__, str(exc)) from None
         loop = self._loop
         assert loop is not None
-        future = loop.create_future()
+        future: asyncio.Future[CommandResult] = loop.create_future()
         now = time.monotonic()
         if priority == 0:  # STOP: written at once or not at all, answered in time
             send_by, answer_by = now + min(STOP_SEND_S, self.stop_answer_s), now + self.stop_answer_s
@@ -416,14 +419,14 @@ class Link:
         }
 
     # --- threads --------------------------------------------------------------------------
-    def _set_state(self, state: str, detail: str) -> None:
+    def _set_state(self, state: LinkState, detail: str) -> None:
         if state == self.state:
             return
         self.state = state
         self.states.append(state)
         self._emit([LinkEvent(state, time.time(), detail)])
 
-    def _emit(self, batch: list) -> None:
+    def _emit(self, batch: Batch) -> None:
         """Hand a batch to the loop. With BACKLOG_BATCHES undelivered, wait for the consumer
         (flow control: the simulator's realtime=0 then runs as fast as the host consumes)."""
         loop = self._loop
@@ -442,7 +445,7 @@ class Link:
         except ValueError:  # delivered a batch that did not wait (after a timeout)
             pass
 
-    def _deliver(self, batch: list) -> None:
+    def _deliver(self, batch: Batch) -> None:
         if self._sink is not None:
             try:
                 self._sink(batch)
@@ -451,7 +454,7 @@ class Link:
         elif self._queue is not None:
             self._queue.put_nowait(batch)
 
-    async def messages(self):
+    async def messages(self) -> AsyncIterator[Delivered]:
         """Messages and LinkEvents in order (when no sink was given)."""
         assert self._queue is not None, "messages() needs a Link made without a sink"
         while True:
@@ -599,7 +602,7 @@ class Link:
         else:
             self._resolve(pending.out.future, CommandRejected(ack, pending.out.command))
 
-    def _resolve(self, future: asyncio.Future | None, value: object) -> None:
+    def _resolve(self, future: asyncio.Future[CommandResult] | None, value: CommandResult | BaseException) -> None:
         if future is None or self._loop is None or self._loop.is_closed():
             return
 

@@ -50,6 +50,7 @@ from app.session.faults import (
     storage_error,
 )
 from app.session.schema import APPLICATION_ID, MIGRATIONS, SAMPLE_COLUMNS, SUMMARY_CHANNELS, VERSION
+from model._typing import FloatArray
 
 log = logging.getLogger("fintwin.store")
 DB_NAME = "fintwin.sqlite"
@@ -70,7 +71,8 @@ def took_effect_s(sess_s: float, ack: dict[str, Any]) -> float:
     (the next cycle boundary), ``t_s`` is the robot time the event was recorded at."""
     if "t_s" not in ack:
         return sess_s
-    return sess_s + (ack.get("t_effective_s", ack["t_s"]) - ack["t_s"])
+    took: float = ack.get("t_effective_s", ack["t_s"]) - ack["t_s"]
+    return sess_s + took
 
 
 def unpack_extra(blob: bytes | None) -> tuple[list[float], list[list[float]]] | None:
@@ -224,7 +226,7 @@ class Store:
             )
         if (version == 0 and tables) or (version > 0 and "session" not in tables):
             raise not_ours
-        return version
+        return int(version)
 
     def migrate(self, db: sqlite3.Connection) -> int:
         version = self._identity(db)
@@ -237,7 +239,7 @@ class Store:
 
     # --- sessions ----------------------------------------------------------------------------
     @guarded()
-    def create(self, name: str, notes: str, link_url: str, hello: dict | None, model: dict) -> int:
+    def create(self, name: str, notes: str, link_url: str, hello: dict[str, Any] | None, model: dict[str, Any]) -> int:
         with self.connect() as db:
             cur = db.execute(
                 "INSERT INTO session (name, notes, state, started_wall, link_url, hello, model) "
@@ -270,7 +272,7 @@ class Store:
     def _row(self, db: sqlite3.Connection, session_id: int) -> sqlite3.Row:
         check_id(session_id)
         db.row_factory = sqlite3.Row
-        row = db.execute("SELECT * FROM session WHERE id = ?", (session_id,)).fetchone()
+        row: sqlite3.Row | None = db.execute("SELECT * FROM session WHERE id = ?", (session_id,)).fetchone()
         db.row_factory = None
         if row is None:
             raise NotFound(f"no session {session_id}")
@@ -279,7 +281,8 @@ class Store:
     @guarded()
     def state(self, session_id: int) -> str:
         with self.connect() as db:
-            return self._row(db, session_id)["state"]
+            state: str = self._row(db, session_id)["state"]
+            return state
 
     def summary(self, db: sqlite3.Connection, row: sqlite3.Row) -> dict[str, Any]:
         sid = row["id"]
@@ -362,7 +365,12 @@ class Store:
 
     # --- writing (the recorder's thread) ----------------------------------------------------------
     @staticmethod
-    def write(db: sqlite3.Connection, samples: list[tuple], fins: list[tuple], events: list[tuple]) -> None:
+    def write(
+        db: sqlite3.Connection,
+        samples: list[tuple[Any, ...]],
+        fins: list[tuple[Any, ...]],
+        events: list[tuple[Any, ...]],
+    ) -> None:
         """One transaction: rows already in column order (schema.SAMPLE_COLUMNS, fin, event)."""
         db.execute("BEGIN")
         try:
@@ -507,7 +515,7 @@ class Store:
         t0: float | None = None,
         t1: float | None = None,
         chunk: int = 5000,
-    ) -> Iterator[list[tuple]]:
+    ) -> Iterator[list[tuple[Any, ...]]]:
         """Rows of ``columns`` in time order, in chunks (Damaged if SQLite cannot read them)."""
         check_id(session_id)
         cols = ", ".join(columns)
@@ -528,7 +536,7 @@ class Store:
     @guarded()
     def sample_rows(
         self, session_id: int, columns: tuple[str, ...], t0: float, limit: int, after: tuple[float, int] | None = None
-    ) -> list[tuple]:
+    ) -> list[tuple[Any, ...]]:
         """Up to ``limit`` rows from session time ``t0`` on, or after the row ``(sess_s, seq)``
         (a page of its own: each call opens, reads and closes, so pages can be read from any
         thread in any order). ``columns`` must end with ``seq``."""
@@ -574,12 +582,12 @@ class Store:
 
     def array(
         self, session_id: int, columns: tuple[str, ...], t0: float | None = None, t1: float | None = None
-    ) -> np.ndarray:
+    ) -> FloatArray:
         parts = [np.array(rows, dtype=np.float64) for rows in self.samples(session_id, columns, t0, t1)]
         return np.concatenate(parts) if parts else np.zeros((0, len(columns)))
 
     @guarded()
-    def fins(self, session_id: int, t0: float | None = None, t1: float | None = None) -> list[tuple]:
+    def fins(self, session_id: int, t0: float | None = None, t1: float | None = None) -> list[tuple[Any, ...]]:
         with self.connect() as db:
             return db.execute(
                 "SELECT sess_s, t_s, cycle, l1, l2, l3, r1, r2, r3 FROM fin WHERE session_id = ? "
@@ -651,7 +659,7 @@ class Store:
         offset_s: float,
         aligned_by: str,
         score: float | None,
-        points: np.ndarray,
+        points: FloatArray,
     ) -> int:
         with self.connect() as db:
             self._row(db, session_id)
