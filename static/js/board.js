@@ -7,7 +7,8 @@
 // Also the header's consistency indicator (the estimator's innovations against their band).
 import { emit, on, state } from "./bus.js";
 import { bucketFor, Chart } from "./charts.js";
-import { $, setClass, setText } from "./dom.js";
+import { $, el, setClass, setText } from "./dom.js";
+import { FIELD_BY_ID, FIELDS } from "./fields.js";
 import { num, sig } from "./format.js";
 import { Ring } from "./ring.js";
 import { onThemeChange } from "./theme.js";
@@ -19,6 +20,9 @@ import { onThemeChange } from "./theme.js";
 // e_*: the estimate (model.estimator) and its standard deviation; headings unwrapped, in degrees
 const SAMPLE_COLUMNS = ["ax", "ay", "gz", "p_ax", "p_ay", "p_gz", "thrust", "speed", "power",
   "e_speed", "e_speed_sd", "p_head", "e_head", "e_head_sd"];
+// every other field a chart may plot (fields.js), after them in the same ring
+const EXTRA_FIELDS = FIELDS.filter(f => !SAMPLE_COLUMNS.includes(f.id));
+for (const f of EXTRA_FIELDS) if (!f.get) throw new Error(`field ${f.id} has no column`);
 const FIN_COLUMNS = ["l1", "l2", "l3", "r1", "r2", "r3"];
 const SAMPLE_GAP_S = 0.1;      // consecutive samples further apart than this (robot time): a gap
 const FIN_GAP_S = 0.35;        // $FIN comes at 10 Hz
@@ -31,6 +35,8 @@ const STALE_MS = 1000;
 const EST = "#2ca02c";                      // the estimate's line, and its ±2σ band
 const EST_BAND = "rgba(44, 160, 44, 0.22)";
 const RAD_DEG = 180 / Math.PI;
+// an added field's line: palette keys (charts.js), the IMU's blue and the model's orange first
+const CUSTOM_COLOURS = ["meas", "pred", "other0", "other1", "other2", "other3", "other4", "other5", "resid"];
 
 /** An angle made continuous sample by sample (the nearest turn to the last one); NaN stays NaN. */
 export class Unwrap {
@@ -56,7 +62,7 @@ export const stats = window.fintwinStats = {
 
 export class Board {
   constructor() {
-    this.samples = new Ring(SAMPLE_COLUMNS, 1 << 15);   // 327 s at 100 Hz
+    this.samples = new Ring([...SAMPLE_COLUMNS, ...EXTRA_FIELDS.map(f => f.id)], 1 << 15);   // 327 s at 100 Hz
     this.fins = new Ring(FIN_COLUMNS, 1 << 12);
     this.windowS = 10;
     this.paused = false;
@@ -87,7 +93,8 @@ export class Board {
       { name: "model", color: "pred", value: col(s, p) },
       { name: "IMU − model", color: "resid", value: diff(m, p), residual: true },
     ] });
-    this.charts = [
+    /** @type {Chart[]} the built-in charts, in the default order (their keys: the element's id without "chart-") */
+    this.builtin = [
       new Chart($("chart-fins"), { title: "servo angles (solid left, dotted right)", yTitle: "angle (°)", ring: f, traces:
         FIN_COLUMNS.map((c, i) => ({ name: `θ${(i % 3) + 1}`, value: col(f, c), color: ["#1f77b4", "#2ca02c", "#9467bd"][i % 3],
                                      dash: i < 3 ? "solid" : "dot", legend: i < 3, group: `j${i % 3}` })) }),
@@ -102,10 +109,18 @@ export class Board {
       estimated("chart-speed", "speed: estimate ±2σ, open loop", "speed (m/s)", "e_speed", "e_speed_sd", "speed"),
       estimated("chart-heading", "heading: estimate ±2σ, open loop", "heading (°)", "e_head", "e_head_sd", "p_head"),
     ];
+    for (const c of this.builtin) { c.key = c.el.id.replace(/^chart-/, ""); c.baseSpecs = c.specs; }
+    /** @type {Chart[]} the charts shown, in their order (built-in and added ones): the ones drawn */
+    this.charts = [...this.builtin];
+    this.customs = 0;            // added charts so far (their element ids: chart-custom-N)
+    /** @type {Map<HTMLElement, Chart>} */
     this.byEl = new Map(this.charts.map(c => [c.el, c]));
-    for (const c of this.charts) c.init();
-    this.observe();
+    for (const c of this.charts) { c.init(); this.tools(c); }
+    const { ro, io } = this.observe();
+    this.ro = ro;
+    this.io = io;
     this.wire();
+    this.fitGrid();
     onThemeChange(() => { this.themeStamp++; });
     setupConsistency();
   }
@@ -122,7 +137,8 @@ export class Board {
       p ? p.thrust_N : NaN, p ? p.speed_m_s : NaN, p ? p.power_W : NaN,
       e ? e.speed_m_s : NaN, e ? e.speed_std_m_s : NaN,
       RAD_DEG * this.headings.pred.next(p ? p.heading_rad : NaN),
-      RAD_DEG * this.headings.est.next(e ? e.heading_rad : NaN), e ? RAD_DEG * e.heading_std_rad : NaN], SAMPLE_GAP_S);
+      RAD_DEG * this.headings.est.next(e ? e.heading_rad : NaN), e ? RAD_DEG * e.heading_std_rad : NaN,
+      ...EXTRA_FIELDS.map(f => /** @type {(m: Sample) => number} */ (f.get)(m))], SAMPLE_GAP_S);
     this.lastSampleWall = performance.now();
   }
 
@@ -165,7 +181,7 @@ export class Board {
   setPaused(p) {
     this.paused = p;
     this.pausedRange = p ? this.range() : null;
-    for (const c of this.charts) {
+    for (const c of this.everyChart()) {
       c.hover = p;
       if (!p) c.yRange = null;
     }
@@ -183,13 +199,128 @@ export class Board {
     $("charts-pause").addEventListener("click", () => this.setPaused(!this.paused));
     $("window").addEventListener("change", e => this.setWindow(+/** @type {HTMLSelectElement} */ (e.target).value));
     $("residuals").addEventListener("change", e => {
-      for (const c of this.charts) c.showResidual = /** @type {HTMLInputElement} */ (e.target).checked;
+      for (const c of this.everyChart()) c.showResidual = /** @type {HTMLInputElement} */ (e.target).checked;
     });
-    for (const c of this.charts) {
-      // a zoom (or pan) on any chart pauses the charts and sets every chart's range
-      /** @type {PlotlyElement} */ (c.el).on("plotly_relayout", ev => this.onZoom(c, ev));
-    }
+    for (const c of this.charts) this.listen(c);
     on("chart-gap", () => this.gap());
+  }
+
+  /** The charts shown and the built-in ones hidden. */
+  everyChart() {
+    return new Set([...this.builtin, ...this.charts]);
+  }
+
+  /** A zoom (or pan) on any chart pauses the charts and sets every chart's range. @param {Chart} c */
+  listen(c) {
+    /** @type {PlotlyElement} */ (c.el).on("plotly_relayout", ev => this.onZoom(c, ev));
+  }
+
+  // --- which charts, with which fields (a layout: layouts.js) ---------------------------------
+  /** The charts shown and the fields each has (a built-in chart: the fields added to it); `id`,
+   * the element's, says which added chart an entry is (setCharts keeps it).
+   * @returns {Array<{chart: string, fields: string[], id?: string}>} */
+  chartEntries() {
+    return this.charts.map(c => ({ chart: c.key, fields: [...c.fields], id: c.el.id }));
+  }
+
+  /** Show these charts in this order, each with these fields; built-in charts not named are
+   * hidden, added charts not named are removed. Entries are trusted (layouts.js checks them).
+   * @param {Array<{chart: string, fields: string[], id?: string}>} entries */
+  setCharts(entries) {
+    const grid = $("grid");
+    const keep = new Set();
+    /** @type {Chart[]} */
+    const shown = [];
+    for (const { chart, fields, id } of entries) {
+      let c = chart === "custom" ? this.charts.find(o => o.key === "custom" && o.el.id === id) || null
+        : this.builtin.find(b => b.key === chart) || null;
+      if (chart !== "custom" && !c) continue;
+      if (!c) c = this.addChart();
+      else if (keep.has(c)) continue;
+      keep.add(c);
+      this.setFields(c, fields);
+      shown.push(c);
+    }
+    for (const c of this.charts) if (!keep.has(c)) this.dropChart(c);
+    for (const c of shown) {
+      const cell = /** @type {HTMLElement} */ (c.el.parentElement);
+      cell.hidden = false;
+      grid.appendChild(cell);                 // in the layout's order, after the 3D view
+    }
+    this.charts = shown;
+    this.fitGrid();
+  }
+
+  /** A new, empty chart at the end of the grid (its fields: setFields). */
+  addChart() {
+    const id = `chart-custom-${++this.customs}`;
+    const plot = el("div", { id, class: "chart" });
+    $("grid").appendChild(el("div", { class: "cell custom" }, plot));
+    const c = new Chart(plot, { title: "", yTitle: "", ring: this.samples, traces: [] });
+    c.key = "custom";
+    c.baseSpecs = [];
+    c.showResidual = /** @type {HTMLInputElement} */ ($("residuals")).checked;
+    c.hover = this.paused;
+    c.init();
+    this.tools(c);
+    this.byEl.set(plot, c);
+    this.ro.observe(plot);
+    this.io.observe(plot);
+    this.listen(c);
+    if (this.stale) /** @type {HTMLElement} */ (plot.parentElement).dataset.stale = this.staleText;
+    return c;
+  }
+
+  /** A chart's "fields" button (layouts.js answers its clicks). @param {Chart} c */
+  tools(c) {
+    /** @type {HTMLElement} */ (c.el.parentElement).appendChild(el("div", { class: "chart-tools" },
+      el("button", { type: "button", class: "small chart-fields", text: "fields",
+                     title: "the fields this chart shows (or remove it)", "aria-label": `fields of the chart ${c.el.id}` })));
+  }
+
+  /** A built-in chart is hidden (it comes back with its layout); an added one goes. @param {Chart} c */
+  dropChart(c) {
+    const cell = /** @type {HTMLElement} */ (c.el.parentElement);
+    if (c.key !== "custom") { cell.hidden = true; this.setFields(c, []); return; }
+    this.ro.unobserve(c.el);
+    this.io.unobserve(c.el);
+    this.byEl.delete(c.el);
+    Plotly.purge(c.el);
+    cell.remove();
+  }
+
+  /** A chart's fields (fields.js ids): an added chart shows them alone, a built-in one beside its own.
+   * @param {Chart} c @param {string[]} ids */
+  setFields(c, ids) {
+    const fields = ids.map(id => FIELD_BY_ID.get(id)).filter(f => f !== undefined);
+    c.fields = fields.map(f => f.id);
+    const col = this.samples.cols;
+    const colours = c.key === "custom" ? CUSTOM_COLOURS : CUSTOM_COLOURS.slice(2);
+    const units = [...new Set(fields.map(f => f.unit))];
+    // two units: the second on the right-hand axis (an added chart); more: all on one, each named
+    const y2Unit = c.key === "custom" && units.length === 2 ? units[1] : null;
+    const added = fields.map((f, i) => {
+      const values = col[this.samples.index[f.id]];
+      return { name: c.key === "custom" && units.length <= 2 ? f.label : `${f.label} (${f.unit})`,
+               color: colours[i % colours.length], value: slot => values[slot], y2: f.unit === y2Unit,
+               dash: c.key === "custom" ? "solid" : "dashdot" };
+    });
+    c.specs = [...c.baseSpecs, ...added];
+    if (c.key === "custom") {
+      c.title = fields.map(f => f.label).join(", ");
+      c.yTitle = units.length > 2 ? "mixed units (see the legend)" : units[0] || "";
+      c.y2Title = y2Unit;
+    }
+    c.el.dataset.fields = c.fields.join(" ");         // for scripts and tests
+    c.invalidate();
+  }
+
+  /** As many grid rows as the charts shown need (the 3D view takes two cells, four enlarged). */
+  fitGrid() {
+    const n = this.charts.length;
+    const grid = $("grid");
+    grid.style.setProperty("--rows", String(Math.max(3, Math.ceil((n + 2) / 3))));
+    grid.style.setProperty("--rows-big", String(Math.max(4, Math.ceil((n + 4) / 3))));
   }
 
   onZoom(chart, ev) {
@@ -228,6 +359,7 @@ export class Board {
       for (const e of entries) { const c = this.byEl.get(/** @type {HTMLElement} */ (e.target)); if (c) c.visible = e.isIntersecting; }
     });
     for (const c of this.charts) { ro.observe(c.el); io.observe(c.el); }
+    return { ro, io };
   }
 
   // --- each animation frame ------------------------------------------------------------------
@@ -283,7 +415,7 @@ export class Board {
       const text = !state.online ? "server lost" : `no data for ${num(s, 0)} s`;
       if (text !== this.staleText) {
         this.staleText = text;
-        for (const c of this.charts) /** @type {HTMLElement} */ (c.el.parentElement).dataset.stale = text;
+        for (const c of this.everyChart()) /** @type {HTMLElement} */ (c.el.parentElement).dataset.stale = text;
       }
     }
   }

@@ -8,7 +8,7 @@ import { palette, PLOT_CONFIG, themed } from "./theme.js";
 /**
  * @typedef {Object} TraceSpec
  * @property {string} name
- * @property {string} color - a palette key ("meas", "pred", "resid") or a CSS colour
+ * @property {string} color - a palette key ("meas", "pred", "resid", "other0".."other5") or a CSS colour
  * @property {(slot: number) => number} value - the value at a ring slot (NaN: none)
  * @property {string} [dash]
  * @property {boolean} [y2] - on the right-hand axis
@@ -35,6 +35,9 @@ export class Chart {
     this.el = el;
     this.ring = ring;
     this.specs = traces;
+    this.baseSpecs = traces;  // a built-in chart's own traces (the fields added to it come after them)
+    /** @type {string[]} */ this.fields = [];   // the fields (fields.js) added to it, or an added chart's
+    this.key = "";            // the layout's name for it: a built-in chart's, or "custom"
     this.title = title;
     this.yTitle = yTitle;
     this.y2Title = y2Title || null;
@@ -106,11 +109,11 @@ export class Chart {
       if (s.band) {
         const poly = bandPolygon(x, ys[at[i]], ys[at[i] + 1]);
         bandPoints += poly.x.length;
-        bands.push({ ...base, x: poly.x, y: poly.y, fill: "toself", fillcolor: p[s.color] || s.color,
+        bands.push({ ...base, x: poly.x, y: poly.y, fill: "toself", fillcolor: colour(p, s.color),
                      line: { width: 0 }, hoverinfo: "skip" });
       } else {
         lines.push({ ...base, x, y: ys[at[i]], connectgaps: false,
-                     line: { color: p[s.color] || s.color, width: 1.3, dash: s.dash || "solid" } });
+                     line: { color: colour(p, s.color), width: 1.3, dash: s.dash || "solid" } });
       }
     });
     if (bands.length) this.el.dataset.bandPoints = String(bandPoints);     // for scripts and tests
@@ -120,6 +123,12 @@ export class Chart {
 
   /** Force the next draw (a theme change). */
   invalidate() { this.drawn = ""; }
+}
+
+/** A palette key ("meas", "other2") or a CSS colour, as a colour of this palette. */
+function colour(p, c) {
+  const other = /^other(\d)$/.exec(c);
+  return other ? p.other[+other[1]] : p[c] || c;
 }
 
 /**

@@ -14,6 +14,7 @@ import { setupExact } from "./exact.js";
 import { GaitPanel, gaitState } from "./gait.js";
 import { setupKeys, setupKeysHelp } from "./keys.js";
 import { Lab } from "./lab.js";
+import { Layouts } from "./layouts.js";
 import { loadPorts, setupLink } from "./link.js";
 import { loadProfiles, setupModel } from "./model.js";
 import { Notes } from "./notes.js";
@@ -27,6 +28,7 @@ import { connect } from "./stream.js";
 import { setupView3d } from "./view3d.js";
 
 const board = new Board();
+new Layouts(board);
 const gait = new GaitPanel();
 const replay = new ReplayView(board);
 const compare = new Compare();
