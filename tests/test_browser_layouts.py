@@ -90,7 +90,7 @@ def test_a_field_added_is_drawn_saved_and_restored_after_a_reload(tabs, server):
         tab.wait("(a) => (" + POINTS + ")(a) > 20", 30, [chart, name])
     tab.wait("() => (fintwinStats.byChart['chart-custom-1'] || {draws: 0}).draws > 2")
     # saved under a name
-    tab.page.click("#layout-save")
+    tab.page.select_option("#layout", label="save as…")
     dlg = tab.page.locator("dialog[open]")
     dlg.locator("input[name=value]").fill("wide u")
     dlg.get_by_role("button", name="save").click()
@@ -127,7 +127,12 @@ def test_a_corrupt_stored_layout_falls_back_to_the_default_without_an_error(tabs
     ready(tab)
     assert tab.js(SHOWN) == [[c, ""] for c in DEFAULT]
     assert tab.js("() => document.getElementById('layout').value") == ""
-    assert tab.js("() => document.getElementById('layout').options.length") == 1  # no bad name listed
+    # no bad name listed: the default, "save as…" and "delete…" (disabled)
+    assert tab.js("() => [...document.getElementById('layout').options].map(o => o.text)") == [
+        "layout: default",
+        "save as…",
+        "delete…",
+    ]
     tab.shows("#notices", "could not be read")
     tab.wait("() => fintwinStats.draws > 7")
     # more of what storage may hold, read by the page's own module: nothing of it is taken

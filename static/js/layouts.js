@@ -18,6 +18,7 @@ const CURRENT_KEY = "fintwin-layout";     // the name of the layout shown ("" or
 const WINDOWS = [5, 10, 30, 60];          // the window select's choices (index.html)
 const BUILTIN = ["fins", "ax", "ay", "gz", "thrust", "speed", "heading"];
 const MAX_CHARTS = 24, MAX_FIELDS = 8, MAX_LAYOUTS = 50;
+const SAVE = "\u0001save", DELETE = "\u0001delete";    // the select's actions (a name has no control character)
 const NAME = /^[^\u0000-\u001f\u007f]{1,40}$/;
 
 /** @type {Layout} */
@@ -99,9 +100,10 @@ export class Layouts {
     this.wire();
   }
 
+  /** The select is also the menu: its last options save and delete (their values are no name). */
   fill() {
-    options(this.select, [["", "default"], ...[...this.layouts.keys()].sort().map(n => [n, n])], this.current);
-    /** @type {HTMLButtonElement} */ ($("layout-delete")).disabled = !this.current;
+    options(this.select, [["", "layout: default"], ...[...this.layouts.keys()].sort().map(n => [n, `layout: ${n}`]),
+      [SAVE, "save as…"], [DELETE, this.current ? `delete "${this.current}"…` : "delete…", !this.current]], this.current);
   }
 
   /** @param {Layout} layout */
@@ -205,9 +207,13 @@ export class Layouts {
   }
 
   wire() {
-    this.select.addEventListener("change", () => this.choose(this.select.value));
-    $("layout-save").addEventListener("click", () => this.save());
-    $("layout-delete").addEventListener("click", () => this.remove());
+    this.select.addEventListener("change", () => {
+      const v = this.select.value;
+      this.select.value = this.current;             // an action leaves the select on the layout shown
+      if (v === SAVE) this.save();
+      else if (v === DELETE) this.remove();
+      else this.choose(v);
+    });
     $("chart-add").addEventListener("click", () => this.add());
     $("grid").addEventListener("click", e => {
       const b = e.target instanceof Element ? e.target.closest("button.chart-fields") : null;
