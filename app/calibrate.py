@@ -100,11 +100,10 @@ def recording(store: Store, session_id: int) -> Recording:
     initial = State(*map(float, p0)) if known else State()
     return Recording(
         t_s=np.ascontiguousarray(t),
-        meas=cmp.measured(a[:, :7]),
+        **cmp.levelled(a[:, :7]),
         schedule=Schedule(tuple(times), tuple(motions)),
         segments=segments,
         initial=initial,
-        level_gain_per_s=cmp.LEVEL_GAIN_PER_S,
         initial_from="recording" if known else "rest",
     )
 
@@ -387,14 +386,12 @@ def fit_live(
     except (ImportError, ValueError):
         pass
     compile_first(("fit",), progress, done=0, of=None, unit="model evaluations")
-    meas = cmp.measured(np.column_stack([t_s, imu]))
     rec = Recording(
         t_s=t_s,
-        meas=meas,
+        **cmp.levelled(np.column_stack([t_s, imu])),
         schedule=Schedule(tuple(times), tuple(motions)),
         segments=tuple(segments),
         initial=State(*initial),
-        level_gain_per_s=cmp.LEVEL_GAIN_PER_S,
     )
     result = fit(
         rec, FishParams.from_dict(params), names, holdout=0.3, progress=progress, max_evaluations=30, profile=False

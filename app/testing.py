@@ -255,9 +255,8 @@ def truth_session(
     segments = tuple((max(a, float(t[0])), b) for a, b in zip(times, ends, strict=True) if b > max(a, float(t[0])))
     rec = Recording(
         t_s=t,
-        meas=cmp.measured(rows),
+        **cmp.levelled(rows),
         schedule=Schedule(tuple(times), tuple(motions)),
         segments=segments,
-        level_gain_per_s=cmp.LEVEL_GAIN_PER_S,
     )
     return rec, opts.truth_params

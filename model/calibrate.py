@@ -103,7 +103,15 @@ class Recording:
     None: they are the raw readings). The filter takes a little of the real horizontal
     acceleration for tilt (its low-passed share, about gain / (2 pi f) of a beat at f), so the
     fit passes the prediction through the same filter's response on a level hull
-    (:meth:`as_measured`) and compares like with like."""
+    (:meth:`as_measured`) and compares like with like.
+
+    ``level_gyro_bias_rad_s``: the roll and pitch gyros' biases (x, y) as the recording shows them
+    (``app.session.compare.gyro_bias_xy``: their mean rates, which a hull that neither capsizes
+    nor somersaults averages to zero). The filter integrates them into a steady tilt of about
+    bias / gain, which levelling turns into an offset of g times it on the levelled channels; the
+    offset turns with the yaw rate (the tilt is held in body axes), so it differs from gait to
+    gait, and a constant accelerometer bias cannot stand for it (on the model's own truth,
+    without it: a "lack of fit" and residuals correlated over 0.5 s). The response includes it."""
 
     t_s: FloatArray
     meas: FloatArray  # (n, 3)
@@ -111,6 +119,7 @@ class Recording:
     segments: tuple[tuple[float, float], ...]
     initial: State = field(default_factory=State)
     level_gain_per_s: float | None = None
+    level_gyro_bias_rad_s: tuple[float, float] = (0.0, 0.0)
     # where ``initial`` came from: "rest" (nothing known), "recording" (as recorded: the live
     # predictor's state), "smoother" (:func:`smoothed_start`, which sets ``initial_std`` too: the
     # smoothed surge, sway and yaw rate's standard deviations, the fit's prior on them)
@@ -128,18 +137,43 @@ class Recording:
         measured it: levelled as its ``meas`` were, when they were."""
         if self.level_gain_per_s is None:
             return pred
-        return level_response(self.t_s, pred, np.all(np.isfinite(self.meas), axis=1), self.level_gain_per_s)
+        ok = np.all(np.isfinite(self.meas), axis=1)
+        return level_response(self.t_s, pred, ok, self.level_gain_per_s, gyro_bias_rad_s=self.level_gyro_bias_rad_s)
 
 
-def level_response(t_s: FloatArray, pred: FloatArray, ok: BoolArray, gain_per_s: float, block: int = 64) -> FloatArray:
+def straight_offset(rec: Recording) -> tuple[float, float]:
+    """The offset (m/s^2, forward and lateral) that the roll and pitch gyros' biases put on the
+    levelled channels of ``rec`` on a straight swim (r = 0): the filter's steady tilt
+    e = i b (1 - k dt) / k (:func:`level_response`'s recurrence at rest), of which levelling
+    takes g e. Zero for a recording that was not levelled."""
+    if rec.level_gain_per_s is None or len(rec.t_s) < 2:
+        return (0.0, 0.0)
+    k = rec.level_gain_per_s
+    dt = float(np.median(np.diff(rec.t_s)))
+    e = 1j * complex(*rec.level_gyro_bias_rad_s) * (1.0 - min(k * dt, 0.999)) / k
+    return (float(-_G * e.real), float(-_G * e.imag))
+
+
+def level_response(
+    t_s: FloatArray,
+    pred: FloatArray,
+    ok: BoolArray,
+    gain_per_s: float,
+    block: int = 64,
+    gyro_bias_rad_s: tuple[float, float] = (0.0, 0.0),
+) -> FloatArray:
     """What ``model.attitude.level_series`` makes of the model's IMU on a level hull (specific
     force ``pred[:, 0:2]`` and g on z, yaw rate ``pred[:, 2]``, the gyro's x and y zero), to
-    first order in the tilt: the filter's estimated "up" e follows the measured specific force
-    through a first-order low pass, e_n = (1 - k dt) R(-r dt) e_(n-1) + k dt a_n / |a_n| (from
-    level at the first sample; no step across a gap, as the filter does), and levelling takes
-    g e off the horizontal axes. Only the ``ok`` samples move it (the rest are the filter's
-    skipped ones). Vectorised as a complex recurrence solved in blocks; within 1e-4 of the
-    filter itself. (n, 3): the forward and lateral channels levelled, the yaw rate as it was."""
+    first order in the tilt: the filter's estimated "up" e (complex: x + i y, body axes) follows
+    the measured specific force through a first-order low pass,
+    e_n = (1 - k dt) (R(-r dt) e_(n-1) + i b dt) + k dt a_n / |a_n| (from level at the first
+    sample; no step across a gap, as the filter does), where b = b_x + i b_y are the roll and
+    pitch gyros' biases (``gyro_bias_rad_s``: the gyro turns the body, and so "up" in body axes,
+    by -omega x up), and levelling takes g e off the horizontal axes. Only the ``ok`` samples
+    move it (the rest are the filter's skipped ones). Vectorised as a complex recurrence solved
+    in blocks; within 1e-4 of the filter itself (2e-4 with the gyros' biases' tilt: second
+    order in the tilt; tests/test_calibration_fit.py). (n, 3): the forward and lateral channels
+    levelled, the yaw rate as it was."""
     p = np.array(pred, dtype=np.float64, copy=True)
     idx = np.flatnonzero(ok)
     n = len(idx)
@@ -153,6 +187,9 @@ def level_response(t_s: FloatArray, pred: FloatArray, ok: BoolArray, gain_per_s:
     step[0] = False
     alpha = np.where(step, np.minimum(gain_per_s * dt, 0.999), 0.0)
     drive = alpha * (ax + 1j * ay) / np.sqrt(ax * ax + ay * ay + _G * _G)
+    bias = complex(*gyro_bias_rad_s)
+    if bias:
+        drive = drive + np.where(step, (1.0 - alpha) * 1j * bias * dt, 0.0)
     decay = (1.0 - alpha) * np.exp(-1j * np.where(step, r * dt, 0.0))
     m = -(-n // block) * block
     flat_c = np.ones(m, dtype=complex)
@@ -718,7 +755,11 @@ def fit(
     if profile and live.any():
         report("profile intervals")
         ci[:k], methods = _profile(prob, zs, J, cov, free, live, lo, hi, lo_z, hi_z, best, methods, ci_jac[:k])
-    x, b = zs[:k], zs[-3:]
+    x = zs[:k]
+    # the biases as the live predictor adds them: the levelled channels' offset on a straight
+    # swim, the gyros' tilt's share (which the fit modelled apart, turn by turn) put back in
+    straight = np.r_[straight_offset(rec), 0.0]
+    b = zs[-3:] + straight
     (p_after,) = prob.run([zs])
     after_pred = p_after + prob.offset(zs)
     report_before = {
@@ -762,7 +803,7 @@ def fit(
         values=x,
         ci95=ci[:k],
         biases=b,
-        biases_ci95=ci_jac[-3:],
+        biases_ci95=ci_jac[-3:] + straight[:, None],
         correlation=_without(corr, k),
         before=report_before,
         after=report_after,

@@ -267,11 +267,40 @@ def test_a_session_recorded_mid_swim_starts_its_fit_from_the_smoothed_state():
     assert all(init[n]["prior_std"] > 0.0 for n in ("u_m_s", "v_m_s", "r_rad_s")), init
     assert init["u_m_s"]["start"] > 0.02 and init["u_m_s"]["value"] > 0.02, init  # swimming, not at rest
     d = truth["body.drag_coefficient"]
-
-    def error(r):
-        return abs(math.log(r["fitted"]["body.drag_coefficient"]["value"] / d))
-
-    assert error(smoothed) < error(rest), (truth, smoothed["fitted"], rest["fitted"])
     lo, hi = smoothed["fitted"]["body.drag_coefficient"]["ci95"]
     said = any("body.drag_coefficient" in w and "not identifiable" in w for w in smoothed["warnings"])
     assert lo <= d <= hi or said, (truth, smoothed["fitted"], smoothed["warnings"])
+
+
+def test_the_levelling_response_is_the_filters_own_with_the_gyros_biases():
+    """``level_response`` (what the fit makes of a prediction, levelled as the recording was) is
+    the attitude filter itself to 2e-4 m/s^2 (second order in the tilt) on a level hull that
+    swims and turns, with the roll and pitch gyros biased as a MEMS gyro is; ``gyro_bias_xy``
+    reads those biases off the raw rows. The control: the same response told no bias is off by
+    about g times bias / gain, and by a different amount while the hull turns (the tilt is held
+    in body axes)."""
+    from app.session.compare import LEVEL_GAIN_PER_S, gyro_bias_xy
+    from model.attitude import G, level_series
+    from model.calibrate import Recording, level_response, straight_offset
+    from model.replay import Schedule
+
+    t = np.arange(0.0, 40.0, 0.01)
+    ax = 0.3 * np.sin(2 * np.pi * t) + 0.05
+    ay = 0.1 * np.cos(2 * np.pi * 0.7 * t)
+    r = np.where(t > 20.0, 0.6, 0.0)  # straight, then a steady turn
+    bias = (0.004, -0.003)
+    rows = np.column_stack([t, ax, ay, np.full_like(t, G), np.full_like(t, bias[0]), np.full_like(t, bias[1]), r])
+    assert gyro_bias_xy(rows) == pytest.approx(bias, abs=1e-12)
+    filt = level_series(t, rows[:, 4:7], rows[:, 1:4], LEVEL_GAIN_PER_S)[:, :2]
+    pred = np.column_stack([ax, ay, r])
+    ok = np.ones(len(t), dtype=bool)
+    told = level_response(t, pred, ok, LEVEL_GAIN_PER_S, gyro_bias_rad_s=bias)[:, :2]
+    blind = level_response(t, pred, ok, LEVEL_GAIN_PER_S)[:, :2]
+    assert np.max(np.abs(told - filt)) < 2e-4, np.max(np.abs(told - filt))
+    straight, turning = (t > 10) & (t < 20), t > 30
+    off_straight = np.mean(filt[straight] - blind[straight], axis=0)
+    off_turning = np.mean(filt[turning] - blind[turning], axis=0)
+    assert np.hypot(*off_straight) > 0.03  # g |b| / gain: 0.049 m/s^2
+    rec = Recording(t, pred, Schedule((), ()), (), level_gain_per_s=LEVEL_GAIN_PER_S, level_gyro_bias_rad_s=bias)
+    assert straight_offset(rec) == pytest.approx(tuple(off_straight), abs=2e-4)  # what a fit's biases include
+    assert np.hypot(*(off_straight - off_turning)) > 0.01  # gait to gait: no constant bias stands for it

@@ -36,6 +36,7 @@ from app.predictor import Predictor
 from app.session.store import Store, took_effect_s
 from app.session.thinning import bucketize, clean_floats
 from model import FishParams, Gait
+from model._typing import FloatArray
 from model.attitude import level_series
 from model.params import DEG
 from model.stepper import Hold
@@ -63,6 +64,26 @@ def measured(imu: np.ndarray, linear_m_s2: np.ndarray | None = None) -> np.ndarr
         return np.zeros((0, 3))
     lev = level_series(imu[:, 0], imu[:, 4:7], imu[:, 1:4], LEVEL_GAIN_PER_S, linear_m_s2)
     return np.ascontiguousarray(np.column_stack([lev[:, 0], lev[:, 1], imu[:, 6]]))
+
+
+def gyro_bias_xy(imu: FloatArray) -> tuple[float, float]:
+    """The roll and pitch gyros' biases (rad/s) as a recording's raw IMU rows (``IMU_COLUMNS``)
+    show them: their mean rates over the finite rows. A hull that neither capsizes nor
+    somersaults turns by a bounded roll and pitch, so their true rates average to zero (0.01 rad
+    over a minute is 0.0002 rad/s, against the biases of a few mrad/s of a MEMS gyro); what is
+    left is the bias the attitude filter integrates into a tilt (``model.calibrate.Recording``).
+    (0, 0) with fewer than 100 rows."""
+    ok = np.all(np.isfinite(imu[:, 4:6]), axis=1) if len(imu) else np.zeros(0, dtype=bool)
+    if ok.sum() < 100:
+        return (0.0, 0.0)
+    gx, gy = np.mean(imu[ok, 4:6], axis=0)
+    return (float(gx), float(gy))
+
+
+def levelled(imu: FloatArray) -> dict[str, Any]:
+    """What a ``model.calibrate.Recording`` needs of raw IMU rows (``IMU_COLUMNS``): the channels
+    (:func:`measured`), the filter's gain and the gyro biases that levelled them."""
+    return {"meas": measured(imu), "level_gain_per_s": LEVEL_GAIN_PER_S, "level_gyro_bias_rad_s": gyro_bias_xy(imu)}
 
 
 def metrics(meas: np.ndarray, pred: np.ndarray) -> dict[str, float | int | None]:
