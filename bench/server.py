@@ -37,6 +37,7 @@ import gc; gc.disable()
 import asyncio, json, re, sys, time, websockets
 url, n, seconds, out = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 pat = re.compile(rb'"type":"sample","t_s":([0-9.]+)')
+estimated = [0] * n  # samples that carried the estimator's estimate (est not null)
 async def client(i, log):
     async with websockets.connect(f"{url}?client=bench{i}", max_size=None, compression=None) as ws:
         log.append(("ready", i))
@@ -46,10 +47,11 @@ async def client(i, log):
             now = time.monotonic_ns()
             for m in pat.finditer(raw):
                 log.append((float(m.group(1)), now))
+            estimated[i] += raw.count(b'"est":{')
 async def main():
     logs = [[] for _ in range(n)]
     await asyncio.gather(*(client(i, logs[i]) for i in range(n)))
-    json.dump([[x for x in log if x[0] != "ready"] for log in logs], open(out, "w"))
+    json.dump({"logs": [[x for x in log if x[0] != "ready"] for log in logs], "estimated": estimated}, open(out, "w"))
 asyncio.run(main())
 """
 
@@ -88,7 +90,8 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
     lat = []
     lost = 0
     worst = (0.0, 0)  # (latency, sample) over every client
-    for log in json.load(open(tmp / "recv.json")):
+    recv = json.load(open(tmp / "recv.json"))
+    for log in recv["logs"]:
         got = {int(round(t_s * 1000 / period_ms)): t for t_s, t in log}
         warm = [k for k in sent if k > rate]  # skip the first second
         lost += sum(1 for k in warm if k not in got)
@@ -103,6 +106,9 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
         "worst_at_s": round(worst[1] * period_ms / 1000, 3),
         "writer_pause_ms": round(writer_gap_ms, 1),
         "writer_pause_at_s": round(writer_gap_k * period_ms / 1000, 3),
+        # the share of the samples received that carried the estimator's estimate: the latency
+        # is the server's with the estimator updating on every sample (issue 20)
+        "estimated_share": round(sum(recv["estimated"]) / max(1, sum(len(log) for log in recv["logs"])), 3),
     }
 
 

@@ -1,7 +1,8 @@
 """Issue 23 items 1-3 and the refusals of item 9, in Chromium against real servers:
 
 - a page whose main thread is blocked for 6 s keeps its socket, its control and its replay (the
-  page's silence check counts only time it was awake; the server's pings decide);
+  page's silence check counts only time it was awake; the server's pings decide); a tab cut off
+  the network for 6 s comes back as the same viewer, with its control and its replay;
 - every chart shows the same robot-time range at every animation frame, live, in replay and
   on a page slowed four times (it draws fewer points then, never another range);
 - a refusal names the slider that moved and the value refused, and goes when its cause does
@@ -42,8 +43,9 @@ def has_control(tab: Tab, name: str) -> None:
     tab.wait("(n) => document.getElementById('control').textContent.includes('you have control (' + n + ')')", arg=name)
 
 
-# --- item 2: a busy page --------------------------------------------------------------------------
-def test_a_page_blocked_for_6_s_keeps_its_socket_its_control_and_its_replay(tabs, server):
+def replaying_beside(tabs, server) -> tuple[Tab, Tab]:
+    """Ana holds control and replays the plain session slowly (6 s of session: a minute of
+    replay); Bo watches live and sees that Ana has control."""
     ana = tabs(name="Ana")
     has_control(ana, "Ana")
     bo = tabs(name="Bo")
@@ -52,6 +54,22 @@ def test_a_page_blocked_for_6_s_keeps_its_socket_its_control_and_its_replay(tabs
     ana.wait("() => document.body.classList.contains('replaying') && fintwinStats.lastSample.source === 'replay'")
     ana.page.select_option("#replay-speed", "0.1")  # 6 s of session: a minute of replay
     ana.wait("() => document.getElementById('replay-speed').value === '0.1'")
+    return ana, bo
+
+
+def still_its_own_replay(ana: Tab) -> None:
+    """Ana's replay is still hers and obeys her (pause, then back to live), and no notice says
+    her viewer was lost."""
+    ana.page.click("#replay-play")
+    ana.wait("() => document.getElementById('replay-name').textContent.includes('paused')")
+    assert not [t for t in ana.page.locator("#notices").all_inner_texts() if "no viewer" in t]
+    ana.page.click("#live-back")
+    ana.wait("() => !document.body.classList.contains('replaying') && fintwinStats.lastSample.source === 'live'")
+
+
+# --- item 2: a busy page --------------------------------------------------------------------------
+def test_a_page_blocked_for_6_s_keeps_its_socket_its_control_and_its_replay(tabs, server):
+    ana, bo = replaying_beside(tabs, server)
     me, links = ana.client_id, ana.js("() => ({...fintwinLinks})")
     blocked_ms = ana.js(
         "() => { const t = performance.now(); while (performance.now() - t < 6000) {} return performance.now() - t; }"
@@ -71,11 +89,32 @@ def test_a_page_blocked_for_6_s_keeps_its_socket_its_control_and_its_replay(tabs
     assert "control: Ana" in bo.page.inner_text("#control")
     assert bo.js("() => document.getElementById('gait-fields').disabled")
     # its replay is still its own and obeys it
-    ana.page.click("#replay-play")
-    ana.wait("() => document.getElementById('replay-name').textContent.includes('paused')")
-    assert not [t for t in ana.page.locator("#notices").all_inner_texts() if "no viewer" in t]
-    ana.page.click("#live-back")
-    ana.wait("() => !document.body.classList.contains('replaying') && fintwinStats.lastSample.source === 'live'")
+    still_its_own_replay(ana)
+
+
+def test_a_tab_cut_off_the_network_comes_back_as_itself_with_its_control_and_its_replay(tabs, server):
+    """A tab whose network goes for 6 s (Chromium's own offline mode: nothing in or out) loses
+    its socket, and when the network is back it reconnects as the same viewer within the
+    server's grace period: the same id, told it resumed, still holding control, its replay
+    still its own and obeying it; the other tab never got control meanwhile."""
+    ana, bo = replaying_beside(tabs, server)
+    me, opened = ana.client_id, ana.js("() => fintwinLinks.opened")
+    ana.page.context.set_offline(True)
+    try:
+        ana.wait("() => document.body.classList.contains('offline') || !!document.querySelector('#banner .lost')", 30)
+        ana.page.wait_for_timeout(6000)  # the cut's length: what is tested is what follows it
+        assert "control: Ana" in bo.page.inner_text("#control")  # nobody took it meanwhile
+    finally:
+        ana.page.context.set_offline(False)
+    ana.wait("(n) => fintwinLinks.opened > n && fintwinLinks.resumed > 0 && fintwinStats.hello", 60, opened)
+    assert ana.client_id == me
+    has_control(ana, "Ana")
+    assert "control: Ana" in bo.page.inner_text("#control")
+    at = ana.js("() => fintwinStats.lastSample.session_s")
+    ana.wait(
+        "(at) => fintwinStats.lastSample.source === 'replay' && fintwinStats.lastSample.session_s > at + 0.2", 30, at
+    )
+    still_its_own_replay(ana)
 
 
 # --- item 3: one clock ----------------------------------------------------------------------------
@@ -255,10 +294,15 @@ def test_the_3d_view_shows_the_fish_after_minutes_of_turning_with_its_panel_fold
             # the fish is drawn: poll a few screenshots (the view updates 20 times a second)
             deadline = time.monotonic() + 30
             while True:
-                n = fish_pixels(shot_3d(tab))
+                png = shot_3d(tab)
+                n = fish_pixels(png)
                 if n >= 40:
                     break
-                assert time.monotonic() < deadline, f"the fish is not in the 3D view ({n} fish-blue pixels)"
+                if time.monotonic() >= deadline:  # the evidence, for whoever reads the failure
+                    shots = tmp_path_factory.mktemp("shots")
+                    (shots / "view3d.png").write_bytes(png)
+                    tab.page.screenshot(path=str(shots / "page.png"))
+                    raise AssertionError(f"the fish is not in the 3D view ({n} fish-blue pixels): {shots}")
                 tab.page.wait_for_timeout(500)
             assert tab.errors == [] and tab.csp_violations() == [], tab.errors + tab.csp_violations()
         finally:
