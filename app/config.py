@@ -84,6 +84,11 @@ class Settings(BaseSettings):
     profile: str | None = Field(None, description="a calibrated profile to predict with (overrides variant)")
     record: bool = Field(False, description="record a session every time the robot connects")
     status_hz: float = Field(2.0, gt=0, le=50, description="status messages per second")
+    estimator: bool = Field(
+        True,
+        description="run the state estimator on every IMU sample (the open-loop prediction runs either way; "
+        "off for a slow host at a high IMU rate)",
+    )
     refit_s: float = Field(
         10.0,
         ge=0,

@@ -58,7 +58,7 @@ class Twin:
         self.profile = profile
         self.biases = biases  # the profile's fitted IMU biases, applied live
         self.noise = noise  # ... and its sensors' noise, for the estimator
-        self.predictor = Predictor(self.params, biases, noise=noise)
+        self.predictor = Predictor(self.params, biases, estimate=settings.estimator, noise=noise)
         self.fidelity = FidelityWindow()
         self.link: Link | None = None
         self.gait: Gait | None = None
@@ -90,7 +90,8 @@ class Twin:
             if self.link is not None:
                 await self.link.stop()
                 self.link = None
-            self.predictor = Predictor(self.params, self.biases, noise=self.noise)  # the estimator starts afresh
+            # the estimator starts afresh
+            self.predictor = Predictor(self.params, self.biases, estimate=self.settings.estimator, noise=self.noise)
             self.fidelity.clear()
             self.gait = None
             self.gait_state = stream.GaitState()

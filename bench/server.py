@@ -1,4 +1,4 @@
-"""Live server speed. Run: python -m bench.server [--runs 5] [--dashboard-runs 3]
+"""Live server speed. Run: python -m bench.server [--runs 5] [--dashboard-runs 3] [--estimator-pairs]
 
 - latency from a line written into a pty to its receipt by each websocket client, p50/p99,
   at 100 Hz and 1 kHz with 1 and 10 clients (target p99 <= 5 ms at 1 kHz with 10 clients),
@@ -166,8 +166,26 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=5, help="latency runs in a row (default 5)")
     ap.add_argument("--dashboard-runs", type=int, default=3, help="dashboard runs (default 3; 0: none)")
+    ap.add_argument(
+        "--estimator-pairs",
+        action="store_true",
+        help="only 1 kHz with 10 clients, --runs runs each with the estimator on and off, in turn",
+    )
     args = ap.parse_args()
     figures: dict[str, object] = {}
+    if args.estimator_pairs:  # what the estimator costs the live path, on this machine now
+        on, off = [], []
+        for _ in range(args.runs):
+            on.append(latency_run(1000, 10))
+            off.append(latency_run(1000, 10, extra=("--no-estimator",)))
+        for name, runs in (("estimator_on", on), ("estimator_off", off)):
+            figures[f"latency_1000hz_10_clients_{name}"] = {
+                **{k: spread([r[k] for r in runs], 3) for k in ("p50_ms", "p99_ms", "max_ms", "writer_pause_ms")},
+                "lost": sum(r["lost"] for r in runs),
+                "per_run": runs,
+            }
+        report("server", figures)
+        return
     met = True
     for rate in (100, 1000):
         for clients in (1, 10):

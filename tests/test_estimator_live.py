@@ -164,3 +164,23 @@ def test_a_profiles_measured_sensor_noise_reaches_the_estimator(client):
     assert any(m.get("est") for m in got)  # it runs on with it
     assert client.put("/api/model", json={"variant": "paper"}).status_code == 200
     assert client.app.state.twin.predictor.estimator.noise.accel_noise_m_s2 == 0.03
+
+
+def test_a_server_told_not_to_estimate_streams_the_open_loop_prediction_alone(tmp_path):
+    """``--no-estimator`` (``FINTWIN_ESTIMATOR=false``): for a slow host at a high IMU rate. The
+    samples carry the prediction and no estimate, and the status no consistency verdict."""
+    settings = Settings(
+        link_url="sim://?seed=62&truth=model",
+        data_dir=tmp_path,
+        viser=False,
+        allowed_hosts=["testserver"],
+        estimator=False,
+    )
+    with TestClient(create_app(settings)) as c:
+        wait_for(lambda: c.get("/api/link").json()["state"] == "up", what="the link")
+        assert c.put("/api/gait", json={"freq_hz": 1.0}).status_code == 200
+        got, status = samples(c, 3.0)
+    assert len(got) > 100
+    assert all(m.get("pred") for m in got[-50:])  # the model predicts ...
+    assert not [m for m in got if m.get("est")]  # ... and nothing estimates
+    assert status["fidelity"]["consistency"] is None, status["fidelity"]
