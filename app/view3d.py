@@ -548,7 +548,7 @@ class Scene3D:
             offset = st.get("offset")
             if offset is None:  # a camera that starts following: the usual view of the fish
                 offset = np.array(CAMERA_OFFSET_M, dtype=float)
-            elif any(_near(look, lk) for _, lk in sets) and not any(_near(pos, ps) for ps, _ in sets):
+            elif _viewers_orbit(pos, look, offset, sets):
                 offset = camera_offset(pos - look)
             st["offset"] = offset
             target = np.array([x, y, 0.0])
@@ -559,6 +559,26 @@ class Scene3D:
 
 def _near(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.all(np.abs(a - b) < 1e-4))
+
+
+def _viewers_orbit(
+    pos: FloatArray, look: FloatArray, offset: FloatArray, sets: deque[tuple[FloatArray, FloatArray]]
+) -> bool:
+    """Whether the camera a client reports (``pos``, ``look``) is the viewer's own orbit about the
+    fish: it looks where this server last looked (one of its last two settings: a client that
+    is behind reports an older one), from a place this server never set, and it is not the
+    camera trailing the fish (a change of the orbit against the fish's way over the last
+    second, no longer than that way: what a client that lags or eases its camera reports). A
+    CI run whose page was slow took such reports for the viewer's: the camera fell behind the
+    fish report by report, to its far limit (3 of the fish's pixels after 10 minutes)."""
+    recent = list(sets)[-2:]
+    if not any(_near(look, lk) for _, lk in recent) or any(_near(pos, ps) for ps, _ in sets):
+        return False
+    change = (pos - look) - offset
+    way = sets[-1][1] - sets[max(0, len(sets) - 1 - int(FPS))][1]  # the fish's way, about a second
+    n_change, n_way = float(np.linalg.norm(change)), float(np.linalg.norm(way))
+    trailing = n_way > 1e-6 and n_change <= 1.5 * n_way and float(change @ way) < -0.8 * n_change * n_way
+    return not trailing
 
 
 def camera_offset(offset: FloatArray) -> FloatArray:
