@@ -327,3 +327,32 @@ def test_a_following_camera_keeps_the_viewers_angle_within_its_distances_and_nev
     assert np.linalg.norm(near) == pytest.approx(CAMERA_MIN_M)
     for bad in (np.zeros(3), np.array([np.nan, 0.0, 1.0])):
         assert np.allclose(camera_offset(bad), CAMERA_OFFSET_M)
+
+
+def test_a_lagging_or_easing_client_does_not_pull_the_camera_behind_the_fish():
+    """What a slow page's viser client reports is not the viewer's orbit: a camera that looks
+    where the server looked seconds ago, or one that trails the fish by its own way (a client
+    easing toward the last setting). Taken for the viewer's, each such report put the camera a
+    step further behind, and after 10 minutes of a CI run it was at its far limit with the fish
+    a few pixels at the horizon. A viewer who orbits or zooms is still followed."""
+    from collections import deque
+
+    from app.view3d import CAMERA_OFFSET_M, _viewers_orbit
+
+    offset = np.array(CAMERA_OFFSET_M)
+    sets: deque = deque(maxlen=40)
+    for k in range(40):  # the fish swims along x at 0.1 m per setting (fast: robot time sped up)
+        target = np.array([0.1 * k, 0.0, 0.0])
+        sets.append((target + offset, target))
+    latest = sets[-1][1]
+    # a client behind by ten settings: that setting's camera, whole
+    assert not _viewers_orbit(sets[-11][0], sets[-11][1], offset, sets)
+    # a client easing: the latest look, the camera partway from the last setting's place
+    eased = sets[-2][0] + 0.5 * (sets[-1][0] - sets[-2][0])
+    assert not _viewers_orbit(eased, latest, offset, sets)
+    # a camera that stayed put while the fish swam on (looking where the server now looks)
+    assert not _viewers_orbit(sets[-20][0], latest, offset, sets)
+    # the viewer orbits a quarter turn about the fish, and zooms out
+    turned = np.array([-offset[1], offset[0], offset[2]])
+    assert _viewers_orbit(latest + turned, latest, offset, sets)
+    assert _viewers_orbit(latest + 2.0 * offset, latest, offset, sets)
