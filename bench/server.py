@@ -112,6 +112,15 @@ def latency_run(rate: float, clients: int, seconds: float = 10.0, extra: tuple[s
     }
 
 
+def latency_row(runs: list[dict[str, float]], *more: str) -> dict[str, object]:
+    """A row of the report: each figure's median and range over the runs, the samples lost, the runs."""
+    return {
+        **{k: spread([r[k] for r in runs], 3) for k in ("p50_ms", "p99_ms", "max_ms", *more)},
+        "lost": sum(r["lost"] for r in runs),
+        "per_run": runs,
+    }
+
+
 def proc_cpu_s(pid: int) -> float:
     fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -179,22 +188,14 @@ def main() -> None:
             on.append(latency_run(1000, 10))
             off.append(latency_run(1000, 10, extra=("--no-estimator",)))
         for name, runs in (("estimator_on", on), ("estimator_off", off)):
-            figures[f"latency_1000hz_10_clients_{name}"] = {
-                **{k: spread([r[k] for r in runs], 3) for k in ("p50_ms", "p99_ms", "max_ms", "writer_pause_ms")},
-                "lost": sum(r["lost"] for r in runs),
-                "per_run": runs,
-            }
+            figures[f"latency_1000hz_10_clients_{name}"] = latency_row(runs, "writer_pause_ms")
         report("server", figures)
         return
     met = True
     for rate in (100, 1000):
         for clients in (1, 10):
             runs = [latency_run(rate, clients) for _ in range(args.runs)]
-            figures[f"latency_{rate}hz_{clients}_clients"] = {
-                **{k: spread([r[k] for r in runs], 3) for k in ("p50_ms", "p99_ms", "max_ms")},
-                "lost": sum(r["lost"] for r in runs),
-                "per_run": runs,
-            }
+            figures[f"latency_{rate}hz_{clients}_clients"] = latency_row(runs)
             print(
                 json.dumps({f"latency_{rate}hz_{clients}_clients": figures[f"latency_{rate}hz_{clients}_clients"]}),
                 file=sys.stderr,

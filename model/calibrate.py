@@ -33,19 +33,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 from scipy.optimize import least_squares
 from scipy.stats import chi2
 
-from model._typing import FloatArray
+from model._typing import BoolArray, FloatArray
 from model.body import body_constants
 from model.errors import ParameterError
 from model.estimator import ACCEL_LSB_M_S2, GYRO_LSB_RAD_S, Estimator, EstimatorNoise
 from model.params import FishParams, Gait
 from model.replay import Schedule, predict
 from model.simulate import State
-
-BoolArray = npt.NDArray[np.bool_]  # a mask of samples, parameters (as model/lab.py writes it)
 
 CHANNELS = ("accel_x", "accel_y", "yaw_rate")
 DEFAULT_PARAMS = ("fin.force_scale", "servos.lag_s", "body.drag_coefficient")

@@ -24,10 +24,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import numpy.typing as npt
 
 from model import _layout as L
-from model._typing import FloatArray
+from model._typing import BoolArray, FloatArray
 from model.backend import Backend, kernels
 from model.body import body_constants
 from model.errors import ParameterError
@@ -507,8 +506,8 @@ def _interpolate(edge: np.ndarray, seeds: list[int], rest: list[int], shape: tup
 
 def _put(
     columns: dict[str, FloatArray],
-    steady_col: npt.NDArray[np.bool_],
-    feasible: npt.NDArray[np.bool_],
+    steady_col: BoolArray,
+    feasible: BoolArray,
     why: list[str | None],
     where: list[int],
     table: Table,

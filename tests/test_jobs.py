@@ -283,6 +283,10 @@ def test_a_warm_up_ended_by_a_shutdown_says_it_was_stopped_not_that_it_failed(ca
 
 
 def waiting_for(progress) -> None:
-    """A job that runs until it is stopped."""
+    """A job that runs until it is stopped: it waits for a signal (the worker's handlers of
+    SIGTERM and SIGINT end it), with no time of its own."""
+    import signal
+
     progress({"done": 0, "of": 1, "unit": "files"})
-    time.sleep(120)
+    while True:
+        signal.pause()
